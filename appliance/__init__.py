@@ -1,0 +1,1 @@
+from molt_core import __version__  # noqa: F401
