@@ -1,0 +1,237 @@
+"""The box's configuration: one TOML file validated by one typed model (extra keys forbidden).
+
+Every number has bounds and its unit in its name. A typo or out-of-range value is a MoltError
+naming the file and the key. Runtime state never lives here. Sections:
+
+- ``[game]``: modality and per-game overrides (table, balls, camera, colour ranges)
+- ``[source]``, ``[baize]``, ``[lens]``: what the camera is and what the table looks like in it
+- ``[tracker]``: MOLT parameters; ``[shot]``: shot detection; ``[store]``: shot store limits
+- ``[http]``: viewer/API bind and admin token; ``[panel]``: serial control panel
+"""
+import os
+import sys
+from pathlib import Path
+from typing import Dict, List, Optional, Tuple
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from appliance.errors import MoltError
+from molt_core.geometry import LensModel
+from molt_core.table import (MODALITIES, BallSpec, CameraSpec, ColourSpec, HsvRange, Modality, TableSpec,
+                             DISPLAY_RGB, modality_preset)
+
+if sys.version_info >= (3, 11):
+    import tomllib as _toml
+else:  # pragma: no cover - the Nano's Python 3.8
+    import tomli as _toml
+
+DEFAULT_CONFIG_PATH = "/etc/molt/molt.toml"
+CONFIG_ENV = "MOLT_CONFIG"
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class HsvRangeConfig(_Model):
+    h: Tuple[int, int] = (0, 179)
+    s: Tuple[int, int] = (0, 255)
+    v: Tuple[int, int] = (0, 255)
+
+
+class BallConfig(_Model):
+    id: str = Field(min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")
+    colour: str = Field(min_length=1, max_length=32)
+    diameter_mm: float = Field(gt=10.0, le=120.0)
+
+
+class TableConfig(_Model):
+    length_mm: Optional[float] = Field(default=None, ge=100.0, le=5000.0)
+    width_mm: Optional[float] = Field(default=None, ge=100.0, le=5000.0)
+    corner_pocket_diameter_mm: Optional[float] = Field(default=None, ge=0.0, le=400.0)
+    side_pocket_diameter_mm: Optional[float] = Field(default=None, ge=0.0, le=400.0)
+
+
+class CameraConfig(_Model):
+    height_mm: Optional[float] = Field(default=None, ge=300.0, le=10000.0)
+    focal_px: Optional[float] = Field(default=None, ge=50.0, le=20000.0)
+    reference_width_px: Optional[int] = Field(default=None, ge=16, le=8192)
+
+
+class GameConfig(_Model):
+    modality: str = "snooker"
+    table: TableConfig = TableConfig()
+    camera: CameraConfig = CameraConfig()
+    # A custom ball set replaces the preset's; colours must be preset names or defined below.
+    balls: Optional[List[BallConfig]] = None
+    # Colour ranges by colour name, replacing the preset's ranges for that colour.
+    colours: Dict[str, List[HsvRangeConfig]] = {}
+    display_rgb: Dict[str, Tuple[float, float, float]] = {}
+    min_balls: Optional[int] = Field(default=None, ge=1, le=64)
+
+
+class SourceConfig(_Model):
+    url: Optional[str] = None  # None: a synthetic table (synth:<modality>)
+    fourcc: str = Field(default="MJPG", pattern=r"^(MJPG|YUYV)$")
+    width_px: int = Field(default=640, ge=160, le=4096)
+    height_px: int = Field(default=480, ge=120, le=4096)
+    fps: float = Field(default=20.0, gt=0.0, le=240.0)
+    buffer_frames: int = Field(default=1, ge=1, le=2)
+    reopen_backoff_max_s: float = Field(default=10.0, ge=0.1, le=600.0)
+
+
+class BaizeConfig(_Model):
+    # Manual corners in source pixels, clockwise from top-left; overrides segmentation.
+    corners_px: Optional[List[Tuple[float, float]]] = Field(default=None, min_length=4, max_length=4)
+
+
+class LensConfig(_Model):
+    camera_matrix: Optional[List[List[float]]] = None
+    dist_coeffs: Optional[List[float]] = None
+    frame_size: Optional[Tuple[int, int]] = None
+
+
+class TrackerConfig(_Model):
+    paper_faithful: bool = False
+    cue_trackers: int = Field(default=2000, ge=10, le=20000)
+    other_trackers: int = Field(default=400, ge=10, le=20000)
+    cue_exploration_radius_px: float = Field(default=100.0, ge=2.0, le=1000.0)
+    other_exploration_radius_px: float = Field(default=80.0, ge=2.0, le=1000.0)
+    alpha: float = Field(default=0.5, ge=0.0, le=1.0)
+    seed: int = Field(default=0, ge=0, le=2 ** 31 - 1)
+
+
+class ShotConfig(_Model):
+    still_time_s: float = Field(default=1.0, ge=0.1, le=30.0)
+    preroll_s: float = Field(default=1.0, ge=0.0, le=10.0)
+    max_shot_s: float = Field(default=60.0, ge=1.0, le=600.0)
+    motion_threshold: float = Field(default=0.002, gt=0.0, le=1.0)
+
+
+class StoreConfig(_Model):
+    state_dir: str = "/var/lib/molt"
+    max_shots: int = Field(default=1000, ge=1, le=1000000)
+    max_bytes: int = Field(default=2_000_000_000, ge=1_000_000, le=10 ** 13)
+    min_free_bytes: int = Field(default=200_000_000, ge=0, le=10 ** 13)
+
+
+class HttpConfig(_Model):
+    host: str = "0.0.0.0"
+    port: int = Field(default=8080, ge=1, le=65535)
+    admin_token: Optional[str] = Field(default=None, min_length=16, max_length=256)
+    max_body_bytes: int = Field(default=65536, ge=256, le=10_000_000)
+
+
+class PanelConfig(_Model):
+    port: Optional[str] = None  # a device path or any pyserial URL; None: no panel
+    baud: int = Field(default=115200, ge=1200, le=4_000_000)
+    reopen_backoff_max_s: float = Field(default=10.0, ge=0.1, le=600.0)
+
+
+class MoltConfig(_Model):
+    game: GameConfig = GameConfig()
+    source: SourceConfig = SourceConfig()
+    baize: BaizeConfig = BaizeConfig()
+    lens: LensConfig = LensConfig()
+    tracker: TrackerConfig = TrackerConfig()
+    shot: ShotConfig = ShotConfig()
+    store: StoreConfig = StoreConfig()
+    http: HttpConfig = HttpConfig()
+    panel: PanelConfig = PanelConfig()
+
+
+def _format_errors(path: str, exc: ValidationError) -> str:
+    parts = []
+    for err in exc.errors():
+        key = ".".join(str(p) for p in err.get("loc", ()))
+        if err.get("type") == "extra_forbidden":
+            parts.append(f"unknown key {key!r}")
+        else:
+            parts.append(f"{key}: {err.get('msg')} (got {err.get('input')!r})")
+    return f"{path}: " + "; ".join(parts)
+
+
+def parse_config(data: dict, path: str = "<config>") -> MoltConfig:
+    """Validate a parsed TOML document; MoltError names the file and the key."""
+    try:
+        cfg = MoltConfig.model_validate(data)
+    except ValidationError as exc:
+        raise MoltError(_format_errors(path, exc)) from None
+    try:
+        build_modality(cfg.game)
+        build_lens(cfg.lens)
+    except ValueError as exc:
+        raise MoltError(f"{path}: {exc}") from None
+    return cfg
+
+
+def load_config(path: Optional[str] = None, required: bool = False) -> MoltConfig:
+    """Load the config from ``path``, else $MOLT_CONFIG, else /etc/molt/molt.toml if present.
+
+    A missing default file means the built-in defaults; a missing named file is an error.
+    """
+    named = path or os.environ.get(CONFIG_ENV)
+    p = Path(named or DEFAULT_CONFIG_PATH)
+    if not p.exists():
+        if named or required:
+            raise MoltError(f"{p}: config file not found")
+        return MoltConfig()
+    try:
+        data = _toml.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MoltError(f"{p}: cannot read config: {exc}") from None
+    except _toml.TOMLDecodeError as exc:
+        raise MoltError(f"{p}: not valid TOML: {exc}") from None
+    return parse_config(data, str(p))
+
+
+def build_modality(game: GameConfig) -> Modality:
+    """The Modality the game section describes: the preset with every override applied."""
+    if game.modality not in MODALITIES and game.balls is None:
+        raise ValueError(f"game.modality: unknown modality {game.modality!r}; allowed: {', '.join(MODALITIES)} "
+                         f"(or give game.balls for a custom game)")
+    base = modality_preset(game.modality if game.modality in MODALITIES else "carom")
+    t = game.table
+    table = TableSpec(
+        length_mm=t.length_mm if t.length_mm is not None else base.table.length_mm,
+        width_mm=t.width_mm if t.width_mm is not None else base.table.width_mm,
+        corner_pocket_radius_mm=(t.corner_pocket_diameter_mm / 2.0) if t.corner_pocket_diameter_mm is not None else base.table.corner_pocket_radius_mm,
+        side_pocket_radius_mm=(t.side_pocket_diameter_mm / 2.0) if t.side_pocket_diameter_mm is not None else base.table.side_pocket_radius_mm,
+        baize_rgb=base.table.baize_rgb,
+    )
+    c = game.camera
+    camera = CameraSpec(
+        height_mm=c.height_mm if c.height_mm is not None else base.camera.height_mm,
+        focal_px=c.focal_px if c.focal_px is not None else base.camera.focal_px,
+        reference_width_px=c.reference_width_px if c.reference_width_px is not None else base.camera.reference_width_px,
+    )
+    colours = dict(base.colours)
+    for name, ranges in game.colours.items():
+        try:
+            hsv = tuple(HsvRange(r.h, r.s, r.v) for r in ranges)
+        except ValueError as exc:
+            raise ValueError(f"game.colours.{name}: {exc}") from None
+        rgb = game.display_rgb.get(name, DISPLAY_RGB.get(name, (0.5, 0.5, 0.5)))
+        colours[name] = ColourSpec(name, hsv, rgb)
+    if game.balls is not None:
+        balls = tuple(BallSpec(b.id, b.colour, b.diameter_mm / 2.0) for b in game.balls)
+        for b in balls:
+            if b.colour not in colours:
+                raise ValueError(f"game.balls: ball {b.id!r} has colour {b.colour!r} with no range; "
+                                 f"known: {', '.join(sorted(colours))} (add [game.colours.{b.colour}])")
+        colours = {k: v for k, v in colours.items() if any(b.colour == k for b in balls)}
+        min_balls = game.min_balls or 1
+    else:
+        balls = base.balls
+        min_balls = game.min_balls or base.min_balls
+    return Modality(game.modality, table, balls, colours, camera, min_balls)
+
+
+def build_lens(lens: LensConfig) -> Optional[LensModel]:
+    if lens.camera_matrix is None and lens.dist_coeffs is None:
+        return None
+    if lens.camera_matrix is None or lens.dist_coeffs is None or lens.frame_size is None:
+        raise ValueError("lens: camera_matrix, dist_coeffs and frame_size must be given together")
+    if len(lens.camera_matrix) != 3 or any(len(r) != 3 for r in lens.camera_matrix):
+        raise ValueError("lens.camera_matrix must be 3x3")
+    return LensModel(tuple(tuple(r) for r in lens.camera_matrix), tuple(lens.dist_coeffs), tuple(lens.frame_size))
