@@ -1,0 +1,295 @@
+"""The shot detector: a pure state machine fed one small motion sample per frame.
+
+No images, no clocks, no threads: ``ShotDetector.update(frame_index, sample)`` takes the numbers
+``appliance.motion.MotionMeter`` measures on a frame and returns the events that frame caused.
+Its tests are lists of numbers.
+
+States::
+
+    idle ──(motion near the cue ball)──> armed ──(no motion near it for arm_hold)──> idle
+      │                                    │
+      └──────(a ball left its settled spot for start_frames frames)──> shot
+    shot ──(motion below the low threshold)──> settling ──(motion above the high threshold)──> shot
+    settling ──(still for still_time_s)──> idle   (event shot_end; then settled once still)
+
+What is not a shot:
+
+- lights switched: a whole-frame brightness step (``brightness_change``) starts a hold-off during
+  which nothing starts; afterwards the table state must be re-taken (event ``lights``);
+- an arm or a cue over the table: motion without any ball leaving its settled spot (the
+  ``ball_moved`` figure compares each ball's disc with the settled state: an arm over a ball does
+  not make the disc look like bare baize, a ball rolling away does);
+- a bumped camera: most balls "leave" their spots in the same frame (``balls_moved_share``);
+  event ``bumped``, then the baize must be re-found.
+
+Frame bookkeeping: ``motion`` compares frame t with frame t - ``motion_lag_frames`` (a longer lag
+sees slow balls), so the first still comparison at t means the balls stopped at t - lag; that is
+the reported ``end_frame``: the first frame with every ball still again. ``start_frame`` is the
+first frame of the run in which a ball had left its spot.
+"""
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Deque, Dict, List, Optional, Tuple
+
+IDLE = "idle"
+ARMED = "armed"
+SHOT = "shot"
+SETTLING = "settling"
+STATES = (IDLE, ARMED, SHOT, SETTLING)
+
+
+@dataclass(frozen=True)
+class MotionSample:
+    """What the motion meter measured on one frame (all fractions in [0, 1]).
+
+    motion: share of baize pixels that changed against frame t - lag (brightness-compensated).
+    ball_moved: the largest share of a settled ball's disc that now looks like bare baize;
+        None while no settled table state is known (then no shot can start).
+    balls_moved_share: share of the settled balls whose disc is over ``ball_moved_threshold``.
+    cue_motion: share of changed pixels near the cue ball(s) (arming only).
+    brightness_change: |mean brightness / previous mean - 1| over the whole frame.
+    n_balls: how many settled balls ``balls_moved_share`` is over.
+    """
+
+    motion: float
+    ball_moved: Optional[float] = None
+    balls_moved_share: float = 0.0
+    cue_motion: float = 0.0
+    brightness_change: float = 0.0
+    n_balls: int = 0
+
+
+@dataclass(frozen=True)
+class DetectorParams:
+    """Thresholds (fractions) and durations (seconds, turned into frames with ``fps``)."""
+
+    fps: float
+    still_time_s: float = 1.0
+    max_shot_s: float = 60.0
+    motion_threshold: float = 0.0004
+    still_hysteresis: float = 0.5
+    motion_lag_frames: int = 3
+    ball_moved_threshold: float = 0.3
+    ball_moved_low: float = 0.08
+    start_frames: int = 2
+    start_lookback_frames: int = 8
+    bump_share: float = 0.6
+    bump_min_balls: int = 3
+    arm_threshold: float = 0.01
+    arm_hold_s: float = 3.0
+    lights_step: float = 0.06
+    lights_holdoff_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("fps", self.fps, 0.5, 1000.0), ("still_time_s", self.still_time_s, 0.05, 60.0),
+            ("max_shot_s", self.max_shot_s, 0.5, 3600.0), ("motion_threshold", self.motion_threshold, 1e-7, 1.0),
+            ("still_hysteresis", self.still_hysteresis, 0.05, 1.0), ("motion_lag_frames", self.motion_lag_frames, 1, 30),
+            ("ball_moved_threshold", self.ball_moved_threshold, 0.01, 1.0), ("ball_moved_low", self.ball_moved_low, 0.0, 1.0),
+            ("start_frames", self.start_frames, 1, 30), ("start_lookback_frames", self.start_lookback_frames, 0, 100),
+            ("bump_share", self.bump_share, 0.0, 1.0), ("bump_min_balls", self.bump_min_balls, 1, 100),
+            ("arm_threshold", self.arm_threshold, 1e-6, 1.0), ("arm_hold_s", self.arm_hold_s, 0.0, 60.0),
+            ("lights_step", self.lights_step, 1e-3, 10.0), ("lights_holdoff_s", self.lights_holdoff_s, 0.0, 60.0),
+        )
+        for name, value, lo, hi in checks:
+            if not (lo <= value <= hi):
+                raise ValueError(f"DetectorParams.{name}={value!r} must be in [{lo}, {hi}]")
+        if self.ball_moved_low > self.ball_moved_threshold:
+            raise ValueError(f"DetectorParams.ball_moved_low={self.ball_moved_low} must not exceed "
+                             f"ball_moved_threshold={self.ball_moved_threshold}")
+
+    def frames(self, seconds: float) -> int:
+        """A duration in seconds as a whole number of frames (at least 1)."""
+        return max(1, int(round(seconds * self.fps)))
+
+
+@dataclass(frozen=True)
+class DetectorEvent:
+    """Something a frame caused. kind: armed, disarmed, shot_start, shot_end, lights, bumped, settled.
+
+    frame: the source frame index the event is about (start_frame for shot_start, end_frame
+    for shot_end, the current frame otherwise). data: reason, n_balls_moved and the like.
+    """
+
+    kind: str
+    frame: int
+    data: Dict[str, Any] = field(default_factory=dict)
+
+
+class ShotDetector:
+    """Feed it ``update(frame_index, MotionSample)`` for every frame, in order.
+
+    ``state`` is one of STATES; ``needs_table_state`` is True from boot and after every shot,
+    lights change or bump until the next ``settled`` event (the caller then re-detects the balls
+    and gives the meter a new reference).
+    """
+
+    def __init__(self, params: DetectorParams) -> None:
+        self.p = params
+        self._still_frames = params.frames(params.still_time_s)
+        self._max_frames = params.frames(params.max_shot_s)
+        self._arm_frames = params.frames(params.arm_hold_s)
+        self._holdoff_frames = params.frames(params.lights_holdoff_s) if params.lights_holdoff_s > 0 else 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to idle with no knowledge of the table (as at boot)."""
+        self.state = IDLE
+        self.start_frame: Optional[int] = None
+        self.needs_table_state = True
+        self._last_frame: Optional[int] = None
+        self._moving = False
+        self._still_since: Optional[int] = None  # first frame of the current still run (comparison frame)
+        self._still_count = 0
+        self._holdoff_until = -1
+        self._last_cue_motion = -10 ** 9
+        self._history: Deque[Tuple[int, float]] = deque(maxlen=max(self.p.start_lookback_frames, self.p.start_frames) + 1)
+        self._above = 0
+
+    # -- helpers -------------------------------------------------------------------------------
+
+    def _classify_still(self, motion: float) -> bool:
+        """True when the table counts as still this frame (with hysteresis)."""
+        hi = self.p.motion_threshold
+        lo = hi * self.p.still_hysteresis
+        if self._moving:
+            if motion < lo:
+                self._moving = False
+        elif motion > hi:
+            self._moving = True
+        return not self._moving
+
+    def _track_still(self, frame: int, still: bool) -> None:
+        if still:
+            if self._still_since is None:
+                self._still_since = frame
+                self._still_count = 0
+            self._still_count += 1
+        else:
+            self._still_since = None
+            self._still_count = 0
+
+    def _still_for(self) -> int:
+        """Frames the balls have been still for: the still run plus the comparison lag."""
+        if self._still_since is None:
+            return 0
+        return self._still_count - 1 + self.p.motion_lag_frames
+
+    # -- the machine ---------------------------------------------------------------------------
+
+    def update(self, frame: int, s: MotionSample) -> List[DetectorEvent]:
+        """Advance by one frame; returns the events (often none) in the order they happened."""
+        if self._last_frame is not None and frame <= self._last_frame:
+            raise ValueError(f"frame index {frame} is not after the previous one ({self._last_frame})")
+        self._last_frame = frame
+        events: List[DetectorEvent] = []
+        lights = s.brightness_change > self.p.lights_step
+        if lights:
+            # A brightness step also makes the lagged comparisons unreliable for a while.
+            self._holdoff_until = frame + max(self._holdoff_frames, self.p.motion_lag_frames)
+        in_holdoff = frame <= self._holdoff_until
+        if self.state in (SHOT, SETTLING):
+            events += self._update_shot(frame, s, in_holdoff)
+        else:
+            events += self._update_idle(frame, s, lights, in_holdoff)
+        return events
+
+    def _update_idle(self, frame: int, s: MotionSample, lights: bool, in_holdoff: bool) -> List[DetectorEvent]:
+        events: List[DetectorEvent] = []
+        if lights:
+            events.append(DetectorEvent("lights", frame, {"brightness_change": float(s.brightness_change)}))
+            self.needs_table_state = True
+            self._history.clear()
+            self._above = 0
+        # Stillness (for the settled event) counts only outside the hold-off.
+        self._track_still(frame, (not in_holdoff) and self._classify_still(s.motion))
+        if s.cue_motion > self.p.arm_threshold and not in_holdoff:
+            self._last_cue_motion = frame
+            if self.state == IDLE:
+                self.state = ARMED
+                events.append(DetectorEvent("armed", frame))
+        elif self.state == ARMED and frame - self._last_cue_motion >= self._arm_frames:
+            self.state = IDLE
+            events.append(DetectorEvent("disarmed", frame))
+
+        if s.ball_moved is None or in_holdoff or self.needs_table_state:
+            self._history.clear()
+            self._above = 0
+        else:
+            self._history.append((frame, float(s.ball_moved)))
+            if s.ball_moved > self.p.ball_moved_threshold:
+                self._above += 1
+            else:
+                self._above = 0
+            if self._above >= self.p.start_frames:
+                if s.balls_moved_share >= self.p.bump_share and s.n_balls >= self.p.bump_min_balls:
+                    events.append(DetectorEvent("bumped", frame, {"balls_moved_share": float(s.balls_moved_share)}))
+                    self.needs_table_state = True
+                    self._holdoff_until = frame + self._holdoff_frames
+                    self._history.clear()
+                    self._above = 0
+                    self._track_still(frame, False)
+                    return events
+                start = self._walk_back()
+                self.state = SHOT
+                self.start_frame = start
+                self.needs_table_state = True
+                self._moving = True
+                self._track_still(frame, False)
+                self._history.clear()
+                self._above = 0
+                events.append(DetectorEvent("shot_start", start, {"confirmed_frame": frame}))
+                return events
+
+        if self.needs_table_state and self._still_for() >= self._still_frames and not in_holdoff:
+            self.needs_table_state = False
+            events.append(DetectorEvent("settled", frame))
+        return events
+
+    def _walk_back(self) -> int:
+        """The first frame of the contiguous run, ending now, with ball_moved above the low threshold."""
+        frames = list(self._history)
+        start = frames[-1][0]
+        for f, v in reversed(frames):
+            if v > self.p.ball_moved_low:
+                start = f
+            else:
+                break
+        return start
+
+    def _update_shot(self, frame: int, s: MotionSample, in_holdoff: bool) -> List[DetectorEvent]:
+        events: List[DetectorEvent] = []
+        assert self.start_frame is not None
+        if not in_holdoff:
+            self._track_still(frame, self._classify_still(s.motion))
+        # In a hold-off the still run neither grows nor breaks.
+        if self._still_since is not None and self.state == SHOT:
+            self.state = SETTLING
+        elif self._still_since is None and self.state == SETTLING:
+            self.state = SHOT
+        if self._still_since is not None and self._still_for() >= self._still_frames:
+            end = max(self.start_frame + 1, self._still_since - self.p.motion_lag_frames)
+            events.append(DetectorEvent("shot_end", end, {"reason": "still", "start_frame": self.start_frame,
+                                                          "declared_frame": frame}))
+            self._to_idle()
+        elif frame - self.start_frame >= self._max_frames:
+            events.append(DetectorEvent("shot_end", frame, {"reason": "max_duration", "start_frame": self.start_frame,
+                                                            "declared_frame": frame}))
+            self._to_idle()
+        return events
+
+    def _to_idle(self) -> None:
+        self.state = IDLE
+        self.start_frame = None
+        self.needs_table_state = True
+        self._history.clear()
+        self._above = 0
+        self._last_cue_motion = -10 ** 9
+
+    def abort(self) -> Optional[int]:
+        """End a shot in progress without a still table (camera lost, shutdown); returns its start."""
+        start = self.start_frame if self.state in (SHOT, SETTLING) else None
+        self._to_idle()
+        self._still_since = None
+        self._still_count = 0
+        return start

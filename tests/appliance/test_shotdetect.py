@@ -1,0 +1,219 @@
+"""The shot detector's state machine, driven by lists of numbers."""
+import pytest
+
+from appliance.shotdetect import (ARMED, IDLE, SETTLING, SHOT, DetectorParams, MotionSample, ShotDetector)
+
+FPS = 20.0
+P = DetectorParams(fps=FPS, still_time_s=1.0, motion_threshold=0.001, motion_lag_frames=3, lights_holdoff_s=1.0,
+                   arm_hold_s=2.0)
+
+
+def feed(det, rows, first_frame=0):
+    """rows: (motion, ball_moved, balls_moved_share, cue_motion, brightness_change[, n_balls]) per frame."""
+    events = []
+    states = []
+    for i, row in enumerate(rows):
+        motion, moved, share, cue, bright = row[:5]
+        n = row[5] if len(row) > 5 else 10
+        events += det.update(first_frame + i, MotionSample(motion, moved, share, cue, bright, n))
+        states.append(det.state)
+    return events, states
+
+
+def still(n, moved=0.0):
+    return [(0.0, moved, 0.0, 0.0, 0.0)] * n
+
+
+def kinds(events):
+    return [(e.kind, e.frame) for e in events]
+
+
+def test_boot_settles_after_still_time():
+    det = ShotDetector(P)
+    assert det.needs_table_state
+    ev, _ = feed(det, still(40, moved=None))
+    # still_for = run - 1 + lag >= 20 frames: at frame 17
+    assert kinds(ev) == [("settled", 17)]
+    assert not det.needs_table_state
+
+
+def test_a_shot_start_and_end_frames():
+    det = ShotDetector(P)
+    rows = still(30)                                           # frames 0..29, settled at 17
+    rows += [(0.02, 0.9, 0.1, 0.05, 0.0)] * 50                 # 30..79 cue ball gone, balls moving
+    rows += [(0.0, 0.9, 0.1, 0.0, 0.0)] * 20                   # lagged diff still from 80: balls stopped at 77
+    rows += [(0.0, None, 0.0, 0.0, 0.0)] * 20                  # the meter's reference is cleared after the shot
+    ev, states = feed(det, rows)
+    k = kinds(ev)
+    assert ("settled", 17) in k
+    assert ("shot_start", 30) in k
+    # first still comparison at 80 with lag 3: every ball still from frame 77
+    ends = [e for e in ev if e.kind == "shot_end"]
+    assert len(ends) == 1 and ends[0].frame == 77 and ends[0].data["reason"] == "still"
+    # declared once the balls have been still for 20 frames: 77 + 20 = 97
+    assert ends[0].data["declared_frame"] == 97
+    assert states[31] == SHOT and states[85] == SETTLING and states[98] == IDLE
+    # after the shot, the table state is stale until it settles again (the next frame)
+    assert k[-1] == ("settled", 98)
+
+
+def test_start_walks_back_over_a_slow_beginning():
+    det = ShotDetector(P)
+    rows = still(25) + [(0.002, 0.1, 0.0, 0.0, 0.0), (0.002, 0.2, 0.0, 0.0, 0.0), (0.004, 0.4, 0.0, 0.0, 0.0),
+                        (0.004, 0.7, 0.0, 0.0, 0.0)]
+    ev, _ = feed(det, rows)
+    starts = [e for e in ev if e.kind == "shot_start"]
+    assert [(s.frame, s.data["confirmed_frame"]) for s in starts] == [(25, 28)]
+
+
+def test_a_single_frame_blip_is_not_a_shot():
+    det = ShotDetector(P)
+    rows = still(25) + [(0.01, 0.9, 0.1, 0.0, 0.0)] + still(30)
+    ev, _ = feed(det, rows)
+    assert "shot_start" not in [e.kind for e in ev]
+
+
+def test_lights_switched_is_not_a_shot_and_retakes_the_table_state():
+    det = ShotDetector(P)
+    # the brightness step makes everything look changed for a few frames, even ball discs
+    rows = still(25) + [(0.8, 0.9, 0.9, 0.8, 0.4)] + [(0.6, 0.5, 0.9, 0.5, 0.0)] * 3 + still(60)
+    ev, states = feed(det, rows)
+    k = kinds(ev)
+    assert "shot_start" not in [e.kind for e in ev]
+    assert ("lights", 25) in k
+    settled = [f for kind, f in k if kind == "settled"]
+    # once at boot, once again after the hold-off (20 frames) with a still table (20 frames)
+    assert settled[0] == 17 and len(settled) == 2 and settled[1] >= 25 + 20
+    assert all(s in (IDLE, ARMED) for s in states)
+
+
+def test_lights_off_then_on_again_later():
+    det = ShotDetector(P)
+    rows = still(25) + [(0.5, 0.2, 0.0, 0.0, 0.5)] + still(40) + [(0.5, 0.2, 0.0, 0.0, 0.35)] + still(40)
+    ev, _ = feed(det, rows)
+    assert [e.kind for e in ev].count("lights") == 2
+    assert "shot_start" not in [e.kind for e in ev]
+
+
+def test_arm_over_the_table_arms_but_does_not_start():
+    det = ShotDetector(P)
+    rows = still(25) + [(0.05, 0.0, 0.0, 0.08, 0.0)] * 30 + still(60)
+    ev, states = feed(det, rows)
+    k = kinds(ev)
+    assert ("armed", 25) in k
+    assert "shot_start" not in [e.kind for e in ev]
+    # disarmed arm_hold (40 frames) after the last motion near the cue ball (frame 54)
+    assert ("disarmed", 94) in k
+    assert states[30] == ARMED and states[-1] == IDLE
+
+
+def test_arming_then_strike():
+    det = ShotDetector(P)
+    rows = still(25) + [(0.05, 0.0, 0.0, 0.08, 0.0)] * 20 + [(0.05, 0.8, 0.05, 0.08, 0.0)] * 10
+    ev, _ = feed(det, rows)
+    assert [e.kind for e in ev] == ["settled", "armed", "shot_start"]
+    assert ev[-1].frame == 45
+
+
+def test_bumped_camera_is_not_a_shot():
+    det = ShotDetector(P)
+    rows = still(25) + [(0.2, 0.9, 1.0, 0.3, 0.01, 12)] * 3 + still(60, moved=None)
+    ev, _ = feed(det, rows)
+    k = [e.kind for e in ev]
+    assert "bumped" in k and "shot_start" not in k
+    assert k.count("settled") == 2
+    # with two balls "most balls moved" means nothing: that is a shot
+    det = ShotDetector(P)
+    ev, _ = feed(det, still(25) + [(0.2, 0.9, 1.0, 0.3, 0.01, 2)] * 3)
+    assert "shot_start" in [e.kind for e in ev]
+
+
+def test_a_new_reference_allows_the_next_shot():
+    det = ShotDetector(P)
+    shot = [(0.02, 0.9, 0.1, 0.0, 0.0)] * 10 + [(0.0, 0.9, 0.1, 0.0, 0.0)] * 20
+    rows = still(25) + shot + still(10, moved=None) + still(10) + shot + still(30, moved=None)
+    ev, _ = feed(det, rows)
+    assert [e.kind for e in ev] == ["settled", "shot_start", "shot_end", "settled", "shot_start", "shot_end",
+                                    "settled"]
+    assert [e.frame for e in ev if e.kind == "shot_start"] == [25, 75]
+
+
+def test_no_shot_without_a_table_state():
+    det = ShotDetector(P)
+    rows = [(0.0, None, 0.0, 0.0, 0.0)] * 25 + [(0.05, None, 0.0, 0.0, 0.0)] * 10
+    ev, _ = feed(det, rows)
+    assert "shot_start" not in [e.kind for e in ev]
+    # and none before the first settled event even with a reference
+    det = ShotDetector(P)
+    ev, _ = feed(det, [(0.05, 0.9, 0.1, 0.0, 0.0)] * 10)
+    assert ev == []
+
+
+def test_hysteresis_keeps_a_slow_shot_going():
+    det = ShotDetector(P)
+    # motion hovers between the low (0.0005) and high (0.001) thresholds: still moving
+    rows = still(25) + [(0.01, 0.9, 0.1, 0.0, 0.0)] * 5 + [(0.0007, 0.9, 0.1, 0.0, 0.0)] * 60 + still(30)
+    ev, _ = feed(det, rows)
+    ends = [e for e in ev if e.kind == "shot_end"]
+    assert len(ends) == 1 and ends[0].frame == 25 + 65 - 3
+
+
+def test_still_run_must_last_the_still_time():
+    det = ShotDetector(P)
+    pause = [(0.0, 0.9, 0.1, 0.0, 0.0)] * 10        # a short pause (ball nearly stops, then rolls on)
+    moving = [(0.01, 0.9, 0.1, 0.0, 0.0)] * 10
+    rows = still(25) + moving + pause + moving + still(30)
+    ev, _ = feed(det, rows)
+    ends = [e for e in ev if e.kind == "shot_end"]
+    assert [e.frame for e in ends] == [25 + 30 - 3]
+
+
+def test_lights_during_a_shot_do_not_end_or_extend_it():
+    det = ShotDetector(P)
+    moving = [(0.01, 0.9, 0.1, 0.0, 0.0)] * 20
+    rows = still(25) + moving + [(0.0, 0.9, 0.1, 0.0, 0.0)] * 5 + [(0.9, 0.9, 0.9, 0.0, 0.5)] + \
+        [(0.3, 0.9, 0.9, 0.0, 0.0)] * 3 + still(40)
+    ev, _ = feed(det, rows)
+    ends = [e for e in ev if e.kind == "shot_end"]
+    assert len(ends) == 1 and ends[0].frame == 25 + 20 - 3
+
+
+def test_max_duration_ends_a_shot():
+    det = ShotDetector(DetectorParams(fps=FPS, max_shot_s=2.0))
+    rows = still(25) + [(0.05, 0.9, 0.1, 0.0, 0.0)] * 60
+    ev, _ = feed(det, rows)
+    ends = [e for e in ev if e.kind == "shot_end"]
+    assert ends[0].data["reason"] == "max_duration" and ends[0].frame == 25 + 40
+
+
+def test_abort_returns_the_start():
+    det = ShotDetector(P)
+    feed(det, still(25) + [(0.05, 0.9, 0.1, 0.0, 0.0)] * 5)
+    assert det.abort() == 25
+    assert det.state == IDLE and det.needs_table_state
+    assert det.abort() is None
+
+
+def test_frames_must_increase():
+    det = ShotDetector(P)
+    det.update(5, MotionSample(0.0))
+    with pytest.raises(ValueError, match="frame index 5"):
+        det.update(5, MotionSample(0.0))
+
+
+def test_frame_gaps_are_allowed():
+    det = ShotDetector(P)
+    ev = []
+    for f in range(0, 200, 2):
+        ev += det.update(f, MotionSample(0.0, 0.0))
+    assert [e.kind for e in ev] == ["settled"]
+
+
+@pytest.mark.parametrize("kwargs,name", [({"fps": 0.0}, "fps"), ({"still_time_s": 0.0}, "still_time_s"),
+                                         ({"motion_threshold": 2.0}, "motion_threshold"),
+                                         ({"ball_moved_low": 0.5, "ball_moved_threshold": 0.3}, "ball_moved_low")])
+def test_bad_params_name_the_field(kwargs, name):
+    args = {"fps": FPS}
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=name):
+        DetectorParams(**args)
