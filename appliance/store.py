@@ -1,0 +1,486 @@
+"""The shot store: one folder per shot under a state directory, listed through an SQLite index.
+
+Layout under ``root``::
+
+    shots/<id>/shot.json      molt-shot/1 (docs/shot-format.md)
+    shots/<id>/shot.x3d       the X3D reconstruction
+    shots/<id>/thumbnail.png  top-view picture
+    shots/<id>/meta.json      the listing metadata (below), including ``pinned``
+    index.sqlite              WAL-mode index of every meta.json (a cache: rebuilt from the folders)
+    tmp/                      shots being written or deleted (same file system, so rename is atomic)
+
+A save writes every file into a fresh folder under ``tmp/``, fsyncs the files and the folder,
+renames the folder into ``shots/`` and fsyncs ``shots/``: after a power cut a shot is there whole
+or not at all. Leftover temporary folders are removed when the store is opened.
+
+Ids sort by time: ``YYYYmmdd-HHMMSS-fff`` in UTC, plus ``-N`` when two saves share a millisecond.
+
+Metadata keys: ``id``, ``created_at`` (ISO 8601 UTC), ``modality``, ``n_balls``, ``n_potted``,
+``pinned``, ``start_frame``, ``end_frame`` (source frame indices), ``duration_s`` (s), ``bytes``
+(folder size), ``fps``, ``n_frames``, and ``summary`` (the insights summary, when small).
+
+Thread-safe: the daemon saves from its thread while the HTTP app reads. Files are written outside
+the lock, so readers never wait behind an fsync.
+"""
+import datetime as _dt
+import errno
+import json
+import logging
+import os
+import re
+import secrets
+import shutil
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Set
+
+from appliance.errors import MoltError
+from appliance.store_index import IndexUnusable, ShotIndex
+from molt_core.shot import SCHEMA, ShotFormatError, shot_from_dict
+
+log = logging.getLogger(__name__)
+
+FILES = ("shot.json", "shot.x3d", "thumbnail.png")
+META = "meta.json"
+INDEX_NAME = "index.sqlite"
+SHOT_ID_RE = re.compile(r"^[0-9]{8}-[0-9]{6}-[0-9]{3}(?:-[0-9]{1,4})?$")
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+MAX_LIST_LIMIT = 500
+_SUMMARY_MAX_CHARS = 4096
+_FOLDER_OVERHEAD_BYTES = 4 * 4096  # directory entries and partial blocks, for the free-space check
+
+
+class StoreError(MoltError):
+    """The store cannot do what was asked (names the path and the cause)."""
+
+
+class StoreFullError(StoreError):
+    """Not enough disk: the shot was not stored, nothing stored before it was harmed."""
+
+
+def valid_shot_id(shot_id: Any) -> bool:
+    """True when ``shot_id`` has the store's id form (so it can never name a path outside)."""
+    return isinstance(shot_id, str) and SHOT_ID_RE.match(shot_id) is not None
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(str(path), os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_file_durably(path: Path, data: bytes) -> None:
+    """Write ``data`` to a new file at ``path`` and fsync it (the store's one writer)."""
+    with open(str(path), "xb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _utc_iso(t: float) -> str:
+    d = _dt.datetime.fromtimestamp(t, tz=_dt.timezone.utc)
+    return d.strftime("%Y-%m-%dT%H:%M:%S.") + f"{d.microsecond // 1000:03d}Z"
+
+
+def _id_base(t: float) -> str:
+    d = _dt.datetime.fromtimestamp(t, tz=_dt.timezone.utc)
+    return d.strftime("%Y%m%d-%H%M%S-") + f"{d.microsecond // 1000:03d}"
+
+
+def _id_time(shot_id: str) -> float:
+    d = _dt.datetime.strptime(shot_id[:19], "%Y%m%d-%H%M%S-%f").replace(tzinfo=_dt.timezone.utc)
+    return d.timestamp()
+
+
+def shot_metadata(shot_dict: Dict[str, Any]) -> Dict[str, Any]:
+    """The listing fields of a molt-shot/1 dict (everything but id, created_at, pinned, bytes)."""
+    balls = shot_dict.get("balls") or []
+    n_potted = sum(1 for b in balls if any(p.get("state") == "potted" for p in b.get("track", ())))
+    frames = [p["frame"] for b in balls for p in b.get("track", ()) if "frame" in p]
+    fps = float(shot_dict.get("fps") or 0.0)
+    start = shot_dict.get("start_frame", min(frames) if frames else None)
+    end = shot_dict.get("end_frame", max(frames) if frames else None)
+    if start is not None and end is not None and fps > 0:
+        duration = (int(end) - int(start)) / fps
+    elif fps > 0:
+        duration = int(shot_dict.get("n_frames") or 0) / fps
+    else:
+        duration = None
+    meta: Dict[str, Any] = {
+        "modality": shot_dict.get("modality"), "n_balls": len(balls), "n_potted": int(n_potted),
+        "start_frame": None if start is None else int(start), "end_frame": None if end is None else int(end),
+        "duration_s": None if duration is None else round(float(duration), 3),
+        "fps": fps, "n_frames": int(shot_dict.get("n_frames") or 0),
+    }
+    summary = shot_dict.get("summary")
+    if isinstance(summary, dict) and len(json.dumps(summary)) <= _SUMMARY_MAX_CHARS:
+        meta["summary"] = summary
+    for key in ("wall_start", "wall_end", "started_at", "ended_at"):
+        if key in shot_dict and isinstance(shot_dict[key], (str, int, float)):
+            meta[key] = shot_dict[key]
+    return meta
+
+
+class ShotStore:
+    """Shots on disk, newest first. See the module docstring for the layout and guarantees.
+
+    root: the state directory (created if missing). max_shots, max_bytes: retention limits
+    (oldest unpinned shots are dropped past either). min_free_bytes: a save that would leave
+    less free disk than this first drops the oldest unpinned shots, then refuses with
+    ``StoreFullError``. on_saved: optional callback ``f(meta)`` after each save (for events).
+    """
+
+    def __init__(self, root: Any, max_shots: int = 1000, max_bytes: float = 2e9, min_free_bytes: float = 2e8,
+                 on_saved: Optional[Callable[[Dict[str, Any]], None]] = None) -> None:
+        if not isinstance(max_shots, int) or isinstance(max_shots, bool) or max_shots < 1:
+            raise ValueError(f"ShotStore: max_shots must be an integer >= 1 (got {max_shots!r})")
+        if not (float(max_bytes) >= 1):
+            raise ValueError(f"ShotStore: max_bytes must be >= 1 (got {max_bytes!r})")
+        if not (float(min_free_bytes) >= 0):
+            raise ValueError(f"ShotStore: min_free_bytes must be >= 0 (got {min_free_bytes!r})")
+        self.root = Path(root)
+        self.max_shots = int(max_shots)
+        self.max_bytes = int(max_bytes)
+        self.min_free_bytes = int(min_free_bytes)
+        self.on_saved = on_saved
+        self.shots_dir = self.root / "shots"
+        self.tmp_dir = self.root / "tmp"
+        self._lock = threading.RLock()
+        self._reserved: Set[str] = set()
+        self._bad: Dict[str, float] = {}  # folder id -> mtime when found unreadable
+        try:
+            self.shots_dir.mkdir(parents=True, exist_ok=True)
+            self.tmp_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"{self.root}: cannot create the shot store: {exc.strerror or exc}") from None
+        self._clean_tmp()
+        self._index = self._open_index()
+        self.sync()
+
+    # -- opening and consistency ------------------------------------------------------------
+    def _open_index(self) -> ShotIndex:
+        path = self.root / INDEX_NAME
+        try:
+            return ShotIndex(path)
+        except IndexUnusable as exc:
+            log.warning("shot index unusable, rebuilding from the folders: %s", exc)
+            for suffix in ("", "-wal", "-shm"):
+                p = Path(str(path) + suffix)
+                if p.exists():
+                    p.unlink()
+            return ShotIndex(path)
+
+    def _clean_tmp(self) -> None:
+        """Remove temporary folders left by a crash (those of live other processes are kept)."""
+        for p in self.tmp_dir.iterdir():
+            pid = None
+            parts = p.name.split(".")
+            if len(parts) >= 3 and parts[-2].isdigit():
+                pid = int(parts[-2])
+            if pid is not None and pid != os.getpid() and _pid_alive(pid):
+                continue
+            log.warning("removing unfinished shot folder %s (left by an interrupted save or delete)", p)
+            shutil.rmtree(str(p), ignore_errors=True)
+
+    def close(self) -> None:
+        with self._lock:
+            self._index.close()
+
+    def __enter__(self) -> "ShotStore":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def _folder_ids(self) -> Set[str]:
+        return {p.name for p in self.shots_dir.iterdir() if valid_shot_id(p.name) and p.is_dir()}
+
+    def sync(self) -> bool:
+        """Bring the index in line with the folders; returns True when anything changed."""
+        with self._lock:
+            folders = self._folder_ids()
+            try:
+                indexed = self._index.ids()
+            except Exception as exc:  # sqlite3.DatabaseError: the index file broke under us
+                log.warning("shot index unreadable (%s); rebuilding", exc)
+                self._index.close()
+                self._index = self._open_index()
+                indexed = set()
+            changed = False
+            for gone in indexed - folders:
+                self._index.remove(gone)
+                changed = True
+            for new in sorted(folders - indexed):
+                meta = self._load_folder(new)
+                if meta is not None:
+                    self._index.upsert(meta)
+                    changed = True
+            if changed:
+                log.info("shot index synchronised with %d folders", len(folders))
+            return changed
+
+    def _load_folder(self, shot_id: str) -> Optional[Dict[str, Any]]:
+        """The metadata of a stored folder, or None (logged) when it is incomplete or corrupt."""
+        folder = self.shots_dir / shot_id
+        try:
+            mtime = folder.stat().st_mtime
+        except OSError:
+            return None
+        if self._bad.get(shot_id) == mtime:
+            return None
+        missing = [n for n in FILES if not (folder / n).is_file()]
+        problem = None
+        shot_dict = None
+        if missing:
+            problem = "missing " + ", ".join(missing)
+        else:
+            try:
+                shot_dict = json.loads((folder / "shot.json").read_text(encoding="utf-8"))
+                if not isinstance(shot_dict, dict) or shot_dict.get("schema") != SCHEMA:
+                    problem = f"shot.json is not a {SCHEMA} object"
+            except (OSError, UnicodeDecodeError, ValueError) as exc:
+                problem = f"shot.json is unreadable ({exc})"
+        if problem is not None:
+            log.warning("skipping shot folder %s: %s", folder, problem)
+            self._bad[shot_id] = mtime
+            return None
+        meta = None
+        try:
+            meta = json.loads((folder / META).read_text(encoding="utf-8"))
+            if not isinstance(meta, dict) or meta.get("id") != shot_id:
+                meta = None
+        except (OSError, UnicodeDecodeError, ValueError):
+            meta = None
+        if meta is None:
+            log.warning("shot folder %s: meta.json missing or corrupt, rebuilt from shot.json", folder)
+            meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=_utc_iso(_id_time(shot_id)),
+                        pinned=False)
+            meta["bytes"] = self._folder_bytes(folder, extra=len(json.dumps(meta)) + 32)
+            try:
+                self._replace_meta(folder, meta)
+            except OSError as exc:
+                log.warning("shot folder %s: cannot rewrite meta.json: %s", folder, exc)
+        self._bad.pop(shot_id, None)
+        return meta
+
+    @staticmethod
+    def _folder_bytes(folder: Path, extra: int = 0) -> int:
+        total = extra
+        for n in FILES + (META,):
+            try:
+                total += (folder / n).stat().st_size
+            except OSError:
+                pass
+        return int(total)
+
+    # -- saving -----------------------------------------------------------------------------
+    def _new_id(self, t: float) -> str:
+        base = _id_base(t)
+        taken = self._reserved
+        candidate, n = base, 0
+        while candidate in taken or (self.shots_dir / candidate).exists():
+            n += 1
+            candidate = f"{base}-{n}"
+        return candidate
+
+    def _free_bytes(self) -> int:
+        return int(shutil.disk_usage(str(self.root)).free)
+
+    def _make_room(self, needed: int) -> None:
+        """Drop oldest unpinned shots until ``needed`` bytes fit above min_free_bytes, or refuse."""
+        while True:
+            free = self._free_bytes()
+            if free - needed >= self.min_free_bytes:
+                return
+            victim = self._index.oldest_unpinned()
+            if victim is None:
+                raise StoreFullError(
+                    f"{self.root}: disk nearly full ({free} bytes free, a shot needs {needed} and "
+                    f"store.min_free_bytes is {self.min_free_bytes}) and no unpinned shot is left to drop")
+            log.warning("low disk (%d bytes free): dropping oldest unpinned shot %s", free, victim)
+            self._delete_locked(victim)
+
+    def _apply_retention(self, keep: str) -> None:
+        while True:
+            tot = self._index.totals()
+            if tot["shots"] <= self.max_shots and tot["bytes"] <= self.max_bytes:
+                return
+            victim = self._index.oldest_unpinned(exclude=keep)
+            if victim is None:
+                log.warning("store over its limits (%d shots, %d bytes) but every older shot is pinned",
+                            tot["shots"], tot["bytes"])
+                return
+            self._delete_locked(victim)
+
+    def save(self, shot_dict: Dict[str, Any], x3d_text: str, thumbnail_png: bytes,
+             created_at: Optional[float] = None) -> str:
+        """Store one shot atomically and return its id.
+
+        shot_dict: a molt-shot/1 dict (checked with ``shot_from_dict``); x3d_text: X3D XML text;
+        thumbnail_png: PNG bytes; created_at: Unix time (s) of the shot, default now. Raises
+        ValueError for bad input, StoreFullError when the disk is too full, StoreError on other
+        I/O failures; in every failure case nothing is left behind.
+        """
+        try:
+            shot_from_dict(shot_dict)
+        except ShotFormatError as exc:
+            raise ValueError(f"ShotStore.save: shot_dict is not a valid {SCHEMA} shot: {exc}") from None
+        if not isinstance(x3d_text, str) or "<X3D" not in x3d_text[:4096]:
+            raise ValueError("ShotStore.save: x3d_text must be X3D XML text (no <X3D element in its first 4 KiB)")
+        if not isinstance(thumbnail_png, (bytes, bytearray)) or not bytes(thumbnail_png[:8]) == PNG_SIGNATURE:
+            raise ValueError("ShotStore.save: thumbnail_png must be PNG bytes (bad signature)")
+        t = time.time() if created_at is None else float(created_at)
+        blobs = {"shot.json": json.dumps(shot_dict, separators=(",", ":")).encode("utf-8"),
+                 "shot.x3d": x3d_text.encode("utf-8"), "thumbnail.png": bytes(thumbnail_png)}
+        with self._lock:
+            shot_id = self._new_id(t)
+            self._reserved.add(shot_id)
+        try:
+            meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=_utc_iso(t), pinned=False)
+            meta_len = len(json.dumps(meta, sort_keys=True, indent=1)) + 32
+            meta["bytes"] = int(sum(len(b) for b in blobs.values()) + meta_len)
+            blobs[META] = json.dumps(meta, sort_keys=True, indent=1).encode("utf-8")
+            needed = meta["bytes"] + _FOLDER_OVERHEAD_BYTES
+            with self._lock:
+                self._make_room(needed)
+            tmp = self.tmp_dir / f"{shot_id}.{os.getpid()}.{secrets.token_hex(4)}"
+            try:
+                tmp.mkdir()
+                for name in ("shot.json", "shot.x3d", "thumbnail.png", META):
+                    write_file_durably(tmp / name, blobs[name])
+                _fsync_dir(tmp)
+            except OSError as exc:
+                shutil.rmtree(str(tmp), ignore_errors=True)
+                if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                    raise StoreFullError(f"{self.root}: disk full while writing shot {shot_id}; "
+                                         f"the shot was not stored ({exc.strerror})") from None
+                raise StoreError(f"{tmp}: cannot write shot {shot_id}: {exc.strerror or exc}") from None
+            with self._lock:
+                try:
+                    os.rename(str(tmp), str(self.shots_dir / shot_id))
+                    _fsync_dir(self.shots_dir)
+                except OSError as exc:
+                    shutil.rmtree(str(tmp), ignore_errors=True)
+                    raise StoreError(f"{self.shots_dir}: cannot move shot {shot_id} in place: "
+                                     f"{exc.strerror or exc}") from None
+                self._index.upsert(meta)
+                self._apply_retention(keep=shot_id)
+        finally:
+            with self._lock:
+                self._reserved.discard(shot_id)
+        if self.on_saved is not None:
+            try:
+                self.on_saved(dict(meta))
+            except Exception:  # a listener's failure must not fail the save
+                log.exception("shot store on_saved callback failed for %s", shot_id)
+        return shot_id
+
+    # -- reading ----------------------------------------------------------------------------
+    def list(self, limit: int = 20, before: Optional[str] = None) -> List[Dict[str, Any]]:
+        """Metadata dicts, newest first, at most ``limit`` (1..500); ``before``: an id, for paging."""
+        if not isinstance(limit, int) or isinstance(limit, bool) or not (1 <= limit <= MAX_LIST_LIMIT):
+            raise ValueError(f"limit must be an integer in 1..{MAX_LIST_LIMIT} (got {limit!r})")
+        if before is not None and not valid_shot_id(before):
+            raise ValueError(f"before must be a shot id like 20240131-235959-123 (got {before!r})")
+        with self._lock:
+            return self._index.list(limit, before)
+
+    def latest(self) -> Optional[Dict[str, Any]]:
+        """The newest shot's metadata, or None when the store is empty."""
+        rows = self.list(limit=1)
+        return rows[0] if rows else None
+
+    def get(self, shot_id: str) -> Dict[str, Any]:
+        """One shot's metadata; KeyError when the id is unknown or malformed."""
+        if not valid_shot_id(shot_id):
+            raise KeyError(shot_id)
+        with self._lock:
+            meta = self._index.get(shot_id)
+            folder_there = (self.shots_dir / shot_id).is_dir()
+            if meta is not None and not folder_there:
+                log.warning("shot %s is indexed but its folder is gone; dropping it from the index", shot_id)
+                self._index.remove(shot_id)
+                meta = None
+            elif meta is None and folder_there and self.sync():
+                meta = self._index.get(shot_id)
+        if meta is None:
+            raise KeyError(shot_id)
+        return meta
+
+    def file_path(self, shot_id: str, name: str) -> Path:
+        """Path of one stored file (``name`` in shot.json, shot.x3d, thumbnail.png); KeyError if absent."""
+        if name not in FILES:
+            raise ValueError(f"file name must be one of {', '.join(FILES)} (got {name!r})")
+        self.get(shot_id)
+        path = self.shots_dir / shot_id / name
+        if not path.is_file():
+            raise KeyError(shot_id)
+        return path
+
+    def disk_usage(self) -> Dict[str, Any]:
+        """``shots``, ``pinned``, ``bytes`` (stored), ``free_bytes``, ``total_bytes`` (file system),
+        and the limits ``max_shots``, ``max_bytes``, ``min_free_bytes``."""
+        with self._lock:
+            tot = self._index.totals()
+        du = shutil.disk_usage(str(self.root))
+        return dict(tot, free_bytes=int(du.free), total_bytes=int(du.total), max_shots=self.max_shots,
+                    max_bytes=self.max_bytes, min_free_bytes=self.min_free_bytes)
+
+    # -- changing ---------------------------------------------------------------------------
+    def _replace_meta(self, folder: Path, meta: Dict[str, Any]) -> None:
+        tmp = folder / (META + ".tmp")
+        if tmp.exists():
+            tmp.unlink()
+        write_file_durably(tmp, json.dumps(meta, sort_keys=True, indent=1).encode("utf-8"))
+        os.replace(str(tmp), str(folder / META))
+        _fsync_dir(folder)
+
+    def pin(self, shot_id: str, pinned: bool = True) -> Dict[str, Any]:
+        """Pin (keep past retention) or unpin a shot; returns its new metadata. KeyError if unknown."""
+        with self._lock:
+            meta = dict(self.get(shot_id), pinned=bool(pinned))
+            try:
+                self._replace_meta(self.shots_dir / shot_id, meta)
+            except OSError as exc:
+                raise StoreError(f"{self.shots_dir / shot_id}: cannot update meta.json: {exc.strerror or exc}") from None
+            self._index.upsert(meta)
+            return meta
+
+    def delete(self, shot_id: str) -> None:
+        """Remove a shot (pinned or not). KeyError if unknown."""
+        with self._lock:
+            self.get(shot_id)
+            self._delete_locked(shot_id)
+
+    def _delete_locked(self, shot_id: str) -> None:
+        folder = self.shots_dir / shot_id
+        # Renaming first makes the removal atomic for readers and for a crash mid-way.
+        trash = self.tmp_dir / f"{shot_id}.deleted.{os.getpid()}.{secrets.token_hex(4)}"
+        try:
+            os.rename(str(folder), str(trash))
+            _fsync_dir(self.shots_dir)
+        except FileNotFoundError:
+            trash = None
+        except OSError as exc:
+            raise StoreError(f"{folder}: cannot delete shot: {exc.strerror or exc}") from None
+        self._index.remove(shot_id)
+        self._bad.pop(shot_id, None)
+        if trash is not None:
+            shutil.rmtree(str(trash), ignore_errors=True)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+__all__ = ["ShotStore", "StoreError", "StoreFullError", "valid_shot_id", "shot_metadata", "SHOT_ID_RE",
+           "FILES", "write_file_durably"]

@@ -1,0 +1,141 @@
+"""The shot store's SQLite index: one row of metadata per stored shot, for fast listing.
+
+The folders under ``shots/`` are the truth; this index is a cache of their ``meta.json`` that
+can be thrown away and rebuilt at any time (``ShotStore`` does so when the two disagree). The
+database runs in WAL mode so readers (the HTTP API) never wait behind the writer (the daemon).
+
+One ``ShotIndex`` owns one connection; the caller serialises access with its own lock.
+"""
+import json
+import logging
+import sqlite3
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Set
+
+log = logging.getLogger(__name__)
+
+SCHEMA_VERSION = 1
+
+_COLUMNS = ("id", "created_at", "modality", "n_balls", "n_potted", "pinned", "start_frame",
+            "end_frame", "duration_s", "bytes")
+
+_DDL = """
+CREATE TABLE IF NOT EXISTS shots (
+    id TEXT PRIMARY KEY,
+    created_at TEXT NOT NULL,
+    modality TEXT,
+    n_balls INTEGER NOT NULL,
+    n_potted INTEGER NOT NULL,
+    pinned INTEGER NOT NULL DEFAULT 0,
+    start_frame INTEGER,
+    end_frame INTEGER,
+    duration_s REAL,
+    bytes INTEGER NOT NULL,
+    meta TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS info (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+"""
+
+
+class IndexUnusable(Exception):
+    """The index file cannot be opened or read as an index; the store deletes and rebuilds it."""
+
+
+class ShotIndex:
+    """SQLite index of shot metadata at ``path`` (WAL mode).
+
+    Rows hold the metadata dict (``meta.json``) of each shot: ``id`` (sortable by time),
+    ``created_at`` (ISO 8601 UTC), ``modality``, ``n_balls``, ``n_potted``, ``pinned`` (bool),
+    ``start_frame``, ``end_frame``, ``duration_s`` (seconds), ``bytes`` (folder size).
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        try:
+            self._db = sqlite3.connect(str(self.path), timeout=5.0, isolation_level=None,
+                                       check_same_thread=False)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            # NORMAL in WAL mode is durable against application crashes; a power cut may lose the
+            # last index rows, which the folders restore on the next open.
+            self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db.executescript(_DDL)
+            row = self._db.execute("SELECT value FROM info WHERE key='schema'").fetchone()
+            if row is None:
+                self._db.execute("INSERT INTO info(key, value) VALUES('schema', ?)", (str(SCHEMA_VERSION),))
+            elif row[0] != str(SCHEMA_VERSION):
+                raise IndexUnusable(f"{self.path}: index schema {row[0]}, expected {SCHEMA_VERSION}")
+        except sqlite3.DatabaseError as exc:
+            self.close()
+            raise IndexUnusable(f"{self.path}: {exc}") from None
+
+    def close(self) -> None:
+        db = getattr(self, "_db", None)
+        if db is not None:
+            try:
+                db.close()
+            except sqlite3.Error:  # pragma: no cover - closing a broken file
+                pass
+            self._db = None
+
+    # -- writes ---------------------------------------------------------------------------
+    def upsert(self, meta: Dict[str, Any]) -> None:
+        """Insert or replace one shot's row from its metadata dict."""
+        self._db.execute(
+            "INSERT OR REPLACE INTO shots(id, created_at, modality, n_balls, n_potted, pinned, start_frame, "
+            "end_frame, duration_s, bytes, meta) VALUES(?,?,?,?,?,?,?,?,?,?,?)",
+            (meta["id"], meta["created_at"], meta.get("modality"), int(meta.get("n_balls", 0)),
+             int(meta.get("n_potted", 0)), 1 if meta.get("pinned") else 0, meta.get("start_frame"),
+             meta.get("end_frame"), meta.get("duration_s"), int(meta.get("bytes", 0)),
+             json.dumps(meta, sort_keys=True)))
+
+    def remove(self, shot_id: str) -> None:
+        self._db.execute("DELETE FROM shots WHERE id=?", (shot_id,))
+
+    def replace_all(self, metas: List[Dict[str, Any]]) -> None:
+        """Make the index hold exactly ``metas`` (one transaction)."""
+        self._db.execute("BEGIN IMMEDIATE")
+        try:
+            self._db.execute("DELETE FROM shots")
+            for m in metas:
+                self.upsert(m)
+            self._db.execute("COMMIT")
+        except BaseException:
+            self._db.execute("ROLLBACK")
+            raise
+
+    # -- reads ----------------------------------------------------------------------------
+    @staticmethod
+    def _row_meta(row: Any) -> Dict[str, Any]:
+        meta = json.loads(row[0])
+        meta["pinned"] = bool(row[1])
+        return meta
+
+    def ids(self) -> Set[str]:
+        return {r[0] for r in self._db.execute("SELECT id FROM shots")}
+
+    def get(self, shot_id: str) -> Optional[Dict[str, Any]]:
+        row = self._db.execute("SELECT meta, pinned FROM shots WHERE id=?", (shot_id,)).fetchone()
+        return None if row is None else self._row_meta(row)
+
+    def list(self, limit: int, before: Optional[str] = None) -> List[Dict[str, Any]]:
+        """Newest first; ``before`` keeps ids strictly older than it (for paging)."""
+        if before is None:
+            rows = self._db.execute("SELECT meta, pinned FROM shots ORDER BY id DESC LIMIT ?", (limit,))
+        else:
+            rows = self._db.execute("SELECT meta, pinned FROM shots WHERE id < ? ORDER BY id DESC LIMIT ?",
+                                    (before, limit))
+        return [self._row_meta(r) for r in rows]
+
+    def oldest_unpinned(self, exclude: Optional[str] = None) -> Optional[str]:
+        row = self._db.execute("SELECT id FROM shots WHERE pinned=0 AND id != ? ORDER BY id ASC LIMIT 1",
+                               (exclude or "",)).fetchone()
+        return None if row is None else row[0]
+
+    def totals(self) -> Dict[str, int]:
+        """``shots``, ``bytes`` and ``pinned`` over the whole index."""
+        n, b, p = self._db.execute("SELECT COUNT(*), COALESCE(SUM(bytes), 0), COALESCE(SUM(pinned), 0) "
+                                   "FROM shots").fetchone()
+        return {"shots": int(n), "bytes": int(b), "pinned": int(p)}
+
+
+__all__ = ["ShotIndex", "IndexUnusable", "SCHEMA_VERSION"]

@@ -1,0 +1,190 @@
+"""Injected faults: a full disk mid-write, kill -9 mid-save, a lost or broken index, a corrupt shot."""
+import errno
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import appliance.store as store_mod
+from appliance.store import ShotStore, StoreFullError
+from shotfactory import make_shot
+
+T0 = 1_700_000_000.0
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def shot():
+    return make_shot(5)
+
+
+def _complete(folder: Path) -> bool:
+    names = sorted(p.name for p in folder.iterdir())
+    return names == ["meta.json", "shot.json", "shot.x3d", "thumbnail.png"]
+
+
+def test_enospc_mid_write_leaves_nothing(tmp_path, shot, monkeypatch):
+    store = ShotStore(tmp_path)
+    d, x, p, _ = shot
+    kept = store.save(d, x, p, created_at=T0)
+    real = store_mod.write_file_durably
+    calls = []
+
+    def failing(path, data):
+        calls.append(path.name)
+        if len(calls) == 2:  # the first file is written, the second finds the disk full
+            real(path, data[: len(data) // 2])
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(path, data)
+
+    monkeypatch.setattr(store_mod, "write_file_durably", failing)
+    with pytest.raises(StoreFullError, match="disk full"):
+        store.save(d, x, p, created_at=T0 + 1)
+    assert calls[:2] == ["shot.json", "shot.x3d"]
+    assert [m["id"] for m in store.list()] == [kept]
+    assert sorted(q.name for q in (tmp_path / "shots").iterdir()) == [kept]
+    assert not list((tmp_path / "tmp").iterdir())
+    # The store keeps working once the disk has room again.
+    monkeypatch.setattr(store_mod, "write_file_durably", real)
+    again = store.save(d, x, p, created_at=T0 + 2)
+    assert [m["id"] for m in store.list()] == [again, kept]
+
+
+def test_other_io_error_is_a_store_error(tmp_path, shot, monkeypatch):
+    store = ShotStore(tmp_path)
+    d, x, p, _ = shot
+
+    def failing(path, data):
+        raise OSError(errno.EIO, "Input/output error")
+
+    monkeypatch.setattr(store_mod, "write_file_durably", failing)
+    with pytest.raises(store_mod.StoreError, match="Input/output error"):
+        store.save(d, x, p)
+    assert store.list() == [] and not list((tmp_path / "tmp").iterdir())
+
+
+_CHILD = r"""
+import json, os, sys, time
+sys.path.insert(0, {tests!r})
+import appliance.store as store_mod
+from appliance.store import ShotStore
+from shotfactory import make_shot
+root, marker = sys.argv[1], sys.argv[2]
+d, x, p, _ = make_shot(5)
+store = ShotStore(root)
+store.save(d, x, p, created_at={t0!r})
+real = store_mod.write_file_durably
+def slow(path, data):
+    real(path, data)
+    if path.name == "shot.x3d":
+        open(marker, "w").write(str(path))
+        time.sleep(60)
+store_mod.write_file_durably = slow
+store.save(d, x, p, created_at={t0!r} + 1)
+"""
+
+
+def test_kill_9_mid_save_leaves_whole_shots_only(tmp_path, shot):
+    root = tmp_path / "state"
+    marker = tmp_path / "in-write"
+    code = _CHILD.format(tests=str(Path(__file__).parent), t0=T0)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    child = subprocess.Popen([sys.executable, "-c", code, str(root), str(marker)], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while not marker.exists():
+            assert child.poll() is None, child.stderr.read().decode()
+            assert time.monotonic() < deadline, "child never reached the middle of its save"
+            time.sleep(0.05)
+        partial = Path(marker.read_text()).parent
+        assert partial.parent == root / "tmp" and partial.is_dir()
+        os.kill(child.pid, signal.SIGKILL)
+        child.wait(timeout=10)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+        child.stdout.close()
+        child.stderr.close()
+    assert child.returncode == -signal.SIGKILL
+    store = ShotStore(root)  # the reboot: the half-written folder is cleaned away
+    listed = store.list()
+    assert [m["id"] for m in listed] == ["20231114-221320-000"]
+    assert not partial.exists() and not list((root / "tmp").iterdir())
+    for folder in (root / "shots").iterdir():
+        assert _complete(folder)
+        json.loads((folder / "shot.json").read_text())
+    d, x, p, _ = shot
+    assert store.save(d, x, p, created_at=T0 + 1) == "20231114-221321-000"
+
+
+def test_deleted_index_is_rebuilt(tmp_path, shot):
+    store = ShotStore(tmp_path)
+    d, x, p, _ = shot
+    ids = [store.save(d, x, p, created_at=T0 + k) for k in range(3)]
+    store.pin(ids[1])
+    store.close()
+    for suffix in ("", "-wal", "-shm"):
+        f = tmp_path / ("index.sqlite" + suffix)
+        if f.exists():
+            f.unlink()
+    store = ShotStore(tmp_path)
+    listed = store.list()
+    assert [m["id"] for m in listed] == ids[::-1]
+    assert [m["pinned"] for m in listed] == [False, True, False]
+
+
+def test_garbage_index_file_is_replaced(tmp_path, shot, caplog):
+    store = ShotStore(tmp_path)
+    d, x, p, _ = shot
+    sid = store.save(d, x, p, created_at=T0)
+    store.close()
+    for suffix in ("-wal", "-shm"):
+        f = tmp_path / ("index.sqlite" + suffix)
+        if f.exists():
+            f.unlink()
+    (tmp_path / "index.sqlite").write_bytes(b"this is not an sqlite database" * 100)
+    with caplog.at_level(logging.WARNING, logger="appliance.store"):
+        store = ShotStore(tmp_path)
+    assert [m["id"] for m in store.list()] == [sid]
+    assert any("index unusable" in r.getMessage() for r in caplog.records)
+
+
+def test_corrupt_shot_json_is_skipped_with_a_log_line(tmp_path, shot, caplog):
+    store = ShotStore(tmp_path)
+    d, x, p, _ = shot
+    good = store.save(d, x, p, created_at=T0)
+    bad = store.save(d, x, p, created_at=T0 + 1)
+    store.close()
+    (tmp_path / "shots" / bad / "shot.json").write_text('{"schema": "molt-shot/1", "balls": [')
+    (tmp_path / "index.sqlite").unlink()
+    with caplog.at_level(logging.WARNING, logger="appliance.store"):
+        store = ShotStore(tmp_path)
+    assert [m["id"] for m in store.list()] == [good]
+    lines = [r.getMessage() for r in caplog.records if bad in r.getMessage()]
+    assert lines and "shot.json" in lines[0]
+    with pytest.raises(KeyError):
+        store.get(bad)
+    # Saving and listing go on around it.
+    new = store.save(d, x, p, created_at=T0 + 2)
+    assert [m["id"] for m in store.list()] == [new, good]
+
+
+def test_folder_missing_a_file_is_skipped(tmp_path, shot, caplog):
+    store = ShotStore(tmp_path)
+    d, x, p, _ = shot
+    sid = store.save(d, x, p, created_at=T0)
+    store.close()
+    (tmp_path / "shots" / sid / "shot.x3d").unlink()
+    (tmp_path / "index.sqlite").unlink()
+    with caplog.at_level(logging.WARNING, logger="appliance.store"):
+        store = ShotStore(tmp_path)
+    assert store.list() == []
+    assert any("missing shot.x3d" in r.getMessage() for r in caplog.records)
