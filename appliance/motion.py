@@ -1,0 +1,215 @@
+"""The motion figures the shot detector is fed, measured on each frame inside the baize.
+
+Cheap by design (the Nano measures every frame while tracking runs beside it): the whole-frame
+motion is a difference of downscaled colour frames (max over B, G, R: a red ball on green baize
+has nearly the baize's grey level), compensated for a global brightness change; the per-ball
+figure compares a few hundred full-resolution pixels per ball with the settled state.
+
+``ball_moved`` is what tells a shot from an arm over the table: each settled ball's disc is
+compared with the bare baize around it (the median of a ring outside the ball). A ball that
+rolled away leaves a disc that looks like baize; an arm or a cue over the ball does not.
+"""
+from collections import deque
+from dataclasses import dataclass
+from typing import Deque, List, Optional, Sequence, Tuple
+
+import cv2
+import numpy as np
+
+from appliance.shotdetect import MotionSample
+from molt_core.geometry import BaizeGeometry
+
+
+@dataclass(frozen=True)
+class MotionParams:
+    """How motion is measured. Levels are 8-bit intensity steps; sizes in pixels or millimetres.
+
+    downscale_width_px: width of the frame the differencing runs on (height keeps the aspect).
+    pixel_threshold: a pixel changed when any channel moved by more than this many levels.
+    lag_frames: the difference is taken against the frame this many frames earlier.
+    baize_tolerance: a disc pixel "looks like baize" within this many levels (max over channels)
+        of the ring median.
+    disc_fraction: radius of the compared disc as a fraction of the ball radius (keeps off the
+        blurred edge). ring_inner / ring_outer: the baize ring, in ball radii.
+    min_contrast_share: a ball takes part only when at least this share of its disc differs
+        from the baize in the settled state (a green ball on green baize cannot be judged).
+    arm_radius_px: radius of the zone round a cue ball whose motion arms the detector.
+    moved_threshold: the disc share over which a ball counts as gone (for ``balls_moved_share``).
+    """
+
+    downscale_width_px: int = 320
+    pixel_threshold: int = 18
+    lag_frames: int = 3
+    baize_tolerance: int = 30
+    disc_fraction: float = 0.7
+    ring_inner: float = 1.5
+    ring_outer: float = 2.3
+    min_contrast_share: float = 0.3
+    arm_radius_px: float = 100.0
+    moved_threshold: float = 0.3
+
+    def __post_init__(self) -> None:
+        checks = (("downscale_width_px", self.downscale_width_px, 32, 8192), ("pixel_threshold", self.pixel_threshold, 1, 255),
+                  ("lag_frames", self.lag_frames, 1, 30), ("baize_tolerance", self.baize_tolerance, 1, 255),
+                  ("disc_fraction", self.disc_fraction, 0.1, 1.0), ("ring_inner", self.ring_inner, 1.0, 5.0),
+                  ("ring_outer", self.ring_outer, 1.1, 8.0), ("min_contrast_share", self.min_contrast_share, 0.0, 1.0),
+                  ("arm_radius_px", self.arm_radius_px, 1.0, 5000.0), ("moved_threshold", self.moved_threshold, 0.0, 1.0))
+        for name, value, lo, hi in checks:
+            if not (lo <= value <= hi):
+                raise ValueError(f"MotionParams.{name}={value!r} must be in [{lo}, {hi}]")
+        if self.ring_outer <= self.ring_inner:
+            raise ValueError(f"MotionParams.ring_outer={self.ring_outer} must exceed ring_inner={self.ring_inner}")
+
+
+@dataclass(frozen=True)
+class SettledBall:
+    """A ball of the settled table state: centre and radius in source pixels."""
+
+    x_px: float
+    y_px: float
+    radius_px: float
+    is_cue: bool = False
+
+
+class MotionMeter:
+    """Measures one ``MotionSample`` per frame for a fixed frame size and baize.
+
+    frame_size: (w, h) of the source frames. geom: the baize (its mask bounds the measurement).
+    Frames are (h, w, 3) uint8 BGR. Not thread-safe: one frame loop owns it.
+    """
+
+    def __init__(self, frame_size: Tuple[int, int], geom: BaizeGeometry, params: Optional[MotionParams] = None) -> None:
+        self.p = params or MotionParams()
+        w, h = int(frame_size[0]), int(frame_size[1])
+        if w < 16 or h < 16:
+            raise ValueError(f"frame_size={frame_size!r}: must be at least 16x16 pixels")
+        self.frame_size = (w, h)
+        self.geom = geom
+        sw = min(self.p.downscale_width_px, w)
+        self._scale = sw / float(w)
+        self._small_size = (sw, max(8, int(round(h * self._scale))))
+        full_mask = geom.mask(self.frame_size)
+        small = cv2.resize(full_mask, self._small_size, interpolation=cv2.INTER_AREA)
+        self._mask = small >= 128
+        self._mask_count = int(self._mask.sum())
+        if self._mask_count == 0:
+            raise ValueError(f"baize corners {geom.corners().round(1).tolist()} cover no pixel of a {w}x{h} frame")
+        self._history: Deque[Tuple[np.ndarray, float]] = deque(maxlen=self.p.lag_frames + 1)
+        self._prev_mean: Optional[float] = None
+        self._ref = None  # set by set_reference
+        self._cue_zone: Optional[np.ndarray] = None
+
+    # -- reference (the settled table state) ---------------------------------------------------
+
+    def set_reference(self, frame_bgr: np.ndarray, balls: Sequence[SettledBall]) -> int:
+        """Take the settled state from a still frame and the balls found on it.
+
+        Returns how many balls take part in ``ball_moved`` (enough contrast to the baize).
+        """
+        img = self._check(frame_bgr)
+        w, h = self.frame_size
+        flat = img.reshape(-1, 3).astype(np.float32)
+        yy, xx = np.mgrid[0:h, 0:w]
+        discs: List[np.ndarray] = []
+        base: List[np.ndarray] = []
+        ballish: List[np.ndarray] = []
+        cue_zone = np.zeros(self._small_size[::-1], np.uint8)
+        for b in balls:
+            r = float(b.radius_px)
+            if not (r > 0.5):
+                raise ValueError(f"ball at ({b.x_px:.1f}, {b.y_px:.1f}): radius_px={r} must be > 0.5")
+            x0, x1 = int(max(0, np.floor(b.x_px - r * self.p.ring_outer))), int(min(w, np.ceil(b.x_px + r * self.p.ring_outer) + 1))
+            y0, y1 = int(max(0, np.floor(b.y_px - r * self.p.ring_outer))), int(min(h, np.ceil(b.y_px + r * self.p.ring_outer) + 1))
+            if x0 >= x1 or y0 >= y1:
+                continue
+            d2 = (xx[y0:y1, x0:x1] - b.x_px) ** 2 + (yy[y0:y1, x0:x1] - b.y_px) ** 2
+            idx = (yy[y0:y1, x0:x1] * w + xx[y0:y1, x0:x1])
+            disc = idx[d2 <= (r * self.p.disc_fraction) ** 2]
+            ring_sel = (d2 >= (r * self.p.ring_inner) ** 2) & (d2 <= (r * self.p.ring_outer) ** 2)
+            for o in balls:  # keep neighbouring balls out of the baize estimate
+                if o is not b:
+                    ring_sel &= ((xx[y0:y1, x0:x1] - o.x_px) ** 2 + (yy[y0:y1, x0:x1] - o.y_px) ** 2) > (o.radius_px * 1.3) ** 2
+            ring = idx[ring_sel]
+            if b.is_cue:
+                cv2.circle(cue_zone, (int(round(b.x_px * self._scale)), int(round(b.y_px * self._scale))),
+                           max(1, int(round(self.p.arm_radius_px * self._scale))), 1, -1)
+            if len(disc) < 3 or len(ring) < 8:
+                continue
+            baize = np.median(flat[ring], axis=0)
+            differs = np.abs(flat[disc] - baize).max(axis=1) > self.p.baize_tolerance
+            if differs.mean() < self.p.min_contrast_share:
+                continue
+            discs.append(disc[differs])
+            base.append(np.broadcast_to(baize, (int(differs.sum()), 3)))
+            ballish.append(np.full(int(differs.sum()), len(discs) - 1, np.int32))
+        self._cue_zone = (cue_zone > 0) & self._mask
+        if not discs:
+            self._ref = None
+            self._ref_n = 0
+            return 0
+        self._ref = (np.concatenate(discs), np.concatenate(base).astype(np.float32), np.concatenate(ballish))
+        self._ref_n = len(discs)
+        self._ref_counts = np.bincount(self._ref[2], minlength=self._ref_n).astype(np.float64)
+        self._ref_mean = self._mean_brightness(img)
+        return self._ref_n
+
+    def clear_reference(self) -> None:
+        """Forget the settled state (a shot started, the lights changed): ``ball_moved`` is None."""
+        self._ref = None
+        self._ref_n = 0
+
+    @property
+    def has_reference(self) -> bool:
+        return self._ref is not None
+
+    def reset_history(self) -> None:
+        """Forget earlier frames (after a gap in the stream): the next sample has no motion."""
+        self._history.clear()
+        self._prev_mean = None
+
+    # -- per frame ---------------------------------------------------------------------------------
+
+    def _check(self, frame_bgr: np.ndarray) -> np.ndarray:
+        w, h = self.frame_size
+        if not isinstance(frame_bgr, np.ndarray) or frame_bgr.dtype != np.uint8 or frame_bgr.shape != (h, w, 3):
+            got = getattr(frame_bgr, "shape", None), getattr(frame_bgr, "dtype", None)
+            raise ValueError(f"frame must be ({h}, {w}, 3) uint8 BGR, got shape {got[0]} dtype {got[1]}")
+        return frame_bgr
+
+    @staticmethod
+    def _mean_brightness(img: np.ndarray) -> float:
+        small = img[::8, ::8]
+        return float(small.mean()) + 1e-3
+
+    def measure(self, frame_bgr: np.ndarray) -> MotionSample:
+        """The motion sample of this frame (and remember the frame for the next ones)."""
+        img = self._check(frame_bgr)
+        small = cv2.resize(img, self._small_size, interpolation=cv2.INTER_AREA).astype(np.float32)
+        mean = float(small.mean()) + 1e-3
+        brightness_change = 0.0 if self._prev_mean is None else abs(mean / self._prev_mean - 1.0)
+        self._prev_mean = mean
+        motion = 0.0
+        cue_motion = 0.0
+        if self._history:  # against the frame lag_frames back (fewer while the history fills)
+            old, old_mean = self._history[0]
+            diff = np.abs(small - old * (mean / old_mean)).max(axis=2) > self.p.pixel_threshold
+            changed = diff & self._mask
+            motion = float(changed.sum()) / self._mask_count
+            if self._cue_zone is not None:
+                zone_n = int(self._cue_zone.sum())
+                if zone_n:
+                    cue_motion = float((diff & self._cue_zone).sum()) / zone_n
+        self._history.append((small, mean))
+        ball_moved: Optional[float] = None
+        share = 0.0
+        n = 0
+        if self._ref is not None:
+            idx, baize, owner = self._ref
+            pix = img.reshape(-1, 3)[idx].astype(np.float32) * (self._ref_mean / self._mean_brightness(img))
+            like_baize = np.abs(pix - baize).max(axis=1) <= self.p.baize_tolerance
+            gone = np.bincount(owner, weights=like_baize.astype(np.float64), minlength=self._ref_n) / self._ref_counts
+            ball_moved = float(gone.max())
+            n = self._ref_n
+            share = float((gone > self.p.moved_threshold).mean())
+        return MotionSample(motion=motion, ball_moved=ball_moved, balls_moved_share=share, cue_motion=cue_motion,
+                            brightness_change=brightness_change, n_balls=n)
