@@ -26,7 +26,7 @@ PortUrl = Union[str, Callable[[], str]]
 Monitor = Callable[[str, str], None]
 
 _STABLE_S = 2.0          # a connection that lasted this long resets the reopen backoff
-_ECHO_WINDOW_S = 1.0     # a MODE line equal to one sent this recently is our own echo
+_ECHO_WINDOW_S = 1.0     # on an echoing link, a MODE line equal to one sent this recently is our own
 _LOG_EVERY_S = 10.0      # repeated warnings of one kind are summarised at most this often
 
 
@@ -148,6 +148,7 @@ class Panel:
         self._err_bucket = _TokenBucket(rate_per_s=16.0, burst=32)
         self._sent_modes: Deque[Tuple[float, str]] = collections.deque(maxlen=8)
         self._last_shot: Optional[Tuple[str, int, int]] = None
+        self._echoing = False  # this connection has returned a box-only line: it echoes
         self._lock = threading.Lock()
         self._stats: Dict[str, int] = collections.Counter()
         self.port_name: Optional[str] = None
@@ -253,6 +254,8 @@ class Panel:
             log.info("panel: opened %s at %d baud%s", url, self.baud,
                      f" after {failures} failed attempts" if failures else "")
             failures = 0
+            self._echoing = False
+            self._sent_modes.clear()
             self._connected.set()
             try:
                 self._on_open(port)
@@ -309,7 +312,9 @@ class Panel:
         line = item.line or ""
         self._count("lines_in")
         self._emit("rx", line)
-        if proto.is_echo(line) or self._is_mode_echo(line):
+        if proto.is_echo(line):
+            self._echoing = True
+        if self._echoing and (proto.is_echo(line) or self._is_mode_echo(line)):
             self._count("echoes_ignored")
             log.debug("panel: ignored echoed line %r", line)
             return
@@ -324,6 +329,8 @@ class Panel:
             self._send(port, reply)
 
     def _is_mode_echo(self, line: str) -> bool:
+        # Only asked once this link has echoed a box-only line: a real panel may well send the
+        # MODE the box has just announced, and that must stay a command.
         words = line.split()
         if len(words) != 2 or words[0].upper() != "MODE":
             return False

@@ -362,3 +362,16 @@ def test_panel_module_is_python38_syntax():
     root = Path(__file__).resolve().parents[2] / "appliance"
     for name in ("panel.py", "panel_protocol.py"):
         ast.parse((root / name).read_text(), feature_version=(3, 8))
+
+
+def test_a_real_panel_may_repeat_the_mode_just_announced(box):
+    """Echo suppression applies only to a link that echoed a box-only line."""
+    pty, panel = connected(box)
+    pty.sync()
+    box.status.update(modality="carom")
+    pty.expect("MODE carom")
+    box.status.update(modality="blackball")
+    pty.expect("MODE blackball")
+    pty.send(b"MODE carom\n")  # within a second of the box saying MODE carom
+    assert pty.expect(lambda s: s.startswith("OK")) == "OK MODE carom"
+    wait_for(lambda: box.status.snapshot()["modality"] == "carom", what="modality carom")
