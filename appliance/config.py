@@ -78,6 +78,12 @@ class SourceConfig(_Model):
     fps: float = Field(default=20.0, gt=0.0, le=240.0)
     buffer_frames: int = Field(default=1, ge=1, le=2)
     reopen_backoff_max_s: float = Field(default=10.0, ge=0.1, le=600.0)
+    # None: cameras and endless synthetic tables run live (frames dropped when behind), files are
+    # read as fast as they are processed with nothing dropped; true/false forces pacing either way.
+    realtime: Optional[bool] = None
+    capture_ring_frames: int = Field(default=8, ge=1, le=1000)
+    # No frame for this long while connected: the camera counts as stalled (shot aborted, no watchdog).
+    stall_timeout_s: float = Field(default=3.0, ge=0.2, le=120.0)
 
 
 class BaizeConfig(_Model):
@@ -105,7 +111,29 @@ class ShotConfig(_Model):
     still_time_s: float = Field(default=1.0, ge=0.1, le=30.0)
     preroll_s: float = Field(default=1.0, ge=0.0, le=10.0)
     max_shot_s: float = Field(default=60.0, ge=1.0, le=600.0)
-    motion_threshold: float = Field(default=0.002, gt=0.0, le=1.0)
+    # Share of baize pixels changed (against the frame motion_lag_frames back) above which the
+    # table is moving; below half of it, still again.
+    motion_threshold: float = Field(default=0.0004, gt=0.0, le=1.0)
+    motion_lag_frames: int = Field(default=3, ge=1, le=30)
+    pixel_threshold_levels: int = Field(default=18, ge=1, le=255)
+    downscale_width_px: int = Field(default=320, ge=32, le=4096)
+    # Share of a settled ball's disc that must look like bare baize for the ball to count as gone.
+    ball_moved_threshold: float = Field(default=0.3, ge=0.01, le=1.0)
+    baize_tolerance_levels: int = Field(default=30, ge=1, le=255)
+    start_frames: int = Field(default=2, ge=1, le=30)
+    arm_radius_mm: float = Field(default=300.0, ge=10.0, le=3000.0)
+    arm_threshold: float = Field(default=0.01, gt=0.0, le=1.0)
+    arm_hold_s: float = Field(default=3.0, ge=0.0, le=60.0)
+    # Whole-frame brightness step (relative) that means the lights changed, and the hold-off after it.
+    lights_step: float = Field(default=0.06, ge=0.001, le=10.0)
+    lights_holdoff_s: float = Field(default=1.0, ge=0.0, le=60.0)
+    # Most balls "leaving" at once (with at least bump_min_balls on the table): the camera moved.
+    bump_share: float = Field(default=0.6, ge=0.0, le=1.0)
+    bump_min_balls: int = Field(default=3, ge=1, le=100)
+    # Bounded ring from the frame loop to the tracking thread; when full, frames are dropped.
+    tracking_ring_frames: int = Field(default=64, ge=2, le=10000)
+    # Seconds between retries of a failed table detection (baize or balls not found).
+    table_retry_s: float = Field(default=2.0, ge=0.1, le=600.0)
 
 
 class StoreConfig(_Model):
