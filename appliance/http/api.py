@@ -1,0 +1,142 @@
+"""The read-only routes: shots, stored files, status, events, health and metrics.
+
+Open to anyone on the club network. Handlers that touch the store are plain ``def`` so they
+run on the thread pool and never stall the event loop behind a save.
+"""
+import time
+from typing import Any, Dict, Optional
+
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse, Response, StreamingResponse
+
+from appliance.http.errors import ApiError, check_shot_id
+from appliance.http.files import CONTENT_TYPES, stored_file_response
+from appliance.http.metrics import CONTENT_TYPE as METRICS_CONTENT_TYPE, render_metrics
+from appliance.store import MAX_LIST_LIMIT, valid_shot_id
+
+router = APIRouter()
+
+NO_STORE = {"Cache-Control": "no-store"}
+REVALIDATE = {"Cache-Control": "no-cache"}
+
+
+def _services(request: Request) -> Any:
+    return request.app.state
+
+
+def _meta_or_404(store: Any, shot_id: str) -> Dict[str, Any]:
+    check_shot_id(shot_id)
+    try:
+        return store.get(shot_id)
+    except KeyError:
+        raise ApiError(404, f"no shot with id {shot_id!r}") from None
+
+
+def _with_links(meta: Dict[str, Any]) -> Dict[str, Any]:
+    base = f"/api/shots/{meta['id']}"
+    return dict(meta, links={"self": base, "shot_json": base + "/shot.json", "x3d": base + "/shot.x3d",
+                             "thumbnail": base + "/thumbnail.png", "viewer": f"/shots/{meta['id']}"})
+
+
+@router.get("/api/shots")
+def list_shots(request: Request, limit: int = Query(20, ge=1, le=MAX_LIST_LIMIT),
+               before: Optional[str] = Query(None, max_length=40)) -> JSONResponse:
+    """Newest first, ``limit`` per page; ``next_before`` pages on (null on the last page)."""
+    if before is not None and not valid_shot_id(before):
+        raise ApiError(400, f"before must be a shot id like 20240131-235959-123 (got {before!r})")
+    rows = _services(request).store.list(limit=limit, before=before)
+    nxt = rows[-1]["id"] if len(rows) == limit else None
+    return JSONResponse({"shots": [_with_links(m) for m in rows], "next_before": nxt}, headers=REVALIDATE)
+
+
+@router.get("/api/shots/latest")
+def latest_shot(request: Request) -> JSONResponse:
+    meta = _services(request).store.latest()
+    if meta is None:
+        raise ApiError(404, "no shot has been played yet")
+    return JSONResponse(_with_links(meta), headers=REVALIDATE)
+
+
+@router.get("/api/shots/{shot_id}")
+def shot_meta(request: Request, shot_id: str) -> JSONResponse:
+    return JSONResponse(_with_links(_meta_or_404(_services(request).store, shot_id)), headers=REVALIDATE)
+
+
+@router.api_route("/api/shots/{shot_id}/{name}", methods=["GET", "HEAD"])
+def shot_file(request: Request, shot_id: str, name: str) -> Response:
+    """shot.json, shot.x3d (model/x3d+xml) or thumbnail.png, with ETag and long caching."""
+    if name not in CONTENT_TYPES:
+        raise ApiError(404, f"no file {name!r}; a shot has {', '.join(CONTENT_TYPES)}")
+    svc = _services(request)
+    _meta_or_404(svc.store, shot_id)
+    try:
+        path = svc.store.file_path(shot_id, name)
+        return stored_file_response(request, path, name, svc.file_cache)
+    except (KeyError, FileNotFoundError):
+        raise ApiError(404, f"shot {shot_id!r} has been deleted") from None
+
+
+def latest_x3d(request: Request) -> RedirectResponse:
+    meta = _services(request).store.latest()
+    if meta is None:
+        raise ApiError(404, "no shot has been played yet")
+    return RedirectResponse(f"/api/shots/{meta['id']}/shot.x3d", status_code=307, headers=NO_STORE)
+
+
+def status_dict(svc: Any) -> Dict[str, Any]:
+    """The /api/status body: the live status, the store's disk use and the newest shot."""
+    snap = svc.status.snapshot()
+    latest = svc.store.latest()
+    out = {k: v for k, v in snap.items() if k != "last_frame_monotonic"}
+    age = snap.get("last_frame_monotonic")
+    out["last_frame_age_s"] = None if age is None else round(max(0.0, time.monotonic() - age), 3)
+    out["frames_fresh"] = bool(svc.status.frames_fresh())
+    if out.get("last_shot_id") is None and latest is not None:
+        out["last_shot_id"] = latest["id"]
+        out["last_shot_time"] = latest["created_at"]
+    out["latest_shot_id"] = latest["id"] if latest else None
+    out["disk"] = svc.store.disk_usage()
+    out["admin_enabled"] = bool(svc.config.http.admin_token)
+    return out
+
+
+@router.get("/api/status")
+def status(request: Request) -> JSONResponse:
+    return JSONResponse(status_dict(_services(request)), headers=NO_STORE)
+
+
+@router.get("/api/events")
+async def events(request: Request) -> Response:
+    svc = _services(request)
+    if not svc.events.try_open():
+        raise ApiError(503, "too many event streams open; retry later")
+    try:
+        import anyio
+        hello = await anyio.to_thread.run_sync(status_dict, svc)
+    except BaseException:
+        svc.events._close()
+        raise
+    return StreamingResponse(svc.events.stream(request, hello), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+
+@router.get("/healthz")
+def healthz(request: Request) -> JSONResponse:
+    """200 while frames arrive, 503 otherwise (a stalled or missing camera)."""
+    st = _services(request).status
+    fresh = st.frames_fresh()
+    body = {"ok": bool(fresh), "camera_connected": bool(st.snapshot().get("camera_connected"))}
+    if not fresh:
+        body["error"] = "no frame from the camera in the last 2 s"
+    return JSONResponse(body, status_code=200 if fresh else 503, headers=NO_STORE)
+
+
+@router.get("/metrics")
+def metrics(request: Request) -> PlainTextResponse:
+    svc = _services(request)
+    text = render_metrics(svc.status.snapshot(), svc.status.frames_fresh(), svc.store.disk_usage(),
+                          svc.request_counter.snapshot(), svc.events.clients)
+    return PlainTextResponse(text, media_type=METRICS_CONTENT_TYPE, headers=NO_STORE)
+
+
+__all__ = ["router", "status_dict"]
