@@ -97,7 +97,8 @@ class Panel:
         write_timeout_s: a write that cannot complete in this time (a panel that stopped
             reading) is dropped with a log line rather than blocking the thread.
 
-    ``start()`` starts the thread (idempotent), ``stop()`` stops it and closes the port.
+    ``start()`` starts the thread (idempotent), ``stop()`` stops it and closes the port. While
+    running it keeps ``panel_connected`` (bool) in ``status`` up to date.
     The constructor raises ValueError naming the argument for a bad value or URL scheme.
     """
 
@@ -162,6 +163,7 @@ class Panel:
             return self
         self._stop.clear()
         self._events = self.bus.subscribe()
+        self._publish_connected(False)
         self._thread = threading.Thread(target=self._run, name="molt-panel", daemon=True)
         self._thread.start()
         return self
@@ -257,6 +259,7 @@ class Panel:
             self._echoing = False
             self._sent_modes.clear()
             self._connected.set()
+            self._publish_connected(True)
             try:
                 self._on_open(port)
                 self._serve(port)
@@ -269,6 +272,7 @@ class Panel:
                 log.exception("panel: unexpected error on %s; reopening", url)
             finally:
                 self._connected.clear()
+                self._publish_connected(False)
                 dropped = self._splitter.reset()
                 if dropped:
                     self._count("partial_lines_dropped")
@@ -283,6 +287,11 @@ class Panel:
                 backoff = self._backoff_min
             self._stop.wait(backoff)
             backoff = min(backoff * 2.0, self.reopen_backoff_max_s)
+
+    def _publish_connected(self, connected: bool) -> None:
+        # Additive Status key, so /api/status shows whether the configured panel is plugged in.
+        if self.status is not None:
+            self.status.update(panel_connected=connected)
 
     def _on_open(self, port: serial.SerialBase) -> None:
         # Events queued while the port was closed are stale: the status block says the same now.

@@ -225,8 +225,10 @@ def test_disconnect_mid_line_then_replug_reconnects(box):
     pty.sync()
     pty.send(b"MODE car")  # the cable is pulled before the newline
     wait_for(lambda: panel.pending_input_bytes == 8, what="the partial line to arrive")
+    assert box.status.snapshot()["panel_connected"] is True
     pty.unplug()
     wait_for(lambda: not panel.connected, what="the disconnect to be noticed")
+    assert box.status.snapshot()["panel_connected"] is False
     assert panel.stats()["partial_lines_dropped"] == 1
     assert box.status.snapshot()["modality"] == "snooker"  # half a command is never acted on
     wait_for(lambda: panel.stats().get("open_failures", 0) >= 2, what="reopen attempts while unplugged")
@@ -242,6 +244,7 @@ def test_disconnect_mid_line_then_replug_reconnects(box):
     assert pty2.expect(lambda s: s.startswith("OK")) == "OK MODE carom"
     assert panel.stats()["opens"] == 2
     assert panel.stats()["disconnects"] == 1
+    assert box.status.snapshot()["panel_connected"] is True
 
 
 def test_panel_absent_at_start_is_found_when_plugged(box):
