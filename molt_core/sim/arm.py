@@ -1,0 +1,215 @@
+"""The player: a cue, a bridge hand and forearm, the head and shoulders, that come in over the
+table before a strike, address the cue ball, strike, follow through and withdraw.
+
+Geometry is in table millimetres with heights above the baize; the renderer projects it
+through the camera. A rig's ``pose(t)`` is None while the player is away.
+"""
+from dataclasses import dataclass
+from typing import List, Optional, Tuple
+
+import cv2
+import numpy as np
+
+from molt_core.sim.camera import SimCamera
+
+CUE_LENGTH_MM = 1450.0
+FAR_MM = 1900.0
+
+
+def _ease(x: float) -> float:
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+@dataclass(frozen=True)
+class ArmRig:
+    """One appearance of the player over the table.
+
+    cue_ball_mm: (x, y) where the cue ball sits at address. direction: unit (x, y) of the
+    stroke. ball_radius_mm: the cue ball's radius. side: +1 or -1, the side the bridge arm lies.
+    t_enter_s .. t_gone_s: arrival starts, address position reached, strike (None: the player
+    addresses the ball and walks away without striking), withdrawal starts, gone.
+    reach: 1 normal; larger leans further over the table (bigger, closer, more occlusion).
+    with_cue: False for an arm reaching over the table without a cue.
+    colours: BGR sleeve, skin, hair, shirt.
+    """
+
+    cue_ball_mm: Tuple[float, float]
+    direction: Tuple[float, float]
+    ball_radius_mm: float
+    side: float
+    t_enter_s: float
+    t_address_s: float
+    t_strike_s: Optional[float]
+    t_leave_s: float
+    t_gone_s: float
+    reach: float = 1.0
+    with_cue: bool = True
+    sleeve_bgr: Tuple[int, int, int] = (60, 40, 30)
+    skin_bgr: Tuple[int, int, int] = (120, 150, 205)
+    hair_bgr: Tuple[int, int, int] = (25, 30, 40)
+    shirt_bgr: Tuple[int, int, int] = (50, 35, 30)
+    feather_hz: float = 1.4
+
+    def active(self, t: float) -> bool:
+        return self.t_enter_s <= t <= self.t_gone_s
+
+    def tip_gap_mm(self, t: float) -> float:
+        """Distance from the cue tip to the cue ball's surface (negative on the follow-through)."""
+        feather = 45.0 + 28.0 * np.sin(2.0 * np.pi * self.feather_hz * (t - self.t_address_s))
+        ts = self.t_strike_s
+        if ts is None:
+            return float(feather)
+        if t < ts - 0.45:
+            return float(feather)
+        if t < ts - 0.12:  # slow backswing
+            f0 = 45.0 + 28.0 * np.sin(2.0 * np.pi * self.feather_hz * (ts - 0.45 - self.t_address_s))
+            return float(f0 + (190.0 - f0) * _ease((t - (ts - 0.45)) / 0.33))
+        if t < ts:  # the stroke, accelerating into the ball
+            x = (ts - t) / 0.12
+            return float(190.0 * x * x)
+        return float(-110.0 * _ease((t - ts) / 0.18))
+
+    def offset_mm(self, t: float) -> float:
+        """How far the whole player is pulled back along -direction (0 at address)."""
+        if t < self.t_address_s:
+            return FAR_MM * (1.0 - _ease((t - self.t_enter_s) / max(self.t_address_s - self.t_enter_s, 1e-6)))
+        if t > self.t_leave_s:
+            return FAR_MM * _ease((t - self.t_leave_s) / max(self.t_gone_s - self.t_leave_s, 1e-6))
+        return 0.0
+
+    def parts(self, t: float) -> List[Tuple[str, np.ndarray, np.ndarray, Tuple[int, int, int]]]:
+        """Body parts at time t: (kind, (2, 3) end points x, y, height mm, (2,) widths mm, BGR).
+
+        kind is ``capsule`` (a tapered limb with round ends) or ``ellipse`` (end points are the
+        centre and a point on the major axis; widths[0] is the minor axis)."""
+        if not self.active(t):
+            return []
+        d = np.asarray(self.direction, dtype=np.float64)
+        d = d / np.hypot(*d)
+        perp = np.array([-d[1], d[0]]) * self.side
+        w = np.asarray(self.cue_ball_mm, dtype=np.float64) - d * self.offset_mm(t)
+        r = self.ball_radius_mm
+        k = self.reach
+        grow = 0.85 + 0.15 * k
+        out = []
+
+        def p(v2, hgt):
+            return np.array([v2[0], v2[1], hgt])
+        bridge = w - d * (r + 230.0)
+        if self.with_cue:
+            gap = self.tip_gap_mm(t)
+            tip = w - d * (r + gap)
+            tan = np.tan(np.deg2rad(5.0))
+            butt = tip - d * CUE_LENGTH_MM
+            joint = tip - d * (CUE_LENGTH_MM * 0.55)
+            ferrule = tip - d * 18.0
+            h_tip = r + 2.0
+            out.append(("capsule", np.array([p(ferrule, h_tip + 18 * tan), p(joint, h_tip + 0.55 * CUE_LENGTH_MM * tan)]), np.array([11.0, 19.0]), (150, 198, 228)))
+            out.append(("capsule", np.array([p(joint, h_tip + 0.55 * CUE_LENGTH_MM * tan), p(butt, h_tip + CUE_LENGTH_MM * tan)]), np.array([19.0, 30.0]), (30, 45, 85)))
+            out.append(("capsule", np.array([p(tip, h_tip), p(ferrule, h_tip + 18 * tan)]), np.array([10.0, 11.0]), (235, 235, 230)))
+            out.append(("capsule", np.array([p(tip + d * 1.0, h_tip), p(tip - d * 3.0, h_tip)]), np.array([10.0, 10.0]), (160, 110, 50)))
+            grip = tip - d * 1100.0
+            out.append(("ellipse", np.array([p(grip, h_tip + 1100 * tan + 25), p(grip + d * 55, h_tip + 1100 * tan + 25)]), np.array([80.0 * grow, 0.0]), self.skin_bgr))
+        wrist = bridge - d * 60.0 + perp * 15.0
+        a1 = np.deg2rad(32.0)
+        arm_dir = -(d * np.cos(a1)) + perp * np.sin(a1)
+        elbow = wrist + arm_dir * 270.0 * grow
+        a2 = np.deg2rad(12.0)
+        up_dir = -(d * np.cos(a2)) + perp * np.sin(a2)
+        shoulder = elbow + up_dir * 260.0 / k
+        hand_h = 40.0
+        out.append(("capsule", np.array([p(wrist, hand_h + 20), p(elbow, 170.0)]), np.array([68.0, 88.0]) * grow, self.sleeve_bgr))
+        out.append(("capsule", np.array([p(elbow, 170.0), p(shoulder, 360.0)]), np.array([95.0, 110.0]) * grow, self.sleeve_bgr))
+        out.append(("ellipse", np.array([p(bridge + perp * 10.0, hand_h), p(bridge + perp * 10.0 + d * 55.0, hand_h)]), np.array([80.0 * grow, 0.0]), self.skin_bgr))
+        for f in (-1.0, -0.35, 0.35, 1.0):
+            base = bridge + perp * (10.0 + 30.0 * f) + d * 30.0
+            out.append(("capsule", np.array([p(base, hand_h - 10), p(base + d * 35.0 + perp * 12 * f, 12.0)]), np.array([16.0, 13.0]), self.skin_bgr))
+        head = w - d * (r + 230.0 + 300.0 / k)
+        chest = head - d * 170.0
+        other_shoulder = chest - perp * 210.0
+        out.append(("capsule", np.array([p(shoulder, 360.0), p(other_shoulder, 360.0)]), np.array([230.0, 230.0]) * grow, self.shirt_bgr))
+        out.append(("ellipse", np.array([p(head, 340.0), p(head + d * 110.0, 340.0)]), np.array([160.0 * grow, 0.0]), self.hair_bgr))
+        return out
+
+
+def _ellipse_poly(camera: SimCamera, c3: np.ndarray, a3: np.ndarray, minor_mm: float, n: int = 20) -> np.ndarray:
+    ax = a3[:2] - c3[:2]
+    ln = float(np.hypot(*ax))
+    ax = ax / max(ln, 1e-9)
+    pr = np.array([-ax[1], ax[0]])
+    ang = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    pts = c3[None, :2] + np.outer(np.cos(ang) * ln, ax) + np.outer(np.sin(ang) * minor_mm / 2.0, pr)
+    return camera.project(np.column_stack([pts, np.full(n, -c3[2])]))
+
+
+_CAP_N = 6
+_CAP_ANG = np.concatenate([np.linspace(np.pi / 2, 3 * np.pi / 2, _CAP_N), np.linspace(-np.pi / 2, np.pi / 2, _CAP_N)])
+
+
+def _capsule_poly(camera: SimCamera, p0: np.ndarray, p1: np.ndarray, w0: float, w1: float) -> np.ndarray:
+    ax = p1[:2] - p0[:2]
+    ln = float(np.hypot(*ax))
+    ax = ax / max(ln, 1e-9)
+    pr = np.array([-ax[1], ax[0]])
+    half = np.repeat([w0 / 2.0, w1 / 2.0], _CAP_N)
+    centre = np.repeat([p0, p1], _CAP_N, axis=0)
+    xy = centre[:, :2] + np.outer(np.cos(_CAP_ANG) * half, ax) + np.outer(np.sin(_CAP_ANG) * half, pr)
+    return camera.project(np.column_stack([xy, -centre[:, 2]]))
+
+
+def part_polygons(camera: SimCamera, parts, width_scale: float = 1.0) -> List[Tuple[np.ndarray, Tuple[int, int, int]]]:
+    """Project parts into (N, 2) pixel polygons with their colours."""
+    out = []
+    for kind, ends, widths, colour in parts:
+        if kind == "ellipse":
+            poly = _ellipse_poly(camera, ends[0], ends[1], widths[0] * width_scale)
+            if width_scale != 1.0:
+                c = poly.mean(axis=0)
+                poly = c + (poly - c) * width_scale
+        else:
+            poly = _capsule_poly(camera, ends[0], ends[1], widths[0] * width_scale, widths[1] * width_scale)
+        out.append((poly, colour))
+    return out
+
+
+def _fill(img: np.ndarray, poly: np.ndarray, colour) -> None:
+    pts = np.round(poly * 16.0).astype(np.int32).reshape(-1, 1, 2)
+    cv2.fillPoly(img, [pts], colour, cv2.LINE_AA, 4)
+
+
+def draw_player(img: np.ndarray, camera: SimCamera, parts, mask: Optional[np.ndarray] = None) -> None:
+    """Draw the parts over img (h, w, 3) uint8 in place with a cylindrical shading, their soft
+    shadow on the table first; mark covered pixels 255 in mask (h, w) uint8 when given."""
+    if not parts:
+        return
+    h, w = img.shape[:2]
+    shadow_parts = []
+    for kind, ends, widths, colour in parts:
+        e = ends.copy()
+        for j in range(2):
+            hgt = e[j, 2]
+            # lamps above the table: the shadow falls below the part, pushed outwards a little
+            e[j, 0] += 0.12 * hgt * np.sign(e[j, 0] - camera.centre_mm[0])
+            e[j, 1] += 0.12 * hgt * np.sign(e[j, 1] - camera.centre_mm[1])
+            e[j, 2] = 0.0
+        shadow_parts.append((kind, e, widths * 1.1, colour))
+    small = np.zeros((h // 2 + 1, w // 2 + 1), np.uint8)
+    for poly, _ in part_polygons(camera, shadow_parts):
+        _fill(small, poly * 0.5, 255)
+    ys, xs = np.nonzero(small)
+    if len(xs):
+        blur = cv2.GaussianBlur(small, (0, 0), 5.0)
+        sh = cv2.resize(blur, (w, h), interpolation=cv2.INTER_LINEAR)
+        y0, y1 = max(0, 2 * ys.min() - 30), min(h, 2 * ys.max() + 30)
+        x0, x1 = max(0, 2 * xs.min() - 30), min(w, 2 * xs.max() + 30)
+        f = 1.0 - 0.45 * sh[y0:y1, x0:x1, None].astype(np.float32) / 255.0
+        img[y0:y1, x0:x1] = (img[y0:y1, x0:x1] * f + 0.5).astype(np.uint8)
+    for (poly, colour), (poly_in, _), (poly_hi, _) in zip(part_polygons(camera, parts), part_polygons(camera, parts, 0.6),
+                                                         part_polygons(camera, parts, 0.22)):
+        base = tuple(int(c * 0.72) for c in colour)
+        _fill(img, poly, base)
+        _fill(img, poly_in, tuple(int(c) for c in colour))
+        _fill(img, poly_hi, tuple(int(min(255, c * 1.18 + 8)) for c in colour))
+        if mask is not None:
+            _fill(mask, poly, 255)

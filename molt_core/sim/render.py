@@ -1,0 +1,180 @@
+"""The overhead camera's view of a table: static table, shaded motion-blurred balls with lamp
+shadows, the player, then the camera's optics and sensor (lens blur, vignetting, uneven
+light, 50 Hz flicker on a rolling shutter, noise) and the MJPEG round trip.
+
+``SceneRenderer.render`` takes ball centres in world millimetres at the exposure's sub-sample
+times, so the blur is the true path; ``ball_pixels`` gives the exact projected centres (the
+truth uses the same function).
+"""
+from typing import Optional, Tuple
+
+import cv2
+import numpy as np
+
+from molt_core.sim import kernels
+from molt_core.sim.arm import draw_player
+from molt_core.sim.camera import SimCamera
+from molt_core.sim.table_art import TableArt, render_static
+from molt_core.sim.tiers import TierParams
+from molt_core.table import Modality
+
+LAMP_HEIGHT_MM = 1000.0
+ROLLING_READOUT_S = 0.028
+
+
+def choose_camera(modality: Modality, frame_size: Tuple[int, int], tier: TierParams, rng: np.random.Generator) -> SimCamera:
+    """A seeded camera: 1-3 degree yaw either way, a few cm off-centre, a fraction of a degree
+    of tilt, the principal point a few px off, and the tier's barrel distortion."""
+    yaw = float(rng.uniform(1.0, 3.0) * rng.choice([-1.0, 1.0]))
+    off = (float(rng.uniform(-60.0, 60.0)), float(rng.uniform(-35.0, 35.0)))
+    tilt = (float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.6, 0.6)))
+    pp = (float(rng.uniform(-4.0, 4.0)), float(rng.uniform(-3.0, 3.0)))
+    return SimCamera.for_modality(modality, frame_size, yaw, off, tilt, pp, k1=tier.k1)
+
+
+def default_baize_rgb(modality: Modality, rng: np.random.Generator) -> Tuple[float, float, float]:
+    """The modality's cloth, with blackball tables drawn green or blue by the seed and a small
+    seeded variation of shade."""
+    base = np.asarray(modality.table.baize_rgb, dtype=np.float64)
+    if modality.name == "blackball" and rng.uniform() < 0.5:
+        base = np.array([0.06, 0.28, 0.58])
+    base = np.clip(base * rng.uniform(0.92, 1.08, 3), 0.0, 1.0)
+    return (float(base[0]), float(base[1]), float(base[2]))
+
+
+class SceneRenderer:
+    """Renders frames of one table under one camera and tier (deterministic for the seed)."""
+
+    def __init__(self, modality: Modality, tier: TierParams, frame_size: Tuple[int, int], fps: float,
+                 rng: np.random.Generator, camera: Optional[SimCamera] = None, baize_rgb=None):
+        self.modality = modality
+        self.tier = tier
+        self.fps = float(fps)
+        self.camera = camera if camera is not None else choose_camera(modality, frame_size, tier, rng)
+        self.baize_rgb = baize_rgb if baize_rgb is not None else default_baize_rgb(modality, rng)
+        self.exposure_s = min(tier.exposure_s, 0.9 / self.fps)
+        w, h = self.camera.frame_size
+        self.frame_size = (w, h)
+        scale = 2.0 * modality.camera.px_per_mm(w)
+        self.art = TableArt(modality, rng, self.baize_rgb, scale)
+        self.static = render_static(self.art, self.camera)
+        self.radius_mm = np.array([b.radius_mm for b in modality.balls], dtype=np.float64)
+        self.albedo = np.array([[c * 255.0 for c in reversed(modality.colours[b.colour].display_rgb)] for b in modality.balls])
+        t = modality.table
+        jit = rng.uniform(-60.0, 60.0, 4)
+        self.lamps = np.array([[0.3 * t.length_mm + jit[0], 0.5 * t.width_mm + jit[1], -LAMP_HEIGHT_MM],
+                               [0.7 * t.length_mm + jit[2], 0.5 * t.width_mm + jit[3], -LAMP_HEIGHT_MM]])
+        self.gain = self._gain_map(rng)
+        self.mains_hz = 50.0 + float(rng.uniform(-0.08, 0.08))
+        self.flicker_phase = float(rng.uniform(0.0, 2.0 * np.pi))
+        pad = 24
+        self.noise = rng.standard_normal((2, h + pad, w + pad, 3)).astype(np.float32) if tier.noise_sigma > 0 else np.zeros((2, h + pad, w + pad, 3), np.float32)
+        self._pad = pad
+
+    # ----- static light -----
+    def _gain_map(self, rng: np.random.Generator) -> np.ndarray:
+        w, h = self.frame_size
+        y, x = np.mgrid[0:h, 0:w].astype(np.float32)
+        cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+        r2 = ((x - cx) ** 2 + (y - cy) ** 2) / (cx ** 2 + cy ** 2)
+        g = 1.0 - self.tier.vignetting * r2
+        u = self.tier.uneven_light
+        if u > 0:
+            ang = rng.uniform(0, 2 * np.pi)
+            lin = ((x - cx) * np.cos(ang) + (y - cy) * np.sin(ang)) / max(cx, cy)
+            bx, by = rng.uniform(0.2, 0.8) * w, rng.uniform(0.2, 0.8) * h
+            blob = np.exp(-((x - bx) ** 2 + (y - by) ** 2) / (2 * (0.25 * w) ** 2))
+            g = g * (1.0 + u * (0.5 * lin + blob - 0.4))
+        return np.ascontiguousarray(g.astype(np.float32))
+
+    def row_gain(self, t_mid_s: float, light_gain: float = 1.0) -> np.ndarray:
+        """(h,) float32: 100 Hz lamp flicker averaged over each row's exposure (rolling shutter)."""
+        w, h = self.frame_size
+        a = self.tier.flicker
+        rows = np.full(h, light_gain, dtype=np.float32)
+        if a <= 0:
+            return rows
+        om = 2.0 * np.pi * 2.0 * self.mains_hz
+        x = om * self.exposure_s / 2.0
+        damp = np.sin(x) / x
+        t_row = t_mid_s + (np.arange(h) / h - 0.5) * ROLLING_READOUT_S
+        return (rows * (1.0 + a * damp * np.cos(om * t_row + self.flicker_phase))).astype(np.float32)
+
+    # ----- balls -----
+    def ball_pixels(self, centres_mm: np.ndarray) -> np.ndarray:
+        """(..., 3) ball centres (world mm, z down) -> (..., 2) source px, lens included."""
+        return self.camera.project(centres_mm)
+
+    def _shading(self, centres_mid: np.ndarray) -> np.ndarray:
+        """(n, 3) centres -> (n, 9) kernel shading rows: mean lamp direction and the two
+        lamps' highlight positions on the unit disc (camera frame, z towards the camera)."""
+        r = self.camera.r()
+        flip = np.array([1.0, 1.0, -1.0])
+
+        def unit(v):
+            return v / np.linalg.norm(v, axis=-1, keepdims=True)
+        view = unit(((np.asarray(self.camera.centre_mm)[None] - centres_mid) @ r.T) * flip)
+        ls = [unit(((lamp[None] - centres_mid) @ r.T) * flip) for lamp in self.lamps]
+        out = np.zeros((len(centres_mid), kernels.N_SHADE))
+        out[:, 0:3] = unit(ls[0] + ls[1])
+        out[:, 3:5] = unit(ls[0] + view)[:, :2]
+        out[:, 5:7] = unit(ls[1] + view)[:, :2]
+        out[:, 7] = 0.55
+        out[:, 8] = 0.35
+        return out
+
+    def ball_layers(self, centres_mm: np.ndarray, vis: np.ndarray, bright: np.ndarray, shrink: np.ndarray):
+        """Kernel inputs from (n, S, 3) world centres and (n, S) visibility, brightness and
+        radius factor: (n, S, 5) balls, (n, S, K, 3) shadows, (n, 9) shading."""
+        n, S = centres_mm.shape[:2]
+        px = self.camera.project(centres_mm)
+        rad = np.empty((n, S))
+        for i in range(n):
+            rad[i] = self.camera.sphere_radius_px(centres_mm[i], self.radius_mm[i])
+        balls = np.empty((n, S, 5))
+        balls[..., 0:2] = px
+        balls[..., 2] = rad * shrink
+        balls[..., 3] = vis
+        balls[..., 4] = bright
+        K = len(self.lamps)
+        shadows = np.empty((n, S, K, 3))
+        for k, lamp in enumerate(self.lamps):
+            hl = -lamp[2]
+            hb = np.maximum(-centres_mm[..., 2], 0.0)
+            t = hl / np.maximum(hl - hb, 1.0)
+            sxy = lamp[None, None, :2] + (centres_mm[..., :2] - lamp[None, None, :2]) * t[..., None]
+            sp = self.camera.project_plane(sxy, 0.0)
+            shadows[..., k, 0:2] = sp
+            shadows[..., k, 2] = rad * t * 0.95
+        mid = centres_mm[:, S // 2, :]
+        return np.ascontiguousarray(balls), np.ascontiguousarray(shadows), self._shading(mid)
+
+    # ----- frames -----
+    def render(self, centres_mm: np.ndarray, vis: np.ndarray, bright: np.ndarray, shrink: np.ndarray,
+               t_mid_s: float, player_parts=None, light_gain: float = 1.0, rng: Optional[np.random.Generator] = None,
+               mask: Optional[np.ndarray] = None) -> np.ndarray:
+        """One frame, (h, w, 3) uint8 BGR, exactly as an MJPEG decoder returns it (for tiers with
+        compression). centres_mm: (n, S, 3) at S sub-sample times spread over the exposure;
+        vis, bright, shrink: (n, S). player_parts: ArmRig.parts(t) or None. mask: (h, w) uint8
+        filled with 255 where the player covers the table."""
+        img = self.static.copy()
+        balls, shadows, shade = self.ball_layers(centres_mm, vis, bright, shrink)
+        kernels.draw_shadows(img, shadows, np.ascontiguousarray(vis * bright, dtype=np.float64), 0.42)
+        kernels.draw_balls(img, balls, shade, self.albedo)
+        if player_parts:
+            draw_player(img, self.camera, player_parts, mask)
+        if self.tier.lens_blur_sigma_px > 0:
+            img = cv2.GaussianBlur(img, (3, 3), self.tier.lens_blur_sigma_px)
+        out = np.empty_like(img)
+        p = self._pad
+        if rng is not None:
+            offs = rng.integers(0, p, 4).astype(np.int64)
+        else:
+            offs = np.zeros(4, np.int64)
+        kernels.sensor(img, self.gain, self.row_gain(t_mid_s, light_gain), self.noise, offs, float(self.tier.noise_sigma), out)
+        if self.tier.jpeg_quality > 0:
+            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(self.tier.jpeg_quality)])
+            if not ok:
+                raise RuntimeError("render: JPEG encoding failed")
+            out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        return out

@@ -1,0 +1,257 @@
+"""Rendered shots and sessions with exact ground truth: the simulator's public API.
+
+    clip = simulate_shot("snooker", seed=3, tier="realistic")       # one shot, ~1 s still either side
+    session = simulate_session("blackball", seed=1, shots=3)         # shots, stills, lights, idle arm
+
+Frame i's exposure is centred on t = i / fps. Everything is deterministic for (modality,
+seed, tier, frame_size, fps).
+"""
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Tuple, Union
+
+import numpy as np
+
+from molt_core.shot import ShotTrack
+from molt_core.sim.render import SceneRenderer
+from molt_core.sim.tiers import TIERS, TierParams, tier_params
+from molt_core.sim.timeline import World
+from molt_core.sim.truth import build_truth, shot_bounds
+from molt_core.table import MODALITIES, Modality, modality_preset
+
+MAX_SUBSAMPLES = 40
+
+
+@dataclass
+class SimClip:
+    """One rendered shot: frames (list of (h, w, 3) uint8 BGR) and its truth (ShotTrack with
+    extra events, start_frame, end_frame, sim)."""
+
+    frames: List[np.ndarray]
+    truth: ShotTrack
+    fps: float
+    frame_size: Tuple[int, int]
+
+
+@dataclass
+class SimSession:
+    """A rendered session: frames, one truth per shot (session frame indices), and the
+    disturbances that are not shots (lights, idle arm, balls put back on the table)."""
+
+    frames: List[np.ndarray]
+    shots: List[ShotTrack]
+    disturbances: List[dict]
+    fps: float
+    frame_size: Tuple[int, int]
+    extra: Dict = field(default_factory=dict)
+
+
+def resolve_modality(modality: Union[str, Modality]) -> Modality:
+    if isinstance(modality, Modality):
+        return modality
+    if modality not in MODALITIES:
+        raise ValueError(f"unknown modality {modality!r}; allowed: {', '.join(MODALITIES)}")
+    return modality_preset(modality)
+
+
+def check_args(seed: int, tier: str, frame_size: Tuple[int, int], fps: float) -> TierParams:
+    """Validate the common arguments; ValueError naming the argument and its allowed range."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not (0 <= int(seed) < 2 ** 63):
+        raise ValueError(f"seed={seed!r} must be an integer in [0, 2**63)")
+    if tier not in TIERS:
+        raise ValueError(f"unknown tier {tier!r}; allowed: {', '.join(TIERS)}")
+    try:
+        w, h = int(frame_size[0]), int(frame_size[1])
+    except (TypeError, ValueError, IndexError):
+        raise ValueError(f"frame_size={frame_size!r} must be (width, height) in pixels") from None
+    if not (64 <= w <= 8192 and 48 <= h <= 8192):
+        raise ValueError(f"frame_size={frame_size!r} must be within [64, 8192] x [48, 8192] px")
+    if not (isinstance(fps, (int, float)) and 5.0 <= float(fps) <= 240.0):
+        raise ValueError(f"fps={fps!r} must be in [5, 240]")
+    return tier_params(tier)
+
+
+class FrameMaker:
+    """Renders frame i of a World through a SceneRenderer, with exposure sub-samples chosen so
+    no ball moves more than ~0.75 px between them."""
+
+    def __init__(self, world: World, renderer: SceneRenderer, seed: int):
+        self.world = world
+        self.renderer = renderer
+        self.seed = int(seed)
+        self.fps = renderer.fps
+
+    def subsample_times(self, i: int) -> np.ndarray:
+        t = i / self.fps
+        e = self.renderer.exposure_s
+        ends = np.array([t - e / 2, t + e / 2])
+        centres = self.world.states_at(ends)[0]
+        px = self.renderer.ball_pixels(centres)
+        d = float(np.max(np.hypot(*(px[1] - px[0]).T))) if px.shape[1] else 0.0
+        s = int(np.clip(np.ceil(d / 0.75) + 1, 1, MAX_SUBSAMPLES))
+        if s == 1:
+            return np.array([t])
+        return t + (np.arange(s) + 0.5) / s * e - e / 2
+
+    def frame(self, i: int, want_occlusion: bool = False):
+        """(image, occlusion) for frame i: (h, w, 3) uint8 and (n,) fraction of each ball the
+        player covers (None when not asked or nobody is at the table)."""
+        t = i / self.fps
+        times = self.subsample_times(i)
+        centres, _, _, vis, bright, shrink = self.world.states_at(times)
+        parts = self.world.player_parts(t)
+        mask = None
+        if parts and want_occlusion:
+            w, h = self.renderer.frame_size
+            mask = np.zeros((h, w), np.uint8)
+        rng = np.random.default_rng([self.seed, 13, i])
+        img = self.renderer.render(centres.transpose(1, 0, 2), vis.T.copy(), bright.T.copy(), shrink.T.copy(), t,
+                                   parts, self.world.light_gain(t), rng, mask)
+        occ = None
+        if mask is not None:
+            occ = self._occlusion(mask, centres[len(times) // 2], vis[len(times) // 2])
+        return img, occ
+
+    def _occlusion(self, mask: np.ndarray, centres: np.ndarray, vis: np.ndarray) -> np.ndarray:
+        px = self.renderer.ball_pixels(centres)
+        rad = np.array([self.renderer.camera.sphere_radius_px(c, r) for c, r in zip(centres, self.renderer.radius_mm)])
+        h, w = mask.shape
+        offs = np.array([[0, 0], [0.6, 0], [-0.6, 0], [0, 0.6], [0, -0.6], [0.42, 0.42], [-0.42, 0.42], [0.42, -0.42], [-0.42, -0.42]])
+        out = np.zeros(len(px))
+        for i in range(len(px)):
+            if vis[i] <= 0:
+                continue
+            q = np.round(px[i][None] + offs * rad[i]).astype(int)
+            ok = (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
+            if ok.any():
+                out[i] = float((mask[q[ok, 1], q[ok, 0]] > 0).sum()) / len(offs)
+        return out
+
+
+def _make(modality, seed, tier, frame_size, fps, layout=None):
+    m = resolve_modality(modality)
+    tp = check_args(seed, tier, frame_size, fps)
+    world = World(m, tp, np.random.default_rng([int(seed), 11]), layout)
+    renderer = SceneRenderer(m, tp, (int(frame_size[0]), int(frame_size[1])), float(fps), np.random.default_rng([int(seed), 12]))
+    return m, tp, world, renderer
+
+
+def simulate_shot(modality: Union[str, Modality], seed: int, tier: str = "realistic", frame_size: Tuple[int, int] = (640, 480),
+                  fps: float = 20.0, layout: Optional[str] = None) -> SimClip:
+    """Render one shot: ~1 s of still table (the player coming in, in tiers with an arm), the
+    strike, every ball's motion until all are still, then ~1 s of still table.
+
+    modality: name or Modality. layout: ``rack``, ``midgame`` or None (seeded choice).
+    Raises ValueError naming a bad argument.
+    """
+    m, tp, world, renderer = _make(modality, seed, tier, frame_size, fps, layout)
+    fps = float(fps)
+    lead = 1.5 if tp.arm else 1.0
+    shot = world.plan_shot(still_before_s=lead, lead_s=1.5, fps=fps)
+    n = int(np.floor((shot.t_end_s + 1.0) * fps)) + 1
+    maker = FrameMaker(world, renderer, seed)
+    frames, occ = [], {}
+    for i in range(n):
+        img, o = maker.frame(i, want_occlusion=tp.arm)
+        frames.append(img)
+        if o is not None:
+            occ[i] = o
+    truth = build_truth(world, renderer, shot, fps, 0, n - 1, {"seed": int(seed), "tier": tp.name}, occ)
+    return SimClip(frames, truth, fps, renderer.frame_size)
+
+
+class SessionPlanner:
+    """Schedules shots, still periods and disturbances on a World.
+
+    With a finite number of shots the schedule is fixed: the lights switch in the still period
+    before the second shot (the first when there is one shot) and an idle arm comes over the
+    table before the third (else after the lights). An endless session draws them at random.
+    """
+
+    def __init__(self, world: World, fps: float, shots: Optional[int]):
+        self.world = world
+        self.fps = fps
+        self.shots = shots
+        self.planned = 0
+
+    def done(self) -> bool:
+        return self.shots is not None and self.planned >= self.shots
+
+    def plan_next(self) -> None:
+        w = self.world
+        rng = w.rng
+        k = self.planned
+        t = w.horizon_s
+        if w.shots and w.shots[-1].rig is not None:
+            t = max(t, w.shots[-1].rig.t_gone_s)
+        lights = arm = False
+        if self.shots is None:
+            lights = k > 0 and rng.uniform() < 0.25
+            arm = k > 0 and rng.uniform() < 0.3
+        else:
+            lights = k == (1 if self.shots >= 2 else 0)
+            arm = k == (2 if self.shots >= 3 else (1 if self.shots == 2 else 0))
+        cursor = t + (1.0 if k == 0 else 1.5)
+        if lights:
+            dur = float(rng.uniform(1.5, 3.0))
+            w.add_lights(cursor, dur, float(rng.choice([0.62, 0.72, 1.35])))
+            cursor += dur + 1.5
+        if arm:
+            dur = float(rng.uniform(2.5, 4.0))
+            w.add_idle_arm(cursor, dur)
+            cursor += dur + 1.0
+        still = 2.0 if k == 0 else float(rng.uniform(3.0, 6.0))
+        still = max(still, cursor - w.horizon_s + 1.6)
+        w.plan_shot(still_before_s=still, lead_s=1.6, fps=self.fps)
+        self.planned += 1
+
+
+def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, tier: str = "realistic",
+                     frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0) -> SimSession:
+    """Render ``shots`` shots separated by 3-6 s still periods, the player coming in before each
+    strike, one period with the room lights switched and one with a player over the table
+    who does not strike. Each shot starts from where the previous one left the balls.
+
+    Returns a SimSession whose shots are ShotTracks over session frame indices (from up to
+    2 s before the strike to up to 2 s after the balls stop, never into a neighbour shot).
+    """
+    if isinstance(shots, bool) or not isinstance(shots, (int, np.integer)) or not (1 <= int(shots) <= 100):
+        raise ValueError(f"shots={shots!r} must be an integer in [1, 100]")
+    m, tp, world, renderer = _make(modality, seed, tier, frame_size, fps)
+    fps = float(fps)
+    planner = SessionPlanner(world, fps, int(shots))
+    while not planner.done():
+        planner.plan_next()
+    n = int(np.floor((world.horizon_s + 2.0) * fps)) + 1
+    maker = FrameMaker(world, renderer, seed)
+    frames, occ = [], {}
+    for i in range(n):
+        img, o = maker.frame(i, want_occlusion=tp.arm)
+        frames.append(img)
+        if o is not None:
+            occ[i] = o
+    bounds = [shot_bounds(s, fps) for s in world.shots]
+    truths = []
+    for k, s in enumerate(world.shots):
+        start, end = bounds[k]
+        lo = max(0, start - int(round(2 * fps)), bounds[k - 1][1] if k else 0)
+        hi = min(n - 1, end + int(round(2 * fps)), bounds[k + 1][0] - 1 if k + 1 < len(bounds) else n - 1)
+        truths.append(build_truth(world, renderer, s, fps, lo, hi, {"seed": int(seed), "tier": tp.name, "shot": k}, occ))
+    return SimSession(frames, truths, disturbance_list(world, fps), fps, renderer.frame_size,
+                      {"seed": int(seed), "tier": tp.name, "modality": m.name, "n_frames": n})
+
+
+def disturbance_list(world: World, fps: float) -> List[dict]:
+    """Non-shot events with their frames: lights switched, idle arm, balls put back."""
+    out = []
+    for d in world.disturbances:
+        item = {"type": d.kind, "t0_s": round(d.t0_s, 4), "t1_s": round(d.t1_s, 4),
+                "frame_start": int(np.ceil(d.t0_s * fps)), "frame_end": int(np.ceil(d.t1_s * fps)), "detail": d.detail}
+        if d.kind == "lights":
+            item["gain"] = d.gain
+        out.append(item)
+    for s in world.shots:
+        for b, tp in s.placed:
+            out.append({"type": "ball_placed", "t0_s": round(tp, 4), "t1_s": round(tp, 4), "frame_start": int(np.ceil(tp * fps)),
+                        "frame_end": int(np.ceil(tp * fps)), "detail": f"{b} put on the table", "ball": b})
+    out.sort(key=lambda d: d["t0_s"])
+    return out

@@ -1,0 +1,44 @@
+"""Rendering tiers: how hard the simulated camera and player make the tracker's job."""
+from dataclasses import dataclass
+
+TIERS = ("clean", "realistic", "hard")
+
+
+@dataclass(frozen=True)
+class TierParams:
+    """Camera and scene degradations of one tier.
+
+    exposure_s: shutter time (motion blur spans it). noise_sigma: sensor noise in 8-bit levels
+    at mid grey. jpeg_quality: 0 for no compression, else the MJPEG quality (1-100).
+    vignetting: fractional darkening at the frame corners. flicker: 100 Hz lamp intensity
+    modulation amplitude (mains 50 Hz). uneven_light: amplitude of a smooth light gradient.
+    arm: whether a player's cue and arm appear. arm_reach: how far over the table the arm
+    reaches (1 normal, larger reaches further and occludes more). k1: radial distortion.
+    speed_mps: (lo, hi) cue ball speed range for ordinary shots; break_speed_mps for breaks.
+    lens_blur_sigma_px: optical blur before the sensor.
+    """
+
+    name: str
+    exposure_s: float
+    noise_sigma: float
+    jpeg_quality: int
+    vignetting: float
+    flicker: float
+    uneven_light: float
+    arm: bool
+    arm_reach: float
+    k1: float
+    speed_mps: tuple
+    break_speed_mps: tuple
+    lens_blur_sigma_px: float
+
+
+def tier_params(name: str) -> TierParams:
+    """The parameters of ``clean``, ``realistic`` or ``hard``; ValueError naming the allowed ones."""
+    if name == "clean":
+        return TierParams("clean", 0.004, 0.0, 0, 0.0, 0.0, 0.0, False, 0.0, 0.0, (0.5, 3.0), (3.0, 4.0), 0.0)
+    if name == "realistic":
+        return TierParams("realistic", 0.025, 2.5, 75, 0.18, 0.25, 0.06, True, 1.0, 0.0, (0.5, 4.0), (3.5, 5.0), 0.6)
+    if name == "hard":
+        return TierParams("hard", 0.045, 4.0, 55, 0.28, 0.35, 0.18, True, 1.6, -0.03, (1.0, 6.0), (4.5, 6.0), 0.8)
+    raise ValueError(f"unknown tier {name!r}; allowed: {', '.join(TIERS)}")
