@@ -1,0 +1,100 @@
+"""``molt simulate``: writes a readable clip and truth atomically, rejects bad input on one line."""
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from appliance.cli import main
+from molt_core.shot import shot_from_dict
+
+
+def test_writes_clip_and_truth(tmp_path, capsys):
+    out = tmp_path / "clip1"
+    rc = main(["simulate", "--modality", "carom", "--seed", "2", "--tier", "realistic", "--out", str(out),
+               "--width", "320", "--height", "240"])
+    assert rc == 0
+    assert sorted(p.name for p in out.iterdir()) == ["clip.avi", "truth.json"]
+    truth = shot_from_dict(json.loads((out / "truth.json").read_text()))
+    cap = cv2.VideoCapture(str(out / "clip.avi"))
+    frames = []
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        frames.append(img)
+    cap.release()
+    assert len(frames) == truth.n_frames
+    assert frames[0].shape == (240, 320, 3)
+    assert truth.frame_size == (320, 240)
+    assert truth.extra["sim"]["seed"] == 2 and truth.extra["sim"]["tier"] == "realistic"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "temporary folder left behind"
+
+
+def test_session_truth(tmp_path):
+    out = tmp_path / "ses"
+    rc = main(["simulate", "--modality", "carom", "--seed", "4", "--tier", "clean", "--out", str(out),
+               "--width", "160", "--height", "120", "--shots", "2"])
+    assert rc == 0
+    doc = json.loads((out / "truth.json").read_text())
+    assert doc["schema"] == "molt-sim-session/1"
+    assert len(doc["shots"]) == 2
+    shots = [shot_from_dict(s) for s in doc["shots"]]
+    assert shots[0].extra["end_frame"] < shots[1].extra["start_frame"]
+    kinds = {d["type"] for d in doc["disturbances"]}
+    assert {"lights", "arm"} <= kinds
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--modality", "pool"], "--modality 'pool'"),
+    (["--tier", "extreme"], "--tier 'extreme'"),
+    (["--seed", "-3"], "--seed -3"),
+    (["--width", "10"], "--width 10"),
+    (["--fps", "0"], "--fps 0"),
+    (["--shots", "0"], "--shots 0"),
+])
+def test_rejects_bad_input_on_one_line(tmp_path, capsys, argv, needle):
+    base = {"--modality": "carom", "--tier": "clean", "--seed": "1"}
+    args = ["simulate", "--out", str(tmp_path / "o")]
+    given = dict(zip(argv[::2], argv[1::2]))
+    for k, v in {**base, **given}.items():
+        args += [k, v]
+    rc = main(args)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert needle in err and "\n" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_refuses_a_non_empty_out_folder(tmp_path, capsys):
+    out = tmp_path / "full"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    rc = main(["simulate", "--modality", "carom", "--seed", "1", "--tier", "clean", "--out", str(out)])
+    assert rc == 2
+    assert "not an empty folder" in capsys.readouterr().err
+    assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_no_partial_output_when_writing_fails(tmp_path, monkeypatch, capsys):
+    import appliance.cmd_simulate as cmd
+
+    def broken(path, frames, fps):
+        (path).write_bytes(b"partial")
+        raise OSError("disk full")
+    monkeypatch.setattr(cmd, "write_avi", broken)
+    out = tmp_path / "o"
+    rc = main(["simulate", "--modality", "carom", "--seed", "1", "--tier", "clean", "--out", str(out),
+               "--width", "160", "--height", "120"])
+    assert rc == 2
+    assert "disk full" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_avi_round_trip_and_empty_input(tmp_path):
+    from appliance.cmd_simulate import write_avi
+    from appliance.errors import MoltError
+    frames = [np.full((48, 64, 3), 100, np.uint8)] * 3
+    write_avi(tmp_path / "ok.avi", frames, 20.0)
+    with pytest.raises(MoltError, match="no frames"):
+        write_avi(tmp_path / "none.avi", [], 20.0)
