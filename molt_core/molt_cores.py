@@ -1,0 +1,298 @@
+"""The two tracker cores behind ``MoltTracker``: array set-up, per-frame calls, track assembly.
+
+Private to ``molt_core.molt``. ``PaperCore`` drives ``molt_paper`` (the paper as written);
+``ShippedCore`` drives ``molt_shipped``. Both record one (n_balls, NO) row block per frame and
+turn it into ``TrackArrays`` on demand.
+"""
+from typing import Dict, List, Tuple
+
+import cv2
+import numpy as np
+
+from molt_core import molt_paper as mp
+from molt_core import molt_shipped as ms
+from molt_core.geometry import BaizeGeometry
+from molt_core.molt_kernels import N_BINS, bgr_bin_lut, bins_via_lut, disc_hist, hsv_to_bins, rng_state, window_hist
+from molt_core.molt_search import C_MAX, K_MAX, N_TAB, T_FG, T_LIKE, T_SLOT, T_SQRTP
+
+_LUT = None
+
+
+def shared_lut() -> np.ndarray:
+    """The BGR -> bin look-up table, built once a process."""
+    global _LUT
+    if _LUT is None:
+        _LUT = bgr_bin_lut()
+    return _LUT
+
+
+def _pockets_px(params, geom: BaizeGeometry) -> np.ndarray:
+    """(P, 3) float64 pocket circles in pixels: centre x, y and radius."""
+    if not params.pockets_mm:
+        return np.zeros((0, 3))
+    p = np.asarray(params.pockets_mm, dtype=np.float64)
+    c = geom.mm_to_px(p[:, :2])
+    return np.ascontiguousarray(np.column_stack([c, p[:, 2] * geom.px_per_mm()]))
+
+
+class _Core:
+    """Common bookkeeping: ids, per-frame outputs, TrackArrays assembly."""
+
+    mode = ""
+
+    def __init__(self, params, balls, frame: np.ndarray) -> None:
+        self.params = params
+        self.frame_size = (frame.shape[1], frame.shape[0])
+        self.ids = [b[0] for b in balls]
+        self.colours = [b[1] for b in balls]
+        self.radii = [b[4] for b in balls]
+        self.frames: List[int] = []
+        self._outs: List[np.ndarray] = []
+        self._swaps: List[int] = []
+
+    def record(self, frame_index: int) -> None:
+        self.frames.append(frame_index)
+        self._outs.append(self._out_block())
+        self._swaps.append(self._swaps_this_frame())
+
+    def _swaps_this_frame(self) -> int:
+        return 0
+
+    def _stack(self) -> np.ndarray:
+        """(n_frames, n_balls, 5): x, y, z, potted, uncertain."""
+        return np.stack(self._outs, axis=0)
+
+    def result(self):
+        from molt_core.molt import TrackArrays
+
+        data = self._stack()
+        frames = np.asarray(self.frames, dtype=np.int64)
+        out = {}
+        for i, bid in enumerate(self.ids):
+            d = data[:, i]
+            out[bid] = TrackArrays(bid, self.colours[i], float(self.radii[i]), frames.copy(),
+                                   np.ascontiguousarray(d[:, 0:2]), d[:, 2].copy(), d[:, 3] > 0.5, d[:, 4] > 0.5)
+        return out
+
+    def quality(self) -> dict:
+        data = self._stack()
+        unc = data[:, :, 4] > 0.5
+        on_table = data[:, :, 3] < 0.5
+        uncertain = {bid: [int(self.frames[f]) for f in np.flatnonzero(unc[:, i])] for i, bid in enumerate(self.ids)}
+        n_on = int(on_table.sum())
+        seen = 1.0 - (float((unc & on_table).sum()) / n_on if n_on else 0.0)
+        recovered = 0
+        for i in range(unc.shape[1]):
+            u = unc[:, i]
+            recovered += int(np.sum(u[:-1] & ~u[1:] & on_table[1:, i]))
+        return {"mode": self.mode, "uncertain_frames": uncertain, "swaps_corrected": int(sum(self._swaps)),
+                "lost_recovered": recovered, "confidence": float(round(max(0.0, min(1.0, seen)), 4))}
+
+
+class PaperCore(_Core):
+    """The paper as written: whole frame to HSV, binned, every tracker histogrammed."""
+
+    mode = "paper"
+
+    def __init__(self, params, seed: int, frame: np.ndarray, balls, geom: BaizeGeometry) -> None:
+        super().__init__(params, balls, frame)
+        nb = len(balls)
+        counts = [params.trackers_for(b[0]) for b in balls]
+        n_total = int(sum(c[0] for c in counts))
+        self.pop = np.zeros((n_total, 4))
+        self.ball_i = np.zeros((nb, 4), np.int64)
+        self.ball_f = np.zeros((nb, 3))
+        self.model = np.zeros((nb, N_BINS))
+        bins = hsv_to_bins(cv2.cvtColor(frame, cv2.COLOR_BGR2HSV))
+        off = 0
+        for i, (bid, _colour, x, y, r) in enumerate(balls):
+            n, radius = counts[i]
+            half = max(1, int(round(r)))
+            self.ball_i[i] = (off, n, half, mp.ON_TABLE)
+            self.ball_f[i] = (0.0, radius, params.diameter_mm_for(bid, r))
+            window_hist(bins, x, y, half, self.model[i])
+            self.pop[off:off + n] = (x, y, 1.0, 1.0)   # Procedure 4: every tracker on the ball, weights 1
+            off += n
+        self.pockets = _pockets_px(params, geom)
+        self.cfg = np.array([params.alpha, geom.diagonal_px(), 1.0 / geom.px_per_mm()])
+        self.rng = rng_state(seed)
+        self.out = np.zeros((nb, 4))
+        # Procedure 3 runs Update/Get_Best/Resample on the first frame too
+        mp.paper_frame(bins, self.pop, self.ball_i, self.ball_f, self.model, self.pockets, self.cfg, self.rng, self.out)
+
+    def step(self, frame: np.ndarray, gap: int) -> None:
+        bins = hsv_to_bins(cv2.cvtColor(frame, cv2.COLOR_BGR2HSV))
+        mp.paper_frame(bins, self.pop, self.ball_i, self.ball_f, self.model, self.pockets, self.cfg, self.rng, self.out)
+
+    def _out_block(self) -> np.ndarray:
+        blk = np.zeros((len(self.ids), 5))
+        blk[:, :4] = self.out
+        return blk
+
+
+def geo_block(params, geom: BaizeGeometry) -> np.ndarray:
+    """[L_mm, W_mm, H px->mm (9), n_pockets, (x_mm, y_mm, r_mm) * n] for molt_search.site_zone."""
+    L, W = params.table_size_mm
+    pk = np.asarray(params.pockets_mm, dtype=np.float64).reshape(-1, 3)
+    return np.concatenate([[L, W], geom.h_px_to_mm().ravel(), [len(pk)], pk.ravel()])
+
+
+def ball_tables(bins0: np.ndarray, balls, geom: BaizeGeometry, frame_size: Tuple[int, int]) -> np.ndarray:
+    """(n_balls, N_TAB, N_BINS) float64 per-ball tables from the reset frame's bins.
+
+    The baize histogram comes from the baize (inset by the largest radius) away from every ball;
+    each ball's model from the square inscribed in it (the window the search scores); its
+    likelihood row from its disc: p_ball / (p_ball + p_baize).
+    """
+    w, h = frame_size
+    rmax = max(b[4] for b in balls)
+    mask = geom.mask(frame_size, inset_px=rmax) > 0
+    yy, xx = np.mgrid[0:h, 0:w]
+    for (_bid, _c, x, y, r) in balls:
+        mask &= (xx - x) ** 2 + (yy - y) ** 2 > (1.6 * r + 2.0) ** 2
+    if mask.sum() < 50:
+        mask = geom.mask(frame_size) > 0
+    g = np.bincount(bins0[mask].ravel(), minlength=N_BINS).astype(np.float64)
+    g /= max(g.sum(), 1.0)
+    tabs = np.zeros((len(balls), N_TAB, N_BINS))
+    for i, (_bid, _c, x, y, r) in enumerate(balls):
+        half = max(1, int(round(0.7 * r)))
+        p = np.zeros(N_BINS)
+        window_hist(bins0, x, y, half, p)
+        order = np.argsort(-p, kind="mergesort")
+        keep = []
+        mass = 0.0
+        for bn in order[:K_MAX]:
+            if p[bn] <= 0.0:
+                break
+            keep.append(int(bn))
+            mass += p[bn]
+            if mass >= 0.97:
+                break
+        tabs[i, T_SLOT, :] = -1.0
+        for j, bn in enumerate(keep):
+            tabs[i, T_SLOT, bn] = j
+            tabs[i, T_SQRTP, j] = np.sqrt(p[bn] / mass)
+        pd = disc_hist(bins0, x, y, max(r - 0.5, 1.0))
+        tabs[i, T_LIKE] = np.where(pd > 0, pd / (pd + g + 1e-9), 0.0)
+        tabs[i, T_FG] = (g < 0.005).astype(np.float64)
+    return tabs
+
+
+class ShippedCore(_Core):
+    """MOLT as shipped (molt_shipped): one kernel call a frame for every ball."""
+
+    mode = "shipped"
+
+    def __init__(self, params, seed: int, frame: np.ndarray, balls, geom: BaizeGeometry) -> None:
+        super().__init__(params, balls, frame)
+        nb = len(balls)
+        w, h = self.frame_size
+        self.lut = shared_lut()
+        bins0 = bins_via_lut(frame, self.lut)
+        self.tabs = ball_tables(bins0, balls, geom, self.frame_size)
+        counts = [params.trackers_for(b[0]) for b in balls]
+        self.ball_f = np.zeros((nb, ms.NF))
+        self.ball_i = np.zeros((nb, ms.NI), np.int64)
+        ppm = geom.px_per_mm()
+        off = 0
+        for i, (bid, _colour, x, y, r) in enumerate(balls):
+            n, radius = counts[i]
+            f = self.ball_f[i]
+            f[ms.F_X], f[ms.F_Y] = x, y
+            f[ms.F_R] = r
+            f[ms.F_RE] = radius
+            f[ms.F_LX], f[ms.F_LY], f[ms.F_LN] = x, y, 1.0
+            f[ms.F_SX], f[ms.F_SY] = x, y
+            f[ms.F_B:ms.F_B + 6] = (x, y, x, y, x, y)
+            f[ms.F_DIAM] = params.diameter_mm_for(bid, r)
+            f[ms.F_OX], f[ms.F_OY] = x, y
+            f[ms.F_RMM] = r / ppm
+            f[ms.F_H] = 1.0
+            bi = self.ball_i[i]
+            bi[ms.I_OFF], bi[ms.I_N] = off, n
+            bi[ms.I_K] = int((self.tabs[i, T_SLOT] >= 0).sum())
+            bi[ms.I_HALF] = max(1, int(round(0.7 * r)))
+            bi[ms.I_CUE] = 1 if bid == "white" else 0
+            bi[ms.I_POCKET] = -1
+            bi[ms.I_SEEN] = 1
+            off += n
+        flags = 0
+        for name, bit in (("hard_bodies", ms.HARD), ("motion_prior", ms.MOTION), ("blur_model", ms.BLUR),
+                          ("subpixel", ms.SUBPX), ("still_lock", ms.LOCK), ("pot_from_path", ms.POTPATH),
+                          ("recovery", ms.RECOVER)):
+            if getattr(params, name):
+                flags |= bit
+        cfg = np.zeros(ms.P_GEO)
+        cfg[ms.P_ALPHA] = params.alpha
+        cfg[ms.P_HFOUND] = params.h_found
+        cfg[ms.P_HLOST] = params.h_lost
+        cfg[ms.P_RSMIN] = params.narrow_radius_px
+        cfg[ms.P_RSSPEED] = params.narrow_radius_per_speed
+        cfg[ms.P_SIGMIN] = params.sigma_min_px
+        cfg[ms.P_EXPOSURE] = params.exposure_fraction
+        cfg[ms.P_LOCKTOL] = params.lock_tolerance_px
+        cfg[ms.P_FLAGS] = flags
+        cfg[ms.P_GAP] = 1.0
+        cfg[ms.P_BLURW] = params.blur_weight
+        cfg[ms.P_POTN] = params.pot_confirm_frames
+        cfg[ms.P_CONTACT] = params.contact_margin_px
+        cfg[ms.P_GROW] = params.recovery_growth
+        cfg[ms.P_SINK] = 1.0 / ppm
+        cfg[ms.P_SIGWIDE] = max(params.cue_exploration_radius_px, params.other_exploration_radius_px)
+        self.cfg = np.ascontiguousarray(np.concatenate([cfg, geo_block(params, geom)]))
+        self.ctr = np.zeros(4, np.int64)
+        self.ctr[0] = rng_state(seed)[0]
+        self.sat = np.zeros((h + 1, w + 1, C_MAX), np.int32)
+        self.memo = np.zeros((h, w, 3))
+        self.memo[:, :, 2] = bins0
+        self.out = np.zeros((nb, ms.NO))
+        self.out[:, ms.O_X] = self.ball_f[:, ms.F_X]
+        self.out[:, ms.O_Y] = self.ball_f[:, ms.F_Y]
+        self.out[:, ms.O_H] = 1.0
+        self.out[:, ms.O_FOUND] = 1.0
+
+    def step(self, frame: np.ndarray, gap: int) -> None:
+        self.cfg[ms.P_GAP] = float(gap)
+        ms._shipped_frame(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.ctr,
+                          self.sat, self.memo, self.out)
+
+    def _out_block(self) -> np.ndarray:
+        o = self.out
+        return np.column_stack([o[:, ms.O_X], o[:, ms.O_Y], o[:, ms.O_Z], o[:, ms.O_POTTED], o[:, ms.O_UNCERTAIN]])
+
+    def _swaps_this_frame(self) -> int:
+        return int(self.ball_i[:, ms.I_SWAP].sum())
+
+    def _stack(self) -> np.ndarray:
+        data = super()._stack().copy()
+        if self.params.recovery:
+            _fill_gaps(data)
+        return data
+
+
+def _fill_gaps(data: np.ndarray) -> None:
+    """In place: positions of uncertain runs between two sightings interpolated linearly; the
+    lost run before a pot marked potted (the ball vanished into the pocket when it was lost)."""
+    nf, nb, _ = data.shape
+    for i in range(nb):
+        unc = data[:, i, 4] > 0.5
+        pot = data[:, i, 3] > 0.5
+        f = 0
+        while f < nf:
+            if not unc[f]:
+                f += 1
+                continue
+            g = f
+            while g < nf and unc[g]:
+                g += 1
+            if g < nf and pot[g]:
+                data[f:g, i, 3] = 1.0
+                data[f:g, i, 4] = 0.0
+                data[f:g, i, 0:3] = data[g, i, 0:3]
+            elif f > 0 and g < nf:
+                a = data[f - 1, i, 0:2]
+                b = data[g, i, 0:2]
+                t = (np.arange(f, g) - (f - 1)) / float(g - (f - 1))
+                data[f:g, i, 0:2] = a + t[:, None] * (b - a)
+            f = g

@@ -1,0 +1,239 @@
+"""Shipped MOLT search kernels (SAT scoring, population search, sub-pixel refinement) against
+slow NumPy references that count pixels directly."""
+import numpy as np
+import pytest
+
+from molt_core import molt_kernels as mk
+from molt_core import molt_search as msr
+from molt_core.geometry import nominal_geometry
+from test_molt_kernels import ref_disc, ref_rng
+
+LUT = mk.bgr_bin_lut()
+
+
+def ref_bins(frame):
+    idx = ((frame[..., 0].astype(np.int64) >> 3) << 10) | ((frame[..., 1].astype(np.int64) >> 3) << 5) | (frame[..., 2].astype(np.int64) >> 3)
+    return LUT[idx]
+
+
+def make_tab(model_bins, sqrtp, fg_bins=(), like=None):
+    tab = np.zeros((msr.N_TAB, mk.N_BINS))
+    tab[msr.T_SLOT, :] = -1
+    for j, b in enumerate(model_bins):
+        tab[msr.T_SLOT, b] = j
+        tab[msr.T_SQRTP, j] = sqrtp[j]
+    for b in fg_bins:
+        tab[msr.T_FG, b] = 1.0
+    if like is not None:
+        tab[msr.T_LIKE] = like
+    return tab
+
+
+def random_frame(seed, h=48, w=64):
+    rng = np.random.default_rng(seed)
+    palette = np.array([[40, 120, 30], [30, 30, 200], [220, 220, 220], [20, 160, 200], [10, 10, 10]], np.uint8)
+    return np.ascontiguousarray(palette[rng.integers(0, len(palette), (h, w))])
+
+
+def ref_window_score(bins, tab, k, x0, y0, x1, y1, sx, sy, half):
+    wx0, wx1 = max(sx - half, x0), min(sx + half + 1, x1)
+    wy0, wy1 = max(sy - half, y0), min(sy + half + 1, y1)
+    win = bins[wy0:wy1, wx0:wx1]
+    if win.size == 0:
+        return 0.0, 0.0
+    slots = tab[msr.T_SLOT][win]
+    bc = sum(tab[msr.T_SQRTP, j] * np.sqrt(np.sum(slots == j) / win.size) for j in range(k))
+    return min(bc, 1.0), float(np.mean(tab[msr.T_FG][win] > 0.5))
+
+
+def test_sat_window_scores_match_direct_counts():
+    frame = random_frame(0)
+    bins = ref_bins(frame)
+    present = np.unique(bins)
+    model = list(present[:3])
+    tab = make_tab(model, np.sqrt([0.5, 0.3, 0.2]), fg_bins=present[1:])
+    k = 3
+    sat = np.zeros((49, 65, msr.C_MAX), np.int32)
+    x0, y0, x1, y1 = 5, 4, 50, 40
+    msr.build_sat(frame, LUT, tab, k, x0, y0, x1, y1, sat)
+    for sx, sy, half in [(10, 10, 3), (27, 20, 5), (6, 5, 2), (48, 38, 4), (30, 30, 0)]:
+        got = msr.window_score(sat, tab, k, x0, y0, x1 - x0, y1 - y0, sx, sy, half)
+        want = ref_window_score(bins, tab, k, x0, y0, x1, y1, sx, sy, half)
+        np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_disc_table_is_uniform_in_the_unit_disc():
+    d = np.hypot(msr.DISC[:, 0], msr.DISC[:, 1])
+    assert msr.DISC.shape == (1 << msr.DISC_BITS, 2) and d.max() <= 1.0
+    assert abs(np.mean(d < 0.5) - 0.25) < 0.02 and abs(np.mean(msr.DISC[:, 0] > 0) - 0.5) < 0.02
+    state = [int(mk.rng_state(20240601)[0])]
+    want = np.array([ref_disc(state, 1.0) for _ in range(5)])
+    np.testing.assert_allclose(msr.DISC[:5], want, atol=1e-12)
+
+
+def test_site_zone_matches_table_geometry():
+    geom = nominal_geometry((640, 480), (1854.0, 935.0), 0.2833)
+    pockets = np.array([[0.0, 0.0, 43.0], [1854.0, 935.0, 43.0], [927.0, 0.0, 45.0]])
+    geo = np.concatenate([[1854.0, 935.0], geom.h_px_to_mm().ravel(), [3], pockets.ravel()])
+    rng = np.random.default_rng(1)
+    pts = rng.uniform([0, 0], [640, 480], (400, 2))
+    mm = geom.px_to_mm(pts)
+    for (x, y), (mx, my) in zip(pts, mm):
+        want = 0 if (20 <= mx <= 1834 and 20 <= my <= 915) else (
+            1 if any(np.hypot(mx - p[0], my - p[1]) <= p[2] for p in pockets) else -1)
+        assert msr.site_zone(geo, x, y, 20.0) == want
+        gx, gy = msr.to_mm(geo[2:11], x, y)
+        assert gx == pytest.approx(mx, abs=1e-6) and gy == pytest.approx(my, abs=1e-6)
+
+
+def ref_search(frame, tab, ball, geo, state, excl, memo_ref):
+    """The population search written out: no SAT, no memo, windows counted directly."""
+    k, half, off, n = (int(v) for v in ball[:4])
+    cx, cy, rs, sigma, alpha, vx, vy, blur_w, margin, use_fg = ball[4:14]
+    h, w = frame.shape[:2]
+    bins = ref_bins(frame)
+    sx0, sx1 = max(int(np.floor(cx - rs)), 0), min(int(np.ceil(cx + rs)) + 1, w)
+    sy0, sy1 = max(int(np.floor(cy - rs)), 0), min(int(np.ceil(cy + rs)) + 1, h)
+    x0, x1 = max(sx0 - half, 0), min(sx1 + half, w)
+    y0, y1 = max(sy0 - half, 0), min(sy1 + half, h)
+    bests = [(ball[16 + 2 * j] + vx, ball[17 + 2 * j] + vy) for j in range(3)]
+    scored = []
+    for t in range(n):
+        if t < 3:
+            px, py = bests[t]
+        else:
+            j = 0 if t < n * 0.5 else (1 if t < n * 0.8 else 2)
+            q = ref_rng(state) & msr.DISC_MASK
+            px, py = bests[j][0] + msr.DISC[q, 0] * rs, bests[j][1] + msr.DISC[q, 1] * rs
+        ix = min(max(int(np.floor(px + 0.5)), sx0), sx1 - 1)
+        iy = min(max(int(np.floor(py + 0.5)), sy0), sy1 - 1)
+        hv = 0.0
+        if not any((ix - e[0]) ** 2 + (iy - e[1]) ** 2 < e[2] ** 2 for e in excl):
+            zone = msr.site_zone(geo, float(ix), float(iy), margin)
+            if zone >= 0:
+                bc, fg = ref_window_score(bins, tab, k, x0, y0, x1, y1, ix, iy, half)
+                hv = max(bc, blur_w * fg) if use_fg > 0.5 else bc
+                if zone == 1:
+                    win = bins[max(iy - half, 0):iy + half + 1, max(ix - half, 0):ix + half + 1]
+                    ref = memo_ref[max(iy - half, 0):iy + half + 1, max(ix - half, 0):ix + half + 1]
+                    hv *= float(np.mean(win != ref))
+        tot = alpha * hv + (1 - alpha) * np.exp(-((ix - cx) ** 2 + (iy - cy) ** 2) / (2 * sigma ** 2))
+        scored.append((tot, t, ix, iy, hv))
+    # best distinct sites, first occurrence of a site wins ties, earlier trackers first
+    seen = {}
+    for tot, t, ix, iy, hv in scored:
+        if (ix, iy) not in seen:
+            seen[(ix, iy)] = (tot, t, hv)
+    ranked = sorted(seen.items(), key=lambda kv: (-kv[1][0], kv[1][1]))
+    return ranked
+
+
+@pytest.mark.parametrize("use_fg,excl", [(0.0, []), (1.0, [(30.0, 22.0, 4.0)])])
+def test_search_population_matches_reference(use_fg, excl):
+    frame = random_frame(2)
+    frame[18:27, 26:35] = (30, 30, 200)  # a red "ball" about (30, 22)
+    geom = nominal_geometry((64, 48), (1854.0, 935.0), 0.03)
+    geo = np.concatenate([[1854.0, 935.0], geom.h_px_to_mm().ravel(), [0]])
+    bins = ref_bins(frame)
+    red_bin = int(bins[22, 30])
+    tab = make_tab([red_bin, int(bins[0, 0])], [np.sqrt(0.9), np.sqrt(0.1)], fg_bins=[red_bin])
+    ball = np.zeros(22)
+    ball[:14] = (2, 3, 0, 60, 28.3, 21.6, 6.0, 3.0, 0.5, 0.4, -0.2, 0.8, 1.0, use_fg)
+    ball[16:22] = (29.0, 22.0, 27.0, 21.0, 31.0, 23.0)
+    ctr = np.zeros(4, np.int64)
+    ctr[0] = mk.rng_state(11)[0]
+    state = [int(ctr[0])]
+    sat = np.zeros((49, 65, msr.C_MAX), np.int32)
+    memo = np.zeros((48, 64, 3))
+    memo[:, :, 2] = bins
+    ex = np.asarray(excl, dtype=np.float64).reshape(-1, 3)
+    want = ref_search(frame, tab, ball.copy(), geo, state, excl, memo[:, :, 2])
+    x, y, h, tot = msr.search_population(frame, LUT, tab, ball, geo, ctr, sat, memo, ex)
+    (wx, wy), (wtot, _t, wh) = want[0]
+    assert (x, y) == (wx, wy)
+    assert h == pytest.approx(wh, abs=1e-12) and tot == pytest.approx(wtot, abs=1e-12)
+    assert [tuple(ball[16 + 2 * j:18 + 2 * j]) for j in range(3)] == [site for site, _ in want[:3]]
+    assert int(ctr[0]) == state[0]
+    if excl:
+        assert (x - 30.0) ** 2 + (y - 22.0) ** 2 >= 16.0
+    else:
+        assert abs(x - 30) <= 2 and abs(y - 22) <= 1
+
+
+def ref_refine(frame, weights, cx, cy, radius, svx, svy, others, iters):
+    bins = ref_bins(frame)
+    h, w = bins.shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
+    x, y = cx, cy
+    rr = radius + 1.5
+    hx, hy = svx / 2, svy / 2
+    seg2 = hx * hx + hy * hy
+    mass = 0.0
+    for _ in range(iters):
+        ux, uy = xx - x, yy - y
+        if seg2 > 0:
+            t = np.clip((ux * hx + uy * hy) / seg2, -1, 1)
+            ex, ey = ux - t * hx, uy - t * hy
+        else:
+            ex, ey = ux, uy
+        d2 = ex * ex + ey * ey
+        wgt = weights[bins] * (d2 <= rr * rr)
+        for ox, oy in others:
+            wgt = wgt * ~((xx - ox) ** 2 + (yy - oy) ** 2 < d2)
+        mass = wgt.sum()
+        if mass <= 0:
+            return cx, cy, 0.0
+        nx, ny = (wgt * xx).sum() / mass, (wgt * yy).sum() / mass
+        d = np.hypot(nx - cx, ny - cy)
+        if d > radius + 1.0:
+            nx, ny = cx + (nx - cx) * (radius + 1.0) / d, cy + (ny - cy) * (radius + 1.0) / d
+        moved = abs(nx - x) + abs(ny - y)
+        x, y = nx, ny
+        if moved < 0.01:
+            break
+    return x, y, mass
+
+
+def _disc_frame(centres, radius, h=60, w=80, streak=(0.0, 0.0)):
+    frame = np.zeros((h, w, 3), np.uint8)
+    frame[:] = (40, 130, 30)
+    yy, xx = np.mgrid[0:h, 0:w]
+    for cx, cy in centres:
+        for s in np.linspace(-0.5, 0.5, 9):
+            px, py = cx + s * streak[0], cy + s * streak[1]
+            frame[(xx - px) ** 2 + (yy - py) ** 2 <= radius ** 2] = (30, 30, 210)
+    return frame
+
+
+def test_refine_centre_matches_reference_and_finds_the_centre():
+    frame = _disc_frame([(30.3, 25.6)], 6.5)
+    geom = nominal_geometry((80, 60), (1854.0, 935.0), 0.04)
+    geo = np.concatenate([[1854.0, 935.0], geom.h_px_to_mm().ravel(), [0]])
+    bins = ref_bins(frame)
+    weights = np.zeros(mk.N_BINS)
+    weights[bins[25, 30]] = 1.0
+    got = msr.refine_centre(frame, LUT, weights, geo, 28.0, 27.0, 6.5, 0.0, 0.0, np.zeros((0, 2)), 6)
+    want = ref_refine(frame, weights, 28.0, 27.0, 6.5, 0.0, 0.0, [], 6)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert abs(got[0] - 30.3) < 0.2 and abs(got[1] - 25.6) < 0.2
+
+
+def test_refine_splits_touching_balls_and_follows_a_streak():
+    frame = _disc_frame([(30.0, 30.0), (43.0, 30.0)], 6.5)
+    geom = nominal_geometry((80, 60), (1854.0, 935.0), 0.04)
+    geo = np.concatenate([[1854.0, 935.0], geom.h_px_to_mm().ravel(), [0]])
+    bins = ref_bins(frame)
+    weights = np.zeros(mk.N_BINS)
+    weights[bins[30, 30]] = 1.0
+    others = np.array([[43.0, 30.0]])
+    got = msr.refine_centre(frame, LUT, weights, geo, 31.5, 30.0, 6.5, 0.0, 0.0, others, 6)
+    want = ref_refine(frame, weights, 31.5, 30.0, 6.5, 0.0, 0.0, others, 6)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert abs(got[0] - 30.0) < 0.3
+    alone = msr.refine_centre(frame, LUT, weights, geo, 31.5, 30.0, 6.5, 0.0, 0.0, np.zeros((0, 2)), 6)
+    assert alone[0] > got[0] + 0.5  # without the neighbour's exclusion it is pulled across
+    streak = _disc_frame([(40.0, 30.0)], 6.0, streak=(16.0, 0.0))
+    got = msr.refine_centre(streak, LUT, weights, geo, 37.0, 31.0, 6.0, 16.0, 0.0, np.zeros((0, 2)), 6)
+    want = ref_refine(streak, weights, 37.0, 31.0, 6.0, 16.0, 0.0, [], 6)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert abs(got[0] - 40.0) < 0.3 and abs(got[1] - 30.0) < 0.3
