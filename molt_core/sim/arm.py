@@ -133,49 +133,43 @@ class ArmRig:
         return out
 
 
-def _ellipse_poly(camera: SimCamera, c3: np.ndarray, a3: np.ndarray, minor_mm: float, n: int = 20) -> np.ndarray:
-    ax = a3[:2] - c3[:2]
-    ln = float(np.hypot(*ax))
-    ax = ax / max(ln, 1e-9)
-    pr = np.array([-ax[1], ax[0]])
-    ang = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
-    pts = c3[None, :2] + np.outer(np.cos(ang) * ln, ax) + np.outer(np.sin(ang) * minor_mm / 2.0, pr)
-    return camera.project(np.column_stack([pts, np.full(n, -c3[2])]))
-
-
 _CAP_N = 6
 _CAP_ANG = np.concatenate([np.linspace(np.pi / 2, 3 * np.pi / 2, _CAP_N), np.linspace(-np.pi / 2, np.pi / 2, _CAP_N)])
+_ELL_ANG = np.linspace(0.0, 2.0 * np.pi, 20, endpoint=False)
 
 
-def _capsule_poly(camera: SimCamera, p0: np.ndarray, p1: np.ndarray, w0: float, w1: float) -> np.ndarray:
+def _outline(kind: str, ends: np.ndarray, widths: np.ndarray, scale: float) -> np.ndarray:
+    """(N, 3) world outline (x, y, z down) of a part, its widths (and an ellipse's length)
+    multiplied by scale."""
+    p0, p1 = ends[0], ends[1]
     ax = p1[:2] - p0[:2]
     ln = float(np.hypot(*ax))
     ax = ax / max(ln, 1e-9)
     pr = np.array([-ax[1], ax[0]])
-    half = np.repeat([w0 / 2.0, w1 / 2.0], _CAP_N)
+    if kind == "ellipse":
+        xy = p0[None, :2] + np.outer(np.cos(_ELL_ANG) * ln * scale, ax) + np.outer(np.sin(_ELL_ANG) * widths[0] * scale / 2.0, pr)
+        return np.column_stack([xy, np.full(len(xy), -p0[2])])
+    half = np.repeat([widths[0] * scale / 2.0, widths[1] * scale / 2.0], _CAP_N)
     centre = np.repeat([p0, p1], _CAP_N, axis=0)
     xy = centre[:, :2] + np.outer(np.cos(_CAP_ANG) * half, ax) + np.outer(np.sin(_CAP_ANG) * half, pr)
-    return camera.project(np.column_stack([xy, -centre[:, 2]]))
+    return np.column_stack([xy, -centre[:, 2]])
 
 
-def part_polygons(camera: SimCamera, parts, width_scale: float = 1.0) -> List[Tuple[np.ndarray, Tuple[int, int, int]]]:
-    """Project parts into (N, 2) pixel polygons with their colours."""
-    out = []
-    for kind, ends, widths, colour in parts:
-        if kind == "ellipse":
-            poly = _ellipse_poly(camera, ends[0], ends[1], widths[0] * width_scale)
-            if width_scale != 1.0:
-                c = poly.mean(axis=0)
-                poly = c + (poly - c) * width_scale
-        else:
-            poly = _capsule_poly(camera, ends[0], ends[1], widths[0] * width_scale, widths[1] * width_scale)
-        out.append((poly, colour))
-    return out
+def _project_all(camera: SimCamera, outlines: List[np.ndarray]) -> List[np.ndarray]:
+    """Project many outlines with one camera call."""
+    if not outlines:
+        return []
+    px = camera.project(np.concatenate(outlines, axis=0))
+    cuts = np.cumsum([len(o) for o in outlines])[:-1]
+    return np.split(px, cuts)
 
 
 def _fill(img: np.ndarray, poly: np.ndarray, colour) -> None:
     pts = np.round(poly * 16.0).astype(np.int32).reshape(-1, 1, 2)
     cv2.fillPoly(img, [pts], colour, cv2.LINE_AA, 4)
+
+
+SHADE_SCALES = (1.0, 0.6, 0.22)
 
 
 def draw_player(img: np.ndarray, camera: SimCamera, parts, mask: Optional[np.ndarray] = None) -> None:
@@ -184,32 +178,41 @@ def draw_player(img: np.ndarray, camera: SimCamera, parts, mask: Optional[np.nda
     if not parts:
         return
     h, w = img.shape[:2]
-    shadow_parts = []
-    for kind, ends, widths, colour in parts:
+    outlines = []
+    cx, cy = camera.centre_mm[0], camera.centre_mm[1]
+    for kind, ends, widths, _ in parts:
         e = ends.copy()
-        for j in range(2):
-            hgt = e[j, 2]
-            # lamps above the table: the shadow falls below the part, pushed outwards a little
-            e[j, 0] += 0.12 * hgt * np.sign(e[j, 0] - camera.centre_mm[0])
-            e[j, 1] += 0.12 * hgt * np.sign(e[j, 1] - camera.centre_mm[1])
-            e[j, 2] = 0.0
-        shadow_parts.append((kind, e, widths * 1.1, colour))
-    small = np.zeros((h // 2 + 1, w // 2 + 1), np.uint8)
-    for poly, _ in part_polygons(camera, shadow_parts):
-        _fill(small, poly * 0.5, 255)
-    ys, xs = np.nonzero(small)
-    if len(xs):
-        blur = cv2.GaussianBlur(small, (0, 0), 5.0)
-        sh = cv2.resize(blur, (w, h), interpolation=cv2.INTER_LINEAR)
-        y0, y1 = max(0, 2 * ys.min() - 30), min(h, 2 * ys.max() + 30)
-        x0, x1 = max(0, 2 * xs.min() - 30), min(w, 2 * xs.max() + 30)
-        f = 1.0 - 0.45 * sh[y0:y1, x0:x1, None].astype(np.float32) / 255.0
+        hgt = e[:, 2].copy()
+        # lamps above the table: the shadow falls below the part, pushed outwards a little
+        e[:, 0] += 0.12 * hgt * np.sign(e[:, 0] - cx)
+        e[:, 1] += 0.12 * hgt * np.sign(e[:, 1] - cy)
+        e[:, 2] = 0.0
+        outlines.append(_outline(kind, e, widths, 1.1))
+    for kind, ends, widths, _ in parts:
+        for sc in SHADE_SCALES:
+            outlines.append(_outline(kind, ends, widths, sc))
+    polys = _project_all(camera, outlines)
+    n = len(parts)
+    shadow_polys = polys[:n]
+    allpts = np.concatenate(shadow_polys, axis=0)
+    blur_px = 10.0
+    x0 = int(max(0, np.floor(allpts[:, 0].min() - 3 * blur_px)))
+    y0 = int(max(0, np.floor(allpts[:, 1].min() - 3 * blur_px)))
+    x1 = int(min(w, np.ceil(allpts[:, 0].max() + 3 * blur_px)))
+    y1 = int(min(h, np.ceil(allpts[:, 1].max() + 3 * blur_px)))
+    if x1 - x0 >= 4 and y1 - y0 >= 4:
+        sw, sh = (x1 - x0 + 1) // 2, (y1 - y0 + 1) // 2
+        small = np.zeros((sh, sw), np.uint8)
+        for poly in shadow_polys:
+            _fill(small, (poly - (x0, y0)) * 0.5, 255)
+        small = cv2.GaussianBlur(small, (0, 0), blur_px / 2.0)
+        big = cv2.resize(small, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)
+        f = 1.0 - (0.45 / 255.0) * big[:, :, None].astype(np.float32)
         img[y0:y1, x0:x1] = (img[y0:y1, x0:x1] * f + 0.5).astype(np.uint8)
-    for (poly, colour), (poly_in, _), (poly_hi, _) in zip(part_polygons(camera, parts), part_polygons(camera, parts, 0.6),
-                                                         part_polygons(camera, parts, 0.22)):
-        base = tuple(int(c * 0.72) for c in colour)
-        _fill(img, poly, base)
-        _fill(img, poly_in, tuple(int(c) for c in colour))
-        _fill(img, poly_hi, tuple(int(min(255, c * 1.18 + 8)) for c in colour))
+    for k, (_, _, _, colour) in enumerate(parts):
+        outer, inner, hi = polys[n + 3 * k: n + 3 * k + 3]
+        _fill(img, outer, tuple(int(c * 0.72) for c in colour))
+        _fill(img, inner, tuple(int(c) for c in colour))
+        _fill(img, hi, tuple(int(min(255, c * 1.18 + 8)) for c in colour))
         if mask is not None:
-            _fill(mask, poly, 255)
+            _fill(mask, outer, 255)

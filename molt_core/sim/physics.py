@@ -289,8 +289,8 @@ def _integrate(pos, vel, roll, act, rad, geo, segs, pockets, prm, every,
         for i in range(n):
             if moving[i]:
                 any_moving = True
-        if not any_moving or t >= t_max or n_out >= out_pos.shape[0]:
-            break
+        if (not any_moving and step % every == 0) or t >= t_max or n_out >= out_pos.shape[0]:
+            break  # (the last sample, taken above, shows every ball still)
         # --- event-driven linear motion inside [t, t + dt] ---
         rem = dt
         t_in = t

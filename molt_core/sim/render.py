@@ -20,6 +20,7 @@ from molt_core.table import Modality
 
 LAMP_HEIGHT_MM = 1000.0
 ROLLING_READOUT_S = 0.028
+SHADOW_SUBSAMPLES = 6
 
 
 def choose_camera(modality: Modality, frame_size: Tuple[int, int], tier: TierParams, rng: np.random.Generator) -> SimCamera:
@@ -70,6 +71,7 @@ class SceneRenderer:
         pad = 24
         self.noise = rng.standard_normal((2, h + pad, w + pad, 3)).astype(np.float32) if tier.noise_sigma > 0 else np.zeros((2, h + pad, w + pad, 3), np.float32)
         self._pad = pad
+        self.shadow_strength = 0.42
 
     # ----- static light -----
     def _gain_map(self, rng: np.random.Generator) -> np.ndarray:
@@ -159,7 +161,10 @@ class SceneRenderer:
         filled with 255 where the player covers the table."""
         img = self.static.copy()
         balls, shadows, shade = self.ball_layers(centres_mm, vis, bright, shrink)
-        kernels.draw_shadows(img, shadows, np.ascontiguousarray(vis * bright, dtype=np.float64), 0.42)
+        S = shadows.shape[1]
+        sub = np.unique(np.linspace(0, S - 1, min(S, SHADOW_SUBSAMPLES)).round().astype(int))  # shadows are soft
+        kernels.draw_shadows(img, np.ascontiguousarray(shadows[:, sub]), np.ascontiguousarray((vis * bright)[:, sub], dtype=np.float64),
+                             self.shadow_strength)
         kernels.draw_balls(img, balls, shade, self.albedo)
         if player_parts:
             draw_player(img, self.camera, player_parts, mask)

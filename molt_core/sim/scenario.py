@@ -221,6 +221,29 @@ def _legal_targets(modality: Modality, on: np.ndarray, cue: int) -> List[int]:
     return cand
 
 
+def _break_target(modality: Modality, pos: np.ndarray, on: np.ndarray, targets: List[int], cue: int, rad: np.ndarray,
+                  rng: np.random.Generator) -> Tuple[int, float]:
+    """(object ball, cut fraction) of a break-off. Snooker: thin on an end red of the back row,
+    on the cue ball's side; blackball: full on the apex ball; carom: a half-ball hit."""
+    w = pos[cue]
+    if modality.name == "snooker":
+        back_x = max(pos[i, 0] for i in targets)
+        row = [i for i in targets if pos[i, 0] > back_x - rad[i]]
+        side = 1.0 if w[1] >= modality.table.width_mm / 2.0 else -1.0
+        end = max(row, key=lambda i: side * pos[i, 1])
+        # the thin contact on the outside of that red: positive cut fraction is to the left of
+        # the line of aim, so pick the sign that keeps the cue ball outside the pack
+        aim = pos[end] - w
+        left = np.array([-aim[1], aim[0]])
+        sign = 1.0 if left[1] * side > 0 else -1.0
+        return int(end), float(sign * rng.uniform(0.75, 0.9))
+    d = [float(np.hypot(*(pos[i] - w))) for i in targets]
+    nearest = int(targets[int(np.argmin(d))])
+    if modality.name == "blackball":
+        return nearest, float(rng.uniform(-0.08, 0.08))
+    return nearest, float(rng.choice([-1.0, 1.0]) * rng.uniform(0.3, 0.6))
+
+
 def choose_strike(modality: Modality, pos: np.ndarray, on: np.ndarray, rng: np.random.Generator,
                   speed_mps: Tuple[float, float], is_break: bool = False) -> Strike:
     """Aim the cue ball at an object ball (a pot when one is on, else a cut or a break-off).
@@ -263,15 +286,13 @@ def choose_strike(modality: Modality, pos: np.ndarray, on: np.ndarray, rng: np.r
             options.append((cosc, ti, k, aim / da))
     if is_break or not options:
         ti = int(targets[int(rng.integers(len(targets)))])
+        cut = rng.uniform(-0.6, 0.6)
         if is_break:
-            # break-off: the nearest ball of the pack, hit nearly full
-            d = [float(np.hypot(*(pos[i] - w))) for i in targets]
-            ti = int(targets[int(np.argmin(d))])
+            ti, cut = _break_target(modality, pos, on, targets, cue, rad, rng)
             roll = float(rng.uniform(-0.2, 0.3))
         o = pos[ti]
         aim = o - w
         da = float(np.hypot(*aim))
-        cut = rng.uniform(-0.6, 0.6) * (0.3 if is_break else 1.0)
         off = cut * (rad[ti] + rad[cue])
         perp = np.array([-aim[1], aim[0]]) / da
         aim_pt = o + perp * off
