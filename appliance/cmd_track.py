@@ -1,0 +1,243 @@
+"""``molt track SOURCE --modality M [--config FILE] --out shot.json [--x3d shot.x3d]
+[--paper-faithful] [--seed N]``: track a recorded shot and write its shot file (and X3D).
+
+SOURCE is a video file, a folder of frames, a raw BGR.dat, or any source URL with an end
+(``file:``, ``frames:``, ``bgrdat:``, ``synth:...`` for one simulated shot). The outputs are
+written atomically (temporary file, fsync, rename) once everything succeeded, so an error
+never leaves a partial file behind.
+"""
+import argparse
+import json
+import logging
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from appliance.config import MoltConfig, build_lens, build_modality, load_config
+from appliance.errors import MoltError
+from appliance.sources import FrameSource, open_source, parse_url
+from molt_core.table import MODALITIES, Modality
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("source", metavar="SOURCE", help="video file, folder of frames, BGR.dat, or a source URL")
+    parser.add_argument("--modality", "-m", default=None,
+                        help="blackball, carom or snooker (default: the config's game.modality)")
+    parser.add_argument("--config", "-c", default=None, metavar="FILE", help="config file (TOML)")
+    parser.add_argument("--out", "-o", required=True, metavar="shot.json", help="the shot file to write (molt-shot/1)")
+    parser.add_argument("--x3d", default=None, metavar="shot.x3d", help="also write the X3D reconstruction")
+    parser.add_argument("--paper-faithful", action="store_true", help="MOLT exactly as the paper describes it")
+    parser.add_argument("--seed", type=int, default=None, help="tracker random seed (default: the config's)")
+
+
+def _config(args: argparse.Namespace) -> Tuple[MoltConfig, Modality]:
+    cfg = load_config(args.config) if args.config else MoltConfig()
+    game = cfg.game
+    if args.modality is not None:
+        if args.modality not in MODALITIES and game.balls is None:
+            raise MoltError(f"--modality {args.modality!r}: unknown modality; allowed: {', '.join(MODALITIES)} "
+                            f"(or a config file with [game] balls for a custom game)")
+        game = game.model_copy(update={"modality": args.modality})
+    try:
+        modality = build_modality(game)
+    except ValueError as exc:
+        raise MoltError(f"{args.config or 'config'}: {exc}") from None
+    return cfg, modality
+
+
+def pipeline_options(cfg: MoltConfig, paper_faithful: bool = False, seed: Optional[int] = None):
+    """PipelineOptions from a config: lens, manual corners, tracker settings given in the file."""
+    from molt_core.pipeline import PipelineOptions
+    try:
+        lens = build_lens(cfg.lens)
+    except ValueError as exc:
+        raise MoltError(f"config: {exc}") from None
+    corners = tuple(tuple(c) for c in cfg.baize.corners_px) if cfg.baize.corners_px else None
+    return PipelineOptions(lens=lens, corners_px=corners, paper_faithful=paper_faithful or cfg.tracker.paper_faithful,
+                           seed=cfg.tracker.seed if seed is None else seed, tracker=tracker_overrides(cfg))
+
+
+def tracker_overrides(cfg: MoltConfig) -> Optional[Tuple[Tuple[str, Any], ...]]:
+    """The [tracker] numbers a config file sets explicitly, as MoltParams overrides (None if none).
+
+    Unset keys keep the parameters scaled to the table (the config's defaults are the paper's
+    figures at 640x480, which MoltParams already scales)."""
+    try:
+        from molt_core.molt import MoltParams
+        from dataclasses import fields
+        known = {f.name for f in fields(MoltParams)}
+    except (ImportError, TypeError):
+        return None
+    chosen = sorted(k for k in cfg.tracker.model_fields_set if k not in ("paper_faithful", "seed"))
+    out = []
+    for k in chosen:
+        if k not in known:
+            raise MoltError(f"[tracker] {k}: not a parameter of this tracker (it has: {', '.join(sorted(known))})")
+        out.append((k, getattr(cfg.tracker, k)))
+    return tuple(out) or None
+
+
+class _Progress:
+    """A one-line progress bar on stderr, only when stderr is a terminal."""
+
+    def __init__(self, total: Optional[int]) -> None:
+        self.total = total
+        self.enabled = sys.stderr.isatty()
+        self._last = 0.0
+
+    def __call__(self, done: int) -> None:
+        now = time.monotonic()
+        if not self.enabled or (now - self._last < 0.2 and done != self.total):
+            return
+        self._last = now
+        if self.total:
+            frac = min(done / self.total, 1.0)
+            bar = "#" * int(frac * 30)
+            sys.stderr.write(f"\rtracking [{bar:<30}] {done}/{self.total} frames")
+        else:
+            sys.stderr.write(f"\rtracking {done} frames")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _open(url: str, cfg: MoltConfig) -> FrameSource:
+    scheme, rest, query = parse_url(url)
+    if scheme == "synth" and "shots" not in query:
+        url = url + ("&" if "?" in url else "?") + "shots=1"
+    src = open_source(url, config=cfg.source)
+    if not src.finite:
+        src.close()
+        raise MoltError(f"{url}: a live source has no end; molt track needs a recording (molt run tracks live shots)")
+    return src
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def write_atomically(outputs: List[Tuple[str, bytes]]) -> None:
+    """Write every (path, bytes) through a temporary file in the same folder, fsync, then rename
+    them all; on any error nothing is left behind (renamed files are removed again)."""
+    temps: List[Tuple[str, str]] = []
+    done: List[str] = []
+    try:
+        for path, data in outputs:
+            folder = os.path.dirname(os.path.abspath(path))
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
+            temps.append((tmp, path))
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        for tmp, path in temps:
+            os.replace(tmp, path)
+            done.append(path)
+        for folder in {os.path.dirname(os.path.abspath(p)) for p, _ in outputs}:
+            dfd = os.open(folder, os.O_RDONLY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+    except OSError as exc:
+        for tmp, _ in temps:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        for path in done:
+            if os.path.exists(path):
+                os.unlink(path)
+        raise MoltError(f"{exc.filename or 'output'}: cannot write: {exc.strerror or exc}") from None
+
+
+def _check_out(path: str, flag: str) -> None:
+    folder = Path(path).resolve().parent
+    if not folder.is_dir():
+        raise MoltError(f"{flag} {path}: folder {folder} does not exist")
+    if Path(path).is_dir():
+        raise MoltError(f"{flag} {path}: is a folder, not a file")
+    if not os.access(folder, os.W_OK):
+        raise MoltError(f"{flag} {path}: folder {folder} is not writable")
+
+
+def track_source(url: str, cfg: MoltConfig, modality: Modality, options: Any, progress: bool = True) -> Tuple[Any, Any]:
+    """Run the pipeline over a finite source: (ShotTrack, ShotPipeline). MoltError on bad input."""
+    from molt_core.pipeline import ShotPipeline, still_image
+    src = _open(url, cfg)
+    bar = _Progress(getattr(src, "announced_frames", None) or getattr(src, "n_frames", None) or None) if progress else None
+    try:
+        head = []
+        while len(head) < options.still_frames:
+            f = src.read()
+            if f is None:
+                break
+            head.append(f.image)
+        if not head:
+            raise MoltError(f"{url}: no frames")
+        pipe = ShotPipeline(modality, src.fps, src.frame_size, options)
+        still = still_image(head)
+        try:
+            pipe.prepare(still)
+            pipe.start(still, 0)
+            done = 1
+            for img in head[1:]:
+                pipe.feed(img, done)
+                done += 1
+            del head
+            while True:
+                f = src.read()
+                if f is None:
+                    break
+                pipe.feed(f.image, f.index)
+                done = f.index + 1
+                if bar is not None:
+                    bar(done)
+            shot = pipe.finish()
+        except ValueError as exc:  # BaizeNotFound, TooFewBalls, inconsistent frames
+            raise MoltError(f"{url}: {exc}") from None
+    finally:
+        src.close()
+        if bar is not None:
+            bar.close()
+    shot.extra["source"] = url
+    return shot, pipe
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg, modality = _config(args)
+    _check_out(args.out, "--out")
+    if args.x3d:
+        _check_out(args.x3d, "--x3d")
+    if args.seed is not None and not (0 <= args.seed <= 2 ** 31 - 1):
+        raise MoltError(f"--seed={args.seed}: must be in [0, 2**31 - 1]")
+    options = pipeline_options(cfg, args.paper_faithful, args.seed)
+    shot, pipe = track_source(args.source, cfg, modality, options)
+    from molt_core.shot import shot_to_dict
+    outputs = [(args.out, (json.dumps(shot_to_dict(shot), default=_json_default, indent=1) + "\n").encode("utf-8"))]
+    if args.x3d:
+        from molt_core.x3d import shot_to_x3d
+        outputs.append((args.x3d, shot_to_x3d(pipe.smoothed or shot, modality).encode("utf-8")))
+    write_atomically(outputs)
+    q = shot.extra.get("quality", {})
+    n_potted = sum(1 for b in shot.balls if b.potted.any())
+    log.info("%s: %d frames, %d balls (%d potted), baize %s (confidence %.2f) -> %s%s", args.source, shot.n_frames,
+             len(shot.balls), n_potted, q.get("baize_source", "?"), q.get("baize_confidence", 0.0), args.out,
+             f", {args.x3d}" if args.x3d else "")
+    return 0

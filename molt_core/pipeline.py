@@ -1,0 +1,294 @@
+"""The offline pipeline: frames of a shot in, every ball's path out (paper Procedures 1-7).
+
+``ShotPipeline`` is driven by the caller, so the daemon can feed frames as they arrive and the
+offline path can stream a file without holding it in memory:
+
+1. ``prepare(still)``: the baize (``find_baize``, or manual corners) and the balls on it
+   (``detect_balls`` + ``identify_balls``) on a still frame before the strike.
+2. ``start(frame, index)``: the first frame of the shot; MOLT is reset with the detected balls.
+3. ``feed(frame, index)``: every following frame, one MOLT step each.
+4. ``finish()``: the ``ShotTrack`` (source pixels and table millimetres), with
+   ``extra["quality"]``, and the insights (``extra["events"]``, ``extra["summary"]``) and the
+   smoothed track (``self.smoothed``, what the X3D should replay) when ``molt_core.insights``
+   is available.
+
+With a lens model, every frame is undistorted before detection and tracking (the geometry and
+millimetres live in undistorted pixels) and positions are mapped back, so the shot file keeps
+source pixels. Table millimetres are the ball's contact point on the baize: the ball centre is
+``radius_mm`` above the baize, so its ray through the homography lands slightly outward of the
+contact point; that parallax is removed assuming the camera above the table's centre at
+``modality.camera.height_mm``.
+
+``track_frames`` is the whole offline path over an iterable of frames. No files, no logging
+set-up, no threads here.
+"""
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, Iterable, List, Optional, Tuple
+
+import cv2
+import numpy as np
+
+from molt_core.baize import find_baize
+from molt_core.detect import DetectionParams, detect_balls, identify_balls
+from molt_core.geometry import BaizeGeometry, LensModel, lens_or_none, order_corners
+from molt_core.molt import MoltParams, MoltTracker
+from molt_core.shot import BallTrack, ShotTrack
+from molt_core.table import Modality
+
+STILL_FRAMES = 5
+
+
+@dataclass(frozen=True)
+class PipelineOptions:
+    """How to run the pipeline.
+
+    lens: the camera's lens model (any resolution: it is scaled to the frames), or None.
+    corners_px: manual baize corners in source pixels (4 x (x, y), any order), overriding
+    segmentation. paper_faithful: MOLT exactly as the paper describes it (every improvement off).
+    seed: the tracker's random seed. detection: detection parameters (None: the defaults).
+    tracker: MoltParams fields to override after scaling (e.g. ``{"alpha": 0.6}``), or None.
+    still_frames: how many leading frames ``track_frames`` takes the median of for detection.
+    insights: run ``molt_core.insights.analyse_shot`` in ``finish()`` when it is available.
+    """
+
+    lens: Optional[LensModel] = None
+    corners_px: Optional[Tuple[Tuple[float, float], ...]] = None
+    paper_faithful: bool = False
+    seed: int = 0
+    detection: Optional[DetectionParams] = None
+    tracker: Optional[Tuple[Tuple[str, Any], ...]] = None
+    still_frames: int = STILL_FRAMES
+    insights: bool = True
+
+    def __post_init__(self) -> None:
+        if self.corners_px is not None and np.asarray(self.corners_px, dtype=np.float64).shape != (4, 2):
+            raise ValueError(f"PipelineOptions.corners_px must be four (x, y) pairs, got {self.corners_px!r}")
+        if not (1 <= self.still_frames <= 100):
+            raise ValueError(f"PipelineOptions.still_frames={self.still_frames} must be in [1, 100]")
+        if not (0 <= self.seed <= 2 ** 31 - 1):
+            raise ValueError(f"PipelineOptions.seed={self.seed} must be in [0, 2**31 - 1]")
+
+
+@dataclass(frozen=True)
+class TableState:
+    """What ``prepare`` found: the geometry (undistorted pixels) and the balls to track
+    (id, colour, x_px, y_px, radius_px in undistorted pixels)."""
+
+    geom: BaizeGeometry
+    balls: Tuple[Tuple[str, str, float, float, float], ...]
+    baize_source: str
+
+
+class ShotPipeline:
+    """One shot through detection and MOLT; see the module docstring for the call order.
+
+    modality: the game. fps: the source's frame rate (Hz). frame_size: (w, h) of the source
+    frames. Frames are (h, w, 3) uint8 BGR arrays of that size.
+    """
+
+    def __init__(self, modality: Modality, fps: float, frame_size: Tuple[int, int],
+                 options: Optional[PipelineOptions] = None) -> None:
+        if not (0.1 <= float(fps) <= 1000.0):
+            raise ValueError(f"fps={fps} must be in [0.1, 1000]")
+        w, h = int(frame_size[0]), int(frame_size[1])
+        if w < 16 or h < 16:
+            raise ValueError(f"frame_size={frame_size} must be at least 16x16")
+        self.modality = modality
+        self.fps = float(fps)
+        self.frame_size = (w, h)
+        self.options = options or PipelineOptions()
+        self.lens = lens_or_none(self.options.lens, self.frame_size)
+        self._maps = None
+        if self.lens is not None:
+            k = self.lens.k()
+            self._maps = cv2.initUndistortRectifyMap(k, self.lens.d(), None, k, self.frame_size, cv2.CV_16SC2)
+        self.state: Optional[TableState] = None
+        self.smoothed: Optional[ShotTrack] = None
+        self._tracker: Optional[MoltTracker] = None
+        self._first: Optional[int] = None
+        self._last: Optional[int] = None
+        self._params: Optional[MoltParams] = None
+
+    # --- frames ----------------------------------------------------------------------------
+
+    def _work(self, frame: np.ndarray) -> np.ndarray:
+        img = np.asarray(frame)
+        if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
+            raise ValueError(f"frames must be (h, w, 3) uint8 BGR, got {img.shape} {img.dtype}")
+        if (img.shape[1], img.shape[0]) != self.frame_size:
+            raise ValueError(f"frame is {img.shape[1]}x{img.shape[0]}, the pipeline was built for "
+                             f"{self.frame_size[0]}x{self.frame_size[1]}")
+        if self._maps is None:
+            return np.ascontiguousarray(img)
+        return cv2.remap(img, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
+
+    def _to_source(self, xy: np.ndarray) -> np.ndarray:
+        return xy if self.lens is None else self.lens.distort_points(xy)
+
+    # --- the four steps --------------------------------------------------------------------
+
+    def prepare(self, still_frame: np.ndarray) -> TableState:
+        """Baize and balls on a still frame (before the strike). Raises BaizeNotFound when no
+        baize is found, TooFewBalls when fewer balls than the modality allows are seen."""
+        img = self._work(still_frame)
+        table = self.modality.table
+        size_mm = (table.length_mm, table.width_mm)
+        if self.options.corners_px is not None:
+            c = np.asarray(self.options.corners_px, dtype=np.float64).reshape(4, 2)
+            if self.lens is not None:
+                c = self.lens.undistort_points(c)
+            geom = BaizeGeometry(tuple(map(tuple, order_corners(c).tolist())), size_mm, 1.0)
+            source = "manual"
+        else:
+            expected = self.modality.camera.px_per_mm(self.frame_size[0])
+            geom = find_baize(img, size_mm, expected_px_per_mm=expected)
+            source = "found"
+        dets = detect_balls(img, geom, self.modality, params=self.options.detection or DetectionParams())
+        ids = identify_balls(dets, self.modality)
+        balls = tuple((bid, d.colour, float(d.x_px), float(d.y_px), float(d.radius_px)) for bid, d in ids)
+        self.state = TableState(geom, balls, source)
+        return self.state
+
+    def tracker_params(self) -> MoltParams:
+        """MOLT parameters for this table: the paper's or the shipped ones, scaled to the
+        table's pixels per mm, with ``options.tracker`` overrides applied."""
+        if self.state is None:
+            raise RuntimeError("prepare() must be called before the tracker parameters are known")
+        ppm = self.state.geom.px_per_mm()
+        make = MoltParams.paper if self.options.paper_faithful else MoltParams.shipped
+        try:
+            params = make(self.modality, ppm, **dict(self.options.tracker or ()))
+        except TypeError as exc:
+            raise ValueError(f"tracker override: {exc}") from None
+        return params
+
+    def start(self, frame: np.ndarray, frame_index: int) -> None:
+        """The first frame of the shot: reset MOLT on it with the prepared balls."""
+        if self.state is None:
+            raise RuntimeError("prepare() must be called before start()")
+        self._params = self.tracker_params()
+        self._tracker = MoltTracker(self._params, seed=self.options.seed)
+        self._tracker.reset(self._work(frame), list(self.state.balls), self.state.geom, int(frame_index))
+        self._first = self._last = int(frame_index)
+        self.smoothed = None
+
+    def feed(self, frame: np.ndarray, frame_index: int) -> None:
+        """One frame after the start frame (indices increasing)."""
+        if self._tracker is None or self._last is None:
+            raise RuntimeError("start() must be called before feed()")
+        if int(frame_index) <= self._last:
+            raise ValueError(f"frame_index {frame_index} must be greater than the last one ({self._last})")
+        self._tracker.step(self._work(frame), int(frame_index))
+        self._last = int(frame_index)
+
+    def finish(self) -> ShotTrack:
+        """The tracked shot (see the module docstring)."""
+        if self._tracker is None or self.state is None or self._first is None or self._last is None:
+            raise RuntimeError("start() must be called before finish()")
+        geom = self.state.geom
+        result = self._tracker.result()
+        balls: List[BallTrack] = []
+        radius_px = {b[0]: b[4] for b in self.state.balls}
+        colours = {b[0]: b[1] for b in self.state.balls}
+        for bid, _, _, _, _ in self.state.balls:
+            tr = result[bid]
+            xy = np.asarray(tr.xy_px, dtype=np.float64).reshape(-1, 2)
+            mm = self._contact_mm(geom, xy, bid)
+            balls.append(BallTrack(bid, colours[bid], radius_px[bid], np.asarray(tr.frames), self._to_source(xy), mm,
+                                   np.asarray(tr.z_mm), np.asarray(tr.potted)))
+        corners_src = self._to_source(geom.corners())
+        quality: Dict[str, Any] = dict(self._tracker.quality())
+        quality.update({
+            "baize_source": self.state.baize_source,
+            "baize_confidence": float(geom.confidence),
+            "balls_detected": len(self.state.balls),
+            "balls_in_set": len(self.modality.balls),
+            "px_per_mm": float(geom.px_per_mm()),
+            "lens": self.lens is not None,
+            "mm_approximate": self.lens is None,
+            "paper_faithful": bool(self.options.paper_faithful),
+            "seed": int(self.options.seed),
+        })
+        shot = ShotTrack(self.modality.name, self.fps, self.frame_size, self._last - self._first + 1, corners_src,
+                         geom.size_mm, balls, {"quality": quality})
+        if self.options.insights:
+            self._insights(shot)
+        return shot
+
+    # --- helpers ---------------------------------------------------------------------------
+
+    def _contact_mm(self, geom: BaizeGeometry, xy_px: np.ndarray, ball_id: str) -> np.ndarray:
+        """(N, 2) undistorted px of ball centres -> (N, 2) table mm of the contact points."""
+        if len(xy_px) == 0:
+            return np.zeros((0, 2))
+        mm = geom.px_to_mm(xy_px)
+        try:
+            r = self.modality.ball(ball_id).radius_mm
+        except KeyError:
+            return mm
+        h = self.modality.camera.height_mm
+        nadir = np.array([self.modality.table.length_mm / 2.0, self.modality.table.width_mm / 2.0])
+        return nadir + (mm - nadir) * ((h - r) / h)
+
+    def _insights(self, shot: ShotTrack) -> None:
+        try:
+            from molt_core.insights import analyse_shot
+        except ImportError:
+            shot.extra["quality"]["insights"] = "unavailable"
+            return
+        smoothed, events, summary = analyse_shot(shot, self.modality)
+        shot.extra["events"] = events
+        shot.extra["summary"] = summary
+        self.smoothed = smoothed
+
+
+def _image(frame: Any) -> np.ndarray:
+    """A frame as given: an (h, w, 3) uint8 array, or anything with an ``image`` attribute."""
+    return np.asarray(getattr(frame, "image", frame))
+
+
+def still_image(frames: List[np.ndarray]) -> np.ndarray:
+    """The per-pixel median of a few (h, w, 3) uint8 frames (sensor noise and flicker removed)."""
+    if len(frames) == 1:
+        return frames[0]
+    return np.median(np.stack(frames), axis=0).astype(np.uint8)
+
+
+def track_frames(frames: Iterable[Any], modality: Modality, fps: float, options: Optional[PipelineOptions] = None,
+                 progress: Optional[Callable[[int], None]] = None) -> ShotTrack:
+    """The offline path: detection on the median of the first ``options.still_frames`` frames,
+    MOLT over every frame (frame 0 is the median still), the ShotTrack out.
+
+    frames: an iterable of (h, w, 3) uint8 BGR arrays (or objects with ``.image``), streamed.
+    progress: called with the number of frames done after each one. Raises ValueError on
+    inconsistent frames (BaizeNotFound / TooFewBalls are ValueErrors too).
+    """
+    opts = options or PipelineOptions()
+    it = iter(frames)
+    head: List[np.ndarray] = []
+    for f in it:
+        head.append(_image(f))
+        if len(head) >= opts.still_frames:
+            break
+    if not head:
+        raise ValueError("no frames to track")
+    h, w = head[0].shape[:2]
+    pipe = ShotPipeline(modality, fps, (w, h), opts)
+    still = still_image(head)
+    pipe.prepare(still)
+    pipe.start(still, 0)
+    done = 1
+    if progress is not None:
+        progress(done)
+    for img in head[1:]:
+        pipe.feed(img, done)
+        done += 1
+        if progress is not None:
+            progress(done)
+    head.clear()
+    for f in it:
+        pipe.feed(_image(f), done)
+        done += 1
+        if progress is not None:
+            progress(done)
+    return pipe.finish()

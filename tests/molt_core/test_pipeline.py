@@ -1,0 +1,171 @@
+"""The offline pipeline on rendered clips: shapes, geometry, the lens path, the streaming API,
+and bad input. Tracking accuracy proper is gated by tests/appliance/test_accuracy.py."""
+import numpy as np
+import pytest
+
+pytest.importorskip("molt_core.detect")
+pytest.importorskip("molt_core.molt")
+sim = pytest.importorskip("molt_core.sim")
+
+import cv2  # noqa: E402
+
+from molt_core.geometry import LensModel, order_corners  # noqa: E402
+from molt_core.metrics import evaluate_tracks  # noqa: E402
+from molt_core.pipeline import PipelineOptions, ShotPipeline, still_image, track_frames  # noqa: E402
+from molt_core.shot import shot_from_dict, shot_to_dict  # noqa: E402
+from molt_core.table import modality_preset  # noqa: E402
+
+N_FRAMES = 70      # enough for the strike and the first collisions, short enough to be quick
+
+
+@pytest.fixture(scope="module")
+def carom():
+    m = modality_preset("carom")
+    clip = sim.simulate_shot(m, 1, tier="clean")
+    return m, clip
+
+
+@pytest.fixture(scope="module")
+def carom_shot(carom):
+    m, clip = carom
+    return track_frames(clip.frames, m, clip.fps)
+
+
+def test_shot_shape_and_geometry(carom, carom_shot):
+    m, clip = carom
+    shot = carom_shot
+    assert shot.modality == "carom" and shot.fps == clip.fps and shot.frame_size == clip.frame_size
+    assert shot.n_frames == len(clip.frames)
+    assert sorted(b.id for b in shot.balls) == sorted(b.id for b in m.balls)
+    for b in shot.balls:
+        assert np.array_equal(b.frames, np.arange(len(clip.frames)))
+        assert b.xy_px.shape == (len(clip.frames), 2) and np.all(np.isfinite(b.xy_px))
+        assert b.radius_px == pytest.approx(clip.truth.ball(b.id).radius_px, rel=0.15)
+    # The baize found matches the rendered one, corners in the same order.
+    assert np.abs(np.asarray(shot.corners_px) - order_corners(clip.truth.corners_px)).max() < 8.0
+    assert tuple(shot.size_mm) == (m.table.length_mm, m.table.width_mm)
+    q = shot.extra["quality"]
+    assert q["baize_source"] == "found" and q["balls_detected"] == 3 and q["mm_approximate"] is True
+    # Round trip through the file format.
+    again = shot_from_dict(shot_to_dict(shot))
+    assert again.ball("white").xy_px == pytest.approx(shot.ball("white").xy_px, abs=1e-3)
+
+
+def test_balls_at_rest_are_where_the_truth_says(carom, carom_shot):
+    """At frame 0 every ball is still: its centre within 1 px of the truth."""
+    _, clip = carom
+    for b in carom_shot.balls:
+        t = clip.truth.ball(b.id)
+        assert np.linalg.norm(b.xy_px[0] - t.xy_px[0]) < 1.0, b.id
+
+
+def _true_corners(clip, lens=None):
+    c = np.asarray(clip.truth.corners_px, dtype=np.float64)
+    if lens is not None:
+        c = lens.distort_points(c)
+    return tuple(map(tuple, c.tolist()))
+
+
+def test_contact_point_mm_removes_the_parallax_of_the_ball_centre(carom):
+    """With the true baize, table mm are the ball's contact point within 3 mm (the plain
+    homography of the centre, radius_mm above the baize, is several mm outward)."""
+    m, clip = carom
+    shot = track_frames(clip.frames[:6], m, clip.fps, PipelineOptions(corners_px=_true_corners(clip), insights=False))
+    from molt_core.geometry import BaizeGeometry
+    plain = BaizeGeometry(_true_corners(clip), shot.size_mm)
+    worst_plain = 0.0
+    for b in shot.balls:
+        t = clip.truth.ball(b.id)
+        assert np.linalg.norm(b.xy_mm[0] - t.xy_mm[0]) < 3.0, b.id
+        worst_plain = max(worst_plain, float(np.linalg.norm(plain.px_to_mm(t.xy_px[:1])[0] - t.xy_mm[0])))
+    assert worst_plain > 4.0       # the correction matters on this layout
+
+
+def test_cue_ball_is_followed(carom, carom_shot):
+    _, clip = carom
+    m = evaluate_tracks(clip.truth, carom_shot)
+    white = m["per_ball"]["white"]
+    assert white["pred_id"] == "white" and white["moving"]
+    assert white["matched_frames"] >= 0.95 * white["frames"]
+
+
+def test_streaming_api_matches_track_frames(carom):
+    m, clip = carom
+    frames = clip.frames[:N_FRAMES]
+    shot_a = track_frames(frames, m, clip.fps, PipelineOptions(seed=3))
+    p = ShotPipeline(m, clip.fps, clip.frame_size, PipelineOptions(seed=3))
+    still = still_image(frames[:5])
+    state = p.prepare(still)
+    assert len(state.balls) == 3 and state.baize_source == "found"
+    p.start(still, 0)
+    for i in range(1, N_FRAMES):
+        p.feed(frames[i], i)
+    shot_b = p.finish()
+    for a, b in zip(shot_a.balls, shot_b.balls):
+        assert a.id == b.id and np.array_equal(a.xy_px, b.xy_px) and np.array_equal(a.potted, b.potted)
+
+
+def test_manual_corners_override_segmentation(carom):
+    m, clip = carom
+    truth = np.asarray(clip.truth.corners_px)
+    shuffled = tuple(map(tuple, truth[[2, 0, 3, 1]].tolist()))    # any order is accepted
+    shot = track_frames(clip.frames[:10], m, clip.fps, PipelineOptions(corners_px=shuffled))
+    assert shot.extra["quality"]["baize_source"] == "manual"
+    assert np.asarray(shot.corners_px) == pytest.approx(order_corners(truth), abs=1e-6)
+
+
+def _distort_frames(frames, lens):
+    """Render what a camera with this lens would have seen: each distorted pixel samples the
+    ideal frame at its undistorted position."""
+    h, w = frames[0].shape[:2]
+    grid = np.stack(np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)), axis=-1).reshape(-1, 2)
+    und = lens.undistort_points(grid).reshape(h, w, 2).astype(np.float32)
+    return [cv2.remap(f, und[..., 0], und[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE) for f in frames]
+
+
+def test_lens_path_keeps_source_pixels(carom):
+    m, clip = carom
+    lens = LensModel(((525.0, 0.0, 320.0), (0.0, 525.0, 240.0), (0.0, 0.0, 1.0)), (-0.12, 0.03, 0.0, 0.0, 0.0), (640, 480))
+    frames = _distort_frames(clip.frames[:6], lens)
+    # Segmentation on the undistorted frame; positions come back in source (distorted) pixels.
+    shot = track_frames(frames, m, clip.fps, PipelineOptions(lens=lens, insights=False))
+    assert shot.extra["quality"]["lens"] is True and shot.extra["quality"]["mm_approximate"] is False
+    for b in shot.balls:
+        want_px = lens.distort_points(clip.truth.ball(b.id).xy_px[:1])[0]
+        assert np.linalg.norm(b.xy_px[0] - want_px) < 1.5, b.id
+    want_corners = lens.distort_points(order_corners(clip.truth.corners_px))
+    assert np.abs(np.asarray(shot.corners_px) - want_corners).max() < 8.0
+    # Manual corners are given in source pixels too; millimetres come from the undistorted geometry.
+    shot = track_frames(frames, m, clip.fps, PipelineOptions(lens=lens, corners_px=_true_corners(clip, lens), insights=False))
+    assert np.asarray(shot.corners_px) == pytest.approx(want_corners, abs=0.05)
+    for b in shot.balls:
+        assert np.linalg.norm(b.xy_mm[0] - clip.truth.ball(b.id).xy_mm[0]) < 3.0, b.id
+
+
+def test_bad_input(carom):
+    m, clip = carom
+    from molt_core.baize import BaizeNotFound
+    blank = [np.full((480, 640, 3), 90, np.uint8)] * 3
+    with pytest.raises(BaizeNotFound):
+        track_frames(blank, m, 20.0)
+    with pytest.raises(ValueError, match="no frames"):
+        track_frames([], m, 20.0)
+    p = ShotPipeline(m, 20.0, (640, 480))
+    with pytest.raises(RuntimeError, match="prepare"):
+        p.start(clip.frames[0], 0)
+    with pytest.raises(ValueError, match="320x240"):
+        p.prepare(np.zeros((240, 320, 3), np.uint8))
+    with pytest.raises(ValueError, match="uint8"):
+        p.prepare(np.zeros((480, 640, 3), np.float32))
+    with pytest.raises(ValueError, match="fps"):
+        ShotPipeline(m, 0.0, (640, 480))
+    with pytest.raises(ValueError, match="corners_px"):
+        PipelineOptions(corners_px=((0, 0), (1, 1)))
+    p.prepare(clip.frames[0])
+    p.start(clip.frames[0], 0)
+    with pytest.raises(ValueError, match="greater than the last"):
+        p.feed(clip.frames[1], 0)
+    bad = ShotPipeline(m, 20.0, (640, 480), PipelineOptions(tracker=(("no_such_field", 1),)))
+    bad.prepare(clip.frames[0])
+    with pytest.raises(ValueError, match="no_such_field"):
+        bad.tracker_params()
