@@ -69,9 +69,23 @@ class SceneRenderer:
         self.mains_hz = 50.0 + float(rng.uniform(-0.08, 0.08))
         self.flicker_phase = float(rng.uniform(0.0, 2.0 * np.pi))
         pad = 24
-        self.noise = rng.standard_normal((2, h + pad, w + pad, 3)).astype(np.float32) if tier.noise_sigma > 0 else np.zeros((2, h + pad, w + pad, 3), np.float32)
+        self.noise = self._noise_banks(rng, h + pad, w + pad) if tier.noise_sigma > 0 else np.zeros((2, h + pad, w + pad, 3), np.float32)
         self._pad = pad
         self.shadow_strength = 0.42
+
+    @staticmethod
+    def _noise_banks(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+        """(2, h, w, 3) float32 unit-variance noise, correlated over ~1.5 px and partly shared
+        between channels, as demosaicing leaves sensor noise (so it survives JPEG as real
+        camera noise does)."""
+        out = np.empty((2, h, w, 3), np.float32)
+        for b in range(2):
+            lum = rng.standard_normal((h, w)).astype(np.float32)
+            chroma = rng.standard_normal((h, w, 3)).astype(np.float32)
+            n = 0.75 * lum[:, :, None] + 0.66 * chroma
+            n = cv2.GaussianBlur(n, (5, 5), 0.8)
+            out[b] = n / n.std()
+        return out
 
     # ----- static light -----
     def _gain_map(self, rng: np.random.Generator) -> np.ndarray:
@@ -118,11 +132,13 @@ class SceneRenderer:
         view = unit(((np.asarray(self.camera.centre_mm)[None] - centres_mid) @ r.T) * flip)
         ls = [unit(((lamp[None] - centres_mid) @ r.T) * flip) for lamp in self.lamps]
         out = np.zeros((len(centres_mid), kernels.N_SHADE))
-        out[:, 0:3] = unit(ls[0] + ls[1])
+        # the lamps are broad hoods and the room adds light from above: soft, mostly vertical
+        up = np.array([0.0, 0.0, 1.0])
+        out[:, 0:3] = unit(ls[0] + ls[1] + 2.5 * up[None])
         out[:, 3:5] = unit(ls[0] + view)[:, :2]
         out[:, 5:7] = unit(ls[1] + view)[:, :2]
         out[:, 7] = 0.55
-        out[:, 8] = 0.35
+        out[:, 8] = 0.45
         return out
 
     def ball_layers(self, centres_mm: np.ndarray, vis: np.ndarray, bright: np.ndarray, shrink: np.ndarray):
