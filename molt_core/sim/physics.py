@@ -113,7 +113,7 @@ class PhysicsResult:
         k = int((t - self.t_s[0]) / dt)
         k = min(k, len(self.t_s) - 2)
         w = (t - self.t_s[k]) / dt
-        return self.pos_mm[k] * (1.0 - w) + self.pos_mm[k + 1] * w
+        return self.pos_mm[k] + (self.pos_mm[k + 1] - self.pos_mm[k]) * w  # exact for a ball at rest
 
     def positions_at(self, times_s: np.ndarray) -> np.ndarray:
         """(m,) times -> (m, n, 2) float64 centres, linear interpolation, clamped."""
@@ -124,7 +124,7 @@ class PhysicsResult:
         w = (f - k)[:, None, None]
         if len(self.t_s) == 1:
             return np.repeat(self.pos_mm[:1], len(times), axis=0)
-        return self.pos_mm[k] * (1.0 - w) + self.pos_mm[k + 1] * w
+        return self.pos_mm[k] + (self.pos_mm[k + 1] - self.pos_mm[k]) * w
 
     def speeds_at(self, times_s: np.ndarray) -> np.ndarray:
         """(m,) times -> (m, n) float64 speeds in mm/s (nearest sample)."""

@@ -69,3 +69,104 @@ def test_bad_arguments_are_named(kwargs, word):
     args.update(kwargs)
     with pytest.raises(ValueError, match=word):
         simulate_shot(args.pop("modality"), args.pop("seed"), **args)
+
+
+CUSHION_LINE = {"top": (1, 0.0), "bottom": (1, 1.0), "left": (0, 0.0), "right": (0, 1.0)}
+
+
+@pytest.fixture(scope="module")
+def clean_blackball_break():
+    return simulate_shot("blackball", 21, tier="clean", frame_size=(320, 240), layout="rack")
+
+
+def test_events_are_consistent_with_the_tracks(clean_blackball_break):
+    tr = clean_blackball_break.truth
+    fps = tr.fps
+    m = modality_preset("blackball")
+    L, W = tr.size_mm
+    speed = tr.extra["sim"]["ball_speed_mps"]
+    events = tr.extra["events"]
+    kinds = [e["type"] for e in events]
+    assert kinds[0] == "strike" and "collision" in kinds and "cushion" in kinds and "rest" in kinds
+    assert [e["t_s"] for e in events] == sorted(e["t_s"] for e in events)
+    for e in events:
+        assert e["frame"] == int(round(e["t_s"] * fps))
+        f = e["frame"]
+        lag = abs(f / fps - e["t_s"])
+
+        def vmax(bid):
+            return 1000.0 * max(speed[bid][max(f - 1, 0): f + 2])
+        if e["type"] == "collision":
+            a, b = (tr.ball(x) for x in e["balls"])
+            d = np.hypot(*(a.xy_mm[f] - b.xy_mm[f]))
+            assert abs(d - 2 * 28.5) <= (vmax(a.id) + vmax(b.id)) * lag + 1.0
+        elif e["type"] == "cushion":
+            b = tr.ball(e["balls"][0])
+            axis, side = CUSHION_LINE[e["cushion"]]
+            line = side * (L if axis == 0 else W)
+            assert abs(abs(b.xy_mm[f, axis] - line) - 28.5) <= vmax(b.id) * lag + 1.0
+        elif e["type"] == "rest":
+            b = tr.ball(e["balls"][0])
+            later = [x for x in events if x["t_s"] > e["t_s"] and b.id in x["balls"]]
+            until = later[0]["frame"] if later else len(b.frames)
+            seg = b.xy_mm[f + 1: until]
+            assert len(seg) == 0 or np.abs(seg - seg[0]).max() == 0.0
+            if until > f + 1 and f + 1 < len(b.frames):
+                assert np.hypot(*(b.xy_mm[f + 1] - (e["x_mm"], e["y_mm"]))) < 0.5
+        elif e["type"] == "pot":
+            b = tr.ball(e["balls"][0])
+            assert b.potted_frame() in (f, f + 1)
+            assert 0 <= e["pocket"] < len(m.table.pockets())
+    white = tr.ball("white")
+    s = tr.extra["start_frame"]
+    assert np.all(white.xy_mm[s - 1] == white.xy_mm[0]) and np.any(white.xy_mm[s] != white.xy_mm[0])
+    assert tr.extra["sim"]["distance_mm"]["white"] > 100.0
+
+
+@pytest.fixture(scope="module")
+def clean_session():
+    return simulate_session("snooker", 2, shots=3, tier="clean", frame_size=(320, 240))
+
+
+def test_session_shots_follow_on_and_disturbances_are_marked(clean_session):
+    ses = clean_session
+    assert len(ses.shots) == 3
+    bounds = [(s.extra["start_frame"], s.extra["end_frame"]) for s in ses.shots]
+    for (s0, e0), (s1, e1) in zip(bounds, bounds[1:]):
+        assert e0 < s1
+        gap_s = (s1 - e0) / ses.fps
+        assert 3.0 <= gap_s
+    for prev, nxt in zip(ses.shots, ses.shots[1:]):
+        placed = {p["ball"] for p in nxt.extra["sim"]["placed"]}
+        for b in nxt.balls:
+            if b.id in placed:
+                continue
+            pb = prev.ball(b.id)
+            assert np.allclose(pb.xy_mm[-1], b.xy_mm[0]), f"{b.id} did not start where it stopped"
+        potted_before = {b.id for b in prev.balls if b.potted[-1]}
+        assert not (potted_before - placed) & {b.id for b in nxt.balls}
+    kinds = [d["type"] for d in ses.disturbances]
+    assert "lights" in kinds and "arm" in kinds
+    for d in ses.disturbances:
+        if d["type"] in ("lights", "arm"):
+            for s0, e0 in bounds:
+                assert d["frame_end"] < s0 or d["frame_start"] > e0, "a disturbance overlaps a shot"
+
+
+def test_lights_switch_is_a_whole_frame_brightness_step(clean_session):
+    ses = clean_session
+    d = [x for x in ses.disturbances if x["type"] == "lights"][0]
+    inside = np.mean([ses.frames[i].mean() for i in range(d["frame_start"] + 1, d["frame_end"] - 1)])
+    before = np.mean([ses.frames[i].mean() for i in range(d["frame_start"] - 6, d["frame_start"] - 1)])
+    assert inside / before == pytest.approx(d["gain"], rel=0.06)
+
+
+def test_idle_arm_moves_no_ball_but_changes_the_picture(clean_session):
+    ses = clean_session
+    d = [x for x in ses.disturbances if x["type"] == "arm"][0]
+    mid = (d["frame_start"] + d["frame_end"]) // 2
+    before = ses.frames[d["frame_start"] - 2].astype(int)
+    during = ses.frames[mid].astype(int)
+    assert (np.abs(during - before).max(axis=2) > 40).sum() > 200
+    after = ses.frames[d["frame_end"] + 2].astype(int)
+    assert np.abs(after - before).max() <= 2
