@@ -169,7 +169,9 @@ def _fill(img: np.ndarray, poly: np.ndarray, colour) -> None:
     cv2.fillPoly(img, [pts], colour, cv2.LINE_AA, 4)
 
 
-SHADE_SCALES = (1.0, 0.6, 0.22)
+# nested outlines drawn lighter towards the middle: a rounded (cylindrical) look
+SHADE_SCALES = (1.0, 0.78, 0.55, 0.3)
+SHADE_GAINS = (0.74, 0.86, 0.96, 1.06)
 
 
 def draw_player(img: np.ndarray, camera: SimCamera, parts, mask: Optional[np.ndarray] = None) -> None:
@@ -209,10 +211,10 @@ def draw_player(img: np.ndarray, camera: SimCamera, parts, mask: Optional[np.nda
         big = cv2.resize(small, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)
         f = 1.0 - (0.45 / 255.0) * big[:, :, None].astype(np.float32)
         img[y0:y1, x0:x1] = (img[y0:y1, x0:x1] * f + 0.5).astype(np.uint8)
+    ns = len(SHADE_SCALES)
     for k, (_, _, _, colour) in enumerate(parts):
-        outer, inner, hi = polys[n + 3 * k: n + 3 * k + 3]
-        _fill(img, outer, tuple(int(c * 0.72) for c in colour))
-        _fill(img, inner, tuple(int(c) for c in colour))
-        _fill(img, hi, tuple(int(min(255, c * 1.18 + 8)) for c in colour))
+        rings = polys[n + ns * k: n + ns * (k + 1)]
+        for poly, g in zip(rings, SHADE_GAINS):
+            _fill(img, poly, tuple(int(min(255, c * g)) for c in colour))
         if mask is not None:
-            _fill(mask, outer, 255)
+            _fill(mask, rings[0], 255)

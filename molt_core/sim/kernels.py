@@ -159,19 +159,25 @@ def draw_balls(img, balls, shade, colours):
 
 
 @njit(cache=True, nogil=True)
-def sensor(img, gain, row_gain, noise, offs, sigma, out):
-    """out = clip(img * gain * row_gain + noise), rounded to uint8.
+def sensor(img, gain, row_gain, noise, offs, sigma, colour, out):
+    """out = clip(tone(img * gain * row_gain) + noise), rounded to uint8.
 
     img, out: (h, w, 3) uint8. gain: (h, w) float32 light fall-off. row_gain: (h,) float32
     (flicker per sensor row, lights). noise: (2, H, W, 3) float32 unit Gaussian banks, H >= h,
     W >= w; offs: (4,) int64 row/column offsets into bank 0 and bank 1. sigma: noise level in
     8-bit levels at mid grey; it grows linearly with brightness (shot noise), from 0.6 sigma
-    at black to 1.3 sigma at white."""
+    at black to 1.3 sigma at white. colour: (4,) float32 white-balance gains for B, G, R and
+    a saturation factor (1 keeps the colours, < 1 washes them towards grey)."""
     h, w = img.shape[0], img.shape[1]
     oy0, ox0, oy1, ox1 = offs[0], offs[1], offs[2], offs[3]
     s0 = np.float32(sigma * 0.6 * 0.70710678)
     s1 = np.float32(sigma * 0.7 / 255.0 * 0.70710678)
     use_noise = sigma > 0.0
+    wb0 = colour[0]
+    wb1 = colour[1]
+    wb2 = colour[2]
+    sat = colour[3]
+    third = np.float32(1.0 / 3.0)
     for y in range(h):
         rg = row_gain[y]
         src = img[y]
@@ -181,8 +187,15 @@ def sensor(img, gain, row_gain, noise, offs, sigma, out):
         nb = noise[1, y + oy1]
         for x in range(w):
             g = gy[x] * rg
+            v0 = np.float32(src[x, 0]) * g * wb0
+            v1 = np.float32(src[x, 1]) * g * wb1
+            v2 = np.float32(src[x, 2]) * g * wb2
+            m = (v0 + v1 + v2) * third
+            v0 = m + sat * (v0 - m)
+            v1 = m + sat * (v1 - m)
+            v2 = m + sat * (v2 - m)
             for c in range(3):
-                v = np.float32(src[x, c]) * g
+                v = v0 if c == 0 else (v1 if c == 1 else v2)
                 if use_noise:
                     v += (s0 + s1 * v) * (na[x + ox0, c] + nb[x + ox1, c])
                 v += np.float32(0.5)

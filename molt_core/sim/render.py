@@ -72,6 +72,9 @@ class SceneRenderer:
         self.noise = self._noise_banks(rng, h + pad, w + pad) if tier.noise_sigma > 0 else np.zeros((2, h + pad, w + pad, 3), np.float32)
         self._pad = pad
         self.shadow_strength = 0.42
+        # the camera's white balance and colour rendering (webcams wash colours out a little)
+        wb = 1.0 + rng.uniform(-1.0, 1.0, 3) * tier.white_balance
+        self.colour = np.array([wb[0], wb[1], wb[2], tier.saturation], dtype=np.float32)
 
     @staticmethod
     def _noise_banks(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
@@ -192,7 +195,8 @@ class SceneRenderer:
             offs = rng.integers(0, p, 4).astype(np.int64)
         else:
             offs = np.zeros(4, np.int64)
-        kernels.sensor(img, self.gain, self.row_gain(t_mid_s, light_gain), self.noise, offs, float(self.tier.noise_sigma), out)
+        kernels.sensor(img, self.gain, self.row_gain(t_mid_s, light_gain), self.noise, offs, float(self.tier.noise_sigma),
+                       self.colour, out)
         if self.tier.jpeg_quality > 0:
             ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(self.tier.jpeg_quality)])
             if not ok:

@@ -58,6 +58,7 @@ class TableArt:
         shade = 1.0 + 0.035 * fine + 0.025 * nap + 0.03 * broad + 0.02 * np.float32(X / max(L, 1.0) - 0.5)
         baize = base[None, None, :] * shade[:, :, None]
         face = base * 0.32
+        self._draw_marks(baize, base, X, Y, inside, rng)
         baize[~inside] = face
         self._draw_markings(baize, base, s, M)
         holes = np.zeros((th, tw), dtype=bool)
@@ -94,14 +95,30 @@ class TableArt:
                 cx, cy = p.centre_mm
                 d = np.hypot(X - cx, Y - cy)
                 rc = 1.35 * p.radius_mm if p.kind == "corner" else p.radius_mm
-                liner = (d < rc * 1.45 + 18.0) & (out_dist > 0)
-                top[liner] = np.array([18.0, 18.0, 20.0], np.float32) * (1.0 + 0.5 * np.clip(1 - d[liner] / (rc * 1.6 + 20), 0, 1)[:, None])
+                liner = (d < rc * 1.2 + 10.0) & (out_dist > 0)
+                top[liner] = np.array([18.0, 18.0, 20.0], np.float32) * (1.0 + 0.5 * np.clip(1 - d[liner] / (rc * 1.3 + 12), 0, 1)[:, None])
         alpha = np.ones((th, tw), dtype=np.float32)
         alpha[inside] = 0.0
         alpha[cut] = 0.0
         self.top = np.clip(top, 0, 255).astype(np.uint8)
         self.top_alpha = alpha
         self.tex_size = (tw, th)
+
+    def _draw_marks(self, baize, base, X, Y, inside, rng: np.random.Generator) -> None:
+        """A few faint chalk smudges and worn patches: blobs a ball detector must not take for balls."""
+        t = self.modality.table
+        for _ in range(int(rng.integers(3, 9))):
+            cx, cy = rng.uniform(80, t.length_mm - 80), rng.uniform(80, t.width_mm - 80)
+            r = rng.uniform(6.0, 22.0)
+            s = self.scale
+            M = self.margin
+            x0, x1 = int((cx - 2 * r + M) * s), int((cx + 2 * r + M) * s) + 1
+            y0, y1 = int((cy - 2 * r + M) * s), int((cy + 2 * r + M) * s) + 1
+            sl = (slice(max(y0, 0), y1), slice(max(x0, 0), x1))
+            d = np.hypot(X[sl] - cx, (Y[sl] - cy) * rng.uniform(0.6, 1.6)) / r
+            a = np.clip(1.0 - d, 0.0, 1.0)[..., None] * rng.uniform(0.08, 0.25)
+            tint = np.array([200.0, 150.0, 90.0], np.float32) if rng.uniform() < 0.6 else base * 1.25
+            baize[sl] = baize[sl] * (1 - a) + tint * a
 
     def _draw_markings(self, baize: np.ndarray, base: np.ndarray, s: float, M: float) -> None:
         t = self.modality.table

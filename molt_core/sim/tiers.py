@@ -15,7 +15,8 @@ class TierParams:
     arm: whether a player's cue and arm appear. arm_reach: how far over the table the arm
     reaches (1 normal, larger reaches further and occludes more). k1: radial distortion.
     speed_mps: (lo, hi) cue ball speed range for ordinary shots; break_speed_mps for breaks.
-    lens_blur_sigma_px: optical blur before the sensor.
+    lens_blur_sigma_px: optical blur before the sensor. white_balance: largest per-channel
+    white-balance error (fraction). saturation: colour saturation factor of the camera.
     """
 
     name: str
@@ -31,14 +32,16 @@ class TierParams:
     speed_mps: tuple
     break_speed_mps: tuple
     lens_blur_sigma_px: float
+    white_balance: float = 0.0
+    saturation: float = 1.0
 
 
 def tier_params(name: str) -> TierParams:
     """The parameters of ``clean``, ``realistic`` or ``hard``; ValueError naming the allowed ones."""
     if name == "clean":
-        return TierParams("clean", 0.004, 0.0, 0, 0.0, 0.0, 0.0, False, 0.0, 0.0, (0.5, 3.0), (3.0, 4.0), 0.0)
+        return TierParams("clean", 0.004, 0.0, 0, 0.0, 0.0, 0.0, False, 0.0, 0.0, (0.5, 3.0), (3.0, 4.0), 0.0, 0.0, 1.0)
     if name == "realistic":
-        return TierParams("realistic", 0.025, 2.5, 75, 0.18, 0.25, 0.06, True, 1.0, 0.0, (0.5, 4.0), (3.5, 5.0), 0.6)
+        return TierParams("realistic", 0.025, 2.5, 75, 0.18, 0.25, 0.06, True, 1.0, 0.0, (0.5, 4.0), (3.5, 5.0), 0.6, 0.04, 0.9)
     if name == "hard":
-        return TierParams("hard", 0.045, 4.0, 55, 0.28, 0.35, 0.18, True, 1.6, -0.03, (1.0, 6.0), (4.5, 6.0), 0.8)
+        return TierParams("hard", 0.045, 4.0, 55, 0.28, 0.35, 0.18, True, 1.6, -0.03, (1.0, 6.0), (4.5, 6.0), 0.8, 0.08, 0.82)
     raise ValueError(f"unknown tier {name!r}; allowed: {', '.join(TIERS)}")

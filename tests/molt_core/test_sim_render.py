@@ -61,9 +61,11 @@ def ref_draw_shadows(img, shadows, vis, strength):
     return out.astype(np.uint8)
 
 
-def ref_sensor(img, gain, row_gain, noise, offs, sigma):
+def ref_sensor(img, gain, row_gain, noise, offs, sigma, colour):
     h, w = img.shape[:2]
-    v = img.astype(np.float32) * (gain * row_gain[:, None])[..., None]
+    v = img.astype(np.float32) * (gain * row_gain[:, None])[..., None] * colour[None, None, :3]
+    m = v.mean(axis=2, keepdims=True)
+    v = m + colour[3] * (v - m)
     if sigma > 0:
         na = noise[0, offs[0]:offs[0] + h, offs[1]:offs[1] + w]
         nb = noise[1, offs[2]:offs[2] + h, offs[3]:offs[3] + w]
@@ -120,10 +122,11 @@ def test_sensor_matches_reference():
     rows = rng.uniform(0.9, 1.1, 30).astype(np.float32)
     noise = rng.standard_normal((2, 40, 60, 3)).astype(np.float32)
     offs = np.array([3, 7, 1, 9], np.int64)
-    for sigma in (0.0, 3.0):
+    for sigma, colour in ((0.0, (1.0, 1.0, 1.0, 1.0)), (3.0, (1.03, 0.98, 0.96, 0.85))):
+        colour = np.array(colour, np.float32)
         out = np.empty_like(img)
-        kernels.sensor(img, gain, rows, noise, offs, sigma, out)
-        assert np.abs(out.astype(int) - ref_sensor(img, gain, rows, noise, offs, sigma)).max() <= 1
+        kernels.sensor(img, gain, rows, noise, offs, sigma, colour, out)
+        assert np.abs(out.astype(int) - ref_sensor(img, gain, rows, noise, offs, sigma, colour)).max() <= 1
 
 
 # ----------------------------------------------------------------------------- truth vs pixels
