@@ -120,7 +120,7 @@ class ShotConfig(_Model):
     # Share of a settled ball's disc that must look like bare baize for the ball to count as gone.
     ball_moved_threshold: float = Field(default=0.3, ge=0.01, le=1.0)
     baize_tolerance_levels: int = Field(default=30, ge=1, le=255)
-    start_frames: int = Field(default=2, ge=1, le=30)
+    start_frames: int = Field(default=3, ge=1, le=30)
     arm_radius_mm: float = Field(default=300.0, ge=10.0, le=3000.0)
     arm_threshold: float = Field(default=0.01, gt=0.0, le=1.0)
     arm_hold_s: float = Field(default=3.0, ge=0.0, le=60.0)

@@ -35,6 +35,15 @@ class MotionParams:
         from the baize in the settled state (a green ball on green baize cannot be judged).
     arm_radius_px: radius of the zone round a cue ball whose motion arms the detector.
     moved_threshold: the disc share over which a ball counts as gone (for ``balls_moved_share``).
+    ball_radius_px: a ball's radius in source pixels (until a table state gives the real one).
+    border_band_px: changed regions reaching this close (downscaled px) to the baize edge are the
+        player (arms and cues come in over the cushion), never a ball.
+    blob_min_share, blob_max_share: a ball-like changed region covers this many ball areas;
+        blob_max_extent: and spans at most this many ball diameters (a blurred fast ball).
+        blob_min_thickness: and is at least this many ball radii thick (its largest inscribed
+        circle): the tip of a cue sliding to and fro is a region too, but a thin one.
+        blob_ring_baize: and at least this share of the pixels just around it look like bare
+        baize (the edges of a moving arm break into fragments surrounded by arm).
     """
 
     downscale_width_px: int = 320
@@ -47,6 +56,13 @@ class MotionParams:
     min_contrast_share: float = 0.3
     arm_radius_px: float = 100.0
     moved_threshold: float = 0.3
+    ball_radius_px: float = 8.0
+    border_band_px: int = 2
+    blob_min_share: float = 0.3
+    blob_max_share: float = 5.0
+    blob_max_extent: float = 6.0
+    blob_min_thickness: float = 0.75
+    blob_ring_baize: float = 0.75
 
     def __post_init__(self) -> None:
         checks = (("downscale_width_px", self.downscale_width_px, 32, 8192), ("pixel_threshold", self.pixel_threshold, 1, 255),
@@ -94,9 +110,14 @@ class MotionMeter:
         self._mask_count = int(self._mask.sum())
         if self._mask_count == 0:
             raise ValueError(f"baize corners {geom.corners().round(1).tolist()} cover no pixel of a {w}x{h} frame")
+        band = max(1, int(self.p.border_band_px))
+        inner = cv2.erode(self._mask.astype(np.uint8), np.ones((2 * band + 1, 2 * band + 1), np.uint8))
+        self._band = self._mask & (inner == 0)
+        self._ball_r_small = self.p.ball_radius_px * self._scale
         self._history: Deque[Tuple[np.ndarray, float]] = deque(maxlen=self.p.lag_frames + 1)
         self._prev_mean: Optional[float] = None
         self._ref = None  # set by set_reference
+        self._baize_model: Optional[Tuple[np.ndarray, float]] = None
         self._cue_zone: Optional[np.ndarray] = None
 
     # -- reference (the settled table state) ---------------------------------------------------
@@ -143,6 +164,12 @@ class MotionMeter:
             base.append(np.broadcast_to(baize, (int(differs.sum()), 3)))
             ballish.append(np.full(int(differs.sum()), len(discs) - 1, np.int32))
         self._cue_zone = (cue_zone > 0) & self._mask
+        small_ref = cv2.resize(img, self._small_size, interpolation=cv2.INTER_AREA)
+        k = 2 * int(max(3, round(self._ball_r_small * 2.5))) + 1
+        self._baize_model = (cv2.medianBlur(small_ref, min(k, 255 if k % 2 else k - 1)).astype(np.float32),
+                             float(small_ref.mean()) + 1e-3)
+        if len(balls):
+            self._ball_r_small = float(np.median([b.radius_px for b in balls])) * self._scale
         if not discs:
             self._ref = None
             self._ref_n = 0
@@ -190,11 +217,18 @@ class MotionMeter:
         self._prev_mean = mean
         motion = 0.0
         cue_motion = 0.0
+        ball_blob = 0.0
         if self._history:  # against the frame lag_frames back (fewer while the history fills)
             old, old_mean = self._history[0]
             diff = np.abs(small - old * (mean / old_mean)).max(axis=2) > self.p.pixel_threshold
             changed = diff & self._mask
             motion = float(changed.sum()) / self._mask_count
+            if motion > 0:
+                # Against the previous frame: a ball put down by hand changes one frame only,
+                # a rolling ball every frame.
+                prev, prev_mean = self._history[-1]
+                step = (np.abs(small - prev * (mean / prev_mean)).max(axis=2) > self.p.pixel_threshold) & self._mask
+                ball_blob = self._ball_blob(step, small, mean)
             if self._cue_zone is not None:
                 zone_n = int(self._cue_zone.sum())
                 if zone_n:
@@ -212,4 +246,47 @@ class MotionMeter:
             n = self._ref_n
             share = float((gone > self.p.moved_threshold).mean())
         return MotionSample(motion=motion, ball_moved=ball_moved, balls_moved_share=share, cue_motion=cue_motion,
-                            brightness_change=brightness_change, n_balls=n)
+                            brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob)
+
+    def _ball_blob(self, changed: np.ndarray, small: np.ndarray, mean: float) -> float:
+        """The largest changed region that looks like a moving ball, in ball areas (0: none).
+
+        Regions touching the baize edge are the player's arm or cue and never count.
+        """
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(changed.astype(np.uint8), connectivity=8)
+        if n <= 1:
+            return 0.0
+        touching = np.zeros(n, bool)
+        touching[np.unique(labels[self._band])] = True
+        dist = cv2.distanceTransform(changed.astype(np.uint8), cv2.DIST_L2, 3)
+        thick = np.zeros(n, np.float32)
+        np.maximum.at(thick, labels.ravel(), dist.ravel())
+        r = max(self._ball_r_small, 0.5)
+        area_ball = np.pi * r * r
+        best = 0.0
+        baize_like = None
+        pad = int(np.ceil(r)) + 1
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * pad + 1, 2 * pad + 1))
+        h, w = changed.shape
+        for k in range(1, n):
+            if touching[k]:
+                continue
+            area = stats[k, cv2.CC_STAT_AREA] / area_ball
+            extent = max(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]) / (2.0 * r)
+            if not (self.p.blob_min_share <= area <= self.p.blob_max_share and extent <= self.p.blob_max_extent
+                    and thick[k] >= self.p.blob_min_thickness * r):
+                continue
+            if self._baize_model is not None:
+                if baize_like is None:
+                    model, model_mean = self._baize_model
+                    baize_like = np.abs(small * (model_mean / mean) - model).max(axis=2) <= self.p.baize_tolerance
+                x, y = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
+                x0, y0 = max(0, x - pad), max(0, y - pad)
+                x1 = min(w, x + stats[k, cv2.CC_STAT_WIDTH] + pad)
+                y1 = min(h, y + stats[k, cv2.CC_STAT_HEIGHT] + pad)
+                comp = (labels[y0:y1, x0:x1] == k).astype(np.uint8)
+                ring = (cv2.dilate(comp, kernel) > 0) & ~changed[y0:y1, x0:x1] & self._mask[y0:y1, x0:x1]
+                if ring.sum() == 0 or baize_like[y0:y1, x0:x1][ring].mean() < self.p.blob_ring_baize:
+                    continue
+            best = max(best, float(area))
+        return best

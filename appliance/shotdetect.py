@@ -49,6 +49,9 @@ class MotionSample:
     cue_motion: share of changed pixels near the cue ball(s) (arming only).
     brightness_change: |mean brightness / previous mean - 1| over the whole frame.
     n_balls: how many settled balls ``balls_moved_share`` is over.
+    ball_blob: the largest changed region inside the baize, away from its edge, shaped like a
+        moving ball, in ball areas (0: none). Arms and cues reach in over the cushion; a ball
+        rolling away from under the cue is a region of its own.
     """
 
     motion: float
@@ -57,6 +60,7 @@ class MotionSample:
     cue_motion: float = 0.0
     brightness_change: float = 0.0
     n_balls: int = 0
+    ball_blob: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,9 @@ class DetectorParams:
     motion_lag_frames: int = 3
     ball_moved_threshold: float = 0.3
     ball_moved_low: float = 0.08
-    start_frames: int = 2
+    start_frames: int = 3
+    start_window: int = 5
+    blob_threshold: float = 0.5
     start_lookback_frames: int = 8
     bump_share: float = 0.6
     bump_min_balls: int = 3
@@ -86,7 +92,8 @@ class DetectorParams:
             ("max_shot_s", self.max_shot_s, 0.5, 3600.0), ("motion_threshold", self.motion_threshold, 1e-7, 1.0),
             ("still_hysteresis", self.still_hysteresis, 0.05, 1.0), ("motion_lag_frames", self.motion_lag_frames, 1, 30),
             ("ball_moved_threshold", self.ball_moved_threshold, 0.01, 1.0), ("ball_moved_low", self.ball_moved_low, 0.0, 1.0),
-            ("start_frames", self.start_frames, 1, 30), ("start_lookback_frames", self.start_lookback_frames, 0, 100),
+            ("start_frames", self.start_frames, 1, 30), ("blob_threshold", self.blob_threshold, 0.01, 100.0),
+            ("start_window", self.start_window, 1, 60), ("start_lookback_frames", self.start_lookback_frames, 0, 100),
             ("bump_share", self.bump_share, 0.0, 1.0), ("bump_min_balls", self.bump_min_balls, 1, 100),
             ("arm_threshold", self.arm_threshold, 1e-6, 1.0), ("arm_hold_s", self.arm_hold_s, 0.0, 60.0),
             ("lights_step", self.lights_step, 1e-3, 10.0), ("lights_holdoff_s", self.lights_holdoff_s, 0.0, 60.0),
@@ -94,6 +101,8 @@ class DetectorParams:
         for name, value, lo, hi in checks:
             if not (lo <= value <= hi):
                 raise ValueError(f"DetectorParams.{name}={value!r} must be in [{lo}, {hi}]")
+        if self.start_window < self.start_frames:
+            raise ValueError(f"DetectorParams.start_window={self.start_window} must be >= start_frames={self.start_frames}")
         if self.ball_moved_low > self.ball_moved_threshold:
             raise ValueError(f"DetectorParams.ball_moved_low={self.ball_moved_low} must not exceed "
                              f"ball_moved_threshold={self.ball_moved_threshold}")
@@ -143,7 +152,8 @@ class ShotDetector:
         self._still_count = 0
         self._holdoff_until = -1
         self._last_cue_motion = -10 ** 9
-        self._history: Deque[Tuple[int, float]] = deque(maxlen=max(self.p.start_lookback_frames, self.p.start_frames) + 1)
+        self._history: Deque[Tuple[int, float]] = deque(maxlen=max(self.p.start_lookback_frames, self.p.start_window) + 1)
+        self._evidence: Deque[Tuple[int, bool]] = deque(maxlen=self.p.start_window)
         self._above = 0
 
     # -- helpers -------------------------------------------------------------------------------
@@ -175,6 +185,28 @@ class ShotDetector:
             return 0
         return self._still_count - 1 + self.p.motion_lag_frames
 
+    # -- read-only views for the caller -------------------------------------------------------
+
+    @property
+    def still_for_frames(self) -> int:
+        """How many frames every ball has been still for (0 while something moves)."""
+        return self._still_for()
+
+    @property
+    def table_still(self) -> bool:
+        """Still for at least still_time_s (and not in a hold-off): a frame to detect the table on."""
+        return self._still_for() >= self._still_frames and (self._last_frame or 0) > self._holdoff_until
+
+    @property
+    def still_since_frame(self) -> Optional[int]:
+        """The first frame of the current still period (balls at rest from there), or None."""
+        if self._still_since is None:
+            return None
+        return self._still_since - self.p.motion_lag_frames
+
+    def in_holdoff(self, frame: int) -> bool:
+        return frame <= self._holdoff_until
+
     # -- the machine ---------------------------------------------------------------------------
 
     def update(self, frame: int, s: MotionSample) -> List[DetectorEvent]:
@@ -200,6 +232,7 @@ class ShotDetector:
             events.append(DetectorEvent("lights", frame, {"brightness_change": float(s.brightness_change)}))
             self.needs_table_state = True
             self._history.clear()
+            self._evidence.clear()
             self._above = 0
         # Stillness (for the settled event) counts only outside the hold-off.
         self._track_still(frame, (not in_holdoff) and self._classify_still(s.motion))
@@ -214,29 +247,35 @@ class ShotDetector:
 
         if s.ball_moved is None or in_holdoff or self.needs_table_state:
             self._history.clear()
+            self._evidence.clear()
             self._above = 0
         else:
-            self._history.append((frame, float(s.ball_moved)))
-            if s.ball_moved > self.p.ball_moved_threshold:
-                self._above += 1
-            else:
-                self._above = 0
+            blob = s.ball_blob >= self.p.blob_threshold
+            evidence = s.ball_moved > self.p.ball_moved_threshold or blob
+            self._history.append((frame, float(s.ball_moved) if not blob else 1.0))
+            self._evidence.append((frame, evidence))
+            # start_frames frames with a ball gone (or rolling) among the last start_window:
+            # a cue following the ball through hides it now and then.
+            self._above = sum(1 for _, e in self._evidence if e) if evidence else 0
             if self._above >= self.p.start_frames:
-                if s.balls_moved_share >= self.p.bump_share and s.n_balls >= self.p.bump_min_balls:
+                if (s.balls_moved_share >= self.p.bump_share and s.n_balls >= self.p.bump_min_balls
+                        and s.ball_moved > self.p.ball_moved_threshold):
                     events.append(DetectorEvent("bumped", frame, {"balls_moved_share": float(s.balls_moved_share)}))
                     self.needs_table_state = True
                     self._holdoff_until = frame + self._holdoff_frames
                     self._history.clear()
+                    self._evidence.clear()
                     self._above = 0
                     self._track_still(frame, False)
                     return events
-                start = self._walk_back()
+                start = self._walk_back(next(f for f, e in self._evidence if e))
                 self.state = SHOT
                 self.start_frame = start
                 self.needs_table_state = True
                 self._moving = True
                 self._track_still(frame, False)
                 self._history.clear()
+                self._evidence.clear()
                 self._above = 0
                 events.append(DetectorEvent("shot_start", start, {"confirmed_frame": frame}))
                 return events
@@ -246,12 +285,11 @@ class ShotDetector:
             events.append(DetectorEvent("settled", frame))
         return events
 
-    def _walk_back(self) -> int:
-        """The first frame of the contiguous run, ending now, with ball_moved above the low threshold."""
-        frames = list(self._history)
-        start = frames[-1][0]
-        for f, v in reversed(frames):
-            if v > self.p.ball_moved_low:
+    def _walk_back(self, first: int) -> int:
+        """``first`` or earlier: the first frame of the run up to it with ball_moved above the low threshold."""
+        start = first
+        for f, v in reversed([fv for fv in self._history if fv[0] < first]):
+            if v > self.p.ball_moved_low and f == start - 1:
                 start = f
             else:
                 break
@@ -284,6 +322,7 @@ class ShotDetector:
         self.needs_table_state = True
         self._history.clear()
         self._above = 0
+        self._evidence.clear()
         self._last_cue_motion = -10 ** 9
 
     def abort(self) -> Optional[int]:

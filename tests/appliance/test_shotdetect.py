@@ -52,7 +52,7 @@ def test_a_shot_start_and_end_frames():
     assert len(ends) == 1 and ends[0].frame == 77 and ends[0].data["reason"] == "still"
     # declared once the balls have been still for 20 frames: 77 + 20 = 97
     assert ends[0].data["declared_frame"] == 97
-    assert states[31] == SHOT and states[85] == SETTLING and states[98] == IDLE
+    assert states[31] == ARMED and states[32] == SHOT and states[85] == SETTLING and states[98] == IDLE
     # after the shot, the table state is stale until it settles again (the next frame)
     assert k[-1] == ("settled", 98)
 
@@ -60,10 +60,33 @@ def test_a_shot_start_and_end_frames():
 def test_start_walks_back_over_a_slow_beginning():
     det = ShotDetector(P)
     rows = still(25) + [(0.002, 0.1, 0.0, 0.0, 0.0), (0.002, 0.2, 0.0, 0.0, 0.0), (0.004, 0.4, 0.0, 0.0, 0.0),
-                        (0.004, 0.7, 0.0, 0.0, 0.0)]
+                        (0.004, 0.7, 0.0, 0.0, 0.0), (0.004, 0.8, 0.0, 0.0, 0.0)]
     ev, _ = feed(det, rows)
     starts = [e for e in ev if e.kind == "shot_start"]
-    assert [(s.frame, s.data["confirmed_frame"]) for s in starts] == [(25, 28)]
+    assert [(s.frame, s.data["confirmed_frame"]) for s in starts] == [(25, 29)]
+
+
+def test_a_ball_hidden_now_and_then_by_the_cue_still_starts_a_shot():
+    det = ShotDetector(P)
+    gone, hidden = (0.01, 0.9, 0.1, 0.0, 0.0), (0.01, 0.05, 0.0, 0.0, 0.0)
+    ev, _ = feed(det, still(25) + [gone, hidden, gone, hidden, gone])
+    assert [(e.kind, e.frame, e.data.get("confirmed_frame")) for e in ev][-1] == ("shot_start", 25, 29)
+
+
+def test_a_rolling_ball_region_is_evidence_too():
+    det = ShotDetector(P)
+    rows = still(25) + [MotionSample(0.01, 0.0, 0.0, 0.0, 0.0, 10, ball_blob=2.0)] * 3
+    ev = []
+    for i, r in enumerate(rows):
+        ev += det.update(i, r if isinstance(r, MotionSample) else MotionSample(*r[:5], n_balls=10))
+    assert [(e.kind, e.frame) for e in ev][-1] == ("shot_start", 25)
+    # a ball put down by hand is a region for two frames only: not a shot
+    det = ShotDetector(P)
+    rows = still(25) + [MotionSample(0.01, 0.0, 0.0, 0.0, 0.0, 10, ball_blob=2.0)] * 2 + still(30)
+    ev = []
+    for i, r in enumerate(rows):
+        ev += det.update(i, r if isinstance(r, MotionSample) else MotionSample(*r[:5], n_balls=10))
+    assert "shot_start" not in [e.kind for e in ev]
 
 
 def test_a_single_frame_blip_is_not_a_shot():

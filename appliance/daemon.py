@@ -1,0 +1,354 @@
+"""The box's daemon: capture, shot detection, online tracking, the store, HTTP and the panel.
+
+Threads: capture (``appliance.capture``) -> bounded ring -> the frame loop on the main thread
+(``appliance.frame_loop``: motion, shot detector, pre-roll) -> bounded ring -> the tracking
+thread (``appliance.tracking_worker``: table detection, MOLT, save). uvicorn serves the API on
+its own thread; the serial panel has its own. Signals land on the main thread: SIGTERM sends
+STOPPING=1, ends a shot in progress (stored if it was tracked), stops everything, exits 0.
+
+systemd: READY=1 once the camera delivered a frame and the HTTP socket is bound; WATCHDOG=1
+from the frame loop while frames arrive (or the camera is being reopened) and the tracking
+thread is not stuck; STATUS= lines say what the box is doing.
+"""
+import logging
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Optional, Tuple
+
+from appliance.capture import END_OF_STREAM, CaptureThread, FrameRing
+from appliance.config import MoltConfig, build_lens, build_modality
+from appliance.errors import MoltError
+from appliance.frame_loop import FrameLoop
+from appliance.sdnotify import Notifier, watchdog_interval_s
+from appliance.state import Controller, EventBus, Status
+from appliance.tracking_worker import TrackingWorker
+from molt_core.table import MODALITIES
+
+log = logging.getLogger(__name__)
+
+FINITE_SCHEMES = ("file", "frames", "bgrdat")
+TRACKER_STUCK_S = 20.0
+RESIZE_ACCEPT_S = 2.0
+
+
+def source_plan(url: str, realtime: Optional[bool]) -> Tuple[bool, bool]:
+    """(finite, realtime) for a source URL: files are finite and, unless told otherwise, read as
+    fast as they are processed; cameras and endless synthetic tables are live."""
+    from appliance.sources import parse_url
+    scheme, _, query = parse_url(url)
+    finite = scheme in FINITE_SCHEMES or (scheme == "synth" and "shots" in query)
+    return finite, (not finite) if realtime is None else bool(realtime)
+
+
+def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
+    def make(modality: Any, fps: float, frame_size: Tuple[int, int], corners_px: Any = None) -> Any:
+        from molt_core.pipeline import PipelineOptions, ShotPipeline
+        t = cfg.tracker
+        overrides = (("alpha", t.alpha),)
+        opts = PipelineOptions(lens=build_lens(cfg.lens), paper_faithful=t.paper_faithful, seed=t.seed,
+                               corners_px=tuple(map(tuple, corners_px)) if corners_px else None,
+                               tracker=overrides if not t.paper_faithful else None)
+        return ShotPipeline(modality, fps, frame_size, opts)
+    return make
+
+
+class DaemonController(Controller):
+    """Operator actions (admin API, panel) acting on the running daemon."""
+
+    def __init__(self, daemon: "Daemon") -> None:
+        super().__init__(daemon.store, daemon.status)
+        self._daemon = daemon
+
+    def set_modality(self, name: str) -> None:
+        if name not in MODALITIES:
+            raise ValueError(f"unknown modality {name!r}; allowed: {', '.join(MODALITIES)}")
+        self._daemon.request_modality(name)
+
+    def refind_baize(self) -> None:
+        self._daemon.request_refind()
+
+
+class Daemon:
+    """``Daemon(cfg).run()`` until SIGTERM (or the end of a finite source with ``exit_at_end``).
+
+    cfg: the validated config (flags already applied). notifier: sd_notify sender (default from
+    $NOTIFY_SOCKET). open_source(url, realtime) and make_pipeline: injectable for tests.
+    """
+
+    def __init__(self, cfg: MoltConfig, notifier: Optional[Notifier] = None,
+                 open_source: Optional[Callable[..., Any]] = None, make_pipeline: Optional[Callable[..., Any]] = None,
+                 exit_at_end: bool = False, install_signals: bool = True, serve_http: bool = True,
+                 http_port: Optional[int] = None) -> None:
+        from appliance.store import ShotStore
+        self.cfg = cfg
+        self.modality = build_modality(cfg.game)
+        self.url = cfg.source.url or f"synth:{cfg.game.modality}"
+        self.finite, self.realtime = source_plan(self.url, cfg.source.realtime)
+        self.lossless = self.finite and not self.realtime
+        self.notifier = notifier or Notifier()
+        self.exit_at_end = exit_at_end
+        self.install_signals = install_signals
+        self.serve_http = serve_http
+        self.http_port = cfg.http.port if http_port is None else int(http_port)
+        self.bus = EventBus()
+        self.status = Status(self.bus, modality=self.modality.name, source=self.url, last_error=None)
+        state_dir = Path(cfg.store.state_dir)
+        self.store = ShotStore(state_dir, max_shots=cfg.store.max_shots, max_bytes=cfg.store.max_bytes,
+                               min_free_bytes=cfg.store.min_free_bytes)
+        self.controller = DaemonController(self)
+        self._open_source = open_source
+        self.tracker = TrackingWorker(make_pipeline or default_pipeline_factory(cfg), self.store,
+                                      cfg.shot.tracking_ring_frames, self.lossless, self.status)
+        self.ring = FrameRing(cfg.source.capture_ring_frames, block_when_full=self.lossless)
+        self.capture = CaptureThread(self._open, self.ring, finite=self.finite, status=self.status,
+                                     backoff_max_s=cfg.source.reopen_backoff_max_s)
+        self.loop: Optional[FrameLoop] = None
+        self.http: Any = None
+        self.panel: Any = None
+        self._stop = threading.Event()
+        self.stop_reason: Optional[str] = None
+        self._pending_modality: Optional[str] = None
+        self._refind = False
+        self._lock = threading.Lock()
+        self._index_offset = 0
+        self._last_raw_index: Optional[int] = None
+        self._last_frame_t: Optional[float] = None
+        self._odd_size: Optional[Tuple[int, int]] = None
+        self._odd_since: Optional[float] = None
+        self.wrong_size_frames = 0
+        self.ended = False
+        self.ready = False
+        self._wd_interval = watchdog_interval_s()
+        self._wd_last = 0.0
+        self.watchdog_pings = 0
+
+    # -- wiring ------------------------------------------------------------------------------
+
+    def _open(self) -> Any:
+        if self._open_source is not None:
+            return self._open_source(self.url, self.realtime)
+        from appliance.sources import open_source
+        return open_source(self.url, realtime=self.realtime, config=self.cfg.source)
+
+    def request_stop(self, reason: str = "stop requested") -> None:
+        if not self._stop.is_set():
+            self.stop_reason = reason
+            self._stop.set()
+
+    def request_modality(self, name: str) -> None:
+        with self._lock:
+            self._pending_modality = name
+
+    def request_refind(self) -> None:
+        with self._lock:
+            self._refind = True
+
+    @property
+    def http_url(self) -> Optional[str]:
+        return None if self.http is None else self.http.url
+
+    def _start_http(self) -> None:
+        from appliance.http import create_app
+        from appliance.http.server import ServerThread
+        app = create_app(self.store, self.status, self.cfg, controller=self.controller, bus=self.bus)
+        try:
+            self.http = ServerThread(app, host=self.cfg.http.host, port=self.http_port).start()
+        except OSError as exc:
+            raise MoltError(f"http: {exc.strerror or exc} (set [http] host/port or --listen)") from None
+        log.info("serving the viewer on %s", self.http.url)
+
+    def _start_panel(self) -> None:
+        if not self.cfg.panel.port:
+            return
+        from appliance.panel import Panel
+        try:
+            self.panel = Panel(self.cfg.panel.port, self.cfg.panel.baud, self.controller, self.bus, self.status,
+                               reopen_backoff_max_s=self.cfg.panel.reopen_backoff_max_s).start()
+        except ValueError as exc:
+            raise MoltError(f"panel.port: {exc}") from None
+
+    # -- the main thread ---------------------------------------------------------------------------
+
+    def run(self) -> int:
+        """Run until stopped; returns the process exit code (0 on a clean stop)."""
+        old = {}
+        if self.install_signals and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                old[sig] = signal.signal(sig, lambda s, f: self.request_stop(signal.Signals(s).name))
+        try:
+            if self.serve_http:
+                self._start_http()
+            self.notifier.status(f"serving {self.http_url or '(no HTTP)'}; waiting for the camera ({self.url})")
+            self.tracker.start()
+            self.capture.start()
+            self._start_panel()
+            self._loop()
+            return 0
+        finally:
+            self._shutdown()
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            item = self.ring.get(timeout=0.1)
+            now = time.monotonic()
+            self._drain_results()
+            self._apply_requests()
+            if item is END_OF_STREAM:
+                self._end_of_stream()
+                if self.exit_at_end:
+                    self._wait_tracker_idle(60.0)
+                    self._drain_results()
+                    self.stop_reason = "end of stream"
+                    return
+            elif item is not None:
+                self._on_frame(item, now)
+            else:
+                self._check_stall(now)
+            self._watchdog(now)
+
+    def _on_frame(self, frame: Any, now: float) -> None:
+        img = frame.image
+        size = (int(img.shape[1]), int(img.shape[0]))
+        if self.loop is not None and size != self.loop.frame_size:
+            if not self._accept_new_size(size, now):
+                return
+        if self.loop is None:
+            fps = float(getattr(self.capture.source, "fps", 0.0) or self.cfg.source.fps)
+            self.loop = FrameLoop(self.cfg, self.modality, fps, size, self.tracker, self.status, self.bus, self.url)
+            log.info("first frame: %dx%d at %.1f fps from %s", size[0], size[1], fps, self.url)
+        self._odd_size = None
+        raw = int(frame.index)
+        if self._last_raw_index is not None and raw + self._index_offset <= self.loop.last_index:
+            # a source reopened by us starts counting again: keep indices increasing
+            self._index_offset = self.loop.last_index + 1 - raw
+        self._last_raw_index = raw
+        if self._index_offset:
+            frame = type(frame)(raw + self._index_offset, frame.t_monotonic, img)
+        self._last_frame_t = now
+        self.loop.on_frame(frame)
+        if not self.ready:
+            self.ready = True
+            self.notifier.ready(f"camera ok ({size[0]}x{size[1]}); serving {self.http_url or '(no HTTP)'}")
+        if self.loop.frames_seen % 20 == 0:
+            self.status.update(frames_dropped=self.ring.dropped + self.tracker.ring.dropped)
+
+    def _accept_new_size(self, size: Tuple[int, int], now: float) -> bool:
+        """Frames of another size are dropped; a size that persists is taken as a new camera mode."""
+        self.wrong_size_frames += 1
+        if self._odd_size != size:
+            self._odd_size, self._odd_since = size, now
+            log.warning("frame of %dx%d while the table was set up for %dx%d: dropped", size[0], size[1],
+                        *self.loop.frame_size)
+            return False
+        if now - (self._odd_since or now) < RESIZE_ACCEPT_S:
+            return False
+        log.warning("the camera now delivers %dx%d: setting the table up again", *size)
+        self.loop.end_now("camera_lost")
+        self.loop = None
+        return True
+
+    def _end_of_stream(self) -> None:
+        if self.ended:
+            return
+        self.ended = True
+        if self.loop is not None:
+            self.loop.end_now("end_of_stream")
+        self.status.update(camera_connected=False, state="idle")
+        self.notifier.status(f"source {self.url} ended; serving {self.http_url or '(no HTTP)'}")
+        log.info("source %s ended", self.url)
+
+    def _camera_connected(self) -> bool:
+        src = self.capture.source
+        stats = getattr(src, "stats", None)
+        if callable(stats):
+            try:
+                return bool(stats().get("connected", self.capture.connected))
+            except Exception:  # a stats() failure must not stop the frame loop
+                return self.capture.connected
+        return self.capture.connected
+
+    def _check_stall(self, now: float) -> None:
+        if self.ended or self._last_frame_t is None:
+            return
+        stalled = now - self._last_frame_t > self.cfg.source.stall_timeout_s
+        if stalled and self.status.snapshot().get("camera_connected"):
+            log.warning("no frame for %.1f s: camera stalled", now - self._last_frame_t)
+            self.status.update(camera_connected=False)
+        if stalled and self.loop is not None and self.loop.in_shot:
+            log.warning("camera lost during a shot: storing what was tracked")
+            self.loop.end_now("camera_lost")
+            self.loop.meter.reset_history()
+
+    def _watchdog(self, now: float) -> None:
+        if self._wd_interval is None or not self.ready or now - self._wd_last < min(self._wd_interval, 5.0):
+            return
+        frames_flowing = self._last_frame_t is not None and now - self._last_frame_t <= self.cfg.source.stall_timeout_s
+        reopening = not self._camera_connected() and now - self.capture.last_alive < 60.0 or self.ended
+        busy = self.tracker.busy_since
+        tracker_ok = self.tracker.is_alive() and (busy is None or now - busy < TRACKER_STUCK_S)
+        if (frames_flowing or reopening) and tracker_ok:
+            if self.notifier.watchdog():
+                self.watchdog_pings += 1
+            self._wd_last = now
+
+    def _drain_results(self) -> None:
+        while True:
+            try:
+                result = self.tracker.results.get_nowait()
+            except Exception:
+                return
+            if self.loop is not None:
+                self.loop.on_result(result)
+
+    def _apply_requests(self) -> None:
+        if self.loop is None or self.loop.in_shot:
+            return
+        with self._lock:
+            name, self._pending_modality = self._pending_modality, None
+            refind, self._refind = self._refind, False
+        if name is not None and name != self.modality.name:
+            game = self.cfg.game.model_copy(update={"modality": name, "balls": None})
+            self.modality = build_modality(game)
+            fps, size = self.loop.fps, self.loop.frame_size
+            self.loop = FrameLoop(self.cfg, self.modality, fps, size, self.tracker, self.status, self.bus, self.url)
+            self.status.update(modality=name)
+            log.info("modality switched to %s for the next shot", name)
+        if refind:
+            self.loop.invalidate_table(refind=True)
+
+    def _wait_tracker_idle(self, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.tracker.idle or not self.tracker.is_alive():
+                return True
+            time.sleep(0.02)
+        return False
+
+    def _shutdown(self) -> None:
+        self.notifier.stopping(f"stopping ({self.stop_reason or 'exit'})")
+        log.info("stopping: %s", self.stop_reason or "exit")
+        self.capture.stop()
+        if self.loop is not None and self.loop.in_shot:
+            self.loop.end_now("stopped")
+        if self.tracker.is_alive():
+            if not self._wait_tracker_idle(20.0):
+                log.warning("the tracking thread did not finish within 20 s")
+            self._drain_results()
+            self.tracker.stop()
+            self.tracker.join(5.0)
+        self.capture.join(5.0)
+        if self.panel is not None:
+            try:
+                self.panel.stop()
+            except Exception:  # the port may already be gone
+                log.debug("panel stop failed", exc_info=True)
+        if self.http is not None:
+            try:
+                self.http.stop()
+            except RuntimeError as exc:
+                log.warning("%s", exc)
+        self.store.close()

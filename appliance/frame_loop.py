@@ -1,0 +1,276 @@
+"""The frame loop: every captured frame through motion, the shot detector and the pre-roll ring.
+
+It runs on the daemon's main thread. For each frame it measures motion (``MotionMeter``),
+advances the ``ShotDetector``, keeps a RAM pre-roll ring (so the strike is always in the shot)
+and routes frames to the tracking thread: during a shot every frame; while the balls are
+settling the frames are held back and sent only if motion resumes, so when the shot ends only
+the reconstruction remains. Between shots it asks the tracking thread to detect the table on a
+still frame; the result becomes the meter's reference for the next start (and its baize mask).
+"""
+import logging
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Deque, List, Optional, Tuple
+
+from appliance.config import MoltConfig
+from appliance.motion import MotionMeter, MotionParams, SettledBall
+from appliance.shot_record import ShotMeta
+from appliance.shotdetect import ARMED, IDLE, SETTLING, SHOT, DetectorParams, ShotDetector
+from appliance.tracking_worker import ShotFailed, ShotSaved, TableFailed, TableState, TrackingWorker
+from molt_core.geometry import BaizeGeometry
+from molt_core.table import CUE_BALL_ID, Modality
+
+log = logging.getLogger(__name__)
+
+CORNER_MOVE_PX = 3.0  # the baize found again further than this from the old one: the camera moved
+
+
+def wall_time(t_monotonic: float) -> float:
+    """A monotonic timestamp as Unix time (s)."""
+    return time.time() - (time.monotonic() - t_monotonic)
+
+
+def detector_params(cfg: MoltConfig, fps: float) -> DetectorParams:
+    s = cfg.shot
+    return DetectorParams(fps=fps, still_time_s=s.still_time_s, max_shot_s=s.max_shot_s,
+                          motion_threshold=s.motion_threshold, motion_lag_frames=s.motion_lag_frames,
+                          ball_moved_threshold=s.ball_moved_threshold, start_frames=s.start_frames,
+                          bump_share=s.bump_share, bump_min_balls=s.bump_min_balls, arm_threshold=s.arm_threshold,
+                          arm_hold_s=s.arm_hold_s, lights_step=s.lights_step, lights_holdoff_s=s.lights_holdoff_s)
+
+
+def motion_params(cfg: MoltConfig, px_per_mm: float, ball_radius_mm: float = 28.0) -> MotionParams:
+    s = cfg.shot
+    return MotionParams(downscale_width_px=s.downscale_width_px, pixel_threshold=s.pixel_threshold_levels,
+                        lag_frames=s.motion_lag_frames, baize_tolerance=s.baize_tolerance_levels,
+                        arm_radius_px=max(1.0, s.arm_radius_mm * px_per_mm), moved_threshold=s.ball_moved_threshold,
+                        ball_radius_px=max(1.0, ball_radius_mm * px_per_mm))
+
+
+def cue_ids(modality: Modality) -> Tuple[str, ...]:
+    return ("white", "yellow") if modality.name == "carom" else (CUE_BALL_ID,)
+
+
+def frame_geometry(frame_size: Tuple[int, int], modality: Modality) -> BaizeGeometry:
+    """The whole frame as a provisional baize until the real one is found."""
+    w, h = frame_size
+    return BaizeGeometry(((0.0, 0.0), (w - 1.0, 0.0), (w - 1.0, h - 1.0), (0.0, h - 1.0)),
+                         (modality.table.length_mm, modality.table.width_mm), 0.0)
+
+
+@dataclass
+class _Shot:
+    start_frame: int
+    wall_start: float
+    last_index: int
+
+
+class FrameLoop:
+    """Per-frame logic of the daemon (no threads of its own; the daemon calls ``on_frame``).
+
+    cfg: the config; modality: the game; fps, frame_size: the source's; tracker: the
+    TrackingWorker; status, bus: what the box publishes; source_url: for shot.json.
+    """
+
+    def __init__(self, cfg: MoltConfig, modality: Modality, fps: float, frame_size: Tuple[int, int],
+                 tracker: TrackingWorker, status: Any, bus: Any, source_url: str = "") -> None:
+        self.cfg = cfg
+        self.modality = modality
+        self.fps = float(fps)
+        self.frame_size = (int(frame_size[0]), int(frame_size[1]))
+        self.tracker = tracker
+        self.status = status
+        self.bus = bus
+        self.source_url = source_url
+        self.dparams = detector_params(cfg, self.fps)
+        self.detector = ShotDetector(self.dparams)
+        self.geom: BaizeGeometry = frame_geometry(self.frame_size, modality)
+        self.meter = MotionMeter(self.frame_size, self.geom, motion_params(cfg, modality.camera.px_per_mm(self.frame_size[0])))
+        pre = int(round(cfg.shot.preroll_s * self.fps)) + self.dparams.start_lookback_frames + self.dparams.motion_lag_frames + 2
+        self.preroll: Deque[Any] = deque(maxlen=max(2, pre))
+        self.settle_buffer: List[Any] = []
+        self.shot: Optional[_Shot] = None
+        self.table_generation = 0
+        self.table_pending: Optional[int] = None  # generation of the request in flight
+        self.table_known = False
+        self.next_table_frame = -1
+        self.refind_requested = False
+        self.last_index = -1
+        self.frames_seen = 0
+        self.shots_started = 0
+        self.table_failures = 0
+        self.last_table: Optional[TableState] = None
+        tracker.configure(modality, self.fps, self.frame_size, cfg.baize.corners_px)
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _set_state(self, state: str) -> None:
+        if self.status is not None:
+            self.status.update(state=state)
+
+    def _publish(self, kind: str, data: Optional[dict] = None) -> None:
+        if self.bus is not None:
+            self.bus.publish(kind, data or {})
+
+    def invalidate_table(self, refind: bool = False) -> None:
+        """The settled state is stale (shot, lights, bump, operator): detect the table again."""
+        self.table_generation += 1
+        self.table_known = False
+        self.meter.clear_reference()
+        if refind:
+            self.refind_requested = True
+
+    @property
+    def in_shot(self) -> bool:
+        return self.shot is not None
+
+    # -- per frame -----------------------------------------------------------------------------
+
+    def on_frame(self, frame: Any) -> None:
+        """One frame (appliance.sources.Frame of this loop's size, index increasing)."""
+        idx = int(frame.index)
+        self.last_index = idx
+        self.frames_seen += 1
+        sample = self.meter.measure(frame.image)
+        events = self.detector.update(idx, sample)
+        self.preroll.append(frame)
+        routed = False
+        for ev in events:
+            if ev.kind == "shot_start":
+                self._start_shot(ev.frame, frame)
+                routed = True
+            elif ev.kind == "shot_end":
+                self._end_shot(ev.frame, ev.data.get("reason", "still"), frame)
+                routed = True
+            elif ev.kind in ("lights", "bumped"):
+                log.info("%s at frame %d: the table state will be taken again", ev.kind, idx)
+                self.invalidate_table(refind=ev.kind == "bumped")
+                self._publish(ev.kind, {"frame": idx})
+            elif ev.kind == "armed":
+                self._set_state("armed")
+            elif ev.kind == "disarmed":
+                self._set_state("idle")
+        if self.shot is not None and not routed:
+            self.shot.last_index = idx
+            if self.detector.state == SETTLING:
+                self.settle_buffer.append(frame)
+            else:
+                self._flush_settle()
+                self.tracker.feed(frame)
+        self._maybe_request_table(frame)
+
+    def _flush_settle(self) -> None:
+        for f in self.settle_buffer:
+            self.tracker.feed(f)
+        self.settle_buffer = []
+
+    def _start_shot(self, start: int, frame: Any) -> None:
+        frames = [f for f in self.preroll if f.index >= start - 1]
+        if not frames:
+            frames = [frame]
+        self.shot = _Shot(start, wall_time(getattr(frames[min(1, len(frames) - 1)], "t_monotonic", time.monotonic())),
+                          int(frame.index))
+        self.shots_started += 1
+        self.invalidate_table()
+        self.settle_buffer = []
+        self.tracker.start_shot(frames)
+        self._set_state("shot")
+        self._publish("shot_start", {"start_frame": start})
+        log.info("shot started at frame %d (confirmed at %d)", start, frame.index)
+
+    def _end_shot(self, end: int, reason: str, frame: Any, declared: Optional[float] = None) -> None:
+        shot = self.shot
+        if shot is None:
+            return
+        for f in self.settle_buffer:
+            if f.index <= end:
+                self.tracker.feed(f)
+        self.settle_buffer = []
+        end = max(end, shot.start_frame)
+        end_t = next((f.t_monotonic for f in self.preroll if f.index == end), getattr(frame, "t_monotonic", time.monotonic()))
+        meta = ShotMeta(shot.start_frame, end, shot.wall_start, wall_time(end_t), reason, self.source_url,
+                        declared_monotonic=time.monotonic() if declared is None else declared)
+        self.tracker.end_shot(meta)
+        self.shot = None
+        self._set_state("processing")
+        self._publish("shot_end", {"start_frame": shot.start_frame, "end_frame": end, "reason": reason})
+        log.info("shot ended at frame %d (%s), declared at %d", end, reason, frame.index if frame is not None else -1)
+
+    def end_now(self, reason: str) -> bool:
+        """End the shot in progress without waiting for a still table (camera lost, stop, end of
+        stream); returns whether there was one."""
+        if self.shot is None:
+            self.detector.abort()
+            return False
+        last = self.shot.last_index
+        since = self.detector.still_since_frame
+        if self.detector.state == SETTLING and since is not None:
+            last = max(self.shot.start_frame, since)
+        self.detector.abort()
+        self._end_shot(last, reason, self.preroll[-1] if self.preroll else None)
+        self.invalidate_table()
+        return True
+
+    def _maybe_request_table(self, frame: Any) -> None:
+        if self.table_known or self.table_pending is not None or self.shot is not None:
+            return
+        if self.detector.state not in (IDLE, ARMED) or not self.detector.table_still:
+            return
+        if frame.index < self.next_table_frame:
+            return
+        self.table_pending = self.table_generation
+        self.tracker.request_table(frame, refind_baize=self.refind_requested)
+        self.refind_requested = False
+
+    # -- results from the tracking thread ----------------------------------------------------------
+
+    def on_result(self, result: Any) -> None:
+        if isinstance(result, TableState):
+            self._on_table(result)
+        elif isinstance(result, TableFailed):
+            self.table_pending = None
+            self.table_failures += 1
+            self.next_table_frame = self.last_index + max(1, int(round(self.cfg.shot.table_retry_s * self.fps)))
+            if self.table_failures in (1, 5) or self.table_failures % 50 == 0:
+                log.info("table not detected at frame %d (%s); retrying", result.frame_index, result.reason)
+        elif isinstance(result, ShotSaved):
+            lat = "" if result.latency_s is None else f", {result.latency_s * 1000:.0f} ms after the end"
+            log.info("shot %s stored (frames %d-%d, %d balls, %d frames dropped%s)", result.shot_id,
+                     result.meta.start_frame, result.meta.end_frame, result.n_balls, result.meta.frames_dropped, lat)
+            if self.status is not None:
+                self.status.update(last_shot_id=result.shot_id, last_shot_time=result.meta.wall_end,
+                                   last_error=None)
+            if self.shot is None:
+                self._set_state("idle" if self.detector.state == IDLE else "armed")
+        elif isinstance(result, ShotFailed):
+            log.warning("shot not stored: %s", result.reason)
+            if self.status is not None:
+                self.status.update(last_error=("disk full: " if result.disk_full else "") + result.reason)
+            self._publish("error", {"message": result.reason, "disk_full": result.disk_full})
+            if self.shot is None:
+                self._set_state("idle")
+
+    def _on_table(self, state: TableState) -> None:
+        generation, self.table_pending = self.table_pending, None
+        self.table_failures = 0
+        self.last_table = state
+        moved = float(abs(state.geometry.corners() - self.geom.corners()).max())
+        if moved > CORNER_MOVE_PX:
+            if self.geom.confidence > 0:
+                log.warning("baize corners moved by %.1f px: the camera was moved; using the new baize", moved)
+                self._publish("baize_moved", {"moved_px": round(moved, 1)})
+            self.geom = state.geometry
+            self.meter = MotionMeter(self.frame_size, self.geom,
+                                     motion_params(self.cfg, self.modality.camera.px_per_mm(self.frame_size[0])))
+        if self.status is not None:
+            self.status.update(baize_confidence=round(float(state.geometry.confidence), 3))
+        if generation != self.table_generation or self.shot is not None or self.detector.state not in (IDLE, ARMED):
+            return  # the table changed while it was being detected: take it again
+        cues = cue_ids(self.modality)
+        balls = [SettledBall(x, y, r, bid in cues) for bid, _, x, y, r in state.balls]
+        n = self.meter.set_reference(state.image, balls)
+        self.table_known = True
+        log.info("table state at frame %d: %d balls (%d comparable), detected in %.0f ms", state.frame_index,
+                 len(balls), n, state.seconds * 1000)
+        self._publish("table", {"frame": state.frame_index, "n_balls": len(balls)})

@@ -1,0 +1,81 @@
+"""What a finished shot becomes on disk: the shot.json dict, its X3D and its thumbnail, saved.
+
+``shot.json`` is molt-shot/1 (``molt_core.shot.shot_to_dict``) plus what the box knows about the
+shot: ``start_frame`` and ``end_frame`` (source frame indices of the first frame with a ball
+moving and the first with every ball still again), wall-clock start and end, why it ended, the
+source, and a ``quality`` block (the tracker's own plus the frames the box dropped).
+"""
+import datetime as _dt
+import time
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional
+
+from molt_core.shot import ShotTrack, shot_to_dict
+from molt_core.table import Modality
+
+END_REASONS = ("still", "max_duration", "camera_lost", "end_of_stream", "stopped")
+
+
+@dataclass
+class ShotMeta:
+    """The box's facts about one shot. Times are Unix seconds (wall clock)."""
+
+    start_frame: int
+    end_frame: int
+    wall_start: float
+    wall_end: float
+    end_reason: str = "still"
+    source: Optional[str] = None
+    frames_dropped: int = 0
+    frames_tracked: int = 0
+    declared_monotonic: Optional[float] = None  # when the end was decided (for latency)
+    extra: Dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.end_reason not in END_REASONS:
+            raise ValueError(f"ShotMeta.end_reason={self.end_reason!r} not one of {END_REASONS}")
+        if self.end_frame < self.start_frame:
+            raise ValueError(f"ShotMeta: end_frame={self.end_frame} is before start_frame={self.start_frame}")
+
+
+def _iso(t: float) -> str:
+    return _dt.datetime.fromtimestamp(t, tz=_dt.timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def shot_record(shot: ShotTrack, meta: ShotMeta) -> Dict[str, Any]:
+    """The shot.json dict: molt-shot/1 of ``shot`` plus the box's facts (see module docstring)."""
+    d = shot_to_dict(shot)
+    quality = dict(d.get("quality") or {}) if isinstance(d.get("quality"), dict) else {}
+    quality.update({"frames_dropped": int(meta.frames_dropped), "frames_tracked": int(meta.frames_tracked),
+                    "complete": meta.end_reason in ("still",)})
+    d.update({
+        "start_frame": int(meta.start_frame),
+        "end_frame": int(meta.end_frame),
+        "wall_start": round(float(meta.wall_start), 3),
+        "wall_end": round(float(meta.wall_end), 3),
+        "started_at": _iso(meta.wall_start),
+        "ended_at": _iso(meta.wall_end),
+        "end_reason": meta.end_reason,
+        "quality": quality,
+    })
+    if meta.source:
+        d["source"] = meta.source
+    for k, v in meta.extra.items():
+        d.setdefault(k, v)
+    return d
+
+
+def save_shot(store: Any, shot: ShotTrack, modality: Modality, meta: ShotMeta,
+              replay: Optional[ShotTrack] = None) -> str:
+    """Build shot.json, shot.x3d and the thumbnail and save them atomically; returns the shot id.
+
+    replay: the track the X3D animates (the pipeline's smoothed track), default ``shot``.
+    Raises what ``ShotStore.save`` raises (StoreFullError on a full disk: nothing is left behind).
+    """
+    from appliance.store_thumbnail import render_thumbnail
+    from molt_core.x3d import shot_to_x3d
+
+    record = shot_record(shot, meta)
+    x3d = shot_to_x3d(replay if replay is not None else shot, modality)
+    png = render_thumbnail(record)
+    return store.save(record, x3d, png, created_at=meta.wall_start if meta.wall_start > 0 else time.time())
