@@ -50,59 +50,65 @@ class TableArt:
         ys = (np.arange(th, dtype=np.float32) + 0.5) / s - M
         X, Y = np.meshgrid(xs, ys)
         inside = (X >= 0) & (X <= L) & (Y >= 0) & (Y <= W)
+        f32 = np.float32
         # --- baize layer ---
         base = _bgr(baize_rgb)
         fine = _smooth_noise(rng, (th, tw), (0.6, 0.6))
-        nap = _smooth_noise(rng, (th, tw), (6.0 * s * 10, 0.8))
+        nap = _smooth_noise(rng, (th, tw), (60.0 * s, 0.8))
         broad = _smooth_noise(rng, (th, tw), (120.0 * s, 120.0 * s))
-        shade = 1.0 + 0.035 * fine + 0.025 * nap + 0.03 * broad + 0.02 * np.float32(X / max(L, 1.0) - 0.5)
+        shade = f32(1.0) + f32(0.035) * fine + f32(0.025) * nap + f32(0.03) * broad + f32(0.02 / max(L, 1.0)) * X - f32(0.01)
         baize = base[None, None, :] * shade[:, :, None]
-        face = base * 0.32
         self._draw_marks(baize, base, X, Y, inside, rng)
-        baize[~inside] = face
+        baize = np.where(inside[:, :, None], baize, base * f32(0.32))  # the shadowed cushion face
         self._draw_markings(baize, base, s, M)
-        holes = np.zeros((th, tw), dtype=bool)
         cut = np.zeros((th, tw), dtype=bool)
+        pocket_dark = np.array([14.0, 14.0, 16.0], np.float32)
         for p in t.pockets():
-            cx, cy = p.centre_mm
-            d = np.hypot(X - cx, Y - cy)
-            holes |= d < p.radius_mm
             rc = 1.35 * p.radius_mm if p.kind == "corner" else p.radius_mm
-            cut |= d < rc
+            sl = self._window(p.centre_mm, rc * 1.2 + 12.0)
+            d = np.hypot(X[sl] - p.centre_mm[0], Y[sl] - p.centre_mm[1])
+            cut[sl] |= d < rc
             depth = np.clip(d / p.radius_mm, 0.0, 1.0)
-            m = (d < rc) & (~inside | (d < p.radius_mm))
-            baize[m] = (np.array([14.0, 14.0, 16.0], np.float32) * (0.6 + 0.6 * depth[m, None]))
+            m = (d < rc) & (~inside[sl] | (d < p.radius_mm))
+            baize[sl] = np.where(m[..., None], pocket_dark * (0.6 + 0.6 * depth[..., None]), baize[sl])
         self.baize = np.clip(baize, 0, 255).astype(np.uint8)
         # --- cushion and rail top layer (with alpha) ---
         cw, rw = t.cushion_width_mm, t.rail_width_mm
-        out_dist = np.maximum.reduce([-X, X - L, -Y, Y - W])  # distance outside the baize box
+        out_dist = np.maximum(np.maximum(-X, X - f32(L)), np.maximum(-Y, Y - f32(W)))  # distance outside the baize box
         cushion = (out_dist > 0) & (out_dist <= cw)
         rail = (out_dist > cw) & (out_dist <= cw + rw)
-        top = np.zeros((th, tw, 3), dtype=np.float32)
-        top[:] = np.array([22.0, 24.0, 28.0], np.float32) * (1.0 + 0.1 * broad[:, :, None])
-        cush = base * 0.82
-        nose = np.clip(1.0 - out_dist / 12.0, 0.0, 1.0)  # lit rounded nose
-        top[cushion] = (cush[None, :] * (1.0 + 0.25 * nose[cushion, None] + 0.02 * fine[cushion, None]))
+        floor = np.array([22.0, 24.0, 28.0], np.float32) * (f32(1.0) + f32(0.1) * broad[:, :, None])
+        nose = np.clip(f32(1.0) - out_dist / f32(12.0), 0.0, 1.0)  # the lit, rounded cushion nose
+        cush = (base * f32(0.82))[None, None, :] * (f32(1.0) + f32(0.25) * nose + f32(0.02) * fine)[:, :, None]
         wood = _bgr(t.rail_rgb)
-        along = np.where(np.minimum(np.abs(X - L / 2) / L, 1) > np.minimum(np.abs(Y - W / 2) / W, 1), 0, 1)
-        grain = np.where(along == 0, _smooth_noise(rng, (th, tw), (2.0, 40.0 * s)), _smooth_noise(rng, (th, tw), (40.0 * s, 2.0)))
-        rail_pos = (out_dist - cw) / rw
-        sheen = 0.85 + 0.35 * np.exp(-((rail_pos - 0.35) / 0.25) ** 2)
-        top[rail] = wood[None, :] * (sheen[rail, None] + 0.08 * grain[rail, None])
+        long_rail = np.abs(X - f32(L / 2)) / f32(L) < np.abs(Y - f32(W / 2)) / f32(W)
+        grain = np.where(long_rail, _smooth_noise(rng, (th, tw), (40.0 * s, 2.0)), _smooth_noise(rng, (th, tw), (2.0, 40.0 * s)))
+        rail_pos = (out_dist - f32(cw)) / f32(rw)
+        sheen = f32(0.85) + f32(0.35) * np.exp(-((rail_pos - f32(0.35)) / f32(0.25)) ** 2)
+        rail_col = wood[None, None, :] * (sheen + f32(0.08) * grain)[:, :, None]
+        top = np.where(cushion[:, :, None], cush, np.where(rail[:, :, None], rail_col, floor))
         self._draw_sights(top, X, Y, rail, L, W, cw + rw / 2.0)
-        if t.has_pockets:
-            for p in t.pockets():
-                cx, cy = p.centre_mm
-                d = np.hypot(X - cx, Y - cy)
-                rc = 1.35 * p.radius_mm if p.kind == "corner" else p.radius_mm
-                liner = (d < rc * 1.2 + 10.0) & (out_dist > 0)
-                top[liner] = np.array([18.0, 18.0, 20.0], np.float32) * (1.0 + 0.5 * np.clip(1 - d[liner] / (rc * 1.3 + 12), 0, 1)[:, None])
-        alpha = np.ones((th, tw), dtype=np.float32)
-        alpha[inside] = 0.0
-        alpha[cut] = 0.0
+        liner_dark = np.array([18.0, 18.0, 20.0], np.float32)
+        for p in t.pockets():
+            rc = 1.35 * p.radius_mm if p.kind == "corner" else p.radius_mm
+            sl = self._window(p.centre_mm, rc * 1.2 + 12.0)
+            d = np.hypot(X[sl] - p.centre_mm[0], Y[sl] - p.centre_mm[1])
+            liner = (d < rc * 1.2 + 10.0) & (out_dist[sl] > 0)
+            shade_l = liner_dark * (1.0 + 0.5 * np.clip(1 - d / (rc * 1.3 + 12), 0, 1)[..., None])
+            top[sl] = np.where(liner[..., None], shade_l, top[sl])
+        alpha = np.where(inside | cut, f32(0.0), f32(1.0))
         self.top = np.clip(top, 0, 255).astype(np.uint8)
         self.top_alpha = alpha
         self.tex_size = (tw, th)
+
+    def _window(self, centre_mm, radius_mm: float):
+        """Texture slices covering a disc (so per-pocket work stays local)."""
+        s, M = self.scale, self.margin
+        x0 = max(int((centre_mm[0] - radius_mm + M) * s), 0)
+        x1 = int((centre_mm[0] + radius_mm + M) * s) + 2
+        y0 = max(int((centre_mm[1] - radius_mm + M) * s), 0)
+        y1 = int((centre_mm[1] + radius_mm + M) * s) + 2
+        return (slice(y0, y1), slice(x0, x1))
 
     def _draw_marks(self, baize, base, X, Y, inside, rng: np.random.Generator) -> None:
         """A few faint chalk smudges and worn patches: blobs a ball detector must not take for balls."""
