@@ -134,6 +134,8 @@ class ShotConfig(_Model):
     tracking_ring_frames: int = Field(default=64, ge=2, le=10000)
     # Seconds between retries of a failed table detection (baize or balls not found).
     table_retry_s: float = Field(default=2.0, ge=0.1, le=600.0)
+    # Shot insights (events, smoothed replay) at the end of each shot; off lists shots sooner.
+    insights: bool = True
 
 
 class StoreConfig(_Model):

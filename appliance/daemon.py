@@ -49,7 +49,7 @@ def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
         overrides = (("alpha", t.alpha),)
         opts = PipelineOptions(lens=build_lens(cfg.lens), paper_faithful=t.paper_faithful, seed=t.seed,
                                corners_px=tuple(map(tuple, corners_px)) if corners_px else None,
-                               tracker=overrides if not t.paper_faithful else None)
+                               tracker=overrides if not t.paper_faithful else None, insights=cfg.shot.insights)
         return ShotPipeline(modality, fps, frame_size, opts)
     return make
 
@@ -230,6 +230,8 @@ class Daemon:
             frame = type(frame)(raw + self._index_offset, frame.t_monotonic, img)
         self._last_frame_t = now
         self.loop.on_frame(frame)
+        if self.lossless and self.loop.table_pending is not None:
+            self._await_table()
         if not self.ready:
             self.ready = True
             self.notifier.ready(f"camera ok ({size[0]}x{size[1]}); serving {self.http_url or '(no HTTP)'}")
@@ -294,6 +296,19 @@ class Daemon:
             if self.notifier.watchdog():
                 self.watchdog_pings += 1
             self._wd_last = now
+
+    def _await_table(self) -> None:
+        """Lossless playback behaves like an infinitely fast box: the next frame waits for the
+        table detection asked for on this one (a live camera never waits)."""
+        while not self._stop.is_set() and self.loop is not None and self.loop.table_pending is not None:
+            if not self.tracker.is_alive():
+                return
+            try:
+                result = self.tracker.results.get(timeout=0.2)
+            except Exception:
+                self._watchdog(time.monotonic())
+                continue
+            self.loop.on_result(result)
 
     def _drain_results(self) -> None:
         while True:

@@ -23,7 +23,7 @@ from molt_core.table import CUE_BALL_ID, Modality
 
 log = logging.getLogger(__name__)
 
-CORNER_MOVE_PX = 3.0  # the baize found again further than this from the old one: the camera moved
+CORNER_MOVE_PX = 8.0  # the baize found again further than this from the old one: the camera moved
 
 
 def wall_time(t_monotonic: float) -> float:
