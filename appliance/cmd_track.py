@@ -177,8 +177,10 @@ def _check_out(path: str, flag: str) -> None:
         raise MoltError(f"{flag} {path}: folder {folder} is not writable")
 
 
-def track_source(url: str, cfg: MoltConfig, modality: Modality, options: Any, progress: bool = True) -> Tuple[Any, Any]:
-    """Run the pipeline over a finite source: (ShotTrack, ShotPipeline). MoltError on bad input."""
+def track_source(url: str, cfg: MoltConfig, modality: Modality, options: Any, progress: bool = True,
+                 max_frames: Optional[int] = None) -> Tuple[Any, Any]:
+    """Run the pipeline over a finite source (its first ``max_frames`` frames if given):
+    (ShotTrack, ShotPipeline). MoltError on bad input."""
     from molt_core.pipeline import ShotPipeline, still_image
     src = _open(url, cfg)
     bar = _Progress(getattr(src, "announced_frames", None) or getattr(src, "n_frames", None) or None) if progress else None
@@ -201,7 +203,7 @@ def track_source(url: str, cfg: MoltConfig, modality: Modality, options: Any, pr
                 pipe.feed(img, done)
                 done += 1
             del head
-            while True:
+            while max_frames is None or done < max_frames:
                 f = src.read()
                 if f is None:
                     break

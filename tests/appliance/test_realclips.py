@@ -1,0 +1,100 @@
+"""The real overhead snooker clips (../shared/realdata/overhead-snooker-clips, 1280x720 @ 30 fps):
+every hand-measured keyframe (start, collisions, pocket entry, rest) must be matched by the
+right ball, of the right colour, within 4 px. The rig's config is tests/data/realrig-snooker.toml.
+
+"The right ball": for each colour the ball chosen is the tracked ball of that colour nearest to
+the first keyframe of that colour, and every later keyframe of that colour must be matched by
+the same ball.
+"""
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("molt_core.detect")
+pytest.importorskip("molt_core.molt")
+
+from appliance.cmd_track import pipeline_options, track_source  # noqa: E402
+from appliance.config import build_modality, load_config  # noqa: E402
+from appliance.errors import MoltError  # noqa: E402
+
+CONFIG = Path(__file__).resolve().parents[1] / "data" / "realrig-snooker.toml"
+TOLERANCE_PX = 4.0
+
+
+def _position(ball, frame):
+    i = int(np.searchsorted(ball.frames, frame))
+    if i < len(ball.frames) and ball.frames[i] == frame:
+        return ball.xy_px[i]
+    return None
+
+
+def keyframe_rows(clip_dir: Path, name: str, clip: dict):
+    """Track one clip up to its last keyframe; one row per keyframe."""
+    cfg = load_config(str(CONFIG))
+    modality = build_modality(cfg.game)
+    options = dataclasses.replace(pipeline_options(cfg), insights=False)
+    last = max(k["frame"] for k in clip["keyframes"])
+    rows = []
+    try:
+        shot, _ = track_source(str(clip_dir / clip["video"]), cfg, modality, options, progress=False, max_frames=last + 1)
+    except MoltError as exc:
+        return [dict(clip=name, ball=k["ball"], event=k["event"], frame=k["frame"], truth=tuple(k["pixel"]),
+                     pred=None, pred_px=None, error_px=None, ok=False, note=str(exc)) for k in clip["keyframes"]]
+    chosen = {}
+    for k in clip["keyframes"]:
+        colour = k["ball"].lower()
+        truth = np.asarray(k["pixel"], dtype=np.float64)
+        if colour not in chosen:
+            cands = [(float(np.linalg.norm(p - truth)), b.id) for b in shot.balls if b.colour == colour
+                     for p in [_position(b, k["frame"])] if p is not None]
+            chosen[colour] = min(cands)[1] if cands else None
+        bid = chosen[colour]
+        p = _position(shot.ball(bid), k["frame"]) if bid is not None else None
+        err = None if p is None else float(np.linalg.norm(p - truth))
+        # Colours right: no ball of another colour is nearer to the keyframe than the chosen one.
+        others = [float(np.linalg.norm(q - truth)) for b in shot.balls if b.colour != colour
+                  for q in [_position(b, k["frame"])] if q is not None]
+        colour_ok = err is not None and (not others or min(others) > err)
+        rows.append(dict(clip=name, ball=k["ball"], event=k["event"], frame=k["frame"], truth=tuple(k["pixel"]),
+                         pred=bid, pred_px=None if p is None else (round(float(p[0]), 1), round(float(p[1]), 1)),
+                         error_px=err, ok=bool(err is not None and err <= TOLERANCE_PX and colour_ok),
+                         note="" if colour_ok else "another colour is nearer"))
+    return rows
+
+
+def format_rows(rows) -> str:
+    out = [f"{'clip':<36} {'ball':<6} {'event':<13} {'frame':>5} {'truth px':>12} {'tracked':>8} {'at px':>16} {'err px':>7}  ok"]
+    for r in rows:
+        err = "-" if r["error_px"] is None else f"{r['error_px']:.2f}"
+        out.append(f"{r['clip']:<36} {r['ball']:<6} {r['event']:<13} {r['frame']:>5} {str(r['truth']):>12} "
+                   f"{str(r['pred']):>8} {str(r['pred_px']):>16} {err:>7}  {'yes' if r['ok'] else 'NO'} {r['note']}")
+    return "\n".join(out)
+
+
+def _clips(realdata):
+    d = realdata / "overhead-snooker-clips"
+    data = json.loads((d / "keyframes.json").read_text())
+    return d, {n: c for n, c in data["clips"].items() if c["keyframes"]}
+
+
+CLIP_NAMES = ("video_1_0233_0240", "video_12_0205_0208", "simulation_vs_reality_1_0008_0011",
+              "simulation_vs_reality_1_0049_0053", "gleitreibungskoeffizient_0000_0005", "null_grad_stoss_1_0003_0009")
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", CLIP_NAMES)
+def test_real_clip_keyframes_matched_within_4px(realdata, name):
+    d, clips = _clips(realdata)
+    assert name in clips, f"keyframes.json has no clip {name}"
+    rows = keyframe_rows(d, name, clips[name])
+    print("\n" + format_rows(rows))
+    bad = [r for r in rows if not r["ok"]]
+    assert not bad, "keyframes missed:\n" + format_rows(bad)
+
+
+def test_every_clip_with_keyframes_is_covered(realdata):
+    _, clips = _clips(realdata)
+    assert sorted(clips) == sorted(CLIP_NAMES)
