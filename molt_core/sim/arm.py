@@ -31,7 +31,8 @@ class ArmRig:
     addresses the ball and walks away without striking), withdrawal starts, gone.
     reach: 1 normal; larger leans further over the table (bigger, closer, more occlusion).
     with_cue: False for an arm reaching over the table without a cue.
-    colours: BGR sleeve, skin, hair, shirt.
+    colours: BGR sleeve, skin, hair, shirt. table_mm: baize (length, width); rail_mm: cushion
+    plus rail width (the player's body stays near the rail's outer edge).
     """
 
     cue_ball_mm: Tuple[float, float]
@@ -50,6 +51,26 @@ class ArmRig:
     hair_bgr: Tuple[int, int, int] = (25, 30, 40)
     shirt_bgr: Tuple[int, int, int] = (50, 35, 30)
     feather_hz: float = 1.4
+    table_mm: Tuple[float, float] = (1854.0, 935.0)
+    rail_mm: float = 130.0
+
+    def _edge_distance_mm(self) -> float:
+        """Distance from the cue ball back along the stroke to the rail's outer edge."""
+        d = np.asarray(self.direction, dtype=np.float64)
+        d = -d / np.hypot(*d)
+        x, y = self.cue_ball_mm
+        L, W = self.table_mm
+        m = self.rail_mm
+        ts = []
+        if d[0] > 1e-9:
+            ts.append((L + m - x) / d[0])
+        elif d[0] < -1e-9:
+            ts.append((-m - x) / d[0])
+        if d[1] > 1e-9:
+            ts.append((W + m - y) / d[1])
+        elif d[1] < -1e-9:
+            ts.append((-m - y) / d[1])
+        return float(min(ts)) if ts else 0.0
 
     def active(self, t: float) -> bool:
         return self.t_enter_s <= t <= self.t_gone_s
@@ -111,23 +132,32 @@ class ArmRig:
             out.append(("capsule", np.array([p(tip + d * 1.0, h_tip), p(tip - d * 3.0, h_tip)]), np.array([10.0, 10.0]), (160, 110, 50)))
             grip = tip - d * 1100.0
             out.append(("ellipse", np.array([p(grip, h_tip + 1100 * tan + 25), p(grip + d * 55, h_tip + 1100 * tan + 25)]), np.array([80.0 * grow, 0.0]), self.skin_bgr))
-        wrist = bridge - d * 60.0 + perp * 15.0
-        a1 = np.deg2rad(32.0)
-        arm_dir = -(d * np.cos(a1)) + perp * np.sin(a1)
-        elbow = wrist + arm_dir * 270.0 * grow
-        a2 = np.deg2rad(12.0)
-        up_dir = -(d * np.cos(a2)) + perp * np.sin(a2)
-        shoulder = elbow + up_dir * 260.0 / k
-        hand_h = 40.0
-        out.append(("capsule", np.array([p(wrist, hand_h + 20), p(elbow, 170.0)]), np.array([68.0, 88.0]) * grow, self.sleeve_bgr))
-        out.append(("capsule", np.array([p(elbow, 170.0), p(shoulder, 360.0)]), np.array([95.0, 110.0]) * grow, self.sleeve_bgr))
-        out.append(("ellipse", np.array([p(bridge + perp * 10.0, hand_h), p(bridge + perp * 10.0 + d * 55.0, hand_h)]), np.array([80.0 * grow, 0.0]), self.skin_bgr))
-        for f in (-1.0, -0.35, 0.35, 1.0):
-            base = bridge + perp * (10.0 + 30.0 * f) + d * 30.0
-            out.append(("capsule", np.array([p(base, hand_h - 10), p(base + d * 35.0 + perp * 12 * f, 12.0)]), np.array([16.0, 13.0]), self.skin_bgr))
-        head = w - d * (r + 230.0 + 300.0 / k)
+        # The body stays at the table: at most ~200 mm (more for a bigger reach) inside the
+        # rail's outer edge along the line of the stroke; a cue ball too far from the player's
+        # rail is played off a rest instead of a hand bridge.
+        hd = max(r + 230.0 + 300.0 / k, self._edge_distance_mm() - 200.0 * k)
+        use_rest = hd - (r + 230.0) > 700.0
+        head = w - d * hd
         chest = head - d * 170.0
-        other_shoulder = chest - perp * 210.0
+        shoulder = chest + perp * 130.0 + d * 40.0
+        other_shoulder = chest - perp * 160.0
+        hand_h = 40.0
+        if not use_rest:
+            wrist = bridge - d * 60.0 + perp * 15.0
+            elbow = 0.5 * (wrist + shoulder) + perp * 70.0
+            out.append(("capsule", np.array([p(wrist, hand_h + 20), p(elbow, 170.0)]), np.array([68.0, 88.0]) * grow, self.sleeve_bgr))
+            out.append(("capsule", np.array([p(elbow, 170.0), p(shoulder, 360.0)]), np.array([95.0, 110.0]) * grow, self.sleeve_bgr))
+            out.append(("ellipse", np.array([p(bridge + perp * 10.0, hand_h), p(bridge + perp * 10.0 + d * 55.0, hand_h)]), np.array([80.0 * grow, 0.0]), self.skin_bgr))
+            for f in (-1.0, -0.35, 0.35, 1.0):
+                base = bridge + perp * (10.0 + 30.0 * f) + d * 30.0
+                out.append(("capsule", np.array([p(base, hand_h - 10), p(base + d * 35.0 + perp * 12 * f, 12.0)]), np.array([16.0, 13.0]), self.skin_bgr))
+        else:
+            grip = chest + perp * 200.0 + d * 150.0
+            metal = (150, 150, 155)
+            out.append(("capsule", np.array([p(bridge + perp * 35.0, 45.0), p(bridge - perp * 35.0, 45.0)]), np.array([14.0, 14.0]), metal))
+            out.append(("capsule", np.array([p(bridge, 45.0), p(grip, 300.0)]), np.array([13.0, 16.0]), (40, 40, 45)))
+            out.append(("capsule", np.array([p(grip, 300.0), p(shoulder, 360.0)]), np.array([85.0, 105.0]) * grow, self.sleeve_bgr))
+            out.append(("ellipse", np.array([p(grip, 300.0), p(grip + d * 50.0, 300.0)]), np.array([75.0 * grow, 0.0]), self.skin_bgr))
         out.append(("capsule", np.array([p(shoulder, 360.0), p(other_shoulder, 360.0)]), np.array([230.0, 230.0]) * grow, self.shirt_bgr))
         out.append(("ellipse", np.array([p(head, 340.0), p(head + d * 110.0, 340.0)]), np.array([160.0 * grow, 0.0]), self.hair_bgr))
         return out

@@ -89,7 +89,9 @@ class World:
         return ArmRig(tuple(map(float, cue_pos)), tuple(map(float, direction)), float(self.radius_mm.max()), side,
                       t_enter, t_address, t_strike, t_leave, t_gone, reach=self.tier.arm_reach if reach is None else reach,
                       with_cue=with_cue, sleeve_bgr=sleeve, skin_bgr=skin, hair_bgr=hair, shirt_bgr=sleeve,
-                      feather_hz=float(self.rng.uniform(1.1, 1.8)))
+                      feather_hz=float(self.rng.uniform(1.1, 1.8)),
+                      table_mm=(self.modality.table.length_mm, self.modality.table.width_mm),
+                      rail_mm=self.modality.table.cushion_width_mm + self.modality.table.rail_width_mm)
 
     def _respot(self, pos: np.ndarray, on: np.ndarray, t: float, placed: list) -> None:
         """Put back what the rules put back: a potted cue ball, snooker colours while reds remain."""
