@@ -91,7 +91,7 @@ class MoltParams:
     recovery: bool = True
     # shipped-mode tunables (pixels at the frames' scale)
     narrow_radius_px: float = 3.0
-    narrow_radius_per_speed: float = 0.6
+    narrow_radius_per_speed: float = 0.35
     sigma_min_px: float = 1.5
     lock_tolerance_px: float = 0.35
     contact_margin_px: float = 3.0
@@ -100,6 +100,7 @@ class MoltParams:
     h_lost: float = 0.45
     blur_weight: float = 0.8
     pot_confirm_frames: int = 2
+    lost_wide_frames: int = 3
     recovery_growth: float = 0.5
 
     def __post_init__(self) -> None:
@@ -127,6 +128,7 @@ class MoltParams:
         rng("h_lost", 0.0, 1.0)
         rng("blur_weight", 0.0, 1.0)
         rng("pot_confirm_frames", 1, 100)
+        rng("lost_wide_frames", 1, 1000)
         rng("recovery_growth", 0.0, 10.0)
         if len(self.table_size_mm) != 2 or not (100.0 <= self.table_size_mm[1] <= self.table_size_mm[0] <= 10000.0):
             raise ValueError(f"MoltParams.table_size_mm={self.table_size_mm!r} must be (length, width), 100 <= width <= length <= 10000")

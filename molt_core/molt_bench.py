@@ -29,10 +29,78 @@ class DiscClip:
     px_per_mm: float
 
 
-def _layout(modality: Modality, rng: np.random.Generator, geom: BaizeGeometry, ppm: float) -> np.ndarray:
+class DiscRenderer:
+    """Draws a table (rails, baize, pocket holes) and shaded balls as antialiased discs.
+
+    frame_size (w, h); the baize is ``nominal_geometry`` at the modality camera's scale.
+    """
+
+    def __init__(self, modality, frame_size: Tuple[int, int] = (640, 480), vignette: float = 0.12):
+        self.m = modality if isinstance(modality, Modality) else modality_preset(modality)
+        w, h = frame_size
+        self.size = (w, h)
+        self.ppm = self.m.camera.px_per_mm(w)
+        self.geom = nominal_geometry(frame_size, (self.m.table.length_mm, self.m.table.width_mm), self.ppm)
+        c = self.geom.corners()
+        base = np.zeros((h, w, 3), np.float32)
+        base[:] = (40, 30, 90)  # rails, BGR
+        cv2.fillConvexPoly(base, np.round(c).astype(np.int32), (np.array(self.m.table.baize_rgb[::-1]) * 255.0).tolist())
+        for p in self.m.table.pockets():
+            q = self.geom.mm_to_px(np.asarray([p.centre_mm]))[0]
+            cv2.circle(base, (int(round(q[0])), int(round(q[1]))), int(round(p.radius_mm * self.ppm)), (8, 8, 8), -1)
+        self.yy, self.xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        self.vign = 1.0 - vignette * (((self.xx - w / 2) ** 2 + (self.yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2))
+        self.base = base
+
+    def radius_px(self, ball_id: str) -> float:
+        return self.m.ball(ball_id).radius_mm * self.ppm
+
+    def albedo(self, colour: str) -> np.ndarray:
+        return np.array(self.m.colours[colour].display_rgb[::-1], np.float32) * 255.0
+
+    def draw(self, img: np.ndarray, x: float, y: float, r: float, colour: str) -> None:
+        """Composite one shaded ball (float32 BGR image, in place)."""
+        w, h = self.size
+        x0, x1 = int(max(x - r - 2, 0)), int(min(x + r + 3, w))
+        y0, y1 = int(max(y - r - 2, 0)), int(min(y + r + 3, h))
+        if x1 <= x0 or y1 <= y0:
+            return
+        sx, sy = self.xx[y0:y1, x0:x1], self.yy[y0:y1, x0:x1]
+        d = np.sqrt((sx - x) ** 2 + (sy - y) ** 2)
+        cov = np.clip(r + 0.5 - d, 0.0, 1.0)[..., None]
+        nz = np.sqrt(np.clip(1.0 - (d / r) ** 2, 0.0, 1.0))[..., None]
+        shade = self.albedo(colour) * (0.55 + 0.45 * nz)
+        spec = np.exp(-((sx - x + 0.3 * r) ** 2 + (sy - y + 0.3 * r) ** 2) / (0.08 * r * r))[..., None] * 120.0
+        col = np.clip(shade + spec, 0, 255)
+        img[y0:y1, x0:x1] = img[y0:y1, x0:x1] * (1 - cov) + col * cov
+
+    def frame(self, samples: Sequence[Sequence[Tuple[float, float, float, str]]], rng: np.random.Generator,
+              noise_sigma: float = 2.0, jpeg_quality: int = 85,
+              boxes: Sequence[Tuple[int, int, int, int, Tuple[int, int, int]]] = ()) -> np.ndarray:
+        """One (h, w, 3) uint8 frame: the average of the exposure sub-samples, each a list of
+        balls (x_px, y_px, radius_px, colour); then boxes (x0, y0, x1, y1, bgr) drawn on top
+        (an arm or cue over the table), vignetting, noise and a JPEG round trip."""
+        acc = np.zeros_like(self.base)
+        for balls in samples:
+            img = self.base.copy()
+            for (x, y, r, colour) in balls:
+                self.draw(img, x, y, r, colour)
+            acc += img
+        img = acc / max(len(samples), 1)
+        for (x0, y0, x1, y1, bgr) in boxes:
+            img[y0:y1, x0:x1] = bgr
+        img = img * self.vign[..., None] + rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
+        out = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+        if jpeg_quality > 0:
+            ok, enc = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+            out = cv2.imdecode(enc, cv2.IMREAD_COLOR)
+        return out
+
+
+def _layout(m: Modality, rng: np.random.Generator, geom: BaizeGeometry) -> np.ndarray:
     """(n, 2) px centres: a loose grid over the baize, jittered, never overlapping."""
-    n = len(modality.balls)
-    L, W = modality.table.length_mm, modality.table.width_mm
+    n = len(m.balls)
+    L, W = m.table.length_mm, m.table.width_mm
     cols = int(np.ceil(np.sqrt(n * L / W)))
     rows = int(np.ceil(n / cols))
     pts = []
@@ -48,15 +116,16 @@ def disc_clip(modality="snooker", n_frames: int = 30, seed: int = 0, frame_size:
               n_moving: int = 3, speed_px: Tuple[float, float] = (3.0, 12.0), exposure: float = 0.5,
               noise_sigma: float = 2.0, jpeg_quality: int = 85, substeps: int = 6) -> DiscClip:
     """A clip of ``n_frames`` with ``n_moving`` balls (the cue ball first) moving at a constant
-    speed drawn from ``speed_px`` (px/frame), blurred over ``exposure`` of the frame interval."""
-    m = modality if isinstance(modality, Modality) else modality_preset(modality)
+    speed drawn from ``speed_px`` (px/frame), bouncing off the cushions, blurred over
+    ``exposure`` of the frame interval. Balls pass through each other (no ball physics)."""
+    ren = DiscRenderer(modality, frame_size)
+    m = ren.m
     rng = np.random.default_rng(seed)
-    w, h = frame_size
-    ppm = m.camera.px_per_mm(w)
-    geom = nominal_geometry(frame_size, (m.table.length_mm, m.table.width_mm), ppm)
-    pos0 = _layout(m, rng, geom, ppm)
-    radii = np.array([b.radius_mm * ppm for b in m.balls])
+    geom = ren.geom
+    pos0 = _layout(m, rng, geom)
+    radii = np.array([ren.radius_px(b.id) for b in m.balls])
     ids = [b.id for b in m.balls]
+    colours = [b.colour for b in m.balls]
     order = sorted(range(len(ids)), key=lambda k: (ids[k] != "white", k))
     vel = np.zeros_like(pos0)
     for k in order[:n_moving]:
@@ -65,62 +134,31 @@ def disc_clip(modality="snooker", n_frames: int = 30, seed: int = 0, frame_size:
     c = geom.corners()
     lo = c.min(axis=0)
     hi = c.max(axis=0)
-    base = np.zeros((h, w, 3), np.float32)
-    base[:] = (40, 30, 90)  # rails, BGR
-    baize_bgr = np.array(m.table.baize_rgb[::-1], np.float32) * 255.0
-    cv2.fillConvexPoly(base, np.round(c).astype(np.int32), baize_bgr.tolist())
-    for p in m.table.pockets():
-        q = geom.mm_to_px(np.asarray([p.centre_mm]))[0]
-        cv2.circle(base, (int(round(q[0])), int(round(q[1]))), int(round(p.radius_mm * ppm)), (8, 8, 8), -1)
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    vign = 1.0 - 0.12 * (((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2))
-    albedo = np.array([np.array(m.colours[b.colour].display_rgb[::-1]) * 255.0 for b in m.balls], np.float32)
-    frames: List[np.ndarray] = []
-    truth = {bid: np.zeros((n_frames, 2)) for bid in ids}
 
     def positions(t: float) -> np.ndarray:
         p = pos0 + vel * t
         for d in range(2):  # reflect off the cushion lines (inset by the radius)
             a = lo[d] + radii
-            b = hi[d] - radii
-            span = b - a
+            span = hi[d] - radii - a
             u = np.mod(p[:, d] - a, 2 * span)
             p[:, d] = a + np.where(u > span, 2 * span - u, u)
         return p
 
+    frames: List[np.ndarray] = []
+    truth = {bid: np.zeros((n_frames, 2)) for bid in ids}
     for f in range(n_frames):
-        acc = np.zeros((h, w, 3), np.float32)
-        ts = f + (np.arange(substeps) + 0.5) / substeps * exposure - exposure / 2.0 if exposure > 0 else np.array([float(f)])
-        for t in np.atleast_1d(ts):
-            img = base.copy()
+        ts = f + ((np.arange(substeps) + 0.5) / substeps - 0.5) * exposure if exposure > 0 else np.array([float(f)])
+        samples = []
+        for t in ts:
             p = positions(float(t))
-            for k in range(len(ids)):
-                x, y = p[k]
-                r = radii[k]
-                x0, x1 = int(max(x - r - 2, 0)), int(min(x + r + 3, w))
-                y0, y1 = int(max(y - r - 2, 0)), int(min(y + r + 3, h))
-                sx, sy = xx[y0:y1, x0:x1], yy[y0:y1, x0:x1]
-                d = np.sqrt((sx - x) ** 2 + (sy - y) ** 2)
-                cov = np.clip(r + 0.5 - d, 0.0, 1.0)[..., None]
-                nz = np.sqrt(np.clip(1.0 - (d / r) ** 2, 0.0, 1.0))[..., None]
-                shade = albedo[k] * (0.55 + 0.45 * nz)
-                spec = np.exp(-((sx - x + 0.3 * r) ** 2 + (sy - y + 0.3 * r) ** 2) / (0.08 * r * r))[..., None] * 120.0
-                col = np.clip(shade + spec, 0, 255)
-                img[y0:y1, x0:x1] = img[y0:y1, x0:x1] * (1 - cov) + col * cov
-            acc += img
-        img = acc / len(np.atleast_1d(ts)) * vign[..., None]
-        img += rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
-        out = np.clip(img + 0.5, 0, 255).astype(np.uint8)
-        if jpeg_quality > 0:
-            ok, enc = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
-            out = cv2.imdecode(enc, cv2.IMREAD_COLOR)
-        frames.append(out)
+            samples.append([(p[k, 0], p[k, 1], radii[k], colours[k]) for k in range(len(ids))])
+        frames.append(ren.frame(samples, rng, noise_sigma, jpeg_quality))
         p = positions(float(f))
         for k, bid in enumerate(ids):
             truth[bid][f] = p[k]
-    balls = [(ids[k], m.balls[k].colour, float(truth[ids[k]][0, 0]), float(truth[ids[k]][0, 1]), float(radii[k]))
+    balls = [(ids[k], colours[k], float(truth[ids[k]][0, 0]), float(truth[ids[k]][0, 1]), float(radii[k]))
              for k in range(len(ids))]
-    return DiscClip(frames, truth, balls, geom, ppm)
+    return DiscClip(frames, truth, balls, geom, ren.ppm)
 
 
 def run_tracker(params, clip_frames: Sequence[np.ndarray], balls, geom: BaizeGeometry, seed: int = 0,
@@ -178,3 +216,56 @@ def benchmark_core(modality="snooker", n_frames: int = 60, frames: Optional[Sequ
     n_tr = sum(shipped.trackers_for(b[0])[0] for b in balls)
     return {"shipped_fps": fps_s, "paper_fps": fps_p, "speedup": fps_s / max(fps_p, 1e-9),
             "n_frames": len(frames), "n_balls": len(balls), "n_trackers": int(n_tr)}
+
+
+def tracks_to_shot(tracks, modality_name: str, fps: float, frame_size: Tuple[int, int], geom: BaizeGeometry,
+                   extra: Optional[dict] = None):
+    """MoltTracker.result() as a ShotTrack (xy_mm through the baize homography)."""
+    from molt_core.shot import BallTrack, ShotTrack
+
+    balls = []
+    n = 0
+    for ta in tracks.values():
+        mm = geom.px_to_mm(ta.xy_px) if len(ta.frames) else np.zeros((0, 2))
+        balls.append(BallTrack(ta.id, ta.colour, ta.radius_px, ta.frames, ta.xy_px, mm, ta.z_mm, ta.potted))
+        n = max(n, len(ta.frames))
+    return ShotTrack(modality_name, float(fps), tuple(frame_size), n, geom.corners(), tuple(geom.size_mm), balls,
+                     dict(extra or {}))
+
+
+def track_truth_start(truth, frames: Sequence[np.ndarray], params, seed: int = 0, start: int = 0):
+    """Run MOLT over ``frames`` initialised from the ground truth ``truth`` (a ShotTrack) at frame
+    ``start``: every ball on the table there, at its true centre and radius, the baize from the
+    truth's corners. Returns (tracker, geom)."""
+    from molt_core.geometry import BaizeGeometry
+
+    geom = BaizeGeometry(tuple(map(tuple, np.asarray(truth.corners_px, dtype=np.float64).tolist())), tuple(truth.size_mm))
+    balls = []
+    for b in truth.balls:
+        k = np.flatnonzero(b.frames == start)
+        if len(k) and not b.potted[k[0]]:
+            balls.append((b.id, b.colour, float(b.xy_px[k[0], 0]), float(b.xy_px[k[0], 1]), float(b.radius_px)))
+    tr = run_tracker(params, list(frames[start:]), balls, geom, seed=seed, first_index=start)
+    return tr, geom
+
+
+def evaluate_sim(modality="snooker", seed: int = 0, tier: str = "realistic", mode: str = "shipped",
+                 clip=None, **changes) -> dict:
+    """Metrics (molt_core.metrics.evaluate_tracks) of MOLT on one simulated shot, initialised from
+    the truth at frame 0. mode: ``shipped`` or ``paper``; changes: MoltParams overrides."""
+    from molt_core.metrics import evaluate_tracks
+    from molt_core.molt import MoltParams
+    from molt_core.sim import simulate_shot
+
+    m = modality if isinstance(modality, Modality) else modality_preset(modality)
+    if clip is None:
+        clip = simulate_shot(m, seed, tier)
+    truth = clip.truth
+    geom_ppm = BaizeGeometry(tuple(map(tuple, np.asarray(truth.corners_px).tolist())), tuple(truth.size_mm)).px_per_mm()
+    factory = MoltParams.shipped if mode == "shipped" else MoltParams.paper
+    params = factory(m, geom_ppm, **changes)
+    tr, geom = track_truth_start(truth, clip.frames, params)
+    pred = tracks_to_shot(tr.result(), m.name, clip.fps, clip.frame_size, geom)
+    out = evaluate_tracks(truth, pred)
+    out["quality"] = tr.quality()
+    return out

@@ -13,7 +13,7 @@ from molt_core import molt_paper as mp
 from molt_core import molt_shipped as ms
 from molt_core.geometry import BaizeGeometry
 from molt_core.molt_kernels import N_BINS, bgr_bin_lut, bins_via_lut, disc_hist, hsv_to_bins, rng_state, window_hist
-from molt_core.molt_search import C_MAX, K_MAX, N_TAB, T_FG, T_LIKE, T_SLOT, T_SQRTP
+from molt_core.molt_search import C_MAX, K_MAX, N_TAB, T_STREAK, T_LIKE, T_SLOT, T_SQRTP
 
 _LUT = None
 
@@ -137,12 +137,23 @@ def geo_block(params, geom: BaizeGeometry) -> np.ndarray:
     return np.concatenate([[L, W], geom.h_px_to_mm().ravel(), [len(pk)], pk.ravel()])
 
 
-def ball_tables(bins0: np.ndarray, balls, geom: BaizeGeometry, frame_size: Tuple[int, int]) -> np.ndarray:
-    """(n_balls, N_TAB, N_BINS) float64 per-ball tables from the reset frame's bins.
+def _lut_bins(bgr: np.ndarray) -> np.ndarray:
+    """Bins of (N, 3) uint8 BGR colours through the shared look-up table."""
+    b = bgr.astype(np.int64)
+    return shared_lut()[((b[:, 0] >> 3) << 10) | ((b[:, 1] >> 3) << 5) | (b[:, 2] >> 3)]
+
+
+STREAK_COVERAGE = np.linspace(0.2, 1.0, 9)  # the ball's share of a blurred pixel's exposure
+
+
+def ball_tables(frame: np.ndarray, bins0: np.ndarray, balls, geom: BaizeGeometry,
+                frame_size: Tuple[int, int]) -> np.ndarray:
+    """(n_balls, N_TAB, N_BINS) float64 per-ball tables from the reset frame and its bins.
 
     The baize histogram comes from the baize (inset by the largest radius) away from every ball;
     each ball's model from the square inscribed in it (the window the search scores); its
-    likelihood row from its disc: p_ball / (p_ball + p_baize).
+    likelihood row from its disc: p_ball / (p_ball + p_baize); its streak row from its disc's
+    colours mixed with the baize's median colour at every coverage in ``STREAK_COVERAGE``.
     """
     w, h = frame_size
     rmax = max(b[4] for b in balls)
@@ -154,6 +165,7 @@ def ball_tables(bins0: np.ndarray, balls, geom: BaizeGeometry, frame_size: Tuple
         mask = geom.mask(frame_size) > 0
     g = np.bincount(bins0[mask].ravel(), minlength=N_BINS).astype(np.float64)
     g /= max(g.sum(), 1.0)
+    baize_bgr = np.median(frame[mask].reshape(-1, 3), axis=0)
     tabs = np.zeros((len(balls), N_TAB, N_BINS))
     for i, (_bid, _c, x, y, r) in enumerate(balls):
         half = max(1, int(round(0.7 * r)))
@@ -175,7 +187,11 @@ def ball_tables(bins0: np.ndarray, balls, geom: BaizeGeometry, frame_size: Tuple
             tabs[i, T_SQRTP, j] = np.sqrt(p[bn] / mass)
         pd = disc_hist(bins0, x, y, max(r - 0.5, 1.0))
         tabs[i, T_LIKE] = np.where(pd > 0, pd / (pd + g + 1e-9), 0.0)
-        tabs[i, T_FG] = (g < 0.005).astype(np.float64)
+        disc = (xx - x) ** 2 + (yy - y) ** 2 <= max(r - 0.5, 1.0) ** 2
+        px = frame[disc].reshape(-1, 3).astype(np.float64)
+        mix = np.concatenate([a * px + (1.0 - a) * baize_bgr for a in STREAK_COVERAGE])
+        sb = np.bincount(_lut_bins(np.clip(mix + 0.5, 0, 255).astype(np.uint8)), minlength=N_BINS) / len(mix)
+        tabs[i, T_STREAK] = ((sb >= 0.01) & (g < 0.005)).astype(np.float64)
     return tabs
 
 
@@ -190,7 +206,7 @@ class ShippedCore(_Core):
         w, h = self.frame_size
         self.lut = shared_lut()
         bins0 = bins_via_lut(frame, self.lut)
-        self.tabs = ball_tables(bins0, balls, geom, self.frame_size)
+        self.tabs = ball_tables(frame, bins0, balls, geom, self.frame_size)
         counts = [params.trackers_for(b[0]) for b in balls]
         self.ball_f = np.zeros((nb, ms.NF))
         self.ball_i = np.zeros((nb, ms.NI), np.int64)
@@ -238,7 +254,8 @@ class ShippedCore(_Core):
         cfg[ms.P_POTN] = params.pot_confirm_frames
         cfg[ms.P_CONTACT] = params.contact_margin_px
         cfg[ms.P_GROW] = params.recovery_growth
-        cfg[ms.P_SINK] = 1.0 / ppm
+        cfg[ms.P_SINK] = max(self.ball_f[:, ms.F_DIAM]) / 4.0   # sink out of sight in four frames
+        cfg[ms.P_LOSTWIDE] = params.lost_wide_frames
         cfg[ms.P_SIGWIDE] = max(params.cue_exploration_radius_px, params.other_exploration_radius_px)
         self.cfg = np.ascontiguousarray(np.concatenate([cfg, geo_block(params, geom)]))
         self.ctr = np.zeros(4, np.int64)
@@ -246,6 +263,7 @@ class ShippedCore(_Core):
         self.sat = np.zeros((h + 1, w + 1, C_MAX), np.int32)
         self.memo = np.zeros((h, w, 3))
         self.memo[:, :, 2] = bins0
+        ms.anchor_locks(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg)
         self.out = np.zeros((nb, ms.NO))
         self.out[:, ms.O_X] = self.ball_f[:, ms.F_X]
         self.out[:, ms.O_Y] = self.ball_f[:, ms.F_Y]
@@ -259,21 +277,40 @@ class ShippedCore(_Core):
 
     def _out_block(self) -> np.ndarray:
         o = self.out
-        return np.column_stack([o[:, ms.O_X], o[:, ms.O_Y], o[:, ms.O_Z], o[:, ms.O_POTTED], o[:, ms.O_UNCERTAIN]])
+        return np.column_stack([o[:, ms.O_X], o[:, ms.O_Y], o[:, ms.O_Z], o[:, ms.O_POTTED], o[:, ms.O_UNCERTAIN],
+                                o[:, ms.O_INPOCKET]])
 
     def _swaps_this_frame(self) -> int:
         return int(self.ball_i[:, ms.I_SWAP].sum())
 
     def _stack(self) -> np.ndarray:
         data = super()._stack().copy()
+        _back_date_pots(data)
         if self.params.recovery:
             _fill_gaps(data)
-        return data
+        return data[:, :, :5]
+
+
+def _back_date_pots(data: np.ndarray) -> None:
+    """In place: a potted ball is potted from the frame its path entered the pocket mouth (the
+    run of in-mouth and unseen frames just before the pot was decided), z sinking over it."""
+    nf, nb, _ = data.shape
+    for i in range(nb):
+        pot = np.flatnonzero(data[:, i, 3] > 0.5)
+        if len(pot) == 0:
+            continue
+        g = int(pot[0])
+        f = g
+        while f > 1 and (data[f - 1, i, 5] > 0.5 or data[f - 1, i, 4] > 0.5):
+            f -= 1
+        if f < g:
+            data[f:g, i, 3] = 1.0
+            data[f:g, i, 4] = 0.0
+            data[f:g, i, 2] = data[g, i, 2] * np.arange(1, g - f + 1) / (g - f + 1)
 
 
 def _fill_gaps(data: np.ndarray) -> None:
-    """In place: positions of uncertain runs between two sightings interpolated linearly; the
-    lost run before a pot marked potted (the ball vanished into the pocket when it was lost)."""
+    """In place: positions of uncertain runs between two sightings interpolated linearly."""
     nf, nb, _ = data.shape
     for i in range(nb):
         unc = data[:, i, 4] > 0.5
@@ -286,11 +323,7 @@ def _fill_gaps(data: np.ndarray) -> None:
             g = f
             while g < nf and unc[g]:
                 g += 1
-            if g < nf and pot[g]:
-                data[f:g, i, 3] = 1.0
-                data[f:g, i, 4] = 0.0
-                data[f:g, i, 0:3] = data[g, i, 0:3]
-            elif f > 0 and g < nf:
+            if f > 0 and g < nf and not pot[g]:
                 a = data[f - 1, i, 0:2]
                 b = data[g, i, 0:2]
                 t = (np.arange(f, g) - (f - 1)) / float(g - (f - 1))

@@ -8,7 +8,8 @@ tracker's window is scored and what happens after the best window is chosen:
   window costs four reads per model bin, whatever the number of trackers. Trackers landing on the
   same pixel share one evaluation (``memo``).
 - Integer histograms count only the bins present in the ball's model (at most ``K_MAX``), plus
-  one "not baize" channel used for motion-blurred balls.
+  one "streak" channel: the bins a motion-blurred image of this ball falls in (its colours mixed
+  with the baize's), which scores a ball whose blur has washed its colour out.
 - ``refine_centre`` replaces the integer window centre by a sub-pixel one: the weighted centroid of
   the ball-colour likelihood over a disc (a capsule along the streak for a blurred ball), pixels
   nearer another ball excluded, so touching balls split along their tangent.
@@ -30,7 +31,8 @@ C_MAX = K_MAX + 1  # plus the "not baize" channel
 T_SQRTP = 0   # sqrt of the model probability of channel j (j < k), zero beyond
 T_SLOT = 1    # bin -> model channel (0..k-1) or -1
 T_LIKE = 2    # bin -> ball-colour likelihood against the baize, 0..1 (refinement weight)
-T_FG = 3      # bin -> 1 if the bin is not a baize colour, else 0
+T_STREAK = 3  # bin -> 1 if a motion-blurred streak of the ball (its colours mixed with the
+              # baize's) lands in it and the bin is not a baize colour, else 0
 N_TAB = 4
 
 # The shipped populations draw offsets from a fixed table of points uniform in the unit disc,
@@ -42,9 +44,9 @@ DISC = disc_table(1 << DISC_BITS)
 
 @njit(cache=True, nogil=True)
 def build_sat(frame, lut, tab, k, x0, y0, x1, y1, sat):
-    """Fill sat over the box [x0, x1) x [y0, y1) with counts of the k model channels and not-baize.
+    """Fill sat over the box [x0, x1) x [y0, y1) with counts of the k model channels and streak.
 
-    tab: (N_TAB, N_BINS) float64 tables of one ball. Channel k is the not-baize count.
+    tab: (N_TAB, N_BINS) float64 tables of one ball. Channel k counts the streak bins.
     """
     bw = x1 - x0
     bh = y1 - y0
@@ -62,7 +64,7 @@ def build_sat(frame, lut, tab, k, x0, y0, x1, y1, sat):
             s = int(tab[T_SLOT, bn])
             if s >= 0:
                 acc[s] += 1
-            if tab[T_FG, bn] > 0.5:
+            if tab[T_STREAK, bn] > 0.5:
                 acc[k] += 1
             for c in range(k + 1):
                 sat[j + 1, i + 1, c] = sat[j, i + 1, c] + acc[c]
@@ -76,7 +78,7 @@ def sat_window(sat, c, wx0, wy0, wx1, wy1):
 
 @njit(cache=True, nogil=True)
 def window_score(sat, tab, k, x0, y0, bw, bh, sx, sy, half):
-    """(Bhattacharyya coefficient, not-baize fraction) of the square window about site (sx, sy).
+    """(Bhattacharyya coefficient, streak fraction) of the square window about site (sx, sy).
 
     The site and box are in frame pixels; the window is clipped to the box (which the caller
     sized to hold every window of its sites, so clipping only happens at the frame edge).
@@ -142,18 +144,38 @@ def changed_fraction(frame, lut, memo, sx, sy, half):
     return d / n if n > 0 else 0.0
 
 
+PATH_LAMBDA = 0.25  # cost per px of stopping short of the predicted end of the path
+
+
+@njit(cache=True, nogil=True)
+def path_distance(x, y, ax, ay, vx, vy, seg2, seg):
+    """Distance of (x, y) from the path a -> a + v, plus PATH_LAMBDA times how far short of
+    its end the nearest point is: the predicted end costs nothing, stopping dead (a collision)
+    costs PATH_LAMBDA |v|, a sideways deflection its distance from the path."""
+    if seg2 <= 0.0:
+        return math.sqrt((x - ax) ** 2 + (y - ay) ** 2)
+    t = ((x - ax) * vx + (y - ay) * vy) / seg2
+    t = min(max(t, 0.0), 1.0)
+    dx = x - (ax + t * vx)
+    dy = y - (ay + t * vy)
+    return math.sqrt(dx * dx + dy * dy) + PATH_LAMBDA * (1.0 - t) * seg
+
+
 @njit(cache=True, nogil=True)
 def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     """Score one ball's population about a predicted centre; returns (x, y, h, total).
 
     ball: (22,) float64 [k, half, -, n, cx, cy, rs, sigma, alpha, vx, vy, blur_w, margin_mm,
-    use_fg, -, -, then the three previous best sites x, y in ball[16:22]] (``molt_shipped``
-    fills it). A tracker's window sits at its rounded centre, clamped into the search box.
+    use_fg, ax, ay, then the three previous best sites x, y in ball[16:22]] (``molt_shipped``
+    fills it): the search box is the square of half-size rs about (cx, cy); the ball was at
+    (ax, ay) and its velocity is (vx, vy) px per frame gap. A tracker's window sits at its
+    rounded centre, clamped into the search box.
     The population is redrawn about the three previous bests shifted by (vx, vy): the bests
     themselves first (elitism), then 50/30/20 % uniformly within rs (offsets from ``DISC``). total = alpha * h +
-    (1 - alpha) * exp(-d^2 / (2 sigma^2)), d the distance to (cx, cy). h is the window's
-    Bhattacharyya coefficient, or blur_w * not-baize fraction when that is larger and use_fg.
+    (1 - alpha) * exp(-d^2 / (2 sigma^2)), d the path distance below. h is the window's
+    Bhattacharyya coefficient, or blur_w * streak fraction when that is larger and use_fg.
     excl: (M, 3) float64 [x, y, min_dist] discs no site may fall in (other balls' bodies).
+    The distance d in the total weight is ``path_distance`` from the path (ax, ay) -> + (vx, vy).
     The three best distinct sites are written back to ball[16:22].
     """
     k = int(ball[0])
@@ -185,6 +207,11 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     ctr[1] += 1
     stamp = float(ctr[1])
     inv2s2 = 1.0 / (2.0 * sigma * sigma)
+    # the expected path: from where the ball was (ax, ay) to where its velocity takes it
+    ax = ball[14]
+    ay = ball[15]
+    seg2 = vx * vx + vy * vy
+    seg = math.sqrt(seg2)
     bx = np.empty(3)
     by = np.empty(3)
     for j in range(3):
@@ -229,8 +256,8 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
                         hv *= changed_fraction(frame, lut, memo, ix, iy, half)
             memo[iy, ix, 0] = hv
             memo[iy, ix, 1] = stamp
-        d2 = (ix - cx) ** 2 + (iy - cy) ** 2
-        tot = alpha * hv + (1.0 - alpha) * math.exp(-d2 * inv2s2)
+        d = path_distance(ix, iy, ax, ay, vx, vy, seg2, seg)
+        tot = alpha * hv + (1.0 - alpha) * math.exp(-d * d * inv2s2)
         # top-3 distinct sites (each site reaches here once)
         if tot > top_t[2]:
             j = 2

@@ -23,7 +23,7 @@ def make_tab(model_bins, sqrtp, fg_bins=(), like=None):
         tab[msr.T_SLOT, b] = j
         tab[msr.T_SQRTP, j] = sqrtp[j]
     for b in fg_bins:
-        tab[msr.T_FG, b] = 1.0
+        tab[msr.T_STREAK, b] = 1.0
     if like is not None:
         tab[msr.T_LIKE] = like
     return tab
@@ -43,7 +43,7 @@ def ref_window_score(bins, tab, k, x0, y0, x1, y1, sx, sy, half):
         return 0.0, 0.0
     slots = tab[msr.T_SLOT][win]
     bc = sum(tab[msr.T_SQRTP, j] * np.sqrt(np.sum(slots == j) / win.size) for j in range(k))
-    return min(bc, 1.0), float(np.mean(tab[msr.T_FG][win] > 0.5))
+    return min(bc, 1.0), float(np.mean(tab[msr.T_STREAK][win] > 0.5))
 
 
 def test_sat_window_scores_match_direct_counts():
@@ -86,6 +86,22 @@ def test_site_zone_matches_table_geometry():
         assert gx == pytest.approx(mx, abs=1e-6) and gy == pytest.approx(my, abs=1e-6)
 
 
+def ref_path_distance(x, y, ax, ay, vx, vy):
+    """Distance to the nearest point a + t v (t in [0, 1]) plus lambda (1 - t) |v|, by brute force."""
+    t = np.linspace(0.0, 1.0, 20001)
+    d = np.hypot(x - (ax + t * vx), y - (ay + t * vy))
+    k = int(np.argmin(d))
+    return d[k] + msr.PATH_LAMBDA * (1.0 - t[k]) * np.hypot(vx, vy)
+
+
+def test_path_distance_matches_brute_force():
+    for args in [(3.0, 4.0, 0.0, 0.0, 0.0, 0.0), (5.0, 1.0, 0.0, 0.0, 10.0, 0.0), (-2.0, 1.0, 0.0, 0.0, 10.0, 0.0),
+                 (12.0, -3.0, 1.0, 1.0, 8.0, -6.0)]:
+        vx, vy = args[4], args[5]
+        got = msr.path_distance(*args, vx * vx + vy * vy, np.hypot(vx, vy))
+        assert got == pytest.approx(ref_path_distance(*args), abs=1e-3)
+
+
 def ref_search(frame, tab, ball, geo, state, excl, memo_ref):
     """The population search written out: no SAT, no memo, windows counted directly."""
     k, half, off, n = (int(v) for v in ball[:4])
@@ -117,7 +133,7 @@ def ref_search(frame, tab, ball, geo, state, excl, memo_ref):
                     win = bins[max(iy - half, 0):iy + half + 1, max(ix - half, 0):ix + half + 1]
                     ref = memo_ref[max(iy - half, 0):iy + half + 1, max(ix - half, 0):ix + half + 1]
                     hv *= float(np.mean(win != ref))
-        tot = alpha * hv + (1 - alpha) * np.exp(-((ix - cx) ** 2 + (iy - cy) ** 2) / (2 * sigma ** 2))
+        tot = alpha * hv + (1 - alpha) * np.exp(-ref_path_distance(ix, iy, ball[14], ball[15], vx, vy) ** 2 / (2 * sigma ** 2))
         scored.append((tot, t, ix, iy, hv))
     # best distinct sites, first occurrence of a site wins ties, earlier trackers first
     seen = {}
@@ -138,7 +154,7 @@ def test_search_population_matches_reference(use_fg, excl):
     red_bin = int(bins[22, 30])
     tab = make_tab([red_bin, int(bins[0, 0])], [np.sqrt(0.9), np.sqrt(0.1)], fg_bins=[red_bin])
     ball = np.zeros(22)
-    ball[:14] = (2, 3, 0, 60, 28.3, 21.6, 6.0, 3.0, 0.5, 0.4, -0.2, 0.8, 1.0, use_fg)
+    ball[:16] = (2, 3, 0, 60, 28.3, 21.6, 6.0, 3.0, 0.5, 0.4, -0.2, 0.8, 1.0, use_fg, 28.1, 21.7)
     ball[16:22] = (29.0, 22.0, 27.0, 21.0, 31.0, 23.0)
     ctr = np.zeros(4, np.int64)
     ctr[0] = mk.rng_state(11)[0]
