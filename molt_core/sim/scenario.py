@@ -241,7 +241,9 @@ def _break_target(modality: Modality, pos: np.ndarray, on: np.ndarray, targets: 
     nearest = int(targets[int(np.argmin(d))])
     if modality.name == "blackball":
         return nearest, float(rng.uniform(-0.08, 0.08))
-    return nearest, float(rng.choice([-1.0, 1.0]) * rng.uniform(0.3, 0.6))
+    reds = [i for i in targets if modality.balls[i].colour == "red"]
+    first = reds[0] if reds else nearest  # carom's opening is played onto the red
+    return int(first), float(rng.choice([-1.0, 1.0]) * rng.uniform(0.3, 0.6))
 
 
 def choose_strike(modality: Modality, pos: np.ndarray, on: np.ndarray, rng: np.random.Generator,
