@@ -181,38 +181,26 @@ def track_source(url: str, cfg: MoltConfig, modality: Modality, options: Any, pr
                  max_frames: Optional[int] = None) -> Tuple[Any, Any]:
     """Run the pipeline over a finite source (its first ``max_frames`` frames if given):
     (ShotTrack, ShotPipeline). MoltError on bad input."""
-    from molt_core.pipeline import ShotPipeline, still_image
+    from molt_core.pipeline import track_stream
     src = _open(url, cfg)
-    bar = _Progress(getattr(src, "announced_frames", None) or getattr(src, "n_frames", None) or None) if progress else None
-    try:
-        head = []
-        while len(head) < options.still_frames:
+    total = getattr(src, "announced_frames", None) or getattr(src, "n_frames", None)
+    if max_frames is not None and total:
+        total = min(total, max_frames)
+    bar = _Progress(total) if progress else None
+
+    def frames():
+        n = 0
+        while max_frames is None or n < max_frames:
             f = src.read()
             if f is None:
-                break
-            head.append(f.image)
-        if not head:
-            raise MoltError(f"{url}: no frames")
-        pipe = ShotPipeline(modality, src.fps, src.frame_size, options)
-        still = still_image(head)
+                return
+            n += 1
+            yield f.image
+
+    try:
         try:
-            pipe.prepare(still)
-            pipe.start(still, 0)
-            done = 1
-            for img in head[1:]:
-                pipe.feed(img, done)
-                done += 1
-            del head
-            while max_frames is None or done < max_frames:
-                f = src.read()
-                if f is None:
-                    break
-                pipe.feed(f.image, f.index)
-                done = f.index + 1
-                if bar is not None:
-                    bar(done)
-            shot = pipe.finish()
-        except ValueError as exc:  # BaizeNotFound, TooFewBalls, inconsistent frames
+            shot, pipe = track_stream(frames(), modality, src.fps, options, progress=bar)
+        except ValueError as exc:  # BaizeNotFound, TooFewBalls, inconsistent frames, no frames
             raise MoltError(f"{url}: {exc}") from None
     finally:
         src.close()

@@ -23,19 +23,20 @@ contact point; that parallax is removed assuming the camera above the table's ce
 set-up, no threads here.
 """
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Iterable, List, Optional, Tuple
+from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Tuple
 
 import cv2
 import numpy as np
 
-from molt_core.baize import find_baize
-from molt_core.detect import DetectionParams, detect_balls, identify_balls
+from molt_core.baize import BaizeNotFound, find_baize
+from molt_core.detect import DetectionParams, TooFewBalls, detect_balls, identify_balls
 from molt_core.geometry import BaizeGeometry, LensModel, lens_or_none, order_corners
 from molt_core.molt import MoltParams, MoltTracker
 from molt_core.shot import BallTrack, ShotTrack
 from molt_core.table import Modality
 
 STILL_FRAMES = 5
+BAIZE_LOOKAHEAD_S = 2.0      # how far into a clip to look for a baize hidden on the first frames
 
 
 @dataclass(frozen=True)
@@ -127,22 +128,33 @@ class ShotPipeline:
 
     # --- the four steps --------------------------------------------------------------------
 
-    def prepare(self, still_frame: np.ndarray) -> TableState:
-        """Baize and balls on a still frame (before the strike). Raises BaizeNotFound when no
-        baize is found, TooFewBalls when fewer balls than the modality allows are seen."""
-        img = self._work(still_frame)
+    def find_geometry(self, frame: np.ndarray) -> BaizeGeometry:
+        """The baize on one source frame (undistorted first): manual corners if given, else
+        ``find_baize`` at the scale the camera implies. Raises BaizeNotFound."""
+        return self._geometry(self._work(frame))[0]
+
+    def _geometry(self, img: np.ndarray) -> Tuple[BaizeGeometry, str]:
         table = self.modality.table
         size_mm = (table.length_mm, table.width_mm)
         if self.options.corners_px is not None:
             c = np.asarray(self.options.corners_px, dtype=np.float64).reshape(4, 2)
             if self.lens is not None:
                 c = self.lens.undistort_points(c)
-            geom = BaizeGeometry(tuple(map(tuple, order_corners(c).tolist())), size_mm, 1.0)
-            source = "manual"
+            return BaizeGeometry(tuple(map(tuple, order_corners(c).tolist())), size_mm, 1.0), "manual"
+        expected = self.modality.camera.px_per_mm(self.frame_size[0])
+        return find_baize(img, size_mm, expected_px_per_mm=expected), "found"
+
+    def prepare(self, still_frame: np.ndarray, geom: Optional[BaizeGeometry] = None) -> TableState:
+        """Baize and balls on a still frame (before the strike). Raises BaizeNotFound when no
+        baize is found, TooFewBalls when fewer balls than the modality allows are seen.
+
+        geom: a baize already found (``find_geometry`` on another frame of the same camera),
+        used instead of segmenting this frame."""
+        img = self._work(still_frame)
+        if geom is not None:
+            source = "manual" if self.options.corners_px is not None else "found"
         else:
-            expected = self.modality.camera.px_per_mm(self.frame_size[0])
-            geom = find_baize(img, size_mm, expected_px_per_mm=expected)
-            source = "found"
+            geom, source = self._geometry(img)
         dets = detect_balls(img, geom, self.modality, params=self.options.detection or DetectionParams())
         ids = identify_balls(dets, self.modality)
         balls = tuple((bid, d.colour, float(d.x_px), float(d.y_px), float(d.radius_px)) for bid, d in ids)
@@ -254,15 +266,9 @@ def still_image(frames: List[np.ndarray]) -> np.ndarray:
     return np.median(np.stack(frames), axis=0).astype(np.uint8)
 
 
-def track_frames(frames: Iterable[Any], modality: Modality, fps: float, options: Optional[PipelineOptions] = None,
-                 progress: Optional[Callable[[int], None]] = None) -> ShotTrack:
-    """The offline path: detection on the median of the first ``options.still_frames`` frames,
-    MOLT over every frame (frame 0 is the median still), the ShotTrack out.
-
-    frames: an iterable of (h, w, 3) uint8 BGR arrays (or objects with ``.image``), streamed.
-    progress: called with the number of frames done after each one. Raises ValueError on
-    inconsistent frames (BaizeNotFound / TooFewBalls are ValueErrors too).
-    """
+def track_stream(frames: Iterable[Any], modality: Modality, fps: float, options: Optional[PipelineOptions] = None,
+                 progress: Optional[Callable[[int], None]] = None) -> Tuple[ShotTrack, ShotPipeline]:
+    """``track_frames`` returning the pipeline too (for ``smoothed`` and ``state``)."""
     opts = options or PipelineOptions()
     it = iter(frames)
     head: List[np.ndarray] = []
@@ -275,20 +281,82 @@ def track_frames(frames: Iterable[Any], modality: Modality, fps: float, options:
     h, w = head[0].shape[:2]
     pipe = ShotPipeline(modality, fps, (w, h), opts)
     still = still_image(head)
-    pipe.prepare(still)
-    pipe.start(still, 0)
-    done = 1
+    ahead: List[np.ndarray] = []
+    start = 0
+    try:
+        pipe.prepare(still)
+    except BaizeNotFound:
+        # A player leaning over a cushion, or a camera still settling, can spoil the first
+        # frames: look for the baize on the frames that follow (the camera does not move).
+        found = _baize_ahead(pipe, head, it, ahead, max(int(round(BAIZE_LOOKAHEAD_S * fps)), 1))
+        if found is None:
+            raise
+        k, geom = found
+        try:
+            pipe.prepare(still, geom=geom)
+        except TooFewBalls:
+            # The first frames show no usable table at all: the shot starts where it does.
+            still = head[k] if k < len(head) else ahead[k - len(head)]
+            pipe.prepare(still, geom=geom)
+            start = k
+    frames_left: List[np.ndarray] = head + ahead
+    head, ahead = [], []
+    if start:
+        frames_left = frames_left[start:]
+        still = frames_left[0]
+    pipe.start(still, start)
+    done = start + 1
     if progress is not None:
         progress(done)
-    for img in head[1:]:
+
+    def rest():
+        frames_left.pop(0)
+        while frames_left:
+            yield frames_left.pop(0)
+        for f in it:
+            yield _image(f)
+
+    for img in rest():
         pipe.feed(img, done)
         done += 1
         if progress is not None:
             progress(done)
-    head.clear()
+    return pipe.finish(), pipe
+
+
+def _baize_ahead(pipe: ShotPipeline, head: List[np.ndarray], it: Iterator[Any], ahead: List[np.ndarray],
+                 limit: int) -> Optional[Tuple[int, BaizeGeometry]]:
+    """(frame index, baize) on the first of the head frames or of up to ``limit`` further
+    frames (read into ``ahead``, every third one tried) where it is found; None if nowhere."""
+    def attempt(img: np.ndarray) -> Optional[BaizeGeometry]:
+        try:
+            return pipe.find_geometry(img)
+        except BaizeNotFound:
+            return None
+
+    for k, img in enumerate(head):
+        geom = attempt(img)
+        if geom is not None:
+            return k, geom
     for f in it:
-        pipe.feed(_image(f), done)
-        done += 1
-        if progress is not None:
-            progress(done)
-    return pipe.finish()
+        ahead.append(_image(f))
+        if len(ahead) % 3 == 0:
+            geom = attempt(ahead[-1])
+            if geom is not None:
+                return len(head) + len(ahead) - 1, geom
+        if len(ahead) >= limit:
+            break
+    return None
+
+
+def track_frames(frames: Iterable[Any], modality: Modality, fps: float, options: Optional[PipelineOptions] = None,
+                 progress: Optional[Callable[[int], None]] = None) -> ShotTrack:
+    """The offline path: detection on the median of the first ``options.still_frames`` frames,
+    MOLT over every frame (frame 0 is the median still), the ShotTrack out.
+
+    frames: an iterable of (h, w, 3) uint8 BGR arrays (or objects with ``.image``), streamed
+    (only the first frames are held, and up to BAIZE_LOOKAHEAD_S more when the baize is hidden
+    on the first ones). progress: called with the number of frames done after each one.
+    Raises ValueError on inconsistent frames (BaizeNotFound / TooFewBalls are ValueErrors too).
+    """
+    return track_stream(frames, modality, fps, options, progress)[0]

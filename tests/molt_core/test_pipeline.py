@@ -169,3 +169,22 @@ def test_bad_input(carom):
     bad.prepare(clip.frames[0])
     with pytest.raises(ValueError, match="no_such_field"):
         bad.tracker_params()
+
+
+def test_baize_hidden_on_the_first_frames_is_found_further_on(carom):
+    """A camera still settling (black first frames): the baize and the balls are found on the
+    first usable frame, and the track starts there, in source frame indices."""
+    m, clip = carom
+    frames = [np.zeros_like(clip.frames[0])] * 7 + list(clip.frames[7:40])
+    shot = track_frames(frames, m, clip.fps, PipelineOptions(insights=False))
+    starts = {int(b.frames[0]) for b in shot.balls}
+    assert len(starts) == 1
+    k = starts.pop()
+    assert 7 <= k <= 12
+    assert shot.n_frames == 40 - k and all(int(b.frames[-1]) == 39 for b in shot.balls)
+    for b in shot.balls:
+        assert np.linalg.norm(b.xy_px[0] - clip.truth.ball(b.id).xy_px[k]) < 1.0, b.id
+    # Nowhere to be found: the error of the first attempt.
+    from molt_core.baize import BaizeNotFound
+    with pytest.raises(BaizeNotFound):
+        track_frames([np.zeros_like(clip.frames[0])] * 60, m, clip.fps)
