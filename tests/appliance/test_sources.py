@@ -299,3 +299,21 @@ def test_real_v4l2_camera_delivers_frames():
     with open_source("v4l2:/dev/video0") as src:
         f = src.read()
         assert f is not None and f.image.shape[:2] == (src.frame_size[1], src.frame_size[0])
+
+
+def test_synth_source_plays_a_live_table():
+    pytest.importorskip("molt_core.sim.live")
+    with open_source("synth:carom?seed=3&shots=1&tier=clean&w=160&h=120&fps=10") as src:
+        assert src.finite and src.fps == 10.0 and src.frame_size == (160, 120)
+        frames = [src.read() for _ in range(3)]
+    assert [f.index for f in frames] == [0, 1, 2] and frames[0].image.shape == (120, 160, 3)
+    assert src.read() is None
+    endless = open_source("synth:snooker?w=96&h=72")
+    assert not endless.finite and endless.read().image.shape == (72, 96, 3)
+    endless.close()
+    with pytest.raises(MoltError, match="unknown modality 'pool'"):
+        open_source("synth:pool")
+    with pytest.raises(MoltError, match="tier 'muddy'"):
+        open_source("synth:carom?tier=muddy")
+    with pytest.raises(MoltError, match=r"shots=0 out of range"):
+        open_source("synth:carom?shots=0")
