@@ -57,11 +57,12 @@ class Notifier:
             try:
                 # A fresh socket per message (as libsystemd does): nothing to leak or to close.
                 with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC) as sock:
-                    sock.sendto(payload, self._address)
+                    # Never block the frame loop on a manager that is slow to read.
+                    sock.sendto(payload, socket.MSG_DONTWAIT, self._address)
                 return True
             except OSError as exc:
                 if not self._warned:
-                    log.warning("sd_notify to %r failed: %s", os.environ.get(NOTIFY_ENV), exc)
+                    log.warning("sd_notify to %r failed: %s", self._address.replace("\0", "@"), exc)
                     self._warned = True
                 return False
 

@@ -84,3 +84,13 @@ def test_watchdog_interval(monkeypatch):
     assert watchdog_interval_s() == pytest.approx(15.0)
     monkeypatch.setenv("WATCHDOG_USEC", "soon")
     assert watchdog_interval_s() is None
+
+
+def test_a_full_socket_never_blocks(tmp_path):
+    s, name = _bind(tmp_path, False)
+    try:
+        n = Notifier(name)
+        sent = [n.watchdog() for _ in range(500)]  # nobody reads: the queue fills up
+        assert sent[0] and not all(sent)
+    finally:
+        s.close()
