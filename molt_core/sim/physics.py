@@ -191,12 +191,20 @@ def simulate_motion(table: TableSpec, radius_mm: np.ndarray, pos_mm: np.ndarray,
     if np.any(rad <= 0.0):
         raise ValueError("radius_mm must be positive")
     L, W = table.length_mm, table.width_mm
-    for i in np.flatnonzero(act):
-        x, y = pos[i]
-        if not (rad[i] - 1e-6 <= x <= L - rad[i] + 1e-6 and rad[i] - 1e-6 <= y <= W - rad[i] + 1e-6):
-            raise ValueError(f"ball {i} at ({x:.1f}, {y:.1f}) mm is not on the baize [r, {L} - r] x [r, {W} - r]")
     segs = cushion_segments(table)
     pockets = pocket_array(table)
+    for i in np.flatnonzero(act):
+        x, y = pos[i]
+        within = rad[i] - 1e-6 <= x <= L - rad[i] + 1e-6 and rad[i] - 1e-6 <= y <= W - rad[i] + 1e-6
+        # a ball may also rest in a pocket's mouth, past the cushion line but not in the pocket
+        if len(pockets):
+            dp = np.hypot(pockets[:, 0] - x, pockets[:, 1] - y)
+            in_mouth = 0.0 <= x <= L and 0.0 <= y <= W and not np.any(dp < pockets[:, 2]) and \
+                bool(np.any(dp < 1.35 * pockets[:, 2] + rad[i]))
+        else:
+            in_mouth = False
+        if not (within or in_mouth):
+            raise ValueError(f"ball {i} at ({x:.1f}, {y:.1f}) mm is not on the baize [r, {L} - r] x [r, {W} - r]")
     geo = np.array([L, W], dtype=np.float64)
     every = int(round(params.sample_dt_s / params.dt_s))
     n_samples = int(params.t_max_s / params.sample_dt_s) + 2

@@ -103,10 +103,7 @@ class World:
                 if c in self.ids and reds_on:
                     i = self.ids.index(c)
                     if not on[i]:
-                        p = np.asarray(sp[c], dtype=np.float64)
-                        while on.any() and np.any(np.hypot(*(pos[on] - p).T) < self.radius_mm[on] + self.radius_mm[i] + 1.0):
-                            p = p + np.array([8.0, 0.0])
-                        pos[i] = p
+                        pos[i] = self._spot_or_near(sp[c], pos, on, i)
                         on[i] = True
                         placed.append((c, t))
         if CUE_BALL_ID in self.ids:
@@ -115,6 +112,19 @@ class World:
                 pos[i] = respot_cue_ball(m, pos, on, self.rng)
                 on[i] = True
                 placed.append((CUE_BALL_ID, t))
+
+    def _spot_or_near(self, spot, pos: np.ndarray, on: np.ndarray, i: int) -> np.ndarray:
+        """The spot if it is free, else the nearest free point behind it along the table
+        (towards the top cushion, then the other way), else any free place."""
+        r = self.radius_mm
+        L = self.modality.table.length_mm
+        for dx in list(np.arange(0.0, L, 4.0)) + list(-np.arange(4.0, L, 4.0)):
+            p = np.asarray(spot, dtype=np.float64) + np.array([dx, 0.0])
+            if not (r[i] + 1.0 <= p[0] <= L - r[i] - 1.0):
+                continue
+            if not on.any() or np.all(np.hypot(*(pos[on] - p).T) >= r[on] + r[i] + 1.0):
+                return p
+        return respot_cue_ball(self.modality, pos, on, self.rng)
 
     def plan_shot(self, still_before_s: float, lead_s: Optional[float] = None, fps: float = 20.0) -> ShotPlan:
         """Append a shot after ``still_before_s`` seconds of still table from the horizon. The

@@ -219,3 +219,13 @@ def test_cushion_segments_leave_the_pocket_mouths_open():
     top = segs[segs[:, 4] == 0]
     assert top[:, [0, 2]].min() == pytest.approx(1.35 * 43.0)
     assert len(cushion_segments(CAROM.table)) == 4
+
+
+def test_a_ball_resting_in_a_pocket_mouth_is_a_valid_start():
+    t = BLACKBALL.table
+    # past the cushion line between the side pocket's jaws, outside the pocket circle
+    pos = np.array([[t.length_mm / 2 + 52.0, t.width_mm - 15.0]])
+    res = simulate_motion(t, np.full(1, 28.5), pos, np.zeros((1, 2)), np.zeros((1, 2)), np.ones(1, bool))
+    assert res.on_table[-1, 0]
+    with pytest.raises(ValueError, match="not on the baize"):
+        simulate_motion(t, np.full(1, 28.5), np.array([[400.0, 10.0]]), np.zeros((1, 2)), np.zeros((1, 2)), np.ones(1, bool))
