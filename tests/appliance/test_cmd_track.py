@@ -174,3 +174,27 @@ def test_write_failure_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(MoltError, match="No space left"):
         write_atomically([(str(tmp_path / "a.json"), b"{}"), (str(tmp_path / "b.x3d"), b"<X3D/>")])
     assert list(tmp_path.iterdir()) == []
+
+
+def test_progress_bar_only_on_a_terminal(monkeypatch):
+    import io
+    from appliance.cmd_track import _Progress
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    monkeypatch.setattr("sys.stderr", tty)
+    bar = _Progress(10)
+    for i in range(1, 11):
+        bar(i)
+    bar.close()
+    text = tty.getvalue()
+    assert "\rtracking [" in text and "10/10 frames" in text and text.endswith("\n")
+    pipe = io.StringIO()
+    monkeypatch.setattr("sys.stderr", pipe)
+    quiet = _Progress(10)
+    quiet(5)
+    quiet.close()
+    assert pipe.getvalue() == ""
