@@ -168,21 +168,43 @@ _CAP_ANG = np.concatenate([np.linspace(np.pi / 2, 3 * np.pi / 2, _CAP_N), np.lin
 _ELL_ANG = np.linspace(0.0, 2.0 * np.pi, 20, endpoint=False)
 
 
-def _outline(kind: str, ends: np.ndarray, widths: np.ndarray, scale: float) -> np.ndarray:
-    """(N, 3) world outline (x, y, z down) of a part, its widths (and an ellipse's length)
-    multiplied by scale."""
-    p0, p1 = ends[0], ends[1]
-    ax = p1[:2] - p0[:2]
-    ln = float(np.hypot(*ax))
-    ax = ax / max(ln, 1e-9)
-    pr = np.array([-ax[1], ax[0]])
-    if kind == "ellipse":
-        xy = p0[None, :2] + np.outer(np.cos(_ELL_ANG) * ln * scale, ax) + np.outer(np.sin(_ELL_ANG) * widths[0] * scale / 2.0, pr)
-        return np.column_stack([xy, np.full(len(xy), -p0[2])])
-    half = np.repeat([widths[0] * scale / 2.0, widths[1] * scale / 2.0], _CAP_N)
-    centre = np.repeat([p0, p1], _CAP_N, axis=0)
-    xy = centre[:, :2] + np.outer(np.cos(_CAP_ANG) * half, ax) + np.outer(np.sin(_CAP_ANG) * half, pr)
-    return np.column_stack([xy, -centre[:, 2]])
+_FIRST_END = np.arange(2 * _CAP_N) < _CAP_N
+
+
+def _outlines(parts, scales, flatten_shadow: bool = False, centre_xy=(0.0, 0.0)) -> List[np.ndarray]:
+    """World outlines (N, 3) (x, y, z down) of every part at every scale, part-major order.
+
+    With flatten_shadow the parts are first dropped onto the baize (their shadows), pushed
+    outwards from centre_xy by 12% of their height (lamps above the table)."""
+    out = []
+    sc = np.asarray(scales, dtype=np.float64)[:, None]
+    cap_u = np.stack([np.cos(_CAP_ANG), np.sin(_CAP_ANG)], axis=1)
+    ell_u = np.stack([np.cos(_ELL_ANG), np.sin(_ELL_ANG)], axis=1)
+    for kind, ends, widths, _ in parts:
+        e = ends
+        if flatten_shadow:
+            e = ends.copy()
+            hgt = e[:, 2].copy()
+            e[:, 0] += 0.12 * hgt * np.sign(e[:, 0] - centre_xy[0])
+            e[:, 1] += 0.12 * hgt * np.sign(e[:, 1] - centre_xy[1])
+            e[:, 2] = 0.0
+        p0, p1 = e[0], e[1]
+        ax = p1[:2] - p0[:2]
+        ln = float(np.hypot(ax[0], ax[1]))
+        ax = ax / max(ln, 1e-9)
+        rot = np.array([[ax[0], ax[1]], [-ax[1], ax[0]]])  # (u, v) -> u * ax + v * perp
+        if kind == "ellipse":
+            off = (ell_u * np.array([ln, widths[0] / 2.0])) @ rot
+            centre = np.broadcast_to(p0, (len(off), 3))
+        else:
+            half = np.where(_FIRST_END, widths[0], widths[1]) / 2.0
+            off = (cap_u * half[:, None]) @ rot
+            centre = np.where(_FIRST_END[:, None], p0[None, :], p1[None, :])
+        xy = centre[None, :, :2] + sc[:, :, None] * off[None]
+        z = np.broadcast_to(-centre[None, :, 2:3], xy.shape[:2] + (1,))
+        pts = np.concatenate([xy, z], axis=2)
+        out.extend(pts[k] for k in range(len(scales)))
+    return out
 
 
 def _project_all(camera: SimCamera, outlines: List[np.ndarray]) -> List[np.ndarray]:
@@ -194,9 +216,9 @@ def _project_all(camera: SimCamera, outlines: List[np.ndarray]) -> List[np.ndarr
     return np.split(px, cuts)
 
 
-def _fill(img: np.ndarray, poly: np.ndarray, colour) -> None:
+def _fill(img: np.ndarray, poly: np.ndarray, colour, aa: bool = True) -> None:
     pts = np.round(poly * 16.0).astype(np.int32).reshape(-1, 1, 2)
-    cv2.fillPoly(img, [pts], colour, cv2.LINE_AA, 4)
+    cv2.fillPoly(img, [pts], colour, cv2.LINE_AA if aa else cv2.LINE_8, 4)
 
 
 # nested outlines drawn lighter towards the middle: a rounded (cylindrical) look
@@ -210,19 +232,7 @@ def draw_player(img: np.ndarray, camera: SimCamera, parts, mask: Optional[np.nda
     if not parts:
         return
     h, w = img.shape[:2]
-    outlines = []
-    cx, cy = camera.centre_mm[0], camera.centre_mm[1]
-    for kind, ends, widths, _ in parts:
-        e = ends.copy()
-        hgt = e[:, 2].copy()
-        # lamps above the table: the shadow falls below the part, pushed outwards a little
-        e[:, 0] += 0.12 * hgt * np.sign(e[:, 0] - cx)
-        e[:, 1] += 0.12 * hgt * np.sign(e[:, 1] - cy)
-        e[:, 2] = 0.0
-        outlines.append(_outline(kind, e, widths, 1.1))
-    for kind, ends, widths, _ in parts:
-        for sc in SHADE_SCALES:
-            outlines.append(_outline(kind, ends, widths, sc))
+    outlines = _outlines(parts, (1.1,), True, camera.centre_mm[:2]) + _outlines(parts, SHADE_SCALES)
     polys = _project_all(camera, outlines)
     n = len(parts)
     shadow_polys = polys[:n]
@@ -232,19 +242,20 @@ def draw_player(img: np.ndarray, camera: SimCamera, parts, mask: Optional[np.nda
     y0 = int(max(0, np.floor(allpts[:, 1].min() - 3 * blur_px)))
     x1 = int(min(w, np.ceil(allpts[:, 0].max() + 3 * blur_px)))
     y1 = int(min(h, np.ceil(allpts[:, 1].max() + 3 * blur_px)))
-    if x1 - x0 >= 4 and y1 - y0 >= 4:
-        sw, sh = (x1 - x0 + 1) // 2, (y1 - y0 + 1) // 2
+    if x1 - x0 >= 8 and y1 - y0 >= 8:
+        q = 4  # the shadow is soft: draw and blur it at a quarter of the resolution
+        sw, sh = (x1 - x0 + q - 1) // q, (y1 - y0 + q - 1) // q
         small = np.zeros((sh, sw), np.uint8)
         for poly in shadow_polys:
-            _fill(small, (poly - (x0, y0)) * 0.5, 255)
-        small = cv2.GaussianBlur(small, (0, 0), blur_px / 2.0)
+            _fill(small, (poly - (x0, y0)) / q, 255, aa=False)
+        small = cv2.GaussianBlur(small, (0, 0), blur_px / q)
         big = cv2.resize(small, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)
         f = 1.0 - (0.45 / 255.0) * big[:, :, None].astype(np.float32)
         img[y0:y1, x0:x1] = (img[y0:y1, x0:x1] * f + 0.5).astype(np.uint8)
     ns = len(SHADE_SCALES)
     for k, (_, _, _, colour) in enumerate(parts):
         rings = polys[n + ns * k: n + ns * (k + 1)]
-        for poly, g in zip(rings, SHADE_GAINS):
-            _fill(img, poly, tuple(int(min(255, c * g)) for c in colour))
+        for j, (poly, g) in enumerate(zip(rings, SHADE_GAINS)):
+            _fill(img, poly, tuple(int(min(255, c * g)) for c in colour), aa=j == 0)
         if mask is not None:
             _fill(mask, rings[0], 255)
