@@ -45,8 +45,15 @@ def source_plan(url: str, realtime: Optional[bool]) -> Tuple[bool, bool]:
 def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
     def make(modality: Any, fps: float, frame_size: Tuple[int, int], corners_px: Any = None) -> Any:
         from molt_core.pipeline import PipelineOptions, ShotPipeline
+        from appliance.config import TrackerConfig
         t = cfg.tracker
-        overrides = (("alpha", t.alpha),)
+        defaults = TrackerConfig()
+        # Counts and radii set in the file override the modality's scaled values; the defaults
+        # leave MoltParams' own scaling alone.
+        overrides = (("alpha", t.alpha),) + tuple(
+            (name, getattr(t, name)) for name in ("cue_trackers", "other_trackers", "cue_exploration_radius_px",
+                                                  "other_exploration_radius_px")
+            if getattr(t, name) != getattr(defaults, name))
         opts = PipelineOptions(lens=build_lens(cfg.lens), paper_faithful=t.paper_faithful, seed=t.seed,
                                corners_px=tuple(map(tuple, corners_px)) if corners_px else None,
                                tracker=overrides if not t.paper_faithful else None, insights=cfg.shot.insights)

@@ -1,0 +1,100 @@
+#!/usr/bin/env bash
+# Install molt on a Jetson Nano running JetPack 4.6 (Ubuntu 18.04, aarch64), from a checkout of
+# this repository on the Nano (or copied to it). Run as root:  sudo deploy/install.sh
+#
+# What it does, in order (each step is safe to repeat):
+#   1. system packages: python3.8 with venv, avahi (the box answers as molt.local)
+#   2. the molt user, in the video (cameras) and dialout (serial panel) groups
+#   3. /opt/molt/venv: a Python 3.8 venv with the pinned lock (aarch64 wheels only), then molt
+#   4. the viewer's JavaScript (X_ITE), built by `make viewer` or taken from npm if node is here
+#   5. /etc/molt/molt.toml from deploy/molt.toml.example (an existing file is never touched)
+#   6. the systemd unit and the avahi service file
+#   7. the Numba JIT cache warmed as the molt user, so the first real shot is not a compile
+#   8. systemctl enable --now molt
+set -euo pipefail
+
+SRC="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+PREFIX="${MOLT_PREFIX:-/opt/molt}"
+VENV="$PREFIX/venv"
+CONF_DIR=/etc/molt
+STATE_DIR=/var/lib/molt
+CACHE_DIR=/var/cache/molt
+PYTHON="${MOLT_PYTHON:-python3.8}"
+SKIP_WARMUP="${MOLT_SKIP_WARMUP:-0}"
+
+say() { printf 'molt install: %s\n' "$*"; }
+die() { printf 'molt install: error: %s\n' "$*" >&2; exit 1; }
+
+[ "$(id -u)" -eq 0 ] || die "run as root (sudo $0)"
+[ "$(uname -m)" = aarch64 ] || say "warning: this is $(uname -m), not the Nano's aarch64; continuing"
+[ -f "$SRC/pyproject.toml" ] && [ -f "$SRC/deploy/requirements-nano.txt" ] || die "$SRC is not a molt checkout"
+
+say "1/8 system packages"
+if command -v apt-get >/dev/null 2>&1; then
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq
+    apt-get install -y -qq python3.8 python3.8-venv python3.8-dev avahi-daemon v4l-utils >/dev/null
+fi
+command -v "$PYTHON" >/dev/null 2>&1 || die "$PYTHON not found (JetPack 4.6: apt-get install python3.8 python3.8-venv)"
+"$PYTHON" -c 'import sys; sys.exit(0 if sys.version_info[:2] >= (3, 8) else 1)' || die "$PYTHON is older than 3.8"
+
+say "2/8 user molt (groups video, dialout)"
+if ! id molt >/dev/null 2>&1; then
+    useradd --system --home-dir "$STATE_DIR" --no-create-home --shell /usr/sbin/nologin --user-group molt
+fi
+usermod -a -G video,dialout molt
+
+say "3/8 venv in $VENV with the pinned lock"
+mkdir -p "$PREFIX"
+[ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
+"$VENV/bin/python" -m pip install --quiet --upgrade "pip<25"
+"$VENV/bin/python" -m pip install --quiet --only-binary=:all: -r "$SRC/deploy/requirements-nano.txt"
+
+say "4/8 the viewer's JavaScript"
+if [ ! -d "$SRC/appliance/static/vendor/x_ite" ]; then
+    if command -v npm >/dev/null 2>&1; then
+        make -C "$SRC" viewer
+    else
+        die "appliance/static/vendor/x_ite is missing and npm is not installed: run 'make viewer' on a development machine and copy the checkout again"
+    fi
+fi
+# The dependencies come from the lock only: install molt itself without resolving anything.
+"$VENV/bin/python" -m pip install --quiet --no-deps --no-build-isolation "$SRC" 2>/dev/null \
+    || "$VENV/bin/python" -m pip install --quiet --no-deps "$SRC"
+"$VENV/bin/molt" --help >/dev/null
+
+say "5/8 configuration in $CONF_DIR"
+install -d -m 0755 "$CONF_DIR"
+if [ ! -f "$CONF_DIR/molt.toml" ]; then
+    install -m 0644 "$SRC/deploy/molt.toml.example" "$CONF_DIR/molt.toml"
+    say "wrote $CONF_DIR/molt.toml (set [source] url to your camera, e.g. v4l2:/dev/video0)"
+else
+    say "kept the existing $CONF_DIR/molt.toml"
+fi
+# Refuse to install a unit that would not start: the config must validate.
+MOLT_CONFIG="$CONF_DIR/molt.toml" "$VENV/bin/python" -c \
+    'from appliance.config import load_config; load_config(None, required=True)' || die "$CONF_DIR/molt.toml is not valid"
+
+say "6/8 systemd unit and avahi service"
+install -d -o molt -g molt -m 0750 "$STATE_DIR" "$CACHE_DIR" "$CACHE_DIR/numba"
+install -m 0644 "$SRC/systemd/molt.service" /etc/systemd/system/molt.service
+if [ -d /etc/avahi/services ]; then
+    install -m 0644 "$SRC/deploy/avahi/molt.service" /etc/avahi/services/molt.service
+fi
+systemctl daemon-reload
+
+say "7/8 warming the JIT cache (a few minutes on the Nano)"
+if [ "$SKIP_WARMUP" != 1 ]; then
+    WARM="$(mktemp -d)"
+    chown molt:molt "$WARM"
+    # One short synthetic session through the real daemon compiles every kernel the box uses
+    # into NUMBA_CACHE_DIR, as the user the service runs as.
+    runuser -u molt -- env NUMBA_CACHE_DIR="$CACHE_DIR/numba" MOLT_CONFIG=/dev/null \
+        "$VENV/bin/molt" run --source "synth:snooker?shots=1&seed=0" --state-dir "$WARM" \
+        --listen 127.0.0.1:0 --exit-at-end >/dev/null 2>&1 || say "warning: the warm-up run failed; the first shot will compile"
+    rm -rf "$WARM"
+fi
+
+say "8/8 starting molt"
+systemctl enable --now molt.service
+say "done: the viewer is at http://$(hostname).local:8080/ (journalctl -u molt -f for the log)"
