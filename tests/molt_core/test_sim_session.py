@@ -170,3 +170,18 @@ def test_idle_arm_moves_no_ball_but_changes_the_picture(clean_session):
     assert (np.abs(during - before).max(axis=2) > 40).sum() > 200
     after = ses.frames[d["frame_end"] + 2].astype(int)
     assert np.abs(after - before).max() <= 2
+
+
+def test_session_truths_never_cross_a_ball_being_put_back():
+    # find a session where a ball is put back on the table between shots
+    for seed in range(12):
+        ses = simulate_session("blackball", seed, shots=3, tier="clean", frame_size=(96, 72), fps=10.0)
+        placed = [d for d in ses.disturbances if d["type"] == "ball_placed"]
+        if placed:
+            break
+    assert placed, "no ball put back in 12 sessions"
+    for tr in ses.shots:
+        for b in tr.balls:
+            pf = b.potted_frame()
+            if pf is not None:
+                assert np.all(b.potted[np.searchsorted(b.frames, pf):]), f"{b.id} un-potted inside one shot's truth"
