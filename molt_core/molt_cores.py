@@ -13,7 +13,7 @@ from molt_core import molt_paper as mp
 from molt_core import molt_shipped as ms
 from molt_core.geometry import BaizeGeometry
 from molt_core.molt_kernels import N_BINS, bgr_bin_lut, bins_via_lut, disc_hist, hsv_to_bins, rng_state, window_hist
-from molt_core.molt_search import C_MAX, K_MAX, N_TAB, T_STREAK, T_LIKE, T_SLOT, T_SQRTP
+from molt_core.molt_search import C_MAX, K_MAX, N_TAB, T_LIKE, T_SLOT, T_SQRTP, T_STREAK, make_geo
 
 _LUT = None
 
@@ -131,10 +131,9 @@ class PaperCore(_Core):
 
 
 def geo_block(params, geom: BaizeGeometry) -> np.ndarray:
-    """[L_mm, W_mm, H px->mm (9), n_pockets, (x_mm, y_mm, r_mm) * n] for molt_search.site_zone."""
+    """The kernels' geo block (molt_search.make_geo) of this table and baize."""
     L, W = params.table_size_mm
-    pk = np.asarray(params.pockets_mm, dtype=np.float64).reshape(-1, 3)
-    return np.concatenate([[L, W], geom.h_px_to_mm().ravel(), [len(pk)], pk.ravel()])
+    return make_geo(L, W, geom.h_px_to_mm(), params.pockets_mm)
 
 
 def _lut_bins(bgr: np.ndarray) -> np.ndarray:
@@ -144,6 +143,7 @@ def _lut_bins(bgr: np.ndarray) -> np.ndarray:
 
 
 STREAK_COVERAGE = np.linspace(0.2, 1.0, 9)  # the ball's share of a blurred pixel's exposure
+STREAK_LIGHT = (0.6, 0.75, 0.9, 1.0, 1.15)  # light falling off or brighter away from the table's middle
 
 
 def ball_tables(frame: np.ndarray, bins0: np.ndarray, balls, geom: BaizeGeometry,
@@ -153,7 +153,8 @@ def ball_tables(frame: np.ndarray, bins0: np.ndarray, balls, geom: BaizeGeometry
     The baize histogram comes from the baize (inset by the largest radius) away from every ball;
     each ball's model from the square inscribed in it (the window the search scores); its
     likelihood row from its disc: p_ball / (p_ball + p_baize); its streak row from its disc's
-    colours mixed with the baize's median colour at every coverage in ``STREAK_COVERAGE``.
+    colours mixed with the baize's median colour at every coverage in ``STREAK_COVERAGE`` and
+    every light level in ``STREAK_LIGHT``.
     """
     w, h = frame_size
     rmax = max(b[4] for b in balls)
@@ -189,9 +190,9 @@ def ball_tables(frame: np.ndarray, bins0: np.ndarray, balls, geom: BaizeGeometry
         tabs[i, T_LIKE] = np.where(pd > 0, pd / (pd + g + 1e-9), 0.0)
         disc = (xx - x) ** 2 + (yy - y) ** 2 <= max(r - 0.5, 1.0) ** 2
         px = frame[disc].reshape(-1, 3).astype(np.float64)
-        mix = np.concatenate([a * px + (1.0 - a) * baize_bgr for a in STREAK_COVERAGE])
+        mix = np.concatenate([k * (a * px + (1.0 - a) * baize_bgr) for a in STREAK_COVERAGE for k in STREAK_LIGHT])
         sb = np.bincount(_lut_bins(np.clip(mix + 0.5, 0, 255).astype(np.uint8)), minlength=N_BINS) / len(mix)
-        tabs[i, T_STREAK] = ((sb >= 0.01) & (g < 0.005)).astype(np.float64)
+        tabs[i, T_STREAK] = ((sb >= 0.005) & (g < 0.005)).astype(np.float64)
     return tabs
 
 

@@ -107,23 +107,44 @@ def to_mm(hm, x, y):
     return (hm[0] * x + hm[1] * y + hm[2]) / w, (hm[3] * x + hm[4] * y + hm[5]) / w
 
 
+# geo block layout: [L_mm, W_mm, H px->mm (9), H mm->px (9), n_pockets, (x_mm, y_mm, r_mm) * n]
+G_PX2MM = 2
+G_MM2PX = 11
+G_NPK = 20
+G_PK = 21
+
+
+def make_geo(length_mm: float, width_mm: float, h_px_to_mm: np.ndarray, pockets_mm) -> np.ndarray:
+    """The geo block the kernels read (float64, layout above) from the table and its homography."""
+    h = np.asarray(h_px_to_mm, dtype=np.float64).reshape(3, 3)
+    pk = np.asarray(pockets_mm, dtype=np.float64).reshape(-1, 3)
+    return np.ascontiguousarray(np.concatenate([[length_mm, width_mm], h.ravel(), np.linalg.inv(h).ravel(),
+                                                [len(pk)], pk.ravel()]))
+
+
+@njit(cache=True, nogil=True)
+def to_px(hm, x, y):
+    """Table mm (x, y) to pixels through the 3x3 homography stored flat in hm[0:9]."""
+    return to_mm(hm, x, y)
+
+
 @njit(cache=True, nogil=True)
 def site_zone(geo, x, y, margin_mm):
     """Where a ball centre at pixel (x, y) would be: 0 baize, 1 a pocket mouth, -1 impossible.
 
-    geo: [L_mm, W_mm, H px->mm (9), n_pockets, (x_mm, y_mm, r_mm) * n_pockets].
-    margin_mm: how far inside the cushion line a centre must be (a little under the radius).
+    geo: the block ``make_geo`` builds. margin_mm: how far inside the cushion line a centre
+    must be (a little under the radius).
     """
-    mx, my = to_mm(geo[2:11], x, y)
+    mx, my = to_mm(geo[G_PX2MM:G_PX2MM + 9], x, y)
     L = geo[0]
     W = geo[1]
     if margin_mm <= mx <= L - margin_mm and margin_mm <= my <= W - margin_mm:
         return 0
-    npk = int(geo[11])
+    npk = int(geo[G_NPK])
     for p in range(npk):
-        px = geo[12 + 3 * p]
-        py = geo[13 + 3 * p]
-        pr = geo[14 + 3 * p]
+        px = geo[G_PK + 3 * p]
+        py = geo[G_PK + 1 + 3 * p]
+        pr = geo[G_PK + 2 + 3 * p]
         if (mx - px) ** 2 + (my - py) ** 2 <= pr * pr:
             return 1
     return -1
@@ -287,8 +308,8 @@ def refine_centre(frame, lut, weights, geo, cx, cy, radius, svx, svy, others, it
     ball), so the centroid of a uniformly blurred ball is its exposure mid-point. Pixels nearer to
     a centre in others (M, 2) than to this ball's are left out, and so are pixels outside the
     baize and its pocket mouths (geo as in ``site_zone``) when the ball is near a cushion.
-    The centre moves at most radius + 1 px from (cx, cy) (the pixels' weights are read once over
-    that reach). Returns (x, y, mass) with mass the summed weight of the last iteration (0 when
+    The centre moves at most radius + 1 px (plus half the streak) from (cx, cy); the pixels'
+    weights are read once over that reach. Returns (x, y, mass) with mass the summed weight of the last iteration (0 when
     nothing matched; x, y are then cx, cy).
     """
     h = frame.shape[0]
@@ -298,7 +319,8 @@ def refine_centre(frame, lut, weights, geo, cx, cy, radius, svx, svy, others, it
     hy = 0.5 * svy
     seg2 = hx * hx + hy * hy
     ext = rr + math.sqrt(seg2)
-    reach = ext + radius + 1.0
+    move = radius + 1.0 + math.sqrt(seg2)  # how far the centre may go: along a streak, its half-length more
+    reach = ext + move
     bx0 = max(int(math.floor(cx - reach)), 0)
     bx1 = min(int(math.ceil(cx + reach)) + 1, w)
     by0 = max(int(math.floor(cy - reach)), 0)
@@ -362,9 +384,9 @@ def refine_centre(frame, lut, weights, geo, cx, cy, radius, svx, svy, others, it
         dx = nx - cx
         dy = ny - cy
         dd = math.sqrt(dx * dx + dy * dy)
-        if dd > radius + 1.0:
-            nx = cx + dx * (radius + 1.0) / dd
-            ny = cy + dy * (radius + 1.0) / dd
+        if dd > move:
+            nx = cx + dx * move / dd
+            ny = cy + dy * move / dd
         moved = abs(nx - x) + abs(ny - y)
         x = nx
         y = ny

@@ -32,7 +32,8 @@ import numpy as np
 from numba import njit
 
 from molt_core.molt_kernels import N_BINS
-from molt_core.molt_search import T_STREAK, T_LIKE, refine_centre, search_population, site_zone, to_mm
+from molt_core.molt_search import (G_MM2PX, G_NPK, G_PK, G_PX2MM, T_LIKE, T_STREAK, refine_centre,
+                                   search_population, site_zone, to_mm, to_px)
 
 # ball_f columns
 F_X, F_Y, F_VX, F_VY, F_Z, F_R, F_RE, F_LX, F_LY, F_LN, F_H, F_SX, F_SY = range(13)
@@ -114,6 +115,34 @@ def _fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_f
 
 
 @njit(cache=True, nogil=True)
+def _predict(geo, ax, ay, vx, vy, r_mm):
+    """Where a ball at pixel (ax, ay) moving (vx, vy) px this frame gap will be: straight on,
+    reflected off a cushion it would cross (not where it heads into a pocket mouth)."""
+    mx, my = to_mm(geo[G_PX2MM:G_PX2MM + 9], ax + vx, ay + vy)
+    if _nearest_pocket(geo, mx, my, 0.0) >= 0:
+        return ax + vx, ay + vy
+    lo = r_mm
+    hx = geo[0] - r_mm
+    hy = geo[1] - r_mm
+    moved = False
+    if mx < lo:
+        mx = 2.0 * lo - mx
+        moved = True
+    elif mx > hx:
+        mx = 2.0 * hx - mx
+        moved = True
+    if my < lo:
+        my = 2.0 * lo - my
+        moved = True
+    elif my > hy:
+        my = 2.0 * hy - my
+        moved = True
+    if not moved:
+        return ax + vx, ay + vy
+    return to_px(geo[G_MM2PX:G_MM2PX + 9], mx, my)
+
+
+@njit(cache=True, nogil=True)
 def _conflicts(x, y, b, ball_f, acc, accx, accy, nb):
     for o in range(nb):
         if o != b and acc[o]:
@@ -125,12 +154,12 @@ def _conflicts(x, y, b, ball_f, acc, accx, accy, nb):
 
 @njit(cache=True, nogil=True)
 def _nearest_pocket(geo, xmm, ymm, slack_mm):
-    npk = int(geo[11])
+    npk = int(geo[G_NPK])
     best = -1
     bd = 1e30
     for p in range(npk):
-        d = math.hypot(xmm - geo[12 + 3 * p], ymm - geo[13 + 3 * p])
-        if d <= geo[14 + 3 * p] + slack_mm and d < bd:
+        d = math.hypot(xmm - geo[G_PK + 3 * p], ymm - geo[G_PK + 1 + 3 * p])
+        if d <= geo[G_PK + 2 + 3 * p] + slack_mm and d < bd:
             bd = d
             best = p
     return best
@@ -212,6 +241,8 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
     sv = np.zeros(22)
     predx = np.zeros(nb)
     predy = np.zeros(nb)
+    pvx = np.zeros(nb)
+    pvy = np.zeros(nb)
     h1 = np.full(nb, -1.0)
     cx1 = np.zeros(nb)
     cy1 = np.zeros(nb)
@@ -232,8 +263,14 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         else:
             ax = ball_f[b, F_X]
             ay = ball_f[b, F_Y]
+        if motion and (vx != 0.0 or vy != 0.0):
+            ex, ey = _predict(geo, ax, ay, vx, vy, ball_f[b, F_RMM])
+            vx = ex - ax
+            vy = ey - ay
         predx[b] = ax + vx
         predy[b] = ay + vy
+        pvx[b] = vx
+        pvy[b] = vy
         speed = math.hypot(vx, vy)
         if motion:
             # the path from here to the prediction, and room to be deflected off it
@@ -297,8 +334,8 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                     ne += 1
         grow = 1.0 + params[P_GROW] * ball_i[b, I_LOST]
         rs = min(ball_f[b, F_RE] * grow, 2.0 * ball_f[b, F_RE])
-        vx = ball_f[b, F_VX] * gap if motion else 0.0
-        vy = ball_f[b, F_VY] * gap if motion else 0.0
+        vx = pvx[b]
+        vy = pvy[b]
         _fill_search(sv, b, ball_f, ball_i, params, predx[b] - vx, predy[b] - vy, vx, vy, rs, params[P_SIGWIDE], blur)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, geo, ctr, sat, memo, excl[:ne])
         for j in range(6):
@@ -323,8 +360,9 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         locked = ball_i[b, I_LOCKED] == 1 and lock
         if (flags & SUBPX) != 0:
             m = _neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others)
-            dvx = (x - ball_f[b, F_X]) / gap
-            dvy = (y - ball_f[b, F_Y]) / gap
+            span = gap * (ball_i[b, I_LOST] + 1)
+            dvx = (x - ball_f[b, F_SX]) / span
+            dvy = (y - ball_f[b, F_SY]) / span
             streak = blur and math.hypot(dvx, dvy) * params[P_EXPOSURE] > 0.5 * ball_f[b, F_R]
             _weights(tabs, b, streak, params[P_BLURW], wts)
             done = False
@@ -345,9 +383,12 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                     done = True
                     still[b] = True
             if not done:
-                svx = dvx * params[P_EXPOSURE] if blur else 0.0
-                svy = dvy * params[P_EXPOSURE] if blur else 0.0
-                rx, ry, mass = refine_centre(frame, lut, wts, geo, x, y, ball_f[b, F_R], svx, svy, others[:m], 4)
+                # the capsule spans one and a half frame intervals: longer than any streak, with
+                # room for a start off its middle, so the centroid is the streak's middle
+                # whatever the exposure
+                svx = 1.5 * dvx if streak else 0.0
+                svy = 1.5 * dvy if streak else 0.0
+                rx, ry, mass = refine_centre(frame, lut, wts, geo, x, y, ball_f[b, F_R], svx, svy, others[:m], 6)
                 if mass > 0.0:
                     x = rx
                     y = ry
@@ -444,7 +485,7 @@ def _update_found(b, x, y, h, still, ball_f, ball_i, params, gap, flags, geo, px
         ball_i[b, I_LOCKED] = 1 if (ball_f[b, F_VX] ** 2 + ball_f[b, F_VY] ** 2) < 0.01 else 0
     ball_f[b, F_OX] = rep_x
     ball_f[b, F_OY] = rep_y
-    mx, my = to_mm(geo[2:11], rep_x, rep_y)
+    mx, my = to_mm(geo[G_PX2MM:G_PX2MM + 9], rep_x, rep_y)
     pk = _nearest_pocket(geo, mx, my, 0.0)
     if pk < 0:
         ball_i[b, I_INPOCKET] = 0
@@ -475,18 +516,25 @@ def _update_lost(b, ball_f, ball_i, params, gap, flags, geo):
         rep_x = ball_f[b, F_LX]
         rep_y = ball_f[b, F_LY]
     else:
-        ball_f[b, F_X] += ball_f[b, F_VX] * gap
-        ball_f[b, F_Y] += ball_f[b, F_VY] * gap
-        ball_f[b, F_VX] *= 0.8
-        ball_f[b, F_VY] *= 0.8
+        ox = ball_f[b, F_X]
+        oy = ball_f[b, F_Y]
+        nx, ny = _predict(geo, ox, oy, ball_f[b, F_VX] * gap, ball_f[b, F_VY] * gap, ball_f[b, F_RMM])
+        ball_f[b, F_X] = nx
+        ball_f[b, F_Y] = ny
+        ball_f[b, F_VX] = 0.8 * (nx - ox) / gap
+        ball_f[b, F_VY] = 0.8 * (ny - oy) / gap
         rep_x = ball_f[b, F_X]
         rep_y = ball_f[b, F_Y]
     ball_f[b, F_OX] = rep_x
     ball_f[b, F_OY] = rep_y
     if (flags & POTPATH) == 0 or locked:
         return
-    sx, sy = to_mm(geo[2:11], ball_f[b, F_SX], ball_f[b, F_SY])
-    ex, ey = to_mm(geo[2:11], rep_x, rep_y)
+    # where it was last seen, and where it could be a frame and a half on: not further, or a ball
+    # coasting on a guessed velocity would "reach" a pocket it never went near
+    sx, sy = to_mm(geo[G_PX2MM:G_PX2MM + 9], ball_f[b, F_SX], ball_f[b, F_SY])
+    reach = min(float(ball_i[b, I_LOST]), 1.5) * gap / 0.8 ** ball_i[b, I_LOST]
+    ex, ey = to_mm(geo[G_PX2MM:G_PX2MM + 9], ball_f[b, F_SX] + ball_f[b, F_VX] * reach,
+                   ball_f[b, F_SY] + ball_f[b, F_VY] * reach)
     slack = 2.0 * ball_f[b, F_RMM]
     p = ball_i[b, I_POCKET] if ball_i[b, I_INPOCKET] > 0 else _nearest_pocket(geo, sx, sy, slack)
     if p < 0:

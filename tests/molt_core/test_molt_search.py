@@ -74,7 +74,7 @@ def test_disc_table_is_uniform_in_the_unit_disc():
 def test_site_zone_matches_table_geometry():
     geom = nominal_geometry((640, 480), (1854.0, 935.0), 0.2833)
     pockets = np.array([[0.0, 0.0, 43.0], [1854.0, 935.0, 43.0], [927.0, 0.0, 45.0]])
-    geo = np.concatenate([[1854.0, 935.0], geom.h_px_to_mm().ravel(), [3], pockets.ravel()])
+    geo = msr.make_geo(1854.0, 935.0, geom.h_px_to_mm(), pockets)
     rng = np.random.default_rng(1)
     pts = rng.uniform([0, 0], [640, 480], (400, 2))
     mm = geom.px_to_mm(pts)
@@ -82,8 +82,10 @@ def test_site_zone_matches_table_geometry():
         want = 0 if (20 <= mx <= 1834 and 20 <= my <= 915) else (
             1 if any(np.hypot(mx - p[0], my - p[1]) <= p[2] for p in pockets) else -1)
         assert msr.site_zone(geo, x, y, 20.0) == want
-        gx, gy = msr.to_mm(geo[2:11], x, y)
+        gx, gy = msr.to_mm(geo[msr.G_PX2MM:msr.G_PX2MM + 9], x, y)
         assert gx == pytest.approx(mx, abs=1e-6) and gy == pytest.approx(my, abs=1e-6)
+        bx, by = msr.to_px(geo[msr.G_MM2PX:msr.G_MM2PX + 9], gx, gy)
+        assert bx == pytest.approx(x, abs=1e-6) and by == pytest.approx(y, abs=1e-6)
 
 
 def ref_path_distance(x, y, ax, ay, vx, vy):
@@ -149,7 +151,7 @@ def test_search_population_matches_reference(use_fg, excl):
     frame = random_frame(2)
     frame[18:27, 26:35] = (30, 30, 200)  # a red "ball" about (30, 22)
     geom = nominal_geometry((64, 48), (1854.0, 935.0), 0.03)
-    geo = np.concatenate([[1854.0, 935.0], geom.h_px_to_mm().ravel(), [0]])
+    geo = msr.make_geo(1854.0, 935.0, geom.h_px_to_mm(), [])
     bins = ref_bins(frame)
     red_bin = int(bins[22, 30])
     tab = make_tab([red_bin, int(bins[0, 0])], [np.sqrt(0.9), np.sqrt(0.1)], fg_bins=[red_bin])
@@ -201,8 +203,9 @@ def ref_refine(frame, weights, cx, cy, radius, svx, svy, others, iters):
             return cx, cy, 0.0
         nx, ny = (wgt * xx).sum() / mass, (wgt * yy).sum() / mass
         d = np.hypot(nx - cx, ny - cy)
-        if d > radius + 1.0:
-            nx, ny = cx + (nx - cx) * (radius + 1.0) / d, cy + (ny - cy) * (radius + 1.0) / d
+        move = radius + 1.0 + np.sqrt(seg2)
+        if d > move:
+            nx, ny = cx + (nx - cx) * move / d, cy + (ny - cy) * move / d
         moved = abs(nx - x) + abs(ny - y)
         x, y = nx, ny
         if moved < 0.01:
@@ -224,7 +227,7 @@ def _disc_frame(centres, radius, h=60, w=80, streak=(0.0, 0.0)):
 def test_refine_centre_matches_reference_and_finds_the_centre():
     frame = _disc_frame([(30.3, 25.6)], 6.5)
     geom = nominal_geometry((80, 60), (1854.0, 935.0), 0.04)
-    geo = np.concatenate([[1854.0, 935.0], geom.h_px_to_mm().ravel(), [0]])
+    geo = msr.make_geo(1854.0, 935.0, geom.h_px_to_mm(), [])
     bins = ref_bins(frame)
     weights = np.zeros(mk.N_BINS)
     weights[bins[25, 30]] = 1.0
@@ -237,7 +240,7 @@ def test_refine_centre_matches_reference_and_finds_the_centre():
 def test_refine_splits_touching_balls_and_follows_a_streak():
     frame = _disc_frame([(30.0, 30.0), (43.0, 30.0)], 6.5)
     geom = nominal_geometry((80, 60), (1854.0, 935.0), 0.04)
-    geo = np.concatenate([[1854.0, 935.0], geom.h_px_to_mm().ravel(), [0]])
+    geo = msr.make_geo(1854.0, 935.0, geom.h_px_to_mm(), [])
     bins = ref_bins(frame)
     weights = np.zeros(mk.N_BINS)
     weights[bins[30, 30]] = 1.0
