@@ -156,3 +156,14 @@ def test_a_slow_tracker_drops_and_counts_frames_from_a_live_source(tmp_path):
     store.close()
     assert rec["quality"]["frames_dropped"] > 0
     assert d.status.snapshot()["frames_dropped"] >= 0
+
+
+def test_latency_function_for_the_bench():
+    from appliance.daemon_bench import measure_shot_latency
+    script, _ = session_script(shots=2)
+    out = measure_shot_latency("carom", shots=2, open_source=lambda url, rt: ScriptSource(script, pace_s=0.01),
+                               make_pipeline=FakePipeline, timeout_s=60)
+    # a live source on a loaded machine may drop a frame or a shot: the figure is what matters
+    assert out["shots_stored"] >= 1 and len(out["latencies_s"]) == out["shots_stored"]
+    assert out["max_latency_s"] >= 0 and out["frames_captured"] == len(script)
+    assert out["frames_dropped"] >= 0
