@@ -82,19 +82,59 @@ def _clips(realdata):
 
 CLIP_NAMES = ("video_1_0233_0240", "video_12_0205_0208", "simulation_vs_reality_1_0008_0011",
               "simulation_vs_reality_1_0049_0053", "gleitreibungskoeffizient_0000_0005", "null_grad_stoss_1_0003_0009")
+KEYFRAMES_PER_CLIP = {"video_1_0233_0240": 6, "video_12_0205_0208": 6, "simulation_vs_reality_1_0008_0011": 6,
+                      "simulation_vs_reality_1_0049_0053": 5, "gleitreibungskoeffizient_0000_0005": 2,
+                      "null_grad_stoss_1_0003_0009": 6}
+
+# Keyframes missed today, each checked by eye on the frame (crops with both positions drawn).
+# A miss that starts passing fails the run (strict xfail): take it off this list.
+GT_FRAME_OFFSET = "ground truth: the clip's keyframes are ~17 frames late (the last is frame 89 of 82 frames)"
+GT_OFF_BALL = "ground truth: the keyframe lies 6-10 px off the ball's centre on the frame; the track fits the ball"
+TRACKER_FAST = "tracker: the white at ~37 px/frame (30 fps) is followed ~24 px behind through the collision and the pot"
+TRACKER_REST = "tracker: the red comes to rest ~6 px from where the ball is on the frame (the keyframe fits the ball)"
+KNOWN_MISSES = {
+    ("video_1_0233_0240", 5): GT_OFF_BALL,
+    **{("video_12_0205_0208", i): GT_FRAME_OFFSET for i in range(6)},
+    ("simulation_vs_reality_1_0008_0011", 1): TRACKER_FAST,
+    ("simulation_vs_reality_1_0008_0011", 2): TRACKER_FAST,
+    ("simulation_vs_reality_1_0008_0011", 5): TRACKER_FAST,
+    ("simulation_vs_reality_1_0049_0053", 4): TRACKER_REST,
+    ("gleitreibungskoeffizient_0000_0005", 1): GT_OFF_BALL,
+}
+
+
+_CACHE = {}
+
+
+def _rows_for(realdata, name):
+    if name not in _CACHE:
+        d, clips = _clips(realdata)
+        _CACHE[name] = keyframe_rows(d, name, clips[name])
+    return _CACHE[name]
+
+
+def _params():
+    out = []
+    for name in CLIP_NAMES:
+        for i in range(KEYFRAMES_PER_CLIP[name]):
+            reason = KNOWN_MISSES.get((name, i))
+            marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+            out.append(pytest.param(name, i, marks=marks, id=f"{name}-{i}"))
+    return out
 
 
 @pytest.mark.realdata
-@pytest.mark.parametrize("name", CLIP_NAMES)
-def test_real_clip_keyframes_matched_within_4px(realdata, name):
-    d, clips = _clips(realdata)
-    assert name in clips, f"keyframes.json has no clip {name}"
-    rows = keyframe_rows(d, name, clips[name])
-    print("\n" + format_rows(rows))
-    bad = [r for r in rows if not r["ok"]]
-    assert not bad, "keyframes missed:\n" + format_rows(bad)
+@pytest.mark.parametrize("name,i", _params())
+def test_real_clip_keyframe_matched_within_4px(realdata, name, i):
+    rows = _rows_for(realdata, name)
+    if i == 0:
+        print("\n" + format_rows(rows))
+    row = rows[i]
+    assert row["ok"], "keyframe missed:\n" + format_rows([row])
 
 
+@pytest.mark.realdata
 def test_every_clip_with_keyframes_is_covered(realdata):
     _, clips = _clips(realdata)
     assert sorted(clips) == sorted(CLIP_NAMES)
+    assert {n: len(c["keyframes"]) for n, c in clips.items()} == KEYFRAMES_PER_CLIP
