@@ -198,3 +198,16 @@ def test_progress_bar_only_on_a_terminal(monkeypatch):
     quiet(5)
     quiet.close()
     assert pipe.getvalue() == ""
+
+
+def test_track_a_raw_bgr_dat(tmp_path, clip):
+    """The paper dataset's format: 640x480 BGR24 frames back to back."""
+    dat = tmp_path / "BGR.dat"
+    dat.write_bytes(b"".join(f.tobytes() for f in clip.frames[:10]))
+    out = tmp_path / "shot.json"
+    assert main(["track", str(dat), "--modality", "carom", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["n_frames"] == 10 and d["fps"] == 20.0 and d["frame_size"] == [640, 480]
+    white = next(b for b in d["balls"] if b["id"] == "white")
+    x, y = white["track"][0]["x_px"], white["track"][0]["y_px"]
+    assert np.hypot(x - clip.truth.ball("white").xy_px[0, 0], y - clip.truth.ball("white").xy_px[0, 1]) < 1.0
