@@ -255,6 +255,7 @@ class TrackingWorker(threading.Thread):
             return
         self._table_ready = False  # a pipeline is prepared for one shot
         self._active = True
+        self._fps_count, self._fps_t = 0, time.monotonic()
         self._last_index = int(first.index)
         self._tracked = 1
         for f in frames[1:]:
