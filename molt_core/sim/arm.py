@@ -32,7 +32,8 @@ class ArmRig:
     reach: 1 normal; larger leans further over the table (bigger, closer, more occlusion).
     with_cue: False for an arm reaching over the table without a cue.
     colours: BGR sleeve, skin, hair, shirt. table_mm: baize (length, width); rail_mm: cushion
-    plus rail width (the player's body stays near the rail's outer edge).
+    plus rail width (the player's body stays near the rail's outer edge). follow_mm: how far
+    the tip follows through past the contact point (less than the cue ball travels meanwhile).
     """
 
     cue_ball_mm: Tuple[float, float]
@@ -52,6 +53,7 @@ class ArmRig:
     shirt_bgr: Tuple[int, int, int] = (50, 35, 30)
     feather_hz: float = 1.4
     table_mm: Tuple[float, float] = (1854.0, 935.0)
+    follow_mm: float = 110.0
     rail_mm: float = 130.0
 
     def _edge_distance_mm(self) -> float:
@@ -89,7 +91,7 @@ class ArmRig:
         if t < ts:  # the stroke, accelerating into the ball
             x = (ts - t) / 0.12
             return float(190.0 * x * x)
-        return float(-110.0 * _ease((t - ts) / 0.18))
+        return float(-self.follow_mm * _ease((t - ts) / 0.18))
 
     def offset_mm(self, t: float) -> float:
         """How far the whole player is pulled back along -direction (0 at address)."""

@@ -231,13 +231,13 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
             occ[i] = o
     bounds = [shot_bounds(s, fps) for s in world.shots]
     # first frame governed by each shot's table (balls put back on the table appear there)
-    first = [int(np.ceil(s.t_from_s * fps - 1e-9)) for s in world.shots]
+    first = [int(np.ceil(s.t_from_s * fps - 1e-9)) if s.placed else 0 for s in world.shots]
     truths = []
     for k, s in enumerate(world.shots):
         start, end = bounds[k]
         lo = max(0, start - int(round(2 * fps)), bounds[k - 1][1] if k else 0, first[k])
         hi = min(n - 1, end + int(round(2 * fps)), bounds[k + 1][0] - 1 if k + 1 < len(bounds) else n - 1,
-                 first[k + 1] - 1 if k + 1 < len(bounds) else n - 1)
+                 first[k + 1] - 1 if k + 1 < len(bounds) and first[k + 1] > 0 else n - 1)
         truths.append(build_truth(world, renderer, s, fps, lo, hi, {"seed": int(seed), "tier": tp.name, "shot": k}, occ))
     return SimSession(frames, truths, disturbance_list(world, fps), fps, renderer.frame_size,
                       {"seed": int(seed), "tier": tp.name, "modality": m.name, "n_frames": n})

@@ -4,6 +4,7 @@ the room lights, laid out on one clock (seconds, frame i's exposure centred on i
 ``World`` plans shots one after another (so a live table can go on for ever) and answers
 "where is every ball at time t" for the renderer and the truth alike.
 """
+import dataclasses
 from dataclasses import dataclass, field
 from typing import List, Optional, Tuple
 
@@ -156,6 +157,9 @@ class World:
             t_address = t_enter + 0.55
             t_leave = t_strike + 0.35
             rig = self._rig(pos[strike.ball], strike.direction, t_enter, t_address, t_strike, t_leave, t_leave + 0.9)
+            # the tip follows through less far than the cue ball runs away from it
+            follow = float(np.clip(0.5 * strike.speed_mm_s * 0.18, 15.0, 110.0))
+            rig = dataclasses.replace(rig, follow_mm=follow)
         t_from = min([t for _, t in placed], default=t0)
         placed = [(b, t_from) for b, _ in placed]
         shot = ShotPlan(len(self.shots), t_from, t_strike, t_end, pos, on, strike, phys, rig, kind, placed)

@@ -185,3 +185,9 @@ def test_session_truths_never_cross_a_ball_being_put_back():
             pf = b.potted_frame()
             if pf is not None:
                 assert np.all(b.potted[np.searchsorted(b.frames, pf):]), f"{b.id} un-potted inside one shot's truth"
+
+
+def test_session_truths_run_past_the_stop(clean_session):
+    for tr in clean_session.shots:
+        assert tr.balls[0].frames[-1] >= tr.extra["end_frame"] + 5
+        assert tr.balls[0].frames[0] <= tr.extra["start_frame"] - 5
