@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 VIEWER_STAMP := appliance/static/vendor/.installed
 LISTEN ?= 127.0.0.1:8080
 
-.PHONY: install viewer browser run test bench clean
+.PHONY: install viewer browser run test bench bench-venv clean
 
 install: $(STAMP)
 
@@ -39,8 +39,27 @@ run: install viewer
 test: install viewer browser
 	$(PY) -m pytest -q
 
-bench: install viewer
-	$(MOLT) bench
+# The bench runs in its own venv: the OpenCV trackers the paper compared (MOSSE, MedianFlow,
+# Boosting, TLD are in cv2.legacy of 4.10, not 5.x) need opencv-contrib-python-headless, whose cv2
+# collides with the box's opencv-python-headless in one venv. So: molt with the bench extra (and
+# the contrib pin), then the box's wheel removed and the contrib wheel reinstalled over the hole.
+BENCH_VENV  ?= .venv-bench
+BENCH_STAMP := $(BENCH_VENV)/.installed
+CONTRIB_PIN := opencv-contrib-python-headless==4.10.0.84
+
+bench-venv: $(BENCH_STAMP)
+
+$(BENCH_STAMP): pyproject.toml
+	test -x $(BENCH_VENV)/bin/python || $(PYTHON) -m venv $(BENCH_VENV)
+	$(BENCH_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(BENCH_VENV)/bin/python -m pip install --quiet -e '.[bench]' '$(CONTRIB_PIN)'
+	$(BENCH_VENV)/bin/python -m pip uninstall --quiet -y opencv-python-headless
+	$(BENCH_VENV)/bin/python -m pip install --quiet --force-reinstall --no-deps '$(CONTRIB_PIN)'
+	$(BENCH_VENV)/bin/python -c "import cv2; assert hasattr(cv2, 'legacy'), 'cv2.legacy missing'; print('bench venv: OpenCV', cv2.__version__)"
+	touch $(BENCH_STAMP)
+
+bench: install viewer bench-venv
+	$(BENCH_VENV)/bin/molt bench $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) viewer/node_modules appliance/static/vendor var

@@ -1,0 +1,184 @@
+"""The accuracy section: rendered shots of every modality and tier through molt, the
+paper-faithful configuration and the peers, scored against the simulator's exact truth.
+
+One row per (clip, method): ``idf1``, ``mota``, ``motp_px``, ``jaccard`` (moving balls),
+``id_switches`` and ``fps`` (frames tracked per second of wall time, tracking only: rendering,
+baize and ball detection before the strike, smoothing and metrics excluded), or ``error``
+when the method could not run (a missing OpenCV tracker, a baize not found).
+"""
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import cv2
+import numpy as np
+
+from appliance.bench import peers
+from molt_core.metrics import evaluate_tracks
+from molt_core.shot import ShotTrack
+from molt_core.table import MODALITIES, Modality, modality_preset
+
+MOLT = "molt"
+MOLT_PAPER = "molt-paper"
+CIRCLE = "circle-hungarian"
+METHODS: Tuple[str, ...] = (MOLT, MOLT_PAPER) + tuple(peers.OPENCV_TRACKERS) + (CIRCLE,)
+TIERS: Tuple[str, ...] = ("clean", "realistic", "hard")
+METRIC_KEYS: Tuple[str, ...] = ("idf1", "mota", "motp_px", "jaccard", "id_switches")
+
+# Seeds per modality, in the order they are used: ``--seeds N`` takes the first N. The first of
+# each is a short shot (a quick pass renders fast); the baseline test uses the first, realistic.
+SEEDS: Dict[str, Tuple[int, ...]] = {"carom": (0, 3, 2, 1), "blackball": (0, 3, 2, 1), "snooker": (1, 0, 3, 2)}
+QUICK_SEEDS = 1
+FULL_SEEDS = 2
+
+
+@dataclass(frozen=True)
+class ClipSpec:
+    """One rendered shot of the bench: modality name, tier, simulator seed."""
+
+    modality: str
+    tier: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.modality}/{self.tier}/seed{self.seed}"
+
+
+def clip_plan(n_seeds: int, modalities: Sequence[str] = MODALITIES, tiers: Sequence[str] = TIERS) -> List[ClipSpec]:
+    """The clips of a run: the first ``n_seeds`` (1..4) seeds of each modality in each tier."""
+    if not (1 <= int(n_seeds) <= 4):
+        raise ValueError(f"n_seeds={n_seeds} must be in [1, 4]")
+    for m in modalities:
+        if m not in SEEDS:
+            raise ValueError(f"unknown modality {m!r}; allowed: {', '.join(SEEDS)}")
+    for t in tiers:
+        if t not in TIERS:
+            raise ValueError(f"unknown tier {t!r}; allowed: {', '.join(TIERS)}")
+    return [ClipSpec(m, t, s) for t in tiers for m in modalities for s in SEEDS[m][:int(n_seeds)]]
+
+
+def check_methods(methods: Sequence[str]) -> Tuple[str, ...]:
+    """The methods, validated against ``METHODS`` (ValueError naming the bad one)."""
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
+    return tuple(methods)
+
+
+class _Clock:
+    """progress() callback of track_frames: frames/s between the first and the last call."""
+
+    def __init__(self) -> None:
+        self.first: Optional[Tuple[int, float]] = None
+        self.last: Optional[Tuple[int, float]] = None
+
+    def __call__(self, done: int) -> None:
+        now = time.perf_counter()
+        if self.first is None:
+            self.first = (done, now)
+        self.last = (done, now)
+
+    def fps(self) -> Optional[float]:
+        if self.first is None or self.last is None or self.last[0] <= self.first[0]:
+            return None
+        return (self.last[0] - self.first[0]) / max(self.last[1] - self.first[1], 1e-9)
+
+
+def score(truth: ShotTrack, pred: ShotTrack) -> Dict[str, Any]:
+    """The bench's metrics of a prediction (a subset of ``evaluate_tracks``)."""
+    r = evaluate_tracks(truth, pred)
+    out = {k: r[k] for k in METRIC_KEYS}
+    out.update({"fp": r["fp"], "fn": r["fn"], "n_moving": r["n_moving"], "targets": r["targets"]})
+    return out
+
+
+def run_methods(frames: Sequence[np.ndarray], truth: ShotTrack, modality: Modality, fps: float,
+                methods: Sequence[str], seed: int = 0) -> List[Dict[str, Any]]:
+    """Every method over one clip; one row per method (see the module docstring).
+
+    frames: (h, w, 3) uint8 BGR frames of the clip; truth: its ground truth; fps: frame rate.
+    Molt runs through ``track_frames`` (the offline path); the peers start from the same still
+    (median of the first frames) and the same balls ``ShotPipeline.prepare`` found on it.
+    """
+    from molt_core.pipeline import PipelineOptions, ShotPipeline, still_image, track_frames
+    from molt_core.detect import detect_balls
+
+    rows: List[Dict[str, Any]] = []
+    template: ShotTrack = truth
+    opts = PipelineOptions(seed=seed)
+    state = None
+    state_error: Optional[str] = None
+    peer_frames: Optional[List[np.ndarray]] = None
+
+    def peer_setup() -> None:
+        nonlocal state, state_error, peer_frames
+        if state is not None or state_error is not None:
+            return
+        still = still_image(list(frames[:opts.still_frames]))
+        h, w = still.shape[:2]
+        try:
+            state = ShotPipeline(modality, fps, (w, h), opts).prepare(still)
+        except ValueError as exc:
+            state_error = f"{type(exc).__name__}: {exc}"
+            return
+        peer_frames = [still] + list(frames[1:])
+
+    for method in check_methods(methods):
+        row: Dict[str, Any] = {"method": method}
+        try:
+            if method in (MOLT, MOLT_PAPER):
+                clock = _Clock()
+                o = PipelineOptions(seed=seed, paper_faithful=method == MOLT_PAPER)
+                pred = track_frames(frames, modality, fps, o, progress=clock)
+                row["fps"] = clock.fps()
+            else:
+                if method in peers.OPENCV_TRACKERS:
+                    reason = peers.unavailable_reason(method)
+                    if reason is not None:
+                        row["error"] = f"unavailable: {reason}"
+                        rows.append(row)
+                        continue
+                peer_setup()
+                if state is None:
+                    row["error"] = state_error
+                    rows.append(row)
+                    continue
+                t0 = time.perf_counter()
+                if method == CIRCLE:
+                    pred = peers.run_circle_hungarian(peer_frames, 0, state.balls, state.geom, modality, template,
+                                                      detect_balls)
+                else:
+                    pred = peers.run_opencv_tracker(method, peer_frames, 0, state.balls, state.geom, template)
+                row["fps"] = (len(peer_frames) - 1) / max(time.perf_counter() - t0, 1e-9)
+            row.update(score(truth, pred))
+        except (ValueError, RuntimeError, cv2.error) as exc:
+            row["error"] = f"{type(exc).__name__}: {exc}"
+        rows.append(row)
+    return rows
+
+
+def run_accuracy(plan: Sequence[ClipSpec], methods: Sequence[str] = METHODS,
+                 log: Optional[Callable[[str], None]] = None) -> List[Dict[str, Any]]:
+    """Render every clip of ``plan`` and run ``methods`` over it; rows carry ``modality``,
+    ``tier``, ``seed``, ``clip`` (its name) and ``n_frames`` besides the method's figures."""
+    from molt_core.sim import simulate_shot
+
+    check_methods(methods)
+    cv2.setNumThreads(1)  # one thread for every method, like the box's tracking thread
+    rows: List[Dict[str, Any]] = []
+    for spec in plan:
+        t0 = time.perf_counter()
+        modality = modality_preset(spec.modality)
+        clip = simulate_shot(modality, spec.seed, tier=spec.tier)
+        t_render = time.perf_counter() - t0
+        for row in run_methods(clip.frames, clip.truth, modality, clip.fps, methods):
+            row.update({"modality": spec.modality, "tier": spec.tier, "seed": spec.seed, "clip": spec.name,
+                        "n_frames": len(clip.frames)})
+            rows.append(row)
+        if log is not None:
+            done = [r for r in rows if r["clip"] == spec.name]
+            summary = ", ".join(f"{r['method']} {r['idf1']:.3f}" for r in done if "idf1" in r)
+            log(f"{spec.name}: {len(clip.frames)} frames rendered in {t_render:.1f} s; IDF1 {summary}")
+        del clip
+    return rows

@@ -1,0 +1,214 @@
+"""Summaries, the issue's targets and the printed tables of a bench run (pure formatting)."""
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
+
+from appliance.bench import peers
+from appliance.bench.accuracy import CIRCLE, METHODS, MOLT, MOLT_PAPER
+
+PEERS: Tuple[str, ...] = tuple(peers.OPENCV_TRACKERS) + (CIRCLE,)
+# issue 3, "Done when"
+TIER_TARGETS: Dict[str, Dict[str, float]] = {
+    "realistic": {"idf1": 0.995, "mota": 0.99, "motp_px": 0.5, "jaccard": 0.90},
+    "hard": {"idf1": 0.98, "mota": 0.97, "jaccard": 0.80},
+}
+CORE_FPS_TARGET = 1000.0
+CORE_SPEEDUP_TARGET = 10.0
+FRAME_FPS_TARGET = 400.0
+REAL_PX_TARGET = 3.0
+LOWER_IS_BETTER = ("motp_px", "id_switches")
+SUMMARY_KEYS = ("idf1", "mota", "motp_px", "jaccard")
+
+
+def _mean(values: Iterable[Optional[float]]) -> Optional[float]:
+    v = [float(x) for x in values if x is not None]
+    return sum(v) / len(v) if v else None
+
+
+def summarise(rows: Sequence[Dict[str, Any]], clips: Optional[Sequence[str]] = None) -> List[Dict[str, Any]]:
+    """Accuracy rows -> one entry per (tier, modality, method): means of the metrics over the
+    clips the method ran on (or over ``clips`` only), summed ID switches, mean fps, errors."""
+    groups: Dict[Tuple[str, str, str], List[Dict[str, Any]]] = {}
+    for r in rows:
+        if clips is not None and r["clip"] not in clips:
+            continue
+        groups.setdefault((r["tier"], r["modality"], r["method"]), []).append(r)
+    order = {m: k for k, m in enumerate(METHODS)}
+    tiers = {"clean": 0, "realistic": 1, "hard": 2}
+    out = []
+    for (tier, modality, method), rs in sorted(groups.items(), key=lambda kv: (tiers.get(kv[0][0], 9), kv[0][1],
+                                                                                order.get(kv[0][2], 99))):
+        ok = [r for r in rs if "error" not in r]
+        entry: Dict[str, Any] = {"tier": tier, "modality": modality, "method": method, "clips": len(ok),
+                                 "clip_names": [r["clip"] for r in ok]}
+        for k in SUMMARY_KEYS:
+            entry[k] = _mean(r.get(k) for r in ok)
+        entry["id_switches"] = sum(int(r.get("id_switches") or 0) for r in ok) if ok else None
+        entry["fps"] = _mean(r.get("fps") for r in ok)
+        errs = sorted({r["error"] for r in rs if "error" in r})
+        if errs:
+            entry["errors"] = errs
+        out.append(entry)
+    return out
+
+
+def _better(a: Optional[float], b: Optional[float], key: str) -> bool:
+    """molt's figure a is at least as good as the peer's b."""
+    if b is None:
+        return True
+    if a is None:
+        return False
+    return a <= b if key in LOWER_IS_BETTER else a >= b
+
+
+def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[str, Any]],
+            speed: Optional[Dict[str, Any]], system: Optional[Dict[str, Any]]) -> List[Dict[str, Any]]:
+    """Each "Done when" criterion the run can judge: {"target", "value", "ok"}."""
+    res: List[Dict[str, Any]] = []
+
+    def add(name: str, value: Any, ok: Optional[bool]) -> None:
+        res.append({"target": name, "value": value, "ok": ok})
+
+    summary = summarise(accuracy_rows)
+    for e in summary:
+        if e["method"] != MOLT or e["tier"] not in TIER_TARGETS or not e["clips"]:
+            continue
+        for k, goal in TIER_TARGETS[e["tier"]].items():
+            v = e.get(k)
+            ok = None if v is None else (v <= goal if k in LOWER_IS_BETTER else v >= goal)
+            add(f"{e['tier']} {e['modality']} molt {k} {'<=' if k in LOWER_IS_BETTER else '>='} {goal}", v, ok)
+    # ahead of every peer on every metric, on the clips both ran
+    for e in summary:
+        if e["method"] not in PEERS or not e["clips"]:
+            continue
+        mine = [m for m in summarise(accuracy_rows, e["clip_names"])
+                if m["method"] == MOLT and m["tier"] == e["tier"] and m["modality"] == e["modality"]]
+        if not mine or not mine[0]["clips"]:
+            continue
+        lost = [k for k in SUMMARY_KEYS + ("id_switches",) if not _better(mine[0].get(k), e.get(k), k)]
+        add(f"{e['tier']} {e['modality']} molt ahead of {e['method']}", "behind on " + ", ".join(lost) if lost else
+            "ahead on every metric", not lost)
+    for r in real_rows:
+        if r["method"] == MOLT and "error" not in r:
+            add(f"real {r['clip']} molt keyframes within {REAL_PX_TARGET:g} px",
+                f"{r['within_3px']}/{r['keyframes']} (max {_fmt(r['max_px'])} px, {r['missing']} missing)",
+                r["within_3px"] == r["keyframes"])
+        elif r["method"] == MOLT:
+            add(f"real {r['clip']} molt keyframes within {REAL_PX_TARGET:g} px", r["error"], False)
+    if speed:
+        core = speed.get("core_fps", {})
+        paper = speed.get("paper_faithful_core_fps", {})
+        if "snooker" in core:
+            add(f"snooker core >= {CORE_FPS_TARGET:g} fps (1 thread)", core["snooker"], core["snooker"] >= CORE_FPS_TARGET)
+            sp = core["snooker"] / max(paper.get("snooker") or 1e-9, 1e-9)
+            add(f"snooker core >= {CORE_SPEEDUP_TARGET:g}x paper-faithful", sp, sp >= CORE_SPEEDUP_TARGET)
+        fr = speed.get("frame_fps", {})
+        if "snooker" in fr:
+            add(f"snooker frame path >= {FRAME_FPS_TARGET:g} fps (1 thread)", fr["snooker"], fr["snooker"] >= FRAME_FPS_TARGET)
+    if system:
+        rss = system.get("rss_shot_peak_mb") or system.get("rss_peak_mb")
+        add(f"daemon RSS during a snooker shot < {system['rss_limit_mb']:g} MB", rss,
+            None if rss is None else rss < system["rss_limit_mb"])
+        lat = system.get("latency_max_s")
+        add(f"shot end to listed < {system['latency_limit_s']:g} s", lat, None if lat is None else lat < system["latency_limit_s"])
+        add("frames dropped at 20 fps (shots)", system.get("frames_dropped_in_shots"),
+            system.get("frames_dropped_in_shots") == 0)
+        load = system.get("http_load") or {}
+        if "frames_dropped_during" in load:
+            add("frames dropped under 50-client HTTP load", load["frames_dropped_during"],
+                load["frames_dropped_during"] == 0 if load["frames_dropped_during"] is not None else None)
+    return res
+
+
+def _fmt(v: Any, nd: int = 3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:.{nd}f}" if abs(v) < 1e4 else f"{v:.0f}"
+    return str(v)
+
+
+def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> List[str]:
+    cells = [[str(h) for h in headers]] + [[_fmt(c) if not isinstance(c, str) else c for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    lines = ["  ".join(c.ljust(widths[i]) if i < 3 else c.rjust(widths[i]) for i, c in enumerate(r)).rstrip()
+             for r in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return lines
+
+
+def render(result: Dict[str, Any]) -> str:
+    """The printed report of a bench result (the dict written to the JSON file)."""
+    out: List[str] = []
+    acc = result.get("accuracy")
+    if acc is not None:
+        out.append("Accuracy on rendered shots (means over clips; IDSW summed; fps: tracking only, 1 thread)")
+        rows = []
+        for e in acc["summary"]:
+            note = "; ".join(e.get("errors", []))[:70] if not e["clips"] else ""
+            rows.append([e["tier"], e["modality"], e["method"], e["clips"], e["idf1"], e["mota"], e["motp_px"],
+                         e["jaccard"], e["id_switches"], e["fps"], note])
+        out += _table(["tier", "modality", "method", "clips", "IDF1", "MOTA", "MOTP px", "Jaccard", "IDSW", "fps",
+                       "note"], rows)
+        out.append("")
+    real = result.get("real")
+    if real is not None:
+        if real.get("skipped"):
+            out.append(f"Real clips: skipped ({real['skipped']})")
+        else:
+            out.append(f"Real overhead snooker clips: keyframe errors (px; within {REAL_PX_TARGET:g} px / scored)")
+            rows = []
+            for r in real["rows"]:
+                if "error" in r:
+                    rows.append([r["clip"], r["method"], "-", "-", "-", "-", "-", r["error"][:70]])
+                else:
+                    rows.append([r["clip"], r["method"], f"{r['within_3px']}/{r['keyframes']}", r["mean_px"],
+                                 r["max_px"], r["missing"], r.get("fps"), ""])
+            out += _table(["clip", "method", "", "within", "mean px", "max px", "missing", "fps", "note"],
+                          [[r[0], r[1], ""] + r[2:] for r in rows])
+        out.append("")
+    speed = result.get("speed")
+    if speed is not None:
+        if speed.get("error"):
+            out.append(f"Speed: failed ({speed['error']})")
+        else:
+            out.append("Speed on one thread (NUMBA_NUM_THREADS=1), JIT excluded")
+            rows = []
+            for m in sorted(speed["core_fps"]):
+                ms = speed.get("frame_path_ms", {}).get(m, {})
+                rows.append([m, speed["clip"].get(m, ""), "", speed["core_fps"][m], speed["paper_faithful_core_fps"][m],
+                             speed["speedup"][m], speed["frame_fps"][m], ms.get("decode_ms"), ms.get("motion_ms"),
+                             ms.get("track_ms")])
+            out += _table(["modality", "clip", "", "core fps", "paper fps", "speedup", "frame fps", "decode ms",
+                           "motion ms", "track ms"], rows)
+            j = speed.get("jit", {})
+            out.append(f"JIT ({j.get('what', '')}): cold {_fmt(j.get('cold_s'), 1)} s, warm cache "
+                       f"{_fmt(j.get('warm_s'), 1)} s, the same work compiled {_fmt(j.get('steady_s'), 2)} s")
+        out.append("")
+    system = result.get("system")
+    if system is not None:
+        if system.get("error"):
+            out.append(f"System: failed ({system['error']})")
+        else:
+            load = system.get("http_load", {})
+            out.append("Daemon (molt run, file: source of a rendered snooker session at 20 fps)")
+            out.append(f"  resident memory: peak {_fmt(system.get('rss_peak_mb'), 0)} MB, during shots "
+                       f"{_fmt(system.get('rss_shot_peak_mb'), 0)} MB (limit {system['rss_limit_mb']:g} MB)")
+            lats = ", ".join(_fmt(s["latency_s"], 3) for s in system.get("shots", []))
+            out.append(f"  shots stored {system.get('shots_stored')} of {len(system['session']['truth_shots'])}; "
+                       f"shot end to listed: {lats or '-'} s; frames dropped in shots: {system.get('frames_dropped_in_shots')}")
+            if "p50_ms" in load:
+                out.append(f"  HTTP load: {load['clients']} clients {load['duration_s']:.1f} s, {load['ok']} ok, "
+                           f"{load['errors']} errors, p50 {_fmt(load['p50_ms'], 1)} ms, p99 {_fmt(load['p99_ms'], 1)} ms, "
+                           f"frames dropped meanwhile {_fmt(load.get('frames_dropped_during'))}")
+            else:
+                out.append(f"  HTTP load: {load.get('skipped', '-')}")
+        out.append("")
+    tg = result.get("targets") or []
+    if tg:
+        out.append("Targets (issue 3, 4, 5)")
+        out += _table(["target", "value", "ok"], [[t["target"], _fmt(t["value"]), {True: "PASS", False: "FAIL",
+                                                                                     None: "?"}[t["ok"]]] for t in tg])
+    return "\n".join(out)

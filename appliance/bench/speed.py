@@ -1,0 +1,202 @@
+"""The speed section, measured on one thread in child processes.
+
+``run_speed(quick)`` starts ``python -m appliance.bench.speed`` with ``NUMBA_NUM_THREADS=1``
+(set before numba is imported) and OpenCV on one thread, and reads the one JSON object it
+prints on its last line:
+
+- ``core_fps`` / ``paper_faithful_core_fps`` (keyed by modality): ``MoltTracker.step`` frames/s
+  as shipped and paper-faithful (``molt_core.molt_bench.benchmark_core``, JIT warmed first),
+  from the reset frame just before the strike through the shot;
+- ``frame_fps`` (keyed by modality): the box's whole per-frame path, JPEG decode (the camera's
+  MJPG; colour quantisation happens inside the tracker), the motion figure
+  (``appliance.motion.MotionMeter`` with the daemon's settings) and one ``ShotPipeline.feed``;
+- ``jit``: compile time, from two more children sharing a fresh ``NUMBA_CACHE_DIR`` (cold, then
+  warm): seconds for the imports and a first tracker run and detection, and the same work again
+  in the same process (``steady_s``) so that first minus steady is what the JIT costs.
+
+Full runs use a rendered realistic shot of each modality (the first bench seed); ``--quick`` a
+cheap moving-disc clip (``molt_bench.disc_clip``), fewer frames and no JIT figures.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+ONE_THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                  "MKL_NUM_THREADS": "1"}
+MODALITY_NAMES = ("blackball", "carom", "snooker")
+
+
+def _clip(name: str, quick: bool):
+    """(modality, frames, balls, geom, fps, reset_index, end_index, still, label) for one modality."""
+    from molt_core.table import modality_preset
+    m = modality_preset(name)
+    if quick:
+        from molt_core.molt_bench import disc_clip
+        c = disc_clip(m, n_frames=24, seed=1, n_moving=3)
+        return m, c.frames, list(c.balls), c.geom, 20.0, 0, len(c.frames) - 1, c.frames[0], "disc_clip(24 frames, 3 moving)"
+    from appliance.bench.accuracy import SEEDS
+    from molt_core.pipeline import PipelineOptions, ShotPipeline, still_image
+    from molt_core.sim import simulate_shot
+    seed = SEEDS[name][0]
+    clip = simulate_shot(m, seed, tier="realistic")
+    still = still_image(clip.frames[:5])
+    state = ShotPipeline(m, clip.fps, clip.frame_size, PipelineOptions()).prepare(still)
+    start = int(clip.truth.extra["start_frame"])
+    end = int(clip.truth.extra["end_frame"])
+    a = max(1, start - 2)
+    return m, clip.frames, list(state.balls), state.geom, clip.fps, a, end, still, f"simulate_shot(seed={seed}, realistic)"
+
+
+def _frame_path(m, frames, balls, geom, fps: float, still, repeats: int) -> Dict[str, float]:
+    """Frames/s of decode + motion + pipeline feed over JPEG-encoded ``frames`` (best of
+    ``repeats``), with the mean milliseconds of each stage in that best pass."""
+    import cv2
+    from appliance.config import MoltConfig
+    from appliance.frame_loop import motion_params
+    from appliance.motion import MotionMeter, SettledBall
+    from molt_core.pipeline import PipelineOptions, ShotPipeline
+    from molt_core.table import CUE_BALL_ID
+
+    h, w = frames[0].shape[:2]
+    jpegs = [cv2.imencode(".jpg", f, [cv2.IMWRITE_JPEG_QUALITY, 85])[1] for f in frames]
+    corners = tuple(map(tuple, geom.corners().tolist()))
+    settled = [SettledBall(b[2], b[3], b[4], b[0] == CUE_BALL_ID) for b in balls]
+    best: Dict[str, float] = {"fps": 0.0}
+    clock = time.perf_counter
+    for rep in range(repeats + 1):  # the first pass warms the JIT
+        n = 3 if rep == 0 else len(jpegs)
+        pipe = ShotPipeline(m, fps, (w, h), PipelineOptions(corners_px=corners, insights=False))
+        pipe.prepare(still)
+        meter = MotionMeter((w, h), geom, motion_params(MoltConfig(), geom.px_per_mm()))
+        meter.set_reference(still, settled)
+        pipe.start(cv2.imdecode(jpegs[0], cv2.IMREAD_COLOR), 0)
+        spent = [0.0, 0.0, 0.0]
+        t_start = clock()
+        for i in range(1, n):
+            t0 = clock()
+            img = cv2.imdecode(jpegs[i], cv2.IMREAD_COLOR)
+            t1 = clock()
+            meter.measure(img)
+            t2 = clock()
+            pipe.feed(img, i)
+            t3 = clock()
+            spent[0] += t1 - t0
+            spent[1] += t2 - t1
+            spent[2] += t3 - t2
+        fps_rep = (n - 1) / max(clock() - t_start, 1e-9)
+        if rep > 0 and fps_rep > best["fps"]:
+            k = 1000.0 / (n - 1)
+            best = {"fps": fps_rep, "decode_ms": spent[0] * k, "motion_ms": spent[1] * k, "track_ms": spent[2] * k}
+    return best
+
+
+def measure(quick: bool, modalities: Sequence[str] = MODALITY_NAMES) -> Dict[str, Any]:
+    """The speed figures in this process (call it in a one-thread child: see ``run_speed``)."""
+    import cv2
+    from molt_core.molt_bench import benchmark_core
+    cv2.setNumThreads(1)
+    out: Dict[str, Any] = {"core_fps": {}, "paper_faithful_core_fps": {}, "speedup": {}, "frame_fps": {},
+                           "n_trackers": {}, "frames": {}, "clip": {}, "threads": 1,
+                           "numba_num_threads": os.environ.get("NUMBA_NUM_THREADS")}
+    for name in modalities:
+        m, frames, balls, geom, fps, a, end, still, label = _clip(name, quick)
+        seg = frames[a:end + 1] if not quick else frames
+        if quick:
+            seg = seg[:24]
+        # reset on the first frame of the segment: the balls are still at rest there
+        core = benchmark_core(m, frames=seg, balls=balls, geom=geom, repeats=1 if quick else 2,
+                              paper_frames=6 if quick else 24)
+        out["core_fps"][name] = core["shipped_fps"]
+        out["paper_faithful_core_fps"][name] = core["paper_fps"]
+        out["speedup"][name] = core["speedup"]
+        out["n_trackers"][name] = core["n_trackers"]
+        out["frames"][name] = len(seg)
+        out["clip"][name] = label
+        path = _frame_path(m, seg, balls, geom, fps, still, 1 if quick else 2)
+        out["frame_fps"][name] = path.pop("fps")
+        out.setdefault("frame_path_ms", {})[name] = path
+    return out
+
+
+def _jit_child() -> Dict[str, Any]:
+    """Seconds for the first tracker run + detection in a fresh process (JIT from the cache
+    in NUMBA_CACHE_DIR, or compiled), and for the same work again."""
+    from molt_core.molt_bench import disc_clip  # no numba kernels behind it
+    from molt_core.table import modality_preset
+    m = modality_preset("snooker")
+    c = disc_clip(m, n_frames=4, seed=2, n_moving=2)
+
+    def work() -> None:
+        from molt_core.detect import detect_balls
+        from molt_core.molt import MoltParams
+        from molt_core.molt_bench import run_tracker
+        for make in (MoltParams.shipped, MoltParams.paper):
+            run_tracker(make(m, c.px_per_mm), c.frames, c.balls, c.geom)
+        detect_balls(c.frames[0], c.geom, m)
+
+    t0 = time.perf_counter()
+    work()
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    work()
+    return {"first_s": first, "steady_s": time.perf_counter() - t0}
+
+
+def _child(args: List[str], env: Dict[str, str], timeout_s: float) -> Dict[str, Any]:
+    cmd = [sys.executable, "-m", "appliance.bench.speed"] + args
+    proc = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=timeout_s)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    if proc.returncode != 0 or not lines:
+        tail = (proc.stderr or "").strip().splitlines()[-3:]
+        raise RuntimeError(f"speed child {' '.join(args) or '(main)'} exited {proc.returncode}: {' | '.join(tail)}")
+    return json.loads(lines[-1])
+
+
+def run_speed(quick: bool = False, modalities: Sequence[str] = MODALITY_NAMES, timeout_s: float = 3600.0) -> Dict[str, Any]:
+    """The speed section (see the module docstring): one-thread children, JSON-ready dict."""
+    for name in modalities:
+        if name not in MODALITY_NAMES:
+            raise ValueError(f"unknown modality {name!r}; allowed: {', '.join(MODALITY_NAMES)}")
+    env = dict(os.environ)
+    env.update(ONE_THREAD_ENV)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    args = (["--quick"] if quick else []) + ["--modalities", ",".join(modalities)]
+    out = _child(args, env, timeout_s)
+    what = "imports, MoltTracker reset + 3 steps (shipped and paper), detect_balls; snooker"
+    if quick:
+        # compiling (or even loading) every kernel takes a minute here: --quick leaves it out
+        out["jit"] = {"cold_s": None, "warm_s": None, "steady_s": None, "compile_s": None, "cache_load_s": None,
+                      "what": what + " (not measured with --quick)"}
+        return out
+    with tempfile.TemporaryDirectory(prefix="molt-jit-") as cache:
+        jenv = dict(env, NUMBA_CACHE_DIR=cache)
+        cold = _child(["--jit"], jenv, timeout_s)
+        warm = _child(["--jit"], jenv, timeout_s)
+    out["jit"] = {"cold_s": cold["first_s"], "warm_s": warm["first_s"], "steady_s": warm["steady_s"],
+                  "compile_s": max(0.0, cold["first_s"] - cold["steady_s"]),
+                  "cache_load_s": max(0.0, warm["first_s"] - warm["steady_s"]), "what": what}
+    return out
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m appliance.bench.speed")
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--jit", action="store_true")
+    p.add_argument("--modalities", default=",".join(MODALITY_NAMES))
+    a = p.parse_args(argv)
+    if a.jit:
+        res = _jit_child()
+    else:
+        res = measure(a.quick, [s for s in a.modalities.split(",") if s])
+    sys.stdout.write(json.dumps(res) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,205 @@
+"""``molt bench [--quick] [--json] [--out FILE] [--sections accuracy,real,speed,system]``.
+
+Accuracy of molt as shipped, the paper-faithful configuration and the peers (OpenCV trackers,
+per-frame circle detection with Hungarian association) on rendered shots of every modality and
+tier and on the real overhead clips; speed on one thread; the daemon's memory, latency and
+frames dropped under HTTP load. Prints a table and writes everything to a JSON file (rewritten
+after every clip, so a long run that is stopped keeps what it measured). With ``--json`` the
+last line of stdout is one JSON object of the speed figures (``core_fps``, ``frame_fps``,
+``paper_faithful_core_fps``, each keyed by modality).
+
+The OpenCV trackers need opencv-contrib-python-headless 4.10 (``make bench`` builds that venv);
+elsewhere they are reported unavailable and the rest runs.
+"""
+import argparse
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional
+
+# numba reads this when first imported: one thread for every kernel of the bench process
+if "numba" not in sys.modules:
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+from appliance.errors import MoltError
+
+log = logging.getLogger(__name__)
+
+SECTIONS = ("accuracy", "real", "speed", "system")
+SLOW_PEERS = ("CSRT", "MIL", "Boosting", "TLD")  # tens of ms per ball and frame
+DEFAULT_OUT = "bench-results/bench.json"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quick", action="store_true",
+                   help="fewer seeds and frames; the slow OpenCV trackers (CSRT, MIL, Boosting, TLD) only if named in --methods")
+    p.add_argument("--json", action="store_true", help="print the speed figures as one JSON object on the last line")
+    p.add_argument("--out", default=DEFAULT_OUT, metavar="FILE", help=f"the JSON results file (default {DEFAULT_OUT})")
+    p.add_argument("--sections", default=",".join(SECTIONS), metavar="LIST",
+                   help=f"comma-separated subset of {','.join(SECTIONS)} (default: all)")
+    p.add_argument("--seeds", type=int, default=None, metavar="N",
+                   help="rendered seeds per modality and tier, 1-4 (default 2; 1 with --quick)")
+    p.add_argument("--slow-peer-seeds", type=int, default=1, metavar="N",
+                   help="seeds on which the slow OpenCV trackers run (default 1: the first)")
+    p.add_argument("--slow-peer-modalities", default="carom", metavar="LIST",
+                   help="modalities on which the slow OpenCV trackers run (default carom: 3 balls; "
+                        "on 16-22 balls each takes several minutes per clip)")
+    p.add_argument("--methods", default=None, metavar="LIST", help="comma-separated methods (default: all)")
+    p.add_argument("--modalities", default=None, metavar="LIST", help="comma-separated modalities (default: all)")
+    p.add_argument("--tiers", default=None, metavar="LIST", help="comma-separated tiers (default: clean,realistic,hard)")
+    p.add_argument("--write-baseline", action="store_true",
+                   help="run only the accuracy gate's pass and write tests/baselines/bench.json from it")
+    p.add_argument("--realdata", default=None, metavar="DIR", help="the real footage folder (default $MOLT_REALDATA or ../shared/realdata)")
+    p.add_argument("--real-config", default=None, metavar="FILE", help="the real rig's config (default tests/data/realrig-snooker.toml)")
+
+
+def _list(text: Optional[str], allowed: tuple, flag: str) -> Optional[List[str]]:
+    if text is None:
+        return None
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in items if t not in allowed]
+    if bad or not items:
+        raise MoltError(f"{flag} {text!r}: {'unknown ' + ', '.join(bad) if bad else 'empty'}; allowed: {', '.join(allowed)}")
+    return items
+
+
+class _Results:
+    """The results dict, written atomically to ``path`` whenever it changes."""
+
+    def __init__(self, path: Path, args: Dict[str, Any]) -> None:
+        self.path = path
+        self.data: Dict[str, Any] = {"bench": "molt-bench/1", "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                                     "args": args, "environment": _environment()}
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise MoltError(f"--out {path}: cannot create folder {path.parent}: {exc.strerror or exc}") from None
+        self.save()
+
+    def save(self) -> None:
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        try:
+            tmp.write_text(json.dumps(self.data, indent=1, default=_json_default) + "\n", encoding="utf-8")
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            raise MoltError(f"--out {self.path}: cannot write: {exc.strerror or exc}") from None
+
+
+def _json_default(o: Any) -> Any:
+    import numpy as np
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def _environment() -> Dict[str, Any]:
+    import platform
+    import cv2
+    import numpy as np
+    from appliance.bench.peers import available_opencv_trackers
+    return {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
+            "numpy": np.__version__, "opencv": cv2.__version__, "opencv_trackers": available_opencv_trackers(),
+            "numba_num_threads": os.environ.get("NUMBA_NUM_THREADS")}
+
+
+def run(args: argparse.Namespace) -> int:
+    from appliance.bench import accuracy, report
+    if args.write_baseline:
+        from appliance.bench.baseline import BASELINE, write_baseline
+        data = write_baseline()
+        for clip, figs in data["clips"].items():
+            print(f"{clip}: " + ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in figs.items()))
+        print(f"baseline: {BASELINE}")
+        return 0
+    sections = _list(args.sections, SECTIONS, "--sections") or list(SECTIONS)
+    methods = _list(args.methods, accuracy.METHODS, "--methods")
+    modalities = _list(args.modalities, tuple(accuracy.SEEDS), "--modalities") or list(accuracy.SEEDS)
+    tiers = _list(args.tiers, accuracy.TIERS, "--tiers") or list(accuracy.TIERS)
+    n_seeds = args.seeds if args.seeds is not None else (accuracy.QUICK_SEEDS if args.quick else accuracy.FULL_SEEDS)
+    if not (1 <= n_seeds <= 4):
+        raise MoltError(f"--seeds {n_seeds}: must be in 1..4")
+    if not (1 <= args.slow_peer_seeds <= 4):
+        raise MoltError(f"--slow-peer-seeds {args.slow_peer_seeds}: must be in 1..4")
+    if methods is None:
+        methods = [m for m in accuracy.METHODS if not (args.quick and m in SLOW_PEERS)]
+    slow_mods = _list(args.slow_peer_modalities, tuple(accuracy.SEEDS), "--slow-peer-modalities") or []
+    res = _Results(Path(args.out), {"quick": args.quick, "sections": sections, "methods": methods, "seeds": n_seeds,
+                                    "slow_peer_seeds": args.slow_peer_seeds, "slow_peer_modalities": slow_mods,
+                                    "modalities": modalities, "tiers": tiers})
+    say = log.info
+    if "accuracy" in sections:
+        _accuracy(res, methods, modalities, tiers, n_seeds, args.slow_peer_seeds, slow_mods, say)
+    if "real" in sections:
+        _real(res, methods, args, say)
+    if "speed" in sections:
+        from appliance.bench.speed import run_speed
+        say("speed: one-thread children (a cold JIT compile takes a minute or more)")
+        try:
+            res.data["speed"] = run_speed(quick=args.quick)
+        except (RuntimeError, ValueError, OSError) as exc:
+            res.data["speed"] = {"error": str(exc)}
+        res.save()
+    if "system" in sections:
+        from appliance.bench.system import run_system
+        try:
+            res.data["system"] = run_system(shots=2 if args.quick else 3, load_s=5.0 if args.quick else 10.0, log=say)
+        except (RuntimeError, ValueError, OSError) as exc:
+            res.data["system"] = {"error": str(exc)}
+        res.save()
+    res.data["targets"] = report.targets(res.data.get("accuracy", {}).get("rows", []),
+                                         res.data.get("real", {}).get("rows", []),
+                                         res.data.get("speed") if "error" not in res.data.get("speed", {}) else None,
+                                         res.data.get("system") if "error" not in res.data.get("system", {}) else None)
+    res.data["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+    res.save()
+    print(report.render(res.data))
+    print(f"results: {res.path}")
+    if args.json:
+        speed = res.data.get("speed")
+        if speed is None:
+            line: Dict[str, Any] = {"speed": "not run (add speed to --sections)"}
+        else:
+            line = {k: v for k, v in speed.items() if k not in ("clip",)}
+        print(json.dumps(line, default=_json_default))
+    return 0
+
+
+def _accuracy(res: _Results, methods: List[str], modalities: List[str], tiers: List[str], n_seeds: int,
+              slow_seeds: int, slow_modalities: List[str], say) -> None:
+    from appliance.bench import accuracy, report
+    rows: List[Dict[str, Any]] = []
+    res.data["accuracy"] = {"rows": rows, "summary": []}
+    for spec in accuracy.clip_plan(n_seeds, modalities, tiers):
+        rank = accuracy.SEEDS[spec.modality].index(spec.seed)
+        slow_ok = rank < slow_seeds and spec.modality in slow_modalities
+        these = [m for m in methods if slow_ok or m not in SLOW_PEERS]
+        rows += accuracy.run_accuracy([spec], these, log=say)
+        res.data["accuracy"]["summary"] = report.summarise(rows)
+        res.save()
+
+
+def _real(res: _Results, methods: List[str], args: argparse.Namespace, say) -> None:
+    from appliance.bench import real
+    folder = Path(args.realdata) if args.realdata else real.default_realdata()
+    if not (folder / real.CLIPS_DIR).is_dir():
+        res.data["real"] = {"skipped": f"{folder / real.CLIPS_DIR} is absent"}
+        res.save()
+        return
+    config = Path(args.real_config) if args.real_config else real.DEFAULT_CONFIG
+    if not config.is_file():
+        raise MoltError(f"--real-config {config}: file not found")
+    try:
+        rows = real.run_real(folder, methods, config, log=say)
+    except (ValueError, FileNotFoundError) as exc:
+        raise MoltError(str(exc)) from None
+    res.data["real"] = {"rows": rows, "folder": str(folder), "config": str(config)}
+    res.save()

@@ -1,0 +1,45 @@
+"""``molt bench`` from the command line: the speed JSON on the last line, bad flags."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def molt(*args, cwd):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return subprocess.run([sys.executable, "-m", "appliance", "bench", *args], cwd=cwd, env=env, text=True,
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, timeout=900)
+
+
+def test_quick_speed_json_is_the_last_line(tmp_path):
+    out = tmp_path / "res" / "bench.json"
+    proc = molt("--json", "--sections", "speed", "--quick", "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    last = proc.stdout.strip().splitlines()[-1]
+    speed = json.loads(last)
+    for key in ("core_fps", "frame_fps", "paper_faithful_core_fps"):
+        assert set(speed[key]) == {"blackball", "carom", "snooker"}, key
+        assert all(isinstance(v, float) and v > 0 for v in speed[key].values()), key
+    assert speed["numba_num_threads"] == "1"           # measured on one thread
+    assert speed["n_trackers"]["snooker"] == 2000 + 21 * 400
+    saved = json.loads(out.read_text())
+    assert saved["speed"]["core_fps"] == speed["core_fps"] and saved["args"]["sections"] == ["speed"]
+    assert "core fps" in proc.stdout                    # the table came first
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--sections", "accuracy,nope"], "--sections 'accuracy,nope': unknown nope; allowed: accuracy,"),
+    (["--methods", "SORT"], "--methods 'SORT': unknown SORT"),
+    (["--seeds", "9"], "--seeds 9: must be in 1..4"),
+])
+def test_bad_flags_are_named(tmp_path, args, message):
+    proc = molt(*args, "--out", str(tmp_path / "b.json"), cwd=tmp_path)
+    assert proc.returncode == 2
+    assert message in proc.stderr
+    assert not (tmp_path / "b.json").exists()
