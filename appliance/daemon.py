@@ -29,7 +29,8 @@ from molt_core.table import MODALITIES
 log = logging.getLogger(__name__)
 
 FINITE_SCHEMES = ("file", "frames", "bgrdat")
-TRACKER_STUCK_S = 20.0
+TRACKER_STUCK_S = 20.0   # one frame or one table detection taking longer: the tracker is stuck
+FINISH_STUCK_S = 180.0   # one reconstruction (with insights) taking longer: stuck
 RESIZE_ACCEPT_S = 2.0
 
 
@@ -298,7 +299,9 @@ class Daemon:
         frames_flowing = self._last_frame_t is not None and now - self._last_frame_t <= self.cfg.source.stall_timeout_s
         reopening = not self._camera_connected() and now - self.capture.last_alive < 60.0 or self.ended
         busy = self.tracker.busy_since
-        tracker_ok = self.tracker.is_alive() and (busy is None or now - busy < TRACKER_STUCK_S)
+        fin = self.tracker.finishing_since
+        tracker_ok = (self.tracker.is_alive() and (busy is None or now - busy < TRACKER_STUCK_S)
+                      and (fin is None or now - fin < FINISH_STUCK_S))
         if (frames_flowing or reopening) and tracker_ok:
             if self.notifier.watchdog():
                 self.watchdog_pings += 1

@@ -5,7 +5,9 @@ detect the table, start, end, abort) are never dropped; frames are, oldest first
 falls behind a live camera (counted per shot in the quality block). The heavy numeric work runs
 in Numba kernels compiled with ``nogil=True``, so capture, the frame loop and HTTP keep running.
 
-Results come back on ``results`` (a queue the frame loop polls): ``TableState`` after a table
+At the end of a shot its pipeline goes to a second, finisher thread (reconstruction, insights,
+the save), and a fresh pipeline takes the next table detection, so a slow reconstruction never
+makes the box miss the next strike. Results come back on ``results`` (a queue the frame loop polls): ``TableState`` after a table
 detection, ``TableFailed``, ``ShotSaved`` or ``ShotFailed``.
 """
 import logging
@@ -148,6 +150,10 @@ class TrackingWorker(threading.Thread):
         self.tracking_fps = 0.0
         self.shots_saved = 0
         self.latencies: List[float] = []
+        self._pipeline_args: Tuple[Any, ...] = ()
+        self._finish_jobs: "queue.Queue[Any]" = queue.Queue()
+        self.finishing_since: Optional[float] = None
+        self._finish_thread = threading.Thread(target=self._finisher, name=name + "-finish", daemon=True)
 
     # -- the frame loop's side ---------------------------------------------------------------
 
@@ -173,10 +179,20 @@ class TrackingWorker(threading.Thread):
 
     def stop(self) -> None:
         self.ring.close()
+        self._finish_jobs.put(None)
 
     @property
     def idle(self) -> bool:
-        return len(self.ring) == 0 and self.busy_since is None
+        return (len(self.ring) == 0 and self.busy_since is None and self.finishing_since is None
+                and self._finish_jobs.unfinished_tasks == 0)
+
+    def start(self) -> None:
+        super().start()
+        self._finish_thread.start()
+
+    def join(self, timeout: Optional[float] = None) -> None:
+        super().join(timeout)
+        self._finish_thread.join(timeout)
 
     # -- the thread ---------------------------------------------------------------------------
 
@@ -202,7 +218,8 @@ class TrackingWorker(threading.Thread):
     def _handle(self, item: Any) -> None:
         if isinstance(item, _Configure):
             self.modality = item.modality
-            self.pipeline = self._make_pipeline(item.modality, item.fps, item.frame_size, item.corners_px)
+            self._pipeline_args = (item.modality, item.fps, item.frame_size, item.corners_px)
+            self.pipeline = self._make_pipeline(*self._pipeline_args)
             self._table_ready = False
             self._active = False
         elif isinstance(item, _Table):
@@ -304,14 +321,35 @@ class TrackingWorker(threading.Thread):
         self._active = False
         meta.frames_tracked = self._tracked
         meta.frames_dropped = self.ring.dropped - self._dropped_at_start
+        # The reconstruction (and its insights) runs on the finisher thread with this shot's
+        # pipeline; a fresh one detects the table for the next shot meanwhile.
+        self._finish_jobs.put((self.pipeline, self.modality, meta))
+        self.pipeline = self._make_pipeline(*self._pipeline_args)
+
+    def _finisher(self) -> None:
+        while True:
+            job = self._finish_jobs.get()
+            if job is None:
+                return
+            self.finishing_since = time.monotonic()
+            try:
+                self._finish(*job)
+            except Exception:  # one bad shot must not stop the next ones being stored
+                log.exception("finishing a shot failed")
+                self.results.put(ShotFailed(job[2], "internal error while finishing the shot"))
+            finally:
+                self.finishing_since = None
+                self._finish_jobs.task_done()
+
+    def _finish(self, pipeline: Any, modality: Modality, meta: ShotMeta) -> None:
         try:
-            shot = self.pipeline.finish()
+            shot = pipeline.finish()
         except ValueError as exc:
             self.results.put(ShotFailed(meta, f"reconstruction failed: {exc}"))
             return
         from appliance.store import StoreError, StoreFullError
         try:
-            shot_id = save_shot(self.store, shot, self.modality, meta, getattr(self.pipeline, "smoothed", None))
+            shot_id = save_shot(self.store, shot, modality, meta, getattr(pipeline, "smoothed", None))
         except StoreFullError as exc:
             log.error("shot not stored: %s", exc)
             self.results.put(ShotFailed(meta, str(exc), disk_full=True))
