@@ -97,7 +97,7 @@ class MoltParams:
     contact_margin_px: float = 3.0
     exposure_fraction: float = 0.5
     h_found: float = 0.6
-    h_lost: float = 0.45
+    h_lost: float = 0.5
     blur_weight: float = 0.8
     pot_confirm_frames: int = 2
     lost_wide_frames: int = 3

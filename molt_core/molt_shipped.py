@@ -42,6 +42,7 @@ F_DIAM, F_OX, F_OY, F_RMM, F_MX, F_MY, F_DX, F_DY = 19, 20, 21, 22, 23, 24, 25, 
 NF = 27
 # ball_i columns
 I_OFF, I_N, I_STATE, I_LOST, I_K, I_HALF, I_CUE, I_FOUND, I_POCKET, I_SWAP, I_LOCKED, I_SEEN = range(12)
+# I_SEEN: 0 while a ball is lost after something touched it (it keeps searching widely)
 I_INPOCKET = 12  # consecutive frames seen inside a pocket mouth after a path into it
 NI = 13
 ON_TABLE, POTTED, SINKING = 0, 1, 2
@@ -53,6 +54,7 @@ P_GEO = 20  # geo block as in molt_search.site_zone
 # flags
 HARD, MOTION, BLUR, SUBPX, LOCK, POTPATH, RECOVER = 1, 2, 4, 8, 16, 32, 64
 LOCK_FREEZE = 8.0  # frames after which a lock's reported centre no longer moves
+BODY = 0.9  # a lost ball's window may not sit within BODY * (r1 + r2) of an accepted ball
 # out columns
 O_X, O_Y, O_Z, O_POTTED, O_UNCERTAIN, O_H, O_LOCKED, O_FOUND, O_INPOCKET = range(9)
 NO = 9
@@ -146,7 +148,7 @@ def _predict(geo, ax, ay, vx, vy, r_mm):
 def _conflicts(x, y, b, ball_f, acc, accx, accy, nb):
     for o in range(nb):
         if o != b and acc[o]:
-            lim = 0.8 * (ball_f[b, F_R] + ball_f[o, F_R])
+            lim = 0.8 * (ball_f[b, F_R] + ball_f[o, F_R])  # loose: pass-one centres are whole pixels
             if (x - accx[o]) ** 2 + (y - accy[o]) ** 2 < lim * lim:
                 return True
     return False
@@ -313,7 +315,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
     for b in range(nb):
         if ball_i[b, I_STATE] == ON_TABLE:
             touched[b] = (not hard) or ball_i[b, I_CUE] == 1 or ball_i[b, I_LOCKED] == 0 \
-                or _hit_by_other(b, ball_f, ball_i, endx, endy, params[P_CONTACT])
+                or ball_i[b, I_SEEN] == 0 or _hit_by_other(b, ball_f, ball_i, endx, endy, params[P_CONTACT])
     # 3. wide pass for the others, accepted bodies excluded
     excl = np.zeros((nb, 3))
     for oi in range(nb):
@@ -330,7 +332,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                 if acc[o]:
                     excl[ne, 0] = accx[o]
                     excl[ne, 1] = accy[o]
-                    excl[ne, 2] = 0.8 * (ball_f[b, F_R] + ball_f[o, F_R])
+                    excl[ne, 2] = BODY * (ball_f[b, F_R] + ball_f[o, F_R])
                     ne += 1
         grow = 1.0 + params[P_GROW] * ball_i[b, I_LOST]
         rs = min(ball_f[b, F_RE] * grow, 2.0 * ball_f[b, F_RE])
@@ -413,6 +415,8 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             _update_found(b, accx[b], accy[b], h1[b], still[b], ball_f, ball_i, params, gap, flags, geo, predx[b], predy[b])
             uncertain = 0.0
         else:
+            if touched[b]:
+                ball_i[b, I_SEEN] = 0  # lost after a touch: it may be anywhere it could have been sent
             _update_lost(b, ball_f, ball_i, params, gap, flags, geo)
             uncertain = 0.0 if ball_i[b, I_STATE] != ON_TABLE else 1.0
         potted = 1.0 if ball_i[b, I_STATE] != ON_TABLE else 0.0
