@@ -108,6 +108,8 @@ class MotionMeter:
         small = cv2.resize(full_mask, self._small_size, interpolation=cv2.INTER_AREA)
         self._mask = small >= 128
         self._mask_count = int(self._mask.sum())
+        ys, xs = np.nonzero(self._mask)
+        self._level_idx = (ys[::7], xs[::7])  # a sample of baize pixels for the brightness level
         if self._mask_count == 0:
             raise ValueError(f"baize corners {geom.corners().round(1).tolist()} cover no pixel of a {w}x{h} frame")
         band = max(1, int(self.p.border_band_px))
@@ -167,7 +169,7 @@ class MotionMeter:
         small_ref = cv2.resize(img, self._small_size, interpolation=cv2.INTER_AREA)
         k = 2 * int(max(3, round(self._ball_r_small * 2.5))) + 1
         self._baize_model = (cv2.medianBlur(small_ref, min(k, 255 if k % 2 else k - 1)).astype(np.float32),
-                             float(small_ref.mean()) + 1e-3)
+                             self._level(small_ref))
         if len(balls):
             self._ball_r_small = float(np.median([b.radius_px for b in balls])) * self._scale
         if not discs:
@@ -177,7 +179,7 @@ class MotionMeter:
         self._ref = (np.concatenate(discs), np.concatenate(base).astype(np.float32), np.concatenate(ballish))
         self._ref_n = len(discs)
         self._ref_counts = np.bincount(self._ref[2], minlength=self._ref_n).astype(np.float64)
-        self._ref_mean = self._mean_brightness(img)
+        self._ref_mean = self._level(small_ref)
         return self._ref_n
 
     def clear_reference(self) -> None:
@@ -203,16 +205,19 @@ class MotionMeter:
             raise ValueError(f"frame must be ({h}, {w}, 3) uint8 BGR, got shape {got[0]} dtype {got[1]}")
         return frame_bgr
 
-    @staticmethod
-    def _mean_brightness(img: np.ndarray) -> float:
-        small = img[::8, ::8]
-        return float(small.mean()) + 1e-3
+    def _level(self, small: np.ndarray) -> float:
+        """The baize's brightness: the median over a sample of baize pixels (an arm or a body
+        over part of the table barely moves it; switched lights do)."""
+        px = small[self._level_idx]
+        if len(px) == 0:
+            return float(small.mean()) + 1e-3
+        return float(np.median(px.mean(axis=1))) + 1e-3
 
     def measure(self, frame_bgr: np.ndarray) -> MotionSample:
         """The motion sample of this frame (and remember the frame for the next ones)."""
         img = self._check(frame_bgr)
         small = cv2.resize(img, self._small_size, interpolation=cv2.INTER_AREA).astype(np.float32)
-        mean = float(small.mean()) + 1e-3
+        mean = self._level(small)
         brightness_change = 0.0 if self._prev_mean is None else abs(mean / self._prev_mean - 1.0)
         self._prev_mean = mean
         motion = 0.0
@@ -239,7 +244,7 @@ class MotionMeter:
         n = 0
         if self._ref is not None:
             idx, baize, owner = self._ref
-            pix = img.reshape(-1, 3)[idx].astype(np.float32) * (self._ref_mean / self._mean_brightness(img))
+            pix = img.reshape(-1, 3)[idx].astype(np.float32) * (self._ref_mean / mean)
             like_baize = np.abs(pix - baize).max(axis=1) <= self.p.baize_tolerance
             gone = np.bincount(owner, weights=like_baize.astype(np.float64), minlength=self._ref_n) / self._ref_counts
             ball_moved = float(gone.max())

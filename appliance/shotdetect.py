@@ -47,7 +47,8 @@ class MotionSample:
         None while no settled table state is known (then no shot can start).
     balls_moved_share: share of the settled balls whose disc is over ``ball_moved_threshold``.
     cue_motion: share of changed pixels near the cue ball(s) (arming only).
-    brightness_change: |mean brightness / previous mean - 1| over the whole frame.
+    brightness_change: |baize brightness / previous - 1| (median over the baize, so an arm
+        does not move it and switched lights do).
     n_balls: how many settled balls ``balls_moved_share`` is over.
     ball_blob: the largest changed region inside the baize, away from its edge, shaped like a
         moving ball, in ball areas (0: none). Arms and cues reach in over the cushion; a ball

@@ -113,3 +113,19 @@ def test_bad_frames_and_params_are_named():
     with pytest.raises(ValueError, match="cover no pixel"):
         MotionMeter((W, H), BaizeGeometry(((1000.0, 1000.0), (1100.0, 1000.0), (1100.0, 1050.0), (1000.0, 1050.0)),
                                           (1854.0, 935.0)))
+
+
+def test_a_rolling_ball_is_a_ball_shaped_region_an_arm_or_a_cue_tip_is_not():
+    m, _ = meter()
+    m.measure(frame())
+    moved = [(230.0, 200.0, BALLS[0][2], True)] + BALLS[1:]
+    assert m.measure(frame(moved)).ball_blob >= 0.5
+    # an arm reaching in over the cushion: one region touching the baize edge
+    m, _ = meter()
+    m.measure(frame())
+    assert m.measure(frame(arm=[(0, 150), (230, 180), (230, 230), (0, 260)])).ball_blob == 0.0
+    # a cue sliding to and fro by the cue ball: its tip is a thin region
+    m, _ = meter()
+    cue = lambda x: [(0, 236), (x, 238), (x, 242), (0, 244)]
+    m.measure(frame(arm=cue(170)))
+    assert m.measure(frame(arm=cue(185))).ball_blob == 0.0
