@@ -20,10 +20,6 @@ import time
 from pathlib import Path
 from typing import Any, Dict, List, Optional
 
-# numba reads this when first imported: one thread for every kernel of the bench process
-if "numba" not in sys.modules:
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-
 from appliance.errors import MoltError
 
 log = logging.getLogger(__name__)
@@ -112,6 +108,10 @@ def _environment() -> Dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    # numba reads this when first imported (the CLI imports no kernels before a verb runs): every
+    # kernel of the bench process on one thread. Set here, not at import, so other verbs keep theirs.
+    if "numba" not in sys.modules:
+        os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     from appliance.bench import accuracy, report
     if args.write_baseline:
         from appliance.bench.baseline import BASELINE, write_baseline

@@ -27,6 +27,13 @@ OPENCV_TRACKERS: Dict[str, Tuple[str, ...]] = {
     "TLD": ("legacy", "TrackerTLD_create"),
 }
 
+# Side of each tracker's initial square, in ball diameters (plus 2 px). Correlation filters need
+# background around the target: on the bare ball's square MOSSE reports failure on every frame
+# and TLD wanders off. Chosen per tracker as the best of 1, 2, 2.5 and 3 on a moving-disc clip
+# (molt_core.molt_bench.disc_clip, carom, seed 4), never on the bench's own clips.
+INIT_CONTEXT: Dict[str, float] = {"CSRT": 1.0, "KCF": 2.0, "MOSSE": 3.0, "MedianFlow": 1.0, "MIL": 2.0,
+                                  "Boosting": 2.5, "TLD": 2.0}
+
 InitBall = Tuple[str, str, float, float, float]  # id, colour, x_px, y_px, radius_px
 _BIG = 1e9
 
@@ -83,12 +90,13 @@ def _shot_from_positions(template: ShotTrack, balls: Sequence[InitBall], frames_
 
 
 def run_opencv_tracker(name: str, frames: Sequence[np.ndarray], first_frame: int, balls: Sequence[InitBall],
-                       geom: BaizeGeometry, template: ShotTrack) -> ShotTrack:
+                       geom: BaizeGeometry, template: ShotTrack, context: Optional[float] = None) -> ShotTrack:
     """Track every ball with one OpenCV tracker per ball from ``first_frame`` on.
 
     frames: the clip's (h, w, 3) uint8 BGR frames (all of them; tracking starts at first_frame).
     balls: the reset list molt gets (centres and radii in px at first_frame); each tracker is
-    initialised on the ball's bounding square (side 2 r + 2 px). A tracker that reports failure
+    initialised on a square centred on the ball, ``context`` diameters (default
+    ``INIT_CONTEXT[name]``) plus 2 px on a side. A tracker that reports failure
     (or raises) leaves that frame missing for its ball; the box centre is the ball's position.
     template: a ShotTrack whose modality, fps, frame size, corners and table size are copied.
     RuntimeError when this OpenCV build lacks the tracker.
@@ -97,14 +105,18 @@ def run_opencv_tracker(name: str, frames: Sequence[np.ndarray], first_frame: int
     if factory is None:
         raise RuntimeError(unavailable_reason(name))
     _check_balls(balls, frames, first_frame)
+    ctx = INIT_CONTEXT[name] if context is None else float(context)
+    if not (0.5 <= ctx <= 10.0):
+        raise ValueError(f"context={context} must be in [0.5, 10] ball diameters")
     n = len(frames) - first_frame
     pos = np.full((len(balls), n, 2), np.nan)
     trackers = []
     f0 = frames[first_frame]
     for k, (_bid, _c, x, y, r) in enumerate(balls):
         t = factory()
-        side = max(4, int(round(2 * r + 2)))
-        box = (int(round(x - side / 2)), int(round(y - side / 2)), side, side)
+        side = max(4, int(round(2 * r * ctx + 2)))
+        # pixels x0 .. x0 + side - 1 are centred on x0 + (side - 1) / 2 (pixel centres on integers)
+        box = (int(round(x - (side - 1) / 2.0)), int(round(y - (side - 1) / 2.0)), side, side)
         try:
             t.init(f0, box)
         except cv2.error:

@@ -86,6 +86,16 @@ def run_system(seed: int = 0, shots: int = 3, load_clients: int = 50, load_s: fl
                                        "frames": len(session.frames), "fps": session.fps,
                                        "truth_shots": [[int(s.extra["start_frame"]), int(s.extra["end_frame"])]
                                                        for s in session.shots]}}
+    # Compile (or load) every kernel of the offline path here first, so the daemon finds them in
+    # the numba cache: the figures are the box's steady state, not its first-boot JIT.
+    from molt_core.pipeline import PipelineOptions, track_frames
+    from molt_core.table import modality_preset
+    t0 = time.perf_counter()
+    try:
+        track_frames(session.frames[:12], modality_preset("snooker"), session.fps, PipelineOptions())
+    except ValueError as exc:
+        say(f"system: warm-up tracking failed ({exc}); the daemon may compile its kernels itself")
+    out["warmup_s"] = time.perf_counter() - t0
     with tempfile.TemporaryDirectory(prefix="molt-bench-run-") as tmp:
         video = Path(tmp) / "session.avi"
         write_session_video(session.frames, session.fps, video)

@@ -140,6 +140,36 @@ def test_unknown_and_unavailable_trackers_are_named(monkeypatch, carom_clip):
         peers.run_opencv_tracker("Ghost", clip.frames, 0, clip.balls, clip.geom, truth_of(clip, m))
 
 
+def test_init_context_sets_the_initial_square(carom_clip):
+    """Each tracker starts on a square of INIT_CONTEXT diameters around the ball: the recorded
+    init box (through a fake tracker) is centred on the ball with that side."""
+    m, clip = carom_clip
+    seen = []
+
+    class Fake:
+        def init(self, img, box):
+            seen.append(box)
+
+        def update(self, img):
+            x, y, w, h = seen[0]
+            return True, (x, y, w, h)
+
+    bid, colour, x, y, r = clip.balls[0]
+    import appliance.bench.peers as p
+    orig = p.opencv_tracker_factory
+    p.opencv_tracker_factory = lambda name: Fake
+    try:
+        shot = p.run_opencv_tracker("MOSSE", clip.frames[:2], 0, [clip.balls[0]], clip.geom, truth_of(clip, m))
+        with pytest.raises(ValueError, match="context=0.1"):
+            p.run_opencv_tracker("MOSSE", clip.frames[:2], 0, [clip.balls[0]], clip.geom, truth_of(clip, m), context=0.1)
+    finally:
+        p.opencv_tracker_factory = orig
+    bx, by, side, side2 = seen[0]
+    assert side == side2 == int(round(2 * r * peers.INIT_CONTEXT["MOSSE"] + 2))
+    # the reported centre of the init box is the ball's centre to within the pixel rounding
+    assert abs(shot.balls[0].xy_px[1, 0] - x) <= 0.5 + 1e-9 and abs(shot.balls[0].xy_px[1, 1] - y) <= 0.5 + 1e-9
+
+
 def test_bad_inputs_are_refused(carom_clip):
     m, clip = carom_clip
     t = truth_of(clip, m)
