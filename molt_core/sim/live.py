@@ -11,7 +11,7 @@ from typing import List, Optional, Tuple, Union
 
 import numpy as np
 
-from molt_core.sim.session import FrameMaker, SessionPlanner, _make
+from molt_core.sim.session import FrameMaker, SessionPlanner, build_scene
 from molt_core.sim.truth import shot_bounds
 from molt_core.table import Modality
 
@@ -26,7 +26,7 @@ class LiveTable:
                  frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0):
         if shots is not None and (isinstance(shots, bool) or not isinstance(shots, (int, np.integer)) or not (1 <= int(shots) <= 100)):
             raise ValueError(f"shots={shots!r} must be None (endless) or an integer in [1, 100]")
-        self.modality, self.tier, self._world, self._renderer = _make(modality, seed, tier, frame_size, fps)
+        self.modality, self.tier, self._world, self._renderer = build_scene(modality, seed, tier, frame_size, fps)
         self.fps = float(fps)
         self.frame_size = self._renderer.frame_size
         self._planner = SessionPlanner(self._world, self.fps, None if shots is None else int(shots))

@@ -17,7 +17,7 @@ resolved and recorded with its time, then the rest of the step continues. Fricti
 the end of each step. The whole integration is one numba kernel; it is deterministic.
 """
 from dataclasses import dataclass
-from typing import List, Tuple
+from typing import List
 
 import numpy as np
 

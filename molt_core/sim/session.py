@@ -6,6 +6,7 @@
 Frame i's exposure is centred on t = i / fps. Everything is deterministic for (modality,
 seed, tier, frame_size, fps).
 """
+import numbers
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Tuple, Union
 
@@ -65,7 +66,7 @@ def check_args(seed: int, tier: str, frame_size: Tuple[int, int], fps: float) ->
         raise ValueError(f"frame_size={frame_size!r} must be (width, height) in pixels") from None
     if not (64 <= w <= 8192 and 48 <= h <= 8192):
         raise ValueError(f"frame_size={frame_size!r} must be within [64, 8192] x [48, 8192] px")
-    if not (isinstance(fps, (int, float)) and 5.0 <= float(fps) <= 240.0):
+    if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not (5.0 <= float(fps) <= 240.0):
         raise ValueError(f"fps={fps!r} must be in [5, 240]")
     return tier_params(tier)
 
@@ -127,7 +128,10 @@ class FrameMaker:
         return out
 
 
-def _make(modality, seed, tier, frame_size, fps, layout=None):
+def build_scene(modality, seed, tier, frame_size, fps, layout=None):
+    """(Modality, TierParams, World, SceneRenderer) for the arguments, all checked; the World
+    and the renderer draw from separate seeded streams (so the layout does not depend on the
+    frame size)."""
     m = resolve_modality(modality)
     tp = check_args(seed, tier, frame_size, fps)
     world = World(m, tp, np.random.default_rng([int(seed), 11]), layout)
@@ -143,7 +147,7 @@ def simulate_shot(modality: Union[str, Modality], seed: int, tier: str = "realis
     modality: name or Modality. layout: ``rack``, ``midgame`` or None (seeded choice).
     Raises ValueError naming a bad argument.
     """
-    m, tp, world, renderer = _make(modality, seed, tier, frame_size, fps, layout)
+    m, tp, world, renderer = build_scene(modality, seed, tier, frame_size, fps, layout)
     fps = float(fps)
     lead = 1.5 if tp.arm else 1.0
     shot = world.plan_shot(still_before_s=lead, lead_s=1.5, fps=fps)
@@ -216,7 +220,7 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
     """
     if isinstance(shots, bool) or not isinstance(shots, (int, np.integer)) or not (1 <= int(shots) <= 100):
         raise ValueError(f"shots={shots!r} must be an integer in [1, 100]")
-    m, tp, world, renderer = _make(modality, seed, tier, frame_size, fps)
+    m, tp, world, renderer = build_scene(modality, seed, tier, frame_size, fps)
     fps = float(fps)
     planner = SessionPlanner(world, fps, int(shots))
     while not planner.done():

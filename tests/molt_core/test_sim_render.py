@@ -5,7 +5,7 @@ import pytest
 
 from molt_core.geometry import BaizeGeometry, order_corners
 from molt_core.sim import kernels, simulate_shot
-from molt_core.sim.session import FrameMaker, _make
+from molt_core.sim.session import FrameMaker, build_scene
 from molt_core.sim.truth import build_truth
 
 
@@ -132,7 +132,7 @@ def test_sensor_matches_reference():
 # ----------------------------------------------------------------------------- truth vs pixels
 @pytest.fixture(scope="module")
 def clean_snooker():
-    m, tp, world, ren = _make("snooker", 4, "clean", (640, 480), 20.0, "rack")
+    m, tp, world, ren = build_scene("snooker", 4, "clean", (640, 480), 20.0, "rack")
     shot = world.plan_shot(1.0, 1.5, 20.0)
     n = int((shot.t_end_s + 1.0) * 20)
     truth = build_truth(world, ren, shot, 20.0, 0, n - 1)
@@ -211,11 +211,11 @@ def test_hard_tier_has_barrel_distortion_and_realistic_is_noisy():
         a, b, mid = cam.project_plane(np.array([[0.0, 0.0], [1854.0, 0.0], [927.0, 0.0]]))
         u, v = b - a, mid - a
         return abs(u[0] * v[1] - u[1] * v[0]) / np.hypot(*u)
-    _, _, _, hard = _make("carom", 1, "hard", (640, 480), 20.0)
+    _, _, _, hard = build_scene("carom", 1, "hard", (640, 480), 20.0)
     assert hard.camera.k1 < 0
     assert bow(hard.camera) > 0.5  # a straight cushion images as a curve (bowing outwards)
-    assert bow(_make("carom", 1, "clean", (640, 480), 20.0)[3].camera) < 0.01
-    _, _, world, ren = _make("carom", 1, "realistic", (640, 480), 20.0)
+    assert bow(build_scene("carom", 1, "clean", (640, 480), 20.0)[3].camera) < 0.01
+    _, _, world, ren = build_scene("carom", 1, "realistic", (640, 480), 20.0)
     c, _, _, vis, br, sh = world.states_at(np.array([0.0]))
     f1 = ren.render(c.transpose(1, 0, 2), vis.T.copy(), br.T.copy(), sh.T.copy(), 0.0, rng=np.random.default_rng(1)).astype(float)
     f2 = ren.render(c.transpose(1, 0, 2), vis.T.copy(), br.T.copy(), sh.T.copy(), 0.0, rng=np.random.default_rng(2)).astype(float)
@@ -229,7 +229,7 @@ def test_potted_ball_sinks_then_is_reported_potted():
     found = False
     for seed in range(40):
         clip_truth = None
-        m, tp, world, ren = _make("blackball", seed, "clean", (320, 240), 20.0)
+        m, tp, world, ren = build_scene("blackball", seed, "clean", (320, 240), 20.0)
         shot = world.plan_shot(1.0, 1.5, 20.0)
         if not np.isfinite(shot.physics.pot_t_s).any():
             continue
