@@ -6,6 +6,7 @@ accepted, no cache, like a phone opening a new shot) until ``duration_s`` or ``m
 is reached. Returns request counts, errors and latency percentiles in milliseconds. Only
 loopback addresses are accepted: this is for measuring the box on itself (``make bench``).
 """
+import gzip
 import http.client
 import ipaddress
 import json
@@ -83,10 +84,13 @@ def run_load(base_url: str, clients: int = 50, duration_s: float = 10.0, max_req
         resp = conn.getresponse()
         body = resp.read()
         ms = (time.perf_counter() - t0) * 1000.0
+        wire = len(body)
+        if resp.getheader("Content-Encoding", "") == "gzip":
+            body = gzip.decompress(body)
         if resp.status != 200:
             record(route, ms, 0, f"{route}: HTTP {resp.status}")
             return b""
-        record(route, ms, len(body))
+        record(route, ms, wire)
         return body
 
     def client() -> None:
@@ -99,7 +103,7 @@ def run_load(base_url: str, clients: int = 50, duration_s: float = 10.0, max_req
                         continue
                     link = json.loads(body.decode("utf-8"))["links"]["x3d"]
                     one(conn, link, "x3d")
-                except (OSError, http.client.HTTPException, ValueError, KeyError) as exc:
+                except (OSError, EOFError, http.client.HTTPException, ValueError, KeyError) as exc:
                     record("latest", 0.0, 0, f"{type(exc).__name__}: {exc}")
                     conn.close()
                     conn = http.client.HTTPConnection(host, port, timeout=timeout_s)

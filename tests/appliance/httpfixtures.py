@@ -8,7 +8,7 @@ from appliance.config import parse_config
 from appliance.http import ServerThread, create_app
 from appliance.state import Controller, EventBus, Status
 from appliance.store import ShotStore
-from shotfactory import make_shot
+from shotfactory import standard_shot
 
 TOKEN = "s3cret-admin-token-0123456789"
 
@@ -40,12 +40,12 @@ class Served:
 
 
 def serve(root: Any, n_shots: int = 3, token: Any = TOKEN, max_body_bytes: int = 1024,
-          keepalive_s: float = 0.5, modality: str = "snooker") -> Served:
+          keepalive_s: float = 0.5) -> Served:
     store = ShotStore(root)
-    shots = [make_shot(seed, modality) for seed in range(n_shots)]
+    shots = [standard_shot(k) for k in range(n_shots)]
     ids = [store.save(d, x, p, created_at=1_700_000_000.0 + k) for k, (d, x, p, _) in enumerate(shots)]
     bus = EventBus()
-    status = Status(bus, camera_connected=True, last_frame_monotonic=time.monotonic(), modality=modality)
+    status = Status(bus, camera_connected=True, last_frame_monotonic=time.monotonic(), modality="snooker")
     http = {"max_body_bytes": max_body_bytes}
     if token:
         http["admin_token"] = token

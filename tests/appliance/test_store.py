@@ -9,14 +9,14 @@ import pytest
 
 from appliance.store import ShotStore, StoreFullError, valid_shot_id
 from appliance.store_thumbnail import render_thumbnail
-from shotfactory import make_shot
+from shotfactory import standard_shot
 
 T0 = 1_700_000_000.0  # 2023-11-14T22:13:20Z
 
 
 @pytest.fixture(scope="module")
 def shots():
-    return [make_shot(seed) for seed in range(3)]
+    return [standard_shot(k) for k in range(2)]
 
 
 def _save(store, shots, k, t):

@@ -13,7 +13,7 @@ import pytest
 
 import appliance.store as store_mod
 from appliance.store import ShotStore, StoreFullError
-from shotfactory import make_shot
+from shotfactory import standard_shot
 
 T0 = 1_700_000_000.0
 ROOT = Path(__file__).resolve().parents[2]
@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.fixture(scope="module")
 def shot():
-    return make_shot(5)
+    return standard_shot(0)
 
 
 def _complete(folder: Path) -> bool:
@@ -71,12 +71,13 @@ def test_other_io_error_is_a_store_error(tmp_path, shot, monkeypatch):
 
 _CHILD = r"""
 import json, os, sys, time
-sys.path.insert(0, {tests!r})
+from pathlib import Path
 import appliance.store as store_mod
 from appliance.store import ShotStore
-from shotfactory import make_shot
-root, marker = sys.argv[1], sys.argv[2]
-d, x, p, _ = make_shot(5)
+root, marker, src = sys.argv[1], sys.argv[2], Path(sys.argv[3])
+d = json.loads((src / "shot.json").read_text())
+x = (src / "shot.x3d").read_text()
+p = (src / "thumbnail.png").read_bytes()
 store = ShotStore(root)
 store.save(d, x, p, created_at={t0!r})
 real = store_mod.write_file_durably
@@ -93,9 +94,15 @@ store.save(d, x, p, created_at={t0!r} + 1)
 def test_kill_9_mid_save_leaves_whole_shots_only(tmp_path, shot):
     root = tmp_path / "state"
     marker = tmp_path / "in-write"
-    code = _CHILD.format(tests=str(Path(__file__).parent), t0=T0)
+    code = _CHILD.format(t0=T0)
+    src = tmp_path / "input"
+    src.mkdir()
+    d, x, p, _ = shot
+    (src / "shot.json").write_text(json.dumps(d))
+    (src / "shot.x3d").write_text(x)
+    (src / "thumbnail.png").write_bytes(p)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    child = subprocess.Popen([sys.executable, "-c", code, str(root), str(marker)], env=env,
+    child = subprocess.Popen([sys.executable, "-c", code, str(root), str(marker), str(src)], env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 120
