@@ -126,6 +126,7 @@ class Daemon:
         self._odd_size: Optional[Tuple[int, int]] = None
         self._odd_since: Optional[float] = None
         self.wrong_size_frames = 0
+        self._stalled = False
         self.ended = False
         self.ready = False
         self._wd_interval = watchdog_interval_s()
@@ -237,6 +238,10 @@ class Daemon:
         if self._index_offset:
             frame = type(frame)(raw + self._index_offset, frame.t_monotonic, img)
         self._last_frame_t = now
+        if self._stalled:
+            self._stalled = False
+            self.status.update(camera_connected=True)
+            log.info("frames again after a stall")
         self.loop.on_frame(frame)
         if self.lossless and self.loop.table_pending is not None:
             self._await_table()
@@ -285,8 +290,9 @@ class Daemon:
         if self.ended or self._last_frame_t is None:
             return
         stalled = now - self._last_frame_t > self.cfg.source.stall_timeout_s
-        if stalled and self.status.snapshot().get("camera_connected"):
+        if stalled and not self._stalled:
             log.warning("no frame for %.1f s: camera stalled", now - self._last_frame_t)
+            self._stalled = True
             self.status.update(camera_connected=False)
         if stalled and self.loop is not None and self.loop.in_shot:
             log.warning("camera lost during a shot: storing what was tracked")

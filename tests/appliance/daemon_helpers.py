@@ -25,13 +25,16 @@ R = 8.0
 BALLS = [(150.0, 240.0), (400.0, 200.0), (450.0, 320.0), (300.0, 120.0)]
 
 
-def draw(balls: Sequence[Tuple[float, float]], gain: float = 1.0, size: Tuple[int, int] = (W, H)) -> np.ndarray:
+def draw(balls: Sequence[Tuple[float, float]], gain: float = 1.0, size: Tuple[int, int] = (W, H),
+         offset: Tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """The table with white balls; ``offset`` (px) shifts everything (a bumped camera)."""
     img = np.full((size[1], size[0], 3), (40, 40, 60), np.uint8)
     sx, sy = size[0] / W, size[1] / H
-    cv2.fillConvexPoly(img, np.round(np.asarray(CORNERS) * (sx, sy)).astype(np.int32), (51, 115, 13))
+    dx, dy = offset
+    cv2.fillConvexPoly(img, np.round((np.asarray(CORNERS) + (dx, dy)) * (sx, sy)).astype(np.int32), (51, 115, 13))
     for x, y in balls:
-        cv2.circle(img, (int(round(x * sx * 16)), int(round(y * sy * 16))), int(R * sx * 16), (235, 235, 235), -1,
-                   cv2.LINE_AA, 4)
+        cv2.circle(img, (int(round((x + dx) * sx * 16)), int(round((y + dy) * sy * 16))), int(R * sx * 16),
+                   (235, 235, 235), -1, cv2.LINE_AA, 4)
     return np.clip(img.astype(np.float32) * gain, 0, 255).astype(np.uint8)
 
 
@@ -109,7 +112,11 @@ class FakePipeline:
         if not pts:
             raise ValueError("TooFewBalls: no ball found")
         balls = tuple((f"white_{i}" if i else "white", "white", x, y, R) for i, (x, y) in enumerate(pts))
-        self.state = TableState(GEOM, balls, "found")
+        green = (image[:, :, 1] > 90) & (image[:, :, 0] < 90)
+        ys, xs = np.nonzero(green)
+        x0, x1, y0, y1 = float(xs.min()), float(xs.max()), float(ys.min()), float(ys.max())
+        geom = BaizeGeometry(((x0, y0), (x1, y0), (x1, y1), (x0, y1)), GEOM.size_mm, 0.9)
+        self.state = TableState(geom, balls, "found")
         return self.state
 
     def start(self, image, index):

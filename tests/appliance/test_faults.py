@@ -230,3 +230,22 @@ def test_kill_9_during_writes_leaves_whole_shots_only(tmp_path):
     metas = _check_store(root)  # opening the store clears what the kill left in tmp/
     assert len(metas) >= 3
     assert len(metas) == len(list((root / "shots").iterdir()))
+
+
+def test_a_bumped_camera_is_not_a_shot_and_the_baize_is_found_again(tmp_path):
+    script, truth = session_script(shots=1, still=100)
+    shift = (14.0, 10.0)
+    bumped_from = 25  # after the first table state, well before the shot
+    faults = {i: draw(script[i], offset=shift) for i in range(bumped_from, len(script))}
+    d = _daemon(tmp_path, lambda url, rt: ScriptSource(script, faults=faults))
+    events = d.bus.subscribe()
+    t, result = run_in_thread(d)
+    t.join(60)
+    assert result == [0]
+    kinds = []
+    while not events.empty():
+        kinds.append(events.get_nowait()["kind"])
+    assert "bumped" in kinds and "baize_moved" in kinds
+    metas = _check_store(d.cfg.store.state_dir)
+    assert [abs(m["start_frame"] - truth[0][0]) <= 1 for m in metas] == [True], metas
+    assert abs(d.loop.geom.corners()[0][0] - (40.0 + shift[0])) < 3
