@@ -178,12 +178,17 @@ class Page:
 
     def wait_for(self, expression: str, timeout_s: float, poll_s: float = 0.25) -> Any:
         end = time.monotonic() + timeout_s
+        last_error = None
         while True:
-            value = self.evaluate(expression)
+            try:
+                value = self.evaluate(expression)
+            except RuntimeError as exc:  # the page is still loading: its objects are not there yet
+                value, last_error = None, exc
             if value:
                 return value
             if time.monotonic() > end:
-                raise TimeoutError(f"page condition {expression!r} still false after {timeout_s} s")
+                raise TimeoutError(f"page condition {expression!r} still false after {timeout_s} s"
+                                   + (f" (last error: {last_error})" if last_error else ""))
             self.pump(poll_s)
 
     def navigate(self, url: str) -> None:

@@ -40,7 +40,7 @@ def test_viewer_pages(client, served):
     assert "http://" not in r.text.replace('xmlns="http://www.w3.org/2000/svg"', "")  # nothing from outside
     assert "default-src 'self'" in r.headers["content-security-policy"]
     assert client.get(f"/shots/{served.ids[0]}").status_code == 200
-    assert "not allowed" not in client.head("/").text
+    assert client.head("/").status_code == 200
     r = client.get("/shots/20991231-235959-999")
     assert r.status_code == 404 and "no shot" in _is_json_error(r)
     r = client.get("/shots/not-an-id")
