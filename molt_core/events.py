@@ -1,0 +1,339 @@
+"""What happened in a shot: strike, collisions, cushions, pots and rests from the balls' motions.
+
+Each ball's analysed motion (``molt_core.smooth.BallMotion``) offers boundaries: a start from
+rest, a velocity jump, a stop. A boundary becomes an event only when the table explains it:
+
+- collision: another ball's centre passes at about the sum of the radii and that ball has a
+  boundary of its own within two frames, and the velocity change pushes the ball away from it;
+- cushion: the centre is about one radius from a cushion line with the velocity towards it
+  before and away after (or near a pocket mouth, pushed away from a jaw);
+- strike: the first start of the shot that no other ball explains (its ball is the cue ball);
+- rest: a stop followed by a still piece;
+- pot: the ball is reported potted (or vanishes) near a pocket; the time is when its centre
+  crosses the pocket mouth circle on its fitted path.
+
+Everything is in table millimetres and frames (frame ``i`` centred on ``i / fps``).
+"""
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from molt_core.smooth import MOVING
+from molt_core.smooth_motion import JUMP, START, STOP, BallMotion, Boundary
+
+CUSHION_NAMES = ("top", "right", "bottom", "left")
+# Outward normals of the cushion lines in table mm (y grows downwards across the table).
+_NORMALS = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+TYPE_ORDER = {"strike": 0, "collision": 1, "cushion": 2, "pot": 3, "rest": 4}
+
+
+@dataclass(frozen=True)
+class TableFrame:
+    """The playing area in mm: size and pockets (P, 3) = centre x, y and mouth radius."""
+
+    length_mm: float
+    width_mm: float
+    pockets_mm: np.ndarray
+
+    def cushion_gaps(self, p: np.ndarray, r: float) -> np.ndarray:
+        """(4,) distances of a centre from the lines it touches a cushion on (top, right, bottom, left)."""
+        return np.array([p[1] - r, self.length_mm - r - p[0], self.width_mm - r - p[1], p[0] - r])
+
+
+@dataclass
+class BallInfo:
+    """What the events need besides the motion: radius (mm), the last on-table sample and, when
+    the ball left the table, the first frame it was seen off it (None when it never left)."""
+
+    radius_mm: float
+    last_on_frame: float
+    gone_frame: Optional[float]
+
+
+@dataclass(frozen=True)
+class EventParams:
+    """Tolerances. contact_tol_ball: |closest approach - (ra + rb)| allowed, as a fraction of
+    ra + rb; cushion_tol_ball: distance from a cushion line as a fraction of the radius; both at
+    least ``sigmas`` noise sigmas. pair_frames: how close in time two balls' boundaries must be."""
+
+    contact_tol_ball: float = 0.35
+    cushion_tol_ball: float = 0.6
+    sigmas: float = 4.0
+    pair_frames: float = 2.0
+    pocket_reach_ball: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name, lo, hi in (("contact_tol_ball", 0.01, 2.0), ("cushion_tol_ball", 0.01, 5.0), ("sigmas", 0.0, 50.0),
+                             ("pair_frames", 0.1, 20.0), ("pocket_reach_ball", 0.0, 50.0)):
+            value = getattr(self, name)
+            if not (lo <= value <= hi):
+                raise ValueError(f"EventParams.{name}={value} must be in [{lo}, {hi}]")
+
+
+def _event(kind: str, tau: float, fps: float, balls: Sequence[str], p: np.ndarray, **extra) -> dict:
+    out = {"type": kind, "frame": int(round(tau)), "t_s": round(float(tau) / fps, 4), "balls": [str(b) for b in balls],
+           "x_mm": round(float(p[0]), 1), "y_mm": round(float(p[1]), 1)}
+    out.update(extra)
+    return out
+
+
+def _on_table(info: BallInfo, tau: float) -> bool:
+    return info.gone_frame is None or tau < info.gone_frame
+
+
+def _piece_position(m: BallMotion, piece: int, ts: np.ndarray) -> np.ndarray:
+    """(k, 2) mm: one piece's polynomial at times ts (extrapolated beyond the piece)."""
+    c = m.motion.coef[piece, :, :2]
+    u = (ts - m.motion.mids[piece])[:, None]
+    return c[0] + c[1] * u + c[2] * u * u
+
+
+def _incoming(m: BallMotion, bd: Boundary, ts: np.ndarray) -> np.ndarray:
+    """Where the ball would have been, at times ts, had nothing happened at boundary bd."""
+    b = next(i for i, x in enumerate(m.boundaries) if x is bd)
+    return _piece_position(m, b, ts)
+
+
+def _contact_time(ma: BallMotion, ba: Boundary, mb: BallMotion, bb: Boundary, rsum: float, tol: float,
+                  span: float) -> Optional[float]:
+    """First time the two balls' incoming paths come within rsum, if they come within rsum + tol
+    around the boundaries, else None."""
+    lo, hi = min(ba.tau, bb.tau) - span, max(ba.tau, bb.tau) + 0.5
+    ts = np.arange(lo, hi + 1e-9, 0.02)
+    d = np.linalg.norm(_incoming(ma, ba, ts) - _incoming(mb, bb, ts), axis=1)
+    if d[0] < rsum - tol or np.min(d) > rsum + tol:
+        return None
+    k = np.flatnonzero(d <= rsum)
+    if len(k):
+        return float(ts[k[0]])
+    return float(ts[int(np.argmin(d))])
+
+
+def _near_boundary(m: BallMotion, tau: float, frames: float) -> Optional[Boundary]:
+    best = None
+    for bd in m.boundaries:
+        if bd.label in (START, STOP, JUMP) and abs(bd.tau - tau) <= frames:
+            if best is None or abs(bd.tau - tau) < abs(best.tau - tau):
+                best = bd
+    return best
+
+
+def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: float, prm: EventParams) -> Optional[dict]:
+    """The pot event of a ball that left the table, or None when it vanished away from the pockets."""
+    if info.gone_frame is None or len(table.pockets_mm) == 0:
+        return None
+    t0, t1 = info.last_on_frame, max(info.gone_frame, info.last_on_frame + 1.0)
+    ts = np.arange(t0 - 1.0, t1 + 1e-9, 0.05)
+    p = m.motion.position(np.clip(ts, None, None))[:, :2]
+    # The fitted path beyond the last sample is an extrapolation of the last piece.
+    c = table.pockets_mm
+    d = np.linalg.norm(p[:, None, :] - c[None, :, :2], axis=2) - c[None, :, 2]
+    inside = np.argwhere(d <= 0.0)
+    if len(inside):
+        k, pk = inside[0]
+        if ts[k] <= t0 - 1.0 + 1e-9:
+            # Already in the mouth at the first time looked at: take the last sample.
+            k = int(np.argmin(np.abs(ts - t0)))
+        return _event("pot", float(ts[k]), fps, [bid], p[k], pocket=int(pk))
+    last = m.motion.position(np.array([t0]))[0, :2]
+    dl = np.linalg.norm(c[:, :2] - last, axis=1) - c[:, 2]
+    pk = int(np.argmin(dl))
+    if dl[pk] <= prm.pocket_reach_ball * info.radius_mm:
+        return _event("pot", 0.5 * (t0 + t1), fps, [bid], last, pocket=pk)
+    return None
+
+
+def _jaw_points(table: TableFrame) -> np.ndarray:
+    """(J, 3): jaw x, y and the cushion index of the side it ends (as the simulator builds them)."""
+    out = []
+    L, W = table.length_mm, table.width_mm
+    for x, y, r in table.pockets_mm:
+        corner = (x in (0.0, L)) and (y in (0.0, W))
+        if corner:
+            a = 1.35 * r
+            sx = a if x == 0.0 else L - a
+            sy = a if y == 0.0 else W - a
+            out.append((sx, y, 0 if y == 0.0 else 2))
+            out.append((x, sy, 3 if x == 0.0 else 1))
+        else:
+            side = 0 if y == 0.0 else 2
+            out += [(x - r, y, side), (x + r, y, side)]
+    return np.asarray(out, dtype=np.float64).reshape(-1, 3)
+
+
+def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: np.ndarray,
+                prm: EventParams) -> Optional[Tuple[int, bool]]:
+    """(cushion index, True for the cushion line / False for a pocket jaw), or None."""
+    gaps = table.cushion_gaps(bd.position, r)
+    tol = max(prm.cushion_tol_ball * r, prm.sigmas * sigma)
+    dv = bd.v_right - bd.v_left
+    for k in np.argsort(np.abs(gaps)):
+        if abs(gaps[k]) > tol:
+            break
+        n = _NORMALS[k]
+        if bd.v_left @ n > 0.0 and bd.v_right @ n < 0.0:
+            return int(k), True
+    for x, y, k in jaws:
+        rel = bd.position - (x, y)
+        dist = float(np.linalg.norm(rel))
+        if abs(dist - r) <= tol and dv @ rel > 0.5 * np.linalg.norm(dv) * dist:
+            return int(k), False
+    return None
+
+
+def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tuple[str, str], tau: float,
+                   pos: Dict[str, np.ndarray], speed_in: Dict[str, float], infos: Dict[str, BallInfo],
+                   fps: float, window: float) -> None:
+    a, b = pair
+    if any({a, b} == {x, y} and abs(tau - t) <= window for x, y, t in seen):
+        return
+    seen.append((a, b, tau))
+    first, second = (a, b) if speed_in[a] >= speed_in[b] else (b, a)
+    pa, pb = pos[first], pos[second]
+    rf = infos[first].radius_mm
+    contact = pa + (pb - pa) * rf / (rf + infos[second].radius_mm)
+    out.append(_event("collision", tau, fps, [first, second], contact))
+
+
+def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], bid: str, bd: Boundary,
+                   prm: EventParams) -> Optional[Tuple[str, float, np.ndarray]]:
+    """The moving ball that set a still ball going: its fitted path reaches the still ball's
+    rest position at about the sum of the radii around the start. (id, contact time, its centre)."""
+    rest = bd.position
+    best = None
+    ts = np.arange(bd.tau - prm.pair_frames, bd.tau + 1.0 + 1e-9, 0.02)
+    for a, ma in motions.items():
+        if a == bid or not _on_table(infos[a], bd.tau):
+            continue
+        rsum = infos[a].radius_mm + infos[bid].radius_mm
+        tol = max(prm.contact_tol_ball * rsum, prm.sigmas * max(ma.sigma, motions[bid].sigma))
+        d = np.linalg.norm(ma.motion.position(ts)[:, :2] - rest, axis=1)
+        if d[0] < rsum - tol or d[0] <= rsum:
+            continue
+        inside = np.flatnonzero(d <= rsum + tol)
+        if not len(inside):
+            continue
+        k0 = inside[0]
+        cross = np.flatnonzero(d <= rsum)
+        k = cross[0] if len(cross) else k0 + int(np.argmin(d[k0:]))
+        pa = ma.motion.position(ts[k:k + 1])[0, :2]
+        if bd.v_right @ (rest - pa) <= 0.3 * np.linalg.norm(bd.v_right) * np.linalg.norm(rest - pa):
+            continue
+        score = abs(float(np.min(d[k0:])) - rsum) if not len(cross) else 0.0
+        if best is None or score < best[0] or (score == best[0] and abs(ts[k] - bd.tau) < abs(best[2] - bd.tau)):
+            best = (score, a, float(ts[k]), pa)
+    return None if best is None else (best[1], best[2], best[3])
+
+
+def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], fps: float, prm: EventParams,
+                used: set) -> Tuple[List[dict], List[Tuple[str, str, float]]]:
+    out: List[dict] = []
+    seen: List[Tuple[str, str, float]] = []
+    ids = list(motions)
+    # A still ball cannot start by itself: a start next to a moving ball's path is a collision.
+    for b in ids:
+        for bd in motions[b].boundaries:
+            if bd.label != START or not _on_table(infos[b], bd.tau):
+                continue
+            hit = _start_partner(motions, infos, b, bd, prm)
+            if hit is None:
+                continue
+            a, tc, pa = hit
+            used.add((b, bd.tau))
+            other = _near_boundary(motions[a], tc, prm.pair_frames)
+            if other is not None:
+                used.add((a, other.tau))
+            va = float(np.linalg.norm(motions[a].motion.velocity(np.array([tc]), side="left")[0, :2]))
+            _add_collision(out, seen, (a, b), tc, {a: pa, b: bd.position}, {a: va, b: 0.0}, infos, fps, prm.pair_frames)
+    # Two moving balls: both change velocity within a couple of frames, their incoming paths meet.
+    for a in ids:
+        ma, ra = motions[a], infos[a].radius_mm
+        for bd in ma.boundaries:
+            if bd.label not in (STOP, JUMP) or not _on_table(infos[a], bd.tau):
+                continue
+            dv = bd.v_right - bd.v_left
+            for b in ids:
+                if b == a or not _on_table(infos[b], bd.tau):
+                    continue
+                mb, rb = motions[b], infos[b].radius_mm
+                other = _near_boundary(mb, bd.tau, prm.pair_frames)
+                if other is None or other.label == START:
+                    continue
+                tol = max(prm.contact_tol_ball * (ra + rb), prm.sigmas * max(ma.sigma, mb.sigma))
+                tau = _contact_time(ma, bd, mb, other, ra + rb, tol, prm.pair_frames)
+                if tau is None:
+                    continue
+                pa, pb = _incoming(ma, bd, np.array([tau]))[0], _incoming(mb, other, np.array([tau]))[0]
+                rel = pa - pb
+                if dv @ rel <= 0.3 * np.linalg.norm(dv) * np.linalg.norm(rel):
+                    continue
+                used.add((a, bd.tau))
+                used.add((b, other.tau))
+                speed = {a: float(np.linalg.norm(bd.v_left)), b: float(np.linalg.norm(other.v_left))}
+                _add_collision(out, seen, (a, b), tau, {a: pa, b: pb}, speed, infos, fps, prm.pair_frames)
+    return out, seen
+
+
+def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], table: TableFrame, fps: float,
+                  prm: EventParams = EventParams()) -> Tuple[List[dict], Optional[str]]:
+    """All events of a shot, in time order, and the cue ball's id (None when nothing moved).
+
+    motions / infos: per ball id. Collision ``balls`` are [the ball that came in faster, the
+    other]; collision x_mm, y_mm is the contact point; other events give the ball's centre.
+    A strike the track does not show (the ball already moving at the first sample) is reported
+    at that sample with ``"inferred": true``.
+    """
+    ids = list(motions)
+    used: set = set()
+    events, _ = _collisions(motions, infos, fps, prm, used)
+    # The strike: the earliest start nobody explains; its ball is the cue ball.
+    cue = None
+    starts = sorted((bd.tau, a) for a in ids for bd in motions[a].boundaries if bd.label == START)
+    movers = sorted((motions[a].t[0], a) for a in ids if motions[a].motion.kinds[0] == MOVING)
+    free = [(tau, a) for tau, a in starts if (a, tau) not in used]
+    if movers and (not starts or movers[0][0] <= starts[0][0]):
+        t0, cue = movers[0]
+        p0 = motions[cue].motion.position(np.array([t0]))[0, :2]
+        events.append(_event("strike", t0, fps, [cue], p0, inferred=True))
+    elif free:
+        tau, cue = free[0]
+        bd = next(x for x in motions[cue].boundaries if x.tau == tau)
+        used.add((cue, tau))
+        events.append(_event("strike", tau, fps, [cue], bd.position))
+    jaws = _jaw_points(table) if len(table.pockets_mm) else np.zeros((0, 3))
+    for a in ids:
+        m, info = motions[a], infos[a]
+        cushions: List[Tuple[float, int, bool, Boundary]] = []
+        for bd in m.boundaries:
+            if not _on_table(info, bd.tau):
+                continue
+            if bd.label == JUMP:
+                hit = _cushion_of(bd, info.radius_mm, m.sigma, table, jaws, prm)
+                if hit is not None and (a, bd.tau) in used:
+                    # The same velocity change also explained a collision: a cushion as well only
+                    # when the ball clearly came in towards the cushion line and left it.
+                    n = _NORMALS[hit[0]]
+                    if not (hit[1] and bd.v_left @ n > 0.3 * np.linalg.norm(bd.v_left)):
+                        hit = None
+                if hit is not None:
+                    cushions.append((bd.tau, hit[0], hit[1], bd))
+            elif bd.label == STOP:
+                rest = m.motion.position(np.array([bd.tau]), side="right")[0, :2]
+                events.append(_event("rest", bd.tau, fps, [a], rest))
+        # One cushion cannot be hit twice within a couple of frames: a corner the fit cut in two
+        # (or a jaw next to the line) is one contact; the line reading wins over the jaw one.
+        keep: List[Tuple[float, int, bool, Boundary]] = []
+        for c in cushions:
+            if keep and keep[-1][1] == c[1] and c[0] - keep[-1][0] <= prm.pair_frames:
+                if c[2] and not keep[-1][2]:
+                    keep[-1] = c
+                continue
+            keep.append(c)
+        for tau, k, _, bd in keep:
+            events.append(_event("cushion", tau, fps, [a], bd.position, cushion=CUSHION_NAMES[k]))
+        pot = _pot_of(a, m, info, table, fps, prm)
+        if pot is not None:
+            events.append(pot)
+    events.sort(key=lambda e: (e["t_s"], TYPE_ORDER[e["type"]]))
+    return events, cue

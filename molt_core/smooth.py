@@ -1,0 +1,389 @@
+"""Piecewise motion models of ball tracks: segmentation, event times and lag-free smoothing.
+
+Between events a billiard ball moves with constant acceleration (a parabola while it slides, a
+straight line with constant deceleration while it rolls), so a track is modelled as a chain of
+*pieces*, each either STILL (a constant) or MOVING (a quadratic in time), joined at *boundaries*:
+
+- ``C0``: position continuous, velocity free to jump (a strike, a collision, a cushion, a stop
+  against another ball);
+- ``C1``: position and velocity continuous (the slide-to-roll transition; a ball rolling to rest);
+- ``FREE``: nothing shared (a tracker jump between two still positions).
+
+Times are in frames (frame ``i`` is the exposure centred on ``i / fps``), positions in the units
+given (table mm or source px), velocities per frame. The segmentation is an optimal partition
+(dynamic programming) of the samples into quadratic segments under a per-segment penalty; the
+boundaries are then placed in continuous time by a profile fit; the final fit is one
+constrained, robustly weighted least-squares problem per ball, so a still piece is one number
+(the sub-pixel rest position) and nothing is ever averaged across a collision or a cushion.
+"""
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+
+STILL = 0
+MOVING = 1
+
+FREE = 0
+C0 = 1
+C1 = 2
+
+
+
+@dataclass(frozen=True)
+class SmoothParams:
+    """Thresholds of the motion analysis. Chi-square figures are in units of the noise variance.
+
+    penalty: cost of one more segment in the optimal partition (sum of squared residuals / sigma^2).
+    max_segment_samples: longest segment considered by the partition (longer runs are chained).
+    still_chi2: a segment is STILL when a constant fits within this much of a quadratic (4 dof).
+    jump_chi2: a velocity change (2 dof) is a JUMP above this and above ``jump_min_mm_s``.
+    stop_c1_chi2: a stop is smooth (velocity reaches 0, C1) unless forcing it costs more than this.
+    bounce_chi2, bounce_tol_mm: a weaker velocity change (above bounce_chi2) that reverses the
+        motion within bounce_tol_mm of a cushion line is a jump too.
+    still_radius_sigmas, still_radius_ball: a whole track within max(these x sigma, x radius)
+        of its median (after a 5-sample median filter) is one still piece.
+    min_move_sigmas, min_move_ball: a motion whose path never leaves its start by more than
+        max(these) is taken for noise (no events on still balls).
+    robust_c: Huber threshold in sigmas for outlier weights.
+    local_samples: samples either side used to place a boundary in time.
+    min_sigma_mm: noise floor (noise-free tracks would otherwise split at every rounding).
+    max_accel_mm_s2: the acceleration cloth friction allows (about mu_slide * g); a soft prior
+        on every piece's acceleration (a piece at this value pays one sigma^2).
+    """
+
+    penalty: float = 30.0
+    max_segment_samples: int = 48
+    still_chi2: float = 25.0
+    jump_chi2: float = 25.0
+    jump_min_mm_s: float = 40.0
+    stop_c1_chi2: float = 16.0
+    bounce_chi2: float = 6.0
+    bounce_tol_mm: float = 15.0
+    still_radius_sigmas: float = 5.0
+    still_radius_ball: float = 0.2
+    min_move_sigmas: float = 6.0
+    min_move_ball: float = 0.3
+    robust_c: float = 2.5
+    local_samples: int = 8
+    min_sigma_mm: float = 0.15
+    irls_iterations: int = 3
+    max_accel_mm_s2: float = 2500.0
+
+    def __post_init__(self) -> None:
+        checks = (("penalty", 1.0, 1e4), ("still_chi2", 1.0, 1e4), ("jump_chi2", 1.0, 1e4),
+                  ("jump_min_mm_s", 0.0, 5000.0), ("stop_c1_chi2", 0.0, 1e4),
+                  ("still_radius_sigmas", 0.0, 100.0), ("still_radius_ball", 0.0, 5.0),
+                  ("min_move_sigmas", 0.0, 100.0), ("min_move_ball", 0.0, 5.0),
+                  ("robust_c", 1.0, 50.0), ("min_sigma_mm", 1e-4, 100.0), ("max_accel_mm_s2", 100.0, 1e5))
+        for name, lo, hi in checks:
+            value = getattr(self, name)
+            if not (lo <= value <= hi):
+                raise ValueError(f"SmoothParams.{name}={value} must be in [{lo}, {hi}]")
+        for name, lo, hi in (("max_segment_samples", 4, 10000), ("local_samples", 3, 100), ("irls_iterations", 1, 20)):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and lo <= value <= hi):
+                raise ValueError(f"SmoothParams.{name}={value!r} must be an integer in [{lo}, {hi}]")
+
+
+def noise_sigma(t: np.ndarray, y: np.ndarray) -> Tuple[float, int]:
+    """Robust per-coordinate noise from third differences of consecutive frames.
+
+    t: (n,) frame numbers; y: (n, d) positions. A quadratic has zero third difference, so only
+    noise (and the rare event) remains; the MAD ignores the events. Returns (sigma, count of
+    differences used); sigma is 0.0 when fewer than 8 differences exist.
+    """
+    t = np.asarray(t, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).reshape(len(t), -1)
+    if len(t) < 4:
+        return 0.0, 0
+    ok = (np.abs(t[3:] - t[:-3] - 3.0) < 1e-9) & np.all(np.isfinite(y[3:]) & np.isfinite(y[:-3]), axis=1)
+    ok &= np.all(np.isfinite(y[1:-2]) & np.isfinite(y[2:-1]), axis=1)
+    d3 = (y[3:] - 3.0 * y[2:-1] + 3.0 * y[1:-2] - y[:-3])[ok].ravel()
+    if len(d3) < 8:
+        return 0.0, int(len(d3))
+    return float(1.4826 * np.median(np.abs(d3)) / np.sqrt(20.0)), int(len(d3))
+
+
+def segment_costs(t: np.ndarray, y: np.ndarray, w: np.ndarray, max_len: int, accel_ridge: float = 0.0) -> np.ndarray:
+    """Weighted residual sum of squares of a quadratic fit to every segment of up to max_len samples.
+
+    t: (n,) float64, y: (n, d) float64, w: (n,) float64 weights >= 0. Returns (n, L) float64
+    where [j, l] is the cost of samples j - l .. j (inf where that start is before 0).
+    accel_ridge: penalty per (mm/frame^2)^2 of the quadratic coefficient (a physical prior:
+    balls cannot accelerate faster than cloth friction allows).
+    """
+    n = len(t)
+    L = int(min(max_len, n))
+    j = np.arange(n)[:, None]
+    k = j - np.arange(L)[None, :]
+    valid = k >= 0
+    kc = np.where(valid, k, 0)
+    u = np.where(valid, t[kc] - t[j], 0.0)
+    ww = np.where(valid, w[kc], 0.0)
+    yy = np.where(valid[:, :, None], y[kc] - y[j], 0.0)
+    # Scale time per segment for conditioning (the sums themselves are exact enough).
+    span = np.maximum(np.abs(u), 1.0)
+    s = np.maximum.accumulate(span, axis=1)
+    m = [np.cumsum(ww * u ** p, axis=1) / s ** p for p in range(5)]
+    b = [np.cumsum(ww[:, :, None] * (u ** p)[:, :, None] * yy, axis=1) / (s ** p)[:, :, None] for p in range(3)]
+    yy2 = np.cumsum(ww * (yy ** 2).sum(axis=2), axis=1)
+    g = np.empty((n, L, 3, 3))
+    for p in range(3):
+        for q in range(3):
+            g[:, :, p, q] = m[p + q]
+    g += np.eye(3) * (1e-10 * np.diagonal(g, axis1=2, axis2=3) + 1e-12)[:, :, :, None]
+    g[:, :, 2, 2] += accel_ridge / s ** 4
+    rhs = np.stack(b, axis=2)                      # (n, L, 3, d)
+    theta = np.linalg.solve(g, rhs)
+    rss = yy2 - (theta * rhs).sum(axis=(2, 3))
+    rss = np.maximum(rss, 0.0)
+    # Three samples are fitted by a line (a quadratic would pass through any three points and
+    # hide an event between them); one or two samples exactly.
+    if L >= 3:
+        su, suu = m[1][:, 2] * s[:, 2], m[2][:, 2] * s[:, 2] ** 2
+        sy, suy = b[0][:, 2], b[1][:, 2] * s[:, 2, None]
+        det = np.maximum(m[0][:, 2] * suu - su * su, 1e-12)
+        k0 = (suu[:, None] * sy - su[:, None] * suy) / det[:, None]
+        k1 = (m[0][:, 2, None] * suy - su[:, None] * sy) / det[:, None]
+        rss[:, 2] = np.maximum(yy2[:, 2] - np.sum(k0 * sy + k1 * suy, axis=1), 0.0)
+    rss[:, :2] = 0.0
+    return np.where(valid, rss, np.inf)
+
+
+def partition(t: np.ndarray, y: np.ndarray, w: np.ndarray, sigma: float, penalty: float, max_len: int,
+              accel_ridge: float = 0.0) -> np.ndarray:
+    """Optimal partition of samples into quadratic segments (penalised least squares).
+
+    Returns (S,) int64 start indices of the segments, the first one 0.
+    """
+    n = len(t)
+    cost = segment_costs(t, y, w, max_len, accel_ridge) / (sigma * sigma)
+    L = cost.shape[1]
+    best = np.full(n + 1, np.inf)
+    best[0] = 0.0
+    back = np.zeros(n + 1, dtype=np.int64)
+    lengths = np.arange(1, L + 1)
+    for e in range(n):
+        ls = lengths[: min(L, e + 1)]
+        cand = best[e + 1 - ls] + cost[e, ls - 1] + penalty
+        k = int(np.argmin(cand))
+        best[e + 1] = cand[k]
+        back[e + 1] = e + 1 - ls[k]
+    starts = []
+    e = n
+    while e > 0:
+        e = int(back[e])
+        starts.append(e)
+    return np.asarray(starts[::-1], dtype=np.int64)
+
+
+@dataclass
+class PiecewiseMotion:
+    """A fitted chain of pieces. P pieces, P - 1 boundaries, d coordinates.
+
+    kinds: (P,) int STILL/MOVING. taus: (P - 1,) float64 boundary times (frames), increasing.
+    conts: (P - 1,) int FREE/C0/C1. mids: (P,) float64 local time origins.
+    coef: (P, 3, d) float64: position = c + v (t - mid) + q (t - mid)^2 per piece.
+    """
+
+    kinds: np.ndarray
+    taus: np.ndarray
+    conts: np.ndarray
+    mids: np.ndarray
+    coef: np.ndarray
+
+    def piece_of(self, t: np.ndarray, side: str = "right") -> np.ndarray:
+        """(m,) times -> (m,) piece index; at a boundary ``side`` picks the piece after or before it."""
+        return np.searchsorted(self.taus, np.asarray(t, dtype=np.float64), side="right" if side == "right" else "left")
+
+    def position(self, t: np.ndarray, side: str = "right") -> np.ndarray:
+        """(m,) times (frames) -> (m, d) positions."""
+        t = np.asarray(t, dtype=np.float64).ravel()
+        p = self.piece_of(t, side)
+        u = (t - self.mids[p])[:, None]
+        c = self.coef[p]
+        return c[:, 0] + c[:, 1] * u + c[:, 2] * u * u
+
+    def velocity(self, t: np.ndarray, side: str = "right") -> np.ndarray:
+        """(m,) times -> (m, d) velocities per frame."""
+        t = np.asarray(t, dtype=np.float64).ravel()
+        p = self.piece_of(t, side)
+        u = (t - self.mids[p])[:, None]
+        c = self.coef[p]
+        return c[:, 1] + 2.0 * c[:, 2] * u
+
+
+def _piece_spans(t: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    return np.searchsorted(taus, t, side="right")
+
+
+def fit_piecewise(t: np.ndarray, y: np.ndarray, w: np.ndarray, kinds: np.ndarray, taus: np.ndarray,
+                  conts: np.ndarray, accel_ridge: float = 0.0) -> PiecewiseMotion:
+    """Constrained weighted least squares of a chain of pieces.
+
+    t: (n,) frames, y: (n, d), w: (n,) weights >= 0; kinds (P,), taus (P - 1,), conts (P - 1,).
+    Every piece has three parameters per coordinate; STILL pieces are constrained to v = q = 0
+    and boundaries to C0 / C1 continuity; the constraints' null space is solved in the least
+    squares sense (minimum norm where a piece has too few samples).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64).reshape(len(t), -1)
+    P = len(kinds)
+    piece = _piece_spans(t, taus)
+    edges = np.concatenate([[t[0] if len(t) else 0.0], taus, [t[-1] if len(t) else 0.0]])
+    counts = np.bincount(piece, minlength=P)
+    sums = np.bincount(piece, weights=t, minlength=P)
+    mids = np.where(counts > 0, sums / np.maximum(counts, 1), 0.5 * (edges[:-1] + edges[1:]))
+    rows = []
+    for p in range(P):
+        if kinds[p] == STILL or counts[p] < 4:
+            # Still: no velocity, no acceleration; fewer than four samples: no acceleration.
+            for k in ((1, 2) if kinds[p] == STILL else (2,)):
+                r = np.zeros(3 * P)
+                r[3 * p + k] = 1.0
+                rows.append(r)
+    for b in range(P - 1):
+        if conts[b] == FREE:
+            continue
+        tau = taus[b]
+        ua, ub = tau - mids[b], tau - mids[b + 1]
+        r = np.zeros(3 * P)
+        r[3 * b: 3 * b + 3] = (1.0, ua, ua * ua)
+        r[3 * b + 3: 3 * b + 6] = (-1.0, -ub, -ub * ub)
+        rows.append(r)
+        if conts[b] == C1:
+            r = np.zeros(3 * P)
+            r[3 * b: 3 * b + 3] = (0.0, 1.0, 2.0 * ua)
+            r[3 * b + 3: 3 * b + 6] = (0.0, -1.0, -2.0 * ub)
+            rows.append(r)
+    a = np.zeros((len(t), 3 * P))
+    u = t - mids[piece]
+    idx = np.arange(len(t))
+    a[idx, 3 * piece] = 1.0
+    a[idx, 3 * piece + 1] = u
+    a[idx, 3 * piece + 2] = u * u
+    if rows:
+        c = np.asarray(rows)
+        _, sv, vt = np.linalg.svd(c)
+        rank = int(np.sum(sv > 1e-10 * max(sv[0], 1.0)))
+        null = vt[rank:].T
+    else:
+        null = np.eye(3 * P)
+    sw = np.sqrt(np.maximum(w, 0.0))[:, None]
+    design, rhs = sw * (a @ null), sw * y
+    if accel_ridge > 0.0:
+        prior = np.zeros((P, 3 * P))
+        prior[np.arange(P), 3 * np.arange(P) + 2] = np.sqrt(accel_ridge)
+        design = np.vstack([design, prior @ null])
+        rhs = np.vstack([rhs, np.zeros((P, y.shape[1]))])
+    phi, *_ = np.linalg.lstsq(design, rhs, rcond=None)
+    theta = null @ phi
+    coef = theta.reshape(P, 3, y.shape[1])
+    return PiecewiseMotion(np.asarray(kinds, dtype=np.int64).copy(), np.asarray(taus, dtype=np.float64).copy(),
+                           np.asarray(conts, dtype=np.int64).copy(), mids, coef)
+
+
+@dataclass
+class BoundaryFit:
+    """A boundary placed in time by the profile fit (positions and velocities in mm, mm/frame)."""
+
+    tau: float
+    v_left: np.ndarray
+    v_right: np.ndarray
+    chi2: float          # squared velocity jump over its variance (2 dof)
+    stop_c1: bool        # a stop where forcing v = 0 at tau costs little
+    position: Optional[np.ndarray] = None   # (d,) at tau
+
+
+def _profile_scan(t, y, w, taus, left_moving, right_moving, ridge, zero_left_v):
+    """Batched two-sided fits for each tau of a grid: (theta (G, 5, d), rss (G,), gram (G, 5, 5), ok (G,))."""
+    G, m = len(taus), len(t)
+    du = t[None, :] - taus[:, None]
+    left = du < 0.0
+    cols = np.zeros((G, m, 5))
+    cols[:, :, 0] = 1.0
+    wpos = (w > 0)[None, :]
+    n_left = np.sum(left & wpos, axis=1)
+    n_right = np.sum(~left & wpos, axis=1)
+    if left_moving:
+        if not zero_left_v:
+            cols[:, :, 1] = np.where(left, du, 0.0)
+        cols[:, :, 2] = np.where(left & (n_left >= 4)[:, None], du * du, 0.0)
+    if right_moving:
+        cols[:, :, 3] = np.where(~left, du, 0.0)
+        cols[:, :, 4] = np.where(~left & (n_right >= 4)[:, None], du * du, 0.0)
+    aw = cols * w[None, :, None]
+    awt = np.swapaxes(aw, 1, 2)
+    g = awt @ cols + np.diag([1e-8, 1e-8, ridge + 1e-8, 1e-8, ridge + 1e-8])
+    th = np.linalg.solve(g, awt @ y)
+    res = y[None] - cols @ th
+    rss = np.sum(w[None, :, None] * res * res, axis=(1, 2)) + ridge * np.sum(th[:, 2] ** 2 + th[:, 4] ** 2, axis=1)
+    ok = (n_left >= 1) & (n_right >= 1)
+    if right_moving and not left_moving:
+        # A ball set going only slows down: a right piece whose speed grows from tau is a start
+        # placed too early (a flat-then-rising quadratic), so it is not a candidate.
+        rising = np.sum(th[:, 3] * th[:, 4], axis=1) > 0.0
+        if np.any(ok & ~rising):
+            ok &= ~rising
+    return th, np.where(ok, rss, np.inf), g
+
+
+def profile_time(t, y, w, lo, hi, step, left_moving, right_moving, ridge, zero_left_v=False):
+    """The least-squares boundary time of a two-sided fit (see profile_boundary): a coarse grid
+    (0.1 frame) over [lo, hi], then ``step`` round the best. zero_left_v forces the left
+    velocity to 0 at tau (a ball rolling to rest). Returns (tau, theta (5, d), rss, gram (5, 5)):
+    theta rows are position at tau, left velocity, left quadratic, right velocity, right
+    quadratic coefficient."""
+    if hi <= lo:
+        grid = np.array([0.5 * (lo + hi)])
+    else:
+        grid = np.arange(lo, hi + 0.5 * step, max(step, 0.1))
+    th, rss, g = _profile_scan(t, y, w, grid, left_moving, right_moving, ridge, zero_left_v)
+    k = int(np.argmin(rss))
+    if len(grid) > 1 and step < 0.1:
+        fine = np.arange(max(lo, grid[k] - 0.1), min(hi, grid[k] + 0.1) + 0.5 * step, step)
+        th2, rss2, g2 = _profile_scan(t, y, w, fine, left_moving, right_moving, ridge, zero_left_v)
+        k2 = int(np.argmin(rss2))
+        if rss2[k2] <= rss[k]:
+            return float(fine[k2]), th2[k2], float(rss2[k2]), g2[k2]
+    return float(grid[k]), th[k], float(rss[k]), g[k]
+
+
+def profile_boundary(t: np.ndarray, y: np.ndarray, w: np.ndarray, left_moving: bool, right_moving: bool,
+                     lo: float, hi: float, sigma: float, stop_c1_chi2: float = 16.0,
+                     step: float = 0.025, accel_ridge: float = 0.0) -> BoundaryFit:
+    """Place one boundary in time: scan tau over [lo, hi] and keep the least-squares best.
+
+    t: (m,) frames of the samples of the two adjacent pieces, y: (m, d), w: (m,). The model is
+    position continuous at tau, each side constant (still) or quadratic (moving, linear with fewer
+    than four samples on that side). A moving -> still boundary is also fitted with the velocity
+    forced to zero at tau (a ball rolling to rest); that fit is kept when it costs less than
+    ``stop_c1_chi2`` (in sigma^2) more. The scan is coarse (0.1 frame) then ``step`` fine.
+    """
+    d = y.shape[1]
+    tau, th, rss, g = profile_time(t, y, w, lo, hi, step, left_moving, right_moving, accel_ridge)
+    cov = np.linalg.inv(g) * sigma * sigma
+    vl = th[1] if left_moving else np.zeros(d)
+    vr = th[3] if right_moving else np.zeros(d)
+    var = cov[1, 1] * left_moving + cov[3, 3] * right_moving - 2.0 * cov[1, 3] * (left_moving and right_moving)
+    chi2 = float(np.sum((vr - vl) ** 2) / max(var, 1e-12))
+    if left_moving and not right_moving:
+        tau2, _, rss2, _ = profile_time(t, y, w, lo, hi, step, True, False, accel_ridge, zero_left_v=True)
+        if (rss2 - rss) / (sigma * sigma) < stop_c1_chi2:
+            return BoundaryFit(tau2, np.zeros(d), vr, chi2, True, th[0].copy())
+    return BoundaryFit(tau, vl, vr, chi2, False, th[0].copy())
+
+
+def robust_weights(residual: np.ndarray, sigma: float, c: float, t: Optional[np.ndarray] = None,
+                   taus: Optional[np.ndarray] = None) -> np.ndarray:
+    """Huber weights of (n, d) residuals: 1 up to c * sigma of the residual norm, c * sigma / r
+    beyond. Samples next to a boundary (the last before and the first after each of ``taus``)
+    keep weight 1: a misfit there is the model's (an event being placed), not an outlier's."""
+    r = np.sqrt(np.sum(np.asarray(residual) ** 2, axis=1)) / (c * sigma)
+    w = np.where(r > 1.0, 1.0 / np.maximum(r, 1e-12), 1.0)
+    if t is not None and taus is not None and len(taus):
+        k = np.searchsorted(t, taus)
+        for j in (k - 1, k):
+            w[j[(j >= 0) & (j < len(t))]] = 1.0
+    return w

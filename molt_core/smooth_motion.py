@@ -1,0 +1,480 @@
+"""One ball's motion: a chain of still and moving pieces, its boundaries and their times.
+
+``analyse_motion`` turns a ball's on-table samples into a fitted ``molt_core.smooth``
+chain: an optimal partition into quadratic segments, still/moving classification (with the
+physics a ball obeys: it does not start by itself, it only slows down after a start, it cannot
+go through a cushion line), boundaries placed in continuous time and labelled (start, stop,
+velocity jump, kink), short pieces and spurious kinks removed, stops timed on the whole creep to
+rest, and one robust constrained fit. Times in frames, positions in mm (the first two columns;
+further columns, e.g. source px, follow the same pieces), velocities per frame.
+"""
+from dataclasses import dataclass, field
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, BoundaryFit, PiecewiseMotion, SmoothParams,
+                              fit_piecewise, partition, profile_boundary, profile_time, robust_weights)
+
+# Boundary labels (what the two sides are, before any cross-ball interpretation).
+START = "start"    # still -> moving
+STOP = "stop"      # moving -> still
+JUMP = "jump"      # moving -> moving with a velocity discontinuity
+KINK = "kink"      # moving -> moving, velocity continuous (slide -> roll)
+SHIFT = "shift"    # still -> still at another place (a tracker jump)
+
+
+@dataclass
+class Boundary:
+    """A boundary of a ball's motion: label (START/STOP/JUMP/KINK/SHIFT), time in frames,
+    velocities either side (mm/frame, (2,)), significance of the velocity jump, position (mm)."""
+
+    label: str
+    tau: float
+    v_left: np.ndarray
+    v_right: np.ndarray
+    chi2: float
+    position: np.ndarray
+    smooth: bool = False     # a stop where the ball rolls to rest (velocity continuous, C1)
+    short: bool = False      # next to a piece of one or two samples: placed by the whole fit
+
+
+@dataclass
+class BallMotion:
+    """One ball's analysed motion: the fitted chain (all columns given: mm first, then px),
+    its boundaries in order, the noise sigma (mm), the final robust weights (n,) and the
+    samples' table mm (n, 2)."""
+
+    t: np.ndarray
+    motion: PiecewiseMotion
+    boundaries: List[Boundary] = field(default_factory=list)
+    sigma: float = 0.0
+    weights: Optional[np.ndarray] = None
+    y: Optional[np.ndarray] = None
+
+    @property
+    def moved(self) -> bool:
+        return bool(np.any(self.motion.kinds == MOVING))
+
+
+def _median5(y: np.ndarray) -> np.ndarray:
+    if len(y) < 5:
+        return y.copy()
+    pad = np.concatenate([y[:1], y[:1], y, y[-1:], y[-1:]])
+    win = np.stack([pad[i: i + len(y)] for i in range(5)], axis=0)
+    return np.median(win, axis=0)
+
+
+def _quad_chi(t: np.ndarray, y: np.ndarray, w: np.ndarray, sigma: float) -> float:
+    """(RSS of a constant - RSS of a quadratic) / sigma^2 over one segment's samples."""
+    sw = np.sqrt(w)[:, None]
+    u = t - np.mean(t)
+    a = np.column_stack([np.ones_like(u), u, u * u])
+    if len(t) < 3 or np.sum(w > 0) < 3:
+        return 0.0
+    th, *_ = np.linalg.lstsq(sw * a, sw * y, rcond=None)
+    rq = np.sum(w[:, None] * (y - a @ th) ** 2)
+    mc = np.sum(w[:, None] * y, axis=0) / max(np.sum(w), 1e-12)
+    rc = np.sum(w[:, None] * (y - mc) ** 2)
+    return float((rc - rq) / (sigma * sigma))
+
+
+def _still_constant(y: np.ndarray, w: np.ndarray) -> np.ndarray:
+    if np.sum(w) <= 0:
+        return np.median(y, axis=0)
+    return np.sum(w[:, None] * y, axis=0) / np.sum(w)
+
+
+class _Chain:
+    """Pieces as sample index ranges during the analysis (internal)."""
+
+    def __init__(self, starts: List[int], kinds: List[int], n: int):
+        self.starts = list(starts)
+        self.kinds = list(kinds)
+        self.n = n
+
+    def ranges(self) -> List[Tuple[int, int]]:
+        ends = self.starts[1:] + [self.n]
+        return list(zip(self.starts, ends))
+
+    def merge(self, p: int) -> None:
+        """Merge piece p + 1 into piece p (kind of p kept)."""
+        del self.starts[p + 1]
+        del self.kinds[p + 1]
+
+
+def _classify_segments(t, y, w, starts, sigma, params, tol: float) -> _Chain:
+    n = len(t)
+    ends = list(starts[1:]) + [n]
+    kinds = []
+    for s0, s1 in zip(starts, ends):
+        kinds.append(STILL if _quad_chi(t[s0:s1], y[s0:s1], w[s0:s1], sigma) < params.still_chi2 else MOVING)
+    # One or two samples cannot be tested: still only where they sit on a still neighbour.
+    for i, (s0, s1) in enumerate(zip(starts, ends)):
+        if s1 - s0 >= 3:
+            continue
+        here = np.mean(y[s0:s1], axis=0)
+        still_nb = [j for j in (i - 1, i + 1) if 0 <= j < len(kinds) and ends[j] - starts[j] >= 3 and kinds[j] == STILL]
+        near = [j for j in still_nb if np.linalg.norm(_still_constant(y[starts[j]:ends[j]], w[starts[j]:ends[j]]) - here) <= tol]
+        kinds[i] = STILL if near else MOVING
+    return _Chain([int(s) for s in starts], kinds, n)
+
+
+def _merge_stills(chain: _Chain, y, w, tol: float) -> None:
+    p = 0
+    while p < len(chain.kinds) - 1:
+        if chain.kinds[p] == STILL and chain.kinds[p + 1] == STILL:
+            (a0, a1), (b0, b1) = chain.ranges()[p], chain.ranges()[p + 1]
+            ca, cb = _still_constant(y[a0:a1], w[a0:a1]), _still_constant(y[b0:b1], w[b0:b1])
+            if np.linalg.norm(ca - cb) <= tol:
+                chain.merge(p)
+                continue
+        if chain.kinds[p] == MOVING and chain.kinds[p + 1] == MOVING:
+            pass
+        p += 1
+
+
+def _suppress_small_motion(chain: _Chain, y, w, reach: float) -> None:
+    """Moving runs that never leave their rest position by more than ``reach`` become still."""
+    changed = True
+    while changed:
+        changed = False
+        rng = chain.ranges()
+        p = 0
+        while p < len(chain.kinds):
+            if chain.kinds[p] != MOVING:
+                p += 1
+                continue
+            q = p
+            while q + 1 < len(chain.kinds) and chain.kinds[q + 1] == MOVING:
+                q += 1
+            s0, s1 = rng[p][0], rng[q][1]
+            if p > 0:
+                a0, a1 = rng[p - 1]
+                ref = _still_constant(y[a0:a1], w[a0:a1])
+            elif q + 1 < len(chain.kinds):
+                a0, a1 = rng[q + 1]
+                ref = _still_constant(y[a0:a1], w[a0:a1])
+            else:
+                ref = np.median(y[s0:s1], axis=0)
+            dev = np.max(np.linalg.norm(_median5(y[s0:s1]) - ref, axis=1)) if s1 > s0 else 0.0
+            if dev <= reach:
+                for k in range(p, q + 1):
+                    chain.kinds[k] = STILL
+                changed = True
+                break
+            p = q + 1
+        if changed:
+            _merge_stills(chain, y, w, np.inf)
+
+
+def _ridge(sigma: float, fps: float, params: SmoothParams) -> float:
+    q = 0.5 * params.max_accel_mm_s2 / (fps * fps)
+    return sigma * sigma / (q * q)
+
+
+def _bounces(fit: BoundaryFit, box: Optional[Tuple[float, float, float, float]], sigma: float,
+             params: SmoothParams) -> bool:
+    """A weak velocity change is still a jump when it reverses the motion across a cushion line
+    the centre is touching (a slow ball cannot go through a cushion). box: the centre's range
+    (x_min, y_min, x_max, y_max) in mm, or None."""
+    if box is None or fit.position is None or fit.chi2 < params.bounce_chi2:
+        return False
+    x, y = fit.position[0], fit.position[1]
+    tol = max(params.bounce_tol_mm, 4.0 * sigma)
+    for axis, edge, sign in ((0, box[0], -1.0), (1, box[1], -1.0), (0, box[2], 1.0), (1, box[3], 1.0)):
+        if abs((x, y)[axis] - edge) <= tol and sign * fit.v_left[axis] > 0.0 and sign * fit.v_right[axis] < 0.0:
+            return True
+    return False
+
+
+def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None) -> List[Boundary]:
+    out = []
+    rng = chain.ranges()
+    W = params.local_samples
+    for b in range(len(chain.kinds) - 1):
+        (a0, a1), (b0, b1) = rng[b], rng[b + 1]
+        lm, rm = chain.kinds[b] == MOVING, chain.kinds[b + 1] == MOVING
+        label = JUMP if (lm and rm) else START if rm else STOP if lm else SHIFT
+        if label == SHIFT or min(a1 - a0, b1 - b0) < 3:
+            # Between the two samples; a short piece's boundaries are then placed by the whole fit.
+            tau = 0.5 * (t[a1 - 1] + t[b0])
+            out.append(Boundary(label, tau, np.zeros(2), np.zeros(2), 0.0, np.zeros(2), short=label != SHIFT))
+            continue
+        # Starts and stops of slow balls are ill-defined in time (the partition may cut a slow
+        # start early, where a flat-then-rising quadratic still fits): search wider.
+        back, fwd = {START: (2, 8), STOP: (6, 6)}.get(label, (2, 2))
+        lo = t[max(a1 - 1 - back, a0)]
+        hi = t[min(b0 + fwd, b1 - 1)]
+        la, ra = max(a0, min(a1 - W, a1 - 1 - back)), min(b1, b0 + fwd + W)
+        fit = profile_boundary(t[la:ra], y[la:ra], w[la:ra], lm, rm, lo, hi, sigma, params.stop_c1_chi2,
+                               accel_ridge=_ridge(sigma, fps, params))
+        if label == JUMP and not (fit.chi2 > params.jump_chi2 and np.linalg.norm(fit.v_right - fit.v_left) > params.jump_min_mm_s / fps):
+            label = JUMP if _bounces(fit, box, sigma, params) else KINK
+        out.append(Boundary(label, fit.tau, fit.v_left, fit.v_right, fit.chi2, np.zeros(2), smooth=label == STOP and fit.stop_c1))
+    return out
+
+
+def _conts(boundaries: List[Boundary]) -> np.ndarray:
+    c = []
+    for bd in boundaries:
+        if bd.label == SHIFT:
+            c.append(FREE)
+        elif bd.label == KINK or (bd.label == STOP and bd.smooth):
+            c.append(C1)
+        else:
+            c.append(C0)
+    return np.asarray(c, dtype=np.int64)
+
+
+def _rss(t, y, w, m: PiecewiseMotion) -> float:
+    return float(np.sum(w[:, None] * (y[:, :2] - m.position(t)[:, :2]) ** 2))
+
+
+def _search_tau(t, y, w, m: PiecewiseMotion, b: int, lo: float, hi: float, coarse: float,
+                ridge: float, reach: int = 1) -> PiecewiseMotion:
+    """Move boundary b over [lo, hi] (coarse grid, then 0.05 frame) to the least squares of the
+    pieces within ``reach`` of it (the rest of the chain barely depends on it); refit the chain."""
+    p0, p1 = max(0, b - reach + 1), min(len(m.kinds) - 1, b + reach)
+    piece = m.piece_of(t)
+    sel = (piece >= p0) & (piece <= p1)
+    ts, ys, ws = t[sel], y[sel], w[sel]
+    kinds, conts = m.kinds[p0:p1 + 1], m.conts[p0:p1]
+    best = (np.inf, m.taus[b])
+    grid = np.arange(lo, hi + 1e-9, coarse)
+    for fine in (False, True):
+        if fine:
+            grid = np.arange(max(lo, best[1] - coarse), min(hi, best[1] + coarse) + 1e-9, 0.05)
+        for tau in grid:
+            taus = m.taus[p0:p1].copy()
+            taus[b - p0] = tau
+            cand = fit_piecewise(ts, ys, ws, kinds, taus, conts, ridge)
+            rss = _rss(ts, ys, ws, cand)
+            if rss < best[0]:
+                best = (rss, tau)
+    taus = m.taus.copy()
+    taus[b] = best[1]
+    return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
+
+
+def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
+    """Place the chain's boundaries in time (merging pieces left empty) and fit it robustly."""
+    n = len(t)
+    ymm = y[:, :2]
+    for _ in range(len(chain.kinds) + 1):
+        bds = _place_boundaries(t, ymm, w, chain, sigma, fps, params, box)
+        taus = np.array([b.tau for b in bds])
+        counts = np.bincount(np.searchsorted(taus, t, side="right"), minlength=len(chain.kinds)) if len(taus) else np.array([n])
+        bad = [p for p in range(len(chain.kinds)) if counts[p] == 0]
+        if len(taus) > 1 and np.any(np.diff(taus) <= 0):
+            bad += [int(np.argmax(np.diff(taus) <= 0)) + 1]
+        if not bad:
+            break
+        chain.merge(max(bad[0] - 1, 0))
+    kinds = np.asarray(chain.kinds, dtype=np.int64)
+    rng = chain.ranges()
+    ridge = _ridge(sigma, fps, params)
+    for it in range(params.irls_iterations):
+        m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
+        if it == 0:
+            for _pass in range(2):
+                for b, bd in enumerate(bds):
+                    if bd.short:
+                        # Keep the partition's samples on each side: search only the gap between them.
+                        m = _search_tau(t, y, w, m, b, t[rng[b][1] - 1] + 0.025, t[rng[b + 1][0]], 0.25, ridge, 2)
+            taus = m.taus.copy()
+            for b, bd in enumerate(bds):
+                if bd.short:
+                    bd.tau = float(taus[b])
+                    bd.v_left = m.velocity(np.array([bd.tau]), side="left")[0, :2]
+                    bd.v_right = m.velocity(np.array([bd.tau]), side="right")[0, :2]
+                    dv = float(np.linalg.norm(bd.v_right - bd.v_left))
+                    bd.chi2 = dv * dv / (2.0 * sigma * sigma)
+                    if bd.label == JUMP and not (bd.chi2 > params.jump_chi2 and dv > params.jump_min_mm_s / fps):
+                        bd.label = KINK
+            m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
+        w = robust_weights(ymm - m.position(t)[:, :2], sigma, params.robust_c, t, m.taus)
+    return m, bds, w
+
+
+def _quad_rss(t, y, w) -> float:
+    u = t - np.mean(t)
+    a = np.column_stack([np.ones_like(u), u, u * u])[:, : min(3, len(t))]
+    sw = np.sqrt(w)[:, None]
+    th, *_ = np.linalg.lstsq(sw * a, sw * y, rcond=None)
+    return float(np.sum(w[:, None] * (y - a @ th) ** 2))
+
+
+def _merge_kinks(t, y, w, chain: _Chain, bds: List[Boundary], sigma: float, penalty: float) -> bool:
+    """Join moving pieces across kinks where one quadratic fits both (the partition's length limit
+    and noise leave spurious kinks; fewer pieces give better velocities). Returns True if any."""
+    merged = False
+    while True:
+        rng = chain.ranges()
+        best, where = penalty, -1
+        for b, bd in enumerate(bds):
+            if bd.label != KINK or b + 1 >= len(rng):
+                continue
+            (a0, a1), (b0, b1) = rng[b], rng[b + 1]
+            sep = _quad_rss(t[a0:a1], y[a0:a1], w[a0:a1]) + _quad_rss(t[b0:b1], y[b0:b1], w[b0:b1])
+            cost = (_quad_rss(t[a0:b1], y[a0:b1], w[a0:b1]) - sep) / (sigma * sigma)
+            if cost < best:
+                best, where = cost, b
+        if where < 0:
+            return merged
+        chain.merge(where)
+        del bds[where]
+        merged = True
+
+
+def _refine_stops(t, y, w, m: PiecewiseMotion, bds: List[Boundary], ridge: float) -> PiecewiseMotion:
+    """Place each smooth stop (the ball rolling to rest: velocity 0 at tau) using the whole of the
+    last moving piece and of the still piece: a local window sees too little of a slow creep."""
+    piece = m.piece_of(t)
+    taus = m.taus.copy()
+    for b, bd in enumerate(bds):
+        if bd.label != STOP or not bd.smooth:
+            continue
+        sel = (piece == b) | (piece == b + 1)
+        lo = max(bd.tau - 6.0, m.taus[b - 1] + 0.5 if b > 0 else t[0] + 0.5)
+        hi = min(bd.tau + 6.0, m.taus[b + 1] - 0.5 if b + 1 < len(m.taus) else t[-1])
+        tau, _, _, _ = profile_time(t[sel], y[sel, :2], w[sel], lo, hi, 0.05, True, False, ridge, zero_left_v=True)
+        taus[b] = bd.tau = tau
+    return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
+
+
+def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, box=None) -> bool:
+    """A moving piece of one or two samples between two moving pieces is often a corner the
+    partition cut in two (one cushion or collision seen as two): join its samples to the left or
+    the right neighbour when one boundary explains the data within the segment penalty."""
+    changed = False
+    p = 1
+    while p < len(chain.kinds) - 1:
+        rng = chain.ranges()
+        short = rng[p][1] - rng[p][0] < 3
+        if not (short and chain.kinds[p - 1] == MOVING and chain.kinds[p] == MOVING and chain.kinds[p + 1] == MOVING):
+            p += 1
+            continue
+        base = _rss(t, y, w, m)
+        best = None
+        for join in (p - 1, p):
+            cand = _Chain(chain.starts, chain.kinds, chain.n)
+            cand.merge(join)
+            m2, _, _ = _fit_chain(t, y, w, cand, sigma, fps, params, box)
+            cost = (_rss(t, y, w, m2) - base) / (sigma * sigma)
+            if cost < params.penalty and (best is None or cost < best[0]):
+                best = (cost, cand, m2)
+        if best is None:
+            p += 1
+            continue
+        chain.starts, chain.kinds, m = best[1].starts, best[1].kinds, best[2]
+        changed = True
+    return changed
+
+
+def _split_at_cushion(t, m: PiecewiseMotion, chain: _Chain, box, tol: float) -> bool:
+    """A moving piece whose quadratic turns round at a cushion line (the normal velocity goes from
+    towards it to away from it while the centre touches it) hides a slow bounce: split it there."""
+    if box is None:
+        return False
+    rng = chain.ranges()
+    for p in range(len(chain.kinds)):
+        s0, s1 = rng[p]
+        if chain.kinds[p] != MOVING or s1 - s0 < 5:
+            continue
+        ts = np.linspace(t[s0], t[s1 - 1], 8 * (s1 - s0))
+        pos = m.position(ts)[:, :2]
+        vel = m.velocity(ts)[:, :2]
+        for axis, edge, sign in ((0, box[0], -1.0), (1, box[1], -1.0), (0, box[2], 1.0), (1, box[3], 1.0)):
+            gap = np.abs(pos[:, axis] - edge)
+            j = int(np.argmin(gap))
+            vn = sign * vel[:, axis]
+            if gap[j] <= tol and np.any(vn[:j + 1] > 0.0) and np.any(vn[j:] < 0.0) and vn[0] > 0.0 and vn[-1] < 0.0:
+                k = int(np.searchsorted(t[s0:s1], ts[j])) + s0
+                if s0 + 2 <= k <= s1 - 2:
+                    chain.starts.insert(p + 1, k)
+                    chain.kinds.insert(p + 1, MOVING)
+                    return True
+    return False
+
+
+def _split_at_rest(t, m: PiecewiseMotion, chain: _Chain, v_small: float) -> bool:
+    """A moving piece whose fitted speed reaches ~0 inside it (a ball rolling to rest with too
+    short a still tail for the partition to cut) is split there into moving + still."""
+    rng = chain.ranges()
+    for p in range(len(chain.kinds) - 1, -1, -1):
+        if chain.kinds[p] != MOVING or (p + 1 < len(chain.kinds) and chain.kinds[p + 1] == STILL):
+            continue
+        c = m.coef[p, :, :2]
+        acc = 2.0 * c[2]
+        if float(acc @ acc) < 1e-12:
+            continue
+        ts = m.mids[p] - float(c[1] @ acc) / float(acc @ acc)
+        s0, s1 = rng[p]
+        k = int(np.searchsorted(t[s0:s1], ts)) + s0
+        if not (s0 + 2 <= k <= s1 - 2):
+            continue
+        v_at = c[1] + acc * (ts - m.mids[p])
+        if np.linalg.norm(v_at) < v_small:
+            chain.starts.insert(p + 1, k)
+            chain.kinds.insert(p + 1, STILL)
+            return True
+    return False
+
+
+def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float, fps: float,
+                   params: SmoothParams = SmoothParams(),
+                   box: Optional[Tuple[float, float, float, float]] = None) -> BallMotion:
+    """Segment, place boundaries and fit one ball's on-table samples.
+
+    t: (n,) float64 frames, increasing; y: (n, d) float64 with table mm in columns 0-1 (used for
+    every decision) and any further columns (source px) fitted with the same pieces and weights.
+    sigma: noise of the mm columns (mm). box: where the ball's centre can be (x_min, y_min,
+    x_max, y_max) mm, the cushion lines; a weak velocity change reversing the motion at one of
+    them is kept as a jump. Returns a BallMotion (boundary positions in mm).
+    """
+    t = np.asarray(t, dtype=np.float64).ravel()
+    n = len(t)
+    if n == 0:
+        raise ValueError("analyse_motion: no samples")
+    y = np.asarray(y, dtype=np.float64).reshape(n, -1)
+    if y.shape[1] < 2 or not (np.all(np.isfinite(y)) and np.all(np.isfinite(t))):
+        raise ValueError(f"analyse_motion: y must be (n, >= 2) finite, got shape {y.shape}")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("analyse_motion: frame times must be strictly increasing")
+    sigma = max(float(sigma), params.min_sigma_mm)
+    ymm = y[:, :2]
+    w = np.ones(n)
+    still_r = max(params.still_radius_sigmas * sigma, params.still_radius_ball * radius_mm)
+    reach = max(params.min_move_sigmas * sigma, params.min_move_ball * radius_mm)
+    spread = np.max(np.linalg.norm(_median5(ymm) - np.median(ymm, axis=0), axis=1))
+    if n < 4 or spread <= still_r:
+        for _ in range(params.irls_iterations):
+            m = fit_piecewise(t, y, w, np.array([STILL]), np.zeros(0), np.zeros(0, np.int64))
+            w = robust_weights(ymm - m.position(t)[:, :2], sigma, params.robust_c)
+        return BallMotion(t, m, [], sigma, w, ymm.copy())
+    for _round in range(2):
+        starts = partition(t, ymm, w, sigma, params.penalty, params.max_segment_samples, _ridge(sigma, fps, params))
+        tol = max(6.0 * sigma, 0.25 * radius_mm)
+        chain = _classify_segments(t, ymm, w, starts, sigma, params, tol)
+        _merge_stills(chain, ymm, w, tol)
+        _suppress_small_motion(chain, ymm, w, reach)
+        m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+        if _drop_short(t, y, w, chain, m, sigma, fps, params, box):
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+        if _merge_kinks(t, ymm, w, chain, bds, sigma, params.penalty):
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+        for _ in range(4):
+            if not _split_at_cushion(t, m, chain, box, max(params.bounce_tol_mm, 4.0 * sigma)):
+                break
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+        if _split_at_rest(t, m, chain, params.jump_min_mm_s / fps):
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+    m = _refine_stops(t, y, w, m, bds, _ridge(sigma, fps, params))
+    for b, bd in enumerate(bds):
+        bd.position = m.position(np.array([bd.tau]), side="left")[0, :2]
+        if bd.label != SHIFT:
+            # Velocities from the final fit, either side of the boundary.
+            bd.v_left = m.velocity(np.array([bd.tau]), side="left")[0, :2]
+            bd.v_right = m.velocity(np.array([bd.tau]), side="right")[0, :2]
+    return BallMotion(t, m, bds, sigma, w, ymm.copy())

@@ -1,0 +1,233 @@
+"""Shot insights on synthetic shots with exact truth (tests/molt_core/insights_synth.py): events
+within two frames, nothing invented on still balls, speeds and distances, carom and pocket-game
+readings, smoothing that locks still balls and keeps px and mm consistent."""
+import json
+
+import numpy as np
+import pytest
+
+from insights_synth import aim, make_shot, simulate
+from molt_core.insights import analyse_shot
+from molt_core.table import modality_preset
+
+SCORED = ("collision", "cushion", "pot")
+
+
+def _match(truth_events, events, tol=2):
+    """(found, missed, invented) over collision/cushion/pot events of the same balls and place."""
+    used, missed = set(), []
+    for e in truth_events:
+        if e["type"] not in SCORED:
+            continue
+        hit = None
+        for k, d in enumerate(events):
+            if k in used or d["type"] != e["type"] or set(d["balls"]) != set(e["balls"]):
+                continue
+            if abs(d["frame"] - e["frame"]) <= tol and d.get("cushion") == e.get("cushion") and d.get("pocket") == e.get("pocket"):
+                hit = k
+                break
+        if hit is None:
+            missed.append(e)
+        else:
+            used.add(hit)
+    invented = [d for k, d in enumerate(events) if d["type"] in SCORED and k not in used]
+    return len(used), missed, invented
+
+
+def _isolated(e, truth_events, fps):
+    """True when no other contact of the same ball lies within 1.6 frames (two contacts closer
+    than that leave no sample between them to tell them apart) and the contact changes a
+    velocity by at least 0.15 m/s (7.5 mm per frame at 20 fps, a few noise sigmas)."""
+    if e.get("dv_m_s", 1.0) < 0.15:
+        return False
+    return not any(o is not e and o["type"] in SCORED + ("strike",) and set(o["balls"]) & set(e["balls"])
+                   and abs(o["t_s"] - e["t_s"]) * fps < 1.6 for o in truth_events)
+
+
+def _pot_shot(noise_px=0.4, seed=1):
+    mod = modality_preset("blackball")
+    placed = {"white": (500.0, 400.0), "red_1": (1300.0, 300.0), "yellow_1": (900.0, 800.0)}
+    d = aim(placed["white"], placed["red_1"], (1854.0, 0.0), 28.5)
+    shot, truth = make_shot(mod, placed, "white", tuple(d * 2500.0), roll_ratio=0.3, noise_px=noise_px,
+                            outlier_rate=0.02 if noise_px else 0.0, seed=seed)
+    return mod, placed, shot, truth
+
+
+def test_pot_shot_events_figures_and_format():
+    mod, placed, shot, truth = _pot_shot()
+    smoothed, events, summary = analyse_shot(shot, mod)
+    found, missed, invented = _match(truth["events"], events)
+    assert not invented
+    assert all(not _isolated(e, truth["events"], shot.fps) for e in missed), missed
+    kinds = [e["type"] for e in events]
+    assert kinds[0] == "strike" and events[0]["balls"] == ["white"] and abs(events[0]["frame"] - 6) <= 1
+    pot = next(e for e in events if e["type"] == "pot")
+    assert pot["balls"] == ["red_1"] and pot["pocket"] == 1
+    assert summary["cue_ball"] == "white"
+    fc = summary["first_contact"]
+    assert fc["ball"] == "red_1"
+    # Ghost-ball geometry: the cue travels to the ghost, the object leaves along ghost -> object.
+    obj = np.array(placed["red_1"])
+    ghost = obj - 57.0 * (np.array([1854.0, 0.0]) - obj) / np.linalg.norm(np.array([1854.0, 0.0]) - obj)
+    u, v = ghost - np.array(placed["white"]), obj - ghost
+    cut = np.degrees(np.arccos(u @ v / np.linalg.norm(u) / np.linalg.norm(v)))
+    assert fc["cut_angle_deg"] == pytest.approx(cut, abs=3.0)
+    assert summary["potted"] == [{"ball": "red_1", "pocket": 1, "frame": pot["frame"]}]
+    assert summary["fouls"] == []
+    white = summary["balls"]["white"]
+    assert white["initial_speed_m_s"] == pytest.approx(2.5, rel=0.05)
+    assert white["distance_mm"] == pytest.approx(truth["balls"]["white"]["distance_mm"], rel=0.02)
+    assert white["cushions"] == sum(1 for e in truth["events"] if e["type"] == "cushion" and e["balls"] == ["white"])
+    assert summary["balls"]["yellow_1"]["moved"] is False
+    assert len(summary["cue_path_after_contact_mm"]) >= 3
+    for e in events:
+        assert {"type", "frame", "balls", "x_mm", "y_mm"} <= set(e)
+        assert ("pocket" in e) == (e["type"] == "pot") and ("cushion" in e) == (e["type"] == "cushion")
+    json.dumps({"events": events, "summary": summary})
+    assert smoothed.n_frames == shot.n_frames and [b.id for b in smoothed.balls] == [b.id for b in shot.balls]
+
+
+def test_smoothing_locks_still_balls_and_keeps_px_and_mm_together():
+    mod, placed, shot, truth = _pot_shot(seed=2)
+    smoothed, events, summary = analyse_shot(shot, mod)
+    geom = truth["geom"]
+    still = smoothed.ball("yellow_1")
+    assert np.max(np.abs(np.diff(still.xy_px, axis=0))) < 0.1
+    assert np.linalg.norm(still.xy_mm[0] - placed["yellow_1"]) < 1.0
+    white, raw = smoothed.ball("white"), shot.ball("white")
+    before = white.frames < 5
+    assert np.max(np.abs(np.diff(white.xy_px[before], axis=0))) < 0.1
+    on = ~white.potted
+    assert np.max(np.linalg.norm(geom.px_to_mm(white.xy_px[on]) - white.xy_mm[on], axis=1)) < 0.5
+    # Smoothing reduces the error to the truth on the moving ball too (no lag at the events).
+    clean = make_shot(mod, placed, "white", tuple(aim(placed["white"], placed["red_1"], (1854.0, 0.0), 28.5) * 2500.0),
+                      roll_ratio=0.3, seed=2)[0].ball("white")
+    err_raw = np.linalg.norm(raw.xy_mm - clean.xy_mm, axis=1)
+    err_fit = np.linalg.norm(white.xy_mm - clean.xy_mm, axis=1)
+    assert np.median(err_fit) < 0.6 * np.median(err_raw)
+    assert np.percentile(err_fit, 95) < 6.0
+
+
+def test_cue_ball_in_off_and_no_ball_hit_are_fouls():
+    mod = modality_preset("blackball")
+    placed = {"white": (1500.0, 600.0), "red_2": (400.0, 300.0)}
+    d = np.array([1854.0, 935.0]) - np.array(placed["white"])
+    shot, truth = make_shot(mod, placed, "white", tuple(d / np.linalg.norm(d) * 1500.0), roll_ratio=1.0, noise_px=0.4,
+                            outlier_rate=0.02, seed=3)
+    _, events, summary = analyse_shot(shot, mod)
+    assert [e["type"] for e in events if e["type"] != "rest"] == ["strike", "pot"]
+    assert events[-1]["pocket"] == 2
+    assert set(summary["fouls"]) == {"cue_ball_potted", "no_ball_hit"}
+    assert summary["first_contact"] is None
+
+
+def _three_cushion(n_cushions_before_red: int, seed: int):
+    """White hits yellow, then goes round the table; red is put on its path after the given
+    number of white cushions (so the truth three-cushion count is known by construction)."""
+    mod = modality_preset("carom")
+    placed = {"white": (350.0, 220.0), "yellow": (900.0, 420.0)}
+    vel = aim(placed["white"], placed["yellow"], (900.0, 935.0), 28.5) * 4000.0
+    sub = mod.with_changes(balls=(mod.ball("white"), mod.ball("yellow")), min_balls=1)
+    sim = simulate(sub, np.array([placed["white"], placed["yellow"]]), np.array([vel, [0.0, 0.0]]), np.array([0.3 * vel, [0.0, 0.0]]))
+    hits = [e[1] for e in sim["events"] if e[0] == "cushion" and e[2] == 0]
+    t_place = 0.5 * (hits[n_cushions_before_red - 1] + hits[n_cushions_before_red])
+    k = int(np.searchsorted(sim["t"], t_place))
+    placed["red"] = tuple(sim["pos"][k, 0] + 0.7 * 28.5 * np.array([1.0, -1.0]) / np.sqrt(2.0))
+    shot, truth = make_shot(mod, placed, "white", tuple(vel), roll_ratio=0.3, noise_px=0.4, outlier_rate=0.02, seed=seed)
+    return mod, shot, truth
+
+
+@pytest.mark.parametrize("before_red", [2, 3, 4])
+def test_three_cushion_count_and_point(before_red):
+    mod, shot, truth = _three_cushion(before_red, seed=10 + before_red)
+    tev = truth["events"]
+    assert [e["balls"] for e in tev if e["type"] == "collision"][:2] == [["white", "yellow"], ["white", "red"]]
+    t_red = next(e["t_s"] for e in tev if e["type"] == "collision" and set(e["balls"]) == {"white", "red"})
+    truth_count = sum(1 for e in tev if e["type"] == "cushion" and e["balls"] == ["white"] and e["t_s"] < t_red)
+    assert truth_count == before_red   # the construction worked
+    _, events, summary = analyse_shot(shot, mod)
+    carom = summary["carom"]
+    assert carom["first_object"] == "yellow" and carom["second_object"] == "red"
+    assert carom["cushions_before_second"] == truth_count
+    assert carom["point_made"] is (truth_count >= 3)
+    assert carom["both_balls_hit"] is True
+
+
+def _random_shot(name, seed, noise_px=0.4):
+    mod = modality_preset(name)
+    rng = np.random.default_rng(seed)
+    L, W = mod.table.length_mm, mod.table.width_mm
+    r = mod.balls[0].radius_mm
+    others = [b.id for b in mod.balls if b.id != "white"]
+    chosen = ["white"] + list(rng.choice(others, size=min(4, len(others)), replace=False))
+    placed = {}
+    for bid in chosen:
+        while bid not in placed:
+            p = rng.uniform([r + 5, r + 5], [L - r - 5, W - r - 5])
+            if all(np.linalg.norm(p - np.array(q)) > 2 * r + 5 for q in placed.values()):
+                placed[str(bid)] = tuple(p)
+    d = np.array(placed[str(chosen[1])]) - np.array(placed["white"])
+    ang = rng.uniform(-0.5, 0.5)
+    d = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]]) @ (d / np.linalg.norm(d))
+    shot, truth = make_shot(mod, placed, "white", tuple(d * rng.uniform(800, 4000)), roll_ratio=rng.uniform(-0.5, 1.0),
+                            noise_px=noise_px, outlier_rate=0.02 if noise_px else 0.0, seed=seed)
+    return mod, shot, truth
+
+
+def test_random_shots_events_speeds_distances():
+    """Many shots of all three games with tracker-like noise (0.4 px, 2 % outliers of 1-2 px)."""
+    found = missed_isolated = missed_close = 0
+    frame_err, dist_err = [], []
+    for name, seeds in (("blackball", range(0, 7)), ("carom", range(20, 24)), ("snooker", range(40, 43))):
+        for seed in seeds:
+            mod, shot, truth = _random_shot(name, seed)
+            smoothed, events, summary = analyse_shot(shot, mod)
+            f, missed, invented = _match(truth["events"], events)
+            assert not invented, (name, seed, invented)
+            found += f
+            for e in missed:
+                if _isolated(e, truth["events"], shot.fps):
+                    missed_isolated += 1
+                else:
+                    missed_close += 1
+            for bid, tb in truth["balls"].items():
+                sb = summary["balls"][bid]
+                if tb["distance_mm"] == 0.0:
+                    # Never moved: no event of any kind, and locked in place.
+                    assert not any(bid in e["balls"] for e in events), (name, seed, bid)
+                    assert np.max(np.abs(np.diff(smoothed.ball(bid).xy_px, axis=0))) < 0.1
+                    continue
+                if tb["distance_mm"] > 50.0:
+                    dist_err.append(abs(sb["distance_mm"] - tb["distance_mm"]) / tb["distance_mm"])
+                near = [e["t_s"] * shot.fps for e in truth["events"] if bid in e["balls"]]
+                for fr, v in sb.get("speed_m_s", []):
+                    tv = tb["speed_m_s"][fr]
+                    if tv > 0.1 and all(abs(fr - x) > 1.5 for x in near):
+                        frame_err.append(abs(v - tv) / tv)
+    total = found + missed_isolated + missed_close
+    assert missed_isolated <= 0.02 * total, (found, missed_isolated, missed_close)
+    assert found >= 0.88 * total, (found, missed_isolated, missed_close)
+    assert np.median(frame_err) < 0.01 and np.percentile(frame_err, 90) < 0.05
+    assert np.mean(np.asarray(dist_err) <= 0.02) >= 0.9
+
+
+def test_shot_already_moving_at_its_first_frame_gets_an_inferred_strike():
+    mod, placed, shot, truth = _pot_shot(seed=4)
+    for b in shot.balls:
+        keep = b.frames >= 8
+        for name in ("frames", "xy_px", "xy_mm", "z_mm", "potted"):
+            setattr(b, name, getattr(b, name)[keep])
+    _, events, summary = analyse_shot(shot, mod)
+    assert events[0]["type"] == "strike" and events[0]["inferred"] is True and events[0]["frame"] == 8
+    assert summary["cue_ball"] == "white"
+
+
+def test_bad_input_is_named():
+    mod, placed, shot, truth = _pot_shot(seed=5)
+    with pytest.raises(ValueError, match="fps"):
+        analyse_shot(shot, mod, fps=0.0)
+    with pytest.raises(ValueError, match="'red_1'.*carom"):
+        analyse_shot(shot, modality_preset("carom"))
+    shot.balls[0].frames = shot.balls[0].frames[::-1].copy()
+    with pytest.raises(ValueError, match="increasing"):
+        analyse_shot(shot, mod)
