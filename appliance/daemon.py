@@ -272,6 +272,9 @@ class Daemon:
         self.ended = True
         if self.loop is not None:
             self.loop.end_now("end_of_stream")
+        # Nothing more will come: let the last shot be stored before saying the box is idle.
+        self._wait_tracker_idle(120.0, stoppable=True)
+        self._drain_results()
         self.status.update(camera_connected=False, state="idle")
         self.notifier.status(f"source {self.url} ended; serving {self.http_url or '(no HTTP)'}")
         log.info("source %s ended", self.url)
@@ -351,12 +354,19 @@ class Daemon:
         if refind:
             self.loop.invalidate_table(refind=True)
 
-    def _wait_tracker_idle(self, timeout_s: float) -> bool:
+    def _wait_tracker_idle(self, timeout_s: float, stoppable: bool = False) -> bool:
+        """Wait until the tracking and finisher threads have nothing left (seen idle twice in a
+        row: a message just taken off the ring is not marked busy yet)."""
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self.tracker.idle or not self.tracker.is_alive():
+        seen = 0
+        while time.monotonic() < deadline and not (stoppable and self._stop.is_set()):
+            if not self.tracker.is_alive():
                 return True
-            time.sleep(0.02)
+            seen = seen + 1 if self.tracker.idle else 0
+            if seen >= 3:
+                return True
+            self._watchdog(time.monotonic())
+            time.sleep(0.03)
         return False
 
     def _shutdown(self) -> None:
