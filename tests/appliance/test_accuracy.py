@@ -16,8 +16,8 @@ pytest.importorskip("molt_core.sim")
 from appliance.accuracy import format_table, meets_targets, run_accuracy, summarise  # noqa: E402
 
 BASELINE = Path(__file__).resolve().parents[1] / "baselines" / "accuracy.json"
-# The shortest clip of each modality among the baseline's seeds keeps this test quick.
-GATE = (("carom", 0), ("blackball", 0), ("snooker", 1))
+# One clip per modality, other seeds than the bench gate (tests/baselines/bench.json) uses.
+GATE = (("carom", 2), ("blackball", 2), ("snooker", 0))
 # How far a figure may fall below its baseline (float differences across platforms, not more).
 TOLERANCE = {"idf1": 0.02, "mota": 0.02, "jaccard": 0.03, "motp_px": 0.15}
 
