@@ -168,3 +168,19 @@ def test_latency_function_for_the_bench():
     assert out["shots_stored"] >= 1 and len(out["latencies_s"]) == out["shots_stored"]
     assert out["max_latency_s"] >= 0 and out["frames_captured"] == len(script)
     assert out["frames_dropped"] >= 0
+
+
+def test_the_serial_panel_is_started_and_stopped(tmp_path):
+    script, _ = session_script(shots=0, still=150)
+    cfg = make_config(tmp_path, panel={"port": "loop://"})
+    d = Daemon(cfg, notifier=Notifier(""), open_source=lambda url, rt: ScriptSource(script, pace_s=0.01),
+               make_pipeline=FakePipeline, exit_at_end=True, install_signals=False, http_port=0)
+    t, result = run_in_thread(d)
+    try:
+        assert wait_for(lambda: d.panel is not None and d.ready, 20)
+        thread = d.panel._thread
+        assert thread is not None and thread.is_alive()
+    finally:
+        t.join(60)
+    assert result == [0]
+    assert not thread.is_alive()
