@@ -22,12 +22,10 @@ Metadata keys: ``id``, ``created_at`` (ISO 8601 UTC), ``modality``, ``n_balls``,
 Thread-safe: the daemon saves from its thread while the HTTP app reads. Files are written outside
 the lock, so readers never wait behind an fsync.
 """
-import datetime as _dt
 import errno
 import json
 import logging
 import os
-import re
 import secrets
 import shutil
 import threading
@@ -36,18 +34,15 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Set
 
 from appliance.errors import MoltError
+from appliance.store_files import (FILES, META, PNG_SIGNATURE, SHOT_ID_RE, fsync_dir, id_base, id_time,
+                                   pid_alive, shot_metadata, utc_iso, valid_shot_id, write_file_durably)
 from appliance.store_index import IndexUnusable, ShotIndex
 from molt_core.shot import SCHEMA, ShotFormatError, shot_from_dict
 
 log = logging.getLogger(__name__)
 
-FILES = ("shot.json", "shot.x3d", "thumbnail.png")
-META = "meta.json"
 INDEX_NAME = "index.sqlite"
-SHOT_ID_RE = re.compile(r"^[0-9]{8}-[0-9]{6}-[0-9]{3}(?:-[0-9]{1,4})?$")
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 MAX_LIST_LIMIT = 500
-_SUMMARY_MAX_CHARS = 4096
 _FOLDER_OVERHEAD_BYTES = 4 * 4096  # directory entries and partial blocks, for the free-space check
 
 
@@ -57,71 +52,6 @@ class StoreError(MoltError):
 
 class StoreFullError(StoreError):
     """Not enough disk: the shot was not stored, nothing stored before it was harmed."""
-
-
-def valid_shot_id(shot_id: Any) -> bool:
-    """True when ``shot_id`` has the store's id form (so it can never name a path outside)."""
-    return isinstance(shot_id, str) and SHOT_ID_RE.match(shot_id) is not None
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(str(path), os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def write_file_durably(path: Path, data: bytes) -> None:
-    """Write ``data`` to a new file at ``path`` and fsync it (the store's one writer)."""
-    with open(str(path), "xb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-def _utc_iso(t: float) -> str:
-    d = _dt.datetime.fromtimestamp(t, tz=_dt.timezone.utc)
-    return d.strftime("%Y-%m-%dT%H:%M:%S.") + f"{d.microsecond // 1000:03d}Z"
-
-
-def _id_base(t: float) -> str:
-    d = _dt.datetime.fromtimestamp(t, tz=_dt.timezone.utc)
-    return d.strftime("%Y%m%d-%H%M%S-") + f"{d.microsecond // 1000:03d}"
-
-
-def _id_time(shot_id: str) -> float:
-    d = _dt.datetime.strptime(shot_id[:19], "%Y%m%d-%H%M%S-%f").replace(tzinfo=_dt.timezone.utc)
-    return d.timestamp()
-
-
-def shot_metadata(shot_dict: Dict[str, Any]) -> Dict[str, Any]:
-    """The listing fields of a molt-shot/1 dict (everything but id, created_at, pinned, bytes)."""
-    balls = shot_dict.get("balls") or []
-    n_potted = sum(1 for b in balls if any(p.get("state") == "potted" for p in b.get("track", ())))
-    frames = [p["frame"] for b in balls for p in b.get("track", ()) if "frame" in p]
-    fps = float(shot_dict.get("fps") or 0.0)
-    start = shot_dict.get("start_frame", min(frames) if frames else None)
-    end = shot_dict.get("end_frame", max(frames) if frames else None)
-    if start is not None and end is not None and fps > 0:
-        duration = (int(end) - int(start)) / fps
-    elif fps > 0:
-        duration = int(shot_dict.get("n_frames") or 0) / fps
-    else:
-        duration = None
-    meta: Dict[str, Any] = {
-        "modality": shot_dict.get("modality"), "n_balls": len(balls), "n_potted": int(n_potted),
-        "start_frame": None if start is None else int(start), "end_frame": None if end is None else int(end),
-        "duration_s": None if duration is None else round(float(duration), 3),
-        "fps": fps, "n_frames": int(shot_dict.get("n_frames") or 0),
-    }
-    summary = shot_dict.get("summary")
-    if isinstance(summary, dict) and len(json.dumps(summary)) <= _SUMMARY_MAX_CHARS:
-        meta["summary"] = summary
-    for key in ("wall_start", "wall_end", "started_at", "ended_at"):
-        if key in shot_dict and isinstance(shot_dict[key], (str, int, float)):
-            meta[key] = shot_dict[key]
-    return meta
 
 
 class ShotStore:
@@ -150,6 +80,7 @@ class ShotStore:
         self.tmp_dir = self.root / "tmp"
         self._lock = threading.RLock()
         self._reserved: Set[str] = set()
+        self._trash: List[Path] = []  # renamed-away shot folders, removed outside the lock
         self._bad: Dict[str, float] = {}  # folder id -> mtime when found unreadable
         try:
             self.shots_dir.mkdir(parents=True, exist_ok=True)
@@ -180,7 +111,7 @@ class ShotStore:
             parts = p.name.split(".")
             if len(parts) >= 3 and parts[-2].isdigit():
                 pid = int(parts[-2])
-            if pid is not None and pid != os.getpid() and _pid_alive(pid):
+            if pid is not None and pid != os.getpid() and pid_alive(pid):
                 continue
             log.warning("removing unfinished shot folder %s (left by an interrupted save or delete)", p)
             shutil.rmtree(str(p), ignore_errors=True)
@@ -256,7 +187,7 @@ class ShotStore:
             meta = None
         if meta is None:
             log.warning("shot folder %s: meta.json missing or corrupt, rebuilt from shot.json", folder)
-            meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=_utc_iso(_id_time(shot_id)),
+            meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=utc_iso(id_time(shot_id)),
                         pinned=False)
             meta["bytes"] = self._folder_bytes(folder, extra=len(json.dumps(meta)) + 32)
             try:
@@ -278,7 +209,7 @@ class ShotStore:
 
     # -- saving -----------------------------------------------------------------------------
     def _new_id(self, t: float) -> str:
-        base = _id_base(t)
+        base = id_base(t)
         taken = self._reserved
         candidate, n = base, 0
         while candidate in taken or (self.shots_dir / candidate).exists():
@@ -339,7 +270,7 @@ class ShotStore:
             shot_id = self._new_id(t)
             self._reserved.add(shot_id)
         try:
-            meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=_utc_iso(t), pinned=False)
+            meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=utc_iso(t), pinned=False)
             meta_len = len(json.dumps(meta, sort_keys=True, indent=1)) + 32
             meta["bytes"] = int(sum(len(b) for b in blobs.values()) + meta_len)
             blobs[META] = json.dumps(meta, sort_keys=True, indent=1).encode("utf-8")
@@ -351,7 +282,7 @@ class ShotStore:
                 tmp.mkdir()
                 for name in ("shot.json", "shot.x3d", "thumbnail.png", META):
                     write_file_durably(tmp / name, blobs[name])
-                _fsync_dir(tmp)
+                fsync_dir(tmp)
             except OSError as exc:
                 shutil.rmtree(str(tmp), ignore_errors=True)
                 if exc.errno in (errno.ENOSPC, errno.EDQUOT):
@@ -361,7 +292,7 @@ class ShotStore:
             with self._lock:
                 try:
                     os.rename(str(tmp), str(self.shots_dir / shot_id))
-                    _fsync_dir(self.shots_dir)
+                    fsync_dir(self.shots_dir)
                 except OSError as exc:
                     shutil.rmtree(str(tmp), ignore_errors=True)
                     raise StoreError(f"{self.shots_dir}: cannot move shot {shot_id} in place: "
@@ -371,6 +302,7 @@ class ShotStore:
         finally:
             with self._lock:
                 self._reserved.discard(shot_id)
+            self._empty_trash()
         if self.on_saved is not None:
             try:
                 self.on_saved(dict(meta))
@@ -436,7 +368,7 @@ class ShotStore:
             tmp.unlink()
         write_file_durably(tmp, json.dumps(meta, sort_keys=True, indent=1).encode("utf-8"))
         os.replace(str(tmp), str(folder / META))
-        _fsync_dir(folder)
+        fsync_dir(folder)
 
     def pin(self, shot_id: str, pinned: bool = True) -> Dict[str, Any]:
         """Pin (keep past retention) or unpin a shot; returns its new metadata. KeyError if unknown."""
@@ -454,6 +386,7 @@ class ShotStore:
         with self._lock:
             self.get(shot_id)
             self._delete_locked(shot_id)
+        self._empty_trash()
 
     def _delete_locked(self, shot_id: str) -> None:
         folder = self.shots_dir / shot_id
@@ -461,7 +394,7 @@ class ShotStore:
         trash = self.tmp_dir / f"{shot_id}.deleted.{os.getpid()}.{secrets.token_hex(4)}"
         try:
             os.rename(str(folder), str(trash))
-            _fsync_dir(self.shots_dir)
+            fsync_dir(self.shots_dir)
         except FileNotFoundError:
             trash = None
         except OSError as exc:
@@ -469,18 +402,15 @@ class ShotStore:
         self._index.remove(shot_id)
         self._bad.pop(shot_id, None)
         if trash is not None:
-            shutil.rmtree(str(trash), ignore_errors=True)
+            self._trash.append(trash)
+
+    def _empty_trash(self) -> None:
+        """Remove deleted folders; called outside the lock so readers never wait for it."""
+        with self._lock:
+            trash, self._trash = self._trash, []
+        for path in trash:
+            shutil.rmtree(str(path), ignore_errors=True)
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-__all__ = ["ShotStore", "StoreError", "StoreFullError", "valid_shot_id", "shot_metadata", "SHOT_ID_RE",
+__all__ = ["ShotStore", "StoreError", "StoreFullError", "valid_shot_id", "shot_metadata", "SHOT_ID_RE", "MAX_LIST_LIMIT",
            "FILES", "write_file_durably"]
