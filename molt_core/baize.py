@@ -1,0 +1,505 @@
+"""Baize segmentation (paper Procedure 1): find the playing area's four corners in a frame.
+
+Colour-invariant by construction: it looks only at edges (Canny on every colour channel,
+dilated), straight lines through them (Hough), the intersections of those lines inside the
+image, and quadrilaterals of them whose shape matches the known baize size. Baize colour,
+diamonds, pockets and markers are never used.
+
+The playing area is the rectangle of the cushion noses. Around it an overhead view shows a
+family of nested, nearly parallel rectangles (the shadow line just inside the noses, the
+cushion backs, the rail edges). The rail and cushion-back rectangles are rejected by their
+aspect ratio; among the nested candidates that fit the aspect the outermost one whose sides
+are well supported by edges is the nose (the shadow line lies inside it, the cushion backs
+outside, and the cushion between them is featureless).
+
+Pixel coordinates follow ``molt_core.geometry``: (0, 0) is the centre of the top-left pixel.
+Frames are expected undistorted (see ``molt_core.lens``); with mild barrel distortion the
+corners still come out right because each side is fitted as the best straight line.
+"""
+from dataclasses import dataclass
+from typing import List, Optional, Tuple
+
+import cv2
+import numpy as np
+
+from molt_core.baize_refine import expand_over_shadow, refine_corners
+from molt_core.geometry import BaizeGeometry, order_corners
+
+__all__ = ["BaizeNotFound", "BaizeParams", "find_baize", "find_baize_candidates", "side_support"]
+
+
+class BaizeNotFound(ValueError):
+    """No quadrilateral in the frame fits the baize size; the message says what was seen."""
+
+
+@dataclass(frozen=True)
+class BaizeParams:
+    """Tuning of the segmentation. Defaults work from 640x480 to 1920x1080.
+
+    work_width_px: lines are searched on a copy scaled to this width (corners are refined
+    at full resolution). canny_low/high: Canny thresholds on each blurred colour channel.
+    aspect_tolerance: allowed relative error of the long/short side ratio.
+    scale_tolerance: allowed relative error of px/mm when ``expected_px_per_mm`` is given.
+    min_support: least mean fraction of the sides covered by edges; min_side_support: the
+    least for any one side.
+    scale_sigma: how fast the score falls with the relative scale error (expected scale given).
+    shadow_band_frac: widest shadow band (fraction of the short side) that a side is moved
+    across, outwards, to reach the cushion nose (0 disables it).
+    """
+
+    work_width_px: int = 640
+    canny_low: float = 20.0
+    canny_high: float = 50.0
+    max_lines: int = 48
+    family_tolerance_deg: float = 12.0
+    aspect_tolerance: float = 0.035
+    scale_tolerance: float = 0.25
+    min_short_side_frac: float = 0.2
+    min_support: float = 0.5
+    nest_support_ratio: float = 0.8
+    line_support_ratio: float = 0.5
+    scale_sigma: float = 0.1
+    min_side_support: float = 0.35
+    max_side_angle_deg: float = 2.0
+    max_corner_deviation_deg: float = 2.5
+    shadow_band_frac: float = 0.0
+
+    def __post_init__(self) -> None:
+        checks = (("work_width_px", self.work_width_px, 160, 4096), ("canny_low", self.canny_low, 1.0, 500.0),
+                  ("canny_high", self.canny_high, 1.0, 1000.0), ("max_lines", self.max_lines, 8, 200),
+                  ("family_tolerance_deg", self.family_tolerance_deg, 1.0, 30.0),
+                  ("aspect_tolerance", self.aspect_tolerance, 0.005, 0.3), ("scale_tolerance", self.scale_tolerance, 0.01, 1.0),
+                  ("min_short_side_frac", self.min_short_side_frac, 0.01, 1.0), ("min_support", self.min_support, 0.0, 1.0),
+                  ("nest_support_ratio", self.nest_support_ratio, 0.0, 1.0),
+                  ("line_support_ratio", self.line_support_ratio, 0.0, 1.0),
+                  ("scale_sigma", self.scale_sigma, 0.01, 1.0), ("min_side_support", self.min_side_support, 0.0, 1.0), ("max_side_angle_deg", self.max_side_angle_deg, 0.1, 20.0),
+                  ("max_corner_deviation_deg", self.max_corner_deviation_deg, 0.1, 20.0), ("shadow_band_frac", self.shadow_band_frac, 0.0, 0.1))
+        for name, value, lo, hi in checks:
+            if not (lo <= value <= hi):
+                raise ValueError(f"BaizeParams.{name}={value} must be in [{lo}, {hi}]")
+        if self.canny_low > self.canny_high:
+            raise ValueError(f"BaizeParams.canny_low={self.canny_low} must not exceed canny_high={self.canny_high}")
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    corners: np.ndarray  # (4, 2) float64, work-image pixels, ordered clockwise from top-left
+    aspect_error: float  # |log(aspect / expected)|
+    support: float       # mean over the sides of the edge-covered fraction, in [0, 1]
+    area: float
+    scale_error: float = 0.0  # |log(px_per_mm / expected)|, 0 when no scale is expected
+    symmetry: float = 0.0     # distance of the pairs' midpoints from the midlines, in tolerances
+
+
+def _check_frame(frame_bgr: np.ndarray) -> None:
+    if not isinstance(frame_bgr, np.ndarray) or frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
+        shape = getattr(frame_bgr, "shape", None)
+        raise ValueError(f"frame_bgr must be an (h, w, 3) uint8 BGR array, got shape {shape}")
+    if frame_bgr.dtype != np.uint8:
+        raise ValueError(f"frame_bgr must be uint8, got {frame_bgr.dtype}")
+    h, w = frame_bgr.shape[:2]
+    if h < 48 or w < 64:
+        raise ValueError(f"frame_bgr is {w}x{h} px: too small to find a baize (need at least 64x48)")
+
+
+def _check_size(size_mm: Tuple[float, float]) -> Tuple[float, float]:
+    try:
+        length, width = (float(v) for v in size_mm)
+    except (TypeError, ValueError):
+        raise ValueError(f"size_mm must be (length_mm, width_mm), got {size_mm!r}") from None
+    if not (width > 0.0 and length >= width):
+        raise ValueError(f"size_mm={size_mm!r}: need length_mm >= width_mm > 0")
+    return length, width
+
+
+def edge_map(frame_bgr: np.ndarray, low: float, high: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Edges of a BGR frame and their gradient directions.
+
+    Returns (edges, angle): (h, w) uint8, 255 on edges (Canny on each blurred colour channel,
+    OR-ed), and (h, w) float32 gradient direction in radians, taken from the channel with the
+    strongest Sobel gradient at each pixel. Using every channel keeps the method independent
+    of the baize colour: a red rail on a green cloth and a grey cushion on a blue cloth both
+    give an edge in some channel.
+    """
+    blurred = cv2.GaussianBlur(frame_bgr, (5, 5), 0)
+    edges = np.zeros(frame_bgr.shape[:2], np.uint8)
+    best = np.full(frame_bgr.shape[:2], -1.0, np.float32)
+    angle = np.zeros(frame_bgr.shape[:2], np.float32)
+    for channel in cv2.split(blurred):
+        edges |= cv2.Canny(channel, low, high, L2gradient=True)
+        gx = cv2.Sobel(channel, cv2.CV_32F, 1, 0, ksize=3)
+        gy = cv2.Sobel(channel, cv2.CV_32F, 0, 1, ksize=3)
+        mag = gx * gx + gy * gy
+        better = mag > best
+        best = np.where(better, mag, best)
+        angle = np.where(better, np.arctan2(gy, gx), angle)
+    return edges, angle
+
+
+def _oriented(edges: np.ndarray, angle: np.ndarray, theta: float, tol_deg: float = 15.0,
+              dilate: bool = True) -> np.ndarray:
+    """(h, w) uint8 map (dilated 3x3 unless told not to) of the edges whose gradient lies
+    within tol_deg of the normal direction theta (either sign)."""
+    d = np.abs(np.mod(angle - theta + np.pi / 2.0, np.pi) - np.pi / 2.0)
+    m = np.where((edges > 0) & (d <= np.deg2rad(tol_deg)), 255, 0).astype(np.uint8)
+    return cv2.dilate(m, np.ones((3, 3), np.uint8)) if dilate else m
+
+
+def _refit_lines(lines: np.ndarray, edges_oriented: np.ndarray, band_px: float = 2.0) -> np.ndarray:
+    """Least-squares refit of each (rho, theta, votes) line on the thin oriented edge pixels
+    within ``band_px`` of it; lines with too few such pixels are returned unchanged."""
+    ys, xs = np.nonzero(edges_oriented)
+    pts = np.column_stack([xs, ys]).astype(np.float64)
+    out = lines.copy()
+    for k, (rho, theta, votes) in enumerate(lines):
+        n = np.array([np.cos(theta), np.sin(theta)])
+        sel = np.abs(pts @ n - rho) <= band_px
+        for _ in range(2):
+            if np.count_nonzero(sel) < 20:
+                break
+            q = pts[sel]
+            c = q.mean(axis=0)
+            _, _, vt = np.linalg.svd(q - c, full_matrices=False)
+            n_new = np.array([-vt[0, 1], vt[0, 0]])
+            if n_new @ n < 0:
+                n_new = -n_new
+            n = n_new
+            rho = float(c @ n)
+            sel = np.abs(pts @ n - rho) <= 1.0
+        out[k, 0], out[k, 1] = rho, float(np.arctan2(n[1], n[0]))
+    return out
+
+
+def _line_support(oriented: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """(N,) number of 1 px steps along each line, inside the image, that lie on an oriented edge."""
+    h, w = oriented.shape
+    out = np.zeros(len(lines))
+    n_steps = int(np.hypot(w, h)) + 1
+    t = np.arange(-n_steps / 2.0, n_steps / 2.0)
+    for k, (rho, theta, _) in enumerate(lines):
+        c, s_ = np.cos(theta), np.sin(theta)
+        x = rho * c - t * s_
+        y = rho * s_ + t * c
+        ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+        xi, yi = np.round(x[ok]).astype(int), np.round(y[ok]).astype(int)
+        out[k] = float(np.count_nonzero(oriented[yi, xi]))
+    return out
+
+
+def _strong_lines(edges_dilated: np.ndarray, max_lines: int) -> np.ndarray:
+    """(N, 3) float64 rows (rho, theta, votes) of distinct straight lines, strongest first.
+
+    Near-duplicates (the dilated edge of one border gives a bundle of Hough peaks) are
+    suppressed by comparing direction and position at the image centre.
+    """
+    h, w = edges_dilated.shape
+    threshold = max(20, int(0.2 * min(h, w)))
+    lines = cv2.HoughLinesWithAccumulator(edges_dilated, 1, np.pi / 720.0, threshold)
+    if lines is None or len(lines) == 0:
+        return np.zeros((0, 3))
+    lines = lines.reshape(-1, 3).astype(np.float64)
+    lines = lines[np.argsort(-lines[:, 2], kind="stable")][:800]
+    normals = np.column_stack([np.cos(lines[:, 1]), np.sin(lines[:, 1])])
+    centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+    dist = normals @ centre - lines[:, 0]  # signed distance of the centre from each line
+    cos_tol = np.cos(np.deg2rad(2.0))
+    kept: List[int] = []
+    for k in range(len(lines)):
+        duplicate = False
+        for j in kept:
+            c = float(normals[k] @ normals[j])
+            if abs(c) >= cos_tol and abs(dist[k] - np.sign(c) * dist[j]) < 3.0:
+                duplicate = True
+                break
+        if not duplicate:
+            kept.append(k)
+            if len(kept) >= max_lines:
+                break
+    return lines[kept]
+
+
+def _families(lines: np.ndarray, tol_deg: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Split lines into two roughly perpendicular families around the dominant direction."""
+    ang = np.mod(lines[:, 1], np.pi / 2.0)
+    bins = np.linspace(0.0, np.pi / 2.0, 91)
+    hist, _ = np.histogram(ang, bins=bins, weights=lines[:, 2])
+    hist = hist + np.roll(hist, 1) + np.roll(hist, -1)  # circular smoothing (period pi/2)
+    theta0 = (bins[int(np.argmax(hist))] + bins[1] / 2.0)
+    tol = np.deg2rad(tol_deg)
+
+    def near(t: float) -> np.ndarray:
+        d = np.abs(np.mod(lines[:, 1] - t + np.pi / 2.0, np.pi) - np.pi / 2.0)
+        return np.nonzero(d <= tol)[0]
+
+    return near(theta0), near(theta0 + np.pi / 2.0)
+
+
+def _intersections(la: np.ndarray, lb: np.ndarray) -> np.ndarray:
+    """(len(la), len(lb), 2) intersection points of (rho, theta) lines; NaN where parallel."""
+    ca, sa = np.cos(la[:, 1])[:, None], np.sin(la[:, 1])[:, None]
+    cb, sb = np.cos(lb[:, 1])[None, :], np.sin(lb[:, 1])[None, :]
+    det = ca * sb - sa * cb
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = (la[:, 0][:, None] * sb - lb[:, 0][None, :] * sa) / det
+        y = (ca * lb[:, 0][None, :] - cb * la[:, 0][:, None]) / det
+    out = np.stack([x, y], axis=-1)
+    out[np.abs(det) < 1e-6] = np.nan
+    return out
+
+
+def side_support(oriented: np.ndarray, p0: np.ndarray, p1: np.ndarray, step_px: float = 1.0) -> float:
+    """Fraction in [0, 1] of points along the segment p0-p1 (pixels) that lie on an edge of ``oriented``."""
+    h, w = oriented.shape
+    n = max(2, int(np.hypot(*(p1 - p0)) / step_px))
+    t = (np.arange(n) + 0.5) / n
+    pts = p0[None, :] + t[:, None] * (p1 - p0)[None, :]
+    xi = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
+    yi = np.clip(np.round(pts[:, 1]).astype(int), 0, h - 1)
+    return float(np.mean(oriented[yi, xi] > 0))
+
+
+def _offsets(lines: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Signed distance (px) from ``centre`` to each (rho, theta) line, along a common normal.
+
+    Lines of one family have normals within a few degrees of each other; the sign is made
+    consistent by flipping normals that point against the first one.
+    """
+    n = np.column_stack([np.cos(lines[:, 1]), np.sin(lines[:, 1])])
+    rho = lines[:, 0].copy()
+    flip = n @ n[0] < 0.0
+    n[flip] *= -1.0
+    rho[flip] *= -1.0
+    return rho - n @ centre
+
+
+def _symmetric_pairs(lines: np.ndarray, centre: np.ndarray, min_gap_px: float,
+                     tol_px: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Index pairs (K, 2) of lines placed symmetrically about a midline, and their deviation.
+
+    A table is symmetric: its rail edges, cushion backs, cushion noses and shadow lines come
+    in pairs about one midline, while a mix (one side's nose with the other side's shadow
+    line) is off it by half the distance between the two. Midlines are the modes of the
+    support-weighted density of pair midpoints: the strongest, and any other shared by at
+    least two pairs (a painted line and the frame border make one; the quadrilateral tests
+    reject it). Returns pairs within 2.5 tol_px of a midline and their deviation (K,) px.
+    """
+    empty = (np.zeros((0, 2), int), np.zeros(0))
+    if len(lines) < 2:
+        return empty
+    off = _offsets(lines, centre)
+    i, j = np.triu_indices(len(lines), 1)
+    keep = np.abs(off[i] - off[j]) >= min_gap_px
+    i, j = i[keep], j[keep]
+    if len(i) == 0:
+        return empty
+    mid = (off[i] + off[j]) / 2.0
+    weight = np.minimum(lines[i, 2], lines[j, 2]) ** 2
+    step = tol_px / 4.0
+    grid = np.arange(mid.min() - 3 * tol_px, mid.max() + 3 * tol_px + step, step)
+    density = (weight[None, :] * np.exp(-0.5 * ((grid[:, None] - mid[None, :]) / tol_px) ** 2)).sum(axis=1)
+    dev = np.full(len(i), np.inf)
+    top = float(density.max())
+    for rank in range(6):
+        k = int(np.argmax(density))
+        if density[k] <= 0.25 * top:
+            break
+        d = np.abs(mid - grid[k])
+        near = d <= tol_px
+        # Nested pairs share no line; pairs of one line with two near-copies of another do.
+        distinct = len(set(i[near].tolist()) | set(j[near].tolist())) >= 4
+        if rank == 0 or distinct:
+            dev = np.minimum(dev, d)
+        density[np.abs(grid - grid[k]) < 4.0 * tol_px] = 0.0
+    sel = dev <= 2.5 * tol_px
+    return np.column_stack([i[sel], j[sel]]), dev[sel]
+
+
+def _quad_candidates(lines: np.ndarray, fam_a: np.ndarray, fam_b: np.ndarray, shape: Tuple[int, int],
+                     expected_aspect: float, size_mm: Tuple[float, float], expected_px_per_mm: Optional[float],
+                     params: BaizeParams) -> Tuple[np.ndarray, np.ndarray]:
+    """All quadrilaterals from a symmetric pair of lines of each family that pass the shape tests.
+
+    Returns corners (M, 4, 2) in the order P(a1,b1), P(a1,b2), P(a2,b2), P(a2,b1), the
+    aspect errors (M,) and the symmetry deviations (M,) in units of the midline tolerance.
+    """
+    h, w = shape
+    la, lb = lines[fam_a], lines[fam_b]
+    centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+    min_gap = params.min_short_side_frac * min(h, w)
+    tol = max(0.75, 0.0012 * max(h, w))
+    pa, dev_a = _symmetric_pairs(la, centre, min_gap, tol)
+    pb, dev_b = _symmetric_pairs(lb, centre, min_gap, tol)
+    if len(pa) == 0 or len(pb) == 0:
+        return np.zeros((0, 4, 2)), np.zeros(0), np.zeros(0)
+    pts = _intersections(la, lb)
+    ka, kb = np.meshgrid(np.arange(len(pa)), np.arange(len(pb)), indexing="ij")
+    ka, kb = ka.ravel(), kb.ravel()
+    A1, A2, B1, B2 = pa[ka, 0], pa[ka, 1], pb[kb, 0], pb[kb, 1]
+    symmetry = np.sqrt(dev_a[ka] ** 2 + dev_b[kb] ** 2) / tol  # in units of the tolerance
+    quads = np.stack([pts[A1, B1], pts[A1, B2], pts[A2, B2], pts[A2, B1]], axis=1)  # (M, 4, 2)
+    margin = 2.0
+    inside = np.all(np.isfinite(quads), axis=(1, 2))
+    q = np.where(np.isfinite(quads), quads, -1e9)
+    inside &= np.all((q[..., 0] >= -margin) & (q[..., 0] <= w - 1 + margin)
+                     & (q[..., 1] >= -margin) & (q[..., 1] <= h - 1 + margin), axis=1)
+    quads, symmetry = quads[inside], symmetry[inside]
+    if len(quads) == 0:
+        return np.zeros((0, 4, 2)), np.zeros(0), np.zeros(0)
+    side = np.linalg.norm(quads - np.roll(quads, -1, axis=1), axis=2)  # (M, 4): a1, b2, a2, b1
+    along_a = (side[:, 0] + side[:, 2]) / 2.0
+    along_b = (side[:, 1] + side[:, 3]) / 2.0
+    long_side = np.maximum(along_a, along_b)
+    short_side = np.minimum(along_a, along_b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        aspect = long_side / short_side
+        parallel_ok = (np.minimum(side[:, 0], side[:, 2]) / np.maximum(side[:, 0], side[:, 2]) > 0.85) & \
+                      (np.minimum(side[:, 1], side[:, 3]) / np.maximum(side[:, 1], side[:, 3]) > 0.85)
+        aspect_error = np.abs(np.log(aspect / expected_aspect))
+    # Opposite sides of a rectangle under mild perspective are nearly parallel.
+    def direction(k: int) -> np.ndarray:
+        d = np.roll(quads, -1, axis=1)[:, k] - quads[:, k]
+        return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+
+    max_sin = np.sin(np.deg2rad(params.max_side_angle_deg))
+    for k in (0, 1):
+        d1, d2 = direction(k), direction(k + 2)
+        parallel_ok &= np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) <= max_sin
+    # ... and meet at nearly right angles (a pair of lines cutting across the rail edges at a
+    # slant makes a parallelogram, not a rectangle).
+    max_cos = np.sin(np.deg2rad(params.max_corner_deviation_deg))
+    for k in range(4):
+        d1, d2 = direction(k), direction((k + 1) % 4)
+        parallel_ok &= np.abs(np.sum(d1 * d2, axis=1)) <= max_cos
+    ok = parallel_ok & (aspect_error <= params.aspect_tolerance) & (short_side >= min_gap)
+    if expected_px_per_mm is not None:
+        scale = (long_side / size_mm[0] + short_side / size_mm[1]) / 2.0
+        ok &= np.abs(np.log(scale / expected_px_per_mm)) <= params.scale_tolerance
+    # Convexity: consecutive cross products share a sign.
+    d = np.roll(quads, -1, axis=1) - quads
+    cross = d[:, :, 0] * np.roll(d, -1, axis=1)[:, :, 1] - d[:, :, 1] * np.roll(d, -1, axis=1)[:, :, 0]
+    ok &= np.all(cross > 0, axis=1) | np.all(cross < 0, axis=1)
+    return quads[ok], aspect_error[ok], symmetry[ok]
+
+
+def _contains(outer: np.ndarray, inner: np.ndarray, tol_px: float) -> bool:
+    """True when every corner of ``inner`` lies inside ``outer`` (or within tol_px of it)."""
+    poly = outer.astype(np.float32).reshape(-1, 1, 2)
+    return all(cv2.pointPolygonTest(poly, (float(x), float(y)), True) >= -tol_px for x, y in inner)
+
+
+def find_baize_candidates(frame_bgr: np.ndarray, size_mm: Tuple[float, float],
+                          expected_px_per_mm: Optional[float] = None,
+                          params: BaizeParams = BaizeParams()) -> Tuple[List[_Candidate], float, dict]:
+    """Every quadrilateral that fits the baize, scored; the frame-to-work scale; diagnostics.
+
+    Corners are in work-image pixels (the frame scaled by the returned factor). Used by
+    ``find_baize`` and by tests that inspect why a frame failed.
+    """
+    _check_frame(frame_bgr)
+    length, width = _check_size(size_mm)
+    h0, w0 = frame_bgr.shape[:2]
+    scale = min(1.0, params.work_width_px / float(w0))
+    work = frame_bgr if scale == 1.0 else cv2.resize(frame_bgr, (int(round(w0 * scale)), int(round(h0 * scale))),
+                                                     interpolation=cv2.INTER_AREA)
+    edges, angle = edge_map(work, params.canny_low, params.canny_high)
+    dilated = cv2.dilate(edges, np.ones((3, 3), np.uint8))
+    lines = _strong_lines(dilated, 4 * params.max_lines)
+    info = {"lines": int(len(lines)), "quads": 0, "scale": scale}
+    if len(lines) < 4:
+        return [], scale, info
+    fam_a, fam_b = _families(lines, params.family_tolerance_deg)
+    # Keep the lines that really run along edges of their own direction: a Hough peak that
+    # only cuts across a band of parallel edges (rails, diamonds, markers) has little support.
+    maps = []
+    for fam in (fam_a, fam_b):
+        theta = float(np.angle(np.mean(np.exp(2j * lines[fam, 1]))) / 2.0) if len(fam) else 0.0
+        oriented = _oriented(edges, angle, theta)
+        maps.append(oriented)
+        if len(fam):
+            lines[fam] = _refit_lines(lines[fam], _oriented(edges, angle, theta, dilate=False))
+            support = _line_support(oriented, lines[fam])
+            lines[fam, 2] = support  # from here on the third column is the oriented support
+            keep = support >= max(params.min_short_side_frac * min(work.shape[:2]) * params.min_support,
+                                  params.line_support_ratio * support.max())
+            rank = np.argsort(-support, kind="stable")
+            keep[rank[params.max_lines // 2:]] = False  # at most max_lines / 2 per family
+            # Refitted lines may have converged onto the same edge: keep the best-supported.
+            off = _offsets(lines[fam], np.array([(work.shape[1] - 1) / 2.0, (work.shape[0] - 1) / 2.0]))
+            for a in rank:
+                if keep[a]:
+                    same = (np.abs(off - off[a]) < 2.0) & (np.abs(np.sin(lines[fam, 1] - lines[fam[a], 1])) < np.sin(np.deg2rad(2.5)))
+                    same[a] = False
+                    keep &= ~same
+            fam[:] = np.where(keep, fam, -1)
+    fam_a, fam_b = fam_a[fam_a >= 0], fam_b[fam_b >= 0]
+    info["families"] = (int(len(fam_a)), int(len(fam_b)))
+    if len(fam_a) < 2 or len(fam_b) < 2:
+        return [], scale, info
+    epx = None if expected_px_per_mm is None else expected_px_per_mm * scale
+    quads, aspect_err, symmetry = _quad_candidates(lines, fam_a, fam_b, work.shape[:2], length / width,
+                                         (length, width), epx, params)
+    info["quads"] = int(len(quads))
+    cands = []
+    for quad, err, sym in zip(quads, aspect_err, symmetry):
+        # Sides 0 and 2 lie on family-A lines, 1 and 3 on family-B lines.
+        sup = [side_support(maps[i % 2], quad[i], quad[(i + 1) % 4]) for i in range(4)]
+        c = order_corners(quad)
+        area = 0.5 * abs(np.dot(c[:, 0], np.roll(c[:, 1], -1)) - np.dot(c[:, 1], np.roll(c[:, 0], -1)))
+        scale_err = 0.0
+        if epx is not None:
+            side = np.linalg.norm(c - np.roll(c, -1, axis=0), axis=1)
+            ppm = ((side[0] + side[2]) / (2.0 * length) + (side[1] + side[3]) / (2.0 * width)) / 2.0
+            scale_err = abs(float(np.log(ppm / epx)))
+        if min(sup) < params.min_side_support:
+            continue  # a side that is not an edge: a line that only cuts across others
+        cands.append(_Candidate(c, float(err), float(np.mean(sup)), float(area), scale_err, float(sym)))
+    return cands, scale, info
+
+
+def _score(c: _Candidate, params: BaizeParams) -> float:
+    """Edge support times Gaussian penalties on the aspect error (sigma: half the tolerance),
+    on the symmetry deviation and, when a scale is expected, on the scale error (sigma:
+    ``scale_sigma``)."""
+    return c.support * float(np.exp(-(2.0 * c.aspect_error / params.aspect_tolerance) ** 2
+                                    - (c.scale_error / params.scale_sigma) ** 2 - (c.symmetry / 2.0) ** 2))
+
+
+def _choose(cands: List[_Candidate], params: BaizeParams) -> Optional[_Candidate]:
+    good = [c for c in cands if c.support >= params.min_support]
+    if not good:
+        return None
+    return max(good, key=lambda c: _score(c, params))
+
+
+def find_baize(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_per_mm: Optional[float] = None,
+               params: BaizeParams = BaizeParams()) -> BaizeGeometry:
+    """The playing area in a frame (paper Procedure 1).
+
+    frame_bgr: (h, w, 3) uint8 BGR, undistorted. size_mm: (length, width) of the playing area
+    inside the cushion noses, mm. expected_px_per_mm: the scale the camera set-up implies,
+    if known; candidates more than ``params.scale_tolerance`` off it are rejected.
+    Returns a BaizeGeometry with corners in frame pixels, clockwise from the top-left with
+    corners[0] -> corners[1] along a long side, and a confidence in [0, 1].
+    Raises BaizeNotFound when no quadrilateral fits.
+    """
+    cands, scale, info = find_baize_candidates(frame_bgr, size_mm, expected_px_per_mm, params)
+    length, width = _check_size(size_mm)
+    h0, w0 = frame_bgr.shape[:2]
+    if not cands:
+        raise BaizeNotFound(
+            f"no baize found in the {w0}x{h0} frame: {info['lines']} straight lines, {info['quads']} quadrilaterals "
+            f"with the aspect {length / width:.3f} (+/-{params.aspect_tolerance:.1%}) of a {length:g} x {width:g} mm baize"
+            + ("" if expected_px_per_mm is None else f" at {expected_px_per_mm:.3f} px/mm (+/-{params.scale_tolerance:.0%})"))
+    chosen = _choose(cands, params)
+    if chosen is None:
+        top = max(c.support for c in cands)
+        raise BaizeNotFound(
+            f"no baize found in the {w0}x{h0} frame: {len(cands)} quadrilaterals have the baize's shape but the best "
+            f"has only {top:.0%} of its sides on edges (need {params.min_support:.0%})")
+    corners = expand_over_shadow(frame_bgr, chosen.corners / scale, params.shadow_band_frac)
+    refined, residual_px = refine_corners(frame_bgr, corners, window_px=max(3.0, 1.5 / scale + 1.5))
+    aspect_term = float(np.exp(-(chosen.aspect_error / params.aspect_tolerance) ** 2))
+    fit_term = float(np.exp(-max(0.0, residual_px - 0.5)))
+    confidence = float(np.clip(chosen.support * (0.5 + 0.5 * aspect_term) * fit_term, 0.0, 1.0))
+    ordered = order_corners(refined)
+    return BaizeGeometry(tuple(map(tuple, ordered.tolist())), (length, width), confidence)

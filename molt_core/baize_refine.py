@@ -1,0 +1,194 @@
+"""Sub-pixel refinement of a baize quadrilateral: fit each side to its edge at full resolution.
+
+Each side is sampled at regular steps away from the corners (where pockets cut the
+cushions); at every sample the gradient across the side is profiled over a short window,
+its peak located to a fraction of a pixel, and a straight line fitted to the peaks with
+outliers (balls against the cushion, pocket jaws) rejected. Corners are the intersections
+of adjacent fitted sides.
+"""
+from typing import Optional, Tuple
+
+import cv2
+import numpy as np
+
+__all__ = ["refine_corners", "fit_side", "colour_gradients", "expand_over_shadow"]
+
+
+def colour_gradients(frame_bgr: np.ndarray, sigma_px: float = 1.0) -> Tuple[np.ndarray, np.ndarray]:
+    """Per-channel Sobel gradients of a lightly blurred BGR frame.
+
+    Returns gx, gy: (h, w, 3) float32, intensity units per pixel.
+    """
+    blurred = cv2.GaussianBlur(frame_bgr.astype(np.float32), (0, 0), sigma_px)
+    gx = cv2.Sobel(blurred, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+    gy = cv2.Sobel(blurred, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+    return gx, gy
+
+
+def _profiles(gx: np.ndarray, gy: np.ndarray, pts: np.ndarray, normal: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(K, S) strength of the gradient across the side: max over channels of |g . n|."""
+    xs = (pts[:, 0][:, None] + offsets[None, :] * normal[0]).astype(np.float32)
+    ys = (pts[:, 1][:, None] + offsets[None, :] * normal[1]).astype(np.float32)
+    sx = cv2.remap(gx, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    sy = cv2.remap(gy, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    along = np.abs(sx * normal[0] + sy * normal[1])  # (K, S, 3)
+    return along.max(axis=2)
+
+
+def fit_side(gx: np.ndarray, gy: np.ndarray, p0: np.ndarray, p1: np.ndarray, window_px: float,
+             end_margin: float = 0.07, step_px: float = 2.0) -> Optional[Tuple[np.ndarray, np.ndarray, float, int]]:
+    """Best straight line through the edge near the segment p0-p1 (pixels).
+
+    Returns (point, direction, rms_px, n_inliers) with ``point`` on the line and a unit
+    ``direction``, or None when too few edge samples were found.
+    """
+    d = p1 - p0
+    length = float(np.hypot(*d))
+    if length < 8.0:
+        return None
+    u = d / length
+    n = np.array([-u[1], u[0]])
+    k = max(8, int(length * (1.0 - 2.0 * end_margin) / step_px))
+    t = np.linspace(end_margin, 1.0 - end_margin, k)
+    pts = p0[None, :] + t[:, None] * d[None, :]
+    step = 0.25
+    offsets = np.arange(-window_px, window_px + step / 2, step)
+    prof = _profiles(gx, gy, pts, n, offsets)
+    peak = np.argmax(prof, axis=1)
+    interior = (peak > 0) & (peak < len(offsets) - 1)
+    strength = prof[np.arange(k), peak]
+    ok = interior & (strength >= 0.35 * np.percentile(strength, 75))
+    if np.count_nonzero(ok) < 6:
+        return None
+    idx = np.nonzero(ok)[0]
+    pk = peak[idx]
+    ym, y0, yp = prof[idx, pk - 1], prof[idx, pk], prof[idx, pk + 1]
+    denom = ym - 2.0 * y0 + yp
+    frac = np.where(np.abs(denom) > 1e-9, 0.5 * (ym - yp) / np.where(np.abs(denom) > 1e-9, denom, 1.0), 0.0)
+    s = offsets[pk] + np.clip(frac, -0.5, 0.5) * step
+    edge_pts = pts[idx] + s[:, None] * n[None, :]
+    keep = np.ones(len(edge_pts), bool)
+    centre, direction = edge_pts.mean(axis=0), u
+    for _ in range(4):
+        if np.count_nonzero(keep) < 6:
+            return None
+        q = edge_pts[keep]
+        centre = q.mean(axis=0)
+        _, _, vt = np.linalg.svd(q - centre, full_matrices=False)
+        direction = vt[0]
+        normal = np.array([-direction[1], direction[0]])
+        res = (edge_pts - centre) @ normal
+        mad = 1.4826 * np.median(np.abs(res[keep]))
+        keep = np.abs(res) <= max(0.5, 3.0 * mad)
+    normal = np.array([-direction[1], direction[0]])
+    res = (edge_pts[keep] - centre) @ normal
+    if direction @ u < 0:
+        direction = -direction
+    return centre, direction, float(np.sqrt(np.mean(res ** 2))), int(np.count_nonzero(keep))
+
+
+def _intersect(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> Optional[np.ndarray]:
+    a = np.column_stack([u, -v])
+    if abs(np.linalg.det(a)) < 1e-9:
+        return None
+    t = np.linalg.solve(a, q - p)
+    return p + t[0] * u
+
+
+def refine_corners(frame_bgr: np.ndarray, corners_px: np.ndarray, window_px: float = 4.0,
+                   gradients: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> Tuple[np.ndarray, float]:
+    """Refine four corners (pixels, in order around the quadrilateral) to sub-pixel accuracy.
+
+    frame_bgr: (h, w, 3) uint8. corners_px: (4, 2) float. window_px: how far (px) across
+    each side the edge is searched. Returns (corners (4, 2) float64, rms residual px of the
+    side fits). A side whose edge cannot be fitted, or a refined corner that moved more
+    than twice the window, keeps the unrefined geometry (and counts as a 2 px residual).
+    """
+    c = np.asarray(corners_px, dtype=np.float64).reshape(4, 2)
+    gx, gy = gradients if gradients is not None else colour_gradients(frame_bgr)
+    sides = []
+    residuals = []
+    for i in range(4):
+        fit = fit_side(gx, gy, c[i], c[(i + 1) % 4], window_px)
+        if fit is None:
+            u = c[(i + 1) % 4] - c[i]
+            sides.append((c[i], u / np.linalg.norm(u)))
+            residuals.append(2.0)
+        else:
+            sides.append((fit[0], fit[1]))
+            residuals.append(fit[2])
+    out = c.copy()
+    for i in range(4):
+        prev_p, prev_u = sides[(i - 1) % 4]
+        p, u = sides[i]
+        x = _intersect(prev_p, prev_u, p, u)
+        if x is not None and np.linalg.norm(x - c[i]) <= 2.0 * window_px:
+            out[i] = x
+    return out, float(np.sqrt(np.mean(np.square(residuals))))
+
+
+def _shift_side(corners: np.ndarray, i: int, by: np.ndarray) -> np.ndarray:
+    """Move side i (corners i, i+1) by the vector ``by`` and re-intersect it with its neighbours."""
+    c = corners.copy()
+    j = (i + 1) % 4
+    p, u = c[i] + by, c[j] - c[i]
+    for k, (a, b) in ((i, ((i - 1) % 4, i)), (j, (j, (j + 1) % 4))):
+        q, v = c[a], c[b] - c[a]
+        x = _intersect(p, u, q, v)
+        if x is not None:
+            c[k] = x
+    return c
+
+
+def expand_over_shadow(frame_bgr: np.ndarray, corners_px: np.ndarray, max_band_frac: float) -> np.ndarray:
+    """Move each side outwards across a shadow band onto the cushion nose.
+
+    Under ceiling lights the cushion's overhang throws a narrow dark band onto the baize just
+    inside the nose; its inner edge is a straight line parallel to the nose, a line that fits
+    the baize's shape almost as well as the nose does. A side is moved out to the next edge
+    when that edge lies within ``max_band_frac`` of the short side and the band between is
+    clearly darker (by 12 %) than the baize inside. corners_px: (4, 2) around the quad.
+    Returns (4, 2) float64 corners.
+    """
+    c = np.asarray(corners_px, dtype=np.float64).reshape(4, 2).copy()
+    if max_band_frac <= 0.0:
+        return c
+    sides = np.linalg.norm(c - np.roll(c, -1, axis=0), axis=1)
+    reach = max_band_frac * min(sides[0] + sides[2], sides[1] + sides[3]) / 2.0
+    if reach < 3.0:
+        return c
+    grey = cv2.GaussianBlur(frame_bgr.astype(np.float32).mean(axis=2), (0, 0), 1.0)
+    centre = c.mean(axis=0)
+    out = c.copy()
+    step = 0.5
+    offsets = np.arange(-3.0 * reach, reach + 3.0 + step / 2, step)
+    for i in range(4):
+        p0, p1 = c[i], c[(i + 1) % 4]
+        u = (p1 - p0) / np.linalg.norm(p1 - p0)
+        n = np.array([-u[1], u[0]])
+        if n @ (p0 - centre) < 0:
+            n = -n  # outwards
+        t = np.linspace(0.15, 0.85, 64)
+        pts = p0[None, :] + t[:, None] * (p1 - p0)[None, :]
+        xs = (pts[:, 0][:, None] + offsets[None, :] * n[0]).astype(np.float32)
+        ys = (pts[:, 1][:, None] + offsets[None, :] * n[1]).astype(np.float32)
+        prof = np.median(cv2.remap(grey, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), axis=0)
+        grad = np.abs(np.gradient(prof, step))
+        at_side = grad[np.abs(offsets) <= 2.0].max()
+        beyond = (offsets >= 3.0) & (offsets <= reach)
+        if not np.any(beyond):
+            continue
+        k = int(np.argmax(np.where(beyond, grad, -1.0)))
+        # A real edge: a local maximum inside the reach, not the slope towards one beyond it.
+        if grad[k] < 0.5 * at_side or not (beyond[k - 1] and beyond[k + 1]) or grad[k] < max(grad[k - 1], grad[k + 1]):
+            continue
+        lo, hi = max(0, k - 4), min(len(prof) - 1, k + 4)  # +-2 px
+        j0 = int(np.argmin(np.abs(offsets + 2.0)))
+        j1 = int(np.argmin(np.abs(offsets - 2.0)))
+        if abs(prof[hi] - prof[lo]) < max(8.0, 0.4 * abs(prof[j1] - prof[j0])):
+            continue
+        inside = float(np.mean(prof[(offsets >= -3.0 * reach) & (offsets <= -3.0)]))
+        band = float(np.mean(prof[(offsets >= 1.0) & (offsets <= offsets[k] - 1.0)]))
+        if band <= 0.88 * inside:
+            out = _shift_side(out, i, offsets[k] * n)
+    return out

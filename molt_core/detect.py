@@ -1,0 +1,376 @@
+"""Ball detection and colour identification (paper Procedure 2).
+
+``detect_balls`` finds every ball on the baize of one frame:
+
+1. Derivatives: per-channel Sobel gradients and Canny edges of the baize region (every colour
+   channel, so a green ball on a green cloth still has edges).
+2. Circle detection: a fixed-radius gradient Hough transform at the radius the table scale
+   implies (``geom.px_per_mm() * radius_mm``, within ``radius_tolerance``): every edge pixel
+   votes along its gradient, both ways, at that distance (``molt_core.detect_kernels``).
+   Peaks are kept when enough of the circle (``min_circle_support``) has radial edges.
+3. Sub-pixel centres: the ball's silhouette is located along rays from the peak (the
+   gradient maximum across the edge, to a quarter pixel and a parabola) and a circle is
+   fitted to it with outliers (shadows, neighbours, highlights) rejected.
+4. HSV voting: the fraction of a central disc's pixels inside each colour's HSV ranges;
+   the best colour wins when its fraction is large enough.
+5. False circles are discarded: outside the playing area, no colour, or a ring just outside
+   the circle of the same colour (the inside of a pocket, a shadow, a patch of a rail);
+   two detections are never closer than ``min_separation`` radii (the better one stays).
+
+``identify_balls`` turns detections into ball ids, checking counts against the modality.
+All pixel coordinates are in the frame as given ((0, 0) is the centre of the top-left pixel).
+"""
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import cv2
+import numpy as np
+
+from molt_core.detect_colour import in_ranges, vote_colours
+from molt_core.detect_kernels import hough_votes
+from molt_core.detect_refine import refine_centres
+from molt_core.geometry import BaizeGeometry
+from molt_core.table import PAPER_HSV, HsvRange, Modality
+
+__all__ = ["Detection", "DetectionParams", "TooFewBalls", "detect_balls", "identify_balls"]
+
+
+class TooFewBalls(ValueError):
+    """Fewer balls were found than the modality needs; the message gives the counts."""
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One ball seen in a frame: sub-pixel centre and radius in frame pixels, colour name,
+    a score in [0, 1] (circle support times colour agreement), and the colour votes
+    (colour, fraction of the central disc in its ranges), best first."""
+
+    x_px: float
+    y_px: float
+    radius_px: float
+    colour: str
+    score: float
+    colour_votes: Tuple[Tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class DetectionParams:
+    """How balls are detected. Radii and distances are in units of the expected ball radius.
+
+    radius_tolerance: relative range of radii voted for. min_circle_support: least fraction
+    of the circle's 48 sectors holding a radial edge. disc_frac: radius of the colour-voting
+    disc. min_colour_fraction: least share of that disc in the winning colour.
+    ring_max_same_colour: a ring (ring_inner..ring_outer radii) more than this share in the
+    candidate's own colour marks a pocket, shadow or rail, not a ball (1.0 turns it off);
+    for a colour that most of the cloth matches (a green ball on a green baize) that test
+    says nothing and min_support_cloth_colour applies instead.
+    min_separation: least centre distance between two detections. max_outside: how far
+    (radii) a centre may lie outside the baize polygon (balls in the pocket jaws).
+    work_radius_px: circles are searched on a copy shrunk so that a ball's radius is about
+    this (never enlarged). refine: sub-pixel circle fit. paper_hsv: use the paper's HSV ranges (PAPER_HSV) for the
+    colours it defines instead of the modality's.
+    """
+
+    radius_tolerance: float = 0.15
+    n_radii: int = 5
+    canny_low: float = 20.0
+    canny_high: float = 45.0
+    min_peak_fraction: float = 0.15
+    min_circle_support: float = 0.3
+    disc_frac: float = 0.7
+    min_colour_fraction: float = 0.3
+    ring_inner: float = 1.2
+    ring_outer: float = 1.45
+    ring_max_same_colour: float = 0.9
+    min_support_cloth_colour: float = 0.5
+    min_separation: float = 1.6
+    max_outside: float = 0.3
+    max_candidates: int = 400
+    work_radius_px: float = 8.0
+    refine: bool = True
+    paper_hsv: bool = False
+
+    def __post_init__(self) -> None:
+        checks = (("radius_tolerance", self.radius_tolerance, 0.0, 0.5), ("n_radii", self.n_radii, 1, 15),
+                  ("canny_low", self.canny_low, 1.0, 500.0), ("canny_high", self.canny_high, 1.0, 1000.0),
+                  ("min_peak_fraction", self.min_peak_fraction, 0.0, 1.0),
+                  ("min_circle_support", self.min_circle_support, 0.0, 1.0), ("disc_frac", self.disc_frac, 0.2, 1.0),
+                  ("min_colour_fraction", self.min_colour_fraction, 0.0, 1.0), ("ring_inner", self.ring_inner, 1.0, 3.0),
+                  ("ring_outer", self.ring_outer, 1.0, 4.0), ("ring_max_same_colour", self.ring_max_same_colour, 0.0, 1.0),
+                  ("min_support_cloth_colour", self.min_support_cloth_colour, 0.0, 1.0),
+                  ("min_separation", self.min_separation, 0.5, 2.5), ("max_outside", self.max_outside, -2.0, 2.0),
+                  ("max_candidates", self.max_candidates, 1, 10000),
+                  ("work_radius_px", self.work_radius_px, 3.0, 200.0))
+        for name, value, lo, hi in checks:
+            if not (lo <= value <= hi):
+                raise ValueError(f"DetectionParams.{name}={value} must be in [{lo}, {hi}]")
+        if self.canny_low > self.canny_high:
+            raise ValueError(f"DetectionParams.canny_low={self.canny_low} must not exceed canny_high={self.canny_high}")
+        if self.ring_inner >= self.ring_outer:
+            raise ValueError(f"DetectionParams.ring_inner={self.ring_inner} must be below ring_outer={self.ring_outer}")
+
+    @classmethod
+    def paper(cls) -> "DetectionParams":
+        """The paper-faithful variant: the paper's HSV ranges, integer Hough centres (no
+        sub-pixel refinement), and colour voting as the only false-circle test besides the
+        playing area (no same-colour ring test)."""
+        return cls(refine=False, paper_hsv=True, ring_max_same_colour=1.0)
+
+
+def _hsv_ranges(modality: Modality, params: DetectionParams) -> Dict[str, Tuple[HsvRange, ...]]:
+    out = {}
+    for name in modality.colour_names():
+        if params.paper_hsv and name in PAPER_HSV:
+            out[name] = PAPER_HSV[name]
+        else:
+            out[name] = modality.colours[name].hsv_ranges
+    return out
+
+
+def _edges_and_directions(roi: np.ndarray, params: DetectionParams, allowed: np.ndarray):
+    """Edges of a BGR region and its per-channel gradients.
+
+    Returns (pts (N, 5) float32 rows x, y, ux, uy, 1 of the edge pixels with the unit
+    gradient direction of their strongest channel; edges (h, w) bool; g (h, w, 6) float32
+    per-channel gradients gx_b, gx_g, gx_r, gy_b, gy_g, gy_r in intensity units per px).
+    """
+    blurred = cv2.GaussianBlur(roi, (0, 0), 0.8)
+    edges = np.zeros(roi.shape[:2], np.uint8)
+    for channel in cv2.split(blurred):
+        edges |= cv2.Canny(channel, params.canny_low, params.canny_high, L2gradient=True)
+    gx = cv2.Sobel(blurred, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(blurred, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    g = np.concatenate([gx, gy], axis=2)
+    edges = (edges > 0) & allowed
+    ys, xs = np.nonzero(edges)
+    ex, ey = _dominant(g[ys, xs])
+    norm = np.sqrt(ex * ex + ey * ey)
+    good = norm > 1e-6
+    pts = np.column_stack([xs[good], ys[good], ex[good] / norm[good], ey[good] / norm[good], np.ones(np.count_nonzero(good))])
+    return pts.astype(np.float32), edges, g
+
+
+def _dominant(g: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """(..., 6) per-channel gradients -> (gx, gy) of the channel with the largest magnitude."""
+    mag = g[..., :3] ** 2 + g[..., 3:] ** 2
+    k = np.argmax(mag, axis=-1)[..., None]
+    return np.take_along_axis(g[..., :3], k, axis=-1)[..., 0], np.take_along_axis(g[..., 3:], k, axis=-1)[..., 0]
+
+
+def _circle_support(edges: np.ndarray, g: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+                    radius: float, tol: float, sectors: int = 48) -> np.ndarray:
+    """(M,) fraction of angular sectors holding an edge pixel within radius * (1 +- tol) of
+    the centre whose (dominant channel's) gradient points within 35 degrees of the radial."""
+    h, w = edges.shape
+    ang = (np.arange(sectors) + 0.5) * 2.0 * np.pi / sectors
+    rs = np.arange(radius * (1.0 - tol) - 0.5, radius * (1.0 + tol) + 0.75, 0.5)
+    ex, ey = np.cos(ang), np.sin(ang)
+    xi = np.clip(np.round(cx[:, None, None] + rs[None, None, :] * ex[None, :, None]).astype(int), 0, w - 1)
+    yi = np.clip(np.round(cy[:, None, None] + rs[None, None, :] * ey[None, :, None]).astype(int), 0, h - 1)
+    on = edges[yi, xi]
+    g_x, g_y = _dominant(g[yi, xi])  # (M, S, K)
+    radial = np.abs(g_x * ex[None, :, None] + g_y * ey[None, :, None])
+    hit = on & (radial >= np.cos(np.deg2rad(35.0)) * (np.sqrt(g_x * g_x + g_y * g_y) + 1e-6))
+    return hit.any(axis=2).mean(axis=1)
+
+
+def detect_balls(frame_bgr: np.ndarray, geom: BaizeGeometry, modality: Modality,
+                 params: DetectionParams = DetectionParams()) -> List[Detection]:
+    """Every ball on the baize of one frame (paper Procedure 2), best score first.
+
+    frame_bgr: (h, w, 3) uint8 BGR, the frame the geometry refers to. geom: the playing area.
+    modality: ball sizes and colours (``modality.colours[c].hsv_ranges``). Returns Detections
+    in frame pixels with colours among the modality's; counts are not limited here (see
+    ``identify_balls``).
+    """
+    if not isinstance(frame_bgr, np.ndarray) or frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3 or frame_bgr.dtype != np.uint8:
+        raise ValueError(f"frame_bgr must be an (h, w, 3) uint8 BGR array, got {getattr(frame_bgr, 'shape', None)} "
+                         f"{getattr(frame_bgr, 'dtype', None)}")
+    if not isinstance(geom, BaizeGeometry):
+        raise ValueError(f"geom must be a BaizeGeometry, got {type(geom).__name__}")
+    radius_mm = float(np.mean([b.radius_mm for b in modality.balls]))
+    radius = geom.px_per_mm() * radius_mm
+    if not (1.5 <= radius <= 200.0):
+        raise ValueError(f"the baize scale ({geom.px_per_mm():.4f} px/mm) gives a ball radius of {radius:.2f} px; "
+                         f"detection needs 1.5 to 200 px")
+    h, w = frame_bgr.shape[:2]
+    corners = geom.corners()
+    margin = int(np.ceil(2.0 * radius)) + 2
+    x0 = max(0, int(np.floor(corners[:, 0].min())) - margin)
+    y0 = max(0, int(np.floor(corners[:, 1].min())) - margin)
+    x1 = min(w, int(np.ceil(corners[:, 0].max())) + margin + 1)
+    y1 = min(h, int(np.ceil(corners[:, 1].max())) + margin + 1)
+    if x1 - x0 < 4 * radius or y1 - y0 < 4 * radius:
+        raise ValueError(f"the baize {corners.round(1).tolist()} lies (mostly) outside the {w}x{h} frame")
+    roi = np.ascontiguousarray(frame_bgr[y0:y1, x0:x1])
+    local = corners - np.array([x0, y0], float)
+    poly = local.astype(np.float32).reshape(-1, 1, 2)
+    # Circles are found on a copy where the ball radius is about work_radius_px (large
+    # frames are shrunk); centres are refined and colours voted at full resolution.
+    scale = min(1.0, params.work_radius_px / radius)
+    work = roi if scale == 1.0 else cv2.resize(roi, (max(8, int(round(roi.shape[1] * scale))),
+                                                     max(8, int(round(roi.shape[0] * scale)))),
+                                               interpolation=cv2.INTER_AREA)
+    sx, sy = work.shape[1] / roi.shape[1], work.shape[0] / roi.shape[0]
+    rw = radius * (sx + sy) / 2.0
+    allowed = np.zeros(work.shape[:2], np.uint8)
+    grown = _grow(local, radius * max(params.max_outside, 0.0) + 1.0) * np.array([sx, sy])
+    cv2.fillConvexPoly(allowed, np.round(grown * 16).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)
+    pts, edges, grads = _edges_and_directions(work, params, allowed > 0)
+    tol = params.radius_tolerance
+    radii = rw * (np.linspace(1.0 - tol, 1.0 + tol, params.n_radii) if params.n_radii > 1 else np.ones(1))
+    acc = hough_votes(pts, radii, work.shape[:2])
+    sigma = max(1.0, 0.1 * rw)
+    acc = cv2.GaussianBlur(acc, (0, 0), sigma)
+    ideal = rw / sigma ** 2 * float(np.sum(np.exp(-0.5 * ((radii - rw) / sigma) ** 2)))
+    wx, wy = _peaks(acc, params.min_peak_fraction * ideal, 0.6 * rw, params.max_candidates)
+    ranges = _hsv_ranges(modality, params)
+    ring = (params.ring_inner, params.ring_outer)
+    sup_tol = max(tol, 0.1)
+    # A cheap screen at the integer peaks keeps refinement for plausible balls only.
+    if len(wx):
+        _, fr, _ = vote_colours(roi, ranges, wx / sx, wy / sy, radius, params.disc_frac, ring)
+        support = _circle_support(edges, grads, wx, wy, rw, sup_tol)
+        plausible = (fr.max(axis=1) >= 0.5 * params.min_colour_fraction) & (support >= 0.5 * params.min_circle_support)
+        wx, wy = wx[plausible], wy[plausible]
+    if params.refine and len(wx):
+        wx, wy = _subpixel_peak(acc, wx.astype(int), wy.astype(int))
+        # (x + 0.5) / s - 0.5 maps pixel centres between the two resolutions.
+        cx, cy, rr, _ = refine_centres(roi, (wx + 0.5) / sx - 0.5, (wy + 0.5) / sy - 0.5, radius)
+    else:
+        cx, cy, rr = (wx + 0.5) / sx - 0.5, (wy + 0.5) / sy - 0.5, np.full(len(wx), radius)
+    inside = np.array([cv2.pointPolygonTest(poly, (float(x), float(y)), True) >= -params.max_outside * radius
+                       for x, y in zip(cx, cy)], bool) if len(cx) else np.zeros(0, bool)
+    cx, cy, rr = cx[inside], cy[inside], rr[inside]
+    support = (_circle_support(edges, grads, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5, rw, sup_tol)
+               if len(cx) else np.zeros(0))
+    names, fr, ring_same = vote_colours(roi, ranges, cx, cy, radius, params.disc_frac, ring)
+    baize_like = _baize_like_colours(roi, local, radius, ranges)
+    cands = []
+    for i in range(len(cx)):
+        j = int(np.argmax(fr[i])) if len(names) else -1
+        if j < 0 or fr[i, j] < params.min_colour_fraction or support[i] < params.min_circle_support:
+            continue
+        if names[j] in baize_like:
+            # A ball the colour of the cloth (a green on a green baize): colour says nothing
+            # and its ring is cloth-coloured too, so the circle alone must carry it.
+            if support[i] < params.min_support_cloth_colour:
+                continue
+        elif ring_same[i] > params.ring_max_same_colour:
+            continue
+        votes = tuple(sorted(((names[q], round(float(fr[i, q]), 4)) for q in range(len(names)) if fr[i, q] > 0.0),
+                             key=lambda t: -t[1]))
+        cands.append(Detection(float(cx[i] + x0), float(cy[i] + y0), float(rr[i]), names[j],
+                               float(support[i] * fr[i, j]), votes))
+    return _non_overlapping(cands, params.min_separation * radius)
+
+
+def _baize_like_colours(roi: np.ndarray, corners: np.ndarray, radius: float,
+                        ranges: Dict[str, Tuple[HsvRange, ...]]) -> Tuple[str, ...]:
+    """Colours whose ranges hold most of the cloth: a grid of pixels inside the baize."""
+    c = np.asarray(corners, float)
+    centre = c.mean(axis=0)
+    inner = centre + (c - centre) * 0.9
+    u = np.linspace(0.05, 0.95, 40)
+    a, b = np.meshgrid(u, u)
+    top = inner[0] + a[..., None] * (inner[1] - inner[0])
+    bottom = inner[3] + a[..., None] * (inner[2] - inner[3])
+    pts = (top + b[..., None] * (bottom - top)).reshape(-1, 2)
+    xi = np.clip(np.round(pts[:, 0]).astype(int), 0, roi.shape[1] - 1)
+    yi = np.clip(np.round(pts[:, 1]).astype(int), 0, roi.shape[0] - 1)
+    hsv = cv2.cvtColor(np.ascontiguousarray(roi[yi, xi][None]), cv2.COLOR_BGR2HSV)
+    return tuple(name for name, rs in ranges.items() if in_ranges(hsv, rs).mean() > 0.5)
+
+
+def _peaks(acc: np.ndarray, threshold: float, min_dist_px: float, limit: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Local maxima (3x3) of the accumulator above threshold, strongest first, none closer
+    than min_dist_px to a stronger one; at most ``limit``. Returns x, y (K,) float64."""
+    local = (acc >= cv2.dilate(acc, np.ones((3, 3), np.uint8))) & (acc >= threshold)
+    ys, xs = np.nonzero(local)
+    order = np.argsort(-acc[ys, xs], kind="stable")[:8 * limit]
+    xs, ys = xs[order].astype(np.float64), ys[order].astype(np.float64)
+    alive = np.ones(len(xs), bool)
+    kept: List[int] = []
+    d2 = min_dist_px * min_dist_px
+    for k in range(len(xs)):
+        if not alive[k]:
+            continue
+        kept.append(k)
+        if len(kept) >= limit:
+            break
+        alive[k + 1:] &= (xs[k + 1:] - xs[k]) ** 2 + (ys[k + 1:] - ys[k]) ** 2 >= d2
+    return xs[kept], ys[kept]
+
+
+def _non_overlapping(cands: List[Detection], min_dist_px: float) -> List[Detection]:
+    """Greedy by score: a detection closer than min_dist_px to a better one is dropped."""
+    kept: List[Detection] = []
+    for d in sorted(cands, key=lambda d: -d.score):
+        if all((d.x_px - k.x_px) ** 2 + (d.y_px - k.y_px) ** 2 >= min_dist_px ** 2 for k in kept):
+            kept.append(d)
+    return kept
+
+
+def _grow(corners: np.ndarray, by_px: float) -> np.ndarray:
+    """The quadrilateral moved outwards by about ``by_px`` along its corner bisectors."""
+    centre = corners.mean(axis=0)
+    d = corners - centre
+    n = np.linalg.norm(d, axis=1, keepdims=True)
+    return centre + d * (n + by_px * 1.4142) / np.maximum(n, 1e-9)
+
+
+def _subpixel_peak(acc: np.ndarray, px: np.ndarray, py: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Parabolic interpolation of accumulator maxima along x and y."""
+    h, w = acc.shape
+    xl, xr = np.clip(px - 1, 0, w - 1), np.clip(px + 1, 0, w - 1)
+    yu, yd = np.clip(py - 1, 0, h - 1), np.clip(py + 1, 0, h - 1)
+    c = acc[py, px].astype(np.float64)
+
+    def step(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        den = a - 2.0 * c + b
+        return np.where(np.abs(den) > 1e-12, 0.5 * (a - b) / np.where(np.abs(den) > 1e-12, den, 1.0), 0.0)
+
+    dx = np.clip(step(acc[py, xl].astype(np.float64), acc[py, xr].astype(np.float64)), -0.5, 0.5)
+    dy = np.clip(step(acc[yu, px].astype(np.float64), acc[yd, px].astype(np.float64)), -0.5, 0.5)
+    return px + dx, py + dy
+
+
+def identify_balls(dets: Sequence[Detection], modality: Modality) -> List[Tuple[str, Detection]]:
+    """Ball ids for detections, by colour, with counts checked against the modality.
+
+    More detections of a colour than the set has: the best-scoring are kept; each of the
+    others may fill a colour the set is still short of when it voted for that colour with
+    at least half its winning share. Ids of a colour with several balls go in reading order
+    (y, then x). Returns (ball id, Detection) in the modality's ball order. Raises
+    TooFewBalls when fewer than ``modality.min_balls`` balls remain.
+    """
+    wanted = modality.count_by_colour()
+    by_colour: Dict[str, List[Detection]] = {c: [] for c in wanted}
+    surplus: List[Detection] = []
+    for d in sorted(dets, key=lambda d: -d.score):
+        if d.colour not in wanted:
+            raise ValueError(f"detection colour {d.colour!r} is not in the {modality.name} set "
+                             f"({', '.join(wanted)})")
+        if len(by_colour[d.colour]) < wanted[d.colour]:
+            by_colour[d.colour].append(d)
+        else:
+            surplus.append(d)
+    for d in surplus:
+        top = max([v for _, v in d.colour_votes], default=0.0)
+        for name, share in d.colour_votes:
+            if name != d.colour and name in wanted and len(by_colour[name]) < wanted[name] and share >= 0.5 * top:
+                by_colour[name].append(Detection(d.x_px, d.y_px, d.radius_px, name, d.score * share / max(top, 1e-9),
+                                                 d.colour_votes))
+                break
+    out: List[Tuple[str, Detection]] = []
+    for colour, found in by_colour.items():
+        ids = [b.id for b in modality.balls if b.colour == colour]
+        for ball_id, d in zip(ids, sorted(found, key=lambda d: (d.y_px, d.x_px))):
+            out.append((ball_id, d))
+    if len(out) < modality.min_balls:
+        counts = ", ".join(f"{c} {len(by_colour[c])}/{wanted[c]}" for c in wanted)
+        raise TooFewBalls(f"found {len(out)} balls but the {modality.name} modality needs at least "
+                          f"{modality.min_balls} (found/expected by colour: {counts})")
+    order = {b.id: i for i, b in enumerate(modality.balls)}
+    out.sort(key=lambda t: order[t[0]])
+    return out
