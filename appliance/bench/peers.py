@@ -61,8 +61,8 @@ def unavailable_reason(name: str) -> Optional[str]:
     """Why an OpenCV tracker cannot run here (None when it can)."""
     if opencv_tracker_factory(name) is not None:
         return None
-    return (f"cv2.{'.'.join(OPENCV_TRACKERS[name])} is missing from OpenCV {cv2.__version__} "
-            f"(run `make bench`: its venv has opencv-contrib-python-headless 4.10)")
+    return (f"no cv2.{'.'.join(OPENCV_TRACKERS[name])} in OpenCV {cv2.__version__}; "
+            f"`make bench` has it (opencv-contrib-python-headless 4.10)")
 
 
 def _check_balls(balls: Sequence[InitBall], frames: Sequence[np.ndarray], first_frame: int) -> None:

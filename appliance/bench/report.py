@@ -145,6 +145,10 @@ def render(result: Dict[str, Any]) -> str:
     acc = result.get("accuracy")
     if acc is not None:
         out.append("Accuracy on rendered shots (means over clips; IDSW summed; fps: tracking only, 1 thread)")
+        chosen = (result.get("args") or {}).get("methods")
+        if chosen is not None and set(chosen) != set(METHODS):
+            out.append("not run: " + ", ".join(m for m in METHODS if m not in chosen)
+                       + (" (left out by --quick; name them in --methods)" if result["args"].get("quick") else ""))
         rows = []
         for e in acc["summary"]:
             note = "; ".join(e.get("errors", []))[:70] if not e["clips"] else ""

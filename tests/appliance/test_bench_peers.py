@@ -136,7 +136,7 @@ def test_unknown_and_unavailable_trackers_are_named(monkeypatch, carom_clip):
     monkeypatch.setitem(peers.OPENCV_TRACKERS, "Ghost", ("legacy", "TrackerGhost_create"))
     assert "Ghost" not in peers.available_opencv_trackers()
     assert "make bench" in peers.unavailable_reason("Ghost")
-    with pytest.raises(RuntimeError, match="TrackerGhost_create is missing"):
+    with pytest.raises(RuntimeError, match="no cv2.legacy.TrackerGhost_create in OpenCV"):
         peers.run_opencv_tracker("Ghost", clip.frames, 0, clip.balls, clip.geom, truth_of(clip, m))
 
 
