@@ -43,6 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--slow-peer-modalities", default="carom", metavar="LIST",
                    help="modalities on which the slow OpenCV trackers run (default carom: 3 balls; "
                         "on 16-22 balls each takes several minutes per clip)")
+    p.add_argument("--slow-peer-tiers", default="clean,realistic,hard", metavar="LIST",
+                   help="tiers on which the slow OpenCV trackers run (default: all)")
     p.add_argument("--methods", default=None, metavar="LIST", help="comma-separated methods (default: all)")
     p.add_argument("--modalities", default=None, metavar="LIST", help="comma-separated modalities (default: all)")
     p.add_argument("--tiers", default=None, metavar="LIST", help="comma-separated tiers (default: clean,realistic,hard)")
@@ -132,12 +134,13 @@ def run(args: argparse.Namespace) -> int:
     if methods is None:
         methods = [m for m in accuracy.METHODS if not (args.quick and m in SLOW_PEERS)]
     slow_mods = _list(args.slow_peer_modalities, tuple(accuracy.SEEDS), "--slow-peer-modalities") or []
+    slow_tiers = _list(args.slow_peer_tiers, accuracy.TIERS, "--slow-peer-tiers") or []
     res = _Results(Path(args.out), {"quick": args.quick, "sections": sections, "methods": methods, "seeds": n_seeds,
                                     "slow_peer_seeds": args.slow_peer_seeds, "slow_peer_modalities": slow_mods,
-                                    "modalities": modalities, "tiers": tiers})
+                                    "slow_peer_tiers": slow_tiers, "modalities": modalities, "tiers": tiers})
     say = log.info
     if "accuracy" in sections:
-        _accuracy(res, methods, modalities, tiers, n_seeds, args.slow_peer_seeds, slow_mods, say)
+        _accuracy(res, methods, modalities, tiers, n_seeds, args.slow_peer_seeds, slow_mods, slow_tiers, say)
     if "real" in sections:
         _real(res, methods, args, say)
     if "speed" in sections:
@@ -174,13 +177,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _accuracy(res: _Results, methods: List[str], modalities: List[str], tiers: List[str], n_seeds: int,
-              slow_seeds: int, slow_modalities: List[str], say) -> None:
+              slow_seeds: int, slow_modalities: List[str], slow_tiers: List[str], say) -> None:
     from appliance.bench import accuracy, report
     rows: List[Dict[str, Any]] = []
     res.data["accuracy"] = {"rows": rows, "summary": []}
     for spec in accuracy.clip_plan(n_seeds, modalities, tiers):
         rank = accuracy.SEEDS[spec.modality].index(spec.seed)
-        slow_ok = rank < slow_seeds and spec.modality in slow_modalities
+        slow_ok = rank < slow_seeds and spec.modality in slow_modalities and spec.tier in slow_tiers
         these = [m for m in methods if slow_ok or m not in SLOW_PEERS]
         rows += accuracy.run_accuracy([spec], these, log=say)
         res.data["accuracy"]["summary"] = report.summarise(rows)
