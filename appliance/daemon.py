@@ -51,13 +51,14 @@ def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
         defaults = TrackerConfig()
         # Counts and radii set in the file override the modality's scaled values; the defaults
         # leave MoltParams' own scaling alone.
-        overrides = (("alpha", t.alpha),) + tuple(
-            (name, getattr(t, name)) for name in ("cue_trackers", "other_trackers", "cue_exploration_radius_px",
-                                                  "other_exploration_radius_px")
+        overrides = tuple(
+            (name, getattr(t, name)) for name in ("alpha", "cue_trackers", "other_trackers",
+                                                  "cue_exploration_radius_px", "other_exploration_radius_px")
             if getattr(t, name) != getattr(defaults, name))
         opts = PipelineOptions(lens=build_lens(cfg.lens), paper_faithful=t.paper_faithful, seed=t.seed,
                                corners_px=tuple(map(tuple, corners_px)) if corners_px else None,
-                               tracker=overrides if not t.paper_faithful else None, insights=cfg.shot.insights)
+                               tracker=overrides if overrides and not t.paper_faithful else None,
+                               insights=cfg.shot.insights)
         return ShotPipeline(modality, fps, frame_size, opts)
     return make
 
