@@ -63,6 +63,13 @@ def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
     return make
 
 
+class ListenError(MoltError):
+    """The HTTP port cannot be bound (often a previous instance still closing): exit 1, so that
+    systemd's Restart=on-failure tries again, unlike a configuration error (exit 2)."""
+
+    exit_code = 1
+
+
 class DaemonController(Controller):
     """Operator actions (admin API, panel) acting on the running daemon."""
 
@@ -166,7 +173,7 @@ class Daemon:
         try:
             self.http = ServerThread(app, host=self.cfg.http.host, port=self.http_port).start()
         except OSError as exc:
-            raise MoltError(f"http: {exc.strerror or exc} (set [http] host/port or --listen)") from None
+            raise ListenError(f"http: {exc.strerror or exc} (set [http] host/port or --listen)") from None
         log.info("serving the viewer on %s", self.http.url)
 
     def _start_panel(self) -> None:
@@ -382,7 +389,8 @@ class Daemon:
             self._drain_results()
             self.tracker.stop()
             self.tracker.join(5.0)
-        self.capture.join(5.0)
+        if self.capture.ident is not None:
+            self.capture.join(5.0)
         if self.panel is not None:
             try:
                 self.panel.stop()

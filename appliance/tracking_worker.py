@@ -191,8 +191,10 @@ class TrackingWorker(threading.Thread):
         self._finish_thread.start()
 
     def join(self, timeout: Optional[float] = None) -> None:
-        super().join(timeout)
-        self._finish_thread.join(timeout)
+        if self.ident is not None:
+            super().join(timeout)
+        if self._finish_thread.ident is not None:
+            self._finish_thread.join(timeout)
 
     # -- the thread ---------------------------------------------------------------------------
 

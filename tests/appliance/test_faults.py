@@ -249,3 +249,21 @@ def test_a_bumped_camera_is_not_a_shot_and_the_baize_is_found_again(tmp_path):
     metas = _check_store(d.cfg.store.state_dir)
     assert [abs(m["start_frame"] - truth[0][0]) <= 1 for m in metas] == [True], metas
     assert abs(d.loop.geom.corners()[0][0] - (40.0 + shift[0])) < 3
+
+
+def test_a_busy_http_port_is_exit_1_so_systemd_retries(tmp_path):
+    import socket as _socket
+    from appliance.daemon import ListenError
+    s = _socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(1)
+    try:
+        port = s.getsockname()[1]
+        cfg = make_config(tmp_path, http={"port": port})
+        d = Daemon(cfg, notifier=Notifier(""), open_source=lambda url, rt: ScriptSource([]),
+                   make_pipeline=FakePipeline, install_signals=False)
+        with pytest.raises(ListenError, match=f"127.0.0.1:{port}") as exc:
+            d.run()
+        assert exc.value.exit_code == 1
+    finally:
+        s.close()
