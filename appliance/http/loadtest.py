@@ -1,9 +1,9 @@
 """A bounded load from loopback clients: N phones polling the newest shot and fetching its X3D.
 
-``run_load(base_url, clients=50, duration_s=10)`` starts ``clients`` threads, each with its own
-keep-alive connection, looping ``GET /api/shots/latest`` then ``GET <its x3d link>`` (gzip
-accepted, no cache, like a phone opening a new shot) until ``duration_s`` or ``max_requests``
-is reached. Returns request counts, errors and latency percentiles in milliseconds. Only
+``run_load(base_url, clients=50, duration_s=10, interval_s=1.0)`` starts ``clients`` threads,
+each with its own keep-alive connection, polling every ``interval_s``: ``GET /api/shots/latest``
+then ``GET <its x3d link>`` (gzip accepted, no cache, like a phone opening a new shot), until
+``duration_s`` or ``max_requests`` is reached. Returns request counts, errors and latency percentiles in milliseconds. Only
 loopback addresses are accepted: this is for measuring the box on itself (``make bench``).
 """
 import gzip
@@ -42,17 +42,21 @@ def _percentile(sorted_ms: List[float], q: float) -> float:
 
 
 def run_load(base_url: str, clients: int = 50, duration_s: float = 10.0, max_requests: int = 200000,
-             timeout_s: float = 10.0) -> Dict[str, Any]:
+             timeout_s: float = 10.0, interval_s: float = 1.0) -> Dict[str, Any]:
     """Drive the load and return ``requests``, ``errors``, ``bytes``, ``p50_ms``, ``p99_ms``,
     ``max_ms``, ``duration_s``, ``clients``, and the same percentiles per route (``latest``, ``x3d``).
 
-    clients: 1..200 threads; duration_s: 0.1..120 s; max_requests: total cap (>= 1).
+    clients: 1..200 threads; duration_s: 0.1..120 s; max_requests: total cap (>= 1);
+    interval_s: 0..60 s from the start of one poll (latest + x3d) to the next, per client (a phone
+    polling once a second is 1.0; 0 hammers as fast as the server answers).
     """
     host, port = _loopback_host(base_url)
     if not isinstance(clients, int) or not (1 <= clients <= MAX_CLIENTS):
         raise ValueError(f"run_load: clients must be an integer in 1..{MAX_CLIENTS} (got {clients!r})")
     if not (0.1 <= float(duration_s) <= MAX_DURATION_S):
         raise ValueError(f"run_load: duration_s must be in 0.1..{MAX_DURATION_S} s (got {duration_s!r})")
+    if not (0.0 <= float(interval_s) <= 60.0):
+        raise ValueError(f"run_load: interval_s must be in 0..60 s (got {interval_s!r})")
     if not isinstance(max_requests, int) or max_requests < 1:
         raise ValueError(f"run_load: max_requests must be an integer >= 1 (got {max_requests!r})")
     lock = threading.Lock()
@@ -96,7 +100,16 @@ def run_load(base_url: str, clients: int = 50, duration_s: float = 10.0, max_req
     def client() -> None:
         conn = http.client.HTTPConnection(host, port, timeout=timeout_s)
         try:
-            while time.monotonic() < t_end and take_slot():
+            next_poll = time.monotonic()
+            while time.monotonic() < t_end:
+                wait = next_poll - time.monotonic()
+                if wait > 0:
+                    time.sleep(min(wait, max(0.0, t_end - time.monotonic())))
+                    if time.monotonic() >= t_end:
+                        break
+                next_poll = time.monotonic() + float(interval_s)
+                if not take_slot():
+                    break
                 try:
                     body = one(conn, "/api/shots/latest", "latest")
                     if not body or time.monotonic() >= t_end or not take_slot():

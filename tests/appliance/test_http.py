@@ -242,10 +242,13 @@ def test_empty_store(tmp_path):
 
 
 def test_load_function_bounded_on_loopback(served):
-    res = run_load(served.url, clients=4, duration_s=1.0, max_requests=200)
+    res = run_load(served.url, clients=4, duration_s=1.0, max_requests=200, interval_s=0.0)
     assert res["errors"] == 0, res["error_samples"]
     assert 0 < res["ok"] <= 200 and res["latest"]["ok"] > 0 and res["x3d"]["ok"] > 0
     assert res["p50_ms"] <= res["p99_ms"] <= res["max_ms"]
+    # Polling once every 10 s for 1 s: each client polls exactly once (latest, then x3d).
+    res = run_load(served.url, clients=3, duration_s=1.0, interval_s=10.0)
+    assert res["latest"]["ok"] == 3 and res["x3d"]["ok"] == 3 and res["errors"] == 0
     for bad in ("http://10.0.0.1:8080", "http://192.168.1.2:80", "http://example.com", "ftp://127.0.0.1"):
         with pytest.raises(ValueError, match="loopback|http://"):
             run_load(bad, clients=1, duration_s=0.1)
@@ -253,3 +256,5 @@ def test_load_function_bounded_on_loopback(served):
         run_load(served.url, clients=1000)
     with pytest.raises(ValueError, match="duration_s"):
         run_load(served.url, duration_s=1000)
+    with pytest.raises(ValueError, match="interval_s"):
+        run_load(served.url, interval_s=-1)
