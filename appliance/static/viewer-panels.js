@@ -135,6 +135,37 @@
     }
   }
 
+  const nice = (id) => String(id).replace(/_/g, " ");
+  const num = (v, nd) => (typeof v === "number" && isFinite(v) ? v.toFixed(nd) : null);
+
+  /** [label, text] rows of the insights summary a player cares about (molt-insights/1 keys). */
+  function summaryRows(s) {
+    const rows = [];
+    const add = (label, value) => { if (value !== null && value !== undefined && value !== "") rows.push([label, String(value)]); };
+    add("Cue ball", s.cue_ball ? nice(s.cue_ball) : null);
+    if (s.strike) add("Strike speed", num(s.strike.speed_m_s, 2) && num(s.strike.speed_m_s, 2) + " m/s");
+    if (s.first_contact) {
+      const cut = num(s.first_contact.cut_angle_deg, 0);
+      add("First contact", nice(s.first_contact.ball) + (cut !== null ? " (cut " + cut + "\u00b0)" : ""));
+    }
+    add("Collisions", s.n_collisions);
+    add("Cushions", s.n_cushions);
+    if (Array.isArray(s.potted)) {
+      add("Potted", s.potted.length ? s.potted.map((p) => nice(p.ball) + (p.pocket !== undefined ? " (pocket " + p.pocket + ")" : "")).join(", ") : "none");
+    }
+    if (Array.isArray(s.fouls)) {
+      add("Fouls", s.fouls.length ? s.fouls.map((f) => (typeof f === "string" ? f : nice(f.type || f.kind || "foul"))).join(", ") : "none");
+    }
+    add("Duration", num(s.duration_s, 1) && num(s.duration_s, 1) + " s");
+    const known = new Set(["schema", "fps", "noise_mm", "cue_ball", "strike", "first_contact", "n_collisions",
+                           "n_cushions", "potted", "fouls", "duration_s", "balls", "cue_path_after_contact_mm"]);
+    for (const [k, v] of Object.entries(s)) {
+      if (known.has(k) || v === null || typeof v === "object") continue;
+      add(nice(k), typeof v === "number" ? String(Math.round(v * 100) / 100) : v);
+    }
+    return rows;
+  }
+
   function fillEvents(panel, list, summaryEl, shot, f0, onSeek) {
     list.textContent = "";
     summaryEl.textContent = "";
@@ -142,10 +173,9 @@
     const summary = shot.summary && typeof shot.summary === "object" ? shot.summary : null;
     panel.hidden = !events.length && !summary;
     if (summary) {
-      for (const [k, v] of Object.entries(summary)) {
-        if (v === null || typeof v === "object") continue;
-        summaryEl.appendChild(el("dt", {}, k.replace(/_/g, " ")));
-        summaryEl.appendChild(el("dd", {}, typeof v === "number" ? String(Math.round(v * 100) / 100) : String(v)));
+      for (const [label, value] of summaryRows(summary)) {
+        summaryEl.appendChild(el("dt", {}, label));
+        summaryEl.appendChild(el("dd", {}, value));
       }
     }
     for (const ev of events) {

@@ -61,8 +61,8 @@ def _positions_via_x_ite(page, ids):
     return page.evaluate(js)
 
 
-def _save_screenshot(page, tmp_path, name):
-    path = page.screenshot(tmp_path / name)
+def _save_screenshot(page, tmp_path, name, full_page=False):
+    path = page.screenshot(tmp_path / name, full_page=full_page)
     if SCREENSHOT_DIR:
         Path(SCREENSHOT_DIR).mkdir(parents=True, exist_ok=True)
         shutil.copy(str(path), str(Path(SCREENSHOT_DIR) / name))
@@ -119,6 +119,9 @@ def test_viewer_loads_scene_and_balls_move(chromium, served, tmp_path):
         if shot.get("events"):
             assert page.evaluate("document.getElementById('events-panel').hidden") is False
             assert page.evaluate("document.querySelectorAll('#events li').length") == len(shot["events"])
+        if isinstance(shot.get("summary"), dict) and shot["summary"].get("cue_ball"):
+            labels = page.evaluate("Array.from(document.querySelectorAll('#summary dt')).map(d => d.textContent)")
+            assert "Cue ball" in labels
         assert page.evaluate("document.querySelectorAll('#history li').length") == 3
         pinned = page.evaluate("Array.from(document.querySelectorAll('#history li')).filter("
                                "li => li.querySelector('.pin')).map(li => li.dataset.id)")
@@ -126,6 +129,7 @@ def test_viewer_loads_scene_and_balls_move(chromium, served, tmp_path):
         page.evaluate("document.getElementById('view-player').click()")
         page.pump(1.5)
         _save_screenshot(page, tmp_path, "viewer-shot.png")
+        _save_screenshot(page, tmp_path, "viewer-shot-full.png", full_page=True)
         page.pump(0.5)
         assert page.console_errors == []
         outside = [u for u in page.requests if not u.startswith((served.url, "data:", "blob:"))]
