@@ -6,6 +6,7 @@ run on the thread pool and never stall the event loop behind a save.
 import time
 from typing import Any, Dict, Optional
 
+import anyio
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse, Response, StreamingResponse
 
@@ -111,10 +112,9 @@ async def events(request: Request) -> Response:
     if not svc.events.try_open():
         raise ApiError(503, "too many event streams open; retry later")
     try:
-        import anyio
         hello = await anyio.to_thread.run_sync(status_dict, svc)
     except BaseException:
-        svc.events._close()
+        svc.events.release()
         raise
     return StreamingResponse(svc.events.stream(request, hello), media_type="text/event-stream",
                              headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})

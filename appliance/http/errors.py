@@ -1,6 +1,6 @@
 """JSON errors for every failure, never a stack trace: ``{"error": "<what went wrong>"}``."""
 import logging
-from typing import Any, Dict, Optional
+from typing import Dict, Optional
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -72,10 +72,6 @@ def install_error_handlers(app: FastAPI) -> None:
     async def _crash(request: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error on %s %s", request.method, request.url.path)
         return _json(500, "internal server error; see the box's log")
-
-
-def json_error_body(message: str) -> Dict[str, Any]:
-    return {"error": message}
 
 
 __all__ = ["ApiError", "check_shot_id", "install_error_handlers"]

@@ -38,7 +38,8 @@ class EventStreams:
             self.clients += 1
             return True
 
-    def _close(self) -> None:
+    def release(self) -> None:
+        """Count a stream out (the stream does it itself when it ends)."""
         with self._lock:
             self.clients -= 1
 
@@ -91,7 +92,7 @@ class EventStreams:
         finally:
             if q is not None:
                 self.bus.unsubscribe(q)
-            self._close()
+            self.release()
 
 
 __all__ = ["EventStreams", "MAX_CLIENTS"]
