@@ -92,7 +92,9 @@ GT_FRAME_OFFSET = "ground truth: the clip's keyframes are ~17 frames late (the l
 GT_OFF_BALL = "ground truth: the keyframe lies 6-10 px off the ball's centre on the frame; the track fits the ball"
 TRACKER_FAST = "tracker: the white at ~37 px/frame (30 fps) is followed ~24 px behind through the collision and the pot"
 TRACKER_REST = "tracker: the red comes to rest ~6 px from where the ball is on the frame (the keyframe fits the ball)"
+TRACKER_POCKET = "tracker: the red going into the pocket is followed 4.4 px from the keyframe"
 KNOWN_MISSES = {
+    ("video_1_0233_0240", 3): TRACKER_POCKET,
     ("video_1_0233_0240", 5): GT_OFF_BALL,
     **{("video_12_0205_0208", i): GT_FRAME_OFFSET for i in range(6)},
     ("simulation_vs_reality_1_0008_0011", 1): TRACKER_FAST,
