@@ -3,7 +3,9 @@
 # this repository on the Nano (or copied to it). Run as root:  sudo deploy/install.sh
 #
 # What it does, in order (each step is safe to repeat):
-#   1. system packages: python3.8 with venv, avahi (the box answers as molt.local)
+#   1. system packages: python3.8 with venv, avahi; the box named $MOLT_HOSTNAME (default
+#      molt-table-1; keep the current name with MOLT_HOSTNAME=keep), so phones reach it at
+#      http://molt-table-1.local:8080/ through avahi
 #   2. the molt user, in the video (cameras) and dialout (serial panel) groups
 #   3. /opt/molt/venv: a Python 3.8 venv with the pinned lock (aarch64 wheels only), then molt
 #   4. the viewer's JavaScript (X_ITE), built by `make viewer` or taken from npm if node is here
@@ -21,6 +23,7 @@ STATE_DIR=/var/lib/molt
 CACHE_DIR=/var/cache/molt
 PYTHON="${MOLT_PYTHON:-python3.8}"
 SKIP_WARMUP="${MOLT_SKIP_WARMUP:-0}"
+BOX_NAME="${MOLT_HOSTNAME:-molt-table-1}"
 
 say() { printf 'molt install: %s\n' "$*"; }
 die() { printf 'molt install: error: %s\n' "$*" >&2; exit 1; }
@@ -34,6 +37,18 @@ if command -v apt-get >/dev/null 2>&1; then
     export DEBIAN_FRONTEND=noninteractive
     apt-get update -qq
     apt-get install -y -qq python3.8 python3.8-venv python3.8-dev avahi-daemon v4l-utils >/dev/null
+fi
+if [ "$BOX_NAME" != keep ] && [ "$(hostname)" != "$BOX_NAME" ]; then
+    printf '%s' "$BOX_NAME" | grep -Eq '^[a-z0-9]([a-z0-9-]{0,61}[a-z0-9])?$' \
+        || die "MOLT_HOSTNAME=$BOX_NAME is not a valid host name (a-z, 0-9, '-', at most 63)"
+    hostnamectl set-hostname "$BOX_NAME"
+    if grep -q '^127\.0\.1\.1' /etc/hosts; then
+        sed -i "s/^127\.0\.1\.1.*/127.0.1.1\t$BOX_NAME/" /etc/hosts
+    else
+        printf '127.0.1.1\t%s\n' "$BOX_NAME" >> /etc/hosts
+    fi
+    systemctl restart avahi-daemon 2>/dev/null || true
+    say "the box is now named $BOX_NAME (http://$BOX_NAME.local:8080/)"
 fi
 command -v "$PYTHON" >/dev/null 2>&1 || die "$PYTHON not found (JetPack 4.6: apt-get install python3.8 python3.8-venv)"
 "$PYTHON" -c 'import sys; sys.exit(0 if sys.version_info[:2] >= (3, 8) else 1)' || die "$PYTHON is older than 3.8"
