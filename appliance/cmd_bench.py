@@ -50,6 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tiers", default=None, metavar="LIST", help="comma-separated tiers (default: clean,realistic,hard)")
     p.add_argument("--write-baseline", action="store_true",
                    help="run only the accuracy gate's pass and write tests/baselines/bench.json from it")
+    p.add_argument("--merge", nargs="+", default=None, metavar="FILE",
+                   help="measure nothing: merge the sections of earlier result files (later ones win), "
+                        "recompute the targets, print the table and write the merged file to --out")
     p.add_argument("--realdata", default=None, metavar="DIR", help="the real footage folder (default $MOLT_REALDATA or ../shared/realdata)")
     p.add_argument("--real-config", default=None, metavar="FILE", help="the real rig's config (default tests/data/realrig-snooker.toml)")
 
@@ -115,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
     if "numba" not in sys.modules:
         os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     from appliance.bench import accuracy, report
+    if args.merge:
+        return _merge(args, report)
     if args.write_baseline:
         from appliance.bench.baseline import BASELINE, write_baseline
         data = write_baseline()
@@ -173,6 +178,32 @@ def run(args: argparse.Namespace) -> int:
         else:
             line = {k: v for k, v in speed.items() if k not in ("clip",)}
         print(json.dumps(line, default=_json_default))
+    return 0
+
+
+def _merge(args: argparse.Namespace, report) -> int:
+    merged: Dict[str, Any] = {"bench": "molt-bench/1", "merged_from": []}
+    for name in args.merge:
+        try:
+            data = json.loads(Path(name).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise MoltError(f"--merge {name}: cannot read a results file: {exc}") from None
+        if data.get("bench") != "molt-bench/1":
+            raise MoltError(f"--merge {name}: not a molt bench results file (no 'bench': 'molt-bench/1')")
+        merged["merged_from"].append({"file": name, "args": data.get("args"), "started": data.get("started")})
+        merged["environment"] = data.get("environment")
+        for key in SECTIONS:
+            if key in data:
+                merged[key] = data[key]
+    speed, system = merged.get("speed"), merged.get("system")
+    merged["targets"] = report.targets(merged.get("accuracy", {}).get("rows", []), merged.get("real", {}).get("rows", []),
+                                       speed if speed and "error" not in speed else None,
+                                       system if system and "error" not in system else None)
+    res = _Results(Path(args.out), {"merge": args.merge})
+    res.data = merged
+    res.save()
+    print(report.render(merged))
+    print(f"results: {res.path}")
     return 0
 
 

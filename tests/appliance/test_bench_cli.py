@@ -43,3 +43,24 @@ def test_bad_flags_are_named(tmp_path, args, message):
     assert proc.returncode == 2
     assert message in proc.stderr
     assert not (tmp_path / "b.json").exists()
+
+
+def test_merge_combines_sections_and_recomputes_targets(tmp_path):
+    speed = {"core_fps": {"snooker": 1500.0}, "paper_faithful_core_fps": {"snooker": 100.0},
+             "speedup": {"snooker": 15.0}, "frame_fps": {"snooker": 300.0}, "clip": {"snooker": "x"}, "jit": {}}
+    a = tmp_path / "a.json"
+    b = tmp_path / "b.json"
+    a.write_text(json.dumps({"bench": "molt-bench/1", "speed": {"error": "old"}, "real": {"skipped": "absent"}}))
+    b.write_text(json.dumps({"bench": "molt-bench/1", "speed": speed}))
+    out = tmp_path / "m.json"
+    proc = molt("--merge", str(a), str(b), "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    merged = json.loads(out.read_text())
+    assert merged["speed"]["core_fps"] == {"snooker": 1500.0} and merged["real"] == {"skipped": "absent"}
+    ok = {t["target"]: t["ok"] for t in merged["targets"]}
+    assert ok["snooker core >= 1000 fps (1 thread)"] is True and ok["snooker frame path >= 400 fps (1 thread)"] is False
+    assert "Real clips: skipped (absent)" in proc.stdout
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    proc = molt("--merge", str(bad), "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 2 and "not a molt bench results file" in proc.stderr
