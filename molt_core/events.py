@@ -20,7 +20,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.smooth import MOVING
-from molt_core.smooth_motion import JUMP, START, STOP, BallMotion, Boundary
+from molt_core.smooth_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
 
 CUSHION_NAMES = ("top", "right", "bottom", "left")
 # Outward normals of the cushion lines in table mm (y grows downwards across the table).
@@ -105,9 +105,13 @@ def _contact_time(ma: BallMotion, ba: Boundary, mb: BallMotion, bb: Boundary, rs
     if d[0] < rsum - tol or np.min(d) > rsum + tol:
         return None
     k = np.flatnonzero(d <= rsum)
-    if len(k):
-        return float(ts[k[0]])
-    return float(ts[int(np.argmin(d))])
+    j = int(k[0]) if len(k) else int(np.argmin(d))
+    # They must be closing in, at a speed a contact would show (two balls drifting side by side
+    # after touching are not colliding again).
+    closing = (d[max(j - 25, 0)] - d[j]) / max(ts[j] - ts[max(j - 25, 0)], 1e-9)
+    if closing < 1.0:
+        return None
+    return float(ts[j])
 
 
 def _near_boundary(m: BallMotion, tau: float, frames: float) -> Optional[Boundary]:
@@ -121,7 +125,8 @@ def _near_boundary(m: BallMotion, tau: float, frames: float) -> Optional[Boundar
 
 def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: float, prm: EventParams) -> Optional[dict]:
     """The pot event of a ball that left the table, or None when it vanished away from the pockets."""
-    if info.gone_frame is None or len(table.pockets_mm) == 0:
+    if info.gone_frame is None or len(table.pockets_mm) == 0 or m.motion.kinds[-1] != MOVING:
+        # A ball only drops while rolling: one that vanishes from rest was a false detection.
         return None
     t0, t1 = info.last_on_frame, max(info.gone_frame, info.last_on_frame + 1.0)
     ts = np.arange(t0 - 1.0, t1 + 1e-9, 0.05)
@@ -163,23 +168,33 @@ def _jaw_points(table: TableFrame) -> np.ndarray:
 
 
 def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: np.ndarray,
-                prm: EventParams) -> Optional[Tuple[int, bool]]:
-    """(cushion index, True for the cushion line / False for a pocket jaw), or None."""
+                prm: EventParams) -> List[Tuple[int, bool]]:
+    """The cushions a velocity jump bounced off: [(cushion index, True for the cushion line /
+    False for a pocket jaw)]. Two in a corner (both normal components reversed; they come less
+    than a frame apart), in the order the incoming path reaches their lines."""
     gaps = table.cushion_gaps(bd.position, r)
     tol = max(prm.cushion_tol_ball * r, prm.sigmas * sigma)
     dv = bd.v_right - bd.v_left
-    for k in np.argsort(np.abs(gaps)):
-        if abs(gaps[k]) > tol:
+    lines = []
+    for corner in (False, True):
+        for k in range(4):
+            n = _NORMALS[k]
+            vn = bd.v_left @ n
+            # Within tolerance of the line; in a corner (one line already hit) the other line
+            # also when the incoming path would reach it within a frame.
+            reach = tol + (min(vn, r) if corner else 0.0)
+            if vn > 0.0 and bd.v_right @ n < 0.0 and -tol <= gaps[k] <= reach and k not in [q for _, q in lines]:
+                lines.append((max(gaps[k], 0.0) / vn, k))
+        if not lines:
             break
-        n = _NORMALS[k]
-        if bd.v_left @ n > 0.0 and bd.v_right @ n < 0.0:
-            return int(k), True
+    if lines:
+        return [(k, True) for _, k in sorted(lines)]
     for x, y, k in jaws:
         rel = bd.position - (x, y)
         dist = float(np.linalg.norm(rel))
         if abs(dist - r) <= tol and dv @ rel > 0.5 * np.linalg.norm(dv) * dist:
-            return int(k), False
-    return None
+            return [(int(k), False)]
+    return []
 
 
 def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tuple[str, str], tau: float,
@@ -196,38 +211,79 @@ def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tu
     out.append(_event("collision", tau, fps, [first, second], contact))
 
 
+def _pushed_along(v_out: np.ndarray, push: np.ndarray, rest: np.ndarray, r: float, table: TableFrame,
+                  tol: float) -> Tuple[bool, Optional[int]]:
+    """Does a ball leave along ``push`` (its rest position minus the hitting ball's centre)?
+    A ball resting near a cushion may be pushed into it and leave reflected before the next
+    frame: then (True, that cushion's index)."""
+    cos = 0.3 * np.linalg.norm(v_out) * np.linalg.norm(push)
+    if v_out @ push > cos:
+        return True, None
+    gaps = table.cushion_gaps(rest, r)
+    for k in np.argsort(gaps):
+        n = _NORMALS[k]
+        if gaps[k] > 2.0 * r + tol or push @ n <= 0.0:
+            continue
+        mirrored = push - 2.0 * (push @ n) * n
+        if v_out @ mirrored > cos:
+            return True, int(k)
+    return False, None
+
+
 def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], bid: str, bd: Boundary,
-                   prm: EventParams) -> Optional[Tuple[str, float, np.ndarray]]:
+                   table: TableFrame, prm: EventParams) -> Optional[Tuple[str, float, np.ndarray, Optional[int]]]:
     """The moving ball that set a still ball going: its fitted path reaches the still ball's
-    rest position at about the sum of the radii around the start. (id, contact time, its centre)."""
+    rest position at about the sum of the radii around the start. (id, contact time, its centre,
+    the cushion the ball was pushed straight into or None)."""
     rest = bd.position
     best = None
-    ts = np.arange(bd.tau - prm.pair_frames, bd.tau + 1.0 + 1e-9, 0.02)
+    ts = np.arange(bd.tau - prm.pair_frames - 1.0, bd.tau + 1.0 + 1e-9, 0.02)
+    rb = infos[bid].radius_mm
+    cushion_tol = max(prm.cushion_tol_ball * rb, prm.sigmas * motions[bid].sigma)
     for a, ma in motions.items():
         if a == bid or not _on_table(infos[a], bd.tau):
             continue
-        rsum = infos[a].radius_mm + infos[bid].radius_mm
+        rsum = infos[a].radius_mm + rb
         tol = max(prm.contact_tol_ball * rsum, prm.sigmas * max(ma.sigma, motions[bid].sigma))
-        d = np.linalg.norm(ma.motion.position(ts)[:, :2] - rest, axis=1)
-        if d[0] < rsum - tol or d[0] <= rsum:
-            continue
-        inside = np.flatnonzero(d <= rsum + tol)
-        if not len(inside):
-            continue
-        k0 = inside[0]
-        cross = np.flatnonzero(d <= rsum)
-        k = cross[0] if len(cross) else k0 + int(np.argmin(d[k0:]))
-        pa = ma.motion.position(ts[k:k + 1])[0, :2]
-        if bd.v_right @ (rest - pa) <= 0.3 * np.linalg.norm(bd.v_right) * np.linalg.norm(rest - pa):
-            continue
-        score = abs(float(np.min(d[k0:])) - rsum) if not len(cross) else 0.0
-        if best is None or score < best[0] or (score == best[0] and abs(ts[k] - bd.tau) < abs(best[2] - bd.tau)):
-            best = (score, a, float(ts[k]), pa)
-    return None if best is None else (best[1], best[2], best[3])
+        # Candidate paths of the other ball: as fitted, and, at each change of course it made
+        # about then, its incoming piece (the fitted path after the change bends away before
+        # reaching the rest position). The contact is best timed where it coincides with a change.
+        cands = [(ma.motion.position(ts)[:, :2], None)]
+        for turn in ma.boundaries:
+            if turn.label in (JUMP, STOP, KINK) and bd.tau - prm.pair_frames - 1.0 <= turn.tau <= bd.tau + 1.0:
+                cands.append((_incoming(ma, turn, ts), turn.tau))
+        for path, t_turn in cands:
+            d = np.linalg.norm(path - rest, axis=1)
+            if d[0] <= rsum:
+                continue
+            inside = np.flatnonzero(d <= rsum + tol)
+            if not len(inside):
+                continue
+            k0 = inside[0]
+            cross = np.flatnonzero(d <= rsum)
+            k = cross[0] if len(cross) else k0 + int(np.argmin(d[k0:]))
+            if t_turn is not None and ts[k] > t_turn + 1.0:
+                continue  # an extrapolation well past the change it belongs to
+            # The other ball must be coming in: moving at the contact and closing the distance
+            # (a still neighbour the ball was resting against did not set it going).
+            k1, k2 = max(k - 1, 0), min(k + 1, len(ts) - 1)
+            v_in = (path[k2] - path[k1]) / max(ts[k2] - ts[k1], 1e-9)
+            j0 = max(k - 50, 0)
+            if np.linalg.norm(v_in) < 1.0 or (d[j0] - d[k]) / max(ts[k] - ts[j0], 1e-9) < 1.0:
+                continue
+            pa = path[k]
+            ok, bounce = _pushed_along(bd.v_right, rest - pa, rest, rb, table, cushion_tol)
+            if not ok:
+                continue
+            score = (abs(float(np.min(d[k0:])) - rsum) if not len(cross) else 0.0) + \
+                (abs(ts[k] - t_turn) if t_turn is not None else 0.5)
+            if best is None or score < best[0]:
+                best = (score, a, float(ts[k]), pa, bounce)
+    return None if best is None else best[1:]
 
 
-def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], fps: float, prm: EventParams,
-                used: set) -> Tuple[List[dict], List[Tuple[str, str, float]]]:
+def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], table: TableFrame, fps: float,
+                prm: EventParams, used: set) -> Tuple[List[dict], List[Tuple[str, str, float]]]:
     out: List[dict] = []
     seen: List[Tuple[str, str, float]] = []
     ids = list(motions)
@@ -236,10 +292,20 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], fps:
         for bd in motions[b].boundaries:
             if bd.label != START or not _on_table(infos[b], bd.tau):
                 continue
-            hit = _start_partner(motions, infos, b, bd, prm)
+            hit = _start_partner(motions, infos, b, bd, table, prm)
             if hit is None:
                 continue
-            a, tc, pa = hit
+            a, tc, pa, bounce = hit
+            if bounce is not None:
+                # Pushed into a cushion and back before a frame showed it: the cushion contact
+                # lies between the collision and the start seen, where the push meets the line.
+                rb = infos[b].radius_mm
+                u = (bd.position - pa) / max(np.linalg.norm(bd.position - pa), 1e-9)
+                gap = float(table.cushion_gaps(bd.position, rb)[bounce])
+                along = gap / max(float(u @ _NORMALS[bounce]), 0.2)
+                speed = max(float(np.linalg.norm(bd.v_right)), 1e-6)
+                t_c = min(tc + along / speed, max(bd.tau, tc))
+                out.append(_event("cushion", t_c, fps, [b], bd.position + u * along, cushion=CUSHION_NAMES[bounce]))
             used.add((b, bd.tau))
             other = _near_boundary(motions[a], tc, prm.pair_frames)
             if other is not None:
@@ -275,6 +341,42 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], fps:
     return out, seen
 
 
+def _unseen_hits(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], fps: float, prm: EventParams,
+                 used: set, events: List[dict]) -> Dict[Tuple[str, float], Tuple[float, float]]:
+    """A ball struck so close to another that it hit it before any frame showed it moving: both
+    seem to start from rest within a frame or two. Equal masses, no spin at the contact: the
+    struck ball leaves along the line of centres, the two velocities after add up to the one the
+    striker came in with, which must point from its rest position to the contact (the ghost
+    ball). Adds those collisions; returns {(striker, its start tau): (strike time, speed m/s)}."""
+    out: Dict[Tuple[str, float], Tuple[float, float]] = {}
+    starts = [(bd.tau, a, bd) for a in motions for bd in motions[a].boundaries
+              if bd.label == START and (a, bd.tau) not in used]
+    for tb, b, bdb in sorted(starts, key=lambda x: x[0]):
+        if (b, tb) in used:
+            continue
+        for ta, a, bda in starts:
+            if a == b or (a, ta) in used or (a, ta) in out or not (tb - 2.5 <= ta <= tb + 0.5):
+                continue
+            rsum = infos[a].radius_mm + infos[b].radius_mm
+            vb = bdb.v_right
+            if np.linalg.norm(vb) < 1e-6:
+                continue
+            ghost = bdb.position - rsum * vb / np.linalg.norm(vb)
+            run = ghost - bda.position
+            v_in = bda.v_right + vb
+            if np.linalg.norm(run) > 4.0 * np.linalg.norm(v_in) or np.linalg.norm(run) < 1e-6:
+                continue
+            if v_in @ run < 0.95 * np.linalg.norm(v_in) * np.linalg.norm(run):
+                continue
+            t_strike = tb - float(np.linalg.norm(run) / np.linalg.norm(v_in))
+            used.add((b, tb))
+            out[(a, ta)] = (t_strike, float(np.linalg.norm(v_in)) * fps / 1000.0)
+            contact = ghost + (bdb.position - ghost) * infos[a].radius_mm / rsum
+            events.append(_event("collision", tb, fps, [a, b], contact))
+            break
+    return out
+
+
 def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], table: TableFrame, fps: float,
                   prm: EventParams = EventParams()) -> Tuple[List[dict], Optional[str]]:
     """All events of a shot, in time order, and the cue ball's id (None when nothing moved).
@@ -286,7 +388,8 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
     """
     ids = list(motions)
     used: set = set()
-    events, _ = _collisions(motions, infos, fps, prm, used)
+    events, _ = _collisions(motions, infos, table, fps, prm, used)
+    unseen = _unseen_hits(motions, infos, fps, prm, used, events)
     # The strike: the earliest start nobody explains; its ball is the cue ball.
     cue = None
     starts = sorted((bd.tau, a) for a in ids for bd in motions[a].boundaries if bd.label == START)
@@ -300,7 +403,11 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
         tau, cue = free[0]
         bd = next(x for x in motions[cue].boundaries if x.tau == tau)
         used.add((cue, tau))
-        events.append(_event("strike", tau, fps, [cue], bd.position))
+        if (cue, tau) in unseen:
+            t_hit, speed = unseen[(cue, tau)]
+            events.append(_event("strike", t_hit, fps, [cue], bd.position, speed_m_s=round(speed, 3)))
+        else:
+            events.append(_event("strike", tau, fps, [cue], bd.position))
     jaws = _jaw_points(table) if len(table.pockets_mm) else np.zeros((0, 3))
     for a in ids:
         m, info = motions[a], infos[a]
@@ -309,15 +416,12 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
             if not _on_table(info, bd.tau):
                 continue
             if bd.label == JUMP:
-                hit = _cushion_of(bd, info.radius_mm, m.sigma, table, jaws, prm)
-                if hit is not None and (a, bd.tau) in used:
-                    # The same velocity change also explained a collision: a cushion as well only
-                    # when the ball clearly came in towards the cushion line and left it.
-                    n = _NORMALS[hit[0]]
-                    if not (hit[1] and bd.v_left @ n > 0.3 * np.linalg.norm(bd.v_left)):
-                        hit = None
-                if hit is not None:
-                    cushions.append((bd.tau, hit[0], hit[1], bd))
+                for k, line in _cushion_of(bd, info.radius_mm, m.sigma, table, jaws, prm):
+                    # When the same velocity change also explained a collision, a cushion as well
+                    # only when the ball clearly came in towards the cushion line and left it.
+                    if (a, bd.tau) in used and not (line and bd.v_left @ _NORMALS[k] > 0.3 * np.linalg.norm(bd.v_left)):
+                        continue
+                    cushions.append((bd.tau, k, line, bd))
             elif bd.label == STOP:
                 rest = m.motion.position(np.array([bd.tau]), side="right")[0, :2]
                 events.append(_event("rest", bd.tau, fps, [a], rest))
@@ -325,11 +429,11 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
         # (or a jaw next to the line) is one contact; the line reading wins over the jaw one.
         keep: List[Tuple[float, int, bool, Boundary]] = []
         for c in cushions:
-            if keep and keep[-1][1] == c[1] and c[0] - keep[-1][0] <= prm.pair_frames:
-                if c[2] and not keep[-1][2]:
-                    keep[-1] = c
-                continue
-            keep.append(c)
+            twin = next((i for i, q in enumerate(keep) if q[1] == c[1] and abs(c[0] - q[0]) <= prm.pair_frames), None)
+            if twin is None:
+                keep.append(c)
+            elif c[2] and not keep[twin][2]:
+                keep[twin] = c
         for tau, k, _, bd in keep:
             events.append(_event("cushion", tau, fps, [a], bd.position, cushion=CUSHION_NAMES[k]))
         pot = _pot_of(a, m, info, table, fps, prm)

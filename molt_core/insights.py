@@ -27,6 +27,8 @@ SUMMARY_SCHEMA = "molt-insights/1"
 # Below this a piece is rolling (cloth rolling resistance ~0.1 m/s^2), above it sliding (~2 m/s^2).
 ROLLING_BELOW_M_S2 = 0.6
 SLIDE_ACCEL_M_S2 = 1.96   # mu_slide 0.2 times g: club cloth
+# A tracker may repeat a moving ball's position for a few frames; longer repeats are a still ball.
+MAX_HOLD_FRAMES = 4
 
 
 def _table_frame(shot: ShotTrack, modality: Modality) -> TableFrame:
@@ -56,6 +58,40 @@ def _check(shot: ShotTrack, modality: Modality, fps: float) -> None:
 def _on_table(b: BallTrack, radius_mm: float) -> np.ndarray:
     ok = ~b.potted & (b.z_mm > -0.5 * radius_mm)
     return ok & np.all(np.isfinite(b.xy_mm), axis=1) & np.all(np.isfinite(b.xy_px), axis=1)
+
+
+def _uncertain(shot: ShotTrack) -> Dict[str, set]:
+    """Frames the tracker marked uncertain per ball (shot.extra["quality"]["uncertain_frames"])."""
+    q = shot.extra.get("quality") if isinstance(shot.extra, dict) else None
+    frames = q.get("uncertain_frames") if isinstance(q, dict) else None
+    if not isinstance(frames, dict):
+        return {}
+    return {str(k): {int(f) for f in v} for k, v in frames.items() if isinstance(v, (list, tuple))}
+
+
+def _fresh(b: BallTrack, on: np.ndarray, uncertain: set) -> np.ndarray:
+    """On-table samples that are new measurements: not marked uncertain by the tracker (it
+    interpolates those), and not a position repeated exactly from the frame before (the tracker
+    holding a ball it did not measure: a moving ball held for a few frames would otherwise look
+    like it stopped and started again)."""
+    same = np.zeros(len(b.frames), dtype=bool)
+    same[1:] = np.all(np.abs(np.diff(b.xy_px, axis=0)) < 1e-3, axis=1) & on[1:] & on[:-1]
+    held = same.copy()
+    # Long runs of one position are a still ball (kept: they say when it stood still).
+    k = 0
+    while k < len(same):
+        if not same[k]:
+            k += 1
+            continue
+        j = k
+        while j < len(same) and same[j]:
+            j += 1
+        if j - k > MAX_HOLD_FRAMES:
+            held[k:j] = False
+        k = j
+    doubt = np.isin(b.frames, np.fromiter(uncertain, dtype=np.int64, count=len(uncertain)))
+    out = on & ~held & ~doubt
+    return out if np.sum(out) >= min(4, int(np.sum(on))) else on
 
 
 def _pooled_sigma(shot: ShotTrack, masks: Dict[str, np.ndarray]) -> float:
@@ -88,12 +124,14 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
     table = _table_frame(shot, modality)
     radius = {b.id: modality.ball(b.id).radius_mm for b in shot.balls}
     masks = {b.id: _on_table(b, radius[b.id]) for b in shot.balls}
-    sigma_all = _pooled_sigma(shot, masks)
+    doubtful = _uncertain(shot)
+    fresh = {b.id: _fresh(b, masks[b.id], doubtful.get(b.id, set())) for b in shot.balls}
+    sigma_all = _pooled_sigma(shot, fresh)
     last_frame = max((int(b.frames[-1]) for b in shot.balls if len(b.frames)), default=0)
     motions: Dict[str, BallMotion] = {}
     infos: Dict[str, BallInfo] = {}
     for b in shot.balls:
-        on = masks[b.id]
+        on = fresh[b.id]
         if not np.any(on):
             continue
         t = b.frames[on].astype(np.float64)
@@ -102,7 +140,7 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
         r = radius[b.id]
         box = (r, r, table.length_mm - r, table.width_mm - r)
         motions[b.id] = analyse_motion(t, y, max(sigma_all, s_own), r, fps, params, box)
-        last_on = float(t[-1])
+        last_on = float(b.frames[masks[b.id]][-1])
         after = b.frames[(b.frames > last_on)]
         gone = None
         if np.any(b.potted & (b.frames > last_on)):
@@ -271,8 +309,14 @@ def _summary(shot: ShotTrack, modality: Modality, fps: float, motions: Dict[str,
         out["duration_s"] = round(max(e["t_s"] for e in events) - t0, 3)
     cue_events = [e for e in events if cue is not None and cue in e["balls"]]
     if strike is not None:
+        sb = balls.get(strike["balls"][0])
+        if sb is not None and "speed_m_s" in strike:
+            # Struck into a ball before any frame showed it: the speed the collision implies.
+            sb["initial_speed_m_s"] = strike["speed_m_s"]
+            sb["peak_speed_m_s"] = max(sb["peak_speed_m_s"], strike["speed_m_s"])
+            sb["initial_speed_inferred"] = True
         out["strike"] = {"frame": strike["frame"], "ball": strike["balls"][0],
-                         "speed_m_s": balls.get(strike["balls"][0], {}).get("initial_speed_m_s")}
+                         "speed_m_s": None if sb is None else sb["initial_speed_m_s"]}
     first = next((e for e in cue_events if e["type"] == "collision"), None)
     if first is not None:
         out["first_contact"] = _contact(cue, motions, first, fps)

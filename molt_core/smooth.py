@@ -37,10 +37,12 @@ class SmoothParams:
     penalty: cost of one more segment in the optimal partition (sum of squared residuals / sigma^2).
     max_segment_samples: longest segment considered by the partition (longer runs are chained).
     still_chi2: a segment is STILL when a constant fits within this much of a quadratic (4 dof).
-    jump_chi2: a velocity change (2 dof) is a JUMP above this and above ``jump_min_mm_s``.
+    jump_chi2: a velocity change (2 dof) is a JUMP above this and above ``jump_min_mm_s``;
+        speedup_chi2 for a change that raises the speed (only a hit from behind does that).
     stop_c1_chi2: a stop is smooth (velocity reaches 0, C1) unless forcing it costs more than this.
     bounce_chi2, bounce_tol_mm: a weaker velocity change (above bounce_chi2) that reverses the
         motion within bounce_tol_mm of a cushion line is a jump too.
+    max_pause_s: a still spell this short between two motions is no rest (nothing restarted it).
     still_radius_sigmas, still_radius_ball: a whole track within max(these x sigma, x radius)
         of its median (after a 5-sample median filter) is one still piece.
     min_move_sigmas, min_move_ball: a motion whose path never leaves its start by more than
@@ -55,11 +57,13 @@ class SmoothParams:
     penalty: float = 30.0
     max_segment_samples: int = 48
     still_chi2: float = 25.0
-    jump_chi2: float = 25.0
+    jump_chi2: float = 9.0
+    speedup_chi2: float = 25.0
     jump_min_mm_s: float = 40.0
     stop_c1_chi2: float = 16.0
     bounce_chi2: float = 6.0
     bounce_tol_mm: float = 15.0
+    max_pause_s: float = 0.25
     still_radius_sigmas: float = 5.0
     still_radius_ball: float = 0.2
     min_move_sigmas: float = 6.0
@@ -71,11 +75,12 @@ class SmoothParams:
     max_accel_mm_s2: float = 2500.0
 
     def __post_init__(self) -> None:
-        checks = (("penalty", 1.0, 1e4), ("still_chi2", 1.0, 1e4), ("jump_chi2", 1.0, 1e4),
+        checks = (("penalty", 1.0, 1e4), ("still_chi2", 1.0, 1e4), ("jump_chi2", 1.0, 1e4), ("speedup_chi2", 1.0, 1e4),
                   ("jump_min_mm_s", 0.0, 5000.0), ("stop_c1_chi2", 0.0, 1e4),
                   ("still_radius_sigmas", 0.0, 100.0), ("still_radius_ball", 0.0, 5.0),
                   ("min_move_sigmas", 0.0, 100.0), ("min_move_ball", 0.0, 5.0),
-                  ("robust_c", 1.0, 50.0), ("min_sigma_mm", 1e-4, 100.0), ("max_accel_mm_s2", 100.0, 1e5))
+                  ("robust_c", 1.0, 50.0), ("min_sigma_mm", 1e-4, 100.0), ("max_accel_mm_s2", 100.0, 1e5),
+                  ("max_pause_s", 0.0, 5.0))
         for name, lo, hi in checks:
             value = getattr(self, name)
             if not (lo <= value <= hi):
@@ -94,15 +99,41 @@ def noise_sigma(t: np.ndarray, y: np.ndarray) -> Tuple[float, int]:
     differences used); sigma is 0.0 when fewer than 8 differences exist.
     """
     t = np.asarray(t, dtype=np.float64).ravel()
-    y = np.asarray(y, dtype=np.float64).reshape(len(t), -1)
     if len(t) < 4:
         return 0.0, 0
+    y = np.asarray(y, dtype=np.float64).reshape(len(t), -1)
     ok = (np.abs(t[3:] - t[:-3] - 3.0) < 1e-9) & np.all(np.isfinite(y[3:]) & np.isfinite(y[:-3]), axis=1)
     ok &= np.all(np.isfinite(y[1:-2]) & np.isfinite(y[2:-1]), axis=1)
     d3 = (y[3:] - 3.0 * y[2:-1] + 3.0 * y[1:-2] - y[:-3])[ok].ravel()
     if len(d3) < 8:
         return 0.0, int(len(d3))
     return float(1.4826 * np.median(np.abs(d3)) / np.sqrt(20.0)), int(len(d3))
+
+
+def local_sigma(t: np.ndarray, y: np.ndarray, half: int = 3) -> Tuple[float, int]:
+    """Robust per-coordinate scatter about local quadratics (windows of 2 * half + 1 samples
+    spanning at most twice as many frames), corrected for the fit's degrees of freedom. Unlike
+    third differences this also sees errors a few frames long (a tracker holding a moving ball,
+    then catching up). t: (n,) frames; y: (n, d). Returns (sigma, number of windows), (0.0, 0)
+    with too few."""
+    t = np.asarray(t, dtype=np.float64).ravel()
+    k = 2 * half + 1
+    if len(t) < k + 2:
+        return 0.0, 0
+    y = np.asarray(y, dtype=np.float64).reshape(len(t), -1)
+    idx = np.arange(len(t) - k + 1)[:, None] + np.arange(k)[None, :]
+    tw = t[idx]
+    keep = tw[:, -1] - tw[:, 0] <= 2 * (k - 1)
+    if np.sum(keep) < 4:
+        return 0.0, 0
+    tw, idx = tw[keep], idx[keep]
+    u = tw - tw[:, half:half + 1]
+    a = np.stack([np.ones_like(u), u, u * u], axis=2)            # (m, k, 3)
+    hat = a @ np.linalg.pinv(a)                                   # (m, k, k)
+    centre = np.eye(k)[half][None, :] - hat[:, half, :]           # residual weights of the middle
+    res = np.einsum("mk,mkd->md", centre, y[idx]).ravel()
+    scale = np.repeat(np.sqrt(np.sum(centre * centre, axis=1)), y.shape[1])
+    return float(1.4826 * np.median(np.abs(res) / scale)), int(len(idx))
 
 
 def segment_costs(t: np.ndarray, y: np.ndarray, w: np.ndarray, max_len: int, accel_ridge: float = 0.0) -> np.ndarray:
@@ -323,7 +354,10 @@ def _profile_scan(t, y, w, taus, left_moving, right_moving, ridge, zero_left_v):
     if right_moving and not left_moving:
         # A ball set going only slows down: a right piece whose speed grows from tau is a start
         # placed too early (a flat-then-rising quadratic), so it is not a candidate.
-        rising = np.sum(th[:, 3] * th[:, 4], axis=1) > 0.0
+        # (the speed at the end of the window above the one at tau: flat-then-rising)
+        v0, q = th[:, 3], th[:, 4]
+        v_end = v0 + 2.0 * q * np.max(du, axis=1)[:, None]
+        rising = (np.sum(v0 * q, axis=1) > 0.0) | (np.sum(v_end ** 2, axis=1) > np.sum(v0 ** 2, axis=1))
         if np.any(ok & ~rising):
             ok &= ~rising
     return th, np.where(ok, rss, np.inf), g

@@ -14,7 +14,8 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, BoundaryFit, PiecewiseMotion, SmoothParams,
-                              fit_piecewise, partition, profile_boundary, profile_time, robust_weights)
+                              fit_piecewise, local_sigma, partition, profile_boundary, profile_time,
+                              robust_weights)
 
 # Boundary labels (what the two sides are, before any cross-ball interpretation).
 START = "start"    # still -> moving
@@ -37,6 +38,7 @@ class Boundary:
     position: np.ndarray
     smooth: bool = False     # a stop where the ball rolls to rest (velocity continuous, C1)
     short: bool = False      # next to a piece of one or two samples: placed by the whole fit
+    bounce: bool = False     # a weak jump kept because it reverses the motion at a cushion line
 
 
 @dataclass
@@ -157,7 +159,10 @@ def _suppress_small_motion(chain: _Chain, y, w, reach: float) -> None:
                 ref = _still_constant(y[a0:a1], w[a0:a1])
             else:
                 ref = np.median(y[s0:s1], axis=0)
-            dev = np.max(np.linalg.norm(_median5(y[s0:s1]) - ref, axis=1)) if s1 > s0 else 0.0
+            # Median of five including the neighbours' samples: one outlier is not a motion.
+            e0, e1 = max(0, s0 - 2), min(len(y), s1 + 2)
+            med = _median5(y[e0:e1])[s0 - e0: s0 - e0 + (s1 - s0)]
+            dev = np.max(np.linalg.norm(med - ref, axis=1)) if s1 > s0 else 0.0
             if dev <= reach:
                 for k in range(p, q + 1):
                     chain.kinds[k] = STILL
@@ -171,6 +176,15 @@ def _suppress_small_motion(chain: _Chain, y, w, reach: float) -> None:
 def _ridge(sigma: float, fps: float, params: SmoothParams) -> float:
     q = 0.5 * params.max_accel_mm_s2 / (fps * fps)
     return sigma * sigma / (q * q)
+
+
+def _is_jump(v_left: np.ndarray, v_right: np.ndarray, chi2: float, fps: float, params: SmoothParams) -> bool:
+    """A velocity change big and significant enough to be a contact. A ball only speeds up when
+    hit from behind, so a change that raises the speed needs the stronger evidence."""
+    if np.linalg.norm(v_right - v_left) <= params.jump_min_mm_s / fps:
+        return False
+    faster = float(np.linalg.norm(v_right)) > float(np.linalg.norm(v_left))
+    return chi2 > (params.speedup_chi2 if faster else params.jump_chi2)
 
 
 def _bounces(fit: BoundaryFit, box: Optional[Tuple[float, float, float, float]], sigma: float,
@@ -209,9 +223,12 @@ def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None) -> L
         la, ra = max(a0, min(a1 - W, a1 - 1 - back)), min(b1, b0 + fwd + W)
         fit = profile_boundary(t[la:ra], y[la:ra], w[la:ra], lm, rm, lo, hi, sigma, params.stop_c1_chi2,
                                accel_ridge=_ridge(sigma, fps, params))
-        if label == JUMP and not (fit.chi2 > params.jump_chi2 and np.linalg.norm(fit.v_right - fit.v_left) > params.jump_min_mm_s / fps):
-            label = JUMP if _bounces(fit, box, sigma, params) else KINK
-        out.append(Boundary(label, fit.tau, fit.v_left, fit.v_right, fit.chi2, np.zeros(2), smooth=label == STOP and fit.stop_c1))
+        bounce = False
+        if label == JUMP and not _is_jump(fit.v_left, fit.v_right, fit.chi2, fps, params):
+            bounce = _bounces(fit, box, sigma, params)
+            label = JUMP if bounce else KINK
+        out.append(Boundary(label, fit.tau, fit.v_left, fit.v_right, fit.chi2, np.zeros(2),
+                            smooth=label == STOP and fit.stop_c1, bounce=bounce))
     return out
 
 
@@ -290,7 +307,7 @@ def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
                     bd.v_right = m.velocity(np.array([bd.tau]), side="right")[0, :2]
                     dv = float(np.linalg.norm(bd.v_right - bd.v_left))
                     bd.chi2 = dv * dv / (2.0 * sigma * sigma)
-                    if bd.label == JUMP and not (bd.chi2 > params.jump_chi2 and dv > params.jump_min_mm_s / fps):
+                    if bd.label == JUMP and not _is_jump(bd.v_left, bd.v_right, bd.chi2, fps, params):
                         bd.label = KINK
             m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
         w = robust_weights(ymm - m.position(t)[:, :2], sigma, params.robust_c, t, m.taus)
@@ -370,6 +387,18 @@ def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, 
         chain.starts, chain.kinds, m = best[1].starts, best[1].kinds, best[2]
         changed = True
     return changed
+
+
+def _bridge_pauses(chain: _Chain, t: np.ndarray, max_frames: float) -> None:
+    """A ball that stopped only starts again when something hits it: a still piece of a few
+    frames between two moving ones is the tracker holding a moving ball (or the pause of a
+    follow shot), not a rest and a new start."""
+    rng = chain.ranges()
+    for p in range(1, len(chain.kinds) - 1):
+        s0, s1 = rng[p]
+        if chain.kinds[p] == STILL and chain.kinds[p - 1] == MOVING and chain.kinds[p + 1] == MOVING \
+                and t[s1 - 1] - t[s0] + 1.0 <= max_frames:
+            chain.kinds[p] = MOVING
 
 
 def _split_at_cushion(t, m: PiecewiseMotion, chain: _Chain, box, tol: float) -> bool:
@@ -459,6 +488,7 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
         chain = _classify_segments(t, ymm, w, starts, sigma, params, tol)
         _merge_stills(chain, ymm, w, tol)
         _suppress_small_motion(chain, ymm, w, reach)
+        _bridge_pauses(chain, t, max(3.0, params.max_pause_s * fps))
         m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
         if _drop_short(t, y, w, chain, m, sigma, fps, params, box):
             m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
@@ -470,7 +500,25 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
             m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
         if _split_at_rest(t, m, chain, params.jump_min_mm_s / fps):
             m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+        if _round == 0:
+            # The tracker's error on a moving ball (blur, lag, held positions) is often larger
+            # than its jitter on a still one: measure it on the moving samples.
+            moving = m.kinds[m.piece_of(t)] == MOVING
+            s_move, count = local_sigma(t[moving], ymm[moving])
+            if count >= 8 and s_move > sigma:
+                sigma = s_move
     m = _refine_stops(t, y, w, m, bds, _ridge(sigma, fps, params))
+    # The speed-up rule once more on the final velocities (the local profile sees less).
+    again = False
+    for bd in bds:
+        if bd.label == JUMP and not bd.bounce and not bd.short:
+            vl = m.velocity(np.array([bd.tau]), side="left")[0, :2]
+            vr = m.velocity(np.array([bd.tau]), side="right")[0, :2]
+            if not _is_jump(vl, vr, bd.chi2, fps, params):
+                bd.label = KINK
+                again = True
+    if again:
+        m = fit_piecewise(t, y, w, m.kinds, m.taus, _conts(bds), _ridge(sigma, fps, params))
     for b, bd in enumerate(bds):
         bd.position = m.position(np.array([bd.tau]), side="left")[0, :2]
         if bd.label != SHIFT:

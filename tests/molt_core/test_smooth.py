@@ -184,7 +184,9 @@ def test_rolling_ball_bouncing_off_a_cushion_gives_start_jump_stop():
     start, jump, stop = [b for b in m.boundaries if b.label != KINK]
     assert start.tau == pytest.approx(10.3, abs=0.5)
     assert jump.tau == pytest.approx(t_hit, abs=0.5)
-    assert stop.tau == pytest.approx(t_rest, abs=3.0)
+    # The last centimetres of a roll to rest are below the noise: the time is loose, the place is not.
+    assert stop.tau == pytest.approx(t_rest, abs=15.0)
+    assert np.linalg.norm(m.motion.position(np.array([t[-1]]))[0, :2] - truth[-1]) < 2.0
     assert jump.v_left[0] > 0 > jump.v_right[0]
     # No lag: the smoothed path stays within noise of the truth even right at the bounce.
     err = np.linalg.norm(m.motion.position(t)[:, :2] - truth, axis=1)
