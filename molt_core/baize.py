@@ -59,9 +59,10 @@ class BaizeParams:
     nest_support_ratio: float = 0.8
     line_support_ratio: float = 0.5
     scale_sigma: float = 0.1
+    mismatch_sigma: float = 0.08
     min_side_support: float = 0.35
-    max_side_angle_deg: float = 2.0
-    max_corner_deviation_deg: float = 2.5
+    max_side_angle_deg: float = 3.5
+    max_corner_deviation_deg: float = 1.5
     shadow_band_frac: float = 0.0
 
     def __post_init__(self) -> None:
@@ -72,7 +73,7 @@ class BaizeParams:
                   ("min_short_side_frac", self.min_short_side_frac, 0.01, 1.0), ("min_support", self.min_support, 0.0, 1.0),
                   ("nest_support_ratio", self.nest_support_ratio, 0.0, 1.0),
                   ("line_support_ratio", self.line_support_ratio, 0.0, 1.0),
-                  ("scale_sigma", self.scale_sigma, 0.01, 1.0), ("min_side_support", self.min_side_support, 0.0, 1.0), ("max_side_angle_deg", self.max_side_angle_deg, 0.1, 20.0),
+                  ("scale_sigma", self.scale_sigma, 0.01, 1.0), ("mismatch_sigma", self.mismatch_sigma, 0.001, 10.0), ("min_side_support", self.min_side_support, 0.0, 1.0), ("max_side_angle_deg", self.max_side_angle_deg, 0.1, 20.0),
                   ("max_corner_deviation_deg", self.max_corner_deviation_deg, 0.1, 20.0), ("shadow_band_frac", self.shadow_band_frac, 0.0, 0.1))
         for name, value, lo, hi in checks:
             if not (lo <= value <= hi):
@@ -89,6 +90,7 @@ class _Candidate:
     area: float
     scale_error: float = 0.0  # |log(px_per_mm / expected)|, 0 when no scale is expected
     symmetry: float = 0.0     # distance of the pairs' midpoints from the midlines, in tolerances
+    mismatch: float = 0.0     # chromaticity difference across opposite sides (L1)
 
 
 def _check_frame(frame_bgr: np.ndarray) -> None:
@@ -145,29 +147,73 @@ def _oriented(edges: np.ndarray, angle: np.ndarray, theta: float, tol_deg: float
     return cv2.dilate(m, np.ones((3, 3), np.uint8)) if dilate else m
 
 
-def _refit_lines(lines: np.ndarray, edges_oriented: np.ndarray, band_px: float = 2.0) -> np.ndarray:
-    """Least-squares refit of each (rho, theta, votes) line on the thin oriented edge pixels
-    within ``band_px`` of it; lines with too few such pixels are returned unchanged."""
+def _refit_lines(lines: np.ndarray, edges_oriented: np.ndarray, band_px: float = 3.5) -> np.ndarray:
+    """Least-squares refits of (rho, theta, support) lines on thin oriented edge pixels.
+
+    A Hough peak on dilated edges may stand for two parallel edges a pixel or two apart (the
+    two sides of a thin dark line along the noses): the edge pixels within ``band_px`` are
+    histogrammed by distance from the line and every well-populated peak gets its own line,
+    fitted to the pixels within 0.75 px of it. A fit that turns by more than half a degree
+    (pixels of edges crossing this direction, not a line along it) is dropped, and so is a
+    Hough line left with no fit (it cut across edges rather than ran along one). Returns
+    (K, 3) lines.
+    """
     ys, xs = np.nonzero(edges_oriented)
     pts = np.column_stack([xs, ys]).astype(np.float64)
-    out = lines.copy()
-    for k, (rho, theta, votes) in enumerate(lines):
+    out: List[np.ndarray] = []
+    bins = np.arange(-band_px, band_px + 0.25, 0.5)
+    centres = (bins[:-1] + bins[1:]) / 2.0
+    max_sin = np.sin(np.deg2rad(0.5))
+    for rho, theta, votes in lines:
         n = np.array([np.cos(theta), np.sin(theta)])
-        sel = np.abs(pts @ n - rho) <= band_px
-        for _ in range(2):
-            if np.count_nonzero(sel) < 20:
+        d = pts @ n - rho
+        near = np.abs(d) <= band_px
+        if np.count_nonzero(near) < 20:
+            continue
+        hist = np.convolve(np.histogram(d[near], bins=bins)[0], [1, 2, 1], mode="same")
+        peaks = [k for k in range(len(hist)) if hist[k] > 0 and hist[k] >= hist[max(k - 1, 0)]
+                 and hist[k] >= hist[min(k + 1, len(hist) - 1)]]
+        top = max(hist[k] for k in peaks)
+        for k in sorted(peaks, key=lambda k: -hist[k]):
+            if hist[k] < max(40, 0.3 * top):
                 break
-            q = pts[sel]
-            c = q.mean(axis=0)
-            _, _, vt = np.linalg.svd(q - c, full_matrices=False)
-            n_new = np.array([-vt[0, 1], vt[0, 0]])
-            if n_new @ n < 0:
-                n_new = -n_new
-            n = n_new
-            rho = float(c @ n)
-            sel = np.abs(pts @ n - rho) <= 1.0
-        out[k, 0], out[k, 1] = rho, float(np.arctan2(n[1], n[0]))
-    return out
+            nk, rk = n.copy(), rho + centres[k]
+            sel = np.abs(pts @ nk - rk) <= 0.75
+            for _ in range(2):
+                if np.count_nonzero(sel) < 20:
+                    break
+                q = pts[sel]
+                c = q.mean(axis=0)
+                _, _, vt = np.linalg.svd(q - c, full_matrices=False)
+                n_new = np.array([-vt[0, 1], vt[0, 0]])
+                nk = n_new if n_new @ n >= 0 else -n_new
+                rk = float(c @ nk)
+                sel = np.abs(pts @ nk - rk) <= 0.75
+            if np.count_nonzero(sel) < 20 or abs(nk[0] * n[1] - nk[1] * n[0]) > max_sin:
+                continue
+            if not _runs_along(pts[sel], nk):
+                continue
+            out.append(np.array([rk, float(np.arctan2(nk[1], nk[0])), votes]))
+    return np.array(out).reshape(-1, 3)
+
+
+def _runs_along(q: np.ndarray, n: np.ndarray, chunk_px: float = 60.0, max_deg: float = 0.75) -> bool:
+    """True when the pixels q (K, 2) near a line of normal n run along it: cut into chunks
+    along the line, each chunk's own direction agrees with the line's. A line that cuts
+    across a band of parallel edges at a slant collects short pieces of those edges, each
+    running at the edges' angle, not the line's."""
+    u = np.array([-n[1], n[0]])
+    t = q @ u
+    k = np.floor((t - t.min()) / chunk_px).astype(int)
+    dev = []
+    for c in np.unique(k):
+        p = q[k == c]
+        if len(p) < 15:
+            continue
+        p = p - p.mean(axis=0)
+        _, _, vt = np.linalg.svd(p, full_matrices=False)
+        dev.append(abs(vt[0, 0] * u[1] - vt[0, 1] * u[0]))
+    return bool(dev) and float(np.median(dev)) <= np.sin(np.deg2rad(max_deg))
 
 
 def _line_support(oriented: np.ndarray, lines: np.ndarray) -> np.ndarray:
@@ -411,27 +457,36 @@ def find_baize_candidates(frame_bgr: np.ndarray, size_mm: Tuple[float, float],
     # Keep the lines that really run along edges of their own direction: a Hough peak that
     # only cuts across a band of parallel edges (rails, diamonds, markers) has little support.
     maps = []
+    kept_families = []
+    centre = np.array([(work.shape[1] - 1) / 2.0, (work.shape[0] - 1) / 2.0])
     for fam in (fam_a, fam_b):
         theta = float(np.angle(np.mean(np.exp(2j * lines[fam, 1]))) / 2.0) if len(fam) else 0.0
         oriented = _oriented(edges, angle, theta)
         maps.append(oriented)
-        if len(fam):
-            lines[fam] = _refit_lines(lines[fam], _oriented(edges, angle, theta, dilate=False))
-            support = _line_support(oriented, lines[fam])
-            lines[fam, 2] = support  # from here on the third column is the oriented support
-            keep = support >= max(params.min_short_side_frac * min(work.shape[:2]) * params.min_support,
-                                  params.line_support_ratio * support.max())
-            rank = np.argsort(-support, kind="stable")
-            keep[rank[params.max_lines // 2:]] = False  # at most max_lines / 2 per family
-            # Refitted lines may have converged onto the same edge: keep the best-supported.
-            off = _offsets(lines[fam], np.array([(work.shape[1] - 1) / 2.0, (work.shape[0] - 1) / 2.0]))
-            for a in rank:
-                if keep[a]:
-                    same = (np.abs(off - off[a]) < 2.0) & (np.abs(np.sin(lines[fam, 1] - lines[fam[a], 1])) < np.sin(np.deg2rad(2.5)))
-                    same[a] = False
-                    keep &= ~same
-            fam[:] = np.where(keep, fam, -1)
-    fam_a, fam_b = fam_a[fam_a >= 0], fam_b[fam_b >= 0]
+        if not len(fam):
+            kept_families.append(fam)
+            continue
+        refit = _refit_lines(lines[fam], _oriented(edges, angle, theta, dilate=False))
+        fam = np.arange(len(lines), len(lines) + len(refit))
+        lines = np.vstack([lines, refit])
+        if not len(fam):
+            kept_families.append(fam)
+            continue
+        support = _line_support(oriented, lines[fam])
+        lines[fam, 2] = support  # from here on the third column is the oriented support
+        keep = support >= max(params.min_short_side_frac * min(work.shape[:2]) * params.min_support,
+                              params.line_support_ratio * support.max())
+        rank = np.argsort(-support, kind="stable")
+        # Refitted lines may have converged onto the same edge: keep the best-supported.
+        off = _offsets(lines[fam], centre)
+        for a in rank:
+            if keep[a]:
+                same = (np.abs(off - off[a]) < 1.0) & (np.abs(np.sin(lines[fam, 1] - lines[fam[a], 1])) < np.sin(np.deg2rad(1.0)))
+                same[a] = False
+                keep &= ~same
+        keep[rank[np.cumsum(keep[rank]) > params.max_lines // 2]] = False  # at most max_lines / 2 per family
+        kept_families.append(fam[keep])
+    fam_a, fam_b = kept_families
     info["families"] = (int(len(fam_a)), int(len(fam_b)))
     if len(fam_a) < 2 or len(fam_b) < 2:
         return [], scale, info
@@ -440,6 +495,7 @@ def find_baize_candidates(frame_bgr: np.ndarray, size_mm: Tuple[float, float],
                                          (length, width), epx, params)
     info["quads"] = int(len(quads))
     cands = []
+    chroma = _chromaticity(work)
     for quad, err, sym in zip(quads, aspect_err, symmetry):
         # Sides 0 and 2 lie on family-A lines, 1 and 3 on family-B lines.
         sup = [side_support(maps[i % 2], quad[i], quad[(i + 1) % 4]) for i in range(4)]
@@ -452,8 +508,45 @@ def find_baize_candidates(frame_bgr: np.ndarray, size_mm: Tuple[float, float],
             scale_err = abs(float(np.log(ppm / epx)))
         if min(sup) < params.min_side_support:
             continue  # a side that is not an edge: a line that only cuts across others
-        cands.append(_Candidate(c, float(err), float(np.mean(sup)), float(area), scale_err, float(sym)))
+        mismatch = _opposite_sides_mismatch(chroma, c, max(2.0, 0.006 * min(work.shape[:2])))
+        cands.append(_Candidate(c, float(err), float(np.mean(sup)), float(area), scale_err, float(sym), mismatch))
     return cands, scale, info
+
+
+def _chromaticity(frame_bgr: np.ndarray) -> np.ndarray:
+    """(h, w, 3) float32 normalised colour b, g, r / (b + g + r): brightness taken out."""
+    f = cv2.GaussianBlur(frame_bgr, (0, 0), 1.0).astype(np.float32) + 4.0
+    return f / f.sum(axis=2, keepdims=True)
+
+
+def _opposite_sides_mismatch(chroma: np.ndarray, corners: np.ndarray, band_px: float) -> float:
+    """How differently the two sides of a quadrilateral's opposite edges look.
+
+    A table is symmetric: just inside opposite sides of the nose rectangle lies the same
+    cloth, just outside the same cushion. A mix of lines (one side's nose with the other
+    side's rail edge) has cloth beyond one and wood beyond the other. Returns the larger,
+    over the two pairs, of the L1 chromaticity differences of the bands just inside plus
+    just outside (medians along the middle 70 % of each side).
+    """
+    centre = corners.mean(axis=0)
+    bands = []
+    for i in range(4):
+        p0, p1 = corners[i], corners[(i + 1) % 4]
+        u = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-9)
+        n = np.array([-u[1], u[0]])
+        if n @ (p0 - centre) < 0:
+            n = -n
+        t = np.linspace(0.15, 0.85, 48)
+        pts = p0[None, :] + t[:, None] * (p1 - p0)[None, :]
+        out = []
+        for sign in (-1.0, 1.0):
+            q = pts + sign * band_px * n[None, :]
+            v = cv2.remap(chroma, q[:, 0].astype(np.float32)[None], q[:, 1].astype(np.float32)[None],
+                          cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
+            out.append(np.median(v, axis=0))
+        bands.append(out)
+    return float(max(np.abs(bands[i][0] - bands[i + 2][0]).sum() + np.abs(bands[i][1] - bands[i + 2][1]).sum()
+                     for i in (0, 1)))
 
 
 def _score(c: _Candidate, params: BaizeParams) -> float:
@@ -461,14 +554,21 @@ def _score(c: _Candidate, params: BaizeParams) -> float:
     on the symmetry deviation and, when a scale is expected, on the scale error (sigma:
     ``scale_sigma``)."""
     return c.support * float(np.exp(-(2.0 * c.aspect_error / params.aspect_tolerance) ** 2
-                                    - (c.scale_error / params.scale_sigma) ** 2 - (c.symmetry / 2.0) ** 2))
+                                    - (c.scale_error / params.scale_sigma) ** 2 - (c.symmetry / 2.0) ** 2
+                                    - (c.mismatch / params.mismatch_sigma) ** 2))
 
 
 def _choose(cands: List[_Candidate], params: BaizeParams) -> Optional[_Candidate]:
     good = [c for c in cands if c.support >= params.min_support]
     if not good:
         return None
-    return max(good, key=lambda c: _score(c, params))
+    best = max(good, key=lambda c: _score(c, params))
+    top = _score(best, params)
+    # A thin dark line along the noses has two edges a pixel or two apart that fit equally
+    # well; such near-twins tie and go to the inner rectangle (the line is the cushion's).
+    near = 0.025 * np.sqrt(best.area / 2.0)
+    tied = [c for c in good if _score(c, params) >= 0.9 * top and np.abs(c.corners - best.corners).max() <= near]
+    return min(tied, key=lambda c: c.area)
 
 
 def find_baize(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_per_mm: Optional[float] = None,

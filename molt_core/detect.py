@@ -59,7 +59,8 @@ class DetectionParams:
 
     radius_tolerance: relative range of radii voted for. min_circle_support: least fraction
     of the circle's 48 sectors holding a radial edge. disc_frac: radius of the colour-voting
-    disc. min_colour_fraction: least share of that disc in the winning colour.
+    disc. min_colour_fraction: least share of that disc in the winning colour. min_score:
+    least product of circle support and colour share (a pocket's rim scores about 0.35).
     ring_max_same_colour: a ring (ring_inner..ring_outer radii) more than this share in the
     candidate's own colour marks a pocket, shadow or rail, not a ball (1.0 turns it off);
     for a colour that most of the cloth matches (a green ball on a green baize) that test
@@ -79,9 +80,10 @@ class DetectionParams:
     min_circle_support: float = 0.3
     disc_frac: float = 0.7
     min_colour_fraction: float = 0.3
+    min_score: float = 0.45
     ring_inner: float = 1.2
     ring_outer: float = 1.45
-    ring_max_same_colour: float = 0.9
+    ring_max_same_colour: float = 0.97
     min_support_cloth_colour: float = 0.5
     min_separation: float = 1.6
     max_outside: float = 0.3
@@ -95,7 +97,8 @@ class DetectionParams:
                   ("canny_low", self.canny_low, 1.0, 500.0), ("canny_high", self.canny_high, 1.0, 1000.0),
                   ("min_peak_fraction", self.min_peak_fraction, 0.0, 1.0),
                   ("min_circle_support", self.min_circle_support, 0.0, 1.0), ("disc_frac", self.disc_frac, 0.2, 1.0),
-                  ("min_colour_fraction", self.min_colour_fraction, 0.0, 1.0), ("ring_inner", self.ring_inner, 1.0, 3.0),
+                  ("min_colour_fraction", self.min_colour_fraction, 0.0, 1.0),
+                  ("min_score", self.min_score, 0.0, 1.0), ("ring_inner", self.ring_inner, 1.0, 3.0),
                   ("ring_outer", self.ring_outer, 1.0, 4.0), ("ring_max_same_colour", self.ring_max_same_colour, 0.0, 1.0),
                   ("min_support_cloth_colour", self.min_support_cloth_colour, 0.0, 1.0),
                   ("min_separation", self.min_separation, 0.5, 2.5), ("max_outside", self.max_outside, -2.0, 2.0),
@@ -244,7 +247,9 @@ def detect_balls(frame_bgr: np.ndarray, geom: BaizeGeometry, modality: Modality,
     cx, cy, rr = cx[inside], cy[inside], rr[inside]
     support = (_circle_support(edges, grads, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5, rw, sup_tol)
                if len(cx) else np.zeros(0))
-    names, fr, ring_same = vote_colours(roi, ranges, cx, cy, radius, params.disc_frac, ring)
+    playing = np.zeros(roi.shape[:2], np.uint8)
+    cv2.fillConvexPoly(playing, np.round(local * 16).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)
+    names, fr, ring_same = vote_colours(roi, ranges, cx, cy, radius, params.disc_frac, ring, playing > 0)
     baize_like = _baize_like_colours(roi, local, radius, ranges)
     cands = []
     for i in range(len(cx)):
@@ -260,8 +265,10 @@ def detect_balls(frame_bgr: np.ndarray, geom: BaizeGeometry, modality: Modality,
             continue
         votes = tuple(sorted(((names[q], round(float(fr[i, q]), 4)) for q in range(len(names)) if fr[i, q] > 0.0),
                              key=lambda t: -t[1]))
-        cands.append(Detection(float(cx[i] + x0), float(cy[i] + y0), float(rr[i]), names[j],
-                               float(support[i] * fr[i, j]), votes))
+        score = float(support[i] * fr[i, j])
+        if score < params.min_score:
+            continue
+        cands.append(Detection(float(cx[i] + x0), float(cy[i] + y0), float(rr[i]), names[j], score, votes))
     return _non_overlapping(cands, params.min_separation * radius)
 
 

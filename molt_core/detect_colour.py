@@ -5,7 +5,7 @@ any of that colour's HSV ranges. The same test on a thin ring just outside the c
 a ball (cloth or other balls around it) from the inside of a pocket or a shadow (the same
 colour all round). Only the pixels around candidates are converted and tested.
 """
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 import cv2
 import numpy as np
@@ -41,15 +41,16 @@ def _gather(hsv: np.ndarray, cx: np.ndarray, cy: np.ndarray, offsets: Tuple[np.n
 
 
 def vote_colours(bgr: np.ndarray, ranges: Dict[str, Tuple[HsvRange, ...]], cx: np.ndarray, cy: np.ndarray,
-                 radius: float, disc_frac: float, ring: Tuple[float, float]
-                 ) -> Tuple[Tuple[str, ...], np.ndarray, np.ndarray]:
+                 radius: float, disc_frac: float, ring: Tuple[float, float],
+                 ring_mask: Optional[np.ndarray] = None) -> Tuple[Tuple[str, ...], np.ndarray, np.ndarray]:
     """Colour votes of candidates centred at (cx, cy) px, expected ball ``radius`` px.
 
     bgr: (h, w, 3) uint8 BGR image (only the pixels around candidates are converted to
     HSV). Returns (names, fractions (M, C): share of the disc of
     radius disc_frac * radius in each colour, ring_same (M,): share of the ring from
-    ring[0] to ring[1] radii in the candidate's winning colour). Pixels outside the image
-    count as no colour.
+    ring[0] to ring[1] radii in the candidate's winning colour, counting only ring pixels
+    where ``ring_mask`` (h, w) is True, e.g. the playing area, so that the rail beyond a
+    pocket does not dilute it). Pixels outside the image count as no colour.
     """
     names = tuple(ranges)
     m = len(cx)
@@ -61,10 +62,17 @@ def vote_colours(bgr: np.ndarray, ranges: Dict[str, Tuple[HsvRange, ...]], cx: n
     ring_px, ring_in = _gather(bgr, cx, cy, disc_offsets(ring[1] * radius, ring[0] * radius))
     disc_px = cv2.cvtColor(np.ascontiguousarray(disc_px), cv2.COLOR_BGR2HSV)
     ring_px = cv2.cvtColor(np.ascontiguousarray(ring_px), cv2.COLOR_BGR2HSV)
+    if ring_mask is not None:
+        offs = disc_offsets(ring[1] * radius, ring[0] * radius)
+        hh, ww = ring_mask.shape
+        ys = np.clip(np.round(cy).astype(int)[:, None] + offs[0][None, :], 0, hh - 1)
+        xs = np.clip(np.round(cx).astype(int)[:, None] + offs[1][None, :], 0, ww - 1)
+        ring_in = ring_in & ring_mask[ys, xs]
+    ring_n = np.maximum(ring_in.sum(axis=1), 1)
     ring_fr = np.zeros((m, len(names)))
     for j, name in enumerate(names):
         fr[:, j] = (in_ranges(disc_px, ranges[name]) & disc_in).mean(axis=1)
-        ring_fr[:, j] = (in_ranges(ring_px, ranges[name]) & ring_in).mean(axis=1)
+        ring_fr[:, j] = (in_ranges(ring_px, ranges[name]) & ring_in).sum(axis=1) / ring_n
     best = np.argmax(fr, axis=1)
     ring_same = ring_fr[np.arange(m), best]
     return names, fr, ring_same

@@ -7,7 +7,7 @@ around the peak). A circle is fitted to those points by algebraic least squares
 (Kasa), refitted without the points more than 2.5 robust deviations off it (a shadow's edge,
 a touching ball, a highlight). All candidates are fitted at once.
 """
-from typing import Tuple
+from typing import Optional, Tuple
 
 import cv2
 import numpy as np
@@ -15,17 +15,28 @@ import numpy as np
 __all__ = ["refine_centres", "fit_circles"]
 
 
-def fit_circles(px: np.ndarray, py: np.ndarray, valid: np.ndarray, iterations: int = 4,
-                min_points: int = 10) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def fit_circles(px: np.ndarray, py: np.ndarray, valid: np.ndarray, init: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None,
+                iterations: int = 4, min_points: int = 10) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Robust algebraic circle fits, one per row.
 
     px, py: (M, A) float point coordinates (px); valid: (M, A) bool, the points to use.
-    Returns cx, cy, r (M,) float64 and ok (M,) bool (False: fewer than ``min_points`` points
-    survived, or a degenerate fit).
+    init: optional (cx, cy, r) (M,) approximate circles; points far off them are left out of
+    the first fit (an unweighted first fit would be pulled by a shadow's edge). Returns cx,
+    cy, r (M,) float64 and ok (M,) bool (False: fewer than ``min_points`` points survived,
+    or a degenerate fit).
     """
     x = np.asarray(px, dtype=np.float64)
     y = np.asarray(py, dtype=np.float64)
     keep = np.asarray(valid, dtype=bool).copy()
+    if init is not None:
+        cx0, cy0, r0 = (np.asarray(v, np.float64).reshape(-1, 1) for v in init)
+        res0 = np.hypot(x - cx0, y - cy0) - r0
+        with np.errstate(all="ignore"):
+            med = np.nanmedian(np.where(keep, res0, np.nan), axis=1, keepdims=True)
+            mad = 1.4826 * np.nanmedian(np.where(keep, np.abs(res0 - med), np.nan), axis=1, keepdims=True)
+        med, mad = np.nan_to_num(med), np.nan_to_num(mad)
+        mad0 = mad
+        keep &= np.abs(res0 - med) <= np.maximum(1.0, 3.0 * mad0)
     m = x.shape[0]
     cx, cy, r = np.zeros(m), np.zeros(m), np.zeros(m)
     ok = np.zeros(m, bool)
@@ -63,6 +74,8 @@ def fit_circles(px: np.ndarray, py: np.ndarray, valid: np.ndarray, iterations: i
             mad = 1.4826 * np.nanmedian(np.where(ok[:, None], absres, 0.0), axis=1)
         mad = np.nan_to_num(mad, nan=0.0)
         keep = np.asarray(valid, dtype=bool) & (np.abs(res) <= np.maximum(0.5, 2.5 * mad)[:, None])
+        if init is not None:
+            keep &= np.abs(res0 - med) <= np.maximum(1.0, 3.0 * mad0)
     return cx, cy, r, ok & (keep.sum(axis=1) >= min_points)
 
 
@@ -125,7 +138,7 @@ def _refine_pass(bgr: np.ndarray, cx: np.ndarray, cy: np.ndarray, radius: float,
     dist = mid[kk] + np.clip(frac, -0.5, 0.5) * step
     px = out_x[:, None] + dist * ex[None, :]
     py = out_y[:, None] + dist * ey[None, :]
-    fx, fy, fr, ok = fit_circles(px, py, valid, min_points=max(10, rays // 4))
+    fx, fy, fr, ok = fit_circles(px, py, valid, init=(out_x, out_y, out_r), min_points=max(10, rays // 4))
     ok &= (np.abs(fr - radius) <= 0.25 * radius) & (np.hypot(fx - out_x, fy - out_y) <= 0.5 * radius)
     out_x[ok], out_y[ok], out_r[ok] = fx[ok], fy[ok], fr[ok]
     return out_x, out_y, out_r, ok

@@ -1,0 +1,252 @@
+"""Ball detection and identification (paper Procedure 2): kernels against NumPy references,
+drawn tables with exact centres, simulator renders and the real rig's stills."""
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from drawn_table import ball_colours_bgr, draw_table
+from molt_core.detect import Detection, DetectionParams, TooFewBalls, detect_balls, identify_balls
+from molt_core.detect_kernels import hough_votes, hough_votes_reference
+from molt_core.detect_refine import fit_circles
+from molt_core.geometry import BaizeGeometry
+from molt_core.table import modality_preset
+
+C = ball_colours_bgr()
+R = 25.5  # snooker ball radius, mm
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+def _geom(nose):
+    return BaizeGeometry(tuple(map(tuple, nose.tolist())), (1854.0, 935.0), 1.0)
+
+
+def _nearest(dets, x, y):
+    d = min(dets, key=lambda q: (q.x_px - x) ** 2 + (q.y_px - y) ** 2)
+    return d, float(np.hypot(d.x_px - x, d.y_px - y))
+
+
+# --- kernels --------------------------------------------------------------------------------
+
+def test_hough_kernel_matches_numpy_reference():
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(0, 60, 500), rng.uniform(0, 40, 500)])
+    ang = rng.uniform(0, 2 * np.pi, 500)
+    pts = np.column_stack([pts, np.cos(ang), np.sin(ang), rng.uniform(0.5, 2.0, 500)])
+    radii = np.array([5.0, 6.5, 8.0])
+    fast = hough_votes(pts, radii, (40, 60))
+    slow = hough_votes_reference(pts, radii, (40, 60))
+    assert fast.dtype == np.float32 and fast.shape == (40, 60)
+    np.testing.assert_allclose(fast, slow, rtol=1e-4, atol=1e-4)
+    assert fast.sum() > 0
+
+
+def test_hough_votes_peak_at_a_circle_centre():
+    ang = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+    c = np.array([30.3, 20.7])
+    pts = np.column_stack([c[0] + 8 * np.cos(ang), c[1] + 8 * np.sin(ang), np.cos(ang), np.sin(ang), np.ones(90)])
+    acc = hough_votes(pts, np.array([8.0]), (40, 60))
+    y, x = np.unravel_index(np.argmax(acc), acc.shape)
+    assert abs(x - c[0]) <= 1 and abs(y - c[1]) <= 1
+
+
+def test_hough_votes_rejects_bad_input():
+    with pytest.raises(ValueError, match="NaN"):
+        hough_votes(np.full((3, 5), np.nan), np.array([5.0]), (10, 10))
+    with pytest.raises(ValueError, match="at least 2x2"):
+        hough_votes(np.zeros((0, 5)), np.array([5.0]), (1, 10))
+
+
+def test_circle_fit_recovers_centre_despite_outliers():
+    rng = np.random.default_rng(3)
+    a = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    x = 12.34 + 7.5 * np.cos(a) + rng.normal(0, 0.05, 48)
+    y = -4.56 + 7.5 * np.sin(a) + rng.normal(0, 0.05, 48)
+    x[:8] += 3.0  # a shadow's edge on one side
+    cx, cy, r, ok = fit_circles(x[None], y[None], np.ones((1, 48), bool), init=([12.0], [-4.0], [7.5]))
+    assert ok[0]
+    assert cx[0] == pytest.approx(12.34, abs=0.05) and cy[0] == pytest.approx(-4.56, abs=0.05)
+    assert r[0] == pytest.approx(7.5, abs=0.05)
+    _, _, _, ok = fit_circles(x[None, :5], y[None, :5], np.ones((1, 5), bool))
+    assert not ok[0]
+
+
+# --- drawn tables ---------------------------------------------------------------------------
+
+SNOOKER_SET = [(300, 300, "red"), (351, 300, "red"), (900, 500, "white"), (1500, 200, "black"),
+               (1200, 700, "pink"), (400, 800, "yellow"), (700, 450, "blue"), (1000, 300, "brown"),
+               (1600, 600, "green"), (30, 30, "red")]
+
+
+@pytest.mark.parametrize("baize_bgr", [(140, 70, 10), (110, 110, 110)], ids=["blue-cloth", "grey-cloth"])
+def test_drawn_balls_found_sub_pixel_with_colours(baize_bgr):
+    balls = [(x, y, R, C[c]) for x, y, c in SNOOKER_SET]
+    frame, nose, centres = draw_table(baize_bgr=baize_bgr, cushion_bgr=tuple(int(v * 0.8) for v in baize_bgr),
+                                      balls=balls, pockets_mm=45.0, halos=[(1200, 700, 50)])
+    dets = detect_balls(frame, _geom(nose), modality_preset("snooker"))
+    assert len(dets) == len(balls)  # no pocket, halo or rail taken for a ball
+    for (x, y), (_, _, colour) in zip(centres, SNOOKER_SET):
+        d, err = _nearest(dets, x, y)
+        assert err < 0.25, (colour, err)
+        assert d.colour == colour
+        assert d.radius_px == pytest.approx(R * 0.2833, rel=0.1)
+        assert 0.0 <= d.score <= 1.0
+
+
+def test_touching_balls_are_two_detections():
+    balls = [(800, 400, R, C["red"]), (851, 400, R, C["red"]), (825.5, 444.2, R, C["red"])]
+    frame, nose, centres = draw_table(balls=balls)
+    dets = detect_balls(frame, _geom(nose), modality_preset("snooker"))
+    assert len(dets) == 3
+    for x, y in centres:
+        assert _nearest(dets, x, y)[1] < 0.5
+
+
+def test_paper_variant_uses_paper_ranges_and_integer_centres():
+    balls = [(600, 400, R, C["white"]), (1200, 500, R, C["yellow"])]
+    frame, nose, centres = draw_table(balls=balls)
+    params = DetectionParams.paper()
+    assert params.paper_hsv and not params.refine
+    dets = detect_balls(frame, _geom(nose), modality_preset("snooker"), params)
+    for (x, y), colour in zip(centres, ("white", "yellow")):
+        d, err = _nearest(dets, x, y)
+        assert d.colour == colour and err < 1.0
+        assert d.x_px == pytest.approx(round(d.x_px), abs=1e-9)  # no sub-pixel refinement
+
+
+def test_bad_arguments_are_named():
+    frame, nose, _ = draw_table()
+    m = modality_preset("snooker")
+    with pytest.raises(ValueError, match="uint8 BGR"):
+        detect_balls(frame[..., 0], _geom(nose), m)
+    with pytest.raises(ValueError, match="BaizeGeometry"):
+        detect_balls(frame, nose, m)
+    tiny = BaizeGeometry(tuple(map(tuple, nose.tolist())), (185400.0, 93500.0), 1.0)
+    with pytest.raises(ValueError, match="ball radius"):
+        detect_balls(frame, tiny, m)
+    with pytest.raises(ValueError, match="DetectionParams.min_separation"):
+        DetectionParams(min_separation=5.0)
+
+
+# --- identification -------------------------------------------------------------------------
+
+def _det(x, y, colour, score, votes=None):
+    return Detection(x, y, 7.0, colour, score, votes or ((colour, score),))
+
+
+def test_identify_numbers_balls_in_reading_order_and_keeps_the_best():
+    m = modality_preset("carom")
+    dets = [_det(100, 50, "white", 0.9), _det(300, 80, "white", 0.5), _det(50, 200, "red", 0.8),
+            _det(200, 120, "yellow", 0.7)]
+    ids = identify_balls(dets, m)
+    assert [i for i, _ in ids] == ["white", "yellow", "red"]
+    assert dict(ids)["white"].x_px == 100  # the better of the two whites
+    snooker = modality_preset("snooker")
+    reds = [_det(x, y, "red", 0.9) for x, y in ((300, 40), (100, 60), (200, 40.2), (50, 40.1))]
+    ids = dict(identify_balls(reds, snooker))
+    assert (ids["red_1"].y_px, ids["red_2"].y_px, ids["red_3"].y_px, ids["red_4"].y_px) == (40, 40.1, 40.2, 60)
+
+
+def test_identify_moves_a_surplus_ball_to_a_missing_colour_it_voted_for():
+    m = modality_preset("carom")
+    dets = [_det(100, 50, "white", 0.9), _det(300, 80, "white", 0.6, (("white", 0.6), ("yellow", 0.5))),
+            _det(50, 200, "red", 0.8)]
+    ids = dict(identify_balls(dets, m))
+    assert ids["yellow"].x_px == 300
+
+
+def test_too_few_balls_names_the_counts():
+    m = modality_preset("carom")
+    with pytest.raises(TooFewBalls, match=r"found 1 balls .* needs at least 3 .*white 1/1, yellow 0/1, red 0/1"):
+        identify_balls([_det(1, 1, "white", 0.9)], m)
+    assert issubclass(TooFewBalls, ValueError)
+    with pytest.raises(ValueError, match="'pink' is not in the carom set"):
+        identify_balls([_det(1, 1, "pink", 0.9)], m)
+
+
+# --- simulator renders ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("name, seed", [("blackball", 0), ("carom", 1), ("snooker", 2)])
+def test_simulator_renders_every_ball_found_with_its_colour(name, seed):
+    sim = pytest.importorskip("molt_core.sim")
+    from molt_core.baize import find_baize
+    m = modality_preset(name)
+    clip = sim.simulate_shot(m, seed, tier="realistic")
+    frame = clip.frames[0]
+    geom = find_baize(frame, (m.table.length_mm, m.table.width_mm), m.camera.px_per_mm(frame.shape[1]))
+    ids = identify_balls(detect_balls(frame, geom, m), m)
+    assert len(ids) == len(clip.truth.balls)
+    errors = []
+    for b in clip.truth.balls:
+        gt = b.xy_px[0]
+        d, err = _nearest([d for _, d in ids], gt[0], gt[1])
+        assert d.colour == b.colour, b.id
+        isolated = all(np.hypot(*(o.xy_px[0] - gt)) > 2.6 * d.radius_px for o in clip.truth.balls if o is not b)
+        # The simulator draws snooker's green ball in the cloth's own colour: only its
+        # shading outlines it, so it is found but not to half a pixel.
+        clear = isolated and not (name == "snooker" and b.colour == "green")
+        errors.append((err, clear))
+    assert max(e for e, _ in errors) < 3.0
+    # Balls with a clear silhouette are located to half a pixel; racked balls are not yet.
+    assert max(e for e, clear in errors if clear) < 0.5
+
+
+# --- the real rig ---------------------------------------------------------------------------
+
+def _match(gt, pred, tol):
+    pairs = sorted((float(np.hypot(*(g - p))), i, j) for i, g in enumerate(gt) for j, p in enumerate(pred))
+    used_g, used_p, n = set(), set(), 0
+    for d, i, j in pairs:
+        if d > tol:
+            break
+        if i not in used_g and j not in used_p:
+            used_g.add(i)
+            used_p.add(j)
+            n += 1
+    return n
+
+
+@pytest.fixture(scope="module")
+def rig():
+    from appliance.config import build_modality, load_config
+    return build_modality(load_config(str(DATA / "realrig-snooker.toml")).game)
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("folder, step", [("projector_on-with_halo_2", 2), ("projector_on-without_halo", 1),
+                                          ("projector_on-with_halo", 1)])
+def test_real_stills_precision_and_recall(realdata, rig, folder, step):
+    """Detection on the rig's stills: precision and recall >= 0.95 within 4 px. The baize is
+    found once per session (the camera is fixed); mm-only ground truth goes through the
+    homography fitted on the pixel/mm pairs of projector_on-with_halo_2."""
+    from molt_core.baize import find_baize
+    stills = realdata / "overhead-snooker-stills"
+    cases = json.loads((stills / folder / "testcases.json").read_text())["cases"][::step]
+    ref = json.loads((stills / "projector_on-with_halo_2" / "testcases.json").read_text())["cases"]
+    mm = np.array([(b["x"], b["y"]) for c in ref for b in c["balls"]], float)
+    px = np.array([(b["pixelX"], b["pixelY"]) for c in ref for b in c["balls"]], float)
+    h_mm, _ = cv2.findHomography(mm, px, 0)
+    geom = None
+    tp = n_pred = n_gt = colour_ok = 0
+    for case in cases:
+        frame = cv2.imread(str(stills / folder / case["image"].split("/")[-1]))
+        if geom is None:
+            geom = find_baize(frame, (rig.table.length_mm, rig.table.width_mm), rig.camera.px_per_mm(frame.shape[1]))
+        ids = identify_balls(detect_balls(frame, geom, rig), rig)
+        pred = np.array([(d.x_px, d.y_px) for _, d in ids])
+        if "pixelX" in case["balls"][0]:
+            gt = np.array([(b["pixelX"], b["pixelY"]) for b in case["balls"]])
+        else:
+            gt = cv2.perspectiveTransform(np.array([[(b["x"], b["y"]) for b in case["balls"]]], float), h_mm)[0]
+        tp += _match(gt, pred, 4.0)
+        n_pred += len(pred)
+        n_gt += len(gt)
+        if "type" in case["balls"][0]:
+            for b, g in zip(case["balls"], gt):
+                d = min((d for _, d in ids), key=lambda q: np.hypot(q.x_px - g[0], q.y_px - g[1]))
+                colour_ok += np.hypot(d.x_px - g[0], d.y_px - g[1]) < 4.0 and d.colour == b["type"].lower()
+    assert tp / n_pred >= 0.95 and tp / n_gt >= 0.95, (tp, n_pred, n_gt)
+    if "type" in cases[0]["balls"][0]:
+        assert colour_ok / n_gt >= 0.95
