@@ -11,7 +11,7 @@ from typing import Optional, Tuple
 import cv2
 import numpy as np
 
-__all__ = ["refine_corners", "fit_side", "colour_gradients", "expand_over_shadow"]
+__all__ = ["refine_corners", "fit_side", "fit_line", "side_edge_points", "colour_gradients", "expand_over_shadow"]
 
 
 def colour_gradients(frame_bgr: np.ndarray, sigma_px: float = 1.0) -> Tuple[np.ndarray, np.ndarray]:
@@ -35,17 +35,18 @@ def _profiles(gx: np.ndarray, gy: np.ndarray, pts: np.ndarray, normal: np.ndarra
     return along.max(axis=2)
 
 
-def fit_side(gx: np.ndarray, gy: np.ndarray, p0: np.ndarray, p1: np.ndarray, window_px: float,
-             end_margin: float = 0.07, step_px: float = 2.0) -> Optional[Tuple[np.ndarray, np.ndarray, float, int]]:
-    """Best straight line through the edge near the segment p0-p1 (pixels).
+def side_edge_points(gx: np.ndarray, gy: np.ndarray, p0: np.ndarray, p1: np.ndarray, window_px: float,
+                     end_margin: float = 0.07, step_px: float = 2.0) -> np.ndarray:
+    """Sub-pixel points (K, 2) of the edge running near the segment p0-p1 (pixels).
 
-    Returns (point, direction, rms_px, n_inliers) with ``point`` on the line and a unit
-    ``direction``, or None when too few edge samples were found.
+    Every ``step_px`` along the segment (away from its ends) the gradient across it is
+    profiled over +-window_px; its peak, refined with a parabola, is an edge point. Weak
+    peaks (below 35 % of the upper quartile) and peaks at the window's ends are dropped.
     """
     d = p1 - p0
     length = float(np.hypot(*d))
     if length < 8.0:
-        return None
+        return np.zeros((0, 2))
     u = d / length
     n = np.array([-u[1], u[0]])
     k = max(8, int(length * (1.0 - 2.0 * end_margin) / step_px))
@@ -58,33 +59,52 @@ def fit_side(gx: np.ndarray, gy: np.ndarray, p0: np.ndarray, p1: np.ndarray, win
     interior = (peak > 0) & (peak < len(offsets) - 1)
     strength = prof[np.arange(k), peak]
     ok = interior & (strength >= 0.35 * np.percentile(strength, 75))
-    if np.count_nonzero(ok) < 6:
-        return None
     idx = np.nonzero(ok)[0]
     pk = peak[idx]
     ym, y0, yp = prof[idx, pk - 1], prof[idx, pk], prof[idx, pk + 1]
     denom = ym - 2.0 * y0 + yp
     frac = np.where(np.abs(denom) > 1e-9, 0.5 * (ym - yp) / np.where(np.abs(denom) > 1e-9, denom, 1.0), 0.0)
     s = offsets[pk] + np.clip(frac, -0.5, 0.5) * step
-    edge_pts = pts[idx] + s[:, None] * n[None, :]
-    keep = np.ones(len(edge_pts), bool)
-    centre, direction = edge_pts.mean(axis=0), u
+    return pts[idx] + s[:, None] * n[None, :]
+
+
+def fit_line(points: np.ndarray) -> Optional[Tuple[np.ndarray, np.ndarray, float, np.ndarray]]:
+    """Robust total-least-squares line through (K, 2) points: (point, unit direction,
+    rms_px of the inliers, inlier mask); None with fewer than 6 points left."""
+    keep = np.ones(len(points), bool)
+    if len(points) < 6:
+        return None
+    centre, direction = points.mean(axis=0), np.array([1.0, 0.0])
     for _ in range(4):
         if np.count_nonzero(keep) < 6:
             return None
-        q = edge_pts[keep]
+        q = points[keep]
         centre = q.mean(axis=0)
         _, _, vt = np.linalg.svd(q - centre, full_matrices=False)
         direction = vt[0]
         normal = np.array([-direction[1], direction[0]])
-        res = (edge_pts - centre) @ normal
+        res = (points - centre) @ normal
         mad = 1.4826 * np.median(np.abs(res[keep]))
         keep = np.abs(res) <= max(0.5, 3.0 * mad)
     normal = np.array([-direction[1], direction[0]])
-    res = (edge_pts[keep] - centre) @ normal
-    if direction @ u < 0:
+    res = (points[keep] - centre) @ normal
+    return centre, direction, float(np.sqrt(np.mean(res ** 2))) if len(res) else 0.0, keep
+
+
+def fit_side(gx: np.ndarray, gy: np.ndarray, p0: np.ndarray, p1: np.ndarray, window_px: float,
+             end_margin: float = 0.07, step_px: float = 2.0) -> Optional[Tuple[np.ndarray, np.ndarray, float, int]]:
+    """Best straight line through the edge near the segment p0-p1 (pixels).
+
+    Returns (point, direction, rms_px, n_inliers) with ``point`` on the line and a unit
+    ``direction`` pointing from p0 towards p1, or None when too few edge samples were found.
+    """
+    fit = fit_line(side_edge_points(gx, gy, p0, p1, window_px, end_margin, step_px))
+    if fit is None:
+        return None
+    centre, direction, rms, keep = fit
+    if direction @ (p1 - p0) < 0:
         direction = -direction
-    return centre, direction, float(np.sqrt(np.mean(res ** 2))), int(np.count_nonzero(keep))
+    return centre, direction, rms, int(np.count_nonzero(keep))
 
 
 def _intersect(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> Optional[np.ndarray]:
