@@ -308,8 +308,8 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], tabl
                 out.append(_event("cushion", t_c, fps, [b], bd.position + u * along, cushion=CUSHION_NAMES[bounce]))
             used.add((b, bd.tau))
             other = _near_boundary(motions[a], tc, prm.pair_frames)
-            if other is not None:
-                used.add((a, other.tau))
+            if other is not None and other.label != START:
+                used.add((a, other.tau))   # (the hitting ball's own start stays a strike)
             va = float(np.linalg.norm(motions[a].motion.velocity(np.array([tc]), side="left")[0, :2]))
             _add_collision(out, seen, (a, b), tc, {a: pa, b: bd.position}, {a: va, b: 0.0}, infos, fps, prm.pair_frames)
     # Two moving balls: both change velocity within a couple of frames, their incoming paths meet.

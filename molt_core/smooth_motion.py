@@ -427,6 +427,26 @@ def _split_at_cushion(t, m: PiecewiseMotion, chain: _Chain, box, tol: float) -> 
     return False
 
 
+def _split_at_start(t, y, w, m: PiecewiseMotion, chain: _Chain, sigma: float, fps: float,
+                    params: SmoothParams) -> bool:
+    """Every ball is still before the strike: a first piece that moves yet starts at about zero
+    speed is a still spell and a slow start the partition could not cut; split it where a
+    still-then-moving fit puts the start."""
+    if not chain.kinds or chain.kinds[0] != MOVING:
+        return False
+    s0, s1 = chain.ranges()[0]
+    if s1 - s0 < 10 or np.linalg.norm(m.velocity(t[s0:s0 + 1])[0, :2]) >= params.jump_min_mm_s / fps:
+        return False
+    tau, _, _, _ = profile_time(t[s0:s1], y[s0:s1], w[s0:s1], t[s0 + 3], t[s1 - 4], 0.05, False, True,
+                                _ridge(sigma, fps, params))
+    k = int(np.searchsorted(t, tau))
+    if not (s0 + 3 <= k <= s1 - 3):
+        return False
+    chain.starts.insert(1, k)
+    chain.kinds.insert(0, STILL)
+    return True
+
+
 def _split_at_rest(t, m: PiecewiseMotion, chain: _Chain, v_small: float) -> bool:
     """A moving piece whose fitted speed reaches ~0 inside it (a ball rolling to rest with too
     short a still tail for the partition to cut) is split there into moving + still."""
@@ -499,6 +519,8 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
                 break
             m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
         if _split_at_rest(t, m, chain, params.jump_min_mm_s / fps):
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+        if _split_at_start(t, ymm, w, m, chain, sigma, fps, params):
             m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
         if _round == 0:
             # The tracker's error on a moving ball (blur, lag, held positions) is often larger

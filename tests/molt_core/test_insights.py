@@ -231,3 +231,29 @@ def test_bad_input_is_named():
     shot.balls[0].frames = shot.balls[0].frames[::-1].copy()
     with pytest.raises(ValueError, match="increasing"):
         analyse_shot(shot, mod)
+
+
+def test_degenerate_tracks_do_not_break_the_analysis():
+    """What a tracker may hand over: one frame, lost samples (NaN), a ball potted throughout,
+    a ball seen for two frames only, frames with gaps."""
+    mod, placed, shot, truth = _pot_shot(seed=6)
+    for n in (1, 2, 5):
+        short = make_shot(mod, placed, "white", (1000.0, 0.0), noise_px=0.4, seed=7)[0]
+        for b in short.balls:
+            for name in ("frames", "xy_px", "xy_mm", "z_mm", "potted"):
+                setattr(b, name, getattr(b, name)[:n])
+        short.n_frames = n
+        analyse_shot(short, mod)
+    b = shot.ball("yellow_1")
+    b.xy_mm[10:20] = np.nan
+    b.xy_px[10:20] = np.nan
+    w = shot.ball("white")
+    keep = np.ones(len(w.frames), bool)
+    keep[30:60:3] = False
+    for name in ("frames", "xy_px", "xy_mm", "z_mm", "potted"):
+        setattr(w, name, getattr(w, name)[keep])
+    r = shot.ball("red_1")
+    r.potted[:] = True
+    smoothed, events, summary = analyse_shot(shot, mod)
+    assert np.all(np.isfinite(smoothed.ball("yellow_1").xy_mm))
+    assert "red_1" not in summary["balls"] and not any("red_1" in e["balls"] for e in events)
