@@ -18,7 +18,7 @@ recovery of lost balls; each improvement has its own flag so its effect can be m
 Pixels are source-frame pixels of the (undistorted) frames the caller passes; (0, 0) is the
 centre of the top-left pixel. Distances named ``_px`` are pixels, ``_mm`` table millimetres.
 """
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -91,6 +91,7 @@ class MoltParams:
     recovery: bool = True
     # shipped-mode tunables (pixels at the frames' scale)
     narrow_radius_px: float = 3.0
+    locked_radius_px: float = 1.0
     narrow_radius_per_speed: float = 0.35
     sigma_min_px: float = 1.5
     lock_tolerance_px: float = 0.35
@@ -99,6 +100,7 @@ class MoltParams:
     h_found: float = 0.6
     h_lost: float = 0.5
     blur_weight: float = 0.8
+    foreground_threshold: float = 20.0
     pot_confirm_frames: int = 2
     lost_wide_frames: int = 3
     recovery_growth: float = 0.5
@@ -119,6 +121,7 @@ class MoltParams:
             rng(name, 1.0, 2000.0)
         rng("alpha", 0.0, 1.0)
         rng("narrow_radius_px", 0.5, 200.0)
+        rng("locked_radius_px", 0.5, 200.0)
         rng("narrow_radius_per_speed", 0.0, 5.0)
         rng("sigma_min_px", 0.1, 100.0)
         rng("lock_tolerance_px", 0.0, 10.0)
@@ -127,6 +130,7 @@ class MoltParams:
         rng("h_found", 0.0, 1.0)
         rng("h_lost", 0.0, 1.0)
         rng("blur_weight", 0.0, 1.0)
+        rng("foreground_threshold", 1.0, 255.0)
         rng("pot_confirm_frames", 1, 100)
         rng("lost_wide_frames", 1, 1000)
         rng("recovery_growth", 0.0, 10.0)
@@ -163,7 +167,8 @@ class MoltParams:
             ball_diameter_mm=tuple((b.id, 2.0 * float(b.radius_mm)) for b in m.balls),
             cue_exploration_radius_px=PAPER_CUE_RADIUS_PX * scale,
             other_exploration_radius_px=PAPER_OTHER_RADIUS_PX * scale,
-            narrow_radius_px=max(3.0 * scale, 1.0), sigma_min_px=max(1.5 * scale, 0.3),
+            narrow_radius_px=max(3.0 * scale, 1.0), locked_radius_px=max(1.0 * scale, 0.5),
+            sigma_min_px=max(1.5 * scale, 0.3),
             lock_tolerance_px=0.35 * scale, contact_margin_px=3.0 * scale,
         )
         base.update(changes)

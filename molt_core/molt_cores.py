@@ -4,16 +4,18 @@ Private to ``molt_core.molt``. ``PaperCore`` drives ``molt_paper`` (the paper as
 ``ShippedCore`` drives ``molt_shipped``. Both record one (n_balls, NO) row block per frame and
 turn it into ``TrackArrays`` on demand.
 """
-from typing import Dict, List, Tuple
+from typing import List, Tuple
 
 import cv2
 import numpy as np
 
 from molt_core import molt_paper as mp
+from molt_core import molt_layout as ml
 from molt_core import molt_shipped as ms
 from molt_core.geometry import BaizeGeometry
 from molt_core.molt_kernels import N_BINS, bgr_bin_lut, bins_via_lut, disc_hist, hsv_to_bins, rng_state, window_hist
-from molt_core.molt_search import C_MAX, K_MAX, N_TAB, T_LIKE, T_SLOT, T_SQRTP, T_STREAK, make_geo
+from molt_core.molt_search import (B0_SLOT, C_MAX, K_MAX, M_BG, N_MEMO, N_TAB, T_BAIZE, T_LIKE, T_SLOT, T_SQRTP,
+                                   T_STREAK, make_geo)
 
 _LUT = None
 
@@ -142,8 +144,8 @@ def _lut_bins(bgr: np.ndarray) -> np.ndarray:
     return shared_lut()[((b[:, 0] >> 3) << 10) | ((b[:, 1] >> 3) << 5) | (b[:, 2] >> 3)]
 
 
-STREAK_COVERAGE = np.linspace(0.2, 1.0, 9)  # the ball's share of a blurred pixel's exposure
-STREAK_LIGHT = (0.6, 0.75, 0.9, 1.0, 1.15)  # light falling off or brighter away from the table's middle
+STREAK_COVERAGE = np.linspace(0.1, 1.0, 10)  # the ball's share of a blurred pixel's exposure
+STREAK_LIGHT = (0.55, 0.7, 0.85, 1.0, 1.15, 1.3)  # light falling off or brighter away from the table's middle
 
 
 def ball_tables(frame: np.ndarray, bins0: np.ndarray, balls, geom: BaizeGeometry,
@@ -186,6 +188,8 @@ def ball_tables(frame: np.ndarray, bins0: np.ndarray, balls, geom: BaizeGeometry
         for j, bn in enumerate(keep):
             tabs[i, T_SLOT, bn] = j
             tabs[i, T_SQRTP, j] = np.sqrt(p[bn] / mass)
+        # what a window of bare baize would score: near 1 for a ball the colour of the cloth
+        tabs[i, T_SQRTP, B0_SLOT] = min(float(sum(tabs[i, T_SQRTP, j] * np.sqrt(g[bn]) for j, bn in enumerate(keep))), 0.95)
         pd = disc_hist(bins0, x, y, max(r - 0.5, 1.0))
         tabs[i, T_LIKE] = np.where(pd > 0, pd / (pd + g + 1e-9), 0.0)
         disc = (xx - x) ** 2 + (yy - y) ** 2 <= max(r - 0.5, 1.0) ** 2
@@ -193,7 +197,35 @@ def ball_tables(frame: np.ndarray, bins0: np.ndarray, balls, geom: BaizeGeometry
         mix = np.concatenate([k * (a * px + (1.0 - a) * baize_bgr) for a in STREAK_COVERAGE for k in STREAK_LIGHT])
         sb = np.bincount(_lut_bins(np.clip(mix + 0.5, 0, 255).astype(np.uint8)), minlength=N_BINS) / len(mix)
         tabs[i, T_STREAK] = ((sb >= 0.005) & (g < 0.005)).astype(np.float64)
+        tabs[i, T_BAIZE] = (g >= 0.002).astype(np.float64)
     return tabs
+
+
+N_LIGHT_SAMPLES = 512
+
+
+def empty_table(frame: np.ndarray, balls, geom: BaizeGeometry, frame_size: Tuple[int, int]):
+    """The empty-table background and the pixels that measure the light.
+
+    Returns ((H, W, 3) float64 BGR: the reset frame with every ball and its shadow painted out
+    from the cloth around it; (N, 2) float64 x, y: up to N_LIGHT_SAMPLES baize pixels spread
+    over the table, away from every ball).
+    """
+    w, h = frame_size
+    hole = np.zeros((h, w), np.uint8)
+    for (_bid, _c, x, y, r) in balls:
+        cv2.circle(hole, (int(round(x)), int(round(y))), int(np.ceil(2.2 * r + 2.0)), 255, -1)
+    bg = cv2.inpaint(frame, hole, 3, cv2.INPAINT_TELEA).astype(np.float64)
+    rmax = max(b[4] for b in balls)
+    ok = (geom.mask(frame_size, inset_px=2.0 * rmax) > 0)
+    yy, xx = np.mgrid[0:h, 0:w]
+    for (_bid, _c, x, y, r) in balls:
+        ok &= (xx - x) ** 2 + (yy - y) ** 2 > (3.0 * r) ** 2
+    ys, xs = np.nonzero(ok)
+    if len(xs) == 0:
+        return bg, np.zeros((0, 2))
+    pick = np.linspace(0, len(xs) - 1, min(N_LIGHT_SAMPLES, len(xs))).round().astype(np.int64)
+    return bg, np.column_stack([xs[pick], ys[pick]]).astype(np.float64)
 
 
 class ShippedCore(_Core):
@@ -209,80 +241,85 @@ class ShippedCore(_Core):
         bins0 = bins_via_lut(frame, self.lut)
         self.tabs = ball_tables(frame, bins0, balls, geom, self.frame_size)
         counts = [params.trackers_for(b[0]) for b in balls]
-        self.ball_f = np.zeros((nb, ms.NF))
-        self.ball_i = np.zeros((nb, ms.NI), np.int64)
+        self.ball_f = np.zeros((nb, ml.NF))
+        self.ball_i = np.zeros((nb, ml.NI), np.int64)
         ppm = geom.px_per_mm()
         off = 0
         for i, (bid, _colour, x, y, r) in enumerate(balls):
             n, radius = counts[i]
             f = self.ball_f[i]
-            f[ms.F_X], f[ms.F_Y] = x, y
-            f[ms.F_R] = r
-            f[ms.F_RE] = radius
-            f[ms.F_LX], f[ms.F_LY], f[ms.F_LN] = x, y, 1.0
-            f[ms.F_SX], f[ms.F_SY] = x, y
-            f[ms.F_B:ms.F_B + 6] = (x, y, x, y, x, y)
-            f[ms.F_DIAM] = params.diameter_mm_for(bid, r)
-            f[ms.F_OX], f[ms.F_OY] = x, y
-            f[ms.F_RMM] = r / ppm
-            f[ms.F_H] = 1.0
+            f[ml.F_X], f[ml.F_Y] = x, y
+            f[ml.F_R] = r
+            f[ml.F_RE] = radius
+            f[ml.F_LX], f[ml.F_LY], f[ml.F_LN] = x, y, 1.0
+            f[ml.F_SX], f[ml.F_SY] = x, y
+            f[ml.F_B:ml.F_B + 6] = (x, y, x, y, x, y)
+            f[ml.F_DIAM] = params.diameter_mm_for(bid, r)
+            f[ml.F_OX], f[ml.F_OY] = x, y
+            f[ml.F_RMM] = r / ppm
+            f[ml.F_H] = 0.85  # a typical match of a still ball, until its own is measured
             bi = self.ball_i[i]
-            bi[ms.I_OFF], bi[ms.I_N] = off, n
-            bi[ms.I_K] = int((self.tabs[i, T_SLOT] >= 0).sum())
-            bi[ms.I_HALF] = max(1, int(round(0.7 * r)))
-            bi[ms.I_CUE] = 1 if bid == "white" else 0
-            bi[ms.I_POCKET] = -1
-            bi[ms.I_SEEN] = 1
+            bi[ml.I_OFF], bi[ml.I_N] = off, n
+            bi[ml.I_K] = int((self.tabs[i, T_SLOT] >= 0).sum())
+            bi[ml.I_HALF] = max(1, int(round(0.7 * r)))
+            bi[ml.I_CUE] = 1 if bid == "white" else 0
+            bi[ml.I_POCKET] = -1
+            bi[ml.I_SEEN] = 1
             off += n
         flags = 0
-        for name, bit in (("hard_bodies", ms.HARD), ("motion_prior", ms.MOTION), ("blur_model", ms.BLUR),
-                          ("subpixel", ms.SUBPX), ("still_lock", ms.LOCK), ("pot_from_path", ms.POTPATH),
-                          ("recovery", ms.RECOVER)):
+        for name, bit in (("hard_bodies", ml.HARD), ("motion_prior", ml.MOTION), ("blur_model", ml.BLUR),
+                          ("subpixel", ml.SUBPX), ("still_lock", ml.LOCK), ("pot_from_path", ml.POTPATH),
+                          ("recovery", ml.RECOVER)):
             if getattr(params, name):
                 flags |= bit
-        cfg = np.zeros(ms.P_GEO)
-        cfg[ms.P_ALPHA] = params.alpha
-        cfg[ms.P_HFOUND] = params.h_found
-        cfg[ms.P_HLOST] = params.h_lost
-        cfg[ms.P_RSMIN] = params.narrow_radius_px
-        cfg[ms.P_RSSPEED] = params.narrow_radius_per_speed
-        cfg[ms.P_SIGMIN] = params.sigma_min_px
-        cfg[ms.P_EXPOSURE] = params.exposure_fraction
-        cfg[ms.P_LOCKTOL] = params.lock_tolerance_px
-        cfg[ms.P_FLAGS] = flags
-        cfg[ms.P_GAP] = 1.0
-        cfg[ms.P_BLURW] = params.blur_weight
-        cfg[ms.P_POTN] = params.pot_confirm_frames
-        cfg[ms.P_CONTACT] = params.contact_margin_px
-        cfg[ms.P_GROW] = params.recovery_growth
-        cfg[ms.P_SINK] = max(self.ball_f[:, ms.F_DIAM]) / 4.0   # sink out of sight in four frames
-        cfg[ms.P_LOSTWIDE] = params.lost_wide_frames
-        cfg[ms.P_SIGWIDE] = max(params.cue_exploration_radius_px, params.other_exploration_radius_px)
-        self.cfg = np.ascontiguousarray(np.concatenate([cfg, geo_block(params, geom)]))
+        cfg = np.zeros(ml.P_GEO)
+        cfg[ml.P_ALPHA] = params.alpha
+        cfg[ml.P_HFOUND] = params.h_found
+        cfg[ml.P_HLOST] = params.h_lost
+        cfg[ml.P_RSMIN] = params.narrow_radius_px
+        cfg[ml.P_RSSPEED] = params.narrow_radius_per_speed
+        cfg[ml.P_SIGMIN] = params.sigma_min_px
+        cfg[ml.P_EXPOSURE] = params.exposure_fraction
+        cfg[ml.P_LOCKTOL] = params.lock_tolerance_px
+        cfg[ml.P_FLAGS] = flags
+        cfg[ml.P_GAP] = 1.0
+        cfg[ml.P_BLURW] = params.blur_weight
+        cfg[ml.P_POTN] = params.pot_confirm_frames
+        cfg[ml.P_CONTACT] = params.contact_margin_px
+        cfg[ml.P_GROW] = params.recovery_growth
+        cfg[ml.P_SINK] = max(self.ball_f[:, ml.F_DIAM]) / 4.0   # sink out of sight in four frames
+        cfg[ml.P_LOSTWIDE] = params.lost_wide_frames
+        cfg[ml.P_RSLOCK] = params.locked_radius_px
+        cfg[ml.P_SIGWIDE] = max(params.cue_exploration_radius_px, params.other_exploration_radius_px)
+        cfg[ml.P_FGTHR] = params.foreground_threshold
+        geo = geo_block(params, geom)
+        bg, samples = empty_table(frame, balls, geom, self.frame_size)
+        cfg[ml.P_SAMPLES] = ml.P_GEO + len(geo)
+        self.cfg = np.ascontiguousarray(np.concatenate([cfg, geo, [len(samples)], samples.ravel()]))
         self.ctr = np.zeros(4, np.int64)
         self.ctr[0] = rng_state(seed)[0]
         self.sat = np.zeros((h + 1, w + 1, C_MAX), np.int32)
-        self.memo = np.zeros((h, w, 3))
-        self.memo[:, :, 2] = bins0
+        self.memo = np.zeros((h, w, N_MEMO))
+        self.memo[:, :, M_BG:M_BG + 3] = bg
         ms.anchor_locks(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg)
-        self.out = np.zeros((nb, ms.NO))
-        self.out[:, ms.O_X] = self.ball_f[:, ms.F_X]
-        self.out[:, ms.O_Y] = self.ball_f[:, ms.F_Y]
-        self.out[:, ms.O_H] = 1.0
-        self.out[:, ms.O_FOUND] = 1.0
+        self.out = np.zeros((nb, ml.NO))
+        self.out[:, ml.O_X] = self.ball_f[:, ml.F_X]
+        self.out[:, ml.O_Y] = self.ball_f[:, ml.F_Y]
+        self.out[:, ml.O_H] = 1.0
+        self.out[:, ml.O_FOUND] = 1.0
 
     def step(self, frame: np.ndarray, gap: int) -> None:
-        self.cfg[ms.P_GAP] = float(gap)
+        self.cfg[ml.P_GAP] = float(gap)
         ms._shipped_frame(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.ctr,
                           self.sat, self.memo, self.out)
 
     def _out_block(self) -> np.ndarray:
         o = self.out
-        return np.column_stack([o[:, ms.O_X], o[:, ms.O_Y], o[:, ms.O_Z], o[:, ms.O_POTTED], o[:, ms.O_UNCERTAIN],
-                                o[:, ms.O_INPOCKET]])
+        return np.column_stack([o[:, ml.O_X], o[:, ml.O_Y], o[:, ml.O_Z], o[:, ml.O_POTTED], o[:, ml.O_UNCERTAIN],
+                                o[:, ml.O_INPOCKET]])
 
     def _swaps_this_frame(self) -> int:
-        return int(self.ball_i[:, ms.I_SWAP].sum())
+        return int(self.ball_i[:, ml.I_SWAP].sum())
 
     def _stack(self) -> np.ndarray:
         data = super()._stack().copy()

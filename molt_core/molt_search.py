@@ -8,8 +8,10 @@ tracker's window is scored and what happens after the best window is chosen:
   window costs four reads per model bin, whatever the number of trackers. Trackers landing on the
   same pixel share one evaluation (``memo``).
 - Integer histograms count only the bins present in the ball's model (at most ``K_MAX``), plus
-  one "streak" channel: the bins a motion-blurred image of this ball falls in (its colours mixed
-  with the baize's), which scores a ball whose blur has washed its colour out.
+  one channel for a ball whose blur has washed its colour out: its streak colours (its own
+  colours mixed with the cloth's), or, where a strong prior says where it went, any pixel that
+  differs from the empty table (the reset frame with the balls painted out, scaled to the
+  frame's light).
 - ``refine_centre`` replaces the integer window centre by a sub-pixel one: the weighted centroid of
   the ball-colour likelihood over a disc (a capsule along the streak for a blurred ball), pixels
   nearer another ball excluded, so touching balls split along their tangent.
@@ -22,18 +24,32 @@ import math
 import numpy as np
 from numba import njit
 
-from molt_core.molt_kernels import N_BINS, disc_table, lut_bin, rng_next
+from molt_core.molt_kernels import N_BINS, disc_table, lut_bin, rng_next, rng_uniform
 
 K_MAX = 6          # model bins counted per ball
 C_MAX = K_MAX + 1  # plus the "not baize" channel
 
 # tabs[b, row, :] rows (float64, N_BINS wide)
-T_SQRTP = 0   # sqrt of the model probability of channel j (j < k), zero beyond
+T_SQRTP = 0   # sqrt of the model probability of channel j (j < k), zero beyond; and at
+              # B0_SLOT the coefficient of bare baize against the model (0 for a ball unlike it)
 T_SLOT = 1    # bin -> model channel (0..k-1) or -1
 T_LIKE = 2    # bin -> ball-colour likelihood against the baize, 0..1 (refinement weight)
 T_STREAK = 3  # bin -> 1 if a motion-blurred streak of the ball (its colours mixed with the
               # baize's) lands in it and the bin is not a baize colour, else 0
-N_TAB = 4
+T_BAIZE = 4   # bin -> 1 if it is a baize colour (a pixel in any other bin is "foreign")
+N_TAB = 5
+
+# memo[y, x, :]: the weight of the window at (x, y) and the search that scored it, then the
+# empty-table background colour there (BGR, 0-255)
+M_H, M_STAMP, M_BG = 0, 1, 2
+N_MEMO = 5
+# search vector ball[]: layout in ``search_population``; these slots carry the frame's light
+S_FGTHR = 22     # foreground threshold, levels
+S_GATE = 23      # histogram weight below which a window earns no distance weight
+S_GAIN = 24      # N_BANDS row-band gains of the frame against the background
+N_BANDS = 8
+N_SV = S_GAIN + N_BANDS
+B0_SLOT = N_BINS - 1
 
 # The shipped populations draw offsets from a fixed table of points uniform in the unit disc,
 # indexed by the seeded generator: one draw a tracker instead of a rejection loop.
@@ -43,11 +59,29 @@ DISC = disc_table(1 << DISC_BITS)
 
 
 @njit(cache=True, nogil=True)
-def build_sat(frame, lut, tab, k, x0, y0, x1, y1, sat):
-    """Fill sat over the box [x0, x1) x [y0, y1) with counts of the k model channels and streak.
+def is_foreground(frame, memo, y, x, ball):
+    """True when pixel (y, x) differs from the empty-table background (memo[..., M_BG:]) by more
+    than ball[S_FGTHR] levels in some channel, the background scaled by the frame's light in
+    the pixel's row band (ball[S_GAIN:]): a ball, a streak, a hand -- anything on the cloth."""
+    h = frame.shape[0]
+    g = ball[S_GAIN + y * N_BANDS // h]
+    thr = ball[S_FGTHR]
+    for c in range(3):
+        if abs(frame[y, x, c] - g * memo[y, x, M_BG + c]) > thr:
+            return True
+    return False
 
-    tab: (N_TAB, N_BINS) float64 tables of one ball. Channel k counts the streak bins.
+
+@njit(cache=True, nogil=True)
+def build_sat(frame, lut, tab, ball, x0, y0, x1, y1, sat, memo):
+    """Fill sat over the box [x0, x1) x [y0, y1) with counts of the k = ball[0] model channels,
+    and in channel k the ball's streak colours (ball[13] == 1) or the foreground pixels
+    (``is_foreground``, ball[13] == 2).
+
+    tab: (N_TAB, N_BINS) float64 tables of one ball.
     """
+    k = int(ball[0])
+    fg_mode = ball[13] > 1.5
     bw = x1 - x0
     bh = y1 - y0
     for c in range(k + 1):
@@ -64,7 +98,10 @@ def build_sat(frame, lut, tab, k, x0, y0, x1, y1, sat):
             s = int(tab[T_SLOT, bn])
             if s >= 0:
                 acc[s] += 1
-            if tab[T_STREAK, bn] > 0.5:
+            if fg_mode:
+                if is_foreground(frame, memo, y, x0 + i, ball):
+                    acc[k] += 1
+            elif tab[T_STREAK, bn] > 0.5:
                 acc[k] += 1
             for c in range(k + 1):
                 sat[j + 1, i + 1, c] = sat[j, i + 1, c] + acc[c]
@@ -78,7 +115,8 @@ def sat_window(sat, c, wx0, wy0, wx1, wy1):
 
 @njit(cache=True, nogil=True)
 def window_score(sat, tab, k, x0, y0, bw, bh, sx, sy, half):
-    """(Bhattacharyya coefficient, streak fraction) of the square window about site (sx, sy).
+    """(Bhattacharyya coefficient rescaled so bare baize scores 0, foreground fraction) of the
+    square window about site (sx, sy).
 
     The site and box are in frame pixels; the window is clipped to the box (which the caller
     sized to hold every window of its sites, so clipping only happens at the frame edge).
@@ -97,7 +135,11 @@ def window_score(sat, tab, k, x0, y0, bw, bh, sx, sy, half):
         if cnt > 0:
             bc += tab[T_SQRTP, c] * math.sqrt(cnt * inv)
     fg = sat_window(sat, k, wx0, wy0, wx1, wy1) * inv
-    return min(bc, 1.0), fg
+    # against the coefficient a window of bare baize would get (high for a green ball on green
+    # baize): bare baize scores 0, the ball itself still about 1
+    b0 = tab[T_SQRTP, B0_SLOT]
+    bc = (min(bc, 1.0) - b0) / (1.0 - b0)
+    return min(max(bc, 0.0), 1.0), fg
 
 
 @njit(cache=True, nogil=True)
@@ -151,8 +193,8 @@ def site_zone(geo, x, y, margin_mm):
 
 
 @njit(cache=True, nogil=True)
-def changed_fraction(frame, lut, memo, sx, sy, half):
-    """Fraction of the window's pixels whose bin differs from the reset frame's (memo[..., 2])."""
+def foreground_fraction(frame, memo, sx, sy, half, ball):
+    """Fraction of the window's pixels that differ from the empty table (``is_foreground``)."""
     h = frame.shape[0]
     w = frame.shape[1]
     n = 0
@@ -160,12 +202,13 @@ def changed_fraction(frame, lut, memo, sx, sy, half):
     for y in range(max(sy - half, 0), min(sy + half + 1, h)):
         for x in range(max(sx - half, 0), min(sx + half + 1, w)):
             n += 1
-            if lut_bin(frame, lut, y, x) != int(memo[y, x, 2]):
+            if is_foreground(frame, memo, y, x, ball):
                 d += 1
     return d / n if n > 0 else 0.0
 
 
 PATH_LAMBDA = 0.25  # cost per px of stopping short of the predicted end of the path
+DENSE_RATIO = 4     # a population this many times its box's sites scores the whole box
 
 
 @njit(cache=True, nogil=True)
@@ -190,11 +233,19 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     use_fg, ax, ay, then the three previous best sites x, y in ball[16:22]] (``molt_shipped``
     fills it): the search box is the square of half-size rs about (cx, cy); the ball was at
     (ax, ay) and its velocity is (vx, vy) px per frame gap. A tracker's window sits at its
-    rounded centre, clamped into the search box.
-    The population is redrawn about the three previous bests shifted by (vx, vy): the bests
-    themselves first (elitism), then 50/30/20 % uniformly within rs (offsets from ``DISC``). total = alpha * h +
-    (1 - alpha) * exp(-d^2 / (2 sigma^2)), d the path distance below. h is the window's
-    Bhattacharyya coefficient, or blur_w * streak fraction when that is larger and use_fg.
+    rounded centre, clamped into the search box. When the population is DENSE_RATIO times the
+    box's sites or more (a still ball's few pixels), the sites are scored in raster order
+    instead: the population would have visited every one of them.
+    The population: the three previous bests shifted by (vx, vy) first (elitism); half of the
+    rest on a regular grid over the search box with a random phase (so a ball-sized patch of
+    the box is never missed, which uniform draws cannot promise); the other half resampled
+    50/30/20 % about the three best sites found so far, within one grid step (offsets from
+    ``DISC``) -- the paper's diversity-oriented resampling, run within the frame. total = alpha * h +
+    (1 - alpha) * exp(-d^2 / (2 sigma^2)) (the second term only when h >= ball[S_GATE]: in a
+    wide search a poor match next door must not beat a good one further off), d the path
+    distance below. h is the window's
+    Bhattacharyya coefficient, or blur_w * the channel-k fraction when that is larger and
+    use_fg (ball[13]: 1 streak colours, 2 foreground, 0 neither).
     excl: (M, 3) float64 [x, y, min_dist] discs no site may fall in (other balls' bodies).
     The distance d in the total weight is ``path_distance`` from the path (ax, ay) -> + (vx, vy).
     The three best distinct sites are written back to ball[16:22].
@@ -224,10 +275,11 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     x1 = min(sx1 + half, w)
     y0 = max(sy0 - half, 0)
     y1 = min(sy1 + half, h)
-    build_sat(frame, lut, tab, k, x0, y0, x1, y1, sat)
+    build_sat(frame, lut, tab, ball, x0, y0, x1, y1, sat, memo)
     ctr[1] += 1
     stamp = float(ctr[1])
     inv2s2 = 1.0 / (2.0 * sigma * sigma)
+    gate = ball[S_GATE]  # a window matching worse than this gets no credit for being close
     # the expected path: from where the ball was (ax, ay) to where its velocity takes it
     ax = ball[14]
     ay = ball[15]
@@ -242,43 +294,76 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     top_x = np.zeros(3, np.int64)
     top_y = np.zeros(3, np.int64)
     top_h = np.zeros(3)
-    for t in range(n):
-        if t < 3:
-            px = bx[t]
-            py = by[t]
+    bw = sx1 - sx0
+    n_sites = bw * (sy1 - sy0)
+    dense = n >= DENSE_RATIO * n_sites
+    # a population many times larger than its box lands on every site of it: score the box
+    # in raster order instead of drawing the trackers (same sites, same weights)
+    n_visit = n_sites if dense else n
+    # otherwise: the three carried bests; a first half on a grid over the box (random phase),
+    # so no ball-sized patch of it goes unvisited; then the rest resampled 50/30/20 about the
+    # three best so far within one grid step (the paper's resampling, within the frame)
+    bh = sy1 - sy0
+    n1 = (n - 3) // 2
+    g = max(int(math.ceil(math.sqrt(max(n1, 1)))), 1)
+    stx = bw / g
+    sty = bh / g
+    phx = 0.0
+    phy = 0.0
+    if not dense:
+        phx = rng_uniform(ctr) * stx
+        phy = rng_uniform(ctr) * sty
+    rr2 = max(stx, sty)
+    n2 = n - 3 - n1
+    for t in range(n_visit):
+        if dense:
+            ix = sx0 + t % bw
+            iy = sy0 + t // bw
         else:
-            j = 0 if t < n * 0.5 else (1 if t < n * 0.8 else 2)
-            q = rng_next(ctr) & DISC_MASK
-            px = bx[j] + DISC[q, 0] * rs
-            py = by[j] + DISC[q, 1] * rs
-        # a tracker stays inside its search box
-        ix = min(max(int(math.floor(px + 0.5)), sx0), sx1 - 1)
-        iy = min(max(int(math.floor(py + 0.5)), sy0), sy1 - 1)
-        if memo[iy, ix, 1] == stamp:
-            # this site was scored already by an earlier tracker: same weight, and the top-3
-            # either holds it or holds three better sites, so nothing can change
-            continue
-        else:
-            hv = 0.0
-            blocked = False
-            for e in range(excl.shape[0]):
-                if (ix - excl[e, 0]) ** 2 + (iy - excl[e, 1]) ** 2 < excl[e, 2] * excl[e, 2]:
-                    blocked = True
-                    break
-            if not blocked:
-                zone = site_zone(geo, float(ix), float(iy), margin)
-                if zone >= 0:
-                    bc, fg = window_score(sat, tab, k, x0, y0, x1 - x0, y1 - y0, ix, iy, half)
-                    hv = bc
-                    if use_fg and blur_w * fg > hv:
-                        hv = blur_w * fg
-                    if zone == 1:
-                        # over a pocket hole: only what differs from the empty pocket counts
-                        hv *= changed_fraction(frame, lut, memo, ix, iy, half)
-            memo[iy, ix, 0] = hv
-            memo[iy, ix, 1] = stamp
+            if t < 3:
+                px = bx[t]
+                py = by[t]
+            elif t < 3 + n1:
+                u = t - 3
+                px = sx0 - 0.5 + phx + (u % g) * stx
+                py = sy0 - 0.5 + phy + (u // g) * sty
+            else:
+                u = t - 3 - n1
+                j = 0 if u < n2 * 0.5 else (1 if u < n2 * 0.8 else 2)
+                if top_t[j] < 0.0:
+                    j = 0
+                q = rng_next(ctr) & DISC_MASK
+                px = top_x[j] + DISC[q, 0] * rr2
+                py = top_y[j] + DISC[q, 1] * rr2
+            # a tracker stays inside its search box
+            ix = min(max(int(math.floor(px + 0.5)), sx0), sx1 - 1)
+            iy = min(max(int(math.floor(py + 0.5)), sy0), sy1 - 1)
+            if memo[iy, ix, M_STAMP] == stamp:
+                # this site was scored already by an earlier tracker: same weight, and the
+                # top-3 either holds it or holds three better sites, so nothing can change
+                continue
+        hv = 0.0
+        blocked = False
+        for e in range(excl.shape[0]):
+            if (ix - excl[e, 0]) ** 2 + (iy - excl[e, 1]) ** 2 < excl[e, 2] * excl[e, 2]:
+                blocked = True
+                break
+        if not blocked:
+            zone = site_zone(geo, float(ix), float(iy), margin)
+            if zone >= 0:
+                bc, fg = window_score(sat, tab, k, x0, y0, x1 - x0, y1 - y0, ix, iy, half)
+                hv = bc
+                if use_fg and blur_w * fg > hv:
+                    hv = blur_w * fg
+                if zone == 1:
+                    # over a pocket hole: only what differs from the empty pocket counts
+                    hv *= foreground_fraction(frame, memo, ix, iy, half, ball)
+        memo[iy, ix, M_H] = hv
+        memo[iy, ix, M_STAMP] = stamp
         d = path_distance(ix, iy, ax, ay, vx, vy, seg2, seg)
-        tot = alpha * hv + (1.0 - alpha) * math.exp(-d * d * inv2s2)
+        tot = alpha * hv
+        if hv >= gate:
+            tot += (1.0 - alpha) * math.exp(-d * d * inv2s2)
         # top-3 distinct sites (each site reaches here once)
         if tot > top_t[2]:
             j = 2
@@ -297,99 +382,3 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
         ball[16 + 2 * j] = float(top_x[jj])
         ball[17 + 2 * j] = float(top_y[jj])
     return float(top_x[0]), float(top_y[0]), top_h[0], top_t[0]
-
-
-@njit(cache=True, nogil=True)
-def refine_centre(frame, lut, weights, geo, cx, cy, radius, svx, svy, others, iters):
-    """Sub-pixel centre: weighted centroid of the ball's colour likelihood about (cx, cy).
-
-    weights: (N_BINS,) float64 per-bin weight. The region is the capsule of radius + 1.5 px about
-    the segment (cx, cy) -/+ (svx, svy) / 2 (the streak over the exposure; zero for a sharp
-    ball), so the centroid of a uniformly blurred ball is its exposure mid-point. Pixels nearer to
-    a centre in others (M, 2) than to this ball's are left out, and so are pixels outside the
-    baize and its pocket mouths (geo as in ``site_zone``) when the ball is near a cushion.
-    The centre moves at most radius + 1 px (plus half the streak) from (cx, cy); the pixels'
-    weights are read once over that reach. Returns (x, y, mass) with mass the summed weight of the last iteration (0 when
-    nothing matched; x, y are then cx, cy).
-    """
-    h = frame.shape[0]
-    w = frame.shape[1]
-    rr = radius + 1.5
-    hx = 0.5 * svx
-    hy = 0.5 * svy
-    seg2 = hx * hx + hy * hy
-    ext = rr + math.sqrt(seg2)
-    move = radius + 1.0 + math.sqrt(seg2)  # how far the centre may go: along a streak, its half-length more
-    reach = ext + move
-    bx0 = max(int(math.floor(cx - reach)), 0)
-    bx1 = min(int(math.ceil(cx + reach)) + 1, w)
-    by0 = max(int(math.floor(cy - reach)), 0)
-    by1 = min(int(math.ceil(cy + reach)) + 1, h)
-    if bx1 <= bx0 or by1 <= by0:
-        return cx, cy, 0.0
-    near_edge = site_zone(geo, cx - reach, cy - reach, 0.0) != 0 or site_zone(geo, cx + reach, cy + reach, 0.0) != 0 \
-        or site_zone(geo, cx - reach, cy + reach, 0.0) != 0 or site_zone(geo, cx + reach, cy - reach, 0.0) != 0
-    wb = np.empty((by1 - by0, bx1 - bx0))
-    for py in range(by0, by1):
-        for px in range(bx0, bx1):
-            wgt = weights[lut_bin(frame, lut, py, px)]
-            if wgt > 0.0 and near_edge and site_zone(geo, float(px), float(py), 0.0) < 0:
-                wgt = 0.0
-            wb[py - by0, px - bx0] = wgt
-    x = cx
-    y = cy
-    mass = 0.0
-    rr2 = rr * rr
-    for _ in range(iters):
-        x0 = max(int(math.floor(x - ext)), bx0)
-        x1 = min(int(math.ceil(x + ext)) + 1, bx1)
-        y0 = max(int(math.floor(y - ext)), by0)
-        y1 = min(int(math.ceil(y + ext)) + 1, by1)
-        sw = 0.0
-        swx = 0.0
-        swy = 0.0
-        for py in range(y0, y1):
-            uy = py - y
-            for px in range(x0, x1):
-                wgt = wb[py - by0, px - bx0]
-                if wgt <= 0.0:
-                    continue
-                ux = px - x
-                if seg2 > 0.0:
-                    tt = (ux * hx + uy * hy) / seg2
-                    tt = min(max(tt, -1.0), 1.0)
-                    ex = ux - tt * hx
-                    ey = uy - tt * hy
-                else:
-                    ex = ux
-                    ey = uy
-                d_self = ex * ex + ey * ey
-                if d_self > rr2:
-                    continue
-                skip = False
-                for o in range(others.shape[0]):
-                    if (px - others[o, 0]) ** 2 + (py - others[o, 1]) ** 2 < d_self:
-                        skip = True
-                        break
-                if skip:
-                    continue
-                sw += wgt
-                swx += wgt * px
-                swy += wgt * py
-        mass = sw
-        if sw <= 0.0:
-            return cx, cy, 0.0
-        nx = swx / sw
-        ny = swy / sw
-        dx = nx - cx
-        dy = ny - cy
-        dd = math.sqrt(dx * dx + dy * dy)
-        if dd > move:
-            nx = cx + dx * move / dd
-            ny = cy + dy * move / dd
-        moved = abs(nx - x) + abs(ny - y)
-        x = nx
-        y = ny
-        if moved < 0.01:
-            break
-    return x, y, mass

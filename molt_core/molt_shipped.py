@@ -32,164 +32,19 @@ import numpy as np
 from numba import njit
 
 from molt_core.molt_kernels import N_BINS
-from molt_core.molt_search import (G_MM2PX, G_NPK, G_PK, G_PX2MM, T_LIKE, T_STREAK, refine_centre,
-                                   search_population, site_zone, to_mm, to_px)
-
-# ball_f columns
-F_X, F_Y, F_VX, F_VY, F_Z, F_R, F_RE, F_LX, F_LY, F_LN, F_H, F_SX, F_SY = range(13)
-F_B = 13  # six values: the three best sites of the last search
-F_DIAM, F_OX, F_OY, F_RMM, F_MX, F_MY, F_DX, F_DY = 19, 20, 21, 22, 23, 24, 25, 26
-NF = 27
-# ball_i columns
-I_OFF, I_N, I_STATE, I_LOST, I_K, I_HALF, I_CUE, I_FOUND, I_POCKET, I_SWAP, I_LOCKED, I_SEEN = range(12)
-# I_SEEN: 0 while a ball is lost after something touched it (it keeps searching widely)
-I_INPOCKET = 12  # consecutive frames seen inside a pocket mouth after a path into it
-NI = 13
-ON_TABLE, POTTED, SINKING = 0, 1, 2
-# params
-P_ALPHA, P_HFOUND, P_HLOST, P_RSMIN, P_RSSPEED, P_SIGMIN, P_EXPOSURE, P_LOCKTOL = range(8)
-P_FLAGS, P_GAP, P_BLURW, P_POTN, P_CONTACT, P_GROW, P_SINK, P_SIGWIDE = range(8, 16)
-P_LOSTWIDE = 16
-P_GEO = 20  # geo block as in molt_search.site_zone
-# flags
-HARD, MOTION, BLUR, SUBPX, LOCK, POTPATH, RECOVER = 1, 2, 4, 8, 16, 32, 64
-LOCK_FREEZE = 8.0  # frames after which a lock's reported centre no longer moves
-BODY = 0.9  # a lost ball's window may not sit within BODY * (r1 + r2) of an accepted ball
-# out columns
-O_X, O_Y, O_Z, O_POTTED, O_UNCERTAIN, O_H, O_LOCKED, O_FOUND, O_INPOCKET = range(9)
-NO = 9
-
-
-@njit(cache=True, nogil=True)
-def _seg_dist2(px, py, ax, ay, bx, by):
-    """Squared distance from point p to segment a-b."""
-    ux = bx - ax
-    uy = by - ay
-    l2 = ux * ux + uy * uy
-    t = 0.0
-    if l2 > 0.0:
-        t = min(max(((px - ax) * ux + (py - ay) * uy) / l2, 0.0), 1.0)
-    dx = px - (ax + t * ux)
-    dy = py - (ay + t * uy)
-    return dx * dx + dy * dy
-
-
-@njit(cache=True, nogil=True)
-def _hit_by_other(b, ball_f, ball_i, endx, endy, margin):
-    """True when some other moving ball's path this frame (last reported centre to endx/endy:
-    where it was accepted this frame, else its prediction) passes within touching distance of b."""
-    bx = ball_f[b, F_OX]
-    by = ball_f[b, F_OY]
-    for o in range(ball_f.shape[0]):
-        if o == b or ball_i[o, I_STATE] != ON_TABLE:
-            continue
-        sp = math.hypot(endx[o] - ball_f[o, F_OX], endy[o] - ball_f[o, F_OY])
-        if ball_i[o, I_LOCKED] == 1 and sp < 0.3:
-            continue
-        reach = ball_f[b, F_R] + ball_f[o, F_R] + margin + 0.5 * sp
-        if _seg_dist2(bx, by, ball_f[o, F_OX], ball_f[o, F_OY], endx[o], endy[o]) < reach * reach:
-            return True
-    return False
-
-
-@njit(cache=True, nogil=True)
-def _fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg):
-    """The search vector of ball b: from (ax, ay) along (vx, vy), the box of half-size rs
-    about the middle of that path."""
-    sv[0] = ball_i[b, I_K]
-    sv[1] = ball_i[b, I_HALF]
-    sv[2] = ball_i[b, I_OFF]
-    sv[3] = ball_i[b, I_N]
-    sv[4] = ax + 0.5 * vx
-    sv[5] = ay + 0.5 * vy
-    sv[14] = ax
-    sv[15] = ay
-    sv[6] = rs
-    sv[7] = sigma
-    sv[8] = params[P_ALPHA]
-    sv[9] = vx
-    sv[10] = vy
-    sv[11] = params[P_BLURW]
-    sv[12] = 0.8 * ball_f[b, F_RMM]
-    sv[13] = 1.0 if use_fg else 0.0
-    for j in range(6):
-        sv[16 + j] = ball_f[b, F_B + j]
-
-
-@njit(cache=True, nogil=True)
-def _predict(geo, ax, ay, vx, vy, r_mm):
-    """Where a ball at pixel (ax, ay) moving (vx, vy) px this frame gap will be: straight on,
-    reflected off a cushion it would cross (not where it heads into a pocket mouth)."""
-    mx, my = to_mm(geo[G_PX2MM:G_PX2MM + 9], ax + vx, ay + vy)
-    if _nearest_pocket(geo, mx, my, 0.0) >= 0:
-        return ax + vx, ay + vy
-    lo = r_mm
-    hx = geo[0] - r_mm
-    hy = geo[1] - r_mm
-    moved = False
-    if mx < lo:
-        mx = 2.0 * lo - mx
-        moved = True
-    elif mx > hx:
-        mx = 2.0 * hx - mx
-        moved = True
-    if my < lo:
-        my = 2.0 * lo - my
-        moved = True
-    elif my > hy:
-        my = 2.0 * hy - my
-        moved = True
-    if not moved:
-        return ax + vx, ay + vy
-    return to_px(geo[G_MM2PX:G_MM2PX + 9], mx, my)
-
-
-@njit(cache=True, nogil=True)
-def _conflicts(x, y, b, ball_f, acc, accx, accy, nb):
-    for o in range(nb):
-        if o != b and acc[o]:
-            lim = 0.8 * (ball_f[b, F_R] + ball_f[o, F_R])  # loose: pass-one centres are whole pixels
-            if (x - accx[o]) ** 2 + (y - accy[o]) ** 2 < lim * lim:
-                return True
-    return False
-
-
-@njit(cache=True, nogil=True)
-def _nearest_pocket(geo, xmm, ymm, slack_mm):
-    npk = int(geo[G_NPK])
-    best = -1
-    bd = 1e30
-    for p in range(npk):
-        d = math.hypot(xmm - geo[G_PK + 3 * p], ymm - geo[G_PK + 1 + 3 * p])
-        if d <= geo[G_PK + 2 + 3 * p] + slack_mm and d < bd:
-            bd = d
-            best = p
-    return best
-
-
-@njit(cache=True, nogil=True)
-def _weights(tabs, b, streak, blur_w, wts):
-    """Refinement weights of ball b: its colour likelihood, plus not-baize for a streak."""
-    for q in range(N_BINS):
-        wts[q] = tabs[b, T_LIKE, q]
-        if streak and blur_w * tabs[b, T_STREAK, q] > wts[q]:
-            wts[q] = blur_w * tabs[b, T_STREAK, q]
-
-
-@njit(cache=True, nogil=True)
-def _neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others):
-    """Fill others with the centres of balls near (x, y); returns how many."""
-    m = 0
-    for o in range(ball_f.shape[0]):
-        if o != b and ball_i[o, I_STATE] == ON_TABLE:
-            ox = accx[o] if acc[o] else ball_f[o, F_OX]
-            oy = accy[o] if acc[o] else ball_f[o, F_OY]
-            lim = 2.0 * (ball_f[b, F_R] + ball_f[o, F_R]) + 4.0
-            if (ox - x) ** 2 + (oy - y) ** 2 < lim * lim:
-                others[m, 0] = ox
-                others[m, 1] = oy
-                m += 1
-    return m
+from molt_core.molt_layout import (BLUR, BODY, CUE_IN, CUE_OUT, F_B, F_CUEN, F_CUEX, F_CUEY, F_DIAM, F_DX,
+                                   F_DY, F_H, F_LN, F_LX, F_LY, F_MX, F_MY, F_OX, F_OY, F_R, F_RE, F_RMM,
+                                   F_SHS, F_SHX, F_SHY, F_SX, F_SY, F_VX, F_VY, F_X, F_Y, F_Z, HARD, I_CUE,
+                                   I_INPOCKET, I_LOCKED, I_LOST, I_SEEN, I_STATE, I_STRUCK, I_SWAP, LOCK,
+                                   LOCK_FREEZE, LOCK_KEEP, MOTION, ON_TABLE, O_INPOCKET, POTTED, P_BLURW,
+                                   P_CONTACT, P_EXPOSURE, P_FLAGS, P_GAP, P_GEO, P_HFOUND, P_HLOST,
+                                   P_LOCKTOL, P_LOSTWIDE, P_RSLOCK, P_RSMIN, P_RSSPEED, P_SIGMIN, P_SIGWIDE,
+                                   P_SINK, RECOVER, SINKING, STRUCK_FRAMES, SUBPX)
+from molt_core.molt_priors import (_conflicts, _contact, _fill_search, _frame_light, _neighbours, _predict,
+                                   _weights, _wide_search)
+from molt_core.molt_refine import fg_centroid, foreign_centroid, refine_centre
+from molt_core.molt_search import N_SV, T_BAIZE, search_population
+from molt_core.molt_update import _update_found, _update_lost, _write_out
 
 
 def anchor_locks(frame, lut, tabs, ball_f, ball_i, params):
@@ -240,7 +95,8 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
     blur = (flags & BLUR) != 0
     recover = (flags & RECOVER) != 0
     lock = (flags & LOCK) != 0
-    sv = np.zeros(22)
+    sv = np.zeros(N_SV)
+    _frame_light(frame, memo, params, ball_f, ball_i, sv)
     predx = np.zeros(nb)
     predy = np.zeros(nb)
     pvx = np.zeros(nb)
@@ -275,15 +131,17 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         pvy[b] = vy
         speed = math.hypot(vx, vy)
         if motion:
-            # the path from here to the prediction, and room to be deflected off it
-            rs = min(0.5 * speed + params[P_RSMIN] + params[P_RSSPEED] * speed, ball_f[b, F_RE])
+            # the path from here to the prediction, and room to be deflected off it; a locked
+            # ball only needs to show it is still there (its refinement sees small moves)
+            rmin = params[P_RSLOCK] if (ball_i[b, I_LOCKED] == 1 and lock) else params[P_RSMIN]
+            rs = min(0.5 * speed + rmin + params[P_RSSPEED] * speed, ball_f[b, F_RE])
             sigma = max(params[P_SIGMIN], 0.25 * speed)
         else:
             rs = ball_f[b, F_RE]
             sigma = params[P_SIGWIDE]
         if not recover and ball_i[b, I_LOST] > 0:
             rs = ball_f[b, F_RE]
-        use_fg = blur and speed * params[P_EXPOSURE] > 0.5 * ball_f[b, F_R]
+        use_fg = 1 if (blur and speed * params[P_EXPOSURE] > 0.5 * ball_f[b, F_R]) else 0
         _fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, geo, ctr, sat, memo, no_excl)
         for j in range(6):
@@ -299,60 +157,126 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             continue
         if recover and h1[b] < params[P_HFOUND]:
             continue
+        if recover and ball_i[b, I_CUE] == 1 and ball_i[b, I_LOCKED] == 1 and lock \
+                and h1[b] < LOCK_KEEP * ball_f[b, F_H]:
+            # the still cue ball matching much worse than it has been: the cue's tip is where it
+            # was, so it has been struck, not simply still there
+            continue
         if hard and _conflicts(cx1[b], cy1[b], b, ball_f, acc, accx, accy, nb):
             ball_i[b, I_SWAP] = 1
             continue
         acc[b] = True
         accx[b] = cx1[b]
         accy[b] = cy1[b]
+    # still balls seen in pass one: one centroid step from the measured centre of the lock tells
+    # whether each is still (done before contact, so a ball pushed this frame can pass it on)
+    others = np.zeros((nb, 2))
+    wts = np.zeros(N_BINS)
+    quick = np.zeros((nb, 2))
+    q_still = np.zeros(nb, np.bool_)
+    moved = np.zeros(nb, np.bool_)
+    for b in range(nb):
+        if acc[b] and lock and ball_i[b, I_LOCKED] == 1 and (flags & SUBPX) != 0:
+            mx = ball_f[b, F_MX]
+            my = ball_f[b, F_MY]
+            m = _neighbours(b, mx, my, ball_f, ball_i, acc, accx, accy, others)
+            _weights(tabs, b, False, params[P_BLURW], wts)
+            rx, ry, mass = refine_centre(frame, lut, wts, geo, mx, my, ball_f[b, F_R], 0.0, 0.0, others[:m], 1)
+            quick[b, 0] = rx
+            quick[b, 1] = ry
+            if mass > 0.0 and (rx - mx) ** 2 + (ry - my) ** 2 < (0.5 * params[P_LOCKTOL]) ** 2:
+                q_still[b] = True
+            elif mass > 0.0:
+                moved[b] = True
     # contact: which still balls could have been hit this frame
     endx = np.zeros(nb)
     endy = np.zeros(nb)
     for o in range(nb):
-        endx[o] = accx[o] if acc[o] else predx[o]
-        endy[o] = accy[o] if acc[o] else predy[o]
+        if ball_i[o, I_LOCKED] == 1 and lock:
+            endx[o] = quick[o, 0] + ball_f[o, F_DX] if moved[o] else ball_f[o, F_OX]
+            endy[o] = quick[o, 1] + ball_f[o, F_DY] if moved[o] else ball_f[o, F_OY]
+        else:
+            endx[o] = accx[o] if acc[o] else predx[o]
+            endy[o] = accy[o] if acc[o] else predy[o]
     touched = np.zeros(nb, np.bool_)
+    hitvel = np.zeros((nb, 2))
+    hitter = np.full(nb, -1, np.int64)
     for b in range(nb):
         if ball_i[b, I_STATE] == ON_TABLE:
+            if hard and ball_i[b, I_CUE] == 0 and ball_i[b, I_LOCKED] == 1:
+                hitter[b] = _contact(b, ball_f, ball_i, endx, endy, params[P_CONTACT], gap, hitvel[b])
+                sp = math.hypot(hitvel[b, 0], hitvel[b, 1])
+                if hitter[b] >= 0 and sp > 0.5 and not acc[b]:
+                    # hit and gone from its place: remember the line it was sent along
+                    ball_i[b, I_STRUCK] = 1
+                    ball_f[b, F_SHX] = hitvel[b, 0] / sp
+                    ball_f[b, F_SHY] = hitvel[b, 1] / sp
+                    ball_f[b, F_SHS] = sp
             touched[b] = (not hard) or ball_i[b, I_CUE] == 1 or ball_i[b, I_LOCKED] == 0 \
-                or ball_i[b, I_SEEN] == 0 or _hit_by_other(b, ball_f, ball_i, endx, endy, params[P_CONTACT])
-    # 3. wide pass for the others, accepted bodies excluded
+                or ball_i[b, I_SEEN] == 0 or hitter[b] >= 0
+    # 3. wide pass for the others, accepted bodies excluded: first on colour evidence for every
+    # ball, then, for those still not found, on motion evidence (anything on the cloth along
+    # where a strike or a hit must have sent them)
     excl = np.zeros((nb, 3))
-    for oi in range(nb):
-        b = order[oi]
-        if ball_i[b, I_STATE] != ON_TABLE or acc[b]:
-            continue
-        if not recover and not hard:
-            continue
-        if not (touched[b] or ball_i[b, I_LOST] >= int(params[P_LOSTWIDE])):
-            continue
-        ne = 0
-        if hard:
-            for o in range(nb):
-                if acc[o]:
-                    excl[ne, 0] = accx[o]
-                    excl[ne, 1] = accy[o]
-                    excl[ne, 2] = BODY * (ball_f[b, F_R] + ball_f[o, F_R])
-                    ne += 1
-        grow = 1.0 + params[P_GROW] * ball_i[b, I_LOST]
-        rs = min(ball_f[b, F_RE] * grow, 2.0 * ball_f[b, F_RE])
-        vx = pvx[b]
-        vy = pvy[b]
-        _fill_search(sv, b, ball_f, ball_i, params, predx[b] - vx, predy[b] - vy, vx, vy, rs, params[P_SIGWIDE], blur)
-        x, y, h, tot = search_population(frame, lut, tabs[b], sv, geo, ctr, sat, memo, excl[:ne])
-        for j in range(6):
-            ball_f[b, F_B + j] = sv[16 + j]
-        # a ball searched only because it has been lost a while must match as well as a found one
-        need = params[P_HLOST] if touched[b] else params[P_HFOUND]
-        if h >= need or not recover:
-            acc[b] = True
-            accx[b] = x
-            accy[b] = y
-            h1[b] = h
-            touched[b] = True
+    how = np.zeros(nb, np.int64)        # 0 narrow pass, 1 wide search, 2 along a known path
+    tmp = np.zeros((nb, 8))
+    for b in range(nb):
+        tmp[b, 0] = predx[b]
+        tmp[b, 1] = predy[b]
+        tmp[b, 2] = pvx[b]
+        tmp[b, 3] = pvy[b]
+        tmp[b, 4] = hitvel[b, 0]
+        tmp[b, 5] = hitvel[b, 1]
+    # movers first (the cue ball, then balls in motion), still balls after them: a still ball's
+    # hitter has then been found, and its contact is checked again on where the hitter went
+    order3 = np.argsort(np.where(ball_i[:, I_LOCKED] == 1, 1.0, 0.0) - 0.5 * ball_i[:, I_CUE] - 0.01 * h1)
+    for phase in range(1, 3 if blur else 2):
+        for oi in range(nb):
+            b = order3[oi]
+            if ball_i[b, I_STATE] != ON_TABLE or acc[b]:
+                continue
+            if not recover and not hard:
+                continue
+            if hard and not touched[b] and ball_i[b, I_LOCKED] == 1 and lock:
+                for o in range(nb):
+                    if acc[o] and ball_i[o, I_LOCKED] == 0:
+                        endx[o] = accx[o]
+                        endy[o] = accy[o]
+                hitter[b] = _contact(b, ball_f, ball_i, endx, endy, params[P_CONTACT], gap, hitvel[b])
+                if hitter[b] >= 0:
+                    touched[b] = True
+                    tmp[b, 4] = hitvel[b, 0]
+                    tmp[b, 5] = hitvel[b, 1]
+                    sp = math.hypot(hitvel[b, 0], hitvel[b, 1])
+                    if sp > 0.5:
+                        ball_i[b, I_STRUCK] = 1
+                        ball_f[b, F_SHX] = hitvel[b, 0] / sp
+                        ball_f[b, F_SHY] = hitvel[b, 1] / sp
+                        ball_f[b, F_SHS] = sp
+            if not (touched[b] or ball_i[b, I_LOST] >= int(params[P_LOSTWIDE])):
+                continue
+            ne = 0
+            if hard:
+                for o in range(nb):
+                    if acc[o]:
+                        excl[ne, 0] = accx[o]
+                        excl[ne, 1] = accy[o]
+                        excl[ne, 2] = BODY * (ball_f[b, F_R] + ball_f[o, F_R])
+                        ne += 1
+            x, y, h, hw = _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, excl[:ne],
+                                       b, phase, hitter[b] >= 0, tmp)
+            for j in range(6):
+                ball_f[b, F_B + j] = sv[16 + j]
+            # a ball searched only because it has been lost a while must match as well as a found one
+            need = params[P_HLOST] if touched[b] else params[P_HFOUND]
+            if h >= need or (not recover and phase == 1):
+                acc[b] = True
+                accx[b] = x
+                accy[b] = y
+                h1[b] = h
+                how[b] = hw
+                touched[b] = True
     # 4. refine, lock, velocities, pots
-    others = np.zeros((nb, 2))
-    wts = np.zeros(N_BINS)
     still = np.zeros(nb, np.bool_)
     for b in range(nb):
         if ball_i[b, I_STATE] != ON_TABLE or not acc[b]:
@@ -368,14 +292,23 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             streak = blur and math.hypot(dvx, dvy) * params[P_EXPOSURE] > 0.5 * ball_f[b, F_R]
             _weights(tabs, b, streak, params[P_BLURW], wts)
             done = False
-            if locked:
-                # a still ball: one centroid step from its measured centre tells if it is there
-                mx = ball_f[b, F_MX]
-                my = ball_f[b, F_MY]
-                rx, ry, mass = refine_centre(frame, lut, wts, geo, mx, my, ball_f[b, F_R], 0.0, 0.0, others[:m], 1)
-                if mass > 0.0 and (rx - mx) ** 2 + (ry - my) ** 2 < (0.5 * params[P_LOCKTOL]) ** 2:
+            if how[b] == 2 and blur:
+                # struck from rest along a known line: the middle of what moved along it
+                ax = ball_f[b, F_LX]
+                ay = ball_f[b, F_LY]
+                rx, ry, cnt = fg_centroid(frame, memo, sv, ax + 0.5 * tmp[b, 6], ay + 0.5 * tmp[b, 7],
+                                          tmp[b, 6], tmp[b, 7], ball_f[b, F_R], others[:m])
+                if cnt >= 0.5 * math.pi * ball_f[b, F_R] ** 2:
                     x = rx
                     y = ry
+                    done = True
+            if not done and locked:
+                # a still ball: the centroid step of pass two told whether it is there
+                mx = ball_f[b, F_MX]
+                my = ball_f[b, F_MY]
+                if q_still[b]:
+                    x = quick[b, 0]
+                    y = quick[b, 1]
                     done = True
                     still[b] = True
                 elif not touched[b]:
@@ -401,6 +334,28 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         accx[b] = x
         accy[b] = y
     for b in range(nb):
+        if ball_i[b, I_CUE] != 1 or ball_i[b, I_STATE] != ON_TABLE or not motion or ball_f[b, F_CUEN] < 0.0:
+            continue
+        if not still[b]:
+            if acc[b] and ball_i[b, I_LOCKED] == 0:
+                ball_f[b, F_CUEN] = -1.0  # struck: the cue has done its work for this shot
+            continue
+        # where the cue and the hand are, seen from the still cue ball (the other balls left out)
+        r = ball_f[b, F_R]
+        m = 0
+        lim = (CUE_OUT + 1.6) * r
+        for o in range(nb):
+            if o != b and ball_i[o, I_STATE] == ON_TABLE:
+                if (ball_f[o, F_OX] - ball_f[b, F_LX]) ** 2 + (ball_f[o, F_OY] - ball_f[b, F_LY]) ** 2 < lim * lim:
+                    others[m, 0] = ball_f[o, F_OX]
+                    others[m, 1] = ball_f[o, F_OY]
+                    m += 1
+        cx_, cy_, cn = foreign_centroid(frame, lut, tabs[b, T_BAIZE], ball_f[b, F_LX], ball_f[b, F_LY],
+                                        CUE_IN * r, CUE_OUT * r, others[:m], 1.6 * r)
+        ball_f[b, F_CUEX] = 0.5 * ball_f[b, F_CUEX] + 0.5 * cx_
+        ball_f[b, F_CUEY] = 0.5 * ball_f[b, F_CUEY] + 0.5 * cy_
+        ball_f[b, F_CUEN] = 0.5 * ball_f[b, F_CUEN] + 0.5 * cn
+    for b in range(nb):
         st = ball_i[b, I_STATE]
         if st == POTTED or st == SINKING:
             if st == SINKING:
@@ -411,6 +366,19 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             _write_out(out, b, ball_f[b, F_OX], ball_f[b, F_OY], ball_f[b, F_Z], 1.0, 0.0, 0.0, 0.0, 0.0)
             out[b, O_INPOCKET] = 0.0
             continue
+        if how[b] == 2 and acc[b]:
+            # sent off along a line this frame (a strike or a hit): remember it for the next ones
+            if ball_i[b, I_STRUCK] == 0:
+                ball_i[b, I_STRUCK] = 1
+            nn = math.hypot(tmp[b, 6], tmp[b, 7])
+            if nn > 0.0:
+                ball_f[b, F_SHX] = tmp[b, 6] / nn
+                ball_f[b, F_SHY] = tmp[b, 7] / nn
+            ball_f[b, F_SHS] = math.hypot(accx[b] - ball_f[b, F_SX], accy[b] - ball_f[b, F_SY]) / gap
+        if ball_i[b, I_STRUCK] > 0:
+            ball_i[b, I_STRUCK] += 1
+            if ball_i[b, I_STRUCK] > STRUCK_FRAMES:
+                ball_i[b, I_STRUCK] = 0
         if acc[b]:
             _update_found(b, accx[b], accy[b], h1[b], still[b], ball_f, ball_i, params, gap, flags, geo, predx[b], predy[b])
             uncertain = 0.0
@@ -423,129 +391,3 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         _write_out(out, b, ball_f[b, F_OX], ball_f[b, F_OY], ball_f[b, F_Z], potted, uncertain,
                    h1[b] if acc[b] else 0.0, float(ball_i[b, I_LOCKED]), 1.0 if acc[b] else 0.0)
         out[b, O_INPOCKET] = 1.0 if ball_i[b, I_INPOCKET] > 0 else 0.0
-
-
-@njit(cache=True, nogil=True)
-def _write_out(out, b, x, y, z, potted, uncertain, h, locked, found):
-    out[b, O_X] = x
-    out[b, O_Y] = y
-    out[b, O_Z] = z
-    out[b, O_POTTED] = potted
-    out[b, O_UNCERTAIN] = uncertain
-    out[b, O_H] = h
-    out[b, O_LOCKED] = locked
-    out[b, O_FOUND] = found
-
-
-@njit(cache=True, nogil=True)
-def _update_found(b, x, y, h, still, ball_f, ball_i, params, gap, flags, geo, px, py):
-    """State of a ball seen this frame at (x, y): velocity, lock, pot by path."""
-    motion = (flags & MOTION) != 0
-    lost = ball_i[b, I_LOST]
-    span = gap * (lost + 1) if lost > 0 else gap
-    ox = ball_f[b, F_SX] if lost > 0 else ball_f[b, F_X]
-    oy = ball_f[b, F_SY] if lost > 0 else ball_f[b, F_Y]
-    if motion:
-        ball_f[b, F_VX] = (x - ox) / span
-        ball_f[b, F_VY] = (y - oy) / span
-    ball_f[b, F_X] = x
-    ball_f[b, F_Y] = y
-    ball_f[b, F_SX] = x
-    ball_f[b, F_SY] = y
-    ball_i[b, I_LOST] = 0
-    ball_i[b, I_SEEN] = 1
-    ball_f[b, F_H] = h
-    rep_x = x
-    rep_y = y
-    if (flags & LOCK) != 0:
-        tol = params[P_LOCKTOL]
-        n = ball_f[b, F_LN]
-        if still or (n > 0.0 and (x - ball_f[b, F_MX]) ** 2 + (y - ball_f[b, F_MY]) ** 2 < tol * tol):
-            if not (still and x == ball_f[b, F_MX] and y == ball_f[b, F_MY]):
-                ball_f[b, F_MX] = (ball_f[b, F_MX] * n + x) / (n + 1.0)
-                ball_f[b, F_MY] = (ball_f[b, F_MY] * n + y) / (n + 1.0)
-                ball_f[b, F_LN] = min(n + 1.0, 50.0)
-        else:
-            ball_f[b, F_MX] = x
-            ball_f[b, F_MY] = y
-            ball_f[b, F_DX] = 0.0
-            ball_f[b, F_DY] = 0.0
-            ball_f[b, F_LN] = 1.0
-        if ball_f[b, F_LN] < LOCK_FREEZE:
-            # the reported centre settles over the first frames of a lock, then stays put
-            ball_f[b, F_LX] = ball_f[b, F_MX] + ball_f[b, F_DX]
-            ball_f[b, F_LY] = ball_f[b, F_MY] + ball_f[b, F_DY]
-        if ball_f[b, F_LN] >= 2.0:
-            ball_i[b, I_LOCKED] = 1
-            ball_f[b, F_VX] = 0.0
-            ball_f[b, F_VY] = 0.0
-            ball_f[b, F_X] = ball_f[b, F_MX]
-            ball_f[b, F_Y] = ball_f[b, F_MY]
-            rep_x = ball_f[b, F_LX]
-            rep_y = ball_f[b, F_LY]
-        else:
-            ball_i[b, I_LOCKED] = 0
-    else:
-        ball_i[b, I_LOCKED] = 1 if (ball_f[b, F_VX] ** 2 + ball_f[b, F_VY] ** 2) < 0.01 else 0
-    ball_f[b, F_OX] = rep_x
-    ball_f[b, F_OY] = rep_y
-    mx, my = to_mm(geo[G_PX2MM:G_PX2MM + 9], rep_x, rep_y)
-    pk = _nearest_pocket(geo, mx, my, 0.0)
-    if pk < 0:
-        ball_i[b, I_INPOCKET] = 0
-        return
-    if (flags & POTPATH) == 0:
-        # the paper's rule: a centre over a pocket starts sinking
-        ball_i[b, I_STATE] = SINKING
-        ball_i[b, I_POCKET] = pk
-        return
-    # into the mouth on its path (moving, and where its motion said it would be): the pot is
-    # decided when it then vanishes, or stays in the mouth while it sinks
-    speed = math.hypot(ball_f[b, F_VX], ball_f[b, F_VY])
-    jump = math.hypot(x - px, y - py)
-    if ball_i[b, I_INPOCKET] > 0 or (ball_i[b, I_LOCKED] == 0 and speed > 0.5
-                                      and jump < max(2.0 * ball_f[b, F_R], 0.75 * speed * gap)):
-        ball_i[b, I_INPOCKET] += 1
-        ball_i[b, I_POCKET] = pk
-        if ball_i[b, I_INPOCKET] > int(params[P_POTN]) + 2:
-            ball_i[b, I_STATE] = SINKING
-
-
-@njit(cache=True, nogil=True)
-def _update_lost(b, ball_f, ball_i, params, gap, flags, geo):
-    """State of a ball not seen this frame: held (locked) or coasting; potted near a pocket."""
-    ball_i[b, I_LOST] += 1
-    locked = ball_i[b, I_LOCKED] == 1 and (flags & LOCK) != 0
-    if locked:
-        rep_x = ball_f[b, F_LX]
-        rep_y = ball_f[b, F_LY]
-    else:
-        ox = ball_f[b, F_X]
-        oy = ball_f[b, F_Y]
-        nx, ny = _predict(geo, ox, oy, ball_f[b, F_VX] * gap, ball_f[b, F_VY] * gap, ball_f[b, F_RMM])
-        ball_f[b, F_X] = nx
-        ball_f[b, F_Y] = ny
-        ball_f[b, F_VX] = 0.8 * (nx - ox) / gap
-        ball_f[b, F_VY] = 0.8 * (ny - oy) / gap
-        rep_x = ball_f[b, F_X]
-        rep_y = ball_f[b, F_Y]
-    ball_f[b, F_OX] = rep_x
-    ball_f[b, F_OY] = rep_y
-    if (flags & POTPATH) == 0 or locked:
-        return
-    # where it was last seen, and where it could be a frame and a half on: not further, or a ball
-    # coasting on a guessed velocity would "reach" a pocket it never went near
-    sx, sy = to_mm(geo[G_PX2MM:G_PX2MM + 9], ball_f[b, F_SX], ball_f[b, F_SY])
-    reach = min(float(ball_i[b, I_LOST]), 1.5) * gap / 0.8 ** ball_i[b, I_LOST]
-    ex, ey = to_mm(geo[G_PX2MM:G_PX2MM + 9], ball_f[b, F_SX] + ball_f[b, F_VX] * reach,
-                   ball_f[b, F_SY] + ball_f[b, F_VY] * reach)
-    slack = 2.0 * ball_f[b, F_RMM]
-    p = ball_i[b, I_POCKET] if ball_i[b, I_INPOCKET] > 0 else _nearest_pocket(geo, sx, sy, slack)
-    if p < 0:
-        p = _nearest_pocket(geo, ex, ey, slack)
-    ball_i[b, I_POCKET] = p
-    if p >= 0 and ball_i[b, I_LOST] >= int(params[P_POTN]):
-        ball_i[b, I_STATE] = POTTED
-        ball_f[b, F_Z] = -ball_f[b, F_DIAM]
-        ball_f[b, F_OX] = ball_f[b, F_SX]
-        ball_f[b, F_OY] = ball_f[b, F_SY]

@@ -3,7 +3,6 @@ small rendered scenes (molt_core.molt_bench.DiscRenderer)."""
 import numpy as np
 import pytest
 
-from molt_core.geometry import nominal_geometry
 from molt_core.molt import PAPER_PX_PER_MM, MoltParams, MoltTracker, TrackArrays
 from molt_core.molt_bench import DiscRenderer, disc_clip, run_tracker
 from molt_core.table import modality_preset

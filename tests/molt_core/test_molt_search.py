@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from molt_core import molt_kernels as mk
+from molt_core import molt_refine as mrf
 from molt_core import molt_search as msr
 from molt_core.geometry import nominal_geometry
 from test_molt_kernels import ref_disc, ref_rng
@@ -43,7 +44,9 @@ def ref_window_score(bins, tab, k, x0, y0, x1, y1, sx, sy, half):
         return 0.0, 0.0
     slots = tab[msr.T_SLOT][win]
     bc = sum(tab[msr.T_SQRTP, j] * np.sqrt(np.sum(slots == j) / win.size) for j in range(k))
-    return min(bc, 1.0), float(np.mean(tab[msr.T_STREAK][win] > 0.5))
+    b0 = tab[msr.T_SQRTP, msr.B0_SLOT]
+    bc = np.clip((min(bc, 1.0) - b0) / (1.0 - b0), 0.0, 1.0)
+    return bc, float(np.mean(tab[msr.T_STREAK][win] > 0.5))
 
 
 def test_sat_window_scores_match_direct_counts():
@@ -52,10 +55,14 @@ def test_sat_window_scores_match_direct_counts():
     present = np.unique(bins)
     model = list(present[:3])
     tab = make_tab(model, np.sqrt([0.5, 0.3, 0.2]), fg_bins=present[1:])
+    tab[msr.T_SQRTP, msr.B0_SLOT] = 0.3   # a ball a little like the baize
     k = 3
     sat = np.zeros((49, 65, msr.C_MAX), np.int32)
     x0, y0, x1, y1 = 5, 4, 50, 40
-    msr.build_sat(frame, LUT, tab, k, x0, y0, x1, y1, sat)
+    ball = np.zeros(msr.N_SV)
+    ball[0] = k
+    ball[13] = 1.0   # channel k counts the streak colours
+    msr.build_sat(frame, LUT, tab, ball, x0, y0, x1, y1, sat, np.zeros((48, 64, msr.N_MEMO)))
     for sx, sy, half in [(10, 10, 3), (27, 20, 5), (6, 5, 2), (48, 38, 4), (30, 30, 0)]:
         got = msr.window_score(sat, tab, k, x0, y0, x1 - x0, y1 - y0, sx, sy, half)
         want = ref_window_score(bins, tab, k, x0, y0, x1, y1, sx, sy, half)
@@ -104,7 +111,7 @@ def test_path_distance_matches_brute_force():
         assert got == pytest.approx(ref_path_distance(*args), abs=1e-3)
 
 
-def ref_search(frame, tab, ball, geo, state, excl, memo_ref):
+def ref_search(frame, tab, ball, geo, state, excl, fg_ref):
     """The population search written out: no SAT, no memo, windows counted directly."""
     k, half, off, n = (int(v) for v in ball[:4])
     cx, cy, rs, sigma, alpha, vx, vy, blur_w, margin, use_fg = ball[4:14]
@@ -116,13 +123,40 @@ def ref_search(frame, tab, ball, geo, state, excl, memo_ref):
     y0, y1 = max(sy0 - half, 0), min(sy1 + half, h)
     bests = [(ball[16 + 2 * j] + vx, ball[17 + 2 * j] + vy) for j in range(3)]
     scored = []
-    for t in range(n):
-        if t < 3:
+    bw, bh = sx1 - sx0, sy1 - sy0
+    n_sites = bw * bh
+    dense = n >= msr.DENSE_RATIO * n_sites
+    n1 = (n - 3) // 2
+    n2 = n - 3 - n1
+    g = max(int(np.ceil(np.sqrt(max(n1, 1)))), 1)
+    stx, sty = bw / g, bh / g
+    if not dense:
+        phx = ref_rng(state) / 4294967296.0 * stx
+        phy = ref_rng(state) / 4294967296.0 * sty
+
+    def top3():
+        seen = {}
+        for tot, t, ix, iy, hv in scored:
+            if (ix, iy) not in seen:
+                seen[(ix, iy)] = (tot, t, hv)
+        return sorted(seen.items(), key=lambda kv: (-kv[1][0], kv[1][1]))[:3]
+
+    for t in range(n_sites if dense else n):
+        if dense:
+            px, py = sx0 + t % bw, sy0 + t // bw
+        elif t < 3:
             px, py = bests[t]
+        elif t < 3 + n1:
+            u = t - 3
+            px, py = sx0 - 0.5 + phx + (u % g) * stx, sy0 - 0.5 + phy + (u // g) * sty
         else:
-            j = 0 if t < n * 0.5 else (1 if t < n * 0.8 else 2)
+            u = t - 3 - n1
+            top = top3()
+            j = 0 if u < n2 * 0.5 else (1 if u < n2 * 0.8 else 2)
+            j = j if j < len(top) else 0
             q = ref_rng(state) & msr.DISC_MASK
-            px, py = bests[j][0] + msr.DISC[q, 0] * rs, bests[j][1] + msr.DISC[q, 1] * rs
+            (cx_, cy_), _ = top[j]
+            px, py = cx_ + msr.DISC[q, 0] * max(stx, sty), cy_ + msr.DISC[q, 1] * max(stx, sty)
         ix = min(max(int(np.floor(px + 0.5)), sx0), sx1 - 1)
         iy = min(max(int(np.floor(py + 0.5)), sy0), sy1 - 1)
         hv = 0.0
@@ -132,10 +166,11 @@ def ref_search(frame, tab, ball, geo, state, excl, memo_ref):
                 bc, fg = ref_window_score(bins, tab, k, x0, y0, x1, y1, ix, iy, half)
                 hv = max(bc, blur_w * fg) if use_fg > 0.5 else bc
                 if zone == 1:
-                    win = bins[max(iy - half, 0):iy + half + 1, max(ix - half, 0):ix + half + 1]
-                    ref = memo_ref[max(iy - half, 0):iy + half + 1, max(ix - half, 0):ix + half + 1]
-                    hv *= float(np.mean(win != ref))
-        tot = alpha * hv + (1 - alpha) * np.exp(-ref_path_distance(ix, iy, ball[14], ball[15], vx, vy) ** 2 / (2 * sigma ** 2))
+                    fgm = fg_ref[max(iy - half, 0):iy + half + 1, max(ix - half, 0):ix + half + 1]
+                    hv *= float(np.mean(fgm))
+        tot = alpha * hv
+        if hv >= ball[msr.S_GATE]:
+            tot += (1 - alpha) * np.exp(-ref_path_distance(ix, iy, ball[14], ball[15], vx, vy) ** 2 / (2 * sigma ** 2))
         scored.append((tot, t, ix, iy, hv))
     # best distinct sites, first occurrence of a site wins ties, earlier trackers first
     seen = {}
@@ -146,8 +181,9 @@ def ref_search(frame, tab, ball, geo, state, excl, memo_ref):
     return ranked
 
 
-@pytest.mark.parametrize("use_fg,excl", [(0.0, []), (1.0, [(30.0, 22.0, 4.0)])])
-def test_search_population_matches_reference(use_fg, excl):
+@pytest.mark.parametrize("use_fg,excl,n,rs,gate", [(0.0, [], 60, 6.0, 0.0), (1.0, [(30.0, 22.0, 4.0)], 60, 6.0, 0.0),
+                                                   (0.0, [], 400, 3.0, 0.0), (0.0, [], 60, 9.0, 0.5)])
+def test_search_population_matches_reference(use_fg, excl, n, rs, gate):
     frame = random_frame(2)
     frame[18:27, 26:35] = (30, 30, 200)  # a red "ball" about (30, 22)
     geom = nominal_geometry((64, 48), (1854.0, 935.0), 0.03)
@@ -155,17 +191,17 @@ def test_search_population_matches_reference(use_fg, excl):
     bins = ref_bins(frame)
     red_bin = int(bins[22, 30])
     tab = make_tab([red_bin, int(bins[0, 0])], [np.sqrt(0.9), np.sqrt(0.1)], fg_bins=[red_bin])
-    ball = np.zeros(22)
-    ball[:16] = (2, 3, 0, 60, 28.3, 21.6, 6.0, 3.0, 0.5, 0.4, -0.2, 0.8, 1.0, use_fg, 28.1, 21.7)
+    ball = np.zeros(msr.N_SV)
+    ball[:16] = (2, 3, 0, n, 28.3, 21.6, rs, 3.0, 0.5, 0.4, -0.2, 0.8, 1.0, use_fg, 28.1, 21.7)
     ball[16:22] = (29.0, 22.0, 27.0, 21.0, 31.0, 23.0)
+    ball[msr.S_GATE] = gate
     ctr = np.zeros(4, np.int64)
     ctr[0] = mk.rng_state(11)[0]
     state = [int(ctr[0])]
     sat = np.zeros((49, 65, msr.C_MAX), np.int32)
-    memo = np.zeros((48, 64, 3))
-    memo[:, :, 2] = bins
+    memo = np.zeros((48, 64, msr.N_MEMO))
     ex = np.asarray(excl, dtype=np.float64).reshape(-1, 3)
-    want = ref_search(frame, tab, ball.copy(), geo, state, excl, memo[:, :, 2])
+    want = ref_search(frame, tab, ball.copy(), geo, state, excl, None)
     x, y, h, tot = msr.search_population(frame, LUT, tab, ball, geo, ctr, sat, memo, ex)
     (wx, wy), (wtot, _t, wh) = want[0]
     assert (x, y) == (wx, wy)
@@ -231,7 +267,7 @@ def test_refine_centre_matches_reference_and_finds_the_centre():
     bins = ref_bins(frame)
     weights = np.zeros(mk.N_BINS)
     weights[bins[25, 30]] = 1.0
-    got = msr.refine_centre(frame, LUT, weights, geo, 28.0, 27.0, 6.5, 0.0, 0.0, np.zeros((0, 2)), 6)
+    got = mrf.refine_centre(frame, LUT, weights, geo, 28.0, 27.0, 6.5, 0.0, 0.0, np.zeros((0, 2)), 6)
     want = ref_refine(frame, weights, 28.0, 27.0, 6.5, 0.0, 0.0, [], 6)
     np.testing.assert_allclose(got, want, atol=1e-9)
     assert abs(got[0] - 30.3) < 0.2 and abs(got[1] - 25.6) < 0.2
@@ -245,14 +281,53 @@ def test_refine_splits_touching_balls_and_follows_a_streak():
     weights = np.zeros(mk.N_BINS)
     weights[bins[30, 30]] = 1.0
     others = np.array([[43.0, 30.0]])
-    got = msr.refine_centre(frame, LUT, weights, geo, 31.5, 30.0, 6.5, 0.0, 0.0, others, 6)
+    got = mrf.refine_centre(frame, LUT, weights, geo, 31.5, 30.0, 6.5, 0.0, 0.0, others, 6)
     want = ref_refine(frame, weights, 31.5, 30.0, 6.5, 0.0, 0.0, others, 6)
     np.testing.assert_allclose(got, want, atol=1e-9)
     assert abs(got[0] - 30.0) < 0.3
-    alone = msr.refine_centre(frame, LUT, weights, geo, 31.5, 30.0, 6.5, 0.0, 0.0, np.zeros((0, 2)), 6)
+    alone = mrf.refine_centre(frame, LUT, weights, geo, 31.5, 30.0, 6.5, 0.0, 0.0, np.zeros((0, 2)), 6)
     assert alone[0] > got[0] + 0.5  # without the neighbour's exclusion it is pulled across
     streak = _disc_frame([(40.0, 30.0)], 6.0, streak=(16.0, 0.0))
-    got = msr.refine_centre(streak, LUT, weights, geo, 37.0, 31.0, 6.0, 16.0, 0.0, np.zeros((0, 2)), 6)
+    got = mrf.refine_centre(streak, LUT, weights, geo, 37.0, 31.0, 6.0, 16.0, 0.0, np.zeros((0, 2)), 6)
     want = ref_refine(streak, weights, 37.0, 31.0, 6.0, 16.0, 0.0, [], 6)
     np.testing.assert_allclose(got, want, atol=1e-9)
     assert abs(got[0] - 40.0) < 0.3 and abs(got[1] - 30.0) < 0.3
+
+
+def ref_foreground(frame, bg, gains, thr):
+    h = frame.shape[0]
+    g = np.asarray(gains)[(np.arange(h) * msr.N_BANDS) // h][:, None, None]
+    return np.any(np.abs(frame.astype(np.float64) - g * bg) > thr, axis=2)
+
+
+def test_foreground_channel_and_fg_centroid_match_reference():
+    rng = np.random.default_rng(7)
+    bg = np.full((48, 64, 3), (40.0, 130.0, 30.0)) + rng.normal(0, 2, (48, 64, 3))
+    frame = np.clip(bg * 1.05 + rng.normal(0, 2, bg.shape), 0, 255).astype(np.uint8)
+    yy, xx = np.mgrid[0:48, 0:64]
+    streak = ((yy - 24) ** 2 < 30) & (xx > 20) & (xx < 40)       # a pale streak, 20 px long
+    frame[streak] = (110, 170, 110)
+    memo = np.zeros((48, 64, msr.N_MEMO))
+    memo[:, :, msr.M_BG:msr.M_BG + 3] = bg
+    ball = np.zeros(msr.N_SV)
+    ball[0] = 1
+    ball[13] = 2.0                                               # channel k counts foreground
+    ball[msr.S_FGTHR] = 20.0
+    ball[msr.S_GAIN:msr.S_GAIN + msr.N_BANDS] = 1.05
+    want = ref_foreground(frame, bg, ball[msr.S_GAIN:], 20.0)
+    assert want[streak].all() and want[~streak].mean() < 0.01
+    tab = make_tab([int(ref_bins(frame)[24, 30])], [1.0])
+    sat = np.zeros((49, 65, msr.C_MAX), np.int32)
+    msr.build_sat(frame, LUT, tab, ball, 0, 0, 64, 48, sat, memo)
+    for sx, sy, half in [(30, 24, 3), (10, 10, 4), (22, 20, 5)]:
+        bc, fg = msr.window_score(sat, tab, 1, 0, 0, 64, 48, sx, sy, half)
+        win = want[max(sy - half, 0):sy + half + 1, max(sx - half, 0):sx + half + 1]
+        assert fg == pytest.approx(win.mean(), abs=1e-12)
+    cx, cy, cnt = mrf.fg_centroid(frame, memo, ball, 26.0, 24.0, 20.0, 0.0, 4.0, np.zeros((0, 2)))
+    # reference: foreground pixels within 5.5 px of the segment (16, 24)-(36, 24)
+    t = np.clip((xx - 26.0) / 10.0, -1, 1)
+    near = (xx - 26.0 - 10.0 * t) ** 2 + (yy - 24.0) ** 2 <= 5.5 ** 2
+    sel = near & want
+    assert cnt == sel.sum()
+    assert cx == pytest.approx(xx[sel].mean()) and cy == pytest.approx(yy[sel].mean())
+    assert abs(cx - 29.5) < 1.0 and abs(cy - 24.0) < 0.5
