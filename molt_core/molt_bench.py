@@ -173,20 +173,25 @@ def run_tracker(params, clip_frames: Sequence[np.ndarray], balls, geom: BaizeGeo
     return tr
 
 
-def _time_core(params, frames, balls, geom, repeats: int) -> float:
-    """Frames per second of step() over ``frames`` (best of ``repeats``; reset excluded)."""
+def _time_core(params, frames, balls, geom, repeats: int) -> Tuple[float, float]:
+    """(CPU, wall) frames per second of step() over ``frames`` (best of ``repeats``; reset
+    excluded). CPU time is the process's: with one thread it is the work done, whatever else
+    shares the machine; wall time is what a caller waits."""
     from molt_core.molt import MoltTracker
 
-    best = 0.0
+    best_cpu = 0.0
+    best_wall = 0.0
     for _ in range(repeats):
         tr = MoltTracker(params, seed=0)
         tr.reset(frames[0], balls, geom, 0)
-        t0 = time.perf_counter()
+        c0 = time.process_time()
+        w0 = time.perf_counter()
         for i in range(1, len(frames)):
             tr.step(frames[i], i)
-        dt = time.perf_counter() - t0
-        best = max(best, (len(frames) - 1) / max(dt, 1e-9))
-    return best
+        n = len(frames) - 1
+        best_cpu = max(best_cpu, n / max(time.process_time() - c0, 1e-9))
+        best_wall = max(best_wall, n / max(time.perf_counter() - w0, 1e-9))
+    return best_cpu, best_wall
 
 
 def benchmark_core(modality="snooker", n_frames: int = 60, frames: Optional[Sequence[np.ndarray]] = None,
@@ -194,10 +199,13 @@ def benchmark_core(modality="snooker", n_frames: int = 60, frames: Optional[Sequ
                    paper_frames: Optional[int] = None) -> Dict[str, float]:
     """Core frames/s of MOLT as shipped and paper-faithful (the paper's tracker counts and radii).
 
-    Without ``frames`` a ``disc_clip`` of the modality (every ball, three moving) is used. The
-    JIT is warmed on a short run first, so compile time is excluded. Returns
-    {"shipped_fps", "paper_fps", "speedup", "n_frames", "n_balls", "n_trackers"}.
-    Run it with NUMBA_NUM_THREADS=1 for the single-thread figure.
+    frames (with balls, the reset list, and geom): the clip to track, reset on its first frame;
+    without them a ``disc_clip`` of the modality (every ball, three moving) of ``n_frames``.
+    The JIT is warmed on a short run first, so compile time is excluded; ``paper_frames`` limits
+    the (slow) paper-faithful run to the clip's first frames. Returns {"shipped_fps",
+    "paper_fps", "speedup"} from CPU time (the process's: with NUMBA_NUM_THREADS=1 the one
+    thread's work, whatever else shares the machine), the same from wall time
+    ("shipped_wall_fps", "paper_wall_fps"), and "n_frames", "n_balls", "n_trackers".
     """
     from molt_core.molt import MoltParams
 
@@ -205,16 +213,19 @@ def benchmark_core(modality="snooker", n_frames: int = 60, frames: Optional[Sequ
     if frames is None:
         clip = disc_clip(m, n_frames=n_frames, seed=1, n_moving=3)
         frames, balls, geom = clip.frames, clip.balls, clip.geom
+    if balls is None or geom is None:
+        raise ValueError("benchmark_core: frames need balls (the reset list) and geom")
     ppm = geom.px_per_mm()
     shipped = MoltParams.shipped(m, ppm)
     paper = MoltParams.paper(m, ppm)
     _time_core(shipped, frames[:3], balls, geom, 1)  # JIT warm-up
     _time_core(paper, frames[:3], balls, geom, 1)
-    fps_s = _time_core(shipped, frames, balls, geom, repeats)
+    fps_s, wall_s = _time_core(shipped, frames, balls, geom, repeats)
     pf = frames if paper_frames is None else frames[:max(2, int(paper_frames))]
-    fps_p = _time_core(paper, pf, balls, geom, 1)
+    fps_p, wall_p = _time_core(paper, pf, balls, geom, 1)
     n_tr = sum(shipped.trackers_for(b[0])[0] for b in balls)
     return {"shipped_fps": fps_s, "paper_fps": fps_p, "speedup": fps_s / max(fps_p, 1e-9),
+            "shipped_wall_fps": wall_s, "paper_wall_fps": wall_p,
             "n_frames": len(frames), "n_balls": len(balls), "n_trackers": int(n_tr)}
 
 
