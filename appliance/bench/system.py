@@ -4,10 +4,12 @@ own 20 fps from a ``file:`` source, as a child process.
 Measured: resident memory (``VmRSS`` of ``/proc/PID/status``, sampled every 0.1 s; the peak is
 reported, and the peak while a shot was being tracked), the latency from each shot's end (last
 ball still for the configured time) to its listing by the store and the frames dropped per shot
-(both from the daemon's ``shot ... stored`` log lines), and, once the first shot is listed, a
-50-client loopback HTTP load (``appliance.http.loadtest.run_load``: polling
+(both from the daemon's ``shot ... stored`` log lines), and, from just before the first shot's
+strike on, a 50-client loopback HTTP load (``appliance.http.loadtest.run_load``: polling
 ``/api/shots/latest`` and fetching ``shot.x3d``) with its p50/p99 latency and the frames the
-daemon dropped meanwhile (``frames_dropped`` of ``/api/status`` before and after).
+daemon dropped meanwhile (``frames_dropped`` of ``/api/status`` before and after). The store is
+seeded with one shot (the warm-up's track of the session's first frames) so the clients have an
+X3D to fetch from the start.
 """
 import json
 import os
@@ -91,12 +93,16 @@ def run_system(seed: int = 0, shots: int = 3, load_clients: int = 50, load_s: fl
     from molt_core.pipeline import PipelineOptions, track_frames
     from molt_core.table import modality_preset
     t0 = time.perf_counter()
+    warm = None
     try:
-        track_frames(session.frames[:12], modality_preset("snooker"), session.fps, PipelineOptions())
+        warm = track_frames(session.frames[:12], modality_preset("snooker"), session.fps, PipelineOptions())
     except ValueError as exc:
         say(f"system: warm-up tracking failed ({exc}); the daemon may compile its kernels itself")
     out["warmup_s"] = time.perf_counter() - t0
+    first_start = out["session"]["truth_shots"][0][0] if out["session"]["truth_shots"] else 0
     with tempfile.TemporaryDirectory(prefix="molt-bench-run-") as tmp:
+        if warm is not None:
+            _seed_store(Path(tmp) / "var", warm)
         video = Path(tmp) / "session.avi"
         write_session_video(session.frames, session.fps, video)
         fps = session.fps
@@ -107,12 +113,27 @@ def run_system(seed: int = 0, shots: int = 3, load_clients: int = 50, load_s: fl
         base = f"http://127.0.0.1:{port}"
         cmd = [sys.executable, "-m", "appliance", "run", "--config", str(cfg), "--source", f"file:{video}",
                "--state-dir", str(Path(tmp) / "var"), "--listen", f"127.0.0.1:{port}", "--exit-at-end"]
-        out.update(_drive(cmd, base, fps, load_clients, load_s, timeout_s, run_load, say))
+        out.update(_drive(cmd, base, fps, max(0.0, first_start / fps - 1.0), load_clients, load_s, timeout_s,
+                          run_load, say))
     return out
 
 
-def _drive(cmd: List[str], base: str, fps: float, load_clients: int, load_s: float, timeout_s: float,
-           run_load: Callable[..., Dict[str, Any]], say: Callable[[str], None]) -> Dict[str, Any]:
+def _seed_store(state_dir: Path, shot: Any) -> None:
+    from appliance.shot_record import ShotMeta, save_shot
+    from appliance.store import ShotStore
+    from molt_core.table import modality_preset
+    store = ShotStore(state_dir)
+    try:
+        now = time.time()
+        save_shot(store, shot, modality_preset("snooker"), ShotMeta(0, shot.n_frames - 1, now - 1.0, now,
+                                                                   source="bench warm-up"))
+    finally:
+        store.close()
+
+
+def _drive(cmd: List[str], base: str, fps: float, load_at_s: float, load_clients: int, load_s: float,
+           timeout_s: float, run_load: Callable[..., Dict[str, Any]], say: Callable[[str], None]) -> Dict[str, Any]:
+    """Run the daemon; the load starts ``load_at_s`` of playback after its first frame."""
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
@@ -137,14 +158,14 @@ def _drive(cmd: List[str], base: str, fps: float, load_clients: int, load_s: flo
     for t in threads:
         t.start()
     t_start = time.monotonic()
-    load: Dict[str, Any] = {"skipped": "no shot was listed before the session ended"}
+    load: Dict[str, Any] = {"skipped": "the daemon ended before the load was due"}
     try:
         while proc.poll() is None and time.monotonic() - t_start < timeout_s:
-            latest = _get_json(base + "/api/shots/latest")
-            if latest and latest.get("id"):
+            t_play = next((t for t, line in lines if "first frame:" in line), None)
+            if t_play is not None and time.monotonic() >= t_play + load_at_s:
                 load = _load(base, load_clients, load_s, run_load, say)
                 break
-            time.sleep(0.2)
+            time.sleep(0.1)
         try:
             proc.wait(timeout=max(1.0, timeout_s - (time.monotonic() - t_start)))
         except subprocess.TimeoutExpired:
@@ -167,7 +188,7 @@ def _drive(cmd: List[str], base: str, fps: float, load_clients: int, load_s: flo
 def _load(base: str, clients: int, seconds: float, run_load: Callable[..., Dict[str, Any]],
           say: Callable[[str], None]) -> Dict[str, Any]:
     before = (_get_json(base + "/api/status") or {}).get("frames_dropped")
-    say(f"system: first shot listed; {clients} clients for {seconds:.0f} s")
+    say(f"system: {clients} clients for {seconds:.0f} s while the session plays")
     res = run_load(base, clients=clients, duration_s=seconds)
     time.sleep(1.5)  # the daemon publishes frames_dropped every 20 frames
     after = (_get_json(base + "/api/status") or {}).get("frames_dropped")
