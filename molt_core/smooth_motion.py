@@ -261,7 +261,7 @@ def _search_tau(t, y, w, m: PiecewiseMotion, b: int, lo: float, hi: float, coars
     grid = np.arange(lo, hi + 1e-9, coarse)
     for fine in (False, True):
         if fine:
-            grid = np.arange(max(lo, best[1] - coarse), min(hi, best[1] + coarse) + 1e-9, 0.05)
+            grid = np.arange(max(lo, best[1] - 0.5 * coarse), min(hi, best[1] + 0.5 * coarse) + 1e-9, 0.05)
         for tau in grid:
             taus = m.taus[p0:p1].copy()
             taus[b - p0] = tau
@@ -294,7 +294,10 @@ def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
     for it in range(params.irls_iterations):
         m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
         if it == 0:
-            for _pass in range(2):
+            shorts = [b for b, bd in enumerate(bds) if bd.short]
+            # Neighbouring short boundaries depend on each other: a second pass then.
+            passes = 2 if any(b + 1 in shorts for b in shorts) else 1
+            for _pass in range(passes):
                 for b, bd in enumerate(bds):
                     if bd.short:
                         # Keep the partition's samples on each side: search only the gap between them.

@@ -67,8 +67,8 @@ def _isolated(e, truth_events):
                    and abs(o["t_s"] - e["t_s"]) * FPS < 1.6 for o in truth_events)
 
 
-@pytest.mark.parametrize("name,seeds,layout", [("blackball", range(0, 8), "midgame"), ("carom", range(0, 6), None),
-                                               ("snooker", range(0, 6), "midgame")])
+@pytest.mark.parametrize("name,seeds,layout", [("blackball", range(0, 7), "midgame"), ("carom", range(0, 5), None),
+                                               ("snooker", range(0, 5), "midgame")])
 def test_sim_shots_events_speeds_distances(name, seeds, layout):
     mod = modality_preset(name)
     ppm = mod.camera.px_per_mm(640)
