@@ -51,7 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--write-baseline", action="store_true",
                    help="run only the accuracy gate's pass and write tests/baselines/bench.json from it")
     p.add_argument("--merge", nargs="+", default=None, metavar="FILE",
-                   help="measure nothing: merge the sections of earlier result files (later ones win), "
+                   help="measure nothing: merge earlier result files (rows add up; otherwise later files win), "
                         "recompute the targets, print the table and write the merged file to --out")
     p.add_argument("--realdata", default=None, metavar="DIR", help="the real footage folder (default $MOLT_REALDATA or ../shared/realdata)")
     p.add_argument("--real-config", default=None, metavar="FILE", help="the real rig's config (default tests/data/realrig-snooker.toml)")
@@ -193,8 +193,18 @@ def _merge(args: argparse.Namespace, report) -> int:
         merged["merged_from"].append({"file": name, "args": data.get("args"), "started": data.get("started")})
         merged["environment"] = data.get("environment")
         for key in SECTIONS:
-            if key in data:
+            if key not in data:
+                continue
+            rows_old = (merged.get(key) or {}).get("rows")
+            rows_new = data[key].get("rows") if isinstance(data[key], dict) else None
+            if rows_old is not None and rows_new is not None:
+                # row sections add up: one row per (clip, method), the later file's wins
+                keep = {(r["clip"], r["method"]): r for r in rows_old + rows_new}
+                merged[key] = dict(data[key], rows=list(keep.values()))
+            else:
                 merged[key] = data[key]
+    if "accuracy" in merged:
+        merged["accuracy"]["summary"] = report.summarise(merged["accuracy"]["rows"])
     speed, system = merged.get("speed"), merged.get("system")
     merged["targets"] = report.targets(merged.get("accuracy", {}).get("rows", []), merged.get("real", {}).get("rows", []),
                                        speed if speed and "error" not in speed else None,
