@@ -55,16 +55,20 @@ class BallInfo:
 class EventParams:
     """Tolerances. contact_tol_ball: |closest approach - (ra + rb)| allowed, as a fraction of
     ra + rb; cushion_tol_ball: distance from a cushion line as a fraction of the radius; both at
-    least ``sigmas`` noise sigmas. pair_frames: how close in time two balls' boundaries must be."""
+    least ``sigmas`` noise sigmas; cushion_far_ball: how far (radii) a clean reversal of the
+    motion towards a cushion may be from its line. pair_frames: how close in time two balls'
+    boundaries must be."""
 
     contact_tol_ball: float = 0.35
     cushion_tol_ball: float = 0.6
     sigmas: float = 4.0
     pair_frames: float = 2.0
     pocket_reach_ball: float = 3.0
+    cushion_far_ball: float = 1.5
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("contact_tol_ball", 0.01, 2.0), ("cushion_tol_ball", 0.01, 5.0), ("sigmas", 0.0, 50.0),
+                             ("cushion_far_ball", 0.0, 10.0),
                              ("pair_frames", 0.1, 20.0), ("pocket_reach_ball", 0.0, 50.0)):
             value = getattr(self, name)
             if not (lo <= value <= hi):
@@ -189,6 +193,14 @@ def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: n
             break
     if lines:
         return [(k, True) for _, k in sorted(lines)]
+    # A clean, strong reversal of the motion towards the nearest line is a cushion even when
+    # the tracked centre stops short of the line (trackers lag and mis-place balls at the rail).
+    k = int(np.argmin(gaps))
+    n = _NORMALS[k]
+    vn_in, vn_out = bd.v_left @ n, bd.v_right @ n
+    if -tol <= gaps[k] <= prm.cushion_far_ball * r and vn_in > 0.3 * np.linalg.norm(bd.v_left) \
+            and vn_out < -0.3 * vn_in and abs(dv @ n) > 0.7 * np.linalg.norm(dv):
+        return [(k, True)]
     for x, y, k in jaws:
         rel = bd.position - (x, y)
         dist = float(np.linalg.norm(rel))
