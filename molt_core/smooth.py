@@ -421,3 +421,41 @@ def robust_weights(residual: np.ndarray, sigma: float, c: float, t: Optional[np.
         for j in (k - 1, k):
             w[j[(j >= 0) & (j < len(t))]] = 1.0
     return w
+
+
+def accel_ridge(sigma: float, fps: float, params: SmoothParams) -> float:
+    """The acceleration prior's weight (per (mm/frame^2)^2): a piece accelerating at
+    params.max_accel_mm_s2 pays one sigma^2."""
+    q = 0.5 * params.max_accel_mm_s2 / (fps * fps)
+    return sigma * sigma / (q * q)
+
+
+def weighted_rss(t, y, w, m: PiecewiseMotion) -> float:
+    """Weighted residual sum of squares of the first two columns of y about the chain."""
+    return float(np.sum(w[:, None] * (y[:, :2] - m.position(t)[:, :2]) ** 2))
+
+
+def search_boundary_time(t, y, w, m: PiecewiseMotion, b: int, lo: float, hi: float, coarse: float,
+                ridge: float, reach: int = 1) -> PiecewiseMotion:
+    """Move boundary b over [lo, hi] (coarse grid, then 0.05 frame) to the least squares of the
+    pieces within ``reach`` of it (the rest of the chain barely depends on it); refit the chain."""
+    p0, p1 = max(0, b - reach + 1), min(len(m.kinds) - 1, b + reach)
+    piece = m.piece_of(t)
+    sel = (piece >= p0) & (piece <= p1)
+    ts, ys, ws = t[sel], y[sel], w[sel]
+    kinds, conts = m.kinds[p0:p1 + 1], m.conts[p0:p1]
+    best = (np.inf, m.taus[b])
+    grid = np.arange(lo, hi + 1e-9, coarse)
+    for fine in (False, True):
+        if fine:
+            grid = np.arange(max(lo, best[1] - 0.5 * coarse), min(hi, best[1] + 0.5 * coarse) + 1e-9, 0.05)
+        for tau in grid:
+            taus = m.taus[p0:p1].copy()
+            taus[b - p0] = tau
+            cand = fit_piecewise(ts, ys, ws, kinds, taus, conts, ridge)
+            rss = weighted_rss(ts, ys, ws, cand)
+            if rss < best[0]:
+                best = (rss, tau)
+    taus = m.taus.copy()
+    taus[b] = best[1]
+    return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)

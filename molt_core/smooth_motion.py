@@ -14,8 +14,8 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, BoundaryFit, PiecewiseMotion, SmoothParams,
-                              fit_piecewise, local_sigma, partition, profile_boundary, profile_time,
-                              robust_weights)
+                              accel_ridge, fit_piecewise, local_sigma, partition, profile_boundary,
+                              profile_time, robust_weights, search_boundary_time, weighted_rss)
 
 # Boundary labels (what the two sides are, before any cross-ball interpretation).
 START = "start"    # still -> moving
@@ -173,11 +173,6 @@ def _suppress_small_motion(chain: _Chain, y, w, reach: float) -> None:
             _merge_stills(chain, y, w, np.inf)
 
 
-def _ridge(sigma: float, fps: float, params: SmoothParams) -> float:
-    q = 0.5 * params.max_accel_mm_s2 / (fps * fps)
-    return sigma * sigma / (q * q)
-
-
 def _is_jump(v_left: np.ndarray, v_right: np.ndarray, chi2: float, fps: float, params: SmoothParams) -> bool:
     """A velocity change big and significant enough to be a contact. A ball only speeds up when
     hit from behind, so a change that raises the speed needs the stronger evidence."""
@@ -222,7 +217,7 @@ def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None) -> L
         hi = t[min(b0 + fwd, b1 - 1)]
         la, ra = max(a0, min(a1 - W, a1 - 1 - back)), min(b1, b0 + fwd + W)
         fit = profile_boundary(t[la:ra], y[la:ra], w[la:ra], lm, rm, lo, hi, sigma, params.stop_c1_chi2,
-                               accel_ridge=_ridge(sigma, fps, params))
+                               accel_ridge=accel_ridge(sigma, fps, params))
         bounce = False
         if label == JUMP and not _is_jump(fit.v_left, fit.v_right, fit.chi2, fps, params):
             bounce = _bounces(fit, box, sigma, params)
@@ -244,36 +239,6 @@ def _conts(boundaries: List[Boundary]) -> np.ndarray:
     return np.asarray(c, dtype=np.int64)
 
 
-def _rss(t, y, w, m: PiecewiseMotion) -> float:
-    return float(np.sum(w[:, None] * (y[:, :2] - m.position(t)[:, :2]) ** 2))
-
-
-def _search_tau(t, y, w, m: PiecewiseMotion, b: int, lo: float, hi: float, coarse: float,
-                ridge: float, reach: int = 1) -> PiecewiseMotion:
-    """Move boundary b over [lo, hi] (coarse grid, then 0.05 frame) to the least squares of the
-    pieces within ``reach`` of it (the rest of the chain barely depends on it); refit the chain."""
-    p0, p1 = max(0, b - reach + 1), min(len(m.kinds) - 1, b + reach)
-    piece = m.piece_of(t)
-    sel = (piece >= p0) & (piece <= p1)
-    ts, ys, ws = t[sel], y[sel], w[sel]
-    kinds, conts = m.kinds[p0:p1 + 1], m.conts[p0:p1]
-    best = (np.inf, m.taus[b])
-    grid = np.arange(lo, hi + 1e-9, coarse)
-    for fine in (False, True):
-        if fine:
-            grid = np.arange(max(lo, best[1] - 0.5 * coarse), min(hi, best[1] + 0.5 * coarse) + 1e-9, 0.05)
-        for tau in grid:
-            taus = m.taus[p0:p1].copy()
-            taus[b - p0] = tau
-            cand = fit_piecewise(ts, ys, ws, kinds, taus, conts, ridge)
-            rss = _rss(ts, ys, ws, cand)
-            if rss < best[0]:
-                best = (rss, tau)
-    taus = m.taus.copy()
-    taus[b] = best[1]
-    return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
-
-
 def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
     """Place the chain's boundaries in time (merging pieces left empty) and fit it robustly."""
     n = len(t)
@@ -290,7 +255,7 @@ def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
         chain.merge(max(bad[0] - 1, 0))
     kinds = np.asarray(chain.kinds, dtype=np.int64)
     rng = chain.ranges()
-    ridge = _ridge(sigma, fps, params)
+    ridge = accel_ridge(sigma, fps, params)
     for it in range(params.irls_iterations):
         m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
         if it == 0:
@@ -301,7 +266,7 @@ def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
                 for b, bd in enumerate(bds):
                     if bd.short:
                         # Keep the partition's samples on each side: search only the gap between them.
-                        m = _search_tau(t, y, w, m, b, t[rng[b][1] - 1] + 0.025, t[rng[b + 1][0]], 0.25, ridge, 2)
+                        m = search_boundary_time(t, y, w, m, b, t[rng[b][1] - 1] + 0.025, t[rng[b + 1][0]], 0.25, ridge, 2)
             taus = m.taus.copy()
             for b, bd in enumerate(bds):
                 if bd.short:
@@ -375,13 +340,13 @@ def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, 
         if not (short and chain.kinds[p - 1] == MOVING and chain.kinds[p] == MOVING and chain.kinds[p + 1] == MOVING):
             p += 1
             continue
-        base = _rss(t, y, w, m)
+        base = weighted_rss(t, y, w, m)
         best = None
         for join in (p - 1, p):
             cand = _Chain(chain.starts, chain.kinds, chain.n)
             cand.merge(join)
             m2, _, _ = _fit_chain(t, y, w, cand, sigma, fps, params, box)
-            cost = (_rss(t, y, w, m2) - base) / (sigma * sigma)
+            cost = (weighted_rss(t, y, w, m2) - base) / (sigma * sigma)
             if cost < params.penalty and (best is None or cost < best[0]):
                 best = (cost, cand, m2)
         if best is None:
@@ -441,7 +406,7 @@ def _split_at_start(t, y, w, m: PiecewiseMotion, chain: _Chain, sigma: float, fp
     if s1 - s0 < 10 or np.linalg.norm(m.velocity(t[s0:s0 + 1])[0, :2]) >= params.jump_min_mm_s / fps:
         return False
     tau, _, _, _ = profile_time(t[s0:s1], y[s0:s1], w[s0:s1], t[s0 + 3], t[s1 - 4], 0.05, False, True,
-                                _ridge(sigma, fps, params))
+                                accel_ridge(sigma, fps, params))
     k = int(np.searchsorted(t, tau))
     if not (s0 + 3 <= k <= s1 - 3):
         return False
@@ -506,7 +471,7 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
             w = robust_weights(ymm - m.position(t)[:, :2], sigma, params.robust_c)
         return BallMotion(t, m, [], sigma, w, ymm.copy())
     for _round in range(2):
-        starts = partition(t, ymm, w, sigma, params.penalty, params.max_segment_samples, _ridge(sigma, fps, params))
+        starts = partition(t, ymm, w, sigma, params.penalty, params.max_segment_samples, accel_ridge(sigma, fps, params))
         tol = max(6.0 * sigma, 0.25 * radius_mm)
         chain = _classify_segments(t, ymm, w, starts, sigma, params, tol)
         _merge_stills(chain, ymm, w, tol)
@@ -532,7 +497,7 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
             s_move, count = local_sigma(t[moving], ymm[moving])
             if count >= 8 and s_move > sigma:
                 sigma = s_move
-    m = _refine_stops(t, y, w, m, bds, _ridge(sigma, fps, params))
+    m = _refine_stops(t, y, w, m, bds, accel_ridge(sigma, fps, params))
     # The speed-up rule once more on the final velocities (the local profile sees less).
     again = False
     for bd in bds:
@@ -543,7 +508,7 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
                 bd.label = KINK
                 again = True
     if again:
-        m = fit_piecewise(t, y, w, m.kinds, m.taus, _conts(bds), _ridge(sigma, fps, params))
+        m = fit_piecewise(t, y, w, m.kinds, m.taus, _conts(bds), accel_ridge(sigma, fps, params))
     for b, bd in enumerate(bds):
         bd.position = m.position(np.array([bd.tau]), side="left")[0, :2]
         if bd.label != SHIFT:
