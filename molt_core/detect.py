@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from molt_core.detect_colour import in_ranges, vote_colours
-from molt_core.detect_kernels import hough_votes
+from molt_core.detect_kernels import dominant_gradient, hough_votes
 from molt_core.detect_refine import refine_centres
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import PAPER_HSV, HsvRange, Modality
@@ -131,49 +131,41 @@ def _hsv_ranges(modality: Modality, params: DetectionParams) -> Dict[str, Tuple[
 
 
 def _edges_and_directions(roi: np.ndarray, params: DetectionParams, allowed: np.ndarray):
-    """Edges of a BGR region and its per-channel gradients.
+    """Edges of a BGR region and the gradient of its strongest colour channel.
 
-    Returns (pts (N, 5) float32 rows x, y, ux, uy, 1 of the edge pixels with the unit
-    gradient direction of their strongest channel; edges (h, w) bool; g (h, w, 6) float32
-    per-channel gradients gx_b, gx_g, gx_r, gy_b, gy_g, gy_r in intensity units per px).
+    Returns (pts (N, 5) float32 rows x, y, ux, uy, 1 of the edge pixels with their unit
+    gradient direction; edges (h, w) bool; gx, gy (h, w) float32: at each pixel the Sobel
+    gradient of the channel where it is largest, intensity units per px).
     """
     blurred = cv2.GaussianBlur(roi, (0, 0), 0.8)
     edges = np.zeros(roi.shape[:2], np.uint8)
     for channel in cv2.split(blurred):
         edges |= cv2.Canny(channel, params.canny_low, params.canny_high, L2gradient=True)
-    gx = cv2.Sobel(blurred, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    gy = cv2.Sobel(blurred, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-    g = np.concatenate([gx, gy], axis=2)
+    gx3 = cv2.Sobel(blurred, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy3 = cv2.Sobel(blurred, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    gx, gy = dominant_gradient(gx3, gy3)
     edges = (edges > 0) & allowed
     ys, xs = np.nonzero(edges)
-    ex, ey = _dominant(g[ys, xs])
+    ex, ey = gx[ys, xs], gy[ys, xs]
     norm = np.sqrt(ex * ex + ey * ey)
     good = norm > 1e-6
     pts = np.column_stack([xs[good], ys[good], ex[good] / norm[good], ey[good] / norm[good], np.ones(np.count_nonzero(good))])
-    return pts.astype(np.float32), edges, g
+    return pts.astype(np.float32), edges, gx, gy
 
 
-def _dominant(g: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """(..., 6) per-channel gradients -> (gx, gy) of the channel with the largest magnitude."""
-    mag = g[..., :3] ** 2 + g[..., 3:] ** 2
-    k = np.argmax(mag, axis=-1)[..., None]
-    return np.take_along_axis(g[..., :3], k, axis=-1)[..., 0], np.take_along_axis(g[..., 3:], k, axis=-1)[..., 0]
-
-
-def _circle_support(edges: np.ndarray, g: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+def _circle_support(edges: np.ndarray, gx: np.ndarray, gy: np.ndarray, cx: np.ndarray, cy: np.ndarray,
                     radius: float, tol: float, sectors: int = 48) -> np.ndarray:
     """(M,) fraction of angular sectors holding an edge pixel within radius * (1 +- tol) of
-    the centre whose (dominant channel's) gradient points within 35 degrees of the radial."""
+    the centre whose gradient points within 35 degrees of the radial direction."""
     h, w = edges.shape
     ang = (np.arange(sectors) + 0.5) * 2.0 * np.pi / sectors
     rs = np.arange(radius * (1.0 - tol) - 0.5, radius * (1.0 + tol) + 0.75, 0.5)
     ex, ey = np.cos(ang), np.sin(ang)
     xi = np.clip(np.round(cx[:, None, None] + rs[None, None, :] * ex[None, :, None]).astype(int), 0, w - 1)
     yi = np.clip(np.round(cy[:, None, None] + rs[None, None, :] * ey[None, :, None]).astype(int), 0, h - 1)
-    on = edges[yi, xi]
-    g_x, g_y = _dominant(g[yi, xi])  # (M, S, K)
+    g_x, g_y = gx[yi, xi], gy[yi, xi]  # (M, S, K)
     radial = np.abs(g_x * ex[None, :, None] + g_y * ey[None, :, None])
-    hit = on & (radial >= np.cos(np.deg2rad(35.0)) * (np.sqrt(g_x * g_x + g_y * g_y) + 1e-6))
+    hit = edges[yi, xi] & (radial * radial >= 0.671 * (g_x * g_x + g_y * g_y) + 1e-12)  # cos(35 deg)^2
     return hit.any(axis=2).mean(axis=1)
 
 
@@ -219,22 +211,23 @@ def detect_balls(frame_bgr: np.ndarray, geom: BaizeGeometry, modality: Modality,
     allowed = np.zeros(work.shape[:2], np.uint8)
     grown = _grow(local, radius * max(params.max_outside, 0.0) + 1.0) * np.array([sx, sy])
     cv2.fillConvexPoly(allowed, np.round(grown * 16).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)
-    pts, edges, grads = _edges_and_directions(work, params, allowed > 0)
+    pts, edges, gx, gy = _edges_and_directions(work, params, allowed > 0)
     tol = params.radius_tolerance
     radii = rw * (np.linspace(1.0 - tol, 1.0 + tol, params.n_radii) if params.n_radii > 1 else np.ones(1))
     acc = hough_votes(pts, radii, work.shape[:2])
     sigma = max(1.0, 0.1 * rw)
     acc = cv2.GaussianBlur(acc, (0, 0), sigma)
     ideal = rw / sigma ** 2 * float(np.sum(np.exp(-0.5 * ((radii - rw) / sigma) ** 2)))
-    wx, wy = _peaks(acc, params.min_peak_fraction * ideal, 0.6 * rw, params.max_candidates)
+    wx, wy = _peaks(acc, params.min_peak_fraction * ideal, 1.2 * rw, params.max_candidates)
     ranges = _hsv_ranges(modality, params)
     ring = (params.ring_inner, params.ring_outer)
     sup_tol = max(tol, 0.1)
     # A cheap screen at the integer peaks keeps refinement for plausible balls only.
     if len(wx):
         _, fr, _ = vote_colours(roi, ranges, wx / sx, wy / sy, radius, params.disc_frac, ring)
-        support = _circle_support(edges, grads, wx, wy, rw, sup_tol)
-        plausible = (fr.max(axis=1) >= 0.5 * params.min_colour_fraction) & (support >= 0.5 * params.min_circle_support)
+        support = _circle_support(edges, gx, gy, wx, wy, rw, sup_tol)
+        plausible = ((fr.max(axis=1) >= 0.5 * params.min_colour_fraction) & (support >= 0.8 * params.min_circle_support)
+                     & (fr.max(axis=1) * support >= 0.6 * params.min_score))
         wx, wy = wx[plausible], wy[plausible]
     if params.refine and len(wx):
         wx, wy = _subpixel_peak(acc, wx.astype(int), wy.astype(int))
@@ -245,7 +238,7 @@ def detect_balls(frame_bgr: np.ndarray, geom: BaizeGeometry, modality: Modality,
     inside = np.array([cv2.pointPolygonTest(poly, (float(x), float(y)), True) >= -params.max_outside * radius
                        for x, y in zip(cx, cy)], bool) if len(cx) else np.zeros(0, bool)
     cx, cy, rr = cx[inside], cy[inside], rr[inside]
-    support = (_circle_support(edges, grads, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5, rw, sup_tol)
+    support = (_circle_support(edges, gx, gy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5, rw, sup_tol)
                if len(cx) else np.zeros(0))
     playing = np.zeros(roi.shape[:2], np.uint8)
     cv2.fillConvexPoly(playing, np.round(local * 16).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)

@@ -1,4 +1,4 @@
-"""Numba kernels of ball detection: fixed-radius gradient Hough voting.
+"""Numba kernels of ball detection: fixed-radius gradient Hough voting, dominant-channel gradients.
 
 Private to ``molt_core.detect``: the public wrapper checks shapes and dtypes and allocates the
 output; the kernels see only contiguous arrays. ``tests/molt_core/test_detect.py`` compares
@@ -7,7 +7,7 @@ them with the NumPy references below.
 import numpy as np
 from numba import njit
 
-__all__ = ["hough_votes", "hough_votes_reference"]
+__all__ = ["hough_votes", "hough_votes_reference", "dominant_gradient", "dominant_gradient_reference"]
 
 
 @njit(cache=True, nogil=True)
@@ -83,3 +83,40 @@ def hough_votes_reference(pts: np.ndarray, radii: np.ndarray, shape: tuple) -> n
             np.add.at(acc, (y1, x0), wt * (1 - fx) * fy)
             np.add.at(acc, (y1, x1), wt * fx * fy)
     return acc.astype(np.float32)
+
+
+@njit(cache=True, nogil=True)
+def _dominant_kernel(gx3: np.ndarray, gy3: np.ndarray, gx: np.ndarray, gy: np.ndarray) -> None:  # pragma: no cover
+    h, w, c = gx3.shape
+    for y in range(h):
+        for x in range(w):
+            best = -1.0
+            for k in range(c):
+                m = gx3[y, x, k] * gx3[y, x, k] + gy3[y, x, k] * gy3[y, x, k]
+                if m > best:
+                    best = m
+                    gx[y, x] = gx3[y, x, k]
+                    gy[y, x] = gy3[y, x, k]
+
+
+def dominant_gradient(gx3: np.ndarray, gy3: np.ndarray):
+    """Per pixel, the gradient (gx, gy) of the channel where it is largest.
+
+    gx3, gy3: (h, w, C) float32 per-channel gradients. Returns gx, gy: (h, w) float32.
+    Ties go to the first channel.
+    """
+    a = np.ascontiguousarray(gx3, dtype=np.float32)
+    b = np.ascontiguousarray(gy3, dtype=np.float32)
+    if a.shape != b.shape or a.ndim != 3:
+        raise ValueError(f"dominant_gradient: gx3 {a.shape} and gy3 {b.shape} must be the same (h, w, C)")
+    gx = np.zeros(a.shape[:2], np.float32)
+    gy = np.zeros(a.shape[:2], np.float32)
+    if a.size:
+        _dominant_kernel(a, b, gx, gy)
+    return gx, gy
+
+
+def dominant_gradient_reference(gx3: np.ndarray, gy3: np.ndarray):
+    """NumPy version of ``dominant_gradient`` (for tests)."""
+    k = np.argmax(gx3 * gx3 + gy3 * gy3, axis=2)[..., None]
+    return np.take_along_axis(gx3, k, axis=2)[..., 0], np.take_along_axis(gy3, k, axis=2)[..., 0]

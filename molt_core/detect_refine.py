@@ -15,6 +15,17 @@ import numpy as np
 __all__ = ["refine_centres", "fit_circles"]
 
 
+def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(M,) median of each row's values where mask is True (0 for an empty row)."""
+    v = np.where(mask, values, np.inf)
+    v.sort(axis=1)
+    n = mask.sum(axis=1)
+    lo = np.clip((n - 1) // 2, 0, v.shape[1] - 1)
+    hi = np.clip(n // 2, 0, v.shape[1] - 1)
+    med = 0.5 * (np.take_along_axis(v, lo[:, None], 1)[:, 0] + np.take_along_axis(v, hi[:, None], 1)[:, 0])
+    return np.where(n > 0, med, 0.0)
+
+
 def fit_circles(px: np.ndarray, py: np.ndarray, valid: np.ndarray, init: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None,
                 iterations: int = 4, min_points: int = 10) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Robust algebraic circle fits, one per row.
@@ -31,10 +42,8 @@ def fit_circles(px: np.ndarray, py: np.ndarray, valid: np.ndarray, init: Optiona
     if init is not None:
         cx0, cy0, r0 = (np.asarray(v, np.float64).reshape(-1, 1) for v in init)
         res0 = np.hypot(x - cx0, y - cy0) - r0
-        with np.errstate(all="ignore"):
-            med = np.nanmedian(np.where(keep, res0, np.nan), axis=1, keepdims=True)
-            mad = 1.4826 * np.nanmedian(np.where(keep, np.abs(res0 - med), np.nan), axis=1, keepdims=True)
-        med, mad = np.nan_to_num(med), np.nan_to_num(mad)
+        med = _masked_median(res0, keep)[:, None]
+        mad = 1.4826 * _masked_median(np.abs(res0 - med), keep)[:, None]
         mad0 = mad
         keep &= np.abs(res0 - med) <= np.maximum(1.0, 3.0 * mad0)
     m = x.shape[0]
@@ -69,10 +78,7 @@ def fit_circles(px: np.ndarray, py: np.ndarray, valid: np.ndarray, init: Optiona
         ok &= r2 > 0
         r = np.sqrt(np.maximum(r2, 0.0))
         res = np.hypot(x - cx[:, None], y - cy[:, None]) - r[:, None]
-        absres = np.where(keep, np.abs(res), np.nan)
-        with np.errstate(all="ignore"):
-            mad = 1.4826 * np.nanmedian(np.where(ok[:, None], absres, 0.0), axis=1)
-        mad = np.nan_to_num(mad, nan=0.0)
+        mad = 1.4826 * _masked_median(np.abs(res), keep)
         keep = np.asarray(valid, dtype=bool) & (np.abs(res) <= np.maximum(0.5, 2.5 * mad)[:, None])
         if init is not None:
             keep &= np.abs(res0 - med) <= np.maximum(1.0, 3.0 * mad0)
@@ -80,7 +86,7 @@ def fit_circles(px: np.ndarray, py: np.ndarray, valid: np.ndarray, init: Optiona
 
 
 def refine_centres(bgr: np.ndarray, cx: np.ndarray, cy: np.ndarray, radius: float,
-                   rays: int = 48, passes: Tuple[float, ...] = (0.35, 0.2)) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                   rays: int = 32, passes: Tuple[float, ...] = (0.3,)) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Sub-pixel circle fit around each approximate centre, in passes of narrowing windows.
 
     bgr: (h, w, 3) uint8 image. cx, cy: (M,) px. radius: expected px. passes: half-widths
@@ -104,7 +110,7 @@ def _refine_pass(bgr: np.ndarray, cx: np.ndarray, cy: np.ndarray, radius: float,
     """One pass: along each ray the image is sampled every 0.25 px (bilinear) between
     (1 - half) and (1 + half) radii, smoothed along the ray (Gaussian, 0.8 px) and
     differentiated; the silhouette is the largest absolute derivative of any channel. The
-    fit fails (ok False) with too few consistent edge points, a radius more than 25 % off,
+    fit fails (ok False) with too few consistent edge points, a radius more than 12 % off,
     or a centre more than half a radius away.
     """
     out_x = np.asarray(cx, np.float64).copy()
@@ -139,6 +145,6 @@ def _refine_pass(bgr: np.ndarray, cx: np.ndarray, cy: np.ndarray, radius: float,
     px = out_x[:, None] + dist * ex[None, :]
     py = out_y[:, None] + dist * ey[None, :]
     fx, fy, fr, ok = fit_circles(px, py, valid, init=(out_x, out_y, out_r), min_points=max(10, rays // 4))
-    ok &= (np.abs(fr - radius) <= 0.25 * radius) & (np.hypot(fx - out_x, fy - out_y) <= 0.5 * radius)
+    ok &= (np.abs(fr - radius) <= 0.12 * radius) & (np.hypot(fx - out_x, fy - out_y) <= 0.5 * radius)
     out_x[ok], out_y[ok], out_r[ok] = fx[ok], fy[ok], fr[ok]
     return out_x, out_y, out_r, ok

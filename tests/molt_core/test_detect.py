@@ -250,3 +250,16 @@ def test_real_stills_precision_and_recall(realdata, rig, folder, step):
     assert tp / n_pred >= 0.95 and tp / n_gt >= 0.95, (tp, n_pred, n_gt)
     if "type" in cases[0]["balls"][0]:
         assert colour_ok / n_gt >= 0.95
+
+
+def test_dominant_gradient_kernel_matches_numpy_reference():
+    from molt_core.detect_kernels import dominant_gradient, dominant_gradient_reference
+    rng = np.random.default_rng(5)
+    gx3 = rng.normal(0, 10, (23, 31, 3)).astype(np.float32)
+    gy3 = rng.normal(0, 10, (23, 31, 3)).astype(np.float32)
+    fast = dominant_gradient(gx3, gy3)
+    slow = dominant_gradient_reference(gx3, gy3)
+    np.testing.assert_array_equal(fast[0], slow[0])
+    np.testing.assert_array_equal(fast[1], slow[1])
+    with pytest.raises(ValueError, match="must be the same"):
+        dominant_gradient(gx3, gy3[:, :5])
