@@ -30,6 +30,7 @@ METRIC_KEYS: Tuple[str, ...] = ("idf1", "mota", "motp_px", "jaccard", "id_switch
 SEEDS: Dict[str, Tuple[int, ...]] = {"carom": (0, 3, 2, 1), "blackball": (0, 3, 2, 1), "snooker": (1, 0, 3, 2)}
 QUICK_SEEDS = 1
 FULL_SEEDS = 2
+_WARMED = set()  # molt modes whose kernels this process has compiled or loaded
 
 
 @dataclass(frozen=True)
@@ -130,6 +131,10 @@ def run_methods(frames: Sequence[np.ndarray], truth: ShotTrack, modality: Modali
             if method in (MOLT, MOLT_PAPER):
                 clock = _Clock()
                 o = PipelineOptions(seed=seed, paper_faithful=method == MOLT_PAPER)
+                if method not in _WARMED:
+                    # compile (or load) the kernels first: the fps column excludes the JIT
+                    track_frames(frames[:opts.still_frames + 3], modality, fps, o)
+                    _WARMED.add(method)
                 pred = track_frames(frames, modality, fps, o, progress=clock)
                 row["fps"] = clock.fps()
             else:
