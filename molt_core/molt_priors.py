@@ -15,7 +15,7 @@ from molt_core.molt_layout import (BLUR, CUE_MIN_PX, CUE_REACH, F_B, F_CUEN, F_C
                                    I_HALF, I_K, I_LOCKED, I_LOST, I_N, I_OFF, I_STATE, I_STRUCK, MOTION,
                                    ON_TABLE, P_ALPHA, P_BLURW, P_FGTHR, P_FLAGS, P_GAP, P_GEO, P_GROW,
                                    P_HLOST, P_RSMIN, P_SAMPLES, P_SIGMIN, P_SIGWIDE, STRUCK_FRAMES)
-from molt_core.molt_search import (G_MM2PX, G_NPK, G_PK, G_PX2MM, M_BG, N_BANDS, S_FGTHR, S_GAIN, S_GATE,
+from molt_core.molt_search import (PATH_LAMBDA, S_LAMBDA, G_MM2PX, G_NPK, G_PK, G_PX2MM, M_BG, N_BANDS, S_FGTHR, S_GAIN, S_GATE,
                                    T_LIKE, T_STREAK, search_population, to_mm, to_px)
 
 
@@ -109,7 +109,7 @@ def _contact(b, ball_f, ball_i, endx, endy, margin, gap, vel):
 
 
 @njit(cache=True, nogil=True)
-def _fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg):
+def _fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg, lam=PATH_LAMBDA):
     """The search vector of ball b: from (ax, ay) along (vx, vy), the box of half-size rs
     about the middle of that path; use_fg 0, 1 (streak colours) or 2 (foreground)."""
     sv[0] = ball_i[b, I_K]
@@ -128,6 +128,7 @@ def _fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_f
     sv[11] = params[P_BLURW]
     sv[12] = 0.8 * ball_f[b, F_RMM]
     sv[13] = float(use_fg)
+    sv[S_LAMBDA] = lam
     # narrow searches rank by the paper's total weight alone; wider ones only credit nearness
     # to windows that would be accepted
     sv[S_GATE] = 0.0 if rs <= params[P_RSMIN] + 1.5 * math.hypot(vx, vy) else params[P_HLOST]
@@ -246,7 +247,7 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
         vx = -ball_f[b, F_CUEX] / nn * reach
         vy = -ball_f[b, F_CUEY] / nn * reach
         _fill_search(sv, b, ball_f, ball_i, params, ball_f[b, F_LX], ball_f[b, F_LY], vx, vy,
-                     min(reach + params[P_RSMIN], 2.0 * ball_f[b, F_RE]), 0.35 * reach, mode)
+                     min(reach + params[P_RSMIN], 2.0 * ball_f[b, F_RE]), 0.35 * reach, mode, 0.0)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, params[P_GEO:], ctr, sat, memo, excl)
         how = 2
         tmp[b, 6] = vx
@@ -258,7 +259,8 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
         vx = ball_f[b, F_SHX] * reach
         vy = ball_f[b, F_SHY] * reach
         _fill_search(sv, b, ball_f, ball_i, params, ball_f[b, F_SX], ball_f[b, F_SY], vx, vy,
-                     min(reach + params[P_RSMIN], 2.0 * ball_f[b, F_RE]), max(params[P_SIGMIN], 0.35 * reach), mode)
+                     min(reach + params[P_RSMIN], 2.0 * ball_f[b, F_RE]), max(params[P_SIGMIN], 0.35 * reach), mode,
+                     0.0)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, params[P_GEO:], ctr, sat, memo, excl)
         how = 2 if lost == 0 else 1
         tmp[b, 6] = vx

@@ -48,7 +48,8 @@ S_FGTHR = 22     # foreground threshold, levels
 S_GATE = 23      # histogram weight below which a window earns no distance weight
 S_GAIN = 24      # N_BANDS row-band gains of the frame against the background
 N_BANDS = 8
-N_SV = S_GAIN + N_BANDS
+S_LAMBDA = S_GAIN + N_BANDS  # cost per px of stopping short along the path (path_distance)
+N_SV = S_LAMBDA + 1
 B0_SLOT = N_BINS - 1
 
 # The shipped populations draw offsets from a fixed table of points uniform in the unit disc,
@@ -207,22 +208,23 @@ def foreground_fraction(frame, memo, sx, sy, half, ball):
     return d / n if n > 0 else 0.0
 
 
-PATH_LAMBDA = 0.25  # cost per px of stopping short of the predicted end of the path
+PATH_LAMBDA = 0.25  # cost per px of stopping short of a constant-velocity prediction
 DENSE_RATIO = 4     # a population this many times its box's sites scores the whole box
 
 
 @njit(cache=True, nogil=True)
-def path_distance(x, y, ax, ay, vx, vy, seg2, seg):
-    """Distance of (x, y) from the path a -> a + v, plus PATH_LAMBDA times how far short of
-    its end the nearest point is: the predicted end costs nothing, stopping dead (a collision)
-    costs PATH_LAMBDA |v|, a sideways deflection its distance from the path."""
+def path_distance(x, y, ax, ay, vx, vy, seg2, seg, lam):
+    """Distance of (x, y) from the path a -> a + v, plus lam times how far short of its end
+    the nearest point is: the predicted end costs nothing, stopping dead (a collision) costs
+    lam |v|, a sideways deflection its distance from the path. lam 0: anywhere along the path
+    is as likely (a strike or hit of unknown speed)."""
     if seg2 <= 0.0:
         return math.sqrt((x - ax) ** 2 + (y - ay) ** 2)
     t = ((x - ax) * vx + (y - ay) * vy) / seg2
     t = min(max(t, 0.0), 1.0)
     dx = x - (ax + t * vx)
     dy = y - (ay + t * vy)
-    return math.sqrt(dx * dx + dy * dy) + PATH_LAMBDA * (1.0 - t) * seg
+    return math.sqrt(dx * dx + dy * dy) + lam * (1.0 - t) * seg
 
 
 @njit(cache=True, nogil=True)
@@ -280,6 +282,7 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     stamp = float(ctr[1])
     inv2s2 = 1.0 / (2.0 * sigma * sigma)
     gate = ball[S_GATE]  # a window matching worse than this gets no credit for being close
+    lam = ball[S_LAMBDA]
     # the expected path: from where the ball was (ax, ay) to where its velocity takes it
     ax = ball[14]
     ay = ball[15]
@@ -360,7 +363,7 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
                     hv *= foreground_fraction(frame, memo, ix, iy, half, ball)
         memo[iy, ix, M_H] = hv
         memo[iy, ix, M_STAMP] = stamp
-        d = path_distance(ix, iy, ax, ay, vx, vy, seg2, seg)
+        d = path_distance(ix, iy, ax, ay, vx, vy, seg2, seg, lam)
         tot = alpha * hv
         if hv >= gate:
             tot += (1.0 - alpha) * math.exp(-d * d * inv2s2)

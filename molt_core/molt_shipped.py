@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 
 from molt_core.molt_kernels import N_BINS
-from molt_core.molt_layout import (BLUR, BODY, CUE_IN, CUE_OUT, F_B, F_CUEN, F_CUEX, F_CUEY, F_DIAM, F_DX,
+from molt_core.molt_layout import (CUE_MIN_PX, BLUR, BODY, CUE_IN, CUE_OUT, F_B, F_CUEN, F_CUEX, F_CUEY, F_DIAM, F_DX,
                                    F_DY, F_H, F_LN, F_LX, F_LY, F_MX, F_MY, F_OX, F_OY, F_R, F_RE, F_RMM,
                                    F_SHS, F_SHX, F_SHY, F_SX, F_SY, F_VX, F_VY, F_X, F_Y, F_Z, HARD, I_CUE,
                                    I_INPOCKET, I_LOCKED, I_LOST, I_SEEN, I_STATE, I_STRUCK, I_SWAP, LOCK,
@@ -278,6 +278,8 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                 touched[b] = True
     # 4. refine, lock, velocities, pots
     still = np.zeros(nb, np.bool_)
+    far = np.zeros((nb, 2))
+    others = np.zeros((nb + 1, 2))
     for b in range(nb):
         if ball_i[b, I_STATE] != ON_TABLE or not acc[b]:
             continue
@@ -286,6 +288,15 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         locked = ball_i[b, I_LOCKED] == 1 and lock
         if (flags & SUBPX) != 0:
             m = _neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others)
+            if ball_i[b, I_CUE] == 1 and ball_f[b, F_CUEN] < 0.0 and 1 <= ball_i[b, I_STRUCK] <= STRUCK_FRAMES \
+                    and m < nb:
+                # just struck: the cue may still be on it (a push), so what lies beyond the ball's
+                # back, towards the cue, is not ball (a virtual neighbour two radii behind)
+                nn = math.hypot(ball_f[b, F_CUEX], ball_f[b, F_CUEY])
+                if nn > 0.0:
+                    others[m, 0] = x + 2.0 * ball_f[b, F_R] * ball_f[b, F_CUEX] / nn
+                    others[m, 1] = y + 2.0 * ball_f[b, F_R] * ball_f[b, F_CUEY] / nn
+                    m += 1
             span = gap * (ball_i[b, I_LOST] + 1)
             dvx = (x - ball_f[b, F_SX]) / span
             dvy = (y - ball_f[b, F_SY]) / span
@@ -293,11 +304,20 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             _weights(tabs, b, streak, params[P_BLURW], wts)
             done = False
             if how[b] == 2 and blur:
-                # struck from rest along a known line: the middle of what moved along it
-                ax = ball_f[b, F_LX]
-                ay = ball_f[b, F_LY]
-                rx, ry, cnt = fg_centroid(frame, memo, sv, ax + 0.5 * tmp[b, 6], ay + 0.5 * tmp[b, 7],
-                                          tmp[b, 6], tmp[b, 7], ball_f[b, F_R], others[:m])
+                # struck from rest along a known line: the middle of what moved along it, from
+                # where it was to as far again beyond the best window, every other ball left out
+                ax = ball_f[b, F_SX]
+                ay = ball_f[b, F_SY]
+                ex = 2.0 * x - ax
+                ey = 2.0 * y - ay
+                mm = 0
+                for o in range(nb):
+                    if o != b and ball_i[o, I_STATE] == ON_TABLE:
+                        far[mm, 0] = accx[o] if acc[o] else ball_f[o, F_OX]
+                        far[mm, 1] = accy[o] if acc[o] else ball_f[o, F_OY]
+                        mm += 1
+                rx, ry, cnt = fg_centroid(frame, memo, sv, 0.5 * (ax + ex), 0.5 * (ay + ey),
+                                          ex - ax, ey - ay, ball_f[b, F_R], far[:mm])
                 if cnt >= 0.5 * math.pi * ball_f[b, F_R] ** 2:
                     x = rx
                     y = ry
@@ -337,8 +357,6 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         if ball_i[b, I_CUE] != 1 or ball_i[b, I_STATE] != ON_TABLE or not motion or ball_f[b, F_CUEN] < 0.0:
             continue
         if not still[b]:
-            if acc[b] and ball_i[b, I_LOCKED] == 0:
-                ball_f[b, F_CUEN] = -1.0  # struck: the cue has done its work for this shot
             continue
         # where the cue and the hand are, seen from the still cue ball (the other balls left out)
         r = ball_f[b, F_R]
@@ -380,8 +398,21 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             if ball_i[b, I_STRUCK] > STRUCK_FRAMES:
                 ball_i[b, I_STRUCK] = 0
         if acc[b]:
+            was_locked = ball_i[b, I_LOCKED] == 1
+            lx0 = ball_f[b, F_LX]
+            ly0 = ball_f[b, F_LY]
             _update_found(b, accx[b], accy[b], h1[b], still[b], ball_f, ball_i, params, gap, flags, geo, predx[b], predy[b])
             uncertain = 0.0
+            if ball_i[b, I_CUE] == 1 and was_locked and ball_i[b, I_LOCKED] == 0 and ball_f[b, F_CUEN] >= 0.0 \
+                    and math.hypot(accx[b] - lx0, accy[b] - ly0) > 0.5 * ball_f[b, F_R]:
+                if ball_f[b, F_CUEN] >= CUE_MIN_PX and ball_i[b, I_STRUCK] == 0:
+                    # the strike seen as a first small move: the shot line is away from the cue
+                    nn = math.hypot(ball_f[b, F_CUEX], ball_f[b, F_CUEY])
+                    ball_i[b, I_STRUCK] = 2  # this frame counted
+                    ball_f[b, F_SHX] = -ball_f[b, F_CUEX] / nn
+                    ball_f[b, F_SHY] = -ball_f[b, F_CUEY] / nn
+                    ball_f[b, F_SHS] = math.hypot(accx[b] - lx0, accy[b] - ly0) / gap
+                ball_f[b, F_CUEN] = -1.0  # struck: the cue has done its work for this shot
         else:
             if touched[b]:
                 ball_i[b, I_SEEN] = 0  # lost after a touch: it may be anywhere it could have been sent

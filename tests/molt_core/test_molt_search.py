@@ -95,20 +95,21 @@ def test_site_zone_matches_table_geometry():
         assert bx == pytest.approx(x, abs=1e-6) and by == pytest.approx(y, abs=1e-6)
 
 
-def ref_path_distance(x, y, ax, ay, vx, vy):
+def ref_path_distance(x, y, ax, ay, vx, vy, lam=msr.PATH_LAMBDA):
     """Distance to the nearest point a + t v (t in [0, 1]) plus lambda (1 - t) |v|, by brute force."""
     t = np.linspace(0.0, 1.0, 20001)
     d = np.hypot(x - (ax + t * vx), y - (ay + t * vy))
     k = int(np.argmin(d))
-    return d[k] + msr.PATH_LAMBDA * (1.0 - t[k]) * np.hypot(vx, vy)
+    return d[k] + lam * (1.0 - t[k]) * np.hypot(vx, vy)
 
 
 def test_path_distance_matches_brute_force():
     for args in [(3.0, 4.0, 0.0, 0.0, 0.0, 0.0), (5.0, 1.0, 0.0, 0.0, 10.0, 0.0), (-2.0, 1.0, 0.0, 0.0, 10.0, 0.0),
                  (12.0, -3.0, 1.0, 1.0, 8.0, -6.0)]:
         vx, vy = args[4], args[5]
-        got = msr.path_distance(*args, vx * vx + vy * vy, np.hypot(vx, vy))
-        assert got == pytest.approx(ref_path_distance(*args), abs=1e-3)
+        for lam in (msr.PATH_LAMBDA, 0.0):
+            got = msr.path_distance(*args, vx * vx + vy * vy, np.hypot(vx, vy), lam)
+            assert got == pytest.approx(ref_path_distance(*args, lam=lam), abs=1e-3)
 
 
 def ref_search(frame, tab, ball, geo, state, excl, fg_ref):
@@ -170,7 +171,8 @@ def ref_search(frame, tab, ball, geo, state, excl, fg_ref):
                     hv *= float(np.mean(fgm))
         tot = alpha * hv
         if hv >= ball[msr.S_GATE]:
-            tot += (1 - alpha) * np.exp(-ref_path_distance(ix, iy, ball[14], ball[15], vx, vy) ** 2 / (2 * sigma ** 2))
+            d = ref_path_distance(ix, iy, ball[14], ball[15], vx, vy, lam=ball[msr.S_LAMBDA])
+            tot += (1 - alpha) * np.exp(-d ** 2 / (2 * sigma ** 2))
         scored.append((tot, t, ix, iy, hv))
     # best distinct sites, first occurrence of a site wins ties, earlier trackers first
     seen = {}
@@ -195,6 +197,7 @@ def test_search_population_matches_reference(use_fg, excl, n, rs, gate):
     ball[:16] = (2, 3, 0, n, 28.3, 21.6, rs, 3.0, 0.5, 0.4, -0.2, 0.8, 1.0, use_fg, 28.1, 21.7)
     ball[16:22] = (29.0, 22.0, 27.0, 21.0, 31.0, 23.0)
     ball[msr.S_GATE] = gate
+    ball[msr.S_LAMBDA] = msr.PATH_LAMBDA
     ctr = np.zeros(4, np.int64)
     ctr[0] = mk.rng_state(11)[0]
     state = [int(ctr[0])]
