@@ -4,6 +4,7 @@ The playing area (cushion noses) is mapped to the image by a homography from tab
 mild perspective and rotation are exact. Everything is drawn at 4x and averaged down, so
 edges are anti-aliased and a ball's centre is known to a small fraction of a pixel.
 """
+import functools
 from typing import List, Sequence, Tuple
 
 import cv2
@@ -91,3 +92,10 @@ def ball_colours_bgr() -> dict:
             "blue": (200, 60, 20), "pink": (170, 150, 245), "brown": (20, 60, 120), "green": (60, 140, 10)}
 
 
+
+
+@functools.lru_cache(maxsize=8)
+def sim_clip(name: str, seed: int, tier: str = "realistic"):
+    """A simulator clip (rendering one takes seconds: the test modules share them)."""
+    from molt_core.sim import simulate_shot
+    return simulate_shot(name, seed, tier=tier)

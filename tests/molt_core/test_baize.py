@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import pytest
 
-from drawn_table import draw_table
+from drawn_table import draw_table, sim_clip
 from molt_core.baize import BaizeNotFound, BaizeParams, find_baize
 from molt_core.baize_refine import refine_corners
 
@@ -55,8 +55,8 @@ def test_wrong_aspect_is_not_found_and_the_message_says_why():
 
 def test_no_table_at_all():
     rng = np.random.default_rng(1)
-    noise = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
-    with pytest.raises(BaizeNotFound, match="no baize found in the 640x480 frame"):
+    noise = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
+    with pytest.raises(BaizeNotFound, match="no baize found in the 320x240 frame"):
         find_baize(noise, SIZE)
     assert issubclass(BaizeNotFound, ValueError)
 
@@ -88,11 +88,11 @@ def test_refinement_is_sub_pixel_from_a_two_pixel_guess():
 
 
 def test_simulator_renders_all_modalities():
-    sim = pytest.importorskip("molt_core.sim")
+    pytest.importorskip("molt_core.sim")
     from molt_core.table import modality_preset
     for name, seed in (("blackball", 0), ("carom", 1), ("snooker", 2)):
         m = modality_preset(name)
-        clip = sim.simulate_shot(m, seed, tier="realistic")
+        clip = sim_clip(name, seed)
         truth = np.asarray(clip.truth.corners_px)
         geom = find_baize(clip.frames[0], (m.table.length_mm, m.table.width_mm), m.camera.px_per_mm(640))
         assert np.abs(geom.corners() - truth).max() < 1.0, name

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from drawn_table import ball_colours_bgr, draw_table
+from drawn_table import ball_colours_bgr, draw_table, sim_clip
 from molt_core.detect import Detection, DetectionParams, TooFewBalls, detect_balls, identify_balls
 from molt_core.detect_kernels import hough_votes, hough_votes_reference
 from molt_core.detect_refine import fit_circles
@@ -170,10 +170,10 @@ def test_too_few_balls_names_the_counts():
 
 @pytest.mark.parametrize("name, seed", [("blackball", 0), ("carom", 1), ("snooker", 2)])
 def test_simulator_renders_every_ball_found_with_its_colour(name, seed):
-    sim = pytest.importorskip("molt_core.sim")
+    pytest.importorskip("molt_core.sim")
     from molt_core.baize import find_baize
     m = modality_preset(name)
-    clip = sim.simulate_shot(m, seed, tier="realistic")
+    clip = sim_clip(name, seed)
     frame = clip.frames[0]
     geom = find_baize(frame, (m.table.length_mm, m.table.width_mm), m.camera.px_per_mm(frame.shape[1]))
     ids = identify_balls(detect_balls(frame, geom, m), m)

@@ -1,5 +1,7 @@
 """Lens calibration: synthetic chessboards seen through a known distortion, and the k1
 estimate from the cushion edges of a drawn table bent by a known distortion."""
+import functools
+
 import cv2
 import numpy as np
 import pytest
@@ -20,14 +22,22 @@ def _pixel_grid():
     return np.column_stack([u.ravel(), v.ravel()])
 
 
+@functools.lru_cache(maxsize=2)
+def _normalised_grid(ss, k_bytes, dist_bytes):
+    """Undistorted normalised coordinates (N, 2) of every supersampled pixel (one per lens)."""
+    k = np.frombuffer(k_bytes).reshape(3, 3)
+    dist = np.frombuffer(dist_bytes)
+    us, vs = np.meshgrid((np.arange(W * ss) + 0.5) / ss - 0.5, (np.arange(H * ss) + 0.5) / ss - 0.5)
+    pix = np.column_stack([us.ravel(), vs.ravel()]).reshape(-1, 1, 2)
+    return cv2.undistortPoints(pix, k, dist).reshape(-1, 2)
+
+
 def render_board(rvec, tvec, board=(9, 6), square_mm=25.0, k=K, dist=DIST, ss=2):
     """A chessboard (board = inner corners) on the plane Z=0 of its own frame, seen by a
     camera with intrinsics k and distortion dist: every (supersampled) pixel is undistorted,
     its ray cut with the board plane and the square's colour looked up."""
     cols, rows = board
-    us, vs = np.meshgrid((np.arange(W * ss) + 0.5) / ss - 0.5, (np.arange(H * ss) + 0.5) / ss - 0.5)
-    pix = np.column_stack([us.ravel(), vs.ravel()]).reshape(-1, 1, 2)
-    norm = cv2.undistortPoints(pix, k, dist).reshape(-1, 2)
+    norm = _normalised_grid(ss, k.tobytes(), dist.tobytes())
     rmat, _ = cv2.Rodrigues(np.asarray(rvec, float))
     t = np.asarray(tvec, float).reshape(3)
     rays = np.column_stack([norm, np.ones(len(norm))]) @ rmat  # R^T applied to each ray
