@@ -93,8 +93,8 @@ GT_OFF_BALL = "ground truth: the keyframe lies 6-10 px off the ball's centre on 
 TRACKER_FAST = "tracker: the white at ~37 px/frame (30 fps) is followed ~24 px behind through the collision and the pot"
 TRACKER_REST = "tracker: the red comes to rest ~6 px from where the ball is on the frame (the keyframe fits the ball)"
 TRACKER_POCKET = "tracker: the red going into the pocket is followed 4.4 px from the keyframe"
-TRACKER_LOST_WHITE = ("tracker: since the shipped-MOLT change 901aa11 the white is lost after a hard strike on this "
-                      "clip (tracked 200+ px away); the earlier tracker followed it (open regression)")
+TRACKER_LOST_WHITE = ("tracker: the white is followed far off after the collision (over 200 px at rest since "
+                      "901aa11; b180ef4 fixed the same loss on null_grad_stoss, not here)")
 KNOWN_MISSES = {
     ("video_1_0233_0240", 3): TRACKER_POCKET,
     ("video_1_0233_0240", 5): GT_OFF_BALL,
@@ -105,7 +105,6 @@ KNOWN_MISSES = {
     ("simulation_vs_reality_1_0049_0053", 4): TRACKER_REST,
     ("gleitreibungskoeffizient_0000_0005", 1): GT_OFF_BALL,
     ("simulation_vs_reality_1_0008_0011", 3): TRACKER_LOST_WHITE,
-    **{("null_grad_stoss_1_0003_0009", i): TRACKER_LOST_WHITE for i in (1, 2, 3, 5)},
 }
 
 
