@@ -62,4 +62,4 @@ bench: install viewer bench-venv
 	$(BENCH_VENV)/bin/molt bench $(BENCH_ARGS)
 
 clean:
-	rm -rf $(VENV) viewer/node_modules appliance/static/vendor var
+	rm -rf $(VENV) .venv-bench viewer/node_modules appliance/static/vendor var bench-results
