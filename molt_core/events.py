@@ -171,6 +171,15 @@ def _jaw_points(table: TableFrame) -> np.ndarray:
     return np.asarray(out, dtype=np.float64).reshape(-1, 3)
 
 
+def _turned(bd: Boundary, n: np.ndarray) -> bool:
+    """The motion towards a line (outward normal n) was reversed, or mostly stopped (a tracker
+    that lags at the rail shows the ball leaving late), by the velocity jump, and the jump is
+    mostly along the normal."""
+    vn_in, vn_out = float(bd.v_left @ n), float(bd.v_right @ n)
+    dv = bd.v_right - bd.v_left
+    return vn_in > 0.0 and (vn_out < 0.0 or (vn_out < 0.25 * vn_in and abs(dv @ n) > 0.7 * np.linalg.norm(dv)))
+
+
 def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: np.ndarray,
                 prm: EventParams) -> List[Tuple[int, bool]]:
     """The cushions a velocity jump bounced off: [(cushion index, True for the cushion line /
@@ -187,7 +196,7 @@ def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: n
             # Within tolerance of the line; in a corner (one line already hit) the other line
             # also when the incoming path would reach it within a frame.
             reach = tol + (min(vn, r) if corner else 0.0)
-            if vn > 0.0 and bd.v_right @ n < 0.0 and -tol <= gaps[k] <= reach and k not in [q for _, q in lines]:
+            if _turned(bd, n) and -tol <= gaps[k] <= reach and k not in [q for _, q in lines]:
                 lines.append((max(gaps[k], 0.0) / vn, k))
         if not lines:
             break
@@ -197,9 +206,9 @@ def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: n
     # the tracked centre stops short of the line (trackers lag and mis-place balls at the rail).
     k = int(np.argmin(gaps))
     n = _NORMALS[k]
-    vn_in, vn_out = bd.v_left @ n, bd.v_right @ n
+    vn_in = bd.v_left @ n
     if -tol <= gaps[k] <= prm.cushion_far_ball * r and vn_in > 0.3 * np.linalg.norm(bd.v_left) \
-            and vn_out < -0.3 * vn_in and abs(dv @ n) > 0.7 * np.linalg.norm(dv):
+            and _turned(bd, n) and abs(dv @ n) > 0.7 * np.linalg.norm(dv):
         return [(k, True)]
     for x, y, k in jaws:
         rel = bd.position - (x, y)
@@ -390,8 +399,14 @@ def _unseen_hits(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], fps
 
 
 def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], table: TableFrame, fps: float,
-                  prm: EventParams = EventParams()) -> Tuple[List[dict], Optional[str]]:
+                  prm: EventParams = EventParams(), cue_balls: Optional[Sequence[str]] = None
+                  ) -> Tuple[List[dict], Optional[str]]:
     """All events of a shot, in time order, and the cue ball's id (None when nothing moved).
+
+    cue_balls: the balls a player may strike (the white in pocket games; white or yellow in
+    carom). The strike is the earliest unexplained start among them; another ball's earlier
+    unexplained start (a player's arm brushing it, a tracker glitch) is not taken for it. None:
+    any ball.
 
     motions / infos: per ball id. Collision ``balls`` are [the ball that came in faster, the
     other]; collision x_mm, y_mm is the contact point; other events give the ball's centre.
@@ -404,8 +419,9 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
     unseen = _unseen_hits(motions, infos, fps, prm, used, events)
     # The strike: the earliest start nobody explains; its ball is the cue ball.
     cue = None
-    starts = sorted((bd.tau, a) for a in ids for bd in motions[a].boundaries if bd.label == START)
-    movers = sorted((motions[a].t[0], a) for a in ids if motions[a].motion.kinds[0] == MOVING)
+    allowed = set(ids) if not cue_balls or not (set(cue_balls) & set(ids)) else set(cue_balls)
+    starts = sorted((bd.tau, a) for a in ids for bd in motions[a].boundaries if bd.label == START and a in allowed)
+    movers = sorted((motions[a].t[0], a) for a in ids if motions[a].motion.kinds[0] == MOVING and a in allowed)
     free = [(tau, a) for tau, a in starts if (a, tau) not in used]
     if movers and (not starts or movers[0][0] <= starts[0][0]):
         t0, cue = movers[0]

@@ -148,7 +148,8 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
         elif last_on < last_frame - 1 and not len(after):
             gone = last_on + 1.0
         infos[b.id] = BallInfo(radius[b.id], last_on, gone)
-    events, cue = detect_events(motions, infos, table, fps, event_params)
+    strikeable = ("white", "yellow") if modality.name == "carom" else (CUE_BALL_ID,)
+    events, cue = detect_events(motions, infos, table, fps, event_params, strikeable)
     if cue is None and CUE_BALL_ID in motions and modality.name != "carom":
         cue = CUE_BALL_ID
     smoothed = _smoothed(shot, motions, masks)
