@@ -6,25 +6,32 @@ per frame does every ball, so the per-frame Python cost is one dispatch.
 
 Per frame:
 
-1. Narrow pass. Each ball on the table searches about where it is heading (last centre plus its
-   velocity times the frame gap), over a radius that grows with its speed; a locked still ball
-   searches a few pixels. Populations are the paper's (three best carried, 50/30/20 % redrawn).
+1. Narrow pass. Each ball on the table searches along where it is heading (its velocity times
+   the frame gap, reflected off a cushion it would cross), in a box that grows with its speed;
+   a locked still ball searches a pixel about its lock. Populations are the paper's (three best
+   carried, then 50/30/20 % about the best; see ``molt_search.search_population``).
 2. Acceptance, best histogram weight first. A ball whose window matches (h >= h_found) and does
    not sit on a ball already accepted is placed; a population that converged on a neighbour is
-   refused (counted as a swap corrected) and searches again in step 3.
-3. Wide pass for the rest, with the bodies of accepted balls excluded from their search: the cue
-   ball always, another ball only when it is moving, when a moving ball came close enough to
-   hit it (a ball at rest does not move by itself, so a ball hidden under an arm stays where it
-   was), or when it has been lost for ``P_LOSTWIDE`` frames. The radius grows with the frames
-   lost (recovery).
-4. Refinement to sub-pixel centres (``refine_centre``); locks on still balls; velocities; pots.
-   A lock reports a fixed centre while the measured centre stays within ``lock_tol`` of the
-   mean measurement of the lock (a lock made at the reset reports the reset centre, whatever the
-   measurement's bias, e.g. a green ball's pull towards its shadow); a locked ball other than
-   the cue ball unlocks only when something touched it. A ball whose measured path enters a
-   pocket mouth while moving sinks (potted); one that vanishes on a path into a pocket mouth is
-   potted after ``pot_confirm`` frames (the caller back-dates it); one that vanishes elsewhere
-   is held and marked uncertain until it is found again.
+   refused (counted as a swap corrected) and searches again in step 3. A still ball seen here
+   is checked with one centroid step, so a ball pushed this frame counts as moving for step 3.
+3. Wide searches for the rest (``molt_priors._wide_search``), movers first, accepted bodies
+   excluded: the cue ball always; another ball when it is moving, when a moving ball's path
+   this frame came close enough to touch it (a ball at rest does not move by itself, so one
+   under an arm stays where it was), or when lost for ``P_LOSTWIDE`` frames. A struck cue
+   ball is looked for away from the cue (seen behind it while it was still), a hit ball along
+   the line of centres, a moving one further along its line; first on its colours, then, if
+   still not found, on anything that differs from the empty table along those lines.
+4. Refinement to sub-pixel centres (``molt_refine``), locks on still balls, velocities and
+   pots (``molt_update``). A lock reports a fixed centre while the measured centre stays within
+   ``lock_tol`` of the lock's mean measurement (a lock made at the reset reports the reset
+   centre, whatever the measurement's bias, e.g. a green ball's pull towards its shadow). A ball
+   whose measured path enters a pocket mouth and vanishes (or stays in it) is potted, the caller
+   back-dating the pot to the mouth; one that vanishes elsewhere is held and marked uncertain
+   until it is found again, the caller interpolating the gap.
+
+Development note: numba's on-disk cache keys each function on its own file, so after editing
+a kernel module other than the one holding a cached caller, delete
+``molt_core/__pycache__/molt_*.nb*`` (a fresh install compiles from scratch).
 """
 import math
 
