@@ -146,18 +146,17 @@ def _strong_lines(edges_dilated: np.ndarray, max_lines: int) -> np.ndarray:
     centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
     dist = normals @ centre - lines[:, 0]  # signed distance of the centre from each line
     cos_tol = np.cos(np.deg2rad(2.0))
+    alive = np.ones(len(lines), bool)
     kept: List[int] = []
     for k in range(len(lines)):
-        duplicate = False
-        for j in kept:
-            c = float(normals[k] @ normals[j])
-            if abs(c) >= cos_tol and abs(dist[k] - np.sign(c) * dist[j]) < 3.0:
-                duplicate = True
-                break
-        if not duplicate:
-            kept.append(k)
-            if len(kept) >= max_lines:
-                break
+        if not alive[k]:
+            continue
+        kept.append(k)
+        if len(kept) >= max_lines:
+            break
+        c = normals[k + 1:] @ normals[k]
+        dup = (np.abs(c) >= cos_tol) & (np.abs(dist[k + 1:] - np.sign(c) * dist[k]) < 3.0)
+        alive[k + 1:] &= ~dup
     return lines[kept]
 
 
