@@ -314,10 +314,14 @@ def _choose(cands: List[_Candidate], params: BaizeParams) -> Optional[_Candidate
         return None
     best = max(good, key=lambda c: _score(c, params))
     top = _score(best, params)
-    # A thin dark line along the noses has two edges a pixel or two apart that fit equally
-    # well; such near-twins tie and go to the inner rectangle (the line is the cushion's).
+    # A dark band along the noses has two edges a few pixels apart that fit almost equally
+    # well. Between such near-twins the expected scale decides when there is one (it is
+    # independent evidence); without it the inner rectangle wins (the simulator's convention:
+    # a thin dark line belongs to the cushion).
     near = 0.025 * np.sqrt(best.area / 2.0)
     tied = [c for c in good if _score(c, params) >= 0.9 * top and np.abs(c.corners - best.corners).max() <= near]
+    if any(c.scale_error > 0.0 for c in tied):
+        return min(tied, key=lambda c: (round(c.scale_error, 3), c.area))
     return min(tied, key=lambda c: c.area)
 
 
