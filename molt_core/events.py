@@ -144,7 +144,9 @@ def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: flo
         if ts[k] <= t0 - 1.0 + 1e-9:
             # Already in the mouth at the first time looked at: take the last sample.
             k = int(np.argmin(np.abs(ts - t0)))
-        return _event("pot", float(ts[k]), fps, [bid], p[k], pocket=int(pk))
+        # Not before the last sight of it on the cloth (a lagging path crosses the mouth early).
+        tp = max(float(ts[k]), float(m.t[-1]))
+        return _event("pot", tp, fps, [bid], m.motion.position(np.array([tp]), side="left")[0, :2], pocket=int(pk))
     last = m.motion.position(np.array([t0]))[0, :2]
     dl = np.linalg.norm(c[:, :2] - last, axis=1) - c[:, 2]
     pk = int(np.argmin(dl))

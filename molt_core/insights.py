@@ -29,6 +29,7 @@ ROLLING_BELOW_M_S2 = 0.6
 SLIDE_ACCEL_M_S2 = 1.96   # mu_slide 0.2 times g: club cloth
 # A tracker may repeat a moving ball's position for a few frames; longer repeats are a still ball.
 MAX_HOLD_FRAMES = 4
+MAX_HOLD_S = 0.2
 
 
 def _table_frame(shot: ShotTrack, modality: Modality) -> TableFrame:
@@ -56,6 +57,7 @@ def _check(shot: ShotTrack, modality: Modality, fps: float) -> None:
 
 
 def _on_table(b: BallTrack, radius_mm: float) -> np.ndarray:
+    """Samples of the ball on the cloth: not marked potted, not sinking, finite."""
     ok = ~b.potted & (b.z_mm > -0.5 * radius_mm)
     return ok & np.all(np.isfinite(b.xy_mm), axis=1) & np.all(np.isfinite(b.xy_px), axis=1)
 
@@ -69,7 +71,7 @@ def _uncertain(shot: ShotTrack) -> Dict[str, set]:
     return {str(k): {int(f) for f in v} for k, v in frames.items() if isinstance(v, (list, tuple))}
 
 
-def _fresh(b: BallTrack, on: np.ndarray, uncertain: set) -> np.ndarray:
+def _fresh(b: BallTrack, on: np.ndarray, uncertain: set, max_hold: int) -> np.ndarray:
     """On-table samples that are new measurements: not marked uncertain by the tracker (it
     interpolates those), and not a position repeated exactly from the frame before (the tracker
     holding a ball it did not measure: a moving ball held for a few frames would otherwise look
@@ -86,7 +88,7 @@ def _fresh(b: BallTrack, on: np.ndarray, uncertain: set) -> np.ndarray:
         j = k
         while j < len(same) and same[j]:
             j += 1
-        if j - k > MAX_HOLD_FRAMES:
+        if j - k > max_hold:
             held[k:j] = False
         k = j
     doubt = np.isin(b.frames, np.fromiter(uncertain, dtype=np.int64, count=len(uncertain)))
@@ -125,7 +127,8 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
     radius = {b.id: modality.ball(b.id).radius_mm for b in shot.balls}
     masks = {b.id: _on_table(b, radius[b.id]) for b in shot.balls}
     doubtful = _uncertain(shot)
-    fresh = {b.id: _fresh(b, masks[b.id], doubtful.get(b.id, set())) for b in shot.balls}
+    max_hold = max(MAX_HOLD_FRAMES, int(round(MAX_HOLD_S * fps)))
+    fresh = {b.id: _fresh(b, masks[b.id], doubtful.get(b.id, set()), max_hold) for b in shot.balls}
     sigma_all = _pooled_sigma(shot, fresh)
     last_frame = max((int(b.frames[-1]) for b in shot.balls if len(b.frames)), default=0)
     motions: Dict[str, BallMotion] = {}
