@@ -8,6 +8,13 @@ figure compares a few hundred full-resolution pixels per ball with the settled s
 ``ball_moved`` is what tells a shot from an arm over the table: each settled ball's disc is
 compared with the bare baize around it (the median of a ring outside the ball). A ball that
 rolled away leaves a disc that looks like baize; an arm or a cue over the ball does not.
+
+Speed: the per-frame figures are three small Numba kernels (both frame differences in one
+uint8 pass, the brightness median by a counting sort over a fixed sample, the settled discs)
+plus OpenCV labelling only inside the changed pixels' bounding box and only when enough
+pixels changed for a ball-sized region. They give the float32 NumPy meter's answers (see
+tests/appliance/test_motion_kernels.py); about 0.6 ms a 640x480 snooker frame on one core
+here, against 10.6 ms before (CPU time, best of 3, on a shared machine).
 """
 from collections import deque
 from dataclasses import dataclass
@@ -15,6 +22,7 @@ from typing import Deque, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
+from numba import njit
 
 from appliance.shotdetect import MotionSample
 from molt_core.geometry import BaizeGeometry
@@ -107,9 +115,11 @@ class MotionMeter:
         full_mask = geom.mask(self.frame_size)
         small = cv2.resize(full_mask, self._small_size, interpolation=cv2.INTER_AREA)
         self._mask = small >= 128
+        self._mask_u8 = self._mask.astype(np.uint8) * np.uint8(255)
         self._mask_count = int(self._mask.sum())
         ys, xs = np.nonzero(self._mask)
-        self._level_idx = (ys[::7], xs[::7])  # a sample of baize pixels for the brightness level
+        # a fixed sample of baize pixels (every 7th) for the brightness level
+        self._level_idx = (np.ascontiguousarray(ys[::7], np.int64), np.ascontiguousarray(xs[::7], np.int64))
         if self._mask_count == 0:
             raise ValueError(f"baize corners {geom.corners().round(1).tolist()} cover no pixel of a {w}x{h} frame")
         band = max(1, int(self.p.border_band_px))
@@ -121,6 +131,8 @@ class MotionMeter:
         self._ref = None  # set by set_reference
         self._baize_model: Optional[Tuple[np.ndarray, float]] = None
         self._cue_zone: Optional[np.ndarray] = None
+        self._cue_zone_u8 = np.zeros_like(self._mask_u8)
+        self._cue_zone_n = 0
 
     # -- reference (the settled table state) ---------------------------------------------------
 
@@ -166,6 +178,8 @@ class MotionMeter:
             base.append(np.broadcast_to(baize, (int(differs.sum()), 3)))
             ballish.append(np.full(int(differs.sum()), len(discs) - 1, np.int32))
         self._cue_zone = (cue_zone > 0) & self._mask
+        self._cue_zone_u8 = self._cue_zone.astype(np.uint8) * np.uint8(255)
+        self._cue_zone_n = int(self._cue_zone.sum())
         small_ref = cv2.resize(img, self._small_size, interpolation=cv2.INTER_AREA)
         k = 2 * int(max(3, round(self._ball_r_small * 2.5))) + 1
         self._baize_model = (cv2.medianBlur(small_ref, min(k, 255 if k % 2 else k - 1)).astype(np.float32),
@@ -176,7 +190,8 @@ class MotionMeter:
             self._ref = None
             self._ref_n = 0
             return 0
-        self._ref = (np.concatenate(discs), np.concatenate(base).astype(np.float32), np.concatenate(ballish))
+        self._ref = (np.ascontiguousarray(np.concatenate(discs), np.int64),
+                     np.ascontiguousarray(np.concatenate(base), np.float32), np.concatenate(ballish).astype(np.int64))
         self._ref_n = len(discs)
         self._ref_counts = np.bincount(self._ref[2], minlength=self._ref_n).astype(np.float64)
         self._ref_mean = self._level(small_ref)
@@ -206,17 +221,22 @@ class MotionMeter:
         return frame_bgr
 
     def _level(self, small: np.ndarray) -> float:
-        """The baize's brightness: the median over a sample of baize pixels (an arm or a body
-        over part of the table barely moves it; switched lights do)."""
-        px = small[self._level_idx]
-        if len(px) == 0:
+        """The baize's brightness: the median over a fixed sample of baize pixels of the mean
+        over B, G, R (an arm or a body over part of the table barely moves it; switched lights
+        do). small: the (h, w, 3) uint8 working image; returns 8-bit levels (+1e-3, never 0)."""
+        if len(self._level_idx[0]) == 0:
             return float(small.mean()) + 1e-3
-        return float(np.median(px.mean(axis=1))) + 1e-3
+        return _level_kernel(small, self._level_idx[0], self._level_idx[1]) / 3.0 + 1e-3
 
     def measure(self, frame_bgr: np.ndarray) -> MotionSample:
-        """The motion sample of this frame (and remember the frame for the next ones)."""
+        """The motion sample of this frame (and remember the frame for the next ones).
+
+        frame_bgr: (h, w, 3) uint8 BGR of this meter's frame size. Under a millisecond a
+        640x480 frame on one core here: both differences are one pass of ``_diff_kernel`` over
+        the uint8 working image, and connected regions are labelled only when enough pixels
+        changed for a ball-sized one, and only inside the changed pixels' bounding box."""
         img = self._check(frame_bgr)
-        small = cv2.resize(img, self._small_size, interpolation=cv2.INTER_AREA).astype(np.float32)
+        small = cv2.resize(img, self._small_size, interpolation=cv2.INTER_AREA)
         mean = self._level(small)
         brightness_change = 0.0 if self._prev_mean is None else abs(mean / self._prev_mean - 1.0)
         self._prev_mean = mean
@@ -225,73 +245,202 @@ class MotionMeter:
         ball_blob = 0.0
         if self._history:  # against the frame lag_frames back (fewer while the history fills)
             old, old_mean = self._history[0]
-            diff = np.abs(small - old * (mean / old_mean)).max(axis=2) > self.p.pixel_threshold
-            changed = diff & self._mask
-            motion = float(changed.sum()) / self._mask_count
-            if motion > 0:
-                # Against the previous frame: a ball put down by hand changes one frame only,
-                # a rolling ball every frame.
-                prev, prev_mean = self._history[-1]
-                step = (np.abs(small - prev * (mean / prev_mean)).max(axis=2) > self.p.pixel_threshold) & self._mask
-                ball_blob = self._ball_blob(step, small, mean)
-            if self._cue_zone is not None:
-                zone_n = int(self._cue_zone.sum())
-                if zone_n:
-                    cue_motion = float((diff & self._cue_zone).sum()) / zone_n
+            prev, prev_mean = self._history[-1]
+            # Against the previous frame too (``step``): a ball put down by hand changes one
+            # frame only, a rolling ball every frame.
+            step = np.empty(self._mask_u8.shape, np.uint8)
+            gains = np.array([mean / old_mean, mean / prev_mean], np.float32)
+            counts = _diff_kernel(small, old, prev, gains, np.float32(self.p.pixel_threshold), self._mask_u8,
+                                  self._cue_zone_u8, step)
+            motion = float(counts[0]) / self._mask_count
+            if counts[0]:
+                ball_blob = self._ball_blob(step, small, mean, int(counts[2]))
+            if self._cue_zone_n:
+                cue_motion = float(counts[1]) / self._cue_zone_n
         self._history.append((small, mean))
         ball_moved: Optional[float] = None
         share = 0.0
         n = 0
         if self._ref is not None:
             idx, baize, owner = self._ref
-            pix = img.reshape(-1, 3)[idx].astype(np.float32) * (self._ref_mean / mean)
-            like_baize = np.abs(pix - baize).max(axis=1) <= self.p.baize_tolerance
-            gone = np.bincount(owner, weights=like_baize.astype(np.float64), minlength=self._ref_n) / self._ref_counts
+            like = _like_baize_kernel(img.reshape(-1, 3), idx, baize, owner, np.float32(self._ref_mean / mean),
+                                      np.float32(self.p.baize_tolerance), self._ref_n)
+            gone = like / self._ref_counts
             ball_moved = float(gone.max())
             n = self._ref_n
             share = float((gone > self.p.moved_threshold).mean())
         return MotionSample(motion=motion, ball_moved=ball_moved, balls_moved_share=share, cue_motion=cue_motion,
                             brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob)
 
-    def _ball_blob(self, changed: np.ndarray, small: np.ndarray, mean: float) -> float:
+    def _ball_blob(self, step: np.ndarray, small: np.ndarray, mean: float, n_changed: int) -> float:
         """The largest changed region that looks like a moving ball, in ball areas (0: none).
 
-        Regions touching the baize edge are the player's arm or cue and never count.
+        step: (h, w) uint8 0/255 changed pixels inside the baize (``n_changed`` of them);
+        small: the (h, w, 3) uint8 working image; mean: its brightness level. Regions touching
+        the baize edge are the player's arm or cue and never count. Every region lies inside
+        the bounding box of the changed pixels, so labelling and the distance transform run on
+        that box grown by one zero pixel (the same labels and distances as on the whole image).
         """
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(changed.astype(np.uint8), connectivity=8)
-        if n <= 1:
-            return 0.0
-        touching = np.zeros(n, bool)
-        touching[np.unique(labels[self._band])] = True
-        dist = cv2.distanceTransform(changed.astype(np.uint8), cv2.DIST_L2, 3)
-        thick = np.zeros(n, np.float32)
-        np.maximum.at(thick, labels.ravel(), dist.ravel())
         r = max(self._ball_r_small, 0.5)
         area_ball = np.pi * r * r
-        best = 0.0
-        baize_like = None
+        if n_changed < self.p.blob_min_share * area_ball:
+            return 0.0  # no region can be large enough
+        bx, by, bw, bh = cv2.boundingRect(step)
+        h, w = step.shape
+        ox, oy = max(0, bx - 1), max(0, by - 1)
+        ex, ey = min(w, bx + bw + 1), min(h, by + bh + 1)
+        box = step[oy:ey, ox:ex]
+        # 16-bit labels: a 320x240 image has at most 19200 8-connected regions, and OpenCV's
+        # statistics pass is about 3x faster on them here than on 32-bit ones
+        n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(box, 8, cv2.CV_16U, cv2.CCL_DEFAULT)
+        if n <= 1:
+            return 0.0
+        area = stats[:, cv2.CC_STAT_AREA] / area_ball
+        extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) / (2.0 * r)
+        ok = (area >= self.p.blob_min_share) & (area <= self.p.blob_max_share) & (extent <= self.p.blob_max_extent)
+        ok[0] = False
+        if not ok.any():
+            return 0.0
+        band = self._band[oy:ey, ox:ex]
+        ok[labels[band]] = False  # touching the baize edge
+        if not ok.any():
+            return 0.0
+        # thick enough (largest inscribed circle): the tip of a cue sliding to and fro is thin
+        dist = cv2.distanceTransform(box, cv2.DIST_L2, 3)
+        thick = np.zeros(n, bool)
+        thick[labels[dist >= self.p.blob_min_thickness * r]] = True
+        ok &= thick
+        if not ok.any():
+            return 0.0
         pad = int(np.ceil(r)) + 1
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * pad + 1, 2 * pad + 1))
-        h, w = changed.shape
-        for k in range(1, n):
-            if touching[k]:
-                continue
-            area = stats[k, cv2.CC_STAT_AREA] / area_ball
-            extent = max(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]) / (2.0 * r)
-            if not (self.p.blob_min_share <= area <= self.p.blob_max_share and extent <= self.p.blob_max_extent
-                    and thick[k] >= self.p.blob_min_thickness * r):
-                continue
+        cand = np.nonzero(ok)[0]
+        for k in cand[np.argsort(-area[cand], kind="stable")]:  # the largest passing one is the answer
+            x, y = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
+            cw, ch = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
             if self._baize_model is not None:
-                if baize_like is None:
-                    model, model_mean = self._baize_model
-                    baize_like = np.abs(small * (model_mean / mean) - model).max(axis=2) <= self.p.baize_tolerance
-                x, y = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
-                x0, y0 = max(0, x - pad), max(0, y - pad)
-                x1 = min(w, x + stats[k, cv2.CC_STAT_WIDTH] + pad)
-                y1 = min(h, y + stats[k, cv2.CC_STAT_HEIGHT] + pad)
-                comp = (labels[y0:y1, x0:x1] == k).astype(np.uint8)
-                ring = (cv2.dilate(comp, kernel) > 0) & ~changed[y0:y1, x0:x1] & self._mask[y0:y1, x0:x1]
-                if ring.sum() == 0 or baize_like[y0:y1, x0:x1][ring].mean() < self.p.blob_ring_baize:
+                gx, gy = ox + x, oy + y  # in working-image pixels
+                x0, y0 = max(0, gx - pad), max(0, gy - pad)
+                x1, y1 = min(w, gx + cw + pad), min(h, gy + ch + pad)
+                # the ring window reaches past the labelled box: no region is out there
+                comp = self._crop_pad(labels, k, ox, oy, x0, y0, x1, y1)
+                ring = (cv2.dilate(comp, kernel) > 0) & (step[y0:y1, x0:x1] == 0) & self._mask[y0:y1, x0:x1]
+                n_ring = int(ring.sum())
+                if n_ring == 0:
                     continue
-            best = max(best, float(area))
-        return best
+                model, model_mean = self._baize_model
+                sm = small[y0:y1, x0:x1].astype(np.float32) * np.float32(model_mean / mean)
+                baize_like = np.abs(sm - model[y0:y1, x0:x1]).max(axis=2) <= self.p.baize_tolerance
+                if float(baize_like[ring].sum()) / n_ring < self.p.blob_ring_baize:
+                    continue
+            return float(area[k])
+        return 0.0
+
+    @staticmethod
+    def _crop_pad(labels: np.ndarray, k: int, ox: int, oy: int, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+        """(y1 - y0, x1 - x0) uint8: 1 where region ``k`` of ``labels`` (a box at ox, oy of the
+        working image) lies in the window x0..x1, y0..y1 of the working image, 0 elsewhere."""
+        out = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        lh, lw = labels.shape
+        ax0, ay0 = max(x0, ox), max(y0, oy)
+        ax1, ay1 = min(x1, ox + lw), min(y1, oy + lh)
+        if ax0 < ax1 and ay0 < ay1:
+            out[ay0 - y0:ay1 - y0, ax0 - x0:ax1 - x0] = labels[ay0 - oy:ay1 - oy, ax0 - ox:ax1 - ox] == k
+        return out
+
+
+# -- kernels (NumPy references in tests/appliance/test_motion_kernels.py) ----------------------------
+
+@njit(cache=True, nogil=True)
+def _level_kernel(small, ys, xs):  # pragma: no cover - compiled
+    """The median over the sample pixels (ys[i], xs[i]) of B + G + R (float64, as np.median:
+    the mean of the two middle values for an even count). small: (h, w, 3) uint8; ys, xs:
+    int64 (n,), n >= 1. A counting sort over the 766 possible sums."""
+    hist = np.zeros(766, np.int64)
+    n = ys.shape[0]
+    for i in range(n):
+        y = ys[i]
+        x = xs[i]
+        hist[np.int64(small[y, x, 0]) + np.int64(small[y, x, 1]) + np.int64(small[y, x, 2])] += 1
+    lo_rank = (n - 1) // 2
+    hi_rank = n // 2
+    seen = 0
+    lo = -1
+    for v in range(766):
+        seen += hist[v]
+        if lo < 0 and seen > lo_rank:
+            lo = v
+        if seen > hi_rank:
+            return 0.5 * (lo + v)
+    return 0.0
+
+
+@njit(cache=True, nogil=True)
+def _diff_kernel(small, old, prev, gains, threshold, mask, cue_zone, step):  # pragma: no cover - compiled
+    """Both brightness-compensated differences of the working image in one pass.
+
+    small, old, prev: C-contiguous (h, w, 3) uint8 (this frame, lag_frames back, the previous
+    one); gains: float32 (2,) brightness ratios this / old and this / prev; threshold: float32
+    levels; mask, cue_zone: C-contiguous (h, w) uint8 (nonzero inside). A pixel changed when
+    some channel has |this - gain * earlier| > threshold, in float32 as the NumPy reference
+    computes it. Fills step (h, w) uint8 (255 where the pixel inside the mask changed against
+    prev, else 0) and returns int64 (3,): changed pixels against old inside the mask, changed
+    pixels against old inside cue_zone, changed pixels in step. Branch-free over the flat
+    arrays (about 3x faster here than a per-channel loop with early exits).
+    """
+    h, w = mask.shape
+    n = h * w
+    s = small.reshape(n * 3)
+    o = old.reshape(n * 3)
+    p = prev.reshape(n * 3)
+    m = mask.reshape(n)
+    cz = cue_zone.reshape(n)
+    st = step.reshape(n)
+    g0 = gains[0]
+    g1 = gains[1]
+    t = threshold
+    c0 = 0
+    c1 = 0
+    c2 = 0
+    for i in range(n):
+        j = 3 * i
+        v0 = np.float32(s[j])
+        v1 = np.float32(s[j + 1])
+        v2 = np.float32(s[j + 2])
+        lag = ((abs(v0 - np.float32(o[j]) * g0) > t) | (abs(v1 - np.float32(o[j + 1]) * g0) > t)
+               | (abs(v2 - np.float32(o[j + 2]) * g0) > t))
+        stp = ((abs(v0 - np.float32(p[j]) * g1) > t) | (abs(v1 - np.float32(p[j + 1]) * g1) > t)
+               | (abs(v2 - np.float32(p[j + 2]) * g1) > t))
+        inside = m[i] != 0
+        moved = stp & inside
+        c0 += lag & inside
+        c1 += lag & (cz[i] != 0)
+        c2 += moved
+        st[i] = 255 if moved else 0
+    out = np.empty(3, np.int64)
+    out[0] = c0
+    out[1] = c1
+    out[2] = c2
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _like_baize_kernel(pixels, idx, baize, owner, gain, tolerance, n_balls):  # pragma: no cover - compiled
+    """Per settled ball, how many of its disc pixels now look like the bare baize around it.
+
+    pixels: (h * w, 3) uint8 view of the frame; idx: int64 (n,) flat pixel indices of the
+    discs; baize: float32 (n, 3) the baize colour each is compared with; owner: int64 (n,)
+    ball index of each in [0, n_balls); gain: float32 brightness ratio settled / now;
+    tolerance: float32 levels. A pixel looks like baize when every channel of gain * pixel is
+    within tolerance of the baize (float32, as the NumPy reference). Returns float64 (n_balls,).
+    """
+    out = np.zeros(n_balls, np.float64)
+    for i in range(idx.shape[0]):
+        q = idx[i]
+        like = True
+        for c in range(3):
+            if abs(np.float32(pixels[q, c]) * gain - baize[i, c]) > tolerance:
+                like = False
+        if like:
+            out[owner[i]] += 1.0
+    return out
