@@ -5,6 +5,10 @@ right ball, of the right colour, within 4 px. The rig's config is tests/data/rea
 "The right ball": for each colour the ball chosen is the tracked ball of that colour nearest to
 the first keyframe of that colour, and every later keyframe of that colour must be matched by
 the same ball.
+
+Keyframe frame numbers are corrected per clip by tests/data/realclip-frame-offsets.json (one
+clip's keyframes were measured on a longer cut of its recording); the correction is checked from
+the footage alone, without the tracker, by ``test_keyframe_times_match_the_footage``.
 """
 import dataclasses
 import json
@@ -21,7 +25,19 @@ from appliance.config import build_modality, load_config  # noqa: E402
 from appliance.errors import MoltError  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parents[1] / "data" / "realrig-snooker.toml"
+OFFSETS = Path(__file__).resolve().parents[1] / "data" / "realclip-frame-offsets.json"
 TOLERANCE_PX = 4.0
+
+
+def frame_offsets() -> dict:
+    """Clip name -> frames to add to its keyframes' frame numbers (0 for clips not listed)."""
+    return {n: int(v["offset"]) for n, v in json.loads(OFFSETS.read_text())["offsets"].items()}
+
+
+def corrected_keyframes(name: str, clip: dict) -> list:
+    """The clip's keyframes with frame numbers in this clip's own decoded frames."""
+    off = frame_offsets().get(name, 0)
+    return [dict(k, frame=k["frame"] + off) for k in clip["keyframes"]]
 
 
 def _position(ball, frame):
@@ -36,15 +52,16 @@ def keyframe_rows(clip_dir: Path, name: str, clip: dict):
     cfg = load_config(str(CONFIG))
     modality = build_modality(cfg.game)
     options = dataclasses.replace(pipeline_options(cfg), insights=False)
-    last = max(k["frame"] for k in clip["keyframes"])
+    keyframes = corrected_keyframes(name, clip)
+    last = max(k["frame"] for k in keyframes)
     rows = []
     try:
         shot, _ = track_source(str(clip_dir / clip["video"]), cfg, modality, options, progress=False, max_frames=last + 1)
     except MoltError as exc:
         return [dict(clip=name, ball=k["ball"], event=k["event"], frame=k["frame"], truth=tuple(k["pixel"]),
-                     pred=None, pred_px=None, error_px=None, ok=False, note=str(exc)) for k in clip["keyframes"]]
+                     pred=None, pred_px=None, error_px=None, ok=False, note=str(exc)) for k in keyframes]
     chosen = {}
-    for k in clip["keyframes"]:
+    for k in keyframes:
         colour = k["ball"].lower()
         truth = np.asarray(k["pixel"], dtype=np.float64)
         if colour not in chosen:
@@ -86,19 +103,28 @@ KEYFRAMES_PER_CLIP = {"video_1_0233_0240": 6, "video_12_0205_0208": 6, "simulati
                       "simulation_vs_reality_1_0049_0053": 5, "gleitreibungskoeffizient_0000_0005": 2,
                       "null_grad_stoss_1_0003_0009": 6}
 
-# Keyframes missed today, each checked by eye on the frame (crops with both positions drawn).
-# A miss that starts passing fails the run (strict xfail): take it off this list.
-GT_FRAME_OFFSET = "ground truth: the clip's keyframes are ~17 frames late (the last is frame 89 of 82 frames)"
-GT_OFF_BALL = "ground truth: the keyframe lies 6-10 px off the ball's centre on the frame; the track fits the ball"
+# Keyframes missed today, each checked by eye on the frame (8x crops with both positions and the
+# 31 px ball outline drawn) and, for the still ones, against a silhouette fit
+# (molt_core.detect_refine.refine_centres) on that frame. A miss that starts passing fails the run
+# (strict xfail): take it off this list.
+GT_OFF_BALL = ("ground truth: the keyframe lies off the ball on the frame (white at rest: video_1 @93 6.9 px "
+               "above the 31 px white disc, gleitreibung @104 9.6 px above it, over the ball's shadow); the "
+               "track fits the disc")
+FOOTAGE_REPEAT = ("footage: this copy holds every second source frame twice; frame 25 (keyframe 41 - 16) repeats "
+                  "frame 24, and the keyframe lies midway between the white of frames 24 and 26, 4.4 px from "
+                  "the white shown (the track is on it)")
 TRACKER_FAST = "tracker: the white at ~37 px/frame (30 fps) is followed ~24 px behind through the collision and the pot"
-TRACKER_REST = "tracker: the red comes to rest ~6 px from where the ball is on the frame (the keyframe fits the ball)"
-TRACKER_POCKET = "tracker: the red going into the pocket is followed 4.4 px from the keyframe"
+TRACKER_REST = ("tracker: the red still creeps ~0.5 px/frame into frame 70 (silhouette fit on the frame "
+                "(629.8, 604.5), 2.2 px from the keyframe); the track is held at y 599.5, where the ball was "
+                "about frame 63")
+TRACKER_POCKET = ("tracker: the red going into the pocket is followed ~5 px behind (below) the ball; the keyframe "
+                  "fits the ball on the frame")
 TRACKER_LOST_WHITE = ("tracker: the white is followed far off after the collision (over 200 px at rest since "
                       "901aa11; b180ef4 fixed the same loss on null_grad_stoss, not here)")
 KNOWN_MISSES = {
     ("video_1_0233_0240", 3): TRACKER_POCKET,
     ("video_1_0233_0240", 5): GT_OFF_BALL,
-    **{("video_12_0205_0208", i): GT_FRAME_OFFSET for i in range(6)},
+    ("video_12_0205_0208", 1): FOOTAGE_REPEAT,
     ("simulation_vs_reality_1_0008_0011", 1): TRACKER_FAST,
     ("simulation_vs_reality_1_0008_0011", 2): TRACKER_FAST,
     ("simulation_vs_reality_1_0008_0011", 5): TRACKER_FAST,
@@ -143,3 +169,45 @@ def test_every_clip_with_keyframes_is_covered(realdata):
     _, clips = _clips(realdata)
     assert sorted(clips) == sorted(CLIP_NAMES)
     assert {n: len(c["keyframes"]) for n, c in clips.items()} == KEYFRAMES_PER_CLIP
+
+
+def _grey_patches(path: Path, x: int, y: int, half: int = 12) -> np.ndarray:
+    """(N, 2 half + 1, 2 half + 1) float32 grey patches centred on pixel (x, y), every frame."""
+    import cv2
+    cap = cv2.VideoCapture(str(path))
+    out = []
+    try:
+        while True:
+            ok, im = cap.read()
+            if not ok:
+                break
+            out.append(cv2.cvtColor(im[y - half:y + half + 1, x - half:x + half + 1], cv2.COLOR_BGR2GRAY))
+    finally:
+        cap.release()
+    return np.asarray(out, np.float32)
+
+
+@pytest.mark.realdata
+def test_keyframe_times_match_the_footage(realdata):
+    """The keyframes' frame numbers, as corrected, agree with the footage, read without the
+    tracker: the red ball at rest is hit at its "at collision" keyframe, so its patch (25 x 25
+    px at the keyframe pixel) first changes (mean absolute difference from frame 0 over 8 grey
+    levels; a still red stays under 4) one frame later, give or take one."""
+    folder, clips = _clips(realdata)
+    offsets = frame_offsets()
+    assert set(offsets) <= set(clips), "offsets name clips that have no keyframes"
+    checked = []
+    for name, clip in clips.items():
+        hits = [k for k in corrected_keyframes(name, clip) if k["ball"] == "RED" and k["event"] == "at collision"]
+        if not hits:
+            continue
+        k = hits[0]
+        patches = _grey_patches(folder / clip["video"], *k["pixel"])
+        change = np.abs(patches - patches[0]).mean(axis=(1, 2))
+        moved = np.flatnonzero(change > 8.0)
+        assert len(moved), f"{name}: the red at {k['pixel']} never moves"
+        first = int(moved[0])
+        checked.append(name)
+        assert abs(first - (k["frame"] + 1)) <= 1, (
+            f"{name}: the red's patch first changes at frame {first}, the corrected keyframe says {k['frame']}")
+    assert len(checked) >= 5 and set(offsets) <= set(checked)
