@@ -24,7 +24,7 @@ import numpy as np
 
 from molt_core.baize_lines import (_families, _intersections, _line_support, _offsets, _oriented, _refit_lines,
                                   _strong_lines, _symmetric_pairs, edge_map, side_support)
-from molt_core.baize_refine import expand_over_shadow, refine_corners
+from molt_core.baize_refine import colour_gradients, expand_over_shadow, refine_corners
 from molt_core.geometry import BaizeGeometry, order_corners
 
 __all__ = ["BaizeNotFound", "BaizeParams", "find_baize", "find_baize_candidates", "side_support"]
@@ -65,7 +65,7 @@ class BaizeParams:
     min_side_support: float = 0.35
     max_side_angle_deg: float = 3.5
     max_corner_deviation_deg: float = 1.5
-    shadow_band_frac: float = 0.0
+    shadow_band_frac: float = 0.03
 
     def __post_init__(self) -> None:
         checks = (("work_width_px", self.work_width_px, 160, 4096), ("canny_low", self.canny_low, 1.0, 500.0),
@@ -350,8 +350,16 @@ def find_baize(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_
         raise BaizeNotFound(
             f"no baize found in the {w0}x{h0} frame: {len(cands)} quadrilaterals have the baize's shape but the best "
             f"has only {top:.0%} of its sides on edges (need {params.min_support:.0%})")
-    corners = expand_over_shadow(frame_bgr, chosen.corners / scale, params.shadow_band_frac)
-    refined, residual_px = refine_corners(frame_bgr, corners, window_px=max(3.0, 1.5 / scale + 1.5))
+    window = max(3.0, 1.5 / scale + 1.5)
+    gradients = colour_gradients(frame_bgr)
+    refined, residual_px = refine_corners(frame_bgr, chosen.corners / scale, window_px=window, gradients=gradients)
+    # The shadow band's inner edge is the nose's near-twin; the band is cloth: go on to the nose.
+    # Done on the refined sides (the chosen lines may be a pixel or two off their edges).
+    refined = order_corners(refined)
+    expanded = expand_over_shadow(frame_bgr, refined, params.shadow_band_frac, (length, width),
+                                  expected_px_per_mm)
+    if np.abs(expanded - refined).max() > 0.5:
+        refined, residual_px = refine_corners(frame_bgr, expanded, window_px=window, gradients=gradients)
     aspect_term = float(np.exp(-(chosen.aspect_error / params.aspect_tolerance) ** 2))
     fit_term = float(np.exp(-max(0.0, residual_px - 0.5)))
     confidence = float(np.clip(chosen.support * (0.5 + 0.5 * aspect_term) * fit_term, 0.0, 1.0))

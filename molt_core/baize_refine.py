@@ -160,15 +160,29 @@ def _shift_side(corners: np.ndarray, i: int, by: np.ndarray) -> np.ndarray:
     return c
 
 
-def expand_over_shadow(frame_bgr: np.ndarray, corners_px: np.ndarray, max_band_frac: float) -> np.ndarray:
+def expand_over_shadow(frame_bgr: np.ndarray, corners_px: np.ndarray, max_band_frac: float,
+                       size_mm: Optional[Tuple[float, float]] = None,
+                       expected_px_per_mm: Optional[float] = None) -> np.ndarray:
     """Move each side outwards across a shadow band onto the cushion nose.
 
     Under ceiling lights the cushion's overhang throws a narrow dark band onto the baize just
     inside the nose; its inner edge is a straight line parallel to the nose, a line that fits
-    the baize's shape almost as well as the nose does. A side is moved out to the next edge
-    when that edge lies within ``max_band_frac`` of the short side and the band between is
-    clearly darker (by 12 %) than the baize inside. corners_px: (4, 2) around the quad.
-    Returns (4, 2) float64 corners.
+    the baize's shape almost as well as the nose does. The band is cloth, so the playing area
+    goes on to its outer edge, where the lit cushion begins. A side is moved out to the next
+    edge when that edge lies within ``max_band_frac`` of the short side, the band between is
+    clearly darker (by 12 %) than the baize inside, and the edge climbs out of the band (the
+    cushion beyond is brighter than the band in the colour channel that makes the edge: in
+    shadow a blue-green cloth loses most of its red). A side already on the nose is not
+    moved: beyond it lies the cushion, not darker than the cloth, and past the cushion the rail
+    edge falls (darker beyond), not climbs. corners_px: (4, 2) around the quad, ideally already
+    refined onto their edges, ordered as ``order_corners`` does (sides 0 and 2 the long ones).
+
+    The same picture (cloth, a dark strip, a lit cushion top) is also what a cushion's shadowed
+    face looks like between the cloth and the cushion top when the camera sees it (the
+    simulator draws it so). When ``expected_px_per_mm`` (and ``size_mm``, length >= width) is
+    given, the scale decides, as it does between twin rectangles in ``find_baize``: a side is
+    moved only when that brings its axis' px/mm closer to the expected one. Returns (4, 2)
+    float64 corners.
     """
     c = np.asarray(corners_px, dtype=np.float64).reshape(4, 2).copy()
     if max_band_frac <= 0.0:
@@ -177,38 +191,65 @@ def expand_over_shadow(frame_bgr: np.ndarray, corners_px: np.ndarray, max_band_f
     reach = max_band_frac * min(sides[0] + sides[2], sides[1] + sides[3]) / 2.0
     if reach < 3.0:
         return c
-    grey = cv2.GaussianBlur(frame_bgr.astype(np.float32).mean(axis=2), (0, 0), 1.0)
     centre = c.mean(axis=0)
-    out = c.copy()
     step = 0.5
     offsets = np.arange(-3.0 * reach, reach + 3.0 + step / 2, step)
+    t = np.linspace(0.15, 0.85, 64)
+    # One remap per side over a blurred float copy of only the pixels the profiles touch.
+    x0 = int(max(0, np.floor(c[:, 0].min() - reach - 8)))
+    y0 = int(max(0, np.floor(c[:, 1].min() - reach - 8)))
+    x1 = int(min(frame_bgr.shape[1], np.ceil(c[:, 0].max() + reach + 8) + 1))
+    y1 = int(min(frame_bgr.shape[0], np.ceil(c[:, 1].max() + reach + 8) + 1))
+    out = c.copy()
+    inner = offsets <= -3.0
+    beyond = (offsets >= 3.0) & (offsets <= reach)
+    near = np.abs(offsets) <= 2.0
     for i in range(4):
         p0, p1 = c[i], c[(i + 1) % 4]
         u = (p1 - p0) / np.linalg.norm(p1 - p0)
         n = np.array([-u[1], u[0]])
         if n @ (p0 - centre) < 0:
             n = -n  # outwards
-        t = np.linspace(0.15, 0.85, 64)
         pts = p0[None, :] + t[:, None] * (p1 - p0)[None, :]
-        xs = (pts[:, 0][:, None] + offsets[None, :] * n[0]).astype(np.float32)
-        ys = (pts[:, 1][:, None] + offsets[None, :] * n[1]).astype(np.float32)
-        prof = np.median(cv2.remap(grey, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), axis=0)
-        grad = np.abs(np.gradient(prof, step))
-        at_side = grad[np.abs(offsets) <= 2.0].max()
-        beyond = (offsets >= 3.0) & (offsets <= reach)
-        if not np.any(beyond):
-            continue
+        # Sample only the middle of the side (pockets and jaws sit at its ends).
+        xs = (pts[:, 0][:, None] + offsets[None, :] * n[0] - x0).astype(np.float32)
+        ys = (pts[:, 1][:, None] + offsets[None, :] * n[1] - y0).astype(np.float32)
+        if i == 0:
+            blurred = cv2.GaussianBlur(frame_bgr[y0:y1, x0:x1].astype(np.float32), (0, 0), 1.0)
+        prof = np.median(cv2.remap(blurred, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), axis=0)  # (S, 3)
+        grey = prof.mean(axis=1)
+        grad_c = np.gradient(prof, step, axis=0)  # (S, 3) signed, outwards
+        grad = np.abs(grad_c).max(axis=1)
+        at_side = grad[near].max()
         k = int(np.argmax(np.where(beyond, grad, -1.0)))
         # A real edge: a local maximum inside the reach, not the slope towards one beyond it.
-        if grad[k] < 0.5 * at_side or not (beyond[k - 1] and beyond[k + 1]) or grad[k] < max(grad[k - 1], grad[k + 1]):
+        # The nose is rounded: its edge is a soft ramp, weaker per pixel than the band's sharp inner edge.
+        if grad[k] < 0.25 * at_side or not (beyond[k - 1] and beyond[k + 1]) or grad[k] < max(grad[k - 1], grad[k + 1]):
             continue
-        lo, hi = max(0, k - 4), min(len(prof) - 1, k + 4)  # +-2 px
-        j0 = int(np.argmin(np.abs(offsets + 2.0)))
-        j1 = int(np.argmin(np.abs(offsets - 2.0)))
-        if abs(prof[hi] - prof[lo]) < max(8.0, 0.4 * abs(prof[j1] - prof[j0])):
+        ch = int(np.argmax(np.abs(grad_c[k])))
+        lo, hi = max(0, k - 6), min(len(prof) - 1, k + 6)  # +-3 px
+        j0, j1 = int(np.argmin(np.abs(offsets + 2.0))), int(np.argmin(np.abs(offsets - 2.0)))
+        rise = prof[hi, ch] - prof[lo, ch]
+        if rise < max(8.0, 0.4 * float(np.abs(prof[j1] - prof[j0]).max())):
+            continue  # too weak, or falling into something darker (the rail): not the nose
+        band_sel = (offsets >= 1.0) & (offsets <= offsets[k] - 1.0)
+        if not np.any(band_sel):
             continue
-        inside = float(np.mean(prof[(offsets >= -3.0 * reach) & (offsets <= -3.0)]))
-        band = float(np.mean(prof[(offsets >= 1.0) & (offsets <= offsets[k] - 1.0)]))
-        if band <= 0.88 * inside:
-            out = _shift_side(out, i, offsets[k] * n)
+        if float(np.mean(grey[band_sel])) > 0.88 * float(np.mean(grey[inner])):
+            continue
+        moved = _shift_side(out, i, offsets[k] * n)
+        if expected_px_per_mm is None or size_mm is None or \
+                _axis_scale_error(moved, i, size_mm, expected_px_per_mm) < _axis_scale_error(out, i, size_mm, expected_px_per_mm):
+            out = moved
     return out
+
+
+def _axis_scale_error(corners: np.ndarray, side: int, size_mm: Tuple[float, float], expected_px_per_mm: float) -> float:
+    """|log(px/mm / expected)| across the axis that moving ``side`` changes: the distance between
+    the long sides 0 and 2 (the width) or between the short sides 1 and 3 (the length)."""
+    lengths = np.linalg.norm(corners - np.roll(corners, -1, axis=0), axis=1)
+    if side in (0, 2):
+        ppm = (lengths[1] + lengths[3]) / 2.0 / float(size_mm[1])
+    else:
+        ppm = (lengths[0] + lengths[2]) / 2.0 / float(size_mm[0])
+    return abs(float(np.log(ppm / expected_px_per_mm)))

@@ -98,22 +98,89 @@ def test_simulator_renders_all_modalities():
         assert np.abs(geom.corners() - truth).max() < 1.0, name
 
 
+STILLS = "overhead-snooker-stills"
+STILL_FOLDERS = {"projector_off": (1, 5, 10, 15), "projector_on-with_halo": (1,) + tuple(range(11, 20)),
+                 "projector_on-with_halo_2": tuple(range(1, 33)), "projector_on-without_halo": tuple(range(1, 8)) + (23,)}
+# Stills where the segmentation is still wrong, each looked at on 4x crops with the found sides
+# drawn. A still that starts passing fails the run (strict xfail): take it off this list.
+REAL_MISSES = {
+    ("projector_on-with_halo", "15.png"): "the rectangle of the rails' outer edges is taken (every side 24-53 px out)",
+    ("projector_on-with_halo", "17.png"): "left side on the shadow band's inner edge, 10.5 px inside the nose (the "
+                                         "band's outer edge is not found as a line)",
+    ("projector_on-with_halo_2", "18.png"): "no quadrilateral of the baize's aspect among the Hough lines",
+    ("projector_on-without_halo", "7.png"): "left side on the shadow band's inner edge, 12 px inside the nose",
+}
+_STILL_CACHE = {}
+
+
+def _still_sides(realdata, folder, name):
+    """Per-axis px/mm (length, width) and the four sides' mid-points (px at 1280 wide) of the
+    baize found on one still, or the BaizeNotFound message."""
+    key = (folder, name)
+    if key not in _STILL_CACHE:
+        frame = cv2.imread(str(realdata / STILLS / folder / name))
+        k = frame.shape[1] / 1280.0  # projector_off is 1920 x 1080
+        try:
+            geom = find_baize(frame, (1881.0, 943.0), expected_px_per_mm=0.6017 * k)
+        except BaizeNotFound as exc:
+            _STILL_CACHE[key] = str(exc)
+        else:
+            c = geom.corners() / k
+            lengths = np.linalg.norm(c - np.roll(c, -1, axis=0), axis=1)
+            mids = (c + np.roll(c, -1, axis=0)) / 2.0
+            _STILL_CACHE[key] = ((lengths[0] + lengths[2]) / 2.0 / 1881.0, (lengths[1] + lengths[3]) / 2.0 / 943.0,
+                                 mids, geom.corners())
+    return _STILL_CACHE[key]
+
+
+def _stills(realdata, folder):
+    return sorted(p.name for p in (realdata / STILLS / folder).glob("*.png"))
+
+
 @pytest.mark.realdata
-def test_real_overhead_stills(realdata):
-    """Every still of the real rig: the found rectangle holds every ball and has the rig's
-    scale (0.597 px/mm from the ground-truth homography; the cushion backs would give +4 %,
-    the rail +8 %; the shadow line just inside the noses -2 %)."""
-    stills = realdata / "overhead-snooker-stills"
-    checked = 0
-    for folder in ("projector_on-without_halo", "projector_on-with_halo_2"):
-        cases = json.loads((stills / folder / "testcases.json").read_text())["cases"]
-        for case in cases[::4]:
-            frame = cv2.imread(str(stills / folder / case["image"].split("/")[-1]))
-            geom = find_baize(frame, (1881.0, 943.0), expected_px_per_mm=0.6017)
-            assert 0.58 <= geom.px_per_mm() <= 0.605, case["image"]
-            poly = geom.corners().astype(np.float32).reshape(-1, 1, 2)
-            for b in case["balls"]:
-                inside = cv2.pointPolygonTest(poly, (b["pixelX"], b["pixelY"]), True)
-                assert inside >= 0.7 * 15.6, (case["image"], b)
-            checked += 1
-    assert checked >= 10
+def test_real_still_folders_are_the_expected_ones(realdata):
+    assert {f: _stills(realdata, f) for f in STILL_FOLDERS} == {f: sorted(f"{i}.png" for i in ns)
+                                                                 for f, ns in STILL_FOLDERS.items()}
+
+
+def _real_still_params():
+    out = []
+    for folder, numbers in STILL_FOLDERS.items():
+        for name in [f"{i}.png" for i in numbers]:
+            reason = REAL_MISSES.get((folder, name))
+            marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+            out.append(pytest.param(folder, name, marks=marks, id=f"{folder}-{name}"))
+    return out
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("folder, name", _real_still_params())
+def test_real_still_baize_is_the_cushion_noses(realdata, folder, name):
+    """Every real still of the rig: the playing area ends at the cushion noses.
+
+    Inside each nose this rig's lights throw a dark band, 10-12 px wide, onto the cloth; its
+    inner edge is a straight line that fits the baize's shape nearly as well as the nose
+    (2 % too small across the table when both long sides take it, 0.9 % along it for one
+    short side). The noses give 0.596 px/mm along both axes (0.5958-0.5970 on every still
+    found right); the band's inner edge gives 0.585 (width) or 0.591 (length), the cushion
+    backs about +4 %. So: both axes' px/mm in [0.594, 0.5995], every side within 2 px of the
+    median side of its folder (one camera set-up per folder), and every ground-truth ball
+    inside the rectangle."""
+    got = _still_sides(realdata, folder, name)
+    assert not isinstance(got, str), got
+    ppm_len, ppm_wid, mids, corners = got
+    assert 0.594 <= ppm_len <= 0.5995 and 0.594 <= ppm_wid <= 0.5995, (ppm_len, ppm_wid)
+    others = [_still_sides(realdata, folder, n) for n in _stills(realdata, folder)]
+    ref = np.median(np.array([o[2] for o in others if not isinstance(o, str)]), axis=0)
+    # Distance of each side's line from the folder's median mid-point of that side.
+    d = np.roll(corners, -1, axis=0) - corners
+    normal = np.column_stack([-d[:, 1], d[:, 0]]) / np.linalg.norm(d, axis=1)[:, None]
+    off = np.abs(np.sum((ref - mids) * normal, axis=1))
+    assert off.max() <= 2.0, f"sides (top, right, bottom, left) off the folder's median by {np.round(off, 1)} px"
+    cases_file = realdata / STILLS / folder / "testcases.json"
+    if cases_file.is_file():
+        cases = {c["image"].split("/")[-1]: c for c in json.loads(cases_file.read_text())["cases"]}
+        poly = corners.astype(np.float32).reshape(-1, 1, 2)
+        for b in cases.get(name, {"balls": []})["balls"]:
+            if "pixelX" in b:
+                assert cv2.pointPolygonTest(poly, (b["pixelX"], b["pixelY"]), True) >= 0.7 * 15.6, b
