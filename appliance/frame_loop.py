@@ -24,6 +24,7 @@ from molt_core.table import CUE_BALL_ID, Modality
 log = logging.getLogger(__name__)
 
 CORNER_MOVE_PX = 8.0  # the baize found again further than this from the old one: the camera moved
+TABLE_HOLD_S = 3.0    # frames wait at most this long for a table detection in flight
 
 
 def wall_time(t_monotonic: float) -> float:
@@ -101,6 +102,14 @@ class FrameLoop:
         self.shots_started = 0
         self.table_failures = 0
         self.last_table: Optional[TableState] = None
+        # Frames that arrive while a table detection is in flight wait here, so that the shot
+        # detector sees them with the state taken on the still frame before them, however long
+        # the detection took (a busy box): its decisions never depend on the tracker's timing.
+        self.held: Deque[Any] = deque()
+        self.hold_limit = max(1, int(round(TABLE_HOLD_S * self.fps)))
+        self.holds_abandoned = 0
+        self._holding = False
+        self._request_still_since: Optional[int] = None
         tracker.configure(modality, self.fps, self.frame_size, cfg.baize.corners_px)
 
     # -- helpers -----------------------------------------------------------------------------
@@ -113,11 +122,15 @@ class FrameLoop:
         if self.bus is not None:
             self.bus.publish(kind, data or {})
 
-    def invalidate_table(self, refind: bool = False) -> None:
-        """The settled state is stale (shot, lights, bump, operator): detect the table again."""
+    def invalidate_table(self, refind: bool = False, keep_reference: bool = False) -> None:
+        """The settled state is stale (shot, lights, bump, operator): detect the table again.
+
+        keep_reference: the balls are where they were (lights switched), so the meter keeps
+        comparing with the old state until the fresh one arrives."""
         self.table_generation += 1
         self.table_known = False
-        self.meter.clear_reference()
+        if not keep_reference:
+            self.meter.clear_reference()
         if refind:
             self.refind_requested = True
 
@@ -129,9 +142,28 @@ class FrameLoop:
 
     def on_frame(self, frame: Any) -> None:
         """One frame (appliance.sources.Frame of this loop's size, index increasing)."""
-        idx = int(frame.index)
-        self.last_index = idx
+        self.last_index = int(frame.index)
         self.frames_seen += 1
+        if self._holding:
+            self.held.append(frame)
+            if len(self.held) > self.hold_limit:
+                # The detection takes too long: go on without it. Its result is taken only if
+                # the table has stayed still since its frame (see _on_table).
+                self.holds_abandoned += 1
+                log.warning("table detection still running after %d frames: frames no longer wait for it",
+                            len(self.held))
+                self.release_held()
+            return
+        self._process(frame)
+
+    def release_held(self) -> None:
+        """Process the frames that waited for a table detection (now, in order)."""
+        self._holding = False
+        while self.held:
+            self._process(self.held.popleft())
+
+    def _process(self, frame: Any) -> None:
+        idx = int(frame.index)
         sample = self.meter.measure(frame.image)
         events = self.detector.update(idx, sample)
         self.preroll.append(frame)
@@ -145,7 +177,7 @@ class FrameLoop:
                 routed = True
             elif ev.kind in ("lights", "bumped"):
                 log.info("%s at frame %d: the table state will be taken again", ev.kind, idx)
-                self.invalidate_table(refind=ev.kind == "bumped")
+                self.invalidate_table(refind=ev.kind == "bumped", keep_reference=ev.kind == "lights")
                 self._publish(ev.kind, {"frame": idx})
             elif ev.kind == "armed":
                 self._set_state("armed")
@@ -199,7 +231,9 @@ class FrameLoop:
 
     def end_now(self, reason: str) -> bool:
         """End the shot in progress without waiting for a still table (camera lost, stop, end of
-        stream); returns whether there was one."""
+        stream); returns whether there was one. Frames still waiting for a table detection are
+        processed first."""
+        self.release_held()
         if self.shot is None:
             self.detector.abort()
             return False
@@ -220,6 +254,8 @@ class FrameLoop:
         if frame.index < self.next_table_frame:
             return
         self.table_pending = self.table_generation
+        self._request_still_since = self.detector.still_since_frame
+        self._holding = True
         self.tracker.request_table(frame, refind_baize=self.refind_requested)
         self.refind_requested = False
 
@@ -228,12 +264,14 @@ class FrameLoop:
     def on_result(self, result: Any) -> None:
         if isinstance(result, TableState):
             self._on_table(result)
+            self.release_held()
         elif isinstance(result, TableFailed):
             self.table_pending = None
             self.table_failures += 1
             self.next_table_frame = self.last_index + max(1, int(round(self.cfg.shot.table_retry_s * self.fps)))
             if self.table_failures in (1, 5) or self.table_failures % 50 == 0:
                 log.info("table not detected at frame %d (%s); retrying", result.frame_index, result.reason)
+            self.release_held()
         elif isinstance(result, ShotSaved):
             lat = "" if result.latency_s is None else f", {result.latency_s * 1000:.0f} ms after the end"
             log.info("shot %s stored (frames %d-%d, %d balls, %d frames dropped%s)", result.shot_id,
@@ -265,8 +303,12 @@ class FrameLoop:
                                      motion_params(self.cfg, self.modality.camera.px_per_mm(self.frame_size[0])))
         if self.status is not None:
             self.status.update(baize_confidence=round(float(state.geometry.confidence), 3))
-        if generation != self.table_generation or self.shot is not None or self.detector.state not in (IDLE, ARMED):
-            return  # the table changed while it was being detected: take it again
+        late = self._holding is False and self._request_still_since != self.detector.still_since_frame
+        if (generation != self.table_generation or self.shot is not None or self.detector.state not in (IDLE, ARMED)
+                or late):
+            # The table changed while it was being detected (or, frames having gone on without
+            # the detection, something moved since its frame): take it again.
+            return
         cues = cue_ids(self.modality)
         balls = [SettledBall(x, y, r, bid in cues) for bid, _, x, y, r in state.balls]
         n = self.meter.set_reference(state.image, balls)

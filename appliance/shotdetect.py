@@ -15,7 +15,10 @@ States::
 What is not a shot:
 
 - lights switched: a whole-frame brightness step (``brightness_change``) starts a hold-off during
-  which nothing starts; afterwards the table state must be re-taken (event ``lights``);
+  which nothing starts (event ``lights``). The balls did not move, so the caller keeps its
+  settled state (the meter compensates the brightness) and takes a fresh one once the table is
+  still (``needs_table_state``); starts are possible again as soon as the hold-off ends, because
+  the player often walks in to strike before the table has been still for ``still_time_s``;
 - an arm or a cue over the table: motion without any ball leaving its settled spot (the
   ``ball_moved`` figure compares each ball's disc with the settled state: an arm over a ball does
   not make the disc look like bare baize, a ball rolling away does);
@@ -131,7 +134,8 @@ class ShotDetector:
 
     ``state`` is one of STATES; ``needs_table_state`` is True from boot and after every shot,
     lights change or bump until the next ``settled`` event (the caller then re-detects the balls
-    and gives the meter a new reference).
+    and gives the meter a new reference). No shot starts between boot, a shot or a bump and the
+    next ``settled`` event; after a lights change only the hold-off blocks starts.
     """
 
     def __init__(self, params: DetectorParams) -> None:
@@ -147,10 +151,12 @@ class ShotDetector:
         self.state = IDLE
         self.start_frame: Optional[int] = None
         self.needs_table_state = True
+        self._starts_blocked = True  # no start until the table settled (boot, after a shot or a bump)
         self._last_frame: Optional[int] = None
         self._moving = False
         self._still_since: Optional[int] = None  # first frame of the current still run (comparison frame)
         self._still_count = 0
+        self._still_last = -1
         self._holdoff_until = -1
         self._last_cue_motion = -10 ** 9
         self._history: Deque[Tuple[int, float]] = deque(maxlen=max(self.p.start_lookback_frames, self.p.start_window) + 1)
@@ -171,11 +177,16 @@ class ShotDetector:
         return not self._moving
 
     def _track_still(self, frame: int, still: bool) -> None:
+        """Counts source frames, not calls: frames the caller never saw (dropped when the box
+        fell behind) between two still ones count as still, so a drop neither breaks a still
+        run nor makes it last longer in time."""
         if still:
             if self._still_since is None:
                 self._still_since = frame
                 self._still_count = 0
-            self._still_count += 1
+                self._still_last = frame - 1
+            self._still_count += frame - self._still_last
+            self._still_last = frame
         else:
             self._still_since = None
             self._still_count = 0
@@ -246,7 +257,7 @@ class ShotDetector:
             self.state = IDLE
             events.append(DetectorEvent("disarmed", frame))
 
-        if s.ball_moved is None or in_holdoff or self.needs_table_state:
+        if s.ball_moved is None or in_holdoff or self._starts_blocked:
             self._history.clear()
             self._evidence.clear()
             self._above = 0
@@ -263,6 +274,7 @@ class ShotDetector:
                         and s.ball_moved > self.p.ball_moved_threshold):
                     events.append(DetectorEvent("bumped", frame, {"balls_moved_share": float(s.balls_moved_share)}))
                     self.needs_table_state = True
+                    self._starts_blocked = True
                     self._holdoff_until = frame + self._holdoff_frames
                     self._history.clear()
                     self._evidence.clear()
@@ -273,6 +285,7 @@ class ShotDetector:
                 self.state = SHOT
                 self.start_frame = start
                 self.needs_table_state = True
+                self._starts_blocked = True
                 self._moving = True
                 self._track_still(frame, False)
                 self._history.clear()
@@ -283,14 +296,16 @@ class ShotDetector:
 
         if self.needs_table_state and self._still_for() >= self._still_frames and not in_holdoff:
             self.needs_table_state = False
+            self._starts_blocked = False
             events.append(DetectorEvent("settled", frame))
         return events
 
     def _walk_back(self, first: int) -> int:
-        """``first`` or earlier: the first frame of the run up to it with ball_moved above the low threshold."""
+        """``first`` or earlier: the first frame of the run up to it with ball_moved above the low
+        threshold (the history holds consecutive calls: a dropped frame does not end the run)."""
         start = first
         for f, v in reversed([fv for fv in self._history if fv[0] < first]):
-            if v > self.p.ball_moved_low and f == start - 1:
+            if v > self.p.ball_moved_low:
                 start = f
             else:
                 break
@@ -301,6 +316,8 @@ class ShotDetector:
         assert self.start_frame is not None
         if not in_holdoff:
             self._track_still(frame, self._classify_still(s.motion))
+        elif self._still_since is not None:
+            self._still_last = frame
         # In a hold-off the still run neither grows nor breaks.
         if self._still_since is not None and self.state == SHOT:
             self.state = SETTLING
@@ -321,6 +338,7 @@ class ShotDetector:
         self.state = IDLE
         self.start_frame = None
         self.needs_table_state = True
+        self._starts_blocked = True
         self._history.clear()
         self._above = 0
         self._evidence.clear()

@@ -110,6 +110,23 @@ def test_lights_switched_is_not_a_shot_and_retakes_the_table_state():
     assert all(s in (IDLE, ARMED) for s in states)
 
 
+def test_after_lights_a_shot_may_start_once_the_hold_off_is_over():
+    # The player walks in to strike before the table has been still for still_time_s after the
+    # lights came back: the balls have not moved, so the old settled state still holds.
+    det = ShotDetector(P)
+    rows = still(25) + [(0.5, 0.2, 0.0, 0.0, 0.3)] + still(21)           # lights at 25, hold-off to 45
+    rows += [(0.05, 0.0, 0.0, 0.08, 0.0)] * 5 + [(0.05, 0.9, 0.1, 0.08, 0.0)] * 5   # arm 47-51, strike 52
+    ev, _ = feed(det, rows)
+    k = kinds(ev)
+    assert ("lights", 25) in k and k.count(("settled", 17)) == 1
+    assert [e for e in k if e[0] == "settled"] == [("settled", 17)]     # never still long enough again
+    assert [f for kind, f in k if kind == "shot_start"] == [52]
+    # inside the hold-off the same evidence starts nothing
+    det = ShotDetector(P)
+    ev, _ = feed(det, still(25) + [(0.5, 0.2, 0.0, 0.0, 0.3)] + still(5) + [(0.05, 0.9, 0.1, 0.08, 0.0)] * 5)
+    assert "shot_start" not in [e.kind for e in ev]
+
+
 def test_lights_off_then_on_again_later():
     det = ShotDetector(P)
     rows = still(25) + [(0.5, 0.2, 0.0, 0.0, 0.5)] + still(40) + [(0.5, 0.2, 0.0, 0.0, 0.35)] + still(40)
@@ -230,6 +247,37 @@ def test_frame_gaps_are_allowed():
     for f in range(0, 200, 2):
         ev += det.update(f, MotionSample(0.0, 0.0))
     assert [e.kind for e in ev] == ["settled"]
+
+
+def _events_with_gaps(rows, seen):
+    det = ShotDetector(P)
+    ev = []
+    for i, row in enumerate(rows):
+        if seen(i):
+            ev += det.update(i, MotionSample(*row[:5], n_balls=10))
+    return [(e.kind, e.frame) for e in ev]
+
+
+def test_dropped_frames_count_as_time_not_as_missing_time():
+    # Durations are counted in source frames: a box that sees every other frame settles, starts
+    # and ends shots at the same frames (to within the frames it did not see), no later.
+    rows = still(30) + [(0.02, 0.9, 0.1, 0.0, 0.0)] * 50 + [(0.0, 0.9, 0.1, 0.0, 0.0)] * 20 + \
+        [(0.0, None, 0.0, 0.0, 0.0)] * 20
+    every = _events_with_gaps(rows, lambda i: True)
+    halves = _events_with_gaps(rows, lambda i: i % 2 == 0)
+    bursts = _events_with_gaps(rows, lambda i: i % 25 >= 6)   # six frames lost in every 25
+    assert [k for k, _ in halves] == [k for k, _ in every] == [k for k, _ in bursts]
+    for (_, a), (_, b), (_, c) in zip(every, halves, bursts):
+        assert abs(a - b) <= 2 and abs(a - c) <= 6
+    assert dict(every)["shot_end"] == 77 and abs(dict(halves)["shot_end"] - 77) <= 1
+
+
+def test_a_dropped_frame_does_not_end_a_ball_leaving_its_spot_early():
+    # the walk back to the first frame with the ball leaving its spot crosses a dropped frame
+    rows = still(25) + [(0.002, 0.1, 0.0, 0.0, 0.0), (0.002, 0.2, 0.0, 0.0, 0.0), (0.004, 0.4, 0.0, 0.0, 0.0),
+                        (0.004, 0.7, 0.0, 0.0, 0.0), (0.004, 0.8, 0.0, 0.0, 0.0)]
+    got = _events_with_gaps(rows, lambda i: i != 26)
+    assert ("shot_start", 25) in got
 
 
 @pytest.mark.parametrize("kwargs,name", [({"fps": 0.0}, "fps"), ({"still_time_s": 0.0}, "still_time_s"),
