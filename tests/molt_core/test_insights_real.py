@@ -1,14 +1,22 @@
-"""Insights on the real overhead snooker clips through the whole offline pipeline: the keyframes
-marked "at collision" and "at pocket" (../shared/realdata/overhead-snooker-clips/keyframes.json)
-must be found within 2 frames, by an event of the right kind and balls.
+"""Insights on the real overhead snooker clips through the whole offline pipeline: every keyframe
+marked "at collision", "at pocket" or "in pocket" (../shared/realdata/overhead-snooker-clips/
+keyframes.json) must be found within 2 frames by an event of the right kind and balls.
 
-Events can only be as right as the tracks: a keyframe is scored when the tracker followed its
-ball there (a ball of its colour within 12 px of the hand-measured pixel in that frame); the
-others are counted as tracker misses and reported. A keyframe "at pocket" whose ball is nowhere
-near a pocket (null_grad_stoss at the table centre) is not a pot and is left out.
+Keyframe frame numbers are corrected per clip exactly as tests/appliance/test_realclips.py does
+(tests/data/realclip-frame-offsets.json: one clip's keyframes were measured on a longer cut of its
+recording). "The right balls": for each colour, the tracked ball of that colour nearest to the
+first keyframe of that colour (the choice test_realclips makes). Every such keyframe is checked,
+whether or not the tracker followed the ball there (how far the track was from the keyframe is
+reported); the ones missed today are listed below as strict xfails with the reason.
+
+One keyframe is not a pot: null_grad_stoss's red "at pocket" @122 lies at the table centre, 400 mm
+from the nearest pocket, where the footage shows the red arriving and staying until the clip's last
+frame (167). There the check is the opposite: no pot of the red at all.
 """
 import dataclasses
+import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,79 +25,163 @@ pytest.importorskip("molt_core.pipeline")
 pytest.importorskip("molt_core.detect")
 pytest.importorskip("molt_core.molt")
 
-from pathlib import Path  # noqa: E402
-
 from appliance.cmd_track import pipeline_options, track_source  # noqa: E402
 from appliance.config import build_modality, load_config  # noqa: E402
 from appliance.errors import MoltError  # noqa: E402
 from molt_core.geometry import BaizeGeometry  # noqa: E402
 from molt_core.insights import analyse_shot  # noqa: E402
 
-CONFIG = Path(__file__).resolve().parents[1] / "data" / "realrig-snooker.toml"
-FOLLOW_PX = 12.0
-KINDS = {"at collision": "collision", "at pocket": "pot"}
+TESTS = Path(__file__).resolve().parents[1]
+CONFIG = TESTS / "data" / "realrig-snooker.toml"
+WITHIN_FRAMES = 2
+KINDS = {"at collision": "collision", "at pocket": "pot", "in pocket": "pot"}
 
 
-def _tracked(shot, colour, frame, pixel):
-    best = None
-    for b in shot.balls:
-        if b.colour != colour:
-            continue
-        i = int(np.searchsorted(b.frames, frame))
-        if i < len(b.frames) and b.frames[i] == frame:
-            d = float(np.linalg.norm(b.xy_px[i] - pixel))
-            if best is None or d < best[0]:
-                best = (d, b.id)
-    return best
+def _realclip_helpers():
+    """tests/appliance/test_realclips.py's keyframe helpers (one frame correction for all tests)."""
+    spec = importlib.util.spec_from_file_location("_realclip_helpers", TESTS / "appliance" / "test_realclips.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+corrected_keyframes = _realclip_helpers().corrected_keyframes
+
+# Every check: (clip, kind, balls, corrected frame). Pinned so that a change in keyframes.json or
+# in the frame offsets shows here.
+CHECKS = (
+    ("video_1_0233_0240", "collision", "RED+WHITE", 29),
+    ("video_1_0233_0240", "pot", "RED", 62),
+    ("video_12_0205_0208", "collision", "RED+WHITE", 25),
+    ("simulation_vs_reality_1_0008_0011", "collision", "RED+WHITE", 30),
+    ("simulation_vs_reality_1_0008_0011", "pot", "RED", 32),
+    ("simulation_vs_reality_1_0049_0053", "collision", "RED+WHITE", 39),
+    ("null_grad_stoss_1_0003_0009", "collision", "RED+WHITE", 33),
+    ("null_grad_stoss_1_0003_0009", "not a pot", "RED", 122),
+)
+
+# Checks missed today. A miss that starts passing fails the run (strict xfail): take it off.
+TRACKER_LOST_AT_STRIKE = (
+    "tracker: the white, struck at ~37 px/frame, is lost at once (its track jumps 110 px the wrong way, to y 345, "
+    "at frame 30 and rests 220 px off); the red is followed at 22 px/frame where it goes 54 px/frame into the bottom "
+    "side pocket (in it at 32), reaches the pocket mouth at 34, then jumps back onto the white: no collision, no pot")
+KNOWN_MISSES = {
+    ("simulation_vs_reality_1_0008_0011", "collision", "RED+WHITE", 30): TRACKER_LOST_AT_STRIKE,
+    ("simulation_vs_reality_1_0008_0011", "pot", "RED", 32): TRACKER_LOST_AT_STRIKE,
+}
+
+
+def _label(check) -> str:
+    clip, kind, balls, frame = check
+    return f"{clip}-{kind.replace(' ', '-')}-{balls}@{frame}"
+
+
+def _checks_from_keyframes(clips: dict) -> list:
+    out = []
+    for name, clip in clips.items():
+        keys = [k for k in corrected_keyframes(name, clip) if k["event"] in KINDS]
+        collisions = {}
+        for k in keys:
+            if KINDS[k["event"]] == "collision":
+                collisions.setdefault(k["frame"], set()).add(k["ball"])
+        for frame, balls in collisions.items():
+            out.append((name, "collision", "+".join(sorted(balls)), frame))
+        for k in keys:
+            if KINDS[k["event"]] == "pot":
+                out.append((name, "pot", k["ball"], k["frame"]))
+    return out
+
+
+_SHOTS = {}
+
+
+def _analysed(realdata, name):
+    """(shot, events, keyframes) of one clip, tracked once per test session."""
+    if name not in _SHOTS:
+        folder = realdata / "overhead-snooker-clips"
+        clip = json.loads((folder / "keyframes.json").read_text())["clips"][name]
+        cfg = load_config(str(CONFIG))
+        modality = build_modality(cfg.game)
+        options = dataclasses.replace(pipeline_options(cfg), insights=False)
+        keys = corrected_keyframes(name, clip)
+        last = max(k["frame"] for k in keys)
+        try:
+            shot, _ = track_source(str(folder / clip["video"]), cfg, modality, options, progress=False,
+                                   max_frames=last + 30)
+        except MoltError as exc:
+            _SHOTS[name] = exc
+        else:
+            _, events, _ = analyse_shot(shot, modality)
+            _SHOTS[name] = (shot, events, keys, modality)
+    got = _SHOTS[name]
+    if isinstance(got, Exception):
+        pytest.fail(f"{name}: not tracked ({got})")
+    return got
+
+
+def _position(ball, frame):
+    i = int(np.searchsorted(ball.frames, frame))
+    if i < len(ball.frames) and ball.frames[i] == frame:
+        return ball.xy_px[i]
+    return None
+
+
+def _chosen_ball(shot, keys, colour):
+    """The tracked ball of this colour nearest to the colour's first keyframe, and its distance."""
+    first = next(k for k in keys if k["ball"] == colour)
+    truth = np.asarray(first["pixel"], dtype=np.float64)
+    cands = [(float(np.linalg.norm(p - truth)), b.id) for b in shot.balls if b.colour == colour.lower()
+             for p in [_position(b, first["frame"])] if p is not None]
+    return min(cands)[1] if cands else None
+
+
+def _params():
+    out = []
+    for check in CHECKS:
+        reason = KNOWN_MISSES.get(check)
+        marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+        out.append(pytest.param(check, marks=marks, id=_label(check)))
+    return out
 
 
 @pytest.mark.realdata
-def test_real_clip_keyframes_found_within_two_frames(realdata):
+def test_checks_cover_every_collision_and_pocket_keyframe(realdata):
+    clips = json.loads((realdata / "overhead-snooker-clips" / "keyframes.json").read_text())["clips"]
+    expected = sorted(_checks_from_keyframes(clips))
+    pinned = sorted((c[0], "pot" if c[1] == "not a pot" else c[1], c[2], c[3]) for c in CHECKS)
+    assert pinned == expected
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("check", _params())
+def test_real_clip_keyframe_found_within_two_frames(realdata, check):
     if not CONFIG.is_file():
         pytest.skip(f"{CONFIG} (the real rig's config) is absent")
-    folder = realdata / "overhead-snooker-clips"
-    clips = json.loads((folder / "keyframes.json").read_text())["clips"]
-    cfg = load_config(str(CONFIG))
-    modality = build_modality(cfg.game)
-    options = dataclasses.replace(pipeline_options(cfg), insights=False)
-    scored, found, report = 0, 0, []
-    for name, clip in clips.items():
-        keys = [k for k in clip["keyframes"] if k["event"] in KINDS]
-        if not keys:
-            continue
-        last = max(k["frame"] for k in clip["keyframes"])
-        try:
-            shot, _ = track_source(str(folder / clip["video"]), cfg, modality, options, progress=False, max_frames=last + 30)
-        except MoltError as exc:
-            report.append(f"{name}: not tracked ({exc})")
-            continue
-        _, events, _ = analyse_shot(shot, modality)
+    name, kind, balls, frame = check
+    shot, events, keys, modality = _analysed(realdata, name)
+    colours = balls.split("+")
+    ids = {c: _chosen_ball(shot, keys, c) for c in colours}
+    assert None not in ids.values(), f"no tracked ball of colour {[c for c, i in ids.items() if i is None]}"
+    # How far each track is from the keyframe pixel at the keyframe (for the report).
+    at = {}
+    for c in colours:
+        k = next(k for k in keys if k["ball"] == c and k["frame"] == frame)
+        p = _position(shot.ball(ids[c]), frame)
+        at[c] = None if p is None else round(float(np.linalg.norm(p - np.asarray(k["pixel"], float))), 1)
+    listing = "; ".join(f"{e['type']}@{e['frame']} {'+'.join(e['balls'])}" for e in events if e["type"] != "rest")
+    if kind == "not a pot":
+        pots = [e for e in events if e["type"] == "pot" and ids[colours[0]] in e["balls"]]
+        # The red stays on the cloth at the keyframe pixel to the end of the clip.
+        k = next(k for k in keys if k["ball"] == colours[0] and k["frame"] == frame)
         geom = BaizeGeometry(tuple(map(tuple, np.asarray(shot.corners_px))), shot.size_mm)
-        pockets = [(np.array(p.centre_mm) * np.array(shot.size_mm) / (modality.table.length_mm, modality.table.width_mm), p.radius_mm)
+        mm = geom.px_to_mm(np.asarray(k["pixel"], dtype=np.float64)[None])[0]
+        pockets = [np.array(p.centre_mm) * np.array(shot.size_mm) / (modality.table.length_mm, modality.table.width_mm)
                    for p in modality.table.pockets()]
-        # One check per collision (every ball of it followed) and per pot.
-        groups = {}
-        for k in keys:
-            groups.setdefault((KINDS[k["event"]], k["frame"] if k["event"] == "at collision" else k["ball"] + str(k["frame"])), []).append(k)
-        for (kind, _), ks in groups.items():
-            frame = ks[0]["frame"]
-            label = f"{name} {kind} of {'+'.join(sorted({k['ball'] for k in ks}))} @{frame}"
-            if kind == "pot":
-                mm = geom.px_to_mm(np.asarray(ks[0]["pixel"], dtype=np.float64)[None])[0]
-                if min(np.linalg.norm(mm - c) - r for c, r in pockets) > 3.0 * 26.0:
-                    report.append(f"{label}: not near a pocket, left out")
-                    continue
-            follows = {k["ball"]: _tracked(shot, k["ball"].lower(), frame, np.asarray(k["pixel"], dtype=np.float64)) for k in ks}
-            lost = [c for c, f in follows.items() if f is None or f[0] > FOLLOW_PX]
-            if lost:
-                report.append(f"{label}: tracker not on {', '.join(lost)}")
-                continue
-            ids = {f[1] for f in follows.values()}
-            hit = [e for e in events if e["type"] == kind and ids <= set(e["balls"]) and abs(e["frame"] - frame) <= 2]
-            scored += 1
-            found += bool(hit)
-            report.append(f"{label}: {'found @' + str(hit[0]['frame']) if hit else 'MISSED'}")
-    print("\n".join(report))
-    if scored < 3:
-        pytest.skip("fewer than three keyframes where the tracker followed the ball:\n" + "\n".join(report))
-    assert found == scored, "\n".join(report)
+        assert min(np.linalg.norm(mm - c) for c in pockets) > 300.0
+        assert not pots, f"a pot of the red reported although it stays on the table: {listing}"
+        return
+    want = set(ids.values())
+    hit = [e for e in events if e["type"] == kind and want <= set(e["balls"]) and abs(e["frame"] - frame) <= WITHIN_FRAMES]
+    assert hit, (f"no {kind} of {sorted(want)} within {WITHIN_FRAMES} frames of {frame} "
+                 f"(tracks at the keyframe: {at} px off); events: {listing}")
+    print(f"{_label(check)}: {kind} @{hit[0]['frame']} (tracks at the keyframe: {at} px off)")
