@@ -72,7 +72,7 @@ class GameConfig(_Model):
 
 class SourceConfig(_Model):
     url: Optional[str] = None  # None: a synthetic table (synth:<modality>)
-    fourcc: str = Field(default="MJPG", pattern=r"^(MJPG|YUYV)$")
+    fourcc: str = Field(default="YUYV", pattern=r"^(MJPG|YUYV)$")
     width_px: int = Field(default=640, ge=160, le=4096)
     height_px: int = Field(default=480, ge=120, le=4096)
     fps: float = Field(default=20.0, gt=0.0, le=240.0)

@@ -103,6 +103,10 @@ def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[st
         fr = speed.get("frame_fps", {})
         if "snooker" in fr:
             add(f"snooker frame path >= {FRAME_FPS_TARGET:g} fps (1 thread)", fr["snooker"], fr["snooker"] >= FRAME_FPS_TARGET)
+        for f, per in sorted((speed.get("frame_fps_by_format") or {}).items()):
+            if "snooker" in per:
+                add(f"snooker frame path, {f}{' (default)' if f == speed.get('frame_fps_format') else ''}, "
+                    f">= {FRAME_FPS_TARGET:g} fps", per["snooker"], per["snooker"] >= FRAME_FPS_TARGET)
     if system:
         rss = system.get("rss_shot_peak_mb") or system.get("rss_peak_mb")
         add(f"daemon RSS during a snooker shot < {system['rss_limit_mb']:g} MB", rss,
@@ -179,14 +183,23 @@ def render(result: Dict[str, Any]) -> str:
             out.append(f"Speed: failed ({speed['error']})")
         else:
             out.append("Speed on one thread (NUMBA_NUM_THREADS=1), JIT excluded")
+            fmt = speed.get("frame_fps_format", "MJPG")
             rows = []
             for m in sorted(speed["core_fps"]):
-                ms = speed.get("frame_path_ms", {}).get(m, {})
                 rows.append([m, speed["clip"].get(m, ""), "", speed["core_fps"][m], speed["paper_faithful_core_fps"][m],
-                             speed["speedup"][m], speed["frame_fps"][m], ms.get("decode_ms"), ms.get("motion_ms"),
-                             ms.get("track_ms")])
-            out += _table(["modality", "clip", "", "core fps", "paper fps", "speedup", "frame fps", "decode ms",
-                           "motion ms", "track ms"], rows)
+                             speed["speedup"][m], speed["frame_fps"][m]])
+            out += _table(["modality", "clip", "", "core fps", "paper fps", "speedup", f"frame fps ({fmt})"], rows)
+            by_fmt = speed.get("frame_path_ms_by_format") or {fmt: speed.get("frame_path_ms", {})}
+            fps_fmt = speed.get("frame_fps_by_format") or {fmt: speed["frame_fps"]}
+            rows = []
+            for f in sorted(by_fmt):
+                for m in sorted(by_fmt[f]):
+                    ms = by_fmt[f][m]
+                    rows.append([m, f + (" (default)" if f == fmt else ""), "", fps_fmt.get(f, {}).get(m),
+                                 ms.get("decode_ms"), ms.get("motion_ms"), ms.get("track_ms"), ms.get("wall_fps")])
+            out.append("Per-frame path by camera format: " + speed.get("frame_path_what", "decode, motion, feed"))
+            out += _table(["modality", "format", "", "frame fps", "decode ms", "motion ms", "track ms", "wall fps"],
+                          rows)
             j = speed.get("jit", {})
             out.append(f"JIT ({j.get('what', '')}): cold {_fmt(j.get('cold_s'), 1)} s, warm cache "
                        f"{_fmt(j.get('warm_s'), 1)} s, the same work compiled {_fmt(j.get('steady_s'), 2)} s")

@@ -7,9 +7,12 @@ prints on its last line:
 - ``core_fps`` / ``paper_faithful_core_fps`` (keyed by modality): ``MoltTracker.step`` frames/s
   as shipped and paper-faithful (``molt_core.molt_bench.benchmark_core``, JIT warmed first),
   from the reset frame just before the strike through the shot;
-- ``frame_fps`` (keyed by modality): the box's whole per-frame path, JPEG decode (the camera's
-  MJPG; colour quantisation happens inside the tracker), the motion figure
-  (``appliance.motion.MotionMeter`` with the daemon's settings) and one ``ShotPipeline.feed``;
+- ``frame_fps`` (keyed by modality): the box's whole per-frame path in the default camera
+  format (``frame_fps_format``, ``[source] fourcc``), from CPU time: turning what the camera
+  sends into BGR (MJPG: JPEG decode; YUYV: one colour conversion; colour quantisation happens
+  inside the tracker), the motion figure (``appliance.motion.MotionMeter`` with the daemon's
+  settings) and one ``ShotPipeline.feed``; ``frame_fps_by_format`` has both formats,
+  ``frame_path_ms`` / ``frame_path_ms_by_format`` the milliseconds of each stage;
 - ``jit``: compile time, from two more children sharing a fresh ``NUMBA_CACHE_DIR`` (cold, then
   warm): seconds for the imports and a first tracker run and detection, and the same work again
   in the same process (``steady_s``) so that first minus steady is what the JIT costs.
@@ -29,6 +32,9 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 ONE_THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                   "MKL_NUM_THREADS": "1"}
 MODALITY_NAMES = ("blackball", "carom", "snooker")
+FRAME_PATH_WHAT = ("CPU time per frame, one thread: MJPG = cv2.imdecode of a quality-85 JPEG, YUYV = one "
+                   "cv2.cvtColor of packed 4:2:2; then MotionMeter.measure and ShotPipeline.feed (the tracker, "
+                   "which quantises colours itself); capture, the USB transfer and serving excluded")
 
 
 def _clip(name: str, quick: bool):
@@ -52,9 +58,30 @@ def _clip(name: str, quick: bool):
     return m, clip.frames, list(state.balls), state.geom, clip.fps, a, end, still, f"simulate_shot(seed={seed}, realistic)"
 
 
-def _frame_path(m, frames, balls, geom, fps: float, still, repeats: int) -> Dict[str, float]:
-    """Frames/s of decode + motion + pipeline feed over JPEG-encoded ``frames`` (best of
-    ``repeats``), with the mean milliseconds of each stage in that best pass."""
+FOURCCS = ("MJPG", "YUYV")
+
+
+def _camera_frames(frames, fourcc: str) -> Tuple[list, Any]:
+    """What the camera would send for each BGR frame, and the function the box turns one back
+    into the BGR image it tracks: MJPG, a JPEG (quality 85) and ``cv2.imdecode``; YUYV, packed
+    4:2:2 (h, w, 2) uint8 and one ``cv2.cvtColor(COLOR_YUV2BGR_YUYV)`` (what OpenCV's V4L2
+    capture does for that format). Either way the tracked image carries the format's loss."""
+    import cv2
+    if fourcc == "MJPG":
+        data = [cv2.imencode(".jpg", f, [cv2.IMWRITE_JPEG_QUALITY, 85])[1] for f in frames]
+        return data, lambda b: cv2.imdecode(b, cv2.IMREAD_COLOR)
+    if fourcc == "YUYV":
+        data = [cv2.cvtColor(f, cv2.COLOR_BGR2YUV_YUYV) for f in frames]
+        return data, lambda b: cv2.cvtColor(b, cv2.COLOR_YUV2BGR_YUYV)
+    raise ValueError(f"fourcc {fourcc!r}: not one of {', '.join(FOURCCS)}")
+
+
+def _frame_path(m, frames, balls, geom, fps: float, still, repeats: int, fourcc: str = "MJPG") -> Dict[str, float]:
+    """Frames/s of the box's per-frame path over ``frames`` as the camera sends them in
+    ``fourcc`` (see ``_camera_frames``): decode or colour conversion, the motion figure, one
+    pipeline feed. From the process's CPU time (one thread: that thread's work, whatever else
+    shares the machine), best of ``repeats`` after a short warm-up pass (the JIT); with the mean
+    CPU milliseconds of each stage in that pass and the wall-clock frames/s beside."""
     import cv2
     from appliance.config import MoltConfig
     from appliance.frame_loop import motion_params
@@ -63,35 +90,38 @@ def _frame_path(m, frames, balls, geom, fps: float, still, repeats: int) -> Dict
     from molt_core.table import CUE_BALL_ID
 
     h, w = frames[0].shape[:2]
-    jpegs = [cv2.imencode(".jpg", f, [cv2.IMWRITE_JPEG_QUALITY, 85])[1] for f in frames]
+    data, to_bgr = _camera_frames(frames, fourcc)
+    ref = to_bgr(_camera_frames([still], fourcc)[0][0])  # the still as the box would see it
     corners = tuple(map(tuple, geom.corners().tolist()))
     settled = [SettledBall(b[2], b[3], b[4], b[0] == CUE_BALL_ID) for b in balls]
     best: Dict[str, float] = {"fps": 0.0}
-    clock = time.perf_counter
+    cpu, wall = time.process_time, time.perf_counter
     for rep in range(repeats + 1):  # the first pass warms the JIT
-        n = 3 if rep == 0 else len(jpegs)
+        n = 3 if rep == 0 else len(data)
         pipe = ShotPipeline(m, fps, (w, h), PipelineOptions(corners_px=corners, insights=False))
-        pipe.prepare(still)
+        pipe.prepare(ref)
         meter = MotionMeter((w, h), geom, motion_params(MoltConfig(), geom.px_per_mm()))
-        meter.set_reference(still, settled)
-        pipe.start(cv2.imdecode(jpegs[0], cv2.IMREAD_COLOR), 0)
+        meter.set_reference(ref, settled)
+        pipe.start(to_bgr(data[0]), 0)
         spent = [0.0, 0.0, 0.0]
-        t_start = clock()
+        w_start = wall()
         for i in range(1, n):
-            t0 = clock()
-            img = cv2.imdecode(jpegs[i], cv2.IMREAD_COLOR)
-            t1 = clock()
+            t0 = cpu()
+            img = to_bgr(data[i])
+            t1 = cpu()
             meter.measure(img)
-            t2 = clock()
+            t2 = cpu()
             pipe.feed(img, i)
-            t3 = clock()
+            t3 = cpu()
             spent[0] += t1 - t0
             spent[1] += t2 - t1
             spent[2] += t3 - t2
-        fps_rep = (n - 1) / max(clock() - t_start, 1e-9)
+        w_fps = (n - 1) / max(wall() - w_start, 1e-9)
+        fps_rep = (n - 1) / max(sum(spent), 1e-9)
         if rep > 0 and fps_rep > best["fps"]:
             k = 1000.0 / (n - 1)
-            best = {"fps": fps_rep, "decode_ms": spent[0] * k, "motion_ms": spent[1] * k, "track_ms": spent[2] * k}
+            best = {"fps": fps_rep, "decode_ms": spent[0] * k, "motion_ms": spent[1] * k, "track_ms": spent[2] * k,
+                    "wall_fps": w_fps}
     return best
 
 
@@ -99,8 +129,13 @@ def measure(quick: bool, modalities: Sequence[str] = MODALITY_NAMES) -> Dict[str
     """The speed figures in this process (call it in a one-thread child: see ``run_speed``)."""
     import cv2
     from molt_core.molt_bench import benchmark_core
+    from appliance.config import SourceConfig
     cv2.setNumThreads(1)
+    default = SourceConfig().fourcc  # the box's default camera format
     out: Dict[str, Any] = {"core_fps": {}, "paper_faithful_core_fps": {}, "speedup": {}, "frame_fps": {},
+                           "frame_fps_format": default, "frame_fps_by_format": {f: {} for f in FOURCCS},
+                           "frame_path_ms": {}, "frame_path_ms_by_format": {f: {} for f in FOURCCS},
+                           "frame_path_what": FRAME_PATH_WHAT,
                            "n_trackers": {}, "frames": {}, "clip": {}, "threads": 1,
                            "numba_num_threads": os.environ.get("NUMBA_NUM_THREADS")}
     for name in modalities:
@@ -117,9 +152,12 @@ def measure(quick: bool, modalities: Sequence[str] = MODALITY_NAMES) -> Dict[str
         out["n_trackers"][name] = core["n_trackers"]
         out["frames"][name] = len(seg)
         out["clip"][name] = label
-        path = _frame_path(m, seg, balls, geom, fps, still, 1 if quick else 2)
-        out["frame_fps"][name] = path.pop("fps")
-        out.setdefault("frame_path_ms", {})[name] = path
+        for fourcc in FOURCCS:
+            path = _frame_path(m, seg, balls, geom, fps, still, 1 if quick else 2, fourcc)
+            out["frame_fps_by_format"][fourcc][name] = path.pop("fps")
+            out["frame_path_ms_by_format"][fourcc][name] = path
+        out["frame_fps"][name] = out["frame_fps_by_format"][default][name]
+        out["frame_path_ms"][name] = out["frame_path_ms_by_format"][default][name]
     return out
 
 
