@@ -16,6 +16,8 @@
 5. False circles are discarded: outside the playing area, no colour, or a ring just outside
    the circle of the same colour (the inside of a pocket, a shadow, a patch of a rail);
    two detections are never closer than ``min_separation`` radii (the better one stays).
+6. Balls inside a cluster of their own colour (a rack of reds), which steps 2 and 5 miss,
+   are looked for where touching balls leave room for them (``molt_core.detect_rack``).
 
 ``identify_balls`` turns detections into ball ids, checking counts against the modality.
 All pixel coordinates are in the frame as given ((0, 0) is the centre of the top-left pixel).
@@ -28,6 +30,7 @@ import numpy as np
 
 from molt_core.detect_colour import in_ranges, vote_colours
 from molt_core.detect_kernels import dominant_gradient, hough_votes
+from molt_core.detect_rack import surrounded_balls
 from molt_core.detect_refine import refine_centres
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import PAPER_HSV, HsvRange, Modality
@@ -68,8 +71,10 @@ class DetectionParams:
     min_separation: least centre distance between two detections. max_outside: how far
     (radii) a centre may lie outside the baize polygon (balls in the pocket jaws).
     work_radius_px: circles are searched on a copy shrunk so that a ball's radius is about
-    this (never enlarged). refine: sub-pixel circle fit. paper_hsv: use the paper's HSV ranges (PAPER_HSV) for the
-    colours it defines instead of the modality's.
+    this (never enlarged). refine: sub-pixel circle fit. surrounded: also look for balls
+    touched all round by balls of their colour (inside a rack; ``molt_core.detect_rack``).
+    paper_hsv: use the paper's HSV ranges (PAPER_HSV) for the colours it defines instead of
+    the modality's.
     """
 
     radius_tolerance: float = 0.15
@@ -91,6 +96,7 @@ class DetectionParams:
     work_radius_px: float = 8.0
     refine: bool = True
     paper_hsv: bool = False
+    surrounded: bool = True
 
     def __post_init__(self) -> None:
         checks = (("radius_tolerance", self.radius_tolerance, 0.0, 0.5), ("n_radii", self.n_radii, 1, 15),
@@ -117,7 +123,7 @@ class DetectionParams:
         """The paper-faithful variant: the paper's HSV ranges, integer Hough centres (no
         sub-pixel refinement), and colour voting as the only false-circle test besides the
         playing area (no same-colour ring test)."""
-        return cls(refine=False, paper_hsv=True, ring_max_same_colour=1.0)
+        return cls(refine=False, paper_hsv=True, ring_max_same_colour=1.0, surrounded=False)
 
 
 def _hsv_ranges(modality: Modality, params: DetectionParams) -> Dict[str, Tuple[HsvRange, ...]]:
@@ -262,7 +268,27 @@ def detect_balls(frame_bgr: np.ndarray, geom: BaizeGeometry, modality: Modality,
         if score < params.min_score:
             continue
         cands.append(Detection(float(cx[i] + x0), float(cy[i] + y0), float(rr[i]), names[j], score, votes))
-    return _non_overlapping(cands, params.min_separation * radius)
+    kept = _non_overlapping(cands, params.min_separation * radius)
+    if params.surrounded and params.refine:
+        kept += _surrounded(roi, ranges, kept, (x0, y0), radius, params, edges, gx, gy, (sx, sy), rw, sup_tol,
+                            playing > 0)
+    return kept
+
+
+def _surrounded(roi, ranges, kept: List[Detection], origin, radius: float, params: DetectionParams,
+                edges, gx, gy, work_scale, rw: float, sup_tol: float, playing: np.ndarray) -> List[Detection]:
+    """Balls inside clusters of their own colour (``molt_core.detect_rack``), as Detections
+    scored like the others (circle support on the work copy times colour share)."""
+    x0, y0 = origin
+    sx, sy = work_scale
+    found = [(d.x_px - x0, d.y_px - y0, d.colour) for d in kept]
+    extra = surrounded_balls(roi, ranges, found, radius, params.min_separation, params.disc_frac, playing)
+    out = []
+    for x, y, r, colour, share in extra:
+        support = float(_circle_support(edges, gx, gy, np.array([(x + 0.5) * sx - 0.5]), np.array([(y + 0.5) * sy - 0.5]),
+                                        rw, sup_tol)[0])
+        out.append(Detection(float(x + x0), float(y + y0), float(r), colour, support * share, ((colour, round(share, 4)),)))
+    return out
 
 
 def _baize_like_colours(roi: np.ndarray, corners: np.ndarray, radius: float,

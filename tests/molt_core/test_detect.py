@@ -215,7 +215,7 @@ def rig():
 
 
 @pytest.mark.realdata
-@pytest.mark.parametrize("folder, step", [("projector_on-with_halo_2", 2), ("projector_on-without_halo", 1),
+@pytest.mark.parametrize("folder, step", [("projector_on-with_halo_2", 1), ("projector_on-without_halo", 1),
                                           ("projector_on-with_halo", 1)])
 def test_real_stills_precision_and_recall(realdata, rig, folder, step):
     """Detection on the rig's stills: precision and recall >= 0.95 within 4 px. The baize is
@@ -263,3 +263,106 @@ def test_dominant_gradient_kernel_matches_numpy_reference():
     np.testing.assert_array_equal(fast[1], slow[1])
     with pytest.raises(ValueError, match="must be the same"):
         dominant_gradient(gx3, gy3[:, :5])
+
+
+# --- balls inside a rack --------------------------------------------------------------------
+
+def test_third_corners_are_equilateral_and_only_for_touching_pairs():
+    from molt_core.detect_rack import third_corners
+    r = 10.0
+    xy = np.array([[0.0, 0.0], [20.0, 0.0], [100.0, 0.0]])  # one touching pair, one far ball
+    got = third_corners(xy, r)
+    want = np.array([[10.0, 20.0 * np.sqrt(3) / 2], [10.0, -20.0 * np.sqrt(3) / 2]])
+    assert got.shape == (2, 2)
+    np.testing.assert_allclose(sorted(got.tolist()), sorted(want.tolist()), atol=1e-9)
+    assert third_corners(xy[:1], r).shape == (0, 2)
+
+
+def test_ring_covered_matches_a_brute_force_count():
+    from molt_core.detect_rack import ring_covered
+    r = 10.0
+    hexagon = np.array([[2 * r * np.cos(a), 2 * r * np.sin(a)] for a in np.arange(6) * np.pi / 3])
+    got = ring_covered(np.array([0.0, 0.0]), np.array([0.0, 50.0]), hexagon, r)
+    ang = (np.arange(48) + 0.5) * 2 * np.pi / 48
+    pts = [(rho * np.cos(a), rho * np.sin(a)) for a in ang for rho in np.linspace(1.2, 1.45, 3) * r]
+    brute = np.mean([min(np.hypot(px - hx, py - hy) for hx, hy in hexagon) <= 1.05 * r for px, py in pts])
+    assert got[0] == pytest.approx(brute)
+    assert 0.85 <= got[0] < 1.0  # a hexagon of touching neighbours covers most of the ring
+    assert got[1] == 0.0  # far from every neighbour
+
+
+def _rack(apex_mm, r_mm, rows=5):
+    """Centres (mm) of a triangle of touching balls, apex first, pointing to -x."""
+    out = []
+    for row in range(rows):
+        for k in range(row + 1):
+            out.append((apex_mm[0] + row * r_mm * np.sqrt(3), apex_mm[1] + (k - row / 2.0) * 2 * r_mm))
+    return out
+
+
+def _paint_balls(frame, centres_px, radius_px, bgr, limb=0.15):
+    """Flat, glossy-looking balls (weak limb darkening, as the real rig's saturated reds), 4x
+    supersampled: touching balls meet in a thin seam, with no cloth between them."""
+    out = frame.astype(np.float32)
+    ss = 4
+    for cx, cy in centres_px:
+        x0, y0 = int(cx - radius_px - 2), int(cy - radius_px - 2)
+        n = int(2 * radius_px + 5)
+        yy, xx = np.mgrid[0:n * ss, 0:n * ss].astype(np.float32)
+        xx, yy = x0 + (xx + 0.5) / ss - 0.5, y0 + (yy + 0.5) / ss - 0.5
+        d = np.hypot(xx - cx, yy - cy) / radius_px
+        inside = d <= 1.0
+        shade = 1.0 - limb * (1.0 - np.sqrt(np.clip(1.0 - d * d, 0.0, 1.0)))
+        cover = inside.reshape(n, ss, n, ss).mean(axis=(1, 3))[..., None]
+        col = (np.array(bgr, np.float32) * np.where(inside, shade, 0.0)[..., None]).reshape(n, ss, n, ss, 3).sum(axis=(1, 3))
+        col = col / np.maximum(inside.reshape(n, ss, n, ss).sum(axis=(1, 3)), 1)[..., None]
+        patch = out[y0:y0 + n, x0:x0 + n]
+        out[y0:y0 + n, x0:x0 + n] = patch * (1.0 - cover) + col * cover
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
+
+
+def _rack_frame(drop=None, cloth=(140, 70, 10)):
+    from drawn_table import table_homography
+    from molt_core.geometry import apply_homography
+    hm = table_homography((1280, 720), (1854.0, 935.0), 0.6, 0.5, 0.01)
+    mm = _rack((1300.0, 467.5), R)
+    if drop is not None:
+        mm.pop(drop)
+    frame, nose, _ = draw_table(frame_size=(1280, 720), px_per_mm=0.6, baize_bgr=cloth,
+                                cushion_bgr=tuple(int(v * 0.8) for v in cloth), rotation_deg=0.5)
+    px = apply_homography(hm, np.array(mm, float))
+    return _paint_balls(frame, px, R * 0.6, C["red"]), nose, px
+
+
+def test_the_three_balls_inside_a_rack_of_fifteen_are_found():
+    """A triangle of fifteen touching reds at the real rig's scale (ball radius 15 px), drawn
+    flat as that camera sees its reds: the three inside it touch only reds, so their ring is
+    red all round and their edges are thin seams; they are found where the touching balls
+    leave room for them."""
+    frame, nose, centres = _rack_frame()
+    m = modality_preset("snooker")
+    dets = detect_balls(frame, _geom(nose), m)
+    plain = detect_balls(frame, _geom(nose), m, DetectionParams(surrounded=False))
+    inside = [4, 7, 8]  # row 3's middle ball and row 4's two middle balls
+    assert len(dets) == 15
+    for k, (x, y) in enumerate(centres):
+        d, err = _nearest(dets, x, y)
+        assert err < 1.0 and d.colour == "red", (k, err)
+    # Without the rack search the inside balls are missed (this is what the search is for).
+    missed = [k for k, (x, y) in enumerate(centres) if _nearest(plain, x, y)[1] > 4.0]
+    assert missed and set(missed) <= set(inside), missed
+
+
+@pytest.mark.parametrize("cloth", [(140, 70, 10), (110, 110, 110)], ids=["blue-cloth", "grey-cloth"])
+def test_no_ball_is_invented_in_a_gap_of_the_rack(cloth):
+    """The same rack with its middle ball taken out: cloth shows there, no red is found there.
+    (On the blue cloth the hole is taken for a blue ball, as before the rack search: a ball of
+    the cloth's colour is found by its circle alone; on a grey cloth nothing is found.)"""
+    frame, nose, centres = _rack_frame(drop=4, cloth=cloth)
+    dets = detect_balls(frame, _geom(nose), modality_preset("snooker"))
+    reds = [d for d in dets if d.colour == "red"]
+    assert len(reds) == 14
+    for x, y in centres:
+        assert _nearest(reds, x, y)[1] < 1.0
+    if cloth == (110, 110, 110):
+        assert len(dets) == 14
