@@ -25,7 +25,7 @@ from appliance.errors import MoltError
 log = logging.getLogger(__name__)
 
 SECTIONS = ("accuracy", "real", "speed", "system")
-SLOW_PEERS = ("CSRT", "MIL", "Boosting", "TLD")  # tens of ms per ball and frame
+SLOW_FRAMES = 30  # the slow OpenCV trackers' window (accuracy.SLOW_PEERS: 15-30 ms per ball and frame)
 DEFAULT_OUT = "bench-results/bench.json"
 
 
@@ -40,9 +40,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="rendered seeds per modality and tier, 1-4 (default 2; 1 with --quick)")
     p.add_argument("--slow-peer-seeds", type=int, default=1, metavar="N",
                    help="seeds on which the slow OpenCV trackers run (default 1: the first)")
-    p.add_argument("--slow-peer-modalities", default="carom", metavar="LIST",
-                   help="modalities on which the slow OpenCV trackers run (default carom: 3 balls; "
-                        "on 16-22 balls each takes several minutes per clip)")
+    p.add_argument("--slow-peer-frames", type=int, default=SLOW_FRAMES, metavar="N",
+                   help=f"the slow OpenCV trackers (CSRT, MIL, Boosting, TLD) run on N frames from just before "
+                        f"the strike, and every method is also scored on that window (default {SLOW_FRAMES}; "
+                        f"0: whole clips, several minutes per snooker clip each)")
+    p.add_argument("--slow-peer-modalities", default="carom,blackball,snooker", metavar="LIST",
+                   help="modalities on which the slow OpenCV trackers run (default: all)")
     p.add_argument("--slow-peer-tiers", default="clean,realistic,hard", metavar="LIST",
                    help="tiers on which the slow OpenCV trackers run (default: all)")
     p.add_argument("--methods", default=None, metavar="LIST", help="comma-separated methods (default: all)")
@@ -117,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
     # kernel of the bench process on one thread. Set here, not at import, so other verbs keep theirs.
     if "numba" not in sys.modules:
         os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    if "numpy" not in sys.modules:  # BLAS (numpy.linalg in the metrics and smoothing) too
+        for key in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(key, "1")
     from appliance.bench import accuracy, report
     if args.merge:
         return _merge(args, report)
@@ -136,16 +142,20 @@ def run(args: argparse.Namespace) -> int:
         raise MoltError(f"--seeds {n_seeds}: must be in 1..4")
     if not (1 <= args.slow_peer_seeds <= 4):
         raise MoltError(f"--slow-peer-seeds {args.slow_peer_seeds}: must be in 1..4")
+    if not (args.slow_peer_frames == 0 or 2 <= args.slow_peer_frames <= 10000):
+        raise MoltError(f"--slow-peer-frames {args.slow_peer_frames}: must be 0 (whole clips) or in 2..10000")
     if methods is None:
-        methods = [m for m in accuracy.METHODS if not (args.quick and m in SLOW_PEERS)]
+        methods = [m for m in accuracy.METHODS if not (args.quick and m in accuracy.SLOW_PEERS)]
     slow_mods = _list(args.slow_peer_modalities, tuple(accuracy.SEEDS), "--slow-peer-modalities") or []
     slow_tiers = _list(args.slow_peer_tiers, accuracy.TIERS, "--slow-peer-tiers") or []
     res = _Results(Path(args.out), {"quick": args.quick, "sections": sections, "methods": methods, "seeds": n_seeds,
                                     "slow_peer_seeds": args.slow_peer_seeds, "slow_peer_modalities": slow_mods,
+                                    "slow_peer_frames": args.slow_peer_frames,
                                     "slow_peer_tiers": slow_tiers, "modalities": modalities, "tiers": tiers})
     say = log.info
     if "accuracy" in sections:
-        _accuracy(res, methods, modalities, tiers, n_seeds, args.slow_peer_seeds, slow_mods, slow_tiers, say)
+        _accuracy(res, methods, modalities, tiers, n_seeds, args.slow_peer_seeds, slow_mods, slow_tiers,
+                  args.slow_peer_frames, say)
     if "real" in sections:
         _real(res, methods, args, say)
     if "speed" in sections:
@@ -166,7 +176,8 @@ def run(args: argparse.Namespace) -> int:
     res.data["targets"] = report.targets(res.data.get("accuracy", {}).get("rows", []),
                                          res.data.get("real", {}).get("rows", []),
                                          res.data.get("speed") if "error" not in res.data.get("speed", {}) else None,
-                                         res.data.get("system") if "error" not in res.data.get("system", {}) else None)
+                                         res.data.get("system") if "error" not in res.data.get("system", {}) else None,
+                                         res.data.get("accuracy", {}).get("window_rows", []))
     res.data["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     res.save()
     print(report.render(res.data))
@@ -196,6 +207,7 @@ def _merge(args: argparse.Namespace, report) -> int:
             if key not in data:
                 continue
             rows_old = (merged.get(key) or {}).get("rows")
+            windows_old = list((merged.get(key) or {}).get("window_rows", []))
             rows_new = data[key].get("rows") if isinstance(data[key], dict) else None
             if rows_old is not None and rows_new is not None:
                 # row sections add up: one row per (clip, method), the later file's wins
@@ -203,12 +215,18 @@ def _merge(args: argparse.Namespace, report) -> int:
                 merged[key] = dict(data[key], rows=list(keep.values()))
             else:
                 merged[key] = data[key]
+            if key == "accuracy" and isinstance(merged[key], dict):
+                # the slow peers' window rows add up the same way
+                keep = {(r["clip"], r["method"]): r for r in windows_old + list(data[key].get("window_rows", []))}
+                merged[key] = dict(merged[key], window_rows=list(keep.values()))
     if "accuracy" in merged:
         merged["accuracy"]["summary"] = report.summarise(merged["accuracy"]["rows"])
+        merged["accuracy"]["window_summary"] = report.summarise(merged["accuracy"].get("window_rows", []))
     speed, system = merged.get("speed"), merged.get("system")
     merged["targets"] = report.targets(merged.get("accuracy", {}).get("rows", []), merged.get("real", {}).get("rows", []),
                                        speed if speed and "error" not in speed else None,
-                                       system if system and "error" not in system else None)
+                                       system if system and "error" not in system else None,
+                                       merged.get("accuracy", {}).get("window_rows", []))
     res = _Results(Path(args.out), {"merge": args.merge})
     res.data = merged
     res.save()
@@ -218,16 +236,22 @@ def _merge(args: argparse.Namespace, report) -> int:
 
 
 def _accuracy(res: _Results, methods: List[str], modalities: List[str], tiers: List[str], n_seeds: int,
-              slow_seeds: int, slow_modalities: List[str], slow_tiers: List[str], say) -> None:
+              slow_seeds: int, slow_modalities: List[str], slow_tiers: List[str], slow_frames: int, say) -> None:
     from appliance.bench import accuracy, report
     rows: List[Dict[str, Any]] = []
-    res.data["accuracy"] = {"rows": rows, "summary": []}
+    windows: List[Dict[str, Any]] = []
+    res.data["accuracy"] = {"rows": rows, "summary": [], "window_rows": windows, "window_summary": [],
+                            "slow_peer_frames": slow_frames}
     for spec in accuracy.clip_plan(n_seeds, modalities, tiers):
         rank = accuracy.SEEDS[spec.modality].index(spec.seed)
         slow_ok = rank < slow_seeds and spec.modality in slow_modalities and spec.tier in slow_tiers
-        these = [m for m in methods if slow_ok or m not in SLOW_PEERS]
-        rows += accuracy.run_accuracy([spec], these, log=say)
+        these = [m for m in methods if slow_ok or m not in accuracy.SLOW_PEERS]
+        window = slow_frames if slow_frames > 0 and slow_ok else None
+        only = accuracy.SLOW_PEERS if window is not None else ()
+        for r in accuracy.run_accuracy([spec], these, log=say, window_frames=window, window_only=only):
+            (windows if "window" in r else rows).append(r)
         res.data["accuracy"]["summary"] = report.summarise(rows)
+        res.data["accuracy"]["window_summary"] = report.summarise(windows)
         res.save()
 
 

@@ -7,6 +7,7 @@ one track through the clip); the keyframe error is the distance from the keyfram
 track's centre at the frame, in source px, or ``None`` when the track has no position there.
 Keyframes past the clip's last frame are counted as ``outside_clip`` and not scored.
 """
+import dataclasses
 import json
 import os
 import time
@@ -132,7 +133,8 @@ def _decode(path: Path) -> List[np.ndarray]:
 def run_real(realdata: Path, methods: Sequence[str] = METHODS, config_path: Path = DEFAULT_CONFIG,
              log: Optional[Callable[[str], None]] = None) -> List[Dict[str, Any]]:
     """Every clip with keyframes through every method; one row per (clip, method) with the
-    ``keyframe_errors`` figures, ``fps`` (tracking only) and ``clip``; ``error`` when it failed.
+    ``keyframe_errors`` figures, ``fps`` (molt: decoding, the table and tracking, insights off; the peers:
+    tracking only) and ``clip``; ``error`` when it failed.
 
     config_path: the rig's config (table, camera, balls); ValueError naming it when unusable.
     """
@@ -161,8 +163,8 @@ def run_real(realdata: Path, methods: Sequence[str] = METHODS, config_path: Path
             try:
                 if method in (MOLT, MOLT_PAPER):
                     t0 = time.perf_counter()
-                    shot, pipe = track_source(url, cfg, modality, pipeline_options(cfg, method == MOLT_PAPER),
-                                              progress=False)
+                    opts = dataclasses.replace(pipeline_options(cfg, method == MOLT_PAPER), insights=False)
+                    shot, pipe = track_source(url, cfg, modality, opts, progress=False)
                     row["seconds"] = time.perf_counter() - t0
                     if state is None:
                         state, template = pipe.state, shot
@@ -177,7 +179,8 @@ def run_real(realdata: Path, methods: Sequence[str] = METHODS, config_path: Path
                         rows.append(row)
                         continue
                     if state is None:
-                        shot0, pipe = track_source(url, cfg, modality, pipeline_options(cfg), progress=False)
+                        opts = dataclasses.replace(pipeline_options(cfg), insights=False)
+                        shot0, pipe = track_source(url, cfg, modality, opts, progress=False)
                         state, template = pipe.state, shot0
                     if frames is None:
                         frames = _decode(clip["video"])

@@ -2,7 +2,7 @@
 from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 from appliance.bench import peers
-from appliance.bench.accuracy import CIRCLE, METHODS, MOLT, MOLT_PAPER
+from appliance.bench.accuracy import CIRCLE, METHODS, MOLT, MOLT_PAPER, SLOW_PEERS
 
 PEERS: Tuple[str, ...] = tuple(peers.OPENCV_TRACKERS) + (CIRCLE,)
 # issue 3, "Done when"
@@ -59,9 +59,25 @@ def _better(a: Optional[float], b: Optional[float], key: str) -> bool:
     return a <= b if key in LOWER_IS_BETTER else a >= b
 
 
+def _ahead(rows: Sequence[Dict[str, Any]], peers_: Sequence[str], suffix: str, add) -> None:
+    """molt against each peer of ``peers_`` on the clips both ran, per tier and modality."""
+    for e in summarise(rows):
+        if e["method"] not in peers_ or not e["clips"]:
+            continue
+        mine = [m for m in summarise(rows, e["clip_names"])
+                if m["method"] == MOLT and m["tier"] == e["tier"] and m["modality"] == e["modality"]]
+        if not mine or not mine[0]["clips"]:
+            continue
+        lost = [k for k in SUMMARY_KEYS + ("id_switches",) if not _better(mine[0].get(k), e.get(k), k)]
+        add(f"{e['tier']} {e['modality']} molt ahead of {e['method']}{suffix}", "behind on " + ", ".join(lost) if lost else
+            "ahead on every metric", not lost)
+
+
 def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[str, Any]],
-            speed: Optional[Dict[str, Any]], system: Optional[Dict[str, Any]]) -> List[Dict[str, Any]]:
-    """Each "Done when" criterion the run can judge: {"target", "value", "ok"}."""
+            speed: Optional[Dict[str, Any]], system: Optional[Dict[str, Any]],
+            window_rows: Sequence[Dict[str, Any]] = ()) -> List[Dict[str, Any]]:
+    """Each "Done when" criterion the run can judge: {"target", "value", "ok"}. window_rows:
+    the slow peers' window rows (``accuracy.run_methods``), where they are compared with molt."""
     res: List[Dict[str, Any]] = []
 
     def add(name: str, value: Any, ok: Optional[bool]) -> None:
@@ -75,17 +91,11 @@ def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[st
             v = e.get(k)
             ok = None if v is None else (v <= goal if k in LOWER_IS_BETTER else v >= goal)
             add(f"{e['tier']} {e['modality']} molt {k} {'<=' if k in LOWER_IS_BETTER else '>='} {goal}", v, ok)
-    # ahead of every peer on every metric, on the clips both ran
-    for e in summary:
-        if e["method"] not in PEERS or not e["clips"]:
-            continue
-        mine = [m for m in summarise(accuracy_rows, e["clip_names"])
-                if m["method"] == MOLT and m["tier"] == e["tier"] and m["modality"] == e["modality"]]
-        if not mine or not mine[0]["clips"]:
-            continue
-        lost = [k for k in SUMMARY_KEYS + ("id_switches",) if not _better(mine[0].get(k), e.get(k), k)]
-        add(f"{e['tier']} {e['modality']} molt ahead of {e['method']}", "behind on " + ", ".join(lost) if lost else
-            "ahead on every metric", not lost)
+    # ahead of every peer on every metric, on the clips both ran (the slow peers: on their window)
+    _ahead(accuracy_rows, PEERS, "", add)
+    if window_rows:
+        n = max(r["window"][1] - r["window"][0] + 1 for r in window_rows)
+        _ahead(window_rows, SLOW_PEERS, f" ({n}-frame window)", add)
     for r in real_rows:
         if r["method"] == MOLT and "error" not in r:
             add(f"real {r['clip']} molt keyframes within {REAL_PX_TARGET:g} px",
@@ -161,6 +171,19 @@ def render(result: Dict[str, Any]) -> str:
         out += _table(["tier", "modality", "method", "clips", "IDF1", "MOTA", "MOTP px", "Jaccard", "IDSW", "fps",
                        "note"], rows)
         out.append("")
+        if acc.get("window_summary"):
+            n = acc.get("slow_peer_frames") or "N"
+            out.append(f"The same on a {n}-frame window from 2 frames before the strike, where the slow OpenCV "
+                       f"trackers ({', '.join(SLOW_PEERS)}) ran alone; every other method's whole-clip run is cut to "
+                       f"that window")
+            rows = []
+            for e in acc["window_summary"]:
+                note = "; ".join(e.get("errors", []))[:70] if not e["clips"] else ""
+                rows.append([e["tier"], e["modality"], e["method"], e["clips"], e["idf1"], e["mota"], e["motp_px"],
+                             e["jaccard"], e["id_switches"], e["fps"], note])
+            out += _table(["tier", "modality", "method", "clips", "IDF1", "MOTA", "MOTP px", "Jaccard", "IDSW", "fps",
+                           "note"], rows)
+            out.append("")
     real = result.get("real")
     if real is not None:
         if real.get("skipped"):

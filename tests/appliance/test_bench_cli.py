@@ -64,3 +64,30 @@ def test_merge_combines_sections_and_recomputes_targets(tmp_path):
     bad.write_text("{}")
     proc = molt("--merge", str(bad), "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 2 and "not a molt bench results file" in proc.stderr
+
+
+def test_merge_adds_up_the_slow_peers_window_rows(tmp_path):
+    def row(clip, method, **extra):
+        r = {"clip": clip, "method": method, "tier": "hard", "modality": "carom", "idf1": 0.9, "mota": 0.9,
+             "motp_px": 0.4, "jaccard": 0.8, "id_switches": 1, "fps": 5.0}
+        r.update(extra)
+        return r
+    a = {"bench": "molt-bench/1", "accuracy": {"rows": [row("c1", "molt")], "slow_peer_frames": 30,
+                                              "window_rows": [row("c1", "molt", window=[8, 37]),
+                                                              row("c1", "CSRT", window=[8, 37], idf1=0.95)]}}
+    b = {"bench": "molt-bench/1", "accuracy": {"rows": [row("c2", "molt")], "slow_peer_frames": 30,
+                                              "window_rows": [row("c2", "CSRT", window=[5, 34], idf1=0.5)]}}
+    (tmp_path / "a.json").write_text(json.dumps(a))
+    (tmp_path / "b.json").write_text(json.dumps(b))
+    out = tmp_path / "m.json"
+    proc = molt("--merge", str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    acc = json.loads(out.read_text())["accuracy"]
+    assert sorted((r["clip"], r["method"]) for r in acc["rows"]) == [("c1", "molt"), ("c2", "molt")]
+    assert sorted((r["clip"], r["method"]) for r in acc["window_rows"]) == [("c1", "CSRT"), ("c1", "molt"),
+                                                                            ("c2", "CSRT")]
+    csrt = [e for e in acc["window_summary"] if e["method"] == "CSRT"][0]
+    assert csrt["clips"] == 2 and csrt["idf1"] == 0.725
+    assert "30-frame window from 2 frames before the strike" in proc.stdout
+    # molt is compared with CSRT on c1 only, the clip both ran: behind on IDF1 there
+    assert "hard carom molt ahead of CSRT (30-frame window)" in proc.stdout
