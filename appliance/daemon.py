@@ -23,7 +23,8 @@ from appliance.errors import MoltError
 from appliance.frame_loop import FrameLoop
 from appliance.sdnotify import Notifier, watchdog_interval_s
 from appliance.state import Controller, EventBus, Status
-from appliance.tracking_worker import TrackingWorker
+from appliance.daemon_memory import release_unused_pages, resident_kb, tune_malloc
+from appliance.tracking_worker import ShotSaved, TableState, TrackingWorker
 from molt_core.table import MODALITIES
 
 log = logging.getLogger(__name__)
@@ -98,6 +99,8 @@ class Daemon:
                  exit_at_end: bool = False, install_signals: bool = True, serve_http: bool = True,
                  http_port: Optional[int] = None) -> None:
         from appliance.store import ShotStore
+        tune_malloc()
+        self.memory_releases = 0
         self.cfg = cfg
         self.modality = build_modality(cfg.game)
         self.url = cfg.source.url or f"synth:{cfg.game.modality}"
@@ -197,6 +200,7 @@ class Daemon:
         try:
             if self.serve_http:
                 self._start_http()
+            release_unused_pages()  # what the imports touched once (LLVM's initialisers)
             self.notifier.status(f"serving {self.http_url or '(no HTTP)'}; waiting for the camera ({self.url})")
             self.tracker.start()
             self.capture.start()
@@ -345,6 +349,18 @@ class Daemon:
                 return
             if self.loop is not None:
                 self.loop.on_result(result)
+            if isinstance(result, (TableState, ShotSaved)):
+                self._release_memory()
+
+    def _release_memory(self) -> None:
+        """After a table detection or a save (the kernels they need are loaded by then): give
+        the kernel back what the box holds but does not use (appliance.daemon_memory)."""
+        freed = release_unused_pages()
+        self.memory_releases += 1
+        if self.memory_releases <= 2:
+            log.info("released %d MB of file pages no longer used (%d mappings); resident now %s",
+                     freed["file_kb"] // 1024, freed["mappings"],
+                     {k: v // 1024 for k, v in resident_kb().items() if k != "VmHWM"})
 
     def _apply_requests(self) -> None:
         if self.loop is None or self.loop.in_shot:
