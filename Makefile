@@ -58,6 +58,10 @@ $(BENCH_STAMP): pyproject.toml
 	$(BENCH_VENV)/bin/python -c "import cv2; assert hasattr(cv2, 'legacy'), 'cv2.legacy missing'; print('bench venv: OpenCV', cv2.__version__)"
 	touch $(BENCH_STAMP)
 
+# The whole peer table + speed + daemon figures in one run: bench-results/bench.json and the
+# printed table in bench-results/bench.txt. The slow OpenCV trackers (CSRT, MIL, Boosting, TLD)
+# run on a 30-frame window of each rendered clip (BENCH_ARGS="--slow-peer-frames 0" for whole
+# clips: hours); about 20 minutes on one free core here.
 bench: install viewer bench-venv
 	$(BENCH_VENV)/bin/molt bench $(BENCH_ARGS)
 

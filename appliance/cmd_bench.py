@@ -4,7 +4,9 @@ Accuracy of molt as shipped, the paper-faithful configuration and the peers (Ope
 per-frame circle detection with Hungarian association) on rendered shots of every modality and
 tier and on the real overhead clips; speed on one thread; the daemon's memory, latency and
 frames dropped under HTTP load. Prints a table and writes everything to a JSON file (rewritten
-after every clip, so a long run that is stopped keeps what it measured). With ``--json`` the
+after every clip, so a long run that is stopped keeps what it measured), the table beside it
+(``bench.txt``). The slow OpenCV trackers run on a window of ``--slow-peer-frames`` frames of
+each rendered clip (the first seed) and on the real clips whole (two or three balls each). With ``--json`` the
 last line of stdout is one JSON object of the speed figures (``core_fps``, ``frame_fps``,
 ``paper_faithful_core_fps``, each keyed by modality).
 
@@ -180,8 +182,7 @@ def run(args: argparse.Namespace) -> int:
                                          res.data.get("accuracy", {}).get("window_rows", []))
     res.data["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     res.save()
-    print(report.render(res.data))
-    print(f"results: {res.path}")
+    _print_table(report.render(res.data), res.path)
     if args.json:
         speed = res.data.get("speed")
         if speed is None:
@@ -230,9 +231,19 @@ def _merge(args: argparse.Namespace, report) -> int:
     res = _Results(Path(args.out), {"merge": args.merge})
     res.data = merged
     res.save()
-    print(report.render(merged))
-    print(f"results: {res.path}")
+    _print_table(report.render(merged), res.path)
     return 0
+
+
+def _print_table(text: str, path: Path) -> None:
+    """Print the table and keep it beside the JSON file (``bench.json`` -> ``bench.txt``)."""
+    table = path.with_suffix(".txt")
+    try:
+        table.write_text(text + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise MoltError(f"--out {path}: cannot write the table {table}: {exc.strerror or exc}") from None
+    print(text)
+    print(f"results: {path} (table: {table})")
 
 
 def _accuracy(res: _Results, methods: List[str], modalities: List[str], tiers: List[str], n_seeds: int,

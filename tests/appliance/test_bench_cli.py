@@ -89,5 +89,7 @@ def test_merge_adds_up_the_slow_peers_window_rows(tmp_path):
     csrt = [e for e in acc["window_summary"] if e["method"] == "CSRT"][0]
     assert csrt["clips"] == 2 and csrt["idf1"] == 0.725
     assert "30-frame window from 2 frames before the strike" in proc.stdout
+    table = (tmp_path / "m.txt").read_text()                 # the printed table, kept beside the JSON
+    assert "30-frame window from 2 frames before the strike" in table and table in proc.stdout + "\n"
     # molt is compared with CSRT on c1 only, the clip both ran: behind on IDF1 there
     assert "hard carom molt ahead of CSRT (30-frame window)" in proc.stdout
