@@ -163,6 +163,8 @@ def render(result: Dict[str, Any]) -> str:
         if chosen is not None and set(chosen) != set(METHODS):
             out.append("not run: " + ", ".join(m for m in METHODS if m not in chosen)
                        + (" (left out by --quick; name them in --methods)" if result["args"].get("quick") else ""))
+        if acc.get("window_summary"):
+            out.append(f"{', '.join(SLOW_PEERS)}: on a window of each clip only, in the next table")
         rows = []
         for e in acc["summary"]:
             note = "; ".join(e.get("errors", []))[:70] if not e["clips"] else ""
