@@ -261,7 +261,9 @@ class Daemon:
             self.ready = True
             self.notifier.ready(f"camera ok ({size[0]}x{size[1]}); serving {self.http_url or '(no HTTP)'}")
         if self.loop.frames_seen % 20 == 0:
-            self.status.update(frames_dropped=self.ring.dropped + self.tracker.ring.dropped)
+            self.status.update(frames_dropped=self.ring.dropped + self.tracker.ring.dropped,
+                               frames_dropped_capture=self.ring.dropped, frames_dropped_tracking=self.tracker.ring.dropped,
+                               tracking_backlog=len(self.tracker.ring))
 
     def _accept_new_size(self, size: Tuple[int, int], now: float) -> bool:
         """Frames of another size are dropped; a size that persists is taken as a new camera mode."""

@@ -221,12 +221,17 @@ class FrameLoop:
         self.settle_buffer = []
         end = max(end, shot.start_frame)
         end_t = next((f.t_monotonic for f in self.preroll if f.index == end), getattr(frame, "t_monotonic", time.monotonic()))
+        if declared is None:
+            # The end is decided on this frame: the shot ended (physically) when it was captured,
+            # however long it then waited in the rings.
+            declared = float(getattr(frame, "t_monotonic", None) or time.monotonic())
         meta = ShotMeta(shot.start_frame, end, shot.wall_start, wall_time(end_t), reason, self.source_url,
-                        declared_monotonic=time.monotonic() if declared is None else declared)
+                        declared_monotonic=declared)
         self.tracker.end_shot(meta)
         self.shot = None
         self._set_state("processing")
-        self._publish("shot_end", {"start_frame": shot.start_frame, "end_frame": end, "reason": reason})
+        self._publish("shot_end", {"start_frame": shot.start_frame, "end_frame": end, "reason": reason,
+                                   "declared_at": round(wall_time(declared), 4)})
         log.info("shot ended at frame %d (%s), declared at %d", end, reason, frame.index if frame is not None else -1)
 
     def end_now(self, reason: str) -> bool:
