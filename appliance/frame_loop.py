@@ -186,6 +186,8 @@ class FrameLoop:
         if self.shot is not None and not routed:
             self.shot.last_index = idx
             if self.detector.state == SETTLING:
+                if not self.settle_buffer:
+                    self.tracker.settling()  # the balls just stopped: reconstruct meanwhile
                 self.settle_buffer.append(frame)
             else:
                 self._flush_settle()
@@ -279,8 +281,10 @@ class FrameLoop:
             self.release_held()
         elif isinstance(result, ShotSaved):
             lat = "" if result.latency_s is None else f", {result.latency_s * 1000:.0f} ms after the end"
-            log.info("shot %s stored (frames %d-%d, %d balls, %d frames dropped%s)", result.shot_id,
-                     result.meta.start_frame, result.meta.end_frame, result.n_balls, result.meta.frames_dropped, lat)
+            steps = ", ".join(f"{k[:-2]} {v * 1000:.0f}" for k, v in result.meta.timings.items() if v is not None)
+            log.info("shot %s stored (frames %d-%d, %d balls, %d frames dropped%s%s)", result.shot_id,
+                     result.meta.start_frame, result.meta.end_frame, result.n_balls, result.meta.frames_dropped, lat,
+                     f"; ms after the end: {steps}" if steps else "")
             if self.status is not None:
                 self.status.update(last_shot_id=result.shot_id, last_shot_time=result.meta.wall_end,
                                    last_error=None)

@@ -30,6 +30,8 @@ class ShotMeta:
     frames_tracked: int = 0
     declared_monotonic: Optional[float] = None  # when the end was decided (for latency)
     extra: Dict[str, Any] = field(default_factory=dict)
+    # seconds from the end decision to each step (tracked, finish_started, reconstructed), for the log
+    timings: Dict[str, Optional[float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.end_reason not in END_REASONS:

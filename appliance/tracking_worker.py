@@ -10,6 +10,7 @@ the save), and a fresh pipeline takes the next table detection, so a slow recons
 makes the box miss the next strike. Results come back on ``results`` (a queue the frame loop polls): ``TableState`` after a table
 detection, ``TableFailed``, ``ShotSaved`` or ``ShotFailed``.
 """
+import copy
 import logging
 import queue
 import threading
@@ -88,6 +89,11 @@ class _Abort:
     reason: str
 
 
+@dataclass
+class _Settling:
+    """Every ball looks still: the shot probably ends here (if the balls stay still)."""
+
+
 def table_state_from(pipeline: Any, prepared: Any, frame: Any, seconds: float) -> TableState:
     """Read the baize and balls a ``ShotPipeline.prepare`` found (its return value or attributes)."""
     src = prepared if prepared is not None else pipeline
@@ -152,6 +158,11 @@ class TrackingWorker(threading.Thread):
         self.latencies: List[float] = []
         self._pipeline_args: Tuple[Any, ...] = ()
         self._finish_jobs: "queue.Queue[Any]" = queue.Queue()
+        self._spec: Optional[Tuple[int, int]] = None  # (speculation id, frames tracked when it was taken)
+        self._spec_id = 0
+        self._spec_results: dict = {}
+        self.speculations = 0
+        self.speculations_used = 0
         self.finishing_since: Optional[float] = None
         self._finish_thread = threading.Thread(target=self._finisher, name=name + "-finish", daemon=True)
 
@@ -170,6 +181,12 @@ class TrackingWorker(threading.Thread):
     def feed(self, frame: Any) -> bool:
         """A frame of the shot in progress; may drop the oldest queued frame when behind."""
         return self.ring.put(frame, droppable=True, timeout=None)
+
+    def settling(self) -> None:
+        """Every ball has just stopped: reconstruct the shot so far while the box waits for the
+        still time to pass. If no frame is fed before ``end_shot``, that reconstruction is the
+        shot's (the same frames went into it), so only the save remains when the end is declared."""
+        self.ring.put(_Settling(), droppable=False)
 
     def end_shot(self, meta: ShotMeta) -> None:
         self.ring.put(_End(meta), droppable=False)
@@ -230,10 +247,17 @@ class TrackingWorker(threading.Thread):
             self._start(item.frames)
         elif isinstance(item, _End):
             self._end(item.meta)
+        elif isinstance(item, _Settling):
+            if self._active and self._tracked:
+                self._spec_id += 1
+                self._spec = (self._spec_id, self._tracked)
+                self.speculations += 1
+                self._finish_jobs.put(("speculate", copy.deepcopy(self.pipeline), self._spec_id))
         elif isinstance(item, _Abort):
             if self._active:
                 log.info("shot discarded: %s", item.reason)
             self._active = False
+            self._spec = None
             self._table_ready = False
         else:
             self._feed(item)
@@ -308,6 +332,7 @@ class TrackingWorker(threading.Thread):
             return
         self._last_index = int(frame.index)
         self._tracked += 1
+        self._spec = None  # the balls moved on: a reconstruction taken while they looked still is stale
         self._fps_count += 1
         now = time.monotonic()
         if now - self._fps_t >= 1.0:
@@ -323,9 +348,13 @@ class TrackingWorker(threading.Thread):
         self._active = False
         meta.frames_tracked = self._tracked
         meta.frames_dropped = self.ring.dropped - self._dropped_at_start
+        meta.timings["tracked_s"] = self._since_declared(meta)
         # The reconstruction (and its insights) runs on the finisher thread with this shot's
-        # pipeline; a fresh one detects the table for the next shot meanwhile.
-        self._finish_jobs.put((self.pipeline, self.modality, meta))
+        # pipeline, unless the one taken when the balls stopped covers the same frames; a fresh
+        # pipeline detects the table for the next shot meanwhile.
+        spec = self._spec[0] if self._spec is not None and self._spec[1] == self._tracked else None
+        self._spec = None
+        self._finish_jobs.put(("end", self.pipeline, self.modality, meta, spec))
         self.pipeline = self._make_pipeline(*self._pipeline_args)
 
     def _finisher(self) -> None:
@@ -335,23 +364,48 @@ class TrackingWorker(threading.Thread):
                 return
             self.finishing_since = time.monotonic()
             try:
-                self._finish(*job)
+                if job[0] == "speculate":
+                    self._speculate(job[1], job[2])
+                else:
+                    self._finish(*job[1:])
             except Exception:  # one bad shot must not stop the next ones being stored
                 log.exception("finishing a shot failed")
-                self.results.put(ShotFailed(job[2], "internal error while finishing the shot"))
+                if job[0] == "end":
+                    self.results.put(ShotFailed(job[3], "internal error while finishing the shot"))
             finally:
                 self.finishing_since = None
                 self._finish_jobs.task_done()
 
-    def _finish(self, pipeline: Any, modality: Modality, meta: ShotMeta) -> None:
+    @staticmethod
+    def _since_declared(meta: ShotMeta) -> Optional[float]:
+        return None if meta.declared_monotonic is None else round(time.monotonic() - meta.declared_monotonic, 4)
+
+    def _speculate(self, pipeline: Any, spec_id: int) -> None:
+        """Reconstruct a copy of the shot's pipeline (taken when the balls stopped)."""
+        self._spec_results = {k: v for k, v in self._spec_results.items() if k > spec_id - 2}
         try:
             shot = pipeline.finish()
-        except ValueError as exc:
-            self.results.put(ShotFailed(meta, f"reconstruction failed: {exc}"))
+        except ValueError:  # the end will reconstruct (and report) it again
             return
+        self._spec_results[spec_id] = (shot, getattr(pipeline, "smoothed", None))
+
+    def _finish(self, pipeline: Any, modality: Modality, meta: ShotMeta, spec_id: Optional[int] = None) -> None:
+        meta.timings["finish_started_s"] = self._since_declared(meta)
+        done = self._spec_results.pop(spec_id, None) if spec_id is not None else None
+        if done is not None:
+            shot, smoothed = done
+            self.speculations_used += 1
+        else:
+            try:
+                shot = pipeline.finish()
+            except ValueError as exc:
+                self.results.put(ShotFailed(meta, f"reconstruction failed: {exc}"))
+                return
+            smoothed = getattr(pipeline, "smoothed", None)
+        meta.timings["reconstructed_s"] = self._since_declared(meta)
         from appliance.store import StoreError, StoreFullError
         try:
-            shot_id = save_shot(self.store, shot, modality, meta, getattr(pipeline, "smoothed", None))
+            shot_id = save_shot(self.store, shot, modality, meta, smoothed)
         except StoreFullError as exc:
             log.error("shot not stored: %s", exc)
             self.results.put(ShotFailed(meta, str(exc), disk_full=True))

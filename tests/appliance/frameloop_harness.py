@@ -27,6 +27,7 @@ class PlayedShot:
     end_reason: str = ""
     first_fed: int = -1       # index of the reset frame the tracker started from
     fed: List[int] = field(default_factory=list)
+    settled_at: List[int] = field(default_factory=list)   # last frame fed when the balls looked still
 
 
 class DelayedTracker:
@@ -68,6 +69,10 @@ class DelayedTracker:
     def start_shot(self, frames: List[Any]) -> None:
         self._current = PlayedShot(-1, first_fed=int(frames[0].index), fed=[int(f.index) for f in frames])
         self.shots.append(self._current)
+
+    def settling(self) -> None:
+        if self._current is not None:
+            self._current.settled_at.append(self._current.fed[-1])
 
     def feed(self, frame: Any) -> bool:
         if self._current is not None:

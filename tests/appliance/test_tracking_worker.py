@@ -1,0 +1,80 @@
+"""The tracking thread's reconstruction taken when the balls stop (before the end is declared)."""
+import json
+import time
+
+from daemon_helpers import FakePipeline, draw, wait_for
+
+from appliance.shot_record import ShotMeta
+from appliance.sources import Frame
+from appliance.store import ShotStore
+from appliance.tracking_worker import ShotSaved, TableState, TrackingWorker
+from molt_core.table import modality_preset
+
+MOD = modality_preset("carom")
+
+
+def _frames(first, n, x0=300.0, dx=6.0):
+    return [Frame(first + k, time.monotonic(), draw([(x0 + dx * k, 200.0), (500.0, 300.0)])) for k in range(n)]
+
+
+def _worker(tmp_path):
+    store = ShotStore(tmp_path / "state", min_free_bytes=0)
+    w = TrackingWorker(FakePipeline, store, ring_frames=256, lossless=True)
+    w.start()
+    w.configure(MOD, 20.0, (640, 480))
+    still = _frames(0, 1, dx=0.0)[0]
+    w.request_table(still)
+    assert isinstance(wait_for(lambda: None if w.results.empty() else w.results.get(), 10.0), TableState)
+    return w, store
+
+
+def _result(w):
+    return wait_for(lambda: None if w.results.empty() else w.results.get(), 20.0)
+
+
+def _track_frames(store, shot_id):
+    rec = json.loads(store.file_path(shot_id, "shot.json").read_text())
+    return [p["frame"] for p in rec["balls"][0]["track"]]
+
+
+def test_the_reconstruction_taken_when_the_balls_stopped_is_the_shots(tmp_path):
+    w, store = _worker(tmp_path)
+    try:
+        moving = _frames(10, 12)
+        w.start_shot([Frame(9, time.monotonic(), moving[0].image)])
+        for f in moving:
+            w.feed(f)
+        w.settling()                      # balls still from here; nothing fed until the end
+        assert wait_for(lambda: w.speculations == 1 and w.idle, 10.0)
+        now = time.monotonic()
+        w.end_shot(ShotMeta(9, 21, time.time() - 2, time.time(), declared_monotonic=now))
+        res = _result(w)
+        assert isinstance(res, ShotSaved)
+        assert w.speculations_used == 1
+        assert res.meta.timings["reconstructed_s"] is not None
+        assert _track_frames(store, res.shot_id) == list(range(9, 22))
+    finally:
+        w.stop()
+        w.join(5.0)
+        store.close()
+
+
+def test_motion_after_the_stop_makes_the_early_reconstruction_stale(tmp_path):
+    w, store = _worker(tmp_path)
+    try:
+        moving = _frames(10, 12)
+        w.start_shot([Frame(9, time.monotonic(), moving[0].image)])
+        for f in moving[:6]:
+            w.feed(f)
+        w.settling()                      # looked still, then the ball rolled on
+        for f in moving[6:]:
+            w.feed(f)
+        w.end_shot(ShotMeta(9, 21, time.time() - 2, time.time(), declared_monotonic=time.monotonic()))
+        res = _result(w)
+        assert isinstance(res, ShotSaved)
+        assert w.speculations == 1 and w.speculations_used == 0
+        assert _track_frames(store, res.shot_id) == list(range(9, 22))   # every frame, not the first six
+    finally:
+        w.stop()
+        w.join(5.0)
+        store.close()
