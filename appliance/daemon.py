@@ -24,7 +24,7 @@ from appliance.frame_loop import FrameLoop
 from appliance.sdnotify import Notifier, watchdog_interval_s
 from appliance.state import Controller, EventBus, Status
 from appliance.daemon_memory import release_unused_pages, resident_kb, tune_malloc
-from appliance.tracking_worker import ShotSaved, TableState, TrackingWorker
+from appliance.tracking_worker import ShotSaved, TableState, TrackingWorker, WarmedUp
 from molt_core.table import MODALITIES
 
 log = logging.getLogger(__name__)
@@ -351,7 +351,7 @@ class Daemon:
                 return
             if self.loop is not None:
                 self.loop.on_result(result)
-            if isinstance(result, (TableState, ShotSaved)):
+            if isinstance(result, (TableState, ShotSaved, WarmedUp)):
                 self._release_memory()
 
     def _release_memory(self) -> None:

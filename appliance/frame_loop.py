@@ -88,8 +88,11 @@ class FrameLoop:
         self.detector = ShotDetector(self.dparams)
         self.geom: BaizeGeometry = frame_geometry(self.frame_size, modality)
         self.meter = MotionMeter(self.frame_size, self.geom, motion_params(cfg, modality.camera.px_per_mm(self.frame_size[0])))
-        pre = int(round(cfg.shot.preroll_s * self.fps)) + self.dparams.start_lookback_frames + self.dparams.motion_lag_frames + 2
-        self.preroll: Deque[Any] = deque(maxlen=max(2, pre))
+        # The tracker starts from the frame before the detected start, which is at most
+        # start_window + start_lookback frames before the frame confirming it; preroll_s (the
+        # configured pre-roll) is kept if longer. Each frame is 0.9 MB at 640x480.
+        needed = self.dparams.start_window + self.dparams.start_lookback_frames + self.dparams.motion_lag_frames + 2
+        self.preroll: Deque[Any] = deque(maxlen=max(needed, int(round(cfg.shot.preroll_s * self.fps))))
         self.settle_buffer: List[Any] = []
         self.shot: Optional[_Shot] = None
         self.table_generation = 0

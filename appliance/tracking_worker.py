@@ -54,6 +54,13 @@ class ShotSaved:
 
 
 @dataclass
+class WarmedUp:
+    """The first table state was also run through a still dry shot (kernels loaded)."""
+
+    seconds: float
+
+
+@dataclass
 class ShotFailed:
     meta: Optional[ShotMeta]
     reason: str
@@ -162,6 +169,7 @@ class TrackingWorker(threading.Thread):
         self._spec_id = 0
         self._spec_results: dict = {}
         self.speculations = 0
+        self.warmed = False
         self.speculations_used = 0
         self.finishing_since: Optional[float] = None
         self._finish_thread = threading.Thread(target=self._finisher, name=name + "-finish", daemon=True)
@@ -278,6 +286,26 @@ class TrackingWorker(threading.Thread):
             return
         self._table_ready = True
         self.results.put(state)
+        if not self.warmed:
+            self._warm_up(item.frame)
+
+    def _warm_up(self, frame: Any) -> None:
+        """A dry shot on a copy of the prepared pipeline (the still frame, four times): every
+        tracking and reconstruction kernel is loaded now, between shots, not in the first shot
+        (loading a cached kernel runs LLVM, whose pages the daemon then releases again)."""
+        self.warmed = True
+        t0 = time.monotonic()
+        try:
+            dry = copy.deepcopy(self.pipeline)
+            idx = int(frame.index)
+            dry.start(frame.image, idx)
+            for k in range(1, 5):
+                dry.feed(frame.image, idx + k)
+            dry.finish()
+        except ValueError as exc:
+            log.info("warm-up shot failed (%s); kernels load in the first shot", exc)
+            return
+        self.results.put(WarmedUp(time.monotonic() - t0))
 
     def _start(self, frames: List[Any]) -> None:
         self._failed = None

@@ -298,7 +298,9 @@ def _summarise(lines: List[Tuple[float, str]], rss: List[Tuple[float, Dict[str, 
     during: List[Dict[str, int]] = []
     for sh in shots:
         if sh["t_start"] is not None and sh["t_listed"] is not None:
-            during += [kb for t, kb in rss if sh["t_start"] <= t <= sh["t_listed"]]
+            these = [kb for t, kb in rss if sh["t_start"] <= t <= sh["t_listed"]]
+            during += these
+            sh["rss_peak_mb"] = round(max(kb["VmRSS"] for kb in these) / 1024.0, 1) if these else None
     shot_peak = max(during, key=lambda kb: kb["VmRSS"], default=None)
     for sh in shots:
         sh.pop("t_start")

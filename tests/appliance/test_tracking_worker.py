@@ -7,7 +7,7 @@ from daemon_helpers import FakePipeline, draw, wait_for
 from appliance.shot_record import ShotMeta
 from appliance.sources import Frame
 from appliance.store import ShotStore
-from appliance.tracking_worker import ShotSaved, TableState, TrackingWorker
+from appliance.tracking_worker import ShotSaved, TableState, TrackingWorker, WarmedUp
 from molt_core.table import modality_preset
 
 MOD = modality_preset("carom")
@@ -25,11 +25,20 @@ def _worker(tmp_path):
     still = _frames(0, 1, dx=0.0)[0]
     w.request_table(still)
     assert isinstance(wait_for(lambda: None if w.results.empty() else w.results.get(), 10.0), TableState)
+    assert isinstance(_result_any(w), WarmedUp)   # the first table state is followed by a dry shot
     return w, store
 
 
-def _result(w):
+def _result_any(w):
     return wait_for(lambda: None if w.results.empty() else w.results.get(), 20.0)
+
+
+def _result(w):
+    """The next result other than the boot's warm-up."""
+    while True:
+        res = wait_for(lambda: None if w.results.empty() else w.results.get(), 20.0)
+        if not isinstance(res, WarmedUp):
+            return res
 
 
 def _track_frames(store, shot_id):
