@@ -47,6 +47,10 @@ class BaizeParams:
     scale_sigma: how fast the score falls with the relative scale error (expected scale given).
     shadow_band_frac: widest shadow band (fraction of the short side) that a side is moved
     across, outwards, to reach the cushion nose (0 disables it).
+    max_mismatch: largest chromaticity difference across opposite sides (see
+    ``_opposite_sides_mismatch``) of a quadrilateral that may be the baize; above it a side
+    is not what its opposite side is (an arm over a cushion, a rail edge paired with a nose)
+    and no baize is better than that one (callers look at other frames).
     """
 
     work_width_px: int = 640
@@ -66,6 +70,7 @@ class BaizeParams:
     max_side_angle_deg: float = 3.5
     max_corner_deviation_deg: float = 1.5
     shadow_band_frac: float = 0.03
+    max_mismatch: float = 0.5
 
     def __post_init__(self) -> None:
         checks = (("work_width_px", self.work_width_px, 160, 4096), ("canny_low", self.canny_low, 1.0, 500.0),
@@ -76,7 +81,8 @@ class BaizeParams:
                   ("nest_support_ratio", self.nest_support_ratio, 0.0, 1.0),
                   ("line_support_ratio", self.line_support_ratio, 0.0, 1.0),
                   ("scale_sigma", self.scale_sigma, 0.01, 1.0), ("mismatch_sigma", self.mismatch_sigma, 0.001, 10.0), ("min_side_support", self.min_side_support, 0.0, 1.0), ("max_side_angle_deg", self.max_side_angle_deg, 0.1, 20.0),
-                  ("max_corner_deviation_deg", self.max_corner_deviation_deg, 0.1, 20.0), ("shadow_band_frac", self.shadow_band_frac, 0.0, 0.1))
+                  ("max_corner_deviation_deg", self.max_corner_deviation_deg, 0.1, 20.0), ("shadow_band_frac", self.shadow_band_frac, 0.0, 0.1),
+                  ("max_mismatch", self.max_mismatch, 0.01, 10.0))
         for name, value, lo, hi in checks:
             if not (lo <= value <= hi):
                 raise ValueError(f"BaizeParams.{name}={value} must be in [{lo}, {hi}]")
@@ -309,7 +315,7 @@ def _score(c: _Candidate, params: BaizeParams) -> float:
 
 
 def _choose(cands: List[_Candidate], params: BaizeParams) -> Optional[_Candidate]:
-    good = [c for c in cands if c.support >= params.min_support]
+    good = [c for c in cands if c.support >= params.min_support and c.mismatch <= params.max_mismatch]
     if not good:
         return None
     best = max(good, key=lambda c: _score(c, params))
@@ -347,6 +353,12 @@ def find_baize(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_
     chosen = _choose(cands, params)
     if chosen is None:
         top = max(c.support for c in cands)
+        if top >= params.min_support:
+            least = min(c.mismatch for c in cands if c.support >= params.min_support)
+            raise BaizeNotFound(
+                f"no baize found in the {w0}x{h0} frame: {len(cands)} quadrilaterals have the baize's shape but on "
+                f"each some side does not look like its opposite side (chromaticity mismatch {least:.2f} > "
+                f"{params.max_mismatch:.2f}: something covers a cushion, or a rail edge pairs with a nose)")
         raise BaizeNotFound(
             f"no baize found in the {w0}x{h0} frame: {len(cands)} quadrilaterals have the baize's shape but the best "
             f"has only {top:.0%} of its sides on edges (need {params.min_support:.0%})")

@@ -104,7 +104,9 @@ STILL_FOLDERS = {"projector_off": (1, 5, 10, 15), "projector_on-with_halo": (1,)
 # Stills where the segmentation is still wrong, each looked at on 4x crops with the found sides
 # drawn. A still that starts passing fails the run (strict xfail): take it off this list.
 REAL_MISSES = {
-    ("projector_on-with_halo", "15.png"): "the rectangle of the rails' outer edges is taken (every side 24-53 px out)",
+    ("projector_on-with_halo", "15.png"): "the noses' rectangle is not among the candidates; the ones there pair rail "
+                                         "edges with noses (opposite sides' mismatch 0.67 > 0.5) and are refused: "
+                                         "no baize found (before: the rails' rectangle, every side 24-53 px out)",
     ("projector_on-with_halo", "17.png"): "left side on the shadow band's inner edge, 10.5 px inside the nose (the "
                                          "band's outer edge is not found as a line)",
     ("projector_on-with_halo_2", "18.png"): "no quadrilateral of the baize's aspect among the Hough lines",
@@ -184,3 +186,29 @@ def test_real_still_baize_is_the_cushion_noses(realdata, folder, name):
         for b in cases.get(name, {"balls": []})["balls"]:
             if "pixelX" in b:
                 assert cv2.pointPolygonTest(poly, (b["pixelX"], b["pixelY"]), True) >= 0.7 * 15.6, b
+
+
+@pytest.mark.realdata
+def test_an_arm_over_a_cushion_gives_no_baize_rather_than_a_wrong_one(realdata):
+    """video_1_0233_0240 starts with the player's arm over the left cushion: on the median of
+    its first frames (what ``molt track`` segments first) every quadrilateral of the baize's
+    shape pairs a side with something unlike its opposite side (before: one 2 % too large, its
+    right side on the cushion back 23 px beyond the nose, was taken and tracked with). Nothing
+    is found there, and the pipeline's look-ahead finds the noses on a later frame."""
+    from molt_core.pipeline import PipelineOptions
+    cap = cv2.VideoCapture(str(realdata / "overhead-snooker-clips" / "video_1_0233_0240.mp4"))
+    frames = []
+    try:
+        for _ in range(max(PipelineOptions().still_frames, 9)):
+            ok, im = cap.read()
+            assert ok
+            frames.append(im)
+    finally:
+        cap.release()
+    median = np.median(np.stack(frames[:PipelineOptions().still_frames]), axis=0).astype(np.uint8)
+    with pytest.raises(BaizeNotFound, match="does not look like its opposite side"):
+        find_baize(median, (1881.0, 943.0), expected_px_per_mm=0.6017)
+    geom = find_baize(frames[8], (1881.0, 943.0), expected_px_per_mm=0.6017)
+    c = geom.corners()
+    assert abs(c[:, 0].max() - 1183.0) < 2.0 and abs(c[:, 0].min() - 55.0) < 3.0
+    assert 0.594 <= geom.px_per_mm() <= 0.5995

@@ -257,3 +257,40 @@ def test_degenerate_tracks_do_not_break_the_analysis():
     smoothed, events, summary = analyse_shot(shot, mod)
     assert np.all(np.isfinite(smoothed.ball("yellow_1").xy_mm))
     assert "red_1" not in summary["balls"] and not any("red_1" in e["balls"] for e in events)
+
+
+def _held_in_the_pocket(shot, bid: str, hole_mm):
+    """The shot with ``bid`` never reported potted: from its pot on, the tracker holds it at
+    ``hole_mm`` (past the cushion lines, inside the pocket's mouth), as a real tracker does when
+    it follows a ball into the dark hole."""
+    import dataclasses
+    from molt_core.geometry import BaizeGeometry
+    geom = BaizeGeometry(tuple(map(tuple, np.asarray(shot.corners_px))), shot.size_mm)
+    balls = []
+    for b in shot.balls:
+        if b.id == bid:
+            gone = b.potted.copy()
+            xy_mm = b.xy_mm.copy()
+            xy_px = b.xy_px.copy()
+            xy_mm[gone] = hole_mm
+            xy_px[gone] = geom.mm_to_px(np.asarray([hole_mm], float))[0]
+            b = dataclasses.replace(b, xy_mm=xy_mm, xy_px=xy_px, z_mm=np.zeros_like(b.z_mm),
+                                    potted=np.zeros_like(b.potted))
+        balls.append(b)
+    return dataclasses.replace(shot, balls=balls)
+
+
+def test_a_ball_held_in_the_pocket_by_the_tracker_is_potted():
+    mod, _, shot, truth = _pot_shot()
+    true_pot = next(e for e in truth["events"] if e["type"] == "pot")
+    held = _held_in_the_pocket(shot, "red_1", (1862.0, -10.0))  # pocket 1 is the corner at (1854, 0)
+    _, events, summary = analyse_shot(held, mod)
+    pots = [e for e in events if e["type"] == "pot"]
+    assert [(e["balls"], e["pocket"]) for e in pots] == [(["red_1"], 1)]
+    assert abs(pots[0]["frame"] - true_pot["frame"]) <= 2
+    assert not [e for e in events if e["type"] == "rest" and e["balls"] == ["red_1"]]
+    assert summary["potted"] == [{"ball": "red_1", "pocket": 1, "frame": pots[0]["frame"]}]
+    # Held on the cloth instead (inside the cushion lines, in the mouth): not a pot.
+    on_cloth = _held_in_the_pocket(shot, "red_1", (1830.0, 20.0))
+    _, events, _ = analyse_shot(on_cloth, mod)
+    assert not [e for e in events if e["type"] == "pot"]
