@@ -12,8 +12,9 @@ A small object driven once per frame (after Norfair)::
 Two modes share the API. ``MoltParams.paper`` is the paper as written (``molt_paper``), every
 improvement off: it is the baseline, kept honest rather than good. ``MoltParams.shipped`` is the
 tracker we ship (``molt_shipped``, ``molt_search``): the same populations with hard bodies, a
-motion prior, sub-pixel centres, locks on still balls, pots from the path into a pocket, and
-recovery of lost balls; each improvement has its own flag so its effect can be measured.
+motion prior, sub-pixel centres, locks on still balls, pots from the path into a pocket,
+recovery of lost balls, and centres reported from a circle fitted to each ball's silhouette
+(``molt_fit``); each improvement has its own flag so its effect can be measured.
 
 Pixels are source-frame pixels of the (undistorted) frames the caller passes; (0, 0) is the
 centre of the top-left pixel. Distances named ``_px`` are pixels, ``_mm`` table millimetres.
@@ -32,7 +33,8 @@ PAPER_OTHER_TRACKERS = 400
 PAPER_CUE_RADIUS_PX = 100.0   # at the paper's scale
 PAPER_OTHER_RADIUS_PX = 80.0
 MAX_TRACKERS = 20000
-IMPROVEMENTS = ("hard_bodies", "motion_prior", "blur_model", "subpixel", "still_lock", "pot_from_path", "recovery")
+IMPROVEMENTS = ("hard_bodies", "motion_prior", "blur_model", "subpixel", "still_lock", "pot_from_path", "recovery",
+                "circle_fit")
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,7 @@ class MoltParams:
     still_lock: bool = True
     pot_from_path: bool = True
     recovery: bool = True
+    circle_fit: bool = True   # reported centres from a sub-pixel fit to the ball's silhouette
     # shipped-mode tunables (pixels at the frames' scale)
     narrow_radius_px: float = 3.0
     locked_radius_px: float = 1.0

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 
 from molt_core import molt_paper as mp
+from molt_core import molt_fit as mf
 from molt_core import molt_layout as ml
 from molt_core import molt_shipped as ms
 from molt_core.geometry import BaizeGeometry
@@ -143,6 +144,15 @@ def _lut_bins(bgr: np.ndarray) -> np.ndarray:
     b = bgr.astype(np.int64)
     return shared_lut()[((b[:, 0] >> 3) << 10) | ((b[:, 1] >> 3) << 5) | (b[:, 2] >> 3)]
 
+
+FIT_HALVES = np.array([0.5, 0.3])  # silhouette windows, fractions of the radius: a first and a narrow pass
+FIT_RAYS = 32
+FIT_STEP_PX = 0.5       # px between samples along a ray (the detector samples every 0.25 px; 0.5 costs half and
+                        # moved MOTP by under 0.003 px on the realistic accuracy run)
+FIT_TAPS = mf.silhouette_taps(FIT_STEP_PX)
+FIT_LOCK_FRAMES = 8      # fits a lock's report averages before it stays put
+FIT_LOCK_TOL = 0.6       # a fit this many lock tolerances from its lock's mean starts the mean again
+FIT_RESET_WEIGHT = -1.0  # the caller's centre of a ball locked at the reset, in fits (< 0: never refitted)
 
 STREAK_COVERAGE = np.linspace(0.1, 1.0, 10)  # the ball's share of a blurred pixel's exposure
 STREAK_LIGHT = (0.55, 0.7, 0.85, 1.0, 1.15, 1.3)  # light falling off or brighter away from the table's middle
@@ -307,11 +317,19 @@ class ShippedCore(_Core):
         self.out[:, ml.O_Y] = self.ball_f[:, ml.F_Y]
         self.out[:, ml.O_H] = 1.0
         self.out[:, ml.O_FOUND] = 1.0
+        # the silhouette fits (circle_fit, molt_fit): last frame's per ball, the sums of each lock
+        f = self.ball_f
+        self.fit_state = mf.new_state(f[:, [ml.F_LX, ml.F_LY]], f[:, ml.F_R], f[:, ml.F_DIAM], f[:, ml.F_LN],
+                                      FIT_RESET_WEIGHT, FIT_LOCK_FRAMES)
 
     def step(self, frame: np.ndarray, gap: int) -> None:
         self.cfg[ml.P_GAP] = float(gap)
         ms._shipped_frame(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.ctr,
                           self.sat, self.memo, self.out)
+        if self.params.circle_fit:
+            mf.report_fits(frame, self.ball_f, self.ball_i, self.out, self.fit_state, FIT_HALVES, FIT_RAYS, FIT_STEP_PX,
+                           FIT_TAPS, FIT_LOCK_FRAMES, FIT_LOCK_TOL * self.params.lock_tolerance_px,
+                           self.params.exposure_fraction if self.params.blur_model else 0.0, self.params.still_lock)
 
     def _out_block(self) -> np.ndarray:
         o = self.out

@@ -110,27 +110,20 @@ KEYFRAMES_PER_CLIP = {"video_1_0233_0240": 6, "video_12_0205_0208": 6, "simulati
 GT_OFF_BALL = ("ground truth: the keyframe lies off the ball on the frame (white at rest: video_1 @93 6.9 px "
                "above the 31 px white disc, gleitreibung @104 9.6 px above it, over the ball's shadow); the "
                "track fits the disc")
-FOOTAGE_REPEAT = ("footage: this copy holds every second source frame twice; frame 25 (keyframe 41 - 16) repeats "
-                  "frame 24, and the keyframe lies midway between the white of frames 24 and 26, 4.4 px from "
-                  "the white shown (the track is on it)")
-TRACKER_FAST = "tracker: the white at ~37 px/frame (30 fps) is followed ~24 px behind through the collision and the pot"
-TRACKER_REST = ("tracker: the red still creeps ~0.5 px/frame into frame 70 (silhouette fit on the frame "
-                "(629.8, 604.5), 2.2 px from the keyframe); the track is held at y 599.5, where the ball was "
-                "about frame 63")
-TRACKER_POCKET = ("tracker: the red going into the pocket is followed ~5 px behind (below) the ball; the keyframe "
-                  "fits the ball on the frame")
-TRACKER_LOST_WHITE = ("tracker: the white is followed far off after the collision (over 200 px at rest since "
-                      "901aa11; b180ef4 fixed the same loss on null_grad_stoss, not here)")
+TRACKER_LOST_WHITE = ("tracker: the white, struck at ~37 px/frame (30 fps), is a streak just behind the red at frame "
+                      "30 and at rest from 31; the track leaves it at the strike for the player's hand over the cue "
+                      "(y 345 at frame 30, 309 at 34, 185-220 px up the cue line from the ball), as bright as the "
+                      "white, so a red is nearer the keyframe (since 901aa11; b180ef4 fixed the same loss on "
+                      "null_grad_stoss, not here)")
+TRACKER_POT_STREAK = ("tracker: the red, sent at ~35 px/frame into the pocket below, is a streak over the pocket's "
+                      "black at frame 32; the track is held ~68 px short of it (y 601)")
 KNOWN_MISSES = {
-    ("video_1_0233_0240", 3): TRACKER_POCKET,
     ("video_1_0233_0240", 5): GT_OFF_BALL,
-    ("video_12_0205_0208", 1): FOOTAGE_REPEAT,
-    ("simulation_vs_reality_1_0008_0011", 1): TRACKER_FAST,
-    ("simulation_vs_reality_1_0008_0011", 2): TRACKER_FAST,
-    ("simulation_vs_reality_1_0008_0011", 5): TRACKER_FAST,
-    ("simulation_vs_reality_1_0049_0053", 4): TRACKER_REST,
-    ("gleitreibungskoeffizient_0000_0005", 1): GT_OFF_BALL,
+    ("simulation_vs_reality_1_0008_0011", 1): TRACKER_LOST_WHITE,
+    ("simulation_vs_reality_1_0008_0011", 2): TRACKER_LOST_WHITE,
     ("simulation_vs_reality_1_0008_0011", 3): TRACKER_LOST_WHITE,
+    ("simulation_vs_reality_1_0008_0011", 5): TRACKER_POT_STREAK,
+    ("gleitreibungskoeffizient_0000_0005", 1): GT_OFF_BALL,
 }
 
 

@@ -17,7 +17,8 @@ def test_paper_defaults_follow_the_paper_and_scale_with_the_table():
     assert p.trackers_for("white") == (2000, pytest.approx(100.0))
     assert p.trackers_for("red_3") == (400, pytest.approx(80.0))
     assert p.alpha == 0.5 and p.paper_faithful
-    assert not any([p.hard_bodies, p.motion_prior, p.blur_model, p.subpixel, p.still_lock, p.pot_from_path, p.recovery])
+    assert not any([p.hard_bodies, p.motion_prior, p.blur_model, p.subpixel, p.still_lock, p.pot_from_path, p.recovery,
+                    p.circle_fit])
     big = MoltParams.paper(SNOOKER, 2 * PAPER_PX_PER_MM)
     assert big.trackers_for("white") == (2000, pytest.approx(200.0))
     assert len(big.pockets_mm) == 6 and big.table_size_mm == (1854.0, 935.0)

@@ -14,8 +14,8 @@ from molt_core.sim import simulate_shot
 # ceiling, for MOTP) a run must keep: the issue's targets, and no more than a small slack below
 # the baseline.
 BASELINE = {
-    ("snooker", 4, "realistic"): {"idf1": 0.9998, "mota": 0.9995, "motp_px": 0.26, "jaccard": 0.962},
-    ("carom", 3, "hard"): {"idf1": 1.0, "mota": 1.0, "motp_px": 0.16, "jaccard": 0.969},
+    ("snooker", 4, "realistic"): {"idf1": 1.0, "mota": 1.0, "motp_px": 0.17, "jaccard": 0.975},
+    ("carom", 3, "hard"): {"idf1": 1.0, "mota": 1.0, "motp_px": 0.08, "jaccard": 0.971},
 }
 TARGETS = {
     "realistic": {"idf1": 0.995, "mota": 0.99, "motp_px": 0.5, "jaccard": 0.90},
@@ -55,6 +55,16 @@ def test_shipped_beats_the_paper_faithful_mode_on_every_metric(clips):
     # the paper as written stays what it was: a drift either way means the baseline changed
     for name, value in PAPER_SNOOKER.items():
         assert paper[name] == pytest.approx(value, abs=0.15), (name, paper[name])
+
+
+@pytest.mark.parametrize("key", list(BASELINE), ids=lambda k: f"{k[0]}-{k[1]}-{k[2]}")
+def test_circle_fit_shows_its_worth(clips, key):
+    """The circle_fit improvement on its own: centres from the balls' silhouettes instead of
+    their colour centroids (0.26 -> 0.17 px and 0.16 -> 0.08 px when it was added)."""
+    on = evaluate_sim(*key, "shipped", clip=clips[key])
+    off = evaluate_sim(*key, "shipped", clip=clips[key], circle_fit=False)
+    assert on["motp_px"] < 0.75 * off["motp_px"], (on["motp_px"], off["motp_px"])
+    assert on["jaccard"] >= off["jaccard"] - 0.002 and on["idf1"] >= off["idf1"] and on["mota"] >= off["mota"]
 
 
 def test_truth_initialised_tracks_cover_every_frame(clips):

@@ -1,0 +1,234 @@
+"""molt_core.molt_fit (the circle_fit improvement): the silhouette kernels against NumPy
+references, and what the reports do in the tracker on small rendered scenes."""
+import cv2
+import numpy as np
+import pytest
+
+from molt_core import molt_fit as mf
+from molt_core.molt import MoltParams
+from molt_core.molt_bench import DiscRenderer, run_tracker
+
+HALVES = np.array([0.5, 0.3])
+RAYS = 32
+STEP = 0.25
+
+
+def _ball_image(centres, r=9.0, size=(96, 72), seed=0, noise=2.0, spec=True):
+    """A float-rendered shaded ball per centre (highlight up-left, as the disc renderer's) on a
+    mottled green cloth, noise, uint8."""
+    w, h = size
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
+    img = np.empty((h, w, 3))
+    img[:] = (40.0, 120.0, 30.0)
+    img += rng.normal(0.0, 3.0, (h, w, 1))
+    for (x, y) in centres:
+        d = np.hypot(xx - x, yy - y)
+        cov = np.clip(r + 0.5 - d, 0.0, 1.0)[..., None]
+        nz = np.sqrt(np.clip(1.0 - (d / r) ** 2, 0.0, 1.0))[..., None]
+        col = np.array([30.0, 30.0, 200.0]) * (0.55 + 0.45 * nz)
+        if spec:
+            col = col + np.exp(-((xx - x + 0.3 * r) ** 2 + (yy - y + 0.3 * r) ** 2) / (0.08 * r * r))[..., None] * 120.0
+        img = img * (1.0 - cov) + np.clip(col, 0, 255) * cov
+    img += rng.normal(0.0, noise, img.shape)
+    return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+
+
+# ---------------------------------------------------------------- NumPy references
+
+def _bilinear_ref(img, x, y):
+    h, w = img.shape[:2]
+    x = np.clip(x, 0.0, w - 1.0)
+    y = np.clip(y, 0.0, h - 1.0)
+    x0 = np.floor(x).astype(int)
+    y0 = np.floor(y).astype(int)
+    x1 = np.minimum(x0 + 1, w - 1)
+    y1 = np.minimum(y0 + 1, h - 1)
+    fx = (x - x0)[..., None]
+    fy = (y - y0)[..., None]
+    f = img.astype(np.float64)
+    top = f[y0, x0] * (1 - fx) + f[y0, x1] * fx
+    bot = f[y1, x0] * (1 - fx) + f[y1, x1] * fx
+    return top * (1 - fy) + bot * fy
+
+
+def edge_points_ref(img, cx, cy, radius, half, rays, step, taps, others):
+    lo, hi = (1.0 - half) * radius, (1.0 + half) * radius
+    ns = int(np.ceil((hi + 0.5 * step - lo) / step))
+    s = lo + np.arange(ns) * step
+    ang = np.arange(rays) * 2.0 * np.pi / rays
+    ex, ey = np.cos(ang), np.sin(ang)
+    kh = len(taps) // 2
+    px, py, strength, kidx = (np.zeros(rays) for _ in range(4))
+    for a in range(rays):
+        samp = _bilinear_ref(img, cx + s * ex[a], cy + s * ey[a])           # (ns, 3)
+        pad = np.pad(samp, ((kh, kh), (0, 0)), mode="reflect")              # BORDER_REFLECT_101
+        sm = np.stack([np.convolve(pad[:, c], taps, mode="valid") for c in range(3)], axis=1)
+        der = np.abs(np.diff(sm, axis=0)).max(axis=1) / step
+        k = int(np.argmax(der))
+        kk = min(max(k, 1), len(der) - 2)
+        den = der[kk - 1] - 2 * der[kk] + der[kk + 1]
+        frac = np.clip(0.5 * (der[kk - 1] - der[kk + 1]) / den, -0.5, 0.5) if abs(den) > 1e-9 else 0.0
+        dist = lo + (kk + 0.5) * step + frac * step
+        px[a], py[a], strength[a], kidx[a] = cx + dist * ex[a], cy + dist * ey[a], der[k], k
+    nd = ns - 1
+    valid = (kidx > 0) & (kidx < nd - 1) & (strength >= max(0.3 * np.median(strength), mf.EDGE_MIN))
+    for (ox, oy, orad) in others:
+        valid &= (px - ox) ** 2 + (py - oy) ** 2 >= orad ** 2
+    return px, py, valid
+
+
+def fit_circle_ref(px, py, valid, cx0, cy0, r0, min_points):
+    """The robust Kasa fit with least squares (numpy.linalg.lstsq) instead of Cramer's rule."""
+    def med(v, m):
+        return float(np.median(v[m])) if m.any() else 0.0
+    res0 = np.hypot(px - cx0, py - cy0) - r0
+    dev = np.abs(res0 - med(res0, valid))
+    lim0 = max(1.0, 3.0 * 1.4826 * med(dev, valid))
+    keep = valid & (dev <= lim0)
+    ok = False
+    cx = cy = r = 0.0
+    for _ in range(4):
+        n = int(keep.sum())
+        xm, ym = px[keep].mean(), py[keep].mean()
+        u, v = px[keep] - xm, py[keep] - ym
+        sol = np.linalg.lstsq(np.column_stack([u, v, np.ones(n)]), u * u + v * v, rcond=None)[0]
+        cx, cy = xm + sol[0] / 2, ym + sol[1] / 2
+        r = np.sqrt(sol[2] + (sol[0] ** 2 + sol[1] ** 2) / 4)
+        ok = n >= min_points
+        absr = np.abs(np.hypot(px - cx, py - cy) - r)
+        keep = valid & (absr <= max(0.5, 2.5 * 1.4826 * med(absr, keep))) & (dev <= lim0)
+    return cx, cy, r, bool(ok and keep.sum() >= min_points)
+
+
+# ---------------------------------------------------------------- kernels
+
+def test_taps_are_opencvs_gaussian_and_bad_steps_are_refused():
+    taps = mf.silhouette_taps()
+    assert len(taps) == 27
+    assert np.allclose(taps, cv2.getGaussianKernel(27, 0.8 / 0.25, cv2.CV_64F).ravel(), atol=1e-12)
+    assert len(mf.silhouette_taps(0.5)) == 15
+    with pytest.raises(ValueError, match=r"step_px=0.0 must be in \[0.01, 2\] px"):
+        mf.silhouette_taps(0.0)
+
+
+@pytest.mark.parametrize("cx,cy,half,others", [
+    (40.3, 35.7, 0.5, ()),
+    (41.9, 33.2, 0.3, ()),
+    (9.8, 8.6, 0.5, ()),                              # rays off the frame: clamped samples
+    (40.3, 35.7, 0.5, ((58.3, 35.7, 10.5),)),         # a ball touching on the right (claimed a bit larger)
+])
+def test_edge_points_match_the_numpy_reference(cx, cy, half, others):
+    img = _ball_image([(40.0, 36.0), (58.3, 35.7), (9.5, 9.0)], seed=3)
+    taps = mf.silhouette_taps(STEP)
+    oth = np.asarray(others, np.float64).reshape(-1, 3)
+    px, py, valid = np.zeros(RAYS), np.zeros(RAYS), np.zeros(RAYS, bool)
+    assert mf.edge_points(img, cx, cy, 9.0, half, RAYS, STEP, taps, oth, px, py, valid)
+    rx, ry, rv = edge_points_ref(img, cx, cy, 9.0, half, RAYS, STEP, taps, others)
+    np.testing.assert_allclose(px, rx, atol=1e-9)
+    np.testing.assert_allclose(py, ry, atol=1e-9)
+    np.testing.assert_array_equal(valid, rv)
+    if others:
+        assert 0 < (~valid).sum() < RAYS // 2   # the rays into the neighbour are left out
+
+
+def test_fit_circle_matches_the_numpy_reference_with_outliers():
+    rng = np.random.default_rng(5)
+    ang = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+    px = 30.2 + 8.7 * np.cos(ang) + rng.normal(0, 0.1, 32)
+    py = 20.9 + 8.7 * np.sin(ang) + rng.normal(0, 0.1, 32)
+    px[:5] += 3.0          # a shadow's edge
+    valid = np.ones(32, bool)
+    valid[7] = False
+    res = np.zeros(4)
+    mf.fit_circle(px, py, valid, 30.0, 21.0, 9.0, 10, res)
+    ref = fit_circle_ref(px, py, valid, 30.0, 21.0, 9.0, 10)
+    np.testing.assert_allclose(res[:3], ref[:3], atol=1e-9)
+    assert res[3] == 1.0 and ref[3]
+    assert np.hypot(res[0] - 30.2, res[1] - 20.9) < 0.1
+    few = np.zeros(32, bool)
+    few[:6] = True
+    mf.fit_circle(px, py, few, 30.0, 21.0, 9.0, 10, res)
+    assert res[3] == 0.0
+
+
+def test_fit_silhouettes_centres_a_shaded_ball_and_refuses_a_blank_frame():
+    img = _ball_image([(40.37, 35.81)], seed=1)
+    taps = mf.silhouette_taps(STEP)
+    out = np.zeros((2, 4))
+    xy = np.array([[42.0, 34.5], [40.37, 35.81]])
+    mf.fit_silhouettes(img, xy, np.array([9.0, 9.0]), HALVES, np.array([0, 1]), RAYS, STEP, taps, np.zeros((0, 3)), out)
+    assert np.all(out[:, 3] == 1.0)
+    assert np.all(np.hypot(out[:, 0] - 40.37, out[:, 1] - 35.81) < 0.1)
+    blank = np.full_like(img, 90)
+    mf.fit_silhouettes(blank, xy, np.array([9.0, 9.0]), HALVES, np.array([0, 0]), RAYS, STEP, taps, np.zeros((0, 3)), out)
+    assert np.all(out[:, 3] == 0.0)
+    np.testing.assert_array_equal(out[:, :2], xy)
+    np.testing.assert_array_equal(out[:, 2], 9.0)
+
+
+def test_a_fit_on_a_ball_touching_another_keeps_clear_of_it():
+    img = _ball_image([(40.0, 36.0), (58.0, 36.0)], seed=2)
+    taps = mf.silhouette_taps(STEP)
+    out = np.zeros((1, 4))
+    start = np.array([[41.0, 36.4]])
+    mf.fit_silhouettes(img, start, np.array([9.0]), HALVES, np.array([0]), RAYS, STEP, taps,
+                       np.array([[58.0, 36.0, 9.0]]), out)
+    assert out[0, 3] == 1.0 and np.hypot(out[0, 0] - 40.0, out[0, 1] - 36.0) < 0.15
+    # a neighbour claimed where the fit would overlap it: the fit is refused (hard bodies)
+    mf.fit_silhouettes(img, start, np.array([9.0]), HALVES, np.array([0]), RAYS, STEP, taps,
+                       np.array([[50.0, 36.0, 9.0]]), out)
+    assert out[0, 3] == 0.0 and tuple(out[0, :2]) == (41.0, 36.4)
+
+
+def test_new_state_scales_the_radius_by_diameter_and_marks_reset_locks():
+    st = mf.new_state(np.array([[10.0, 20.0], [30.0, 40.0], [50.0, 60.0]]), np.array([7.0, 8.0, 7.5]),
+                      np.array([50.0, 50.0, 100.0]), np.array([8.0, 8.0, 8.0]), -1.0, 8)
+    assert st.shape == (3, mf.NS)
+    np.testing.assert_allclose(st[:, mf.S_R], [7.0, 7.0, 14.0])     # the median, 0.14 px/mm
+    assert np.all(st[:, mf.S_N] == 8) and not st[:, mf.S_OK].any()  # reset locks never refitted
+    st = mf.new_state(np.array([[10.0, 20.0]]), np.array([7.0]), np.array([50.0]), np.array([8.0]), 2.0, 8)
+    assert st[0, mf.S_N] == 2.0 and tuple(st[0, [mf.S_SX, mf.S_SY]]) == (20.0, 40.0)
+
+
+# ---------------------------------------------------------------- in the tracker
+
+def _rolling_to_rest(n_still=3, n_move=10, n_rest=16, seed=4):
+    """Snooker disc scene: the cue ball, still, is sent off and rolls to rest (decelerating);
+    a red stays still away from it."""
+    ren = DiscRenderer("snooker")
+    rng = np.random.default_rng(seed)
+    mid = ren.geom.corners().mean(axis=0)
+    v0 = 6.0
+    t = np.clip(np.arange(n_still + n_move + n_rest, dtype=np.float64) - n_still, 0.0, n_move)
+    s = v0 * t - 0.5 * (v0 / n_move) * t * t
+    white = np.column_stack([mid[0] - 60.0 + s + 0.37, mid[1] + 0.21 + 0.3 * s])
+    red = np.tile([mid[0] + 120.0, mid[1] - 70.0], (len(t), 1))
+    r_red, r_white = ren.radius_px("red_1"), ren.radius_px("white")
+    frames = [ren.frame([[(red[f, 0], red[f, 1], r_red, "red"), (white[f, 0], white[f, 1], r_white, "white")]], rng)
+              for f in range(len(t))]
+    balls = [("red_1", "red", float(red[0, 0]), float(red[0, 1]), r_red),
+             ("white", "white", float(white[0, 0]), float(white[0, 1]), r_white)]
+    return ren, frames, balls, white, n_still + n_move
+
+
+def test_circle_fit_reports_a_ball_come_to_rest_on_its_disc_and_still():
+    ren, frames, balls, white, stop = _rolling_to_rest()
+    on = run_tracker(MoltParams.shipped("snooker", ren.ppm), frames, balls, ren.geom).result()["white"]
+    off = run_tracker(MoltParams.shipped("snooker", ren.ppm, circle_fit=False), frames, balls, ren.geom).result()["white"]
+    e_on = np.linalg.norm(on.xy_px - white, axis=1)
+    e_off = np.linalg.norm(off.xy_px - white, axis=1)
+    rest = slice(stop + 10, None)
+    # at rest: on the disc, and the same centre every frame once the lock's mean has settled
+    assert e_on[rest].max() < 0.1
+    assert np.all(on.xy_px[rest] == on.xy_px[rest][0])
+    # the colour centroid is pulled towards the highlight; the silhouette is not
+    assert e_off[rest].mean() > 2.0 * e_on[rest].mean()
+    assert e_on[4:stop].mean() < 0.15
+
+
+def test_paper_mode_turns_circle_fit_off():
+    p = MoltParams.paper("snooker", 0.3)
+    assert not p.circle_fit
+    with pytest.raises(ValueError, match="turn off circle_fit"):
+        MoltParams.paper("snooker", 0.3, circle_fit=True)
