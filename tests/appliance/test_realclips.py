@@ -116,7 +116,7 @@ TRACKER_LOST_WHITE = ("tracker: the white, struck at ~37 px/frame (30 fps), is a
                       "white, so a red is nearer the keyframe (since 901aa11; b180ef4 fixed the same loss on "
                       "null_grad_stoss, not here)")
 TRACKER_POT_STREAK = ("tracker: the red, sent at ~35 px/frame into the pocket below, is a streak over the pocket's "
-                      "black at frame 32; the track is held ~68 px short of it (y 601)")
+                      "black at frame 32; the track is held 65-68 px short of it (y 601-604)")
 KNOWN_MISSES = {
     ("video_1_0233_0240", 5): GT_OFF_BALL,
     ("simulation_vs_reality_1_0008_0011", 1): TRACKER_LOST_WHITE,
