@@ -160,6 +160,9 @@ def _shift_side(corners: np.ndarray, i: int, by: np.ndarray) -> np.ndarray:
     return c
 
 
+MAX_CLOTH_CHROMA_L1 = 0.15  # cloth and the cloth-covered cushion, in and out of shadow: <= 0.10 on the real rig
+
+
 def expand_over_shadow(frame_bgr: np.ndarray, corners_px: np.ndarray, max_band_frac: float,
                        size_mm: Optional[Tuple[float, float]] = None,
                        expected_px_per_mm: Optional[float] = None) -> np.ndarray:
@@ -170,11 +173,13 @@ def expand_over_shadow(frame_bgr: np.ndarray, corners_px: np.ndarray, max_band_f
     the baize's shape almost as well as the nose does. The band is cloth, so the playing area
     goes on to its outer edge, where the lit cushion begins. A side is moved out to the next
     edge when that edge lies within ``max_band_frac`` of the short side, the band between is
-    clearly darker (by 12 %) than the baize inside, and the edge climbs out of the band (the
-    cushion beyond is brighter than the band in the colour channel that makes the edge: in
-    shadow a blue-green cloth loses most of its red). A side already on the nose is not
-    moved: beyond it lies the cushion, not darker than the cloth, and past the cushion the rail
-    edge falls (darker beyond), not climbs. corners_px: (4, 2) around the quad, ideally already
+    clearly darker (by 12 %) than the baize inside, and beyond the edge lies a cushion: either
+    the edge climbs out of the band (the lit cushion is brighter than the band in the colour
+    channel that makes the edge: in shadow a blue-green cloth loses most of its red), or it
+    falls into a darker cushion covered in the same cloth (chromaticity within
+    ``MAX_CLOTH_CHROMA_L1`` of the cloth inside), not into a rail's wood. A side already on the
+    nose is not moved: beyond it lies the cushion, then the rail edge, past the reach on a real
+    table. corners_px: (4, 2) around the quad, ideally already
     refined onto their edges, ordered as ``order_corners`` does (sides 0 and 2 the long ones).
 
     The same picture (cloth, a dark strip, a lit cushion top) is also what a cushion's shadowed
@@ -229,9 +234,19 @@ def expand_over_shadow(frame_bgr: np.ndarray, corners_px: np.ndarray, max_band_f
         ch = int(np.argmax(np.abs(grad_c[k])))
         lo, hi = max(0, k - 6), min(len(prof) - 1, k + 6)  # +-3 px
         j0, j1 = int(np.argmin(np.abs(offsets + 2.0))), int(np.argmin(np.abs(offsets - 2.0)))
-        rise = prof[hi, ch] - prof[lo, ch]
-        if rise < max(8.0, 0.4 * float(np.abs(prof[j1] - prof[j0]).max())):
-            continue  # too weak, or falling into something darker (the rail): not the nose
+        step_ch = prof[hi, ch] - prof[lo, ch]
+        if abs(step_ch) < max(8.0, 0.4 * float(np.abs(prof[j1] - prof[j0]).max())):
+            continue  # too weak to be the nose
+        if step_ch < 0.0:
+            # Falling into something darker: the nose only if the cushion beyond is covered in
+            # the same cloth (the same chromaticity as inside), not a rail's wood or a pocket.
+            beyond_sel = (offsets >= offsets[k] + 2.0) & (offsets <= offsets[k] + 6.0)
+            if not np.any(beyond_sel):
+                continue
+            chroma_in = prof[inner].mean(axis=0) / max(float(prof[inner].mean(axis=0).sum()), 1e-6)
+            chroma_out = prof[beyond_sel].mean(axis=0) / max(float(prof[beyond_sel].mean(axis=0).sum()), 1e-6)
+            if float(np.abs(chroma_in - chroma_out).sum()) > MAX_CLOTH_CHROMA_L1:
+                continue
         band_sel = (offsets >= 1.0) & (offsets <= offsets[k] - 1.0)
         if not np.any(band_sel):
             continue

@@ -107,10 +107,7 @@ REAL_MISSES = {
     ("projector_on-with_halo", "15.png"): "the noses' rectangle is not among the candidates; the ones there pair rail "
                                          "edges with noses (opposite sides' mismatch 0.67 > 0.5) and are refused: "
                                          "no baize found (before: the rails' rectangle, every side 24-53 px out)",
-    ("projector_on-with_halo", "17.png"): "left side on the shadow band's inner edge, 10.5 px inside the nose (the "
-                                         "band's outer edge is not found as a line)",
     ("projector_on-with_halo_2", "18.png"): "no quadrilateral of the baize's aspect among the Hough lines",
-    ("projector_on-without_halo", "7.png"): "left side on the shadow band's inner edge, 12 px inside the nose",
 }
 _STILL_CACHE = {}
 
