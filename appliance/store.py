@@ -311,6 +311,12 @@ class ShotStore:
         return shot_id
 
     # -- reading ----------------------------------------------------------------------------
+    @property
+    def version(self) -> int:
+        """Changes whenever the listing may have (a save, delete, pin, rebuild): read it before
+        reading the store, and what was read stays valid while it is unchanged."""
+        return self._index.version
+
     def list(self, limit: int = 20, before: Optional[str] = None) -> List[Dict[str, Any]]:
         """Metadata dicts, newest first, at most ``limit`` (1..500); ``before``: an id, for paging."""
         if not isinstance(limit, int) or isinstance(limit, bool) or not (1 <= limit <= MAX_LIST_LIMIT):

@@ -6,6 +6,7 @@ database runs in WAL mode so readers (the HTTP API) never wait behind the writer
 
 One ``ShotIndex`` owns one connection; the caller serialises access with its own lock.
 """
+import itertools
 import json
 import logging
 import sqlite3
@@ -37,6 +38,11 @@ CREATE TABLE IF NOT EXISTS info (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
 
 
+# Every change of any index gets a new number (never reused, even by a rebuilt index), so a
+# reader can cache what it built from the index until ``version`` moves.
+_VERSIONS = itertools.count(1)
+
+
 class IndexUnusable(Exception):
     """The index file cannot be opened or read as an index; the store deletes and rebuilds it."""
 
@@ -51,6 +57,7 @@ class ShotIndex:
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
+        self.version = next(_VERSIONS)
         try:
             self._db = sqlite3.connect(str(self.path), timeout=5.0, isolation_level=None,
                                        check_same_thread=False)
@@ -80,6 +87,7 @@ class ShotIndex:
     # -- writes ---------------------------------------------------------------------------
     def upsert(self, meta: Dict[str, Any]) -> None:
         """Insert or replace one shot's row from its metadata dict."""
+        self.version = next(_VERSIONS)
         self._db.execute(
             "INSERT OR REPLACE INTO shots(id, created_at, modality, n_balls, n_potted, pinned, start_frame, "
             "end_frame, duration_s, bytes, meta) VALUES(?,?,?,?,?,?,?,?,?,?,?)",
@@ -89,6 +97,7 @@ class ShotIndex:
              json.dumps(meta, sort_keys=True)))
 
     def remove(self, shot_id: str) -> None:
+        self.version = next(_VERSIONS)
         self._db.execute("DELETE FROM shots WHERE id=?", (shot_id,))
 
     def replace_all(self, metas: List[Dict[str, Any]]) -> None:

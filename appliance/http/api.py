@@ -1,17 +1,20 @@
 """The read-only routes: shots, stored files, status, events, health and metrics.
 
-Open to anyone on the club network. Handlers that touch the store are plain ``def`` so they
-run on the thread pool and never stall the event loop behind a save.
+Open to anyone on the club network. Handlers that touch the store are plain ``def`` (or hand
+their store work to a worker thread) so they never stall the event loop behind a save; the two
+routes phones poll (the newest shot, its files) answer from memory while the store is unchanged.
 """
+import hashlib
+import json
 import time
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Tuple
 
 import anyio
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse, Response, StreamingResponse
 
 from appliance.http.errors import ApiError, check_shot_id
-from appliance.http.files import CONTENT_TYPES, stored_file_response
+from appliance.http.files import CONTENT_TYPES, cached_file_response, stored_file_response
 from appliance.http.metrics import CONTENT_TYPE as METRICS_CONTENT_TYPE, render_metrics
 from appliance.store import MAX_LIST_LIMIT, valid_shot_id
 
@@ -50,12 +53,39 @@ def list_shots(request: Request, limit: int = Query(20, ge=1, le=MAX_LIST_LIMIT)
     return JSONResponse({"shots": [_with_links(m) for m in rows], "next_before": nxt}, headers=REVALIDATE)
 
 
+def _latest_entry(svc: Any) -> Optional[Tuple[str, bytes]]:
+    """(ETag, JSON body) of the newest shot, built once per store version (None: no shot)."""
+    version = svc.store.version          # read first: what follows is at least this new
+    cached = getattr(svc, "latest_cache", None)
+    if cached is not None and cached[0] == version:
+        return cached[1]
+    meta = svc.store.latest()
+    entry = None
+    if meta is not None:
+        body = json.dumps(_with_links(meta), separators=(",", ":")).encode("utf-8")
+        entry = ('"' + hashlib.sha1(body).hexdigest()[:20] + '"', body)
+    svc.latest_cache = (version, entry)
+    return entry
+
+
 @router.get("/api/shots/latest")
-def latest_shot(request: Request) -> JSONResponse:
-    meta = _services(request).store.latest()
-    if meta is None:
+async def latest_shot(request: Request) -> Response:
+    """The newest shot's metadata. Fifty phones polling it cost a dictionary lookup each: the
+    body is built once per store change (on a worker thread), with an ETag for 304s."""
+    svc = _services(request)
+    cached = getattr(svc, "latest_cache", None)
+    if cached is not None and cached[0] == svc.store.version:
+        entry = cached[1]
+    else:
+        entry = await anyio.to_thread.run_sync(_latest_entry, svc)
+    if entry is None:
         raise ApiError(404, "no shot has been played yet")
-    return JSONResponse(_with_links(meta), headers=REVALIDATE)
+    etag, body = entry
+    headers = dict(REVALIDATE, ETag=etag)
+    inm = request.headers.get("if-none-match")
+    if inm is not None and etag in [t.strip() for t in inm.split(",")]:
+        return Response(status_code=304, headers=headers)
+    return Response(body, media_type="application/json", headers=headers)
 
 
 @router.get("/api/shots/{shot_id}")
@@ -63,18 +93,34 @@ def shot_meta(request: Request, shot_id: str) -> JSONResponse:
     return JSONResponse(_with_links(_meta_or_404(_services(request).store, shot_id)), headers=REVALIDATE)
 
 
-@router.api_route("/api/shots/{shot_id}/{name}", methods=["GET", "HEAD"])
-def shot_file(request: Request, shot_id: str, name: str) -> Response:
-    """shot.json, shot.x3d (model/x3d+xml) or thumbnail.png, with ETag and long caching."""
-    if name not in CONTENT_TYPES:
-        raise ApiError(404, f"no file {name!r}; a shot has {', '.join(CONTENT_TYPES)}")
+def _stored_file(request: Request, shot_id: str, name: str) -> Response:
     svc = _services(request)
+    version = svc.store.version
     _meta_or_404(svc.store, shot_id)
     try:
         path = svc.store.file_path(shot_id, name)
-        return stored_file_response(request, path, name, svc.file_cache)
+        response = stored_file_response(request, path, name, svc.file_cache)
     except (KeyError, FileNotFoundError):
         raise ApiError(404, f"shot {shot_id!r} has been deleted") from None
+    svc.path_cache[(shot_id, name)] = (version, path)
+    return response
+
+
+@router.api_route("/api/shots/{shot_id}/{name}", methods=["GET", "HEAD"])
+async def shot_file(request: Request, shot_id: str, name: str) -> Response:
+    """shot.json, shot.x3d (model/x3d+xml) or thumbnail.png, with ETag and long caching.
+
+    A file already served since the store last changed is answered from memory on the event
+    loop (its bytes and gzip are in the file cache); anything else goes to a worker thread."""
+    if name not in CONTENT_TYPES:
+        raise ApiError(404, f"no file {name!r}; a shot has {', '.join(CONTENT_TYPES)}")
+    svc = _services(request)
+    hit = svc.path_cache.get((shot_id, name))
+    if hit is not None and hit[0] == svc.store.version:
+        response = cached_file_response(request, hit[1], name, svc.file_cache)
+        if response is not None:
+            return response
+    return await anyio.to_thread.run_sync(_stored_file, request, shot_id, name)
 
 
 def latest_x3d(request: Request) -> RedirectResponse:

@@ -82,6 +82,8 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
     app.state.stopping = stopping
     app.state.events = EventStreams(bus, sse_keepalive_s, stopping)
     app.state.file_cache = FileCache()
+    app.state.path_cache = {}   # (shot id, file name) -> (store version, path): see api.shot_file
+    app.state.latest_cache = None
     app.state.request_counter = ResponseCounts()
     install_error_handlers(app)
 

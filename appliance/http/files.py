@@ -9,7 +9,7 @@ import hashlib
 import threading
 from collections import OrderedDict
 from pathlib import Path
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 from starlette.requests import Request
 from starlette.responses import Response
@@ -26,7 +26,19 @@ class FileCache:
         self.max_bytes = int(max_bytes)
         self._lock = threading.Lock()
         self._items: "OrderedDict[str, Tuple[bytes, Optional[bytes]]]" = OrderedDict()
+        self._etags: Dict[str, str] = {}
         self._size = 0
+
+    def etag_of(self, path: Path) -> Optional[str]:
+        """The ETag last computed for ``path`` (stored files never change under their path)."""
+        with self._lock:
+            return self._etags.get(str(path))
+
+    def remember_etag(self, path: Path, etag: str) -> None:
+        with self._lock:
+            if len(self._etags) > 4096:
+                self._etags.clear()
+            self._etags[str(path)] = etag
 
     def get(self, key: str) -> Optional[Tuple[bytes, Optional[bytes]]]:
         with self._lock:
@@ -70,10 +82,24 @@ def _accepts_gzip(request: Request) -> bool:
     return False
 
 
-def stored_file_response(request: Request, path: Path, name: str, cache: FileCache) -> Response:
+def cached_file_response(request: Request, path: Path, name: str, cache: FileCache) -> Optional[Response]:
+    """``stored_file_response`` from the caches alone (no disk access), or None when the file's
+    bytes are not cached. ``path`` must be a path the store resolved since it last changed."""
+    etag = cache.etag_of(path)
+    if etag is None:
+        return None
+    if cache.get(etag) is None:
+        return None
+    return stored_file_response(request, path, name, cache, etag=etag)
+
+
+def stored_file_response(request: Request, path: Path, name: str, cache: FileCache,
+                         etag: Optional[str] = None) -> Response:
     """The response for one stored file: 304 on a matching If-None-Match, else its bytes
     (gzip-encoded for X3D and JSON when the client accepts it)."""
-    etag = etag_for(path)
+    if etag is None:
+        etag = etag_for(path)
+        cache.remember_etag(path, etag)
     etag_gz = etag[:-1] + '-gz"'
     compressible = name in COMPRESSIBLE
     use_gz = compressible and _accepts_gzip(request)
@@ -98,4 +124,4 @@ def stored_file_response(request: Request, path: Path, name: str, cache: FileCac
     return Response(body, media_type=CONTENT_TYPES[name], headers=headers)
 
 
-__all__ = ["FileCache", "stored_file_response", "etag_for", "CONTENT_TYPES"]
+__all__ = ["FileCache", "cached_file_response", "stored_file_response", "etag_for", "CONTENT_TYPES"]

@@ -258,3 +258,31 @@ def test_load_function_bounded_on_loopback(served):
         run_load(served.url, duration_s=1000)
     with pytest.raises(ValueError, match="interval_s"):
         run_load(served.url, interval_s=-1)
+
+
+def test_polled_routes_follow_every_store_change(tmp_path):
+    # /api/shots/latest and the stored files are answered from memory between store changes;
+    # a save, a pin and a delete must each show at once.
+    from shotfactory import standard_shot
+    s = serve(tmp_path / "store", n_shots=2)
+    try:
+        with httpx.Client(base_url=s.url, timeout=20) as c:
+            first = c.get("/api/shots/latest")
+            assert first.status_code == 200 and first.json()["id"] == s.ids[-1]
+            etag = first.headers["etag"]
+            assert c.get("/api/shots/latest", headers={"If-None-Match": etag}).status_code == 304
+            x3d = c.get(f"/api/shots/{s.ids[-1]}/shot.x3d")
+            assert x3d.status_code == 200 and c.get(f"/api/shots/{s.ids[-1]}/shot.x3d").content == x3d.content
+            d, x, p, _ = standard_shot(5)
+            new = s.store.save(d, x, p, created_at=1_700_000_100.0)
+            now = c.get("/api/shots/latest", headers={"If-None-Match": etag})
+            assert now.status_code == 200 and now.json()["id"] == new and now.headers["etag"] != etag
+            s.store.pin(new, True)
+            assert c.get("/api/shots/latest").json()["pinned"] is True
+            s.store.delete(s.ids[-1])
+            gone = c.get(f"/api/shots/{s.ids[-1]}/shot.x3d")
+            assert gone.status_code == 404 and _is_json_error(gone)
+            s.store.delete(new)
+            assert c.get("/api/shots/latest").json()["id"] == s.ids[0]
+    finally:
+        s.server.stop()
