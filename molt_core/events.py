@@ -20,6 +20,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.smooth import MOVING
+from molt_core.events_pockets import last_inside, sunk_at
 from molt_core.smooth_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
 
 CUSHION_NAMES = ("top", "right", "bottom", "left")
@@ -127,29 +128,11 @@ def _near_boundary(m: BallMotion, tau: float, frames: float) -> Optional[Boundar
     return best
 
 
-def _sunk(m: BallMotion, table: TableFrame) -> Optional[float]:
-    """For a ball whose last sample lies past the cushion lines inside a pocket's mouth circle
-    and that is never seen back on the cloth (it has dropped: a tracker then holds on to the
-    dark hole, its held samples dropped), the time of its last sample inside the lines; else None."""
-    if m.y is None or len(m.y) != len(m.t) or len(table.pockets_mm) == 0:
-        return None
-    p = np.asarray(m.y)[-1, :2]
-    if 0.0 <= p[0] <= table.length_mm and 0.0 <= p[1] <= table.width_mm:
-        return None
-    c = table.pockets_mm
-    if not np.any(np.linalg.norm(c[:, :2] - p, axis=1) <= c[:, 2]):
-        return None
-    t_in = _last_inside(m, table)
-    # It must have rolled in: moving when it was last inside the lines.
-    piece = int(m.motion.piece_of(np.array([t_in]), side="left")[0])
-    return t_in if t_in < float(m.t[-1]) and m.motion.kinds[piece] == MOVING else None
-
-
 def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: float, prm: EventParams) -> Optional[dict]:
-    """The pot event of a ball that left the table (or sank: see ``_sunk``), or None when it
-    vanished away from the pockets."""
+    """The pot event of a ball that left the table (or sank: ``events_pockets.sunk_at``), or
+    None when it vanished away from the pockets."""
     if info.gone_frame is None:
-        t_sunk = _sunk(m, table)
+        t_sunk = sunk_at(m, table)
         if t_sunk is None:
             return None
         info = BallInfo(info.radius_mm, t_sunk, t_sunk + 1.0)
@@ -160,7 +143,7 @@ def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: flo
     # The last sight of its centre on the playing area, inside the cushion lines: samples over
     # the pocket itself, beyond the lines, are the ball already dropping (a tracker may hold it
     # there a few frames before it is marked potted).
-    t_in = min(t0, _last_inside(m, table))
+    t_in = min(t0, last_inside(m, table))
     ts = np.arange(t_in - 1.0, t1 + 1e-9, 0.05)
     p = m.motion.position(np.clip(ts, None, None))[:, :2]
     # The fitted path beyond the last sample is an extrapolation of the last piece.
@@ -178,16 +161,6 @@ def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: flo
     if dl[pk] <= prm.pocket_reach_ball * info.radius_mm:
         return _event("pot", 0.5 * (t0 + t1), fps, [bid], last, pocket=pk)
     return None
-
-
-def _last_inside(m: BallMotion, table: TableFrame) -> float:
-    """Time of the last sample whose centre lies inside the cushion lines (the last sample
-    when the samples' mm are not kept, the first when none is inside)."""
-    if m.y is None or len(m.y) != len(m.t):
-        return float(m.t[-1])
-    y = np.asarray(m.y)[:, :2]
-    inside = (y[:, 0] >= 0.0) & (y[:, 0] <= table.length_mm) & (y[:, 1] >= 0.0) & (y[:, 1] <= table.width_mm)
-    return float(m.t[inside][-1]) if np.any(inside) else float(m.t[0])
 
 
 def _jaw_points(table: TableFrame) -> np.ndarray:
@@ -477,7 +450,7 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
     for a in ids:
         m, info = motions[a], infos[a]
         cushions: List[Tuple[float, int, bool, Boundary]] = []
-        sunk = _sunk(m, table) if info.gone_frame is None else None
+        sunk = sunk_at(m, table) if info.gone_frame is None else None
         for bd in m.boundaries:
             if not _on_table(info, bd.tau):
                 continue
