@@ -20,7 +20,7 @@ from typing import Any, Callable, Optional, Tuple
 from appliance.capture import END_OF_STREAM, CaptureThread, FrameRing
 from appliance.config import MoltConfig, build_lens, build_modality
 from appliance.errors import MoltError
-from appliance.frame_loop import FrameLoop
+from appliance.frame_loop import FrameLoop, warm_motion_kernels
 from appliance.sdnotify import Notifier, watchdog_interval_s
 from appliance.state import Controller, EventBus, Status
 from appliance.daemon_memory import release_unused_pages, resident_kb, tune_malloc
@@ -101,6 +101,7 @@ class Daemon:
         from appliance.store import ShotStore
         tune_malloc()
         self.memory_releases = 0
+        self._capture_dropped_seen = 0
         self.cfg = cfg
         self.modality = build_modality(cfg.game)
         self.url = cfg.source.url or f"synth:{cfg.game.modality}"
@@ -200,6 +201,7 @@ class Daemon:
         try:
             if self.serve_http:
                 self._start_http()
+            warm_motion_kernels(self.cfg, self.modality)
             release_unused_pages()  # what the imports touched once (LLVM's initialisers)
             self.notifier.status(f"serving {self.http_url or '(no HTTP)'}; waiting for the camera ({self.url})")
             self.tracker.start()
@@ -227,6 +229,11 @@ class Daemon:
                     return
             elif item is not None:
                 self._on_frame(item, now)
+                if self.ring.dropped != self._capture_dropped_seen:
+                    log.warning("capture ring full: %d frames dropped so far (the frame loop fell %.2f s behind the "
+                                "camera at frame %d)", self.ring.dropped, now - float(getattr(item, "t_monotonic", now)),
+                                int(item.index))
+                    self._capture_dropped_seen = self.ring.dropped
             else:
                 self._check_stall(now)
             self._watchdog(now)

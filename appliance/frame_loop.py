@@ -60,6 +60,22 @@ def frame_geometry(frame_size: Tuple[int, int], modality: Modality) -> BaizeGeom
                          (modality.table.length_mm, modality.table.width_mm), 0.0)
 
 
+def warm_motion_kernels(cfg: MoltConfig, modality: Modality) -> None:
+    """Load (or compile) the motion meter's kernels on a small drawn table before the camera
+    starts: the first real frame then takes a millisecond, not the second or so that fills the
+    capture ring while the kernels load."""
+    import numpy as np
+    size = (160, 120)
+    meter = MotionMeter(size, frame_geometry(size, modality), motion_params(cfg, modality.camera.px_per_mm(size[0])))
+    img = np.full((size[1], size[0], 3), (40, 120, 30), np.uint8)
+    ball = img.copy()
+    ball[50:62, 70:82] = 230
+    meter.measure(img)
+    meter.set_reference(ball, [SettledBall(76.0, 56.0, 6.0, True)])
+    for frame in (ball, img, ball, img):
+        meter.measure(frame)
+
+
 @dataclass
 class _Shot:
     start_frame: int
