@@ -221,7 +221,8 @@ def expand_over_shadow(frame_bgr: np.ndarray, corners_px: np.ndarray, max_band_f
         ys = (pts[:, 1][:, None] + offsets[None, :] * n[1] - y0).astype(np.float32)
         if i == 0:
             blurred = cv2.GaussianBlur(frame_bgr[y0:y1, x0:x1].astype(np.float32), (0, 0), 1.0)
-        prof = np.median(cv2.remap(blurred, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), axis=0)  # (S, 3)
+        # (S, 3) median colour profile across the side
+        prof = np.median(cv2.remap(blurred, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), axis=0)
         grey = prof.mean(axis=1)
         grad_c = np.gradient(prof, step, axis=0)  # (S, 3) signed, outwards
         grad = np.abs(grad_c).max(axis=1)
@@ -253,8 +254,10 @@ def expand_over_shadow(frame_bgr: np.ndarray, corners_px: np.ndarray, max_band_f
         if float(np.mean(grey[band_sel])) > 0.88 * float(np.mean(grey[inner])):
             continue
         moved = _shift_side(out, i, offsets[k] * n)
-        if expected_px_per_mm is None or size_mm is None or \
-                _axis_scale_error(moved, i, size_mm, expected_px_per_mm) < _axis_scale_error(out, i, size_mm, expected_px_per_mm):
+        if expected_px_per_mm is None or size_mm is None:
+            out = moved
+        elif _axis_scale_error(moved, i, size_mm, expected_px_per_mm) < _axis_scale_error(out, i, size_mm,
+                                                                                          expected_px_per_mm):
             out = moved
     return out
 
