@@ -125,6 +125,9 @@ def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[st
         add(f"shot end to listed < {system['latency_limit_s']:g} s", lat, None if lat is None else lat < system["latency_limit_s"])
         add("frames dropped at 20 fps (shots)", system.get("frames_dropped_in_shots"),
             system.get("frames_dropped_in_shots") == 0)
+        if "shots_missed" in system:
+            wrong = len(system["shots_missed"]) + len(system.get("shots_invented") or [])
+            add("daemon: shots missed + invented (start 3, end 10 frames)", wrong, wrong == 0)
         load = system.get("http_load") or {}
         if "frames_dropped_during" in load:
             add("frames dropped under 50-client HTTP load", load["frames_dropped_during"],
@@ -237,14 +240,23 @@ def render(result: Dict[str, Any]) -> str:
             load = system.get("http_load", {})
             out.append("Daemon (molt run, file: source of a rendered snooker session at 20 fps)")
             out.append(f"  resident memory: peak {_fmt(system.get('rss_peak_mb'), 0)} MB, during shots "
-                       f"{_fmt(system.get('rss_shot_peak_mb'), 0)} MB (limit {system['rss_limit_mb']:g} MB)")
+                       f"{_fmt(system.get('rss_shot_peak_mb'), 0)} MB (limit {system['rss_limit_mb']:g} MB)"
+                       + (f"; anonymous {_fmt(system['rss_shot_peak_anon_mb'], 0)} + file "
+                          f"{_fmt(system.get('rss_shot_peak_file_mb'), 0)} MB" if system.get("rss_shot_peak_anon_mb") else ""))
             lats = ", ".join(_fmt(s["latency_s"], 3) for s in system.get("shots", []))
             out.append(f"  shots stored {system.get('shots_stored')} of {len(system['session']['truth_shots'])}; "
                        f"shot end to listed: {lats or '-'} s; frames dropped in shots: {system.get('frames_dropped_in_shots')}")
+            if "shots_missed" in system:
+                out.append(f"  missed {system['shots_missed'] or 'none'}, invented {system['shots_invented'] or 'none'}; "
+                           f"frames dropped by the capture ring {_fmt(system.get('frames_dropped_capture'))}, "
+                           f"by the tracking ring {_fmt(system.get('frames_dropped_tracking'))}")
             if "p50_ms" in load:
                 out.append(f"  HTTP load: {load['clients']} clients {load['duration_s']:.1f} s, {load['ok']} ok, "
                            f"{load['errors']} errors, p50 {_fmt(load['p50_ms'], 1)} ms, p99 {_fmt(load['p99_ms'], 1)} ms, "
-                           f"frames dropped meanwhile {_fmt(load.get('frames_dropped_during'))}")
+                           f"frames dropped meanwhile {_fmt(load.get('frames_dropped_during'))}"
+                           + (f" (capture {_fmt(load['frames_dropped_during_capture'])}, tracking "
+                              f"{_fmt(load.get('frames_dropped_during_tracking'))})"
+                              if "frames_dropped_during_capture" in load else ""))
             else:
                 out.append(f"  HTTP load: {load.get('skipped', '-')}")
         out.append("")
