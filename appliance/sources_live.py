@@ -44,12 +44,19 @@ class ReopeningSource(FrameSource):
 
     read() blocks until a frame of ``frame_size`` arrives or the source is closed (then None).
     ``fail_limit`` consecutive failed or wrong-size reads count as a camera that stopped.
+
+    Frame indices follow time: a camera keeps only its newest frame or two, so when the box
+    reads late the frames in between are gone without a trace; the index then advances by the
+    frame periods that passed (``round`` of the gap over the period, jitter under 0.6 of a period
+    ignored), so durations counted in frames (the shot detector's) stay durations in time.
+    ``clock``: the time source (time.monotonic; injectable for tests).
     """
 
     finite = False
 
     def __init__(self, url: str, opener: Callable[[], Any], frame_size: Tuple[int, int], fps: float,
-                 backoff_max_s: float = 10.0, fail_limit: int = 3, sleep: Optional[Callable[[float], Any]] = None) -> None:
+                 backoff_max_s: float = 10.0, fail_limit: int = 3, sleep: Optional[Callable[[float], Any]] = None,
+                 clock: Optional[Callable[[], float]] = None) -> None:
         self.url = url
         self.fps = float(fps)
         self.frame_size = (int(frame_size[0]), int(frame_size[1]))
@@ -63,6 +70,8 @@ class ReopeningSource(FrameSource):
         self._backoff = BACKOFF_INITIAL_S
         self._fails = 0
         self._index = 0
+        self._clock = clock or time.monotonic
+        self._last_t: Optional[float] = None
         self._stats: Dict[str, Any] = {"opens": 0, "open_failures": 0, "read_failures": 0, "wrong_size": 0,
                                        "reopens": 0, "frames": 0, "last_error": None, "connected": False}
 
@@ -122,8 +131,11 @@ class ReopeningSource(FrameSource):
                     if ok and img is not None and img.ndim == 3 and (img.shape[1], img.shape[0]) == self.frame_size:
                         self._fails = 0
                         self._backoff = BACKOFF_INITIAL_S
-                        frame = Frame(self._index, time.monotonic(), img)
-                        self._index += 1
+                        now = self._clock()
+                        if self._last_t is not None:
+                            self._index += max(1, int((now - self._last_t) * self.fps + 0.4))
+                        self._last_t = now
+                        frame = Frame(self._index, now, img)
                         self._stats["frames"] += 1
                         return frame
                     if ok and img is not None:

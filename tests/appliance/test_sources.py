@@ -220,6 +220,17 @@ def test_reopening_source_survives_open_failures_unplug_and_wrong_sizes():
     assert opened[4].released and src.read() is None
 
 
+def test_live_frame_indices_count_the_frames_the_camera_threw_away():
+    # 20 fps: read on time, with jitter, then 150 ms late (two frames gone), then a 1 s outage
+    times = iter([10.0, 10.05, 10.11, 10.14, 10.29, 10.34, 11.34])
+    src = ReopeningSource("v4l2:fake", lambda: FakeCamera(["ok"] * 10), (64, 48), 20.0, sleep=lambda s: None,
+                          clock=lambda: next(times))
+    got = [src.read() for _ in range(7)]
+    assert [f.index for f in got] == [0, 1, 2, 3, 6, 7, 27]
+    assert [f.t_monotonic for f in got][:2] == [10.0, 10.05]
+    src.close()
+
+
 def test_reopening_source_backoff_is_capped_and_close_unblocks_a_reader():
     sleeps = []
     stop_after = threading.Event()
