@@ -219,14 +219,16 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
     phase 1 scores the ball's colours (its streak colours when blurred), phase 2 anything on the
     cloth (foreground), and so only runs along a line a strike or a hit fixes:
 
-    - a cue ball still at its lock when the cue is seen behind it: away from the cue;
+    - a cue ball the cue was seen behind, not yet struck (still at its lock, or just off it by
+      less than half a radius, a hard strike's first part-frame move): away from the cue;
     - a ball sent off lately by a hit or a strike (I_STRUCK, direction F_SH*): on along that
       line, as far as it could have gone since, whether it has been seen since or not;
     - a moving ball: on along its velocity;
     - otherwise (phase 1 only): all round within the exploration radius, growing while lost.
 
     tmp[b]: predicted centre, predicted path; the path of a directed search that matched is
-    written to tmp[b, 6:8] (``how`` 2: refine along it).
+    written to tmp[b, 6:8] (``how`` 2: refine along it; 3: a strike found off the lock, refined
+    about the window).
     """
     gap = params[P_GAP]
     flags = int(params[P_FLAGS])
@@ -237,7 +239,10 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
     y = 0.0
     how = 1
     lost = ball_i[b, I_LOST]
-    strike = motion and ball_i[b, I_CUE] == 1 and ball_i[b, I_LOCKED] == 1 and ball_f[b, F_CUEN] >= CUE_MIN_PX
+    # (the cue's direction is forgotten, F_CUEN < 0, once the strike has been seen; a ball off
+    # its lock by more than half a radius a frame is followed along its own line below)
+    strike = motion and ball_i[b, I_CUE] == 1 and ball_f[b, F_CUEN] >= CUE_MIN_PX and \
+        (ball_i[b, I_LOCKED] == 1 or (lost == 0 and math.hypot(tmp[b, 2], tmp[b, 3]) <= 0.5 * ball_f[b, F_R]))
     fresh = motion and 1 <= ball_i[b, I_STRUCK] <= STRUCK_FRAMES
     if strike:
         # the strike: the cue ball leaves away from the cue and the hand behind it (and nowhere
@@ -249,7 +254,9 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
         _fill_search(sv, b, ball_f, ball_i, params, ball_f[b, F_LX], ball_f[b, F_LY], vx, vy,
                      min(reach + params[P_RSMIN], 2.0 * ball_f[b, F_RE]), 0.35 * reach, mode, 0.0)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, params[P_GEO:], ctr, sat, memo, excl)
-        how = 2
+        # from the lock: refine along the line (what moved from the lock); already off it (the
+        # cue's tip may have followed through behind it): refine about the window found
+        how = 2 if ball_i[b, I_LOCKED] == 1 else 3
         tmp[b, 6] = vx
         tmp[b, 7] = vy
     elif fresh and (ball_i[b, I_LOCKED] == 1 or lost > 0):

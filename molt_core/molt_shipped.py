@@ -225,7 +225,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
     # ball, then, for those still not found, on motion evidence (anything on the cloth along
     # where a strike or a hit must have sent them)
     excl = np.zeros((nb, 3))
-    how = np.zeros(nb, np.int64)        # 0 narrow pass, 1 wide search, 2 along a known path
+    how = np.zeros(nb, np.int64)        # 0 narrow pass, 1 wide search, 2 along a known path, 3 a strike off the lock
     tmp = np.zeros((nb, 8))
     for b in range(nb):
         tmp[b, 0] = predx[b]
@@ -391,8 +391,10 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             _write_out(out, b, ball_f[b, F_OX], ball_f[b, F_OY], ball_f[b, F_Z], 1.0, 0.0, 0.0, 0.0, 0.0)
             out[b, O_INPOCKET] = 0.0
             continue
-        if how[b] == 2 and acc[b]:
+        if how[b] >= 2 and acc[b]:
             # sent off along a line this frame (a strike or a hit): remember it for the next ones
+            if ball_i[b, I_CUE] == 1:
+                ball_f[b, F_CUEN] = -1.0  # struck: the cue has done its work for this shot
             if ball_i[b, I_STRUCK] == 0:
                 ball_i[b, I_STRUCK] = 1
             nn = math.hypot(tmp[b, 6], tmp[b, 7])

@@ -110,18 +110,15 @@ KEYFRAMES_PER_CLIP = {"video_1_0233_0240": 6, "video_12_0205_0208": 6, "simulati
 GT_OFF_BALL = ("ground truth: the keyframe lies off the ball on the frame (white at rest: video_1 @93 6.9 px "
                "above the 31 px white disc, gleitreibung @104 9.6 px above it, over the ball's shadow); the "
                "track fits the disc")
-TRACKER_LOST_WHITE = ("tracker: the white, struck at ~37 px/frame (30 fps), is a streak just behind the red at frame "
-                      "30 and at rest from 31; the track leaves it at the strike for the player's hand over the cue "
-                      "(y 345 at frame 30, 309 at 34, 185-220 px up the cue line from the ball), as bright as the "
-                      "white, so a red is nearer the keyframe (since 901aa11; b180ef4 fixed the same loss on "
-                      "null_grad_stoss, not here)")
+TRACKER_STREAK_MID = ("tracker: the white, struck at ~37 px/frame (30 fps), is a streak from about y 480 to the red "
+                      "at frame 30; the track reports the streak's middle (the exposure's mid-point, y 508), 22-23 px "
+                      "before the keyframe's point of contact at its end")
 TRACKER_POT_STREAK = ("tracker: the red, sent at ~35 px/frame into the pocket below, is a streak over the pocket's "
-                      "black at frame 32; the track is held 65-68 px short of it (y 601-604)")
+                      "black at frame 32; the track is held ~24 px short of it (y 645)")
 KNOWN_MISSES = {
     ("video_1_0233_0240", 5): GT_OFF_BALL,
-    ("simulation_vs_reality_1_0008_0011", 1): TRACKER_LOST_WHITE,
-    ("simulation_vs_reality_1_0008_0011", 2): TRACKER_LOST_WHITE,
-    ("simulation_vs_reality_1_0008_0011", 3): TRACKER_LOST_WHITE,
+    ("simulation_vs_reality_1_0008_0011", 1): TRACKER_STREAK_MID,
+    ("simulation_vs_reality_1_0008_0011", 2): TRACKER_STREAK_MID,
     ("simulation_vs_reality_1_0008_0011", 5): TRACKER_POT_STREAK,
     ("gleitreibungskoeffizient_0000_0005", 1): GT_OFF_BALL,
 }
