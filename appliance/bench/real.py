@@ -5,7 +5,10 @@ Each keyframe names a ball by colour (``WHITE``, ``RED``), a frame and a pixel. 
 for that ball is the one of that colour nearest to the ball's first keyframe (so a ball keeps
 one track through the clip); the keyframe error is the distance from the keyframe pixel to that
 track's centre at the frame, in source px, or ``None`` when the track has no position there.
-Keyframes past the clip's last frame are counted as ``outside_clip`` and not scored.
+Keyframes past the clip's last frame are counted as ``outside_clip`` and not scored. Keyframe
+frame numbers are corrected per clip by ``tests/data/realclip-frame-offsets.json`` (one clip's
+were measured on a longer cut of its recording; tests/appliance/test_realclips.py checks the
+correction from the footage), as the real-clip tests do.
 """
 import dataclasses
 import json
@@ -26,6 +29,23 @@ KEYFRAMES = "keyframes.json"
 WITHIN_PX = 3.0
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / "tests" / "data" / "realrig-snooker.toml"
+FRAME_OFFSETS = ROOT / "tests" / "data" / "realclip-frame-offsets.json"
+
+
+def frame_offsets(path: Path = FRAME_OFFSETS) -> Dict[str, int]:
+    """Clip name -> frames added to its keyframes' frame numbers (none when the file is absent).
+
+    ValueError naming the file when it is not the expected JSON."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return {}
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not JSON ({exc})") from None
+    try:
+        return {str(n): int(v["offset"]) for n, v in data["offsets"].items()}
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise ValueError(f"{path}: expected {{'offsets': {{clip: {{'offset': int}}}}}}") from None
 
 
 def default_realdata() -> Path:
@@ -33,8 +53,10 @@ def default_realdata() -> Path:
     return Path(os.environ.get("MOLT_REALDATA", ROOT.parent / "shared" / "realdata"))
 
 
-def load_keyframes(realdata: Path) -> Dict[str, Any]:
-    """The clips with keyframes: {clip name: {"video": Path, "keyframes": [...]}}.
+def load_keyframes(realdata: Path, offsets_path: Path = FRAME_OFFSETS) -> Dict[str, Any]:
+    """The clips with keyframes: {clip name: {"video": Path, "keyframes": [...], "frame_offset": int}},
+    each keyframe's ``frame`` corrected by ``frame_offsets(offsets_path)`` (the file's number
+    kept as ``listed_frame``).
 
     FileNotFoundError / ValueError name the file and the problem."""
     path = Path(realdata) / CLIPS_DIR / KEYFRAMES
@@ -47,14 +69,17 @@ def load_keyframes(realdata: Path) -> Dict[str, Any]:
     clips = data.get("clips")
     if not isinstance(clips, dict):
         raise ValueError(f"{path}: no 'clips' object")
+    offsets = frame_offsets(offsets_path)
     out = {}
     for name, c in clips.items():
         kfs = c.get("keyframes") or []
         for k in kfs:
             if not {"ball", "frame", "pixel"} <= set(k):
                 raise ValueError(f"{path}: clip {name}: keyframe {k!r} lacks ball/frame/pixel")
+        off = offsets.get(name, 0)
         if kfs:
-            out[name] = {"video": path.parent / c["video"], "keyframes": kfs}
+            out[name] = {"video": path.parent / c["video"], "frame_offset": off,
+                         "keyframes": [dict(k, frame=int(k["frame"]) + off, listed_frame=k["frame"]) for k in kfs]}
     return out
 
 
@@ -159,7 +184,7 @@ def run_real(realdata: Path, methods: Sequence[str] = METHODS, config_path: Path
         frames: Optional[List[np.ndarray]] = None
         setup_error: Optional[str] = None
         for method in methods:
-            row: Dict[str, Any] = {"clip": name, "method": method}
+            row: Dict[str, Any] = {"clip": name, "method": method, "frame_offset": clip["frame_offset"]}
             try:
                 if method in (MOLT, MOLT_PAPER):
                     t0 = time.perf_counter()

@@ -28,6 +28,12 @@ def test_quick_speed_json_is_the_last_line(tmp_path):
         assert all(isinstance(v, float) and v > 0 for v in speed[key].values()), key
     assert speed["numba_num_threads"] == "1"           # measured on one thread
     assert speed["n_trackers"]["snooker"] == 2000 + 21 * 400
+    # the per-frame path in both camera formats, frame_fps being the default format's
+    fmt = speed["frame_fps_format"]
+    assert set(speed["frame_fps_by_format"]) == {"MJPG", "YUYV"} and fmt in ("MJPG", "YUYV")
+    assert speed["frame_fps"] == speed["frame_fps_by_format"][fmt]
+    assert all(set(ms) >= {"decode_ms", "motion_ms", "track_ms"} for ms in speed["frame_path_ms"].values())
+    assert {"cold_s", "warm_s", "compile_s", "cache_load_s"} <= set(speed["jit"])  # None with --quick
     saved = json.loads(out.read_text())
     assert saved["speed"]["core_fps"] == speed["core_fps"] and saved["args"]["sections"] == ["speed"]
     assert "core fps" in proc.stdout                    # the table came first

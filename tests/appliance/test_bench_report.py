@@ -4,7 +4,7 @@ import pytest
 
 from appliance.bench import report
 from appliance.bench.accuracy import ClipSpec, check_methods, clip_plan
-from appliance.bench.real import keyframe_errors, load_keyframes
+from appliance.bench.real import frame_offsets, keyframe_errors, load_keyframes
 from molt_core.shot import BallTrack, ShotTrack
 
 
@@ -101,10 +101,29 @@ def test_keyframe_errors_keep_one_track_per_ball():
     assert keyframe_errors(shot, kfs[:4] + [{"ball": "WHITE", "frame": 2, "pixel": [1, 1]}])["missing"] == 2
 
 
-def test_real_keyframes_load(realdata):
+def test_real_keyframes_load(realdata, tmp_path):
     clips = load_keyframes(realdata)
     assert len(clips) == 6 and all(c["video"].is_file() for c in clips.values())
     assert all({"ball", "frame", "pixel"} <= set(k) for c in clips.values() for k in c["keyframes"])
+    # frame numbers corrected as the real-clip tests do (tests/data/realclip-frame-offsets.json)
+    raw = load_keyframes(realdata, tmp_path / "none.json")
+    for name, c in clips.items():
+        off = frame_offsets().get(name, 0)
+        assert c["frame_offset"] == off and raw[name]["frame_offset"] == 0
+        assert [k["frame"] for k in c["keyframes"]] == [k["frame"] + off for k in raw[name]["keyframes"]]
+        assert [k["listed_frame"] for k in c["keyframes"]] == [k["frame"] for k in raw[name]["keyframes"]]
+    assert clips["video_12_0205_0208"]["frame_offset"] == -16
+
+
+def test_frame_offsets_file_errors_name_the_file(tmp_path):
+    bad = tmp_path / "offsets.json"
+    bad.write_text("{nope")
+    with pytest.raises(ValueError, match="offsets.json: not JSON"):
+        frame_offsets(bad)
+    bad.write_text('{"offsets": {"clip": {"shift": 3}}}')
+    with pytest.raises(ValueError, match="offsets.json: expected"):
+        frame_offsets(bad)
+    assert frame_offsets(tmp_path / "absent.json") == {}
 
 
 def test_keyframes_file_errors_name_the_file(tmp_path):
