@@ -266,6 +266,10 @@ def run_accuracy(plan: Sequence[ClipSpec], methods: Sequence[str] = METHODS,
         if log is not None:
             done = [r for r in rows if r["clip"] == spec.name and "window" not in r]
             summary = ", ".join(f"{r['method']} {r['idf1']:.3f}" for r in done if "idf1" in r)
+            win = [r for r in rows if r["clip"] == spec.name and "window" in r and "idf1" in r]
+            if win:
+                summary += f"; on frames {win[0]['window'][0]}-{win[0]['window'][1]} " + ", ".join(
+                    f"{r['method']} {r['idf1']:.3f}" for r in win)
             log(f"{spec.name}: {len(clip.frames)} frames rendered in {t_render:.1f} s; IDF1 {summary}")
         del clip
     return rows
