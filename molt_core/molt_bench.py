@@ -222,7 +222,7 @@ def benchmark_core(modality="snooker", n_frames: int = 60, frames: Optional[Sequ
     _time_core(paper, frames[:3], balls, geom, 1)
     fps_s, wall_s = _time_core(shipped, frames, balls, geom, repeats)
     pf = frames if paper_frames is None else frames[:max(2, int(paper_frames))]
-    fps_p, wall_p = _time_core(paper, pf, balls, geom, 1)
+    fps_p, wall_p = _time_core(paper, pf, balls, geom, repeats)  # best of as many: the speedup is like for like
     n_tr = sum(shipped.trackers_for(b[0])[0] for b in balls)
     return {"shipped_fps": fps_s, "paper_fps": fps_p, "speedup": fps_s / max(fps_p, 1e-9),
             "shipped_wall_fps": wall_s, "paper_wall_fps": wall_p,

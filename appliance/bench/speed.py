@@ -5,7 +5,8 @@
 prints on its last line:
 
 - ``core_fps`` / ``paper_faithful_core_fps`` (keyed by modality): ``MoltTracker.step`` frames/s
-  as shipped and paper-faithful (``molt_core.molt_bench.benchmark_core``, JIT warmed first),
+  as shipped and paper-faithful (``molt_core.molt_bench.benchmark_core``, JIT warmed first, CPU
+  time, best of 3 runs each),
   from the reset frame just before the strike through the shot;
 - ``frame_fps`` (keyed by modality): the box's whole per-frame path in the default camera
   format (``frame_fps_format``, ``[source] fourcc``), from CPU time: turning what the camera
@@ -144,7 +145,7 @@ def measure(quick: bool, modalities: Sequence[str] = MODALITY_NAMES) -> Dict[str
         if quick:
             seg = seg[:24]
         # reset on the first frame of the segment: the balls are still at rest there
-        core = benchmark_core(m, frames=seg, balls=balls, geom=geom, repeats=1 if quick else 2,
+        core = benchmark_core(m, frames=seg, balls=balls, geom=geom, repeats=1 if quick else 3,
                               paper_frames=6 if quick else 24)
         out["core_fps"][name] = core["shipped_fps"]
         out["paper_faithful_core_fps"][name] = core["paper_fps"]
@@ -153,7 +154,7 @@ def measure(quick: bool, modalities: Sequence[str] = MODALITY_NAMES) -> Dict[str
         out["frames"][name] = len(seg)
         out["clip"][name] = label
         for fourcc in FOURCCS:
-            path = _frame_path(m, seg, balls, geom, fps, still, 1 if quick else 2, fourcc)
+            path = _frame_path(m, seg, balls, geom, fps, still, 1 if quick else 3, fourcc)
             out["frame_fps_by_format"][fourcc][name] = path.pop("fps")
             out["frame_path_ms_by_format"][fourcc][name] = path
         out["frame_fps"][name] = out["frame_fps_by_format"][default][name]
