@@ -159,6 +159,37 @@ def test_a_slow_tracker_drops_and_counts_frames_from_a_live_source(tmp_path):
     assert d.status.snapshot()["frames_dropped"] >= 0
 
 
+def test_a_slow_table_detection_loses_no_shot_from_a_live_source(tmp_path):
+    # A loaded box: each table detection takes 1.2 s, longer than the still table lasts before
+    # the next strike once the detector may ask for it. Frames wait for the detection, so every
+    # shot is still found at its first frame (without the wait both strikes came before the
+    # settled state was known: shots lost or started late).
+    import json
+    import time
+
+    class SlowTable(FakePipeline):
+        def prepare(self, image):
+            time.sleep(1.2)
+            return super().prepare(image)
+
+    script, truth = session_script(shots=2, still=40, roll=20)
+    cfg = make_config(tmp_path, source={"realtime": True})
+    d = Daemon(cfg, notifier=Notifier(""), open_source=lambda url, rt: ScriptSource(script, pace_s=0.05),
+               make_pipeline=SlowTable, exit_at_end=True, install_signals=False, http_port=0)
+    t, result = run_in_thread(d)
+    t.join(90)
+    assert result == [0]
+    store = stored(d)
+    shots = sorted(store.list(), key=lambda m: m["start_frame"])
+    recs = [json.loads(store.file_path(m["id"], "shot.json").read_text()) for m in shots]
+    store.close()
+    got = [(m["start_frame"], m["end_frame"]) for m in shots]
+    assert len(got) == 2, (got, truth)
+    for (gs, ge), (ws, we) in zip(got, truth):
+        assert abs(gs - ws) <= 1 and abs(ge - we) <= 3, (got, truth)
+    assert all(r["quality"]["frames_dropped"] == 0 for r in recs)
+
+
 def test_latency_function_for_the_bench():
     from appliance.daemon_bench import measure_shot_latency
     script, _ = session_script(shots=2)
