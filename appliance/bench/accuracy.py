@@ -2,7 +2,8 @@
 paper-faithful configuration and the peers, scored against the simulator's exact truth.
 
 One row per (clip, method): ``idf1``, ``mota``, ``motp_px``, ``jaccard`` (moving balls),
-``id_switches`` and ``fps`` (frames tracked per second of wall time, tracking only: rendering,
+``id_switches`` and ``fps`` (frames tracked per second of the process's CPU time, everything on
+one thread, so the work done whatever else shares the machine; tracking only: rendering,
 baize and ball detection before the strike, smoothing and metrics excluded), or ``error``
 when the method could not run (a missing OpenCV tracker, a baize not found).
 
@@ -76,14 +77,14 @@ def check_methods(methods: Sequence[str]) -> Tuple[str, ...]:
 
 
 class _Clock:
-    """progress() callback of track_frames: frames/s between the first and the last call."""
+    """progress() callback of track_frames: frames per CPU second between the first and the last call."""
 
     def __init__(self) -> None:
         self.first: Optional[Tuple[int, float]] = None
         self.last: Optional[Tuple[int, float]] = None
 
     def __call__(self, done: int) -> None:
-        now = time.perf_counter()
+        now = time.process_time()
         if self.first is None:
             self.first = (done, now)
         self.last = (done, now)
@@ -197,13 +198,13 @@ def run_methods(frames: Sequence[np.ndarray], truth: ShotTrack, modality: Modali
                     run_frames = list(peer_frames[:window[1] + 1])
                     first = window[0]
                     run_frames[first] = peer_frames[0]
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 if method == CIRCLE:
                     pred = peers.run_circle_hungarian(run_frames, first, state.balls, state.geom, modality, template,
                                                       detect_balls)
                 else:
                     pred = peers.run_opencv_tracker(method, run_frames, first, state.balls, state.geom, template)
-                row["fps"] = (len(run_frames) - 1 - first) / max(time.perf_counter() - t0, 1e-9)
+                row["fps"] = (len(run_frames) - 1 - first) / max(time.process_time() - t0, 1e-9)
                 if windowed:
                     preds.append((row, pred))
                     continue

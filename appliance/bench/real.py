@@ -158,8 +158,8 @@ def _decode(path: Path) -> List[np.ndarray]:
 def run_real(realdata: Path, methods: Sequence[str] = METHODS, config_path: Path = DEFAULT_CONFIG,
              log: Optional[Callable[[str], None]] = None) -> List[Dict[str, Any]]:
     """Every clip with keyframes through every method; one row per (clip, method) with the
-    ``keyframe_errors`` figures, ``fps`` (molt: decoding, the table and tracking, insights off; the peers:
-    tracking only) and ``clip``; ``error`` when it failed.
+    ``keyframe_errors`` figures, ``fps`` per CPU second (molt: decoding, the table and tracking,
+    insights off; the peers: tracking only) and ``clip``; ``error`` when it failed.
 
     config_path: the rig's config (table, camera, balls); ValueError naming it when unusable.
     """
@@ -187,10 +187,10 @@ def run_real(realdata: Path, methods: Sequence[str] = METHODS, config_path: Path
             row: Dict[str, Any] = {"clip": name, "method": method, "frame_offset": clip["frame_offset"]}
             try:
                 if method in (MOLT, MOLT_PAPER):
-                    t0 = time.perf_counter()
+                    t0 = time.process_time()
                     opts = dataclasses.replace(pipeline_options(cfg, method == MOLT_PAPER), insights=False)
                     shot, pipe = track_source(url, cfg, modality, opts, progress=False)
-                    row["seconds"] = time.perf_counter() - t0
+                    row["seconds"] = time.process_time() - t0
                     if state is None:
                         state, template = pipe.state, shot
                 else:
@@ -210,13 +210,13 @@ def run_real(realdata: Path, methods: Sequence[str] = METHODS, config_path: Path
                     if frames is None:
                         frames = _decode(clip["video"])
                         frames[0] = still_image(frames[:5])
-                    t0 = time.perf_counter()
+                    t0 = time.process_time()
                     if method == CIRCLE:
                         shot = peers.run_circle_hungarian(frames, 0, state.balls, state.geom, modality, template,
                                                           detect_balls)
                     else:
                         shot = peers.run_opencv_tracker(method, frames, 0, state.balls, state.geom, template)
-                    row["seconds"] = time.perf_counter() - t0
+                    row["seconds"] = time.process_time() - t0
                     row["fps"] = (len(frames) - 1) / max(row["seconds"], 1e-9)
                 row.update(keyframe_errors(shot, clip["keyframes"]))
                 if "fps" not in row:

@@ -161,7 +161,7 @@ def render(result: Dict[str, Any]) -> str:
     out: List[str] = []
     acc = result.get("accuracy")
     if acc is not None:
-        out.append("Accuracy on rendered shots (means over clips; IDSW summed; fps: tracking only, 1 thread)")
+        out.append("Accuracy on rendered shots (means over clips; IDSW summed; fps: tracking only, per CPU second, 1 thread)")
         chosen = (result.get("args") or {}).get("methods")
         if chosen is not None and set(chosen) != set(METHODS):
             out.append("not run: " + ", ".join(m for m in METHODS if m not in chosen)
