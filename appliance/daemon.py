@@ -6,6 +6,11 @@ thread (``appliance.tracking_worker``: table detection, MOLT, save). uvicorn ser
 its own thread; the serial panel has its own. Signals land on the main thread: SIGTERM sends
 STOPPING=1, ends a shot in progress (stored if it was tracked), stops everything, exits 0.
 
+Memory (appliance.daemon_memory): glibc is told to return freed frames at once, and the file
+pages the imports and kernel loading touched once are released at start, after table
+detections and after saves; the first table state is followed by a dry shot so that loading
+kernels (which runs LLVM) happens between shots.
+
 systemd: READY=1 once the camera delivered a frame and the HTTP socket is bound; WATCHDOG=1
 from the frame loop while frames arrive (or the camera is being reopened) and the tracking
 thread is not stuck; STATUS= lines say what the box is doing.

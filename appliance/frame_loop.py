@@ -4,8 +4,14 @@ It runs on the daemon's main thread. For each frame it measures motion (``Motion
 advances the ``ShotDetector``, keeps a RAM pre-roll ring (so the strike is always in the shot)
 and routes frames to the tracking thread: during a shot every frame; while the balls are
 settling the frames are held back and sent only if motion resumes, so when the shot ends only
-the reconstruction remains. Between shots it asks the tracking thread to detect the table on a
+the reconstruction remains (and the tracker is told the moment the balls look still, so it
+reconstructs meanwhile). Between shots it asks the tracking thread to detect the table on a
 still frame; the result becomes the meter's reference for the next start (and its baize mask).
+
+Timing never changes a decision: frames that arrive while a table detection is in flight wait
+(up to TABLE_HOLD_S) and are then measured against its result, as if the detection had been
+instant; a result that comes back after frames stopped waiting is used only if the table stayed
+still since its frame. Switched lights keep the reference (the balls did not move).
 """
 import logging
 import time
