@@ -61,20 +61,20 @@ CHECKS = (
 )
 
 # Checks missed today. A miss that starts passing fails the run (strict xfail): take it off.
-TRACKER_LOST_AT_STRIKE = (
-    "tracker: the white, struck at ~37 px/frame, is lost at once (its track jumps 110 px the wrong way, to y 345, "
-    "at frame 30 and rests 220 px off); the red is followed at 22 px/frame where it goes 54 px/frame into the bottom "
-    "side pocket (in it at 32), reaches the pocket mouth at 34, then jumps back onto the white: no collision, no pot")
 POCKET_MODEL = (
     "pocket model: the side pocket is a 47.5 mm mouth circle centred on the cushion line; this rig's hole (dark on "
     "the frames) is centred about 20 mm behind the line and reaches about 27 mm onto the cloth, and the red's centre "
     "passes its edge at 61-62 (the keyframe) but the model's circle at about 56 and the cushion line at about 67: the "
     "pot is reported at 56 (a tracker that marks the red potted as it crosses the circle) or 67 (one that follows it "
     "into the hole, read as a pot since the red's last sample lies past the line inside the mouth)")
+TRACKER_OUT_OF_POCKET = (
+    "tracker: the red, sent at 31-55 px/frame into the bottom side pocket (in it at 32), is followed into the mouth "
+    "(y 646 at 32, 659 at 33), then back out over the rim (647 at 34, 635 at 35), lost at 36 and taken at the "
+    "player's hand at 37 (y 349): no pot (since 53b4676 the white is followed through the strike, so the collision "
+    "at 30 is found)")
 KNOWN_MISSES = {
     ("video_1_0233_0240", "pot", "RED", 62): POCKET_MODEL,
-    ("simulation_vs_reality_1_0008_0011", "collision", "RED+WHITE", 30): TRACKER_LOST_AT_STRIKE,
-    ("simulation_vs_reality_1_0008_0011", "pot", "RED", 32): TRACKER_LOST_AT_STRIKE,
+    ("simulation_vs_reality_1_0008_0011", "pot", "RED", 32): TRACKER_OUT_OF_POCKET,
 }
 
 
