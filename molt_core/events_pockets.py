@@ -10,7 +10,9 @@ import numpy as np
 from molt_core.smooth import MOVING
 from molt_core.smooth_motion import BallMotion
 
-__all__ = ["last_inside", "sunk_at"]
+__all__ = ["MAX_RETURN_SPEED_M_S", "last_inside", "lost_in_pocket", "sunk_at"]
+
+MAX_RETURN_SPEED_M_S = 3.0  # faster than any ball rattling back out of a pocket's jaws
 
 
 def last_inside(m: BallMotion, table) -> float:
@@ -39,3 +41,33 @@ def sunk_at(m: BallMotion, table) -> Optional[float]:
     # It must have rolled in: moving when it was last inside the lines.
     piece = int(m.motion.piece_of(np.array([t_in]), side="left")[0])
     return t_in if t_in < float(m.t[-1]) and m.motion.kinds[piece] == MOVING else None
+
+
+def lost_in_pocket(frames: np.ndarray, xy_mm: np.ndarray, on: np.ndarray, table, fps: float,
+                   max_speed_m_s: float = MAX_RETURN_SPEED_M_S, within: int = 6) -> Optional[int]:
+    """Index of the sample where a tracker lost a ball in a pocket, or None.
+
+    A ball whose centre is past the cushion lines inside a pocket's mouth circle has dropped; a
+    track that then returns onto the cloth through a jump no ball leaving a pocket can make
+    (faster than ``max_speed_m_s`` between two of the next ``within`` on-table samples: a
+    rattle in the jaws is slow) has left the ball in the pocket and followed something else.
+    frames (N,), xy_mm (N, 2) table mm, on (N,) bool the samples on the cloth. Returns the index
+    of the last on-table sample past the lines before the jump.
+    """
+    idx = np.flatnonzero(on)
+    if len(idx) < 3 or len(table.pockets_mm) == 0:
+        return None
+    p = np.asarray(xy_mm, np.float64)[idx]
+    f = np.asarray(frames, np.float64)[idx]
+    c = table.pockets_mm
+    past = ~((p[:, 0] >= 0.0) & (p[:, 0] <= table.length_mm) & (p[:, 1] >= 0.0) & (p[:, 1] <= table.width_mm))
+    in_mouth = (np.linalg.norm(p[:, None, :] - c[None, :, :2], axis=2) <= c[None, :, 2]).any(axis=1)
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.maximum(np.diff(f), 1.0) * fps / 1000.0  # m/s
+    for k in np.flatnonzero(past & in_mouth):
+        ahead = step[k:k + within]
+        jump = np.flatnonzero(ahead > max_speed_m_s)
+        if len(jump):
+            j = k + int(jump[0])  # the step from sample j to j + 1 is the jump
+            last_past = max(q for q in range(k, j + 1) if past[q] and in_mouth[q])
+            return int(idx[last_past])
+    return None

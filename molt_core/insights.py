@@ -18,6 +18,7 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 
 from molt_core.events import BallInfo, EventParams, TableFrame, detect_events
+from molt_core.events_pockets import lost_in_pocket
 from molt_core.shot import BallTrack, ShotTrack
 from molt_core.smooth import MOVING, SmoothParams, noise_sigma
 from molt_core.smooth_motion import START, BallMotion, analyse_motion
@@ -126,6 +127,13 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
     table = _table_frame(shot, modality)
     radius = {b.id: modality.ball(b.id).radius_mm for b in shot.balls}
     masks = {b.id: _on_table(b, radius[b.id]) for b in shot.balls}
+    lost = {}
+    for b in shot.balls:
+        k = lost_in_pocket(b.frames, b.xy_mm, masks[b.id], table, fps)
+        if k is not None:
+            # The ball dropped there; what the tracker followed afterwards is not it.
+            masks[b.id] = masks[b.id] & (b.frames <= b.frames[k])
+            lost[b.id] = float(b.frames[k]) + 1.0
     doubtful = _uncertain(shot)
     max_hold = max(MAX_HOLD_FRAMES, int(round(MAX_HOLD_S * fps)))
     fresh = {b.id: _fresh(b, masks[b.id], doubtful.get(b.id, set()), max_hold) for b in shot.balls}
@@ -146,7 +154,9 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
         last_on = float(b.frames[masks[b.id]][-1])
         after = b.frames[(b.frames > last_on)]
         gone = None
-        if np.any(b.potted & (b.frames > last_on)):
+        if b.id in lost:
+            gone = lost[b.id]
+        elif np.any(b.potted & (b.frames > last_on)):
             gone = float(b.frames[b.potted & (b.frames > last_on)][0])
         elif last_on < last_frame - 1 and not len(after):
             gone = last_on + 1.0

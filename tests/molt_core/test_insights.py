@@ -294,3 +294,52 @@ def test_a_ball_held_in_the_pocket_by_the_tracker_is_potted():
     on_cloth = _held_in_the_pocket(shot, "red_1", (1830.0, 20.0))
     _, events, _ = analyse_shot(on_cloth, mod)
     assert not [e for e in events if e["type"] == "pot"]
+
+
+def test_lost_in_pocket_needs_the_pocket_and_an_impossible_return():
+    from molt_core.events import TableFrame
+    from molt_core.events_pockets import lost_in_pocket
+    table = TableFrame(1854.0, 935.0, np.array([[927.0, 935.0, 45.0]]))  # one side pocket, bottom middle
+    fps = 30.0
+    frames = np.arange(12)
+    y = np.array([850.0, 870.0, 890.0, 910.0, 930.0, 950.0, 955.0, 500.0, 480.0, 470.0, 470.0, 470.0])
+    xy = np.column_stack([np.full(12, 927.0), y])
+    on = np.ones(12, bool)
+    # Past the line in the mouth at 5 and 6, then a 455 mm (13.6 m/s) jump back: lost at 6.
+    assert lost_in_pocket(frames, xy, on, table, fps) == 6
+    # A rattle: out of the jaws again slowly (20 mm a frame, 0.6 m/s): not lost.
+    slow = xy.copy()
+    slow[7:, 1] = [935.0, 915.0, 895.0, 880.0, 870.0]
+    assert lost_in_pocket(frames, slow, on, table, fps) is None
+    # The same jump far from any pocket: not this rule's business.
+    away = xy.copy()
+    away[:, 0] = 300.0
+    assert lost_in_pocket(frames, away, on, table, fps) is None
+    # No pockets (carom).
+    assert lost_in_pocket(frames, xy, on, TableFrame(1854.0, 935.0, np.zeros((0, 3))), fps) is None
+
+
+def test_a_track_that_leaves_the_ball_in_the_pocket_still_pots_it():
+    """After the pot the tracker follows something else: it jumps from the pocket to the middle
+    of the table and stays there. The pot is found; the phantom after it makes no events."""
+    import dataclasses
+    from molt_core.geometry import BaizeGeometry
+    mod, _, shot, truth = _pot_shot()
+    true_pot = next(e for e in truth["events"] if e["type"] == "pot")
+    geom = BaizeGeometry(tuple(map(tuple, np.asarray(shot.corners_px))), shot.size_mm)
+    balls = []
+    for b in shot.balls:
+        if b.id == "red_1":
+            gone = np.flatnonzero(b.potted)
+            xy_mm, xy_px = b.xy_mm.copy(), b.xy_px.copy()
+            xy_mm[gone[:2]] = (1862.0, -8.0)  # in the corner pocket's mouth, past both lines
+            xy_mm[gone[2:]] = (900.0, 450.0)  # then at the table centre
+            xy_px[gone] = geom.mm_to_px(xy_mm[gone])
+            b = dataclasses.replace(b, xy_mm=xy_mm, xy_px=xy_px, z_mm=np.zeros_like(b.z_mm),
+                                    potted=np.zeros_like(b.potted))
+        balls.append(b)
+    _, events, summary = analyse_shot(dataclasses.replace(shot, balls=balls), mod)
+    pots = [e for e in events if e["type"] == "pot"]
+    assert [(e["balls"], e["pocket"]) for e in pots] == [(["red_1"], 1)]
+    assert abs(pots[0]["frame"] - true_pot["frame"]) <= 2
+    assert not [e for e in events if "red_1" in e["balls"] and e["frame"] > pots[0]["frame"]]

@@ -65,16 +65,10 @@ POCKET_MODEL = (
     "pocket model: the side pocket is a 47.5 mm mouth circle centred on the cushion line; this rig's hole (dark on "
     "the frames) is centred about 20 mm behind the line and reaches about 27 mm onto the cloth, and the red's centre "
     "passes its edge at 61-62 (the keyframe) but the model's circle at about 56 and the cushion line at about 67: the "
-    "pot is reported at 56 (a tracker that marks the red potted as it crosses the circle) or 67 (one that follows it "
-    "into the hole, read as a pot since the red's last sample lies past the line inside the mouth)")
-TRACKER_OUT_OF_POCKET = (
-    "tracker: the red, sent at 31-55 px/frame into the bottom side pocket (in it at 32), is followed into the mouth "
-    "(y 646 at 32, 659 at 33), then back out over the rim (647 at 34, 635 at 35), lost at 36 and taken at the "
-    "player's hand at 37 (y 349): no pot (since 53b4676 the white is followed through the strike, so the collision "
-    "at 30 is found)")
+    "tracker follows the red into the hole (never marked potted), read as a pot at its last sample inside the cushion "
+    "line, 67 (with a tracker that marked it potted on crossing the circle it was 56)")
 KNOWN_MISSES = {
     ("video_1_0233_0240", "pot", "RED", 62): POCKET_MODEL,
-    ("simulation_vs_reality_1_0008_0011", "pot", "RED", 32): TRACKER_OUT_OF_POCKET,
 }
 
 
