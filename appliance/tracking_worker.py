@@ -167,6 +167,7 @@ class TrackingWorker(threading.Thread):
         self._finish_jobs: "queue.Queue[Any]" = queue.Queue()
         self._spec: Optional[Tuple[int, int]] = None  # (speculation id, frames tracked when it was taken)
         self._spec_id = 0
+        self._spec_stale = 0  # speculations up to this id are stale (skipped if not started yet)
         self._spec_results: dict = {}
         self.speculations = 0
         self.warmed = False
@@ -265,6 +266,7 @@ class TrackingWorker(threading.Thread):
             if self._active:
                 log.info("shot discarded: %s", item.reason)
             self._active = False
+            self._spec_stale = self._spec_id
             self._spec = None
             self._table_ready = False
         else:
@@ -360,7 +362,9 @@ class TrackingWorker(threading.Thread):
             return
         self._last_index = int(frame.index)
         self._tracked += 1
-        self._spec = None  # the balls moved on: a reconstruction taken while they looked still is stale
+        if self._spec is not None:  # the balls moved on: a reconstruction taken while they looked still is stale
+            self._spec_stale = self._spec[0]
+            self._spec = None
         self._fps_count += 1
         now = time.monotonic()
         if now - self._fps_t >= 1.0:
@@ -409,8 +413,11 @@ class TrackingWorker(threading.Thread):
         return None if meta.declared_monotonic is None else round(time.monotonic() - meta.declared_monotonic, 4)
 
     def _speculate(self, pipeline: Any, spec_id: int) -> None:
-        """Reconstruct a copy of the shot's pipeline (taken when the balls stopped)."""
+        """Reconstruct a copy of the shot's pipeline (taken when the balls stopped), unless the
+        balls moved on before the finisher got to it."""
         self._spec_results = {k: v for k, v in self._spec_results.items() if k > spec_id - 2}
+        if spec_id <= self._spec_stale:
+            return
         try:
             shot = pipeline.finish()
         except ValueError:  # the end will reconstruct (and report) it again

@@ -17,9 +17,9 @@ def _frames(first, n, x0=300.0, dx=6.0):
     return [Frame(first + k, time.monotonic(), draw([(x0 + dx * k, 200.0), (500.0, 300.0)])) for k in range(n)]
 
 
-def _worker(tmp_path):
+def _worker(tmp_path, pipeline=FakePipeline):
     store = ShotStore(tmp_path / "state", min_free_bytes=0)
-    w = TrackingWorker(FakePipeline, store, ring_frames=256, lossless=True)
+    w = TrackingWorker(pipeline, store, ring_frames=256, lossless=True)
     w.start()
     w.configure(MOD, 20.0, (640, 480))
     still = _frames(0, 1, dx=0.0)[0]
@@ -83,6 +83,41 @@ def test_motion_after_the_stop_makes_the_early_reconstruction_stale(tmp_path):
         assert isinstance(res, ShotSaved)
         assert w.speculations == 1 and w.speculations_used == 0
         assert _track_frames(store, res.shot_id) == list(range(9, 22))   # every frame, not the first six
+    finally:
+        w.stop()
+        w.join(5.0)
+        store.close()
+
+
+class SlowFinish(FakePipeline):
+    finishes = 0
+
+    def finish(self):
+        SlowFinish.finishes += 1
+        time.sleep(0.3)
+        return super().finish()
+
+
+def test_stale_early_reconstructions_are_skipped_not_queued_before_the_end(tmp_path):
+    # A ball hovering at the still threshold: "settling" then motion, six times over while the
+    # finisher is busy with the first. Stale ones are skipped, so the end waits for one at most.
+    w, store = _worker(tmp_path, SlowFinish)
+    try:
+        moving = _frames(10, 12)
+        w.start_shot([Frame(9, time.monotonic(), moving[0].image)])
+        w.feed(moving[0])
+        for f in moving[1:7]:
+            w.settling()
+            w.feed(f)
+        for f in moving[7:]:
+            w.feed(f)
+        SlowFinish.finishes = 0
+        w.end_shot(ShotMeta(9, 21, time.time() - 2, time.time(), declared_monotonic=time.monotonic()))
+        res = _result(w)
+        assert isinstance(res, ShotSaved) and w.speculations == 6 and w.speculations_used == 0
+        # the speculation running when the end came, if any, and the end's own reconstruction
+        assert SlowFinish.finishes <= 2
+        assert _track_frames(store, res.shot_id) == list(range(9, 22))
     finally:
         w.stop()
         w.join(5.0)
