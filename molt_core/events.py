@@ -408,6 +408,15 @@ def _unseen_hits(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], fps
     return out
 
 
+def _moved_by_nothing(m: BallMotion, bid: str, used: set, events: List[dict]) -> bool:
+    """The ball's first motion has no cause: it starts from rest where no collision explains
+    it (nor an unseen hit), and no collision involves it before that start."""
+    first = next((bd for bd in m.boundaries if bd.label == START), None)
+    if first is None or (bid, first.tau) in used:
+        return False
+    return not any(e["type"] == "collision" and bid in e["balls"] and e["frame"] <= first.tau + 2.0 for e in events)
+
+
 def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], table: TableFrame, fps: float,
                   prm: EventParams = EventParams(), cue_balls: Optional[Sequence[str]] = None
                   ) -> Tuple[List[dict], Optional[str]]:
@@ -449,6 +458,9 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
     jaws = _jaw_points(table) if len(table.pockets_mm) else np.zeros((0, 3))
     for a in ids:
         m, info = motions[a], infos[a]
+        if a != cue and _moved_by_nothing(m, a, used, events):
+            # No strike and no ball set it moving: an arm, a hand or the cue taken for a ball.
+            continue
         cushions: List[Tuple[float, int, bool, Boundary]] = []
         sunk = sunk_at(m, table) if info.gone_frame is None else None
         for bd in m.boundaries:

@@ -343,3 +343,27 @@ def test_a_track_that_leaves_the_ball_in_the_pocket_still_pots_it():
     assert [(e["balls"], e["pocket"]) for e in pots] == [(["red_1"], 1)]
     assert abs(pots[0]["frame"] - true_pot["frame"]) <= 2
     assert not [e for e in events if "red_1" in e["balls"] and e["frame"] > pots[0]["frame"]]
+
+
+def test_a_ball_nothing_set_moving_makes_no_events():
+    """A player's arm detected as a ball: it starts moving with nothing hitting it (no strike,
+    no collision) and bounces off a cushion. No event is its; the shot's own events stay."""
+    import dataclasses
+    from molt_core.geometry import BaizeGeometry
+    mod, _, shot, truth = _pot_shot()
+    _, before, _ = analyse_shot(shot, mod)
+    geom = BaizeGeometry(tuple(map(tuple, np.asarray(shot.corners_px))), shot.size_mm)
+    balls = []
+    for b in shot.balls:
+        if b.id == "yellow_1":  # at rest at (900, 800) in this shot
+            t = b.frames.astype(float)
+            top = 935.0 - 28.5
+            y = 800.0 + 30.0 * np.clip(t - 20.0, 0.0, None)
+            y = np.where(y > top, 2 * top - y, y)  # off the bottom cushion, back up
+            xy_mm = np.column_stack([np.full(len(t), 900.0), y])
+            b = dataclasses.replace(b, xy_mm=xy_mm, xy_px=geom.mm_to_px(xy_mm))
+        balls.append(b)
+    _, events, _ = analyse_shot(dataclasses.replace(shot, balls=balls), mod)
+    assert not [e for e in events if "yellow_1" in e["balls"]]
+    key = [(e["type"], e["frame"], tuple(e["balls"])) for e in before if "yellow_1" not in e["balls"]]
+    assert [(e["type"], e["frame"], tuple(e["balls"])) for e in events] == key

@@ -188,25 +188,19 @@ def test_real_clip_keyframe_found_within_two_frames(realdata, check):
     print(f"{_label(check)}: {kind} @{hit[0]['frame']} (tracks at the keyframe: {at} px off)")
 
 
-ARM_TAKEN_FOR_BALLS = {
-    "video_1_0233_0240": ("detection: on the median of the first frames (what is detected on) the player's black "
-                          "sleeve and hand over the left cushion are taken for a black and a pink ball; they move "
-                          "off with the arm: pots of both (40, 48) and a cushion of the pink (42)"),
-    "gleitreibungskoeffizient_0000_0005": ("detection: the player's arm over the right cushion at (1158, 382) is "
-                                           "taken for a black ball; it moves off with the arm: a cushion (63)"),
-}
 CLIPS_WITH_KEYFRAMES = ("video_1_0233_0240", "video_12_0205_0208", "simulation_vs_reality_1_0008_0011",
                         "simulation_vs_reality_1_0049_0053", "gleitreibungskoeffizient_0000_0005",
                         "null_grad_stoss_1_0003_0009")
 
 
 @pytest.mark.realdata
-@pytest.mark.parametrize("name", [pytest.param(n, marks=[pytest.mark.xfail(strict=True, reason=ARM_TAKEN_FOR_BALLS[n])]
-                                               if n in ARM_TAKEN_FOR_BALLS else [], id=n)
-                                  for n in CLIPS_WITH_KEYFRAMES])
+@pytest.mark.parametrize("name", CLIPS_WITH_KEYFRAMES)
 def test_real_clip_events_only_for_the_balls_on_the_table(realdata, name):
     """None invented: every strike, collision, cushion and pot is of the balls the keyframes name
-    (the clips show only those: a white and a red, or the white alone)."""
+    (the clips show only those: a white and a red, or the white alone). On video_1 and
+    gleitreibung the player's sleeve, hand or arm over a cushion is detected as a black or pink
+    ball on the median still and moves off with the arm; nothing set it moving, so it makes no
+    events."""
     if not CONFIG.is_file():
         pytest.skip(f"{CONFIG} (the real rig's config) is absent")
     shot, events, keys, _ = _analysed(realdata, name)
