@@ -43,7 +43,7 @@ from molt_core.molt_layout import (CUE_MIN_PX, BLUR, BODY, CUE_IN, CUE_OUT, F_B,
                                    F_DY, F_H, F_LN, F_LX, F_LY, F_MX, F_MY, F_OX, F_OY, F_R, F_RE, F_RMM,
                                    F_SHS, F_SHX, F_SHY, F_SX, F_SY, F_VX, F_VY, F_X, F_Y, F_Z, HARD, I_CUE,
                                    I_INPOCKET, I_LOCKED, I_LOST, I_SEEN, I_STATE, I_STRUCK, I_SWAP, LOCK,
-                                   LOCK_FREEZE, LOCK_KEEP, MOTION, ON_TABLE, O_INPOCKET, POTTED, P_BLURW,
+                                   LOCK_FREEZE, LOCK_KEEP, MOTION, ON_TABLE, O_INPOCKET, POTPATH, POTTED, P_BLURW,
                                    P_CONTACT, P_EXPOSURE, P_FLAGS, P_GAP, P_GEO, P_HFOUND, P_HLOST,
                                    P_LOCKTOL, P_LOSTWIDE, P_RSLOCK, P_RSMIN, P_RSSPEED, P_SIGMIN, P_SIGWIDE,
                                    P_SINK, RECOVER, SINKING, STRUCK_FRAMES, SUBPX)
@@ -261,6 +261,10 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                         ball_f[b, F_SHY] = hitvel[b, 1] / sp
                         ball_f[b, F_SHS] = sp
             if not (touched[b] or ball_i[b, I_LOST] >= int(params[P_LOSTWIDE])):
+                continue
+            if (flags & POTPATH) != 0 and ball_i[b, I_INPOCKET] > 0:
+                # gone from a pocket's mouth that its path led into: sunk there (a pot), not
+                # somewhere else on the table that happens to look like it
                 continue
             ne = 0
             if hard:
