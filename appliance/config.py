@@ -50,6 +50,10 @@ class TableConfig(_Model):
     width_mm: Optional[float] = Field(default=None, ge=100.0, le=5000.0)
     corner_pocket_diameter_mm: Optional[float] = Field(default=None, ge=0.0, le=400.0)
     side_pocket_diameter_mm: Optional[float] = Field(default=None, ge=0.0, le=400.0)
+    # Pocket centre beyond the cushion line(s), outwards (negative: onto the cloth); also bounded
+    # by the pocket's size in build_modality (|corner| <= radius / sqrt 2, |side| < radius).
+    corner_pocket_setback_mm: Optional[float] = Field(default=None, ge=-200.0, le=200.0)
+    side_pocket_setback_mm: Optional[float] = Field(default=None, ge=-200.0, le=200.0)
 
 
 class CameraConfig(_Model):
@@ -222,11 +226,22 @@ def build_modality(game: GameConfig) -> Modality:
                          f"(or give game.balls for a custom game)")
     base = modality_preset(game.modality if game.modality in MODALITIES else "carom")
     t = game.table
+    rc = (t.corner_pocket_diameter_mm / 2.0) if t.corner_pocket_diameter_mm is not None else base.table.corner_pocket_radius_mm
+    rs = (t.side_pocket_diameter_mm / 2.0) if t.side_pocket_diameter_mm is not None else base.table.side_pocket_radius_mm
+    sc = t.corner_pocket_setback_mm if t.corner_pocket_setback_mm is not None else base.table.corner_pocket_setback_mm
+    ss = t.side_pocket_setback_mm if t.side_pocket_setback_mm is not None else base.table.side_pocket_setback_mm
+    for kind, sb, r, limit in (("corner", sc, rc, 0.5 ** 0.5), ("side", ss, rs, 1.0)):
+        if sb != 0.0 and not (abs(sb) <= limit * r if kind == "corner" else abs(sb) < r):
+            rule = "at most half the diameter / sqrt(2)" if kind == "corner" else "less than half the diameter"
+            raise ValueError(f"game.table.{kind}_pocket_setback_mm={sb}: its size must be {rule} "
+                             f"({kind}_pocket_diameter_mm={2.0 * r:g}: within +/-{limit * r:.4g} mm)")
     table = TableSpec(
         length_mm=t.length_mm if t.length_mm is not None else base.table.length_mm,
         width_mm=t.width_mm if t.width_mm is not None else base.table.width_mm,
-        corner_pocket_radius_mm=(t.corner_pocket_diameter_mm / 2.0) if t.corner_pocket_diameter_mm is not None else base.table.corner_pocket_radius_mm,
-        side_pocket_radius_mm=(t.side_pocket_diameter_mm / 2.0) if t.side_pocket_diameter_mm is not None else base.table.side_pocket_radius_mm,
+        corner_pocket_radius_mm=rc,
+        side_pocket_radius_mm=rs,
+        corner_pocket_setback_mm=sc,
+        side_pocket_setback_mm=ss,
         baize_rgb=base.table.baize_rgb,
     )
     c = game.camera

@@ -10,7 +10,8 @@ rest, a velocity jump, a stop. A boundary becomes an event only when the table e
 - strike: the first start of the shot that no other ball explains (its ball is the cue ball);
 - rest: a stop followed by a still piece;
 - pot: the ball is reported potted (or vanishes) near a pocket; the time is when its centre
-  crosses the pocket mouth circle on its fitted path.
+  crosses the pocket's circle on its fitted path, not before its last sample on the cloth
+  (inside the cushion lines, outside the pockets' circles: ``events_pockets.on_cloth``).
 
 Everything is in table millimetres and frames (frame ``i`` centred on ``i / fps``).
 """
@@ -31,11 +32,15 @@ TYPE_ORDER = {"strike": 0, "collision": 1, "cushion": 2, "pot": 3, "rest": 4}
 
 @dataclass(frozen=True)
 class TableFrame:
-    """The playing area in mm: size and pockets (P, 3) = centre x, y and mouth radius."""
+    """The playing area in mm: size and pockets (P, 3) = centre x, y and radius of the hole.
+    pocket_line_mm (P, 2): each pocket's point on the cushion lines (its corner, or the middle
+    of its long side), where the jaws are measured from; None: the centres (pockets centred on
+    the lines, ``TableSpec``'s default)."""
 
     length_mm: float
     width_mm: float
     pockets_mm: np.ndarray
+    pocket_line_mm: Optional[np.ndarray] = None
 
     def cushion_gaps(self, p: np.ndarray, r: float) -> np.ndarray:
         """(4,) distances of a centre from the lines it touches a cushion on (top, right, bottom, left)."""
@@ -140,9 +145,9 @@ def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: flo
         # A ball only drops while rolling: one that vanishes from rest was a false detection.
         return None
     t0, t1 = info.last_on_frame, max(info.gone_frame, info.last_on_frame + 1.0)
-    # The last sight of its centre on the playing area, inside the cushion lines: samples over
-    # the pocket itself, beyond the lines, are the ball already dropping (a tracker may hold it
-    # there a few frames before it is marked potted).
+    # The last sight of its centre on the cloth (inside the cushion lines, outside every pocket's
+    # circle): samples over the pocket itself are the ball already dropping (a tracker may hold
+    # it there a few frames before it is marked potted).
     t_in = min(t0, last_inside(m, table))
     ts = np.arange(t_in - 1.0, t1 + 1e-9, 0.05)
     p = m.motion.position(np.clip(ts, None, None))[:, :2]
@@ -167,7 +172,8 @@ def _jaw_points(table: TableFrame) -> np.ndarray:
     """(J, 3): jaw x, y and the cushion index of the side it ends (as the simulator builds them)."""
     out = []
     L, W = table.length_mm, table.width_mm
-    for x, y, r in table.pockets_mm:
+    line = table.pockets_mm[:, :2] if table.pocket_line_mm is None else np.asarray(table.pocket_line_mm, np.float64)
+    for (x, y), r in zip(line, table.pockets_mm[:, 2]):
         corner = (x in (0.0, L)) and (y in (0.0, W))
         if corner:
             a = 1.35 * r

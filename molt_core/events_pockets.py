@@ -2,6 +2,10 @@
 
 ``table`` is an ``events.TableFrame``: ``length_mm``, ``width_mm`` and ``pockets_mm`` (P, 3) =
 centre x, y and mouth radius, in table mm.
+
+A ball's centre is on the cloth while it is inside the cushion lines and outside every pocket's
+circle (the hole: a pocket set back beyond the line reaches less far onto the cloth, one centred
+on the line a full radius); past either, the ball is over the pocket, already dropping.
 """
 from typing import Optional
 
@@ -10,35 +14,50 @@ import numpy as np
 from molt_core.smooth import MOVING
 from molt_core.smooth_motion import BallMotion
 
-__all__ = ["MAX_RETURN_SPEED_M_S", "last_inside", "lost_in_pocket", "sunk_at"]
+__all__ = ["MAX_RETURN_SPEED_M_S", "last_inside", "lost_in_pocket", "on_cloth", "sunk_at"]
 
 MAX_RETURN_SPEED_M_S = 3.0  # faster than any ball rattling back out of a pocket's jaws
 
 
+def inside_lines(xy: np.ndarray, table) -> np.ndarray:
+    """(N,) bool: centres (N, 2) mm inside the cushion lines."""
+    return (xy[:, 0] >= 0.0) & (xy[:, 0] <= table.length_mm) & (xy[:, 1] >= 0.0) & (xy[:, 1] <= table.width_mm)
+
+
+def in_pocket(xy: np.ndarray, table) -> np.ndarray:
+    """(N,) bool: centres (N, 2) mm inside a pocket's circle."""
+    c = table.pockets_mm
+    if len(c) == 0:
+        return np.zeros(len(xy), bool)
+    return (np.linalg.norm(xy[:, None, :] - c[None, :, :2], axis=2) <= c[None, :, 2]).any(axis=1)
+
+
+def on_cloth(xy: np.ndarray, table) -> np.ndarray:
+    """(N,) bool: centres (N, 2) mm on the cloth: inside the cushion lines, over no pocket."""
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    return inside_lines(xy, table) & ~in_pocket(xy, table)
+
+
 def last_inside(m: BallMotion, table) -> float:
-    """Time of the last sample whose centre lies inside the cushion lines (the last sample
-    when the samples' mm are not kept, the first when none is inside)."""
+    """Time of the last sample whose centre lies on the cloth (``on_cloth``; the last sample
+    when the samples' mm are not kept, the first when none is on it)."""
     if m.y is None or len(m.y) != len(m.t):
         return float(m.t[-1])
-    y = np.asarray(m.y)[:, :2]
-    inside = (y[:, 0] >= 0.0) & (y[:, 0] <= table.length_mm) & (y[:, 1] >= 0.0) & (y[:, 1] <= table.width_mm)
+    inside = on_cloth(np.asarray(m.y)[:, :2], table)
     return float(m.t[inside][-1]) if np.any(inside) else float(m.t[0])
 
 
 def sunk_at(m: BallMotion, table) -> Optional[float]:
-    """For a ball whose last sample lies past the cushion lines inside a pocket's mouth circle
-    and that is never seen back on the cloth (it has dropped: a tracker then holds on to the
-    dark hole, its held samples dropped), the time of its last sample inside the lines; else None."""
+    """For a ball whose last sample lies past the cushion lines inside a pocket's circle and
+    that is never seen back on the cloth (it has dropped: a tracker then holds on to the dark
+    hole, its held samples dropped), the time of its last sample on the cloth; else None."""
     if m.y is None or len(m.y) != len(m.t) or len(table.pockets_mm) == 0:
         return None
-    p = np.asarray(m.y)[-1, :2]
-    if 0.0 <= p[0] <= table.length_mm and 0.0 <= p[1] <= table.width_mm:
-        return None
-    c = table.pockets_mm
-    if not np.any(np.linalg.norm(c[:, :2] - p, axis=1) <= c[:, 2]):
+    p = np.asarray(m.y)[-1:, :2]
+    if inside_lines(p, table)[0] or not in_pocket(p, table)[0]:
         return None
     t_in = last_inside(m, table)
-    # It must have rolled in: moving when it was last inside the lines.
+    # It must have rolled in: moving when it was last on the cloth.
     piece = int(m.motion.piece_of(np.array([t_in]), side="left")[0])
     return t_in if t_in < float(m.t[-1]) and m.motion.kinds[piece] == MOVING else None
 
@@ -47,7 +66,7 @@ def lost_in_pocket(frames: np.ndarray, xy_mm: np.ndarray, on: np.ndarray, table,
                    max_speed_m_s: float = MAX_RETURN_SPEED_M_S, within: int = 6) -> Optional[int]:
     """Index of the sample where a tracker lost a ball in a pocket, or None.
 
-    A ball whose centre is past the cushion lines inside a pocket's mouth circle has dropped; a
+    A ball whose centre is past the cushion lines inside a pocket's circle has dropped; a
     track that then returns onto the cloth through a jump no ball leaving a pocket can make
     (faster than ``max_speed_m_s`` between two of the next ``within`` on-table samples: a
     rattle in the jaws is slow) has left the ball in the pocket and followed something else.
@@ -59,9 +78,8 @@ def lost_in_pocket(frames: np.ndarray, xy_mm: np.ndarray, on: np.ndarray, table,
         return None
     p = np.asarray(xy_mm, np.float64)[idx]
     f = np.asarray(frames, np.float64)[idx]
-    c = table.pockets_mm
-    past = ~((p[:, 0] >= 0.0) & (p[:, 0] <= table.length_mm) & (p[:, 1] >= 0.0) & (p[:, 1] <= table.width_mm))
-    in_mouth = (np.linalg.norm(p[:, None, :] - c[None, :, :2], axis=2) <= c[None, :, 2]).any(axis=1)
+    past = ~inside_lines(p, table)
+    in_mouth = in_pocket(p, table)
     step = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.maximum(np.diff(f), 1.0) * fps / 1000.0  # m/s
     for k in np.flatnonzero(past & in_mouth):
         ahead = step[k:k + within]

@@ -36,8 +36,11 @@ MAX_HOLD_S = 0.2
 def _table_frame(shot: ShotTrack, modality: Modality) -> TableFrame:
     L, W = float(shot.size_mm[0]), float(shot.size_mm[1])
     sx, sy = L / modality.table.length_mm, W / modality.table.width_mm
-    pk = [(p.centre_mm[0] * sx, p.centre_mm[1] * sy, p.radius_mm) for p in modality.table.pockets()]
-    return TableFrame(L, W, np.asarray(pk, dtype=np.float64).reshape(-1, 3))
+    # The cushion points scale with the measured playing area; a pocket's set-back is in mm.
+    pockets = modality.table.pockets()
+    line = [(p.line_mm[0] * sx, p.line_mm[1] * sy) for p in pockets]
+    pk = [(x + p.centre_mm[0] - p.line_mm[0], y + p.centre_mm[1] - p.line_mm[1], p.radius_mm) for (x, y), p in zip(line, pockets)]
+    return TableFrame(L, W, np.asarray(pk, dtype=np.float64).reshape(-1, 3), np.asarray(line, dtype=np.float64).reshape(-1, 2))
 
 
 def _check(shot: ShotTrack, modality: Modality, fps: float) -> None:

@@ -51,15 +51,25 @@ class BallSpec:
 
 @dataclass(frozen=True)
 class PocketSpec:
-    """A pocket mouth as a circle centred on the cushion line.
+    """A pocket as a circle: the hole a ball drops into once its centre passes the circle.
 
     ``centre_mm`` is in table millimetres (origin at the top-left baize corner, x along the
-    long side, y across). ``kind`` is ``corner`` or ``side``.
+    long side, y across). ``kind`` is ``corner`` or ``side``. ``setback_mm`` is how far the
+    centre lies beyond the cushion line(s), outwards (a corner's beyond both lines; negative:
+    onto the cloth); ``outward`` the per-axis direction of that set-back, so the point on the
+    cushion lines the pocket belongs to is ``centre_mm - setback_mm * outward`` (``line_mm``).
     """
 
     centre_mm: Tuple[float, float]
     radius_mm: float
     kind: str
+    setback_mm: float = 0.0
+    outward: Tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def line_mm(self) -> Tuple[float, float]:
+        """The pocket's point on the cushion lines (a corner, or the middle of a long side)."""
+        return (self.centre_mm[0] - self.setback_mm * self.outward[0], self.centre_mm[1] - self.setback_mm * self.outward[1])
 
 
 @dataclass(frozen=True)
@@ -75,6 +85,12 @@ class TableSpec:
     cushion_height_mm: float = 37.0
     baize_rgb: Tuple[float, float, float] = (0.05, 0.45, 0.2)
     rail_rgb: Tuple[float, float, float] = (0.35, 0.18, 0.08)
+    # Where the pocket holes sit: the centre's distance beyond the cushion line (a corner's
+    # beyond both lines), outwards; negative puts it onto the cloth. 0 (the default) is the
+    # circle centred on the line. Bounded so that the hole still opens onto the cloth and
+    # covers its cushion point: |corner| <= radius / sqrt 2, |side| < radius.
+    corner_pocket_setback_mm: float = 0.0
+    side_pocket_setback_mm: float = 0.0
 
     def __post_init__(self) -> None:
         if not (100.0 <= self.length_mm <= 5000.0):
@@ -85,6 +101,14 @@ class TableSpec:
             value = getattr(self, name)
             if not (0.0 <= value <= 200.0):
                 raise ValueError(f"TableSpec.{name}={value} must be in [0, 200]")
+        for kind, limit in (("corner", 0.5 ** 0.5), ("side", 1.0)):
+            sb = getattr(self, f"{kind}_pocket_setback_mm")
+            r = getattr(self, f"{kind}_pocket_radius_mm")
+            ok = sb == 0.0 or (abs(sb) <= limit * r if kind == "corner" else abs(sb) < r)
+            if not ok:  # NaN fails too
+                rule = "|value| <= radius / sqrt(2)" if kind == "corner" else "|value| < radius"
+                raise ValueError(f"TableSpec.{kind}_pocket_setback_mm={sb} must satisfy {rule} "
+                                 f"({kind}_pocket_radius_mm={r}: within +/-{limit * r:.4g} mm)")
 
     @property
     def has_pockets(self) -> bool:
@@ -100,14 +124,19 @@ class TableSpec:
             return ()
         L, W = self.length_mm, self.width_mm
         rc, rs = self.corner_pocket_radius_mm, self.side_pocket_radius_mm
+        sc, ss = self.corner_pocket_setback_mm, self.side_pocket_setback_mm
+
+        def at(x: float, y: float, r: float, kind: str, sb: float, ox: float, oy: float) -> PocketSpec:
+            return PocketSpec((x + sb * ox, y + sb * oy), r, kind, sb, (ox, oy))
+
         out = [
-            PocketSpec((0.0, 0.0), rc, "corner"),
-            PocketSpec((L, 0.0), rc, "corner"),
-            PocketSpec((L, W), rc, "corner"),
-            PocketSpec((0.0, W), rc, "corner"),
+            at(0.0, 0.0, rc, "corner", sc, -1.0, -1.0),
+            at(L, 0.0, rc, "corner", sc, 1.0, -1.0),
+            at(L, W, rc, "corner", sc, 1.0, 1.0),
+            at(0.0, W, rc, "corner", sc, -1.0, 1.0),
         ]
         if rs > 0.0:
-            out += [PocketSpec((L / 2.0, 0.0), rs, "side"), PocketSpec((L / 2.0, W), rs, "side")]
+            out += [at(L / 2.0, 0.0, rs, "side", ss, 0.0, -1.0), at(L / 2.0, W, rs, "side", ss, 0.0, 1.0)]
         return tuple(out)
 
 

@@ -60,22 +60,52 @@ def _arc(cx: float, cy: float, r: float, a0_deg: float, a1_deg: float) -> List[T
     return out
 
 
+def _pocket_arc(table: TableSpec, kind: str, lx: float, ly: float, a0_deg: float, a1_deg: float) -> List[Tuple[float, float]]:
+    """The arc ``_arc(lx, ly, r, a0, a1)`` of a pocket whose cushion point is (lx, ly), moved
+    with the pocket's set-back: its centre goes beyond the line(s) and each end of the arc, which
+    lies on a cushion line or on a split line through the cushion point, slides along that line to
+    where the moved circle meets it. With no set-back it is the same arc."""
+    r = table.corner_pocket_radius_mm if kind == "corner" else table.side_pocket_radius_mm
+    sb = table.corner_pocket_setback_mm if kind == "corner" else table.side_pocket_setback_mm
+    if sb == 0.0 or r <= 0.0:
+        return _arc(lx, ly, r, a0_deg, a1_deg)
+    L, W = table.length_mm, table.width_mm
+    ox = 0.0 if kind == "side" else (-1.0 if lx == 0.0 else 1.0)
+    oy = -1.0 if ly == 0.0 else 1.0
+    cx, cy = lx + sb * ox, ly + sb * oy
+
+    def moved(a_deg: float) -> float:
+        a = math.radians(a_deg)
+        if abs(math.sin(a)) < 1e-9:      # the end is on the horizontal line y = ly
+            u = max(-1.0, min(1.0, (ly - cy) / r))
+            cands = [math.asin(u), math.pi - math.asin(u)]
+        else:                            # on the vertical line x = lx
+            u = max(-1.0, min(1.0, (lx - cx) / r))
+            cands = [math.acos(u), -math.acos(u)]
+        # the solution on the same side as the old end, as the nearest angle to it (mod 360)
+        best = min((c + 2.0 * math.pi * k for c in cands for k in (-2, -1, 0, 1, 2)), key=lambda c: abs(c - a))
+        return math.degrees(best)
+
+    return _arc(cx, cy, r, moved(a0_deg), moved(a1_deg))
+
+
 def baize_outline_mm(table: TableSpec) -> List[Tuple[float, float]]:
     """The baize polygon in table mm, closed (first point repeated).
 
     Corner pockets remove a quarter disc about the corner (an arc of 90 degrees), side pockets
     a half disc about the middle of the long cushion (180 degrees). Angles are in the image
-    convention (y down), so 90 degrees points into the baize from the top cushion.
+    convention (y down), so 90 degrees points into the baize from the top cushion. A pocket set
+    back (``TableSpec.*_pocket_setback_mm``) cuts its circle about the moved centre instead:
+    the part of it on the cloth.
     """
     L, W = table.length_mm, table.width_mm
-    rc, rs = table.corner_pocket_radius_mm, table.side_pocket_radius_mm
     pts: List[Tuple[float, float]] = []
-    pts += _arc(0.0, 0.0, rc, 90.0, 0.0)
-    pts += _arc(L / 2.0, 0.0, rs, 180.0, 0.0)
-    pts += _arc(L, 0.0, rc, 180.0, 90.0)
-    pts += _arc(L, W, rc, 270.0, 180.0)
-    pts += _arc(L / 2.0, W, rs, 360.0, 180.0)
-    pts += _arc(0.0, W, rc, 0.0, -90.0)
+    pts += _pocket_arc(table, "corner", 0.0, 0.0, 90.0, 0.0)
+    pts += _pocket_arc(table, "side", L / 2.0, 0.0, 180.0, 0.0)
+    pts += _pocket_arc(table, "corner", L, 0.0, 180.0, 90.0)
+    pts += _pocket_arc(table, "corner", L, W, 270.0, 180.0)
+    pts += _pocket_arc(table, "side", L / 2.0, W, 360.0, 180.0)
+    pts += _pocket_arc(table, "corner", 0.0, W, 0.0, -90.0)
     pts.append(pts[0])
     return _dedupe(pts)
 
@@ -94,23 +124,22 @@ def rail_outlines_mm(table: TableSpec) -> List[List[Tuple[float, float]]]:
 
     The frame around the baize (``cushion_width_mm + rail_width_mm`` wide) is split at the six
     pocket centres; each piece is cut by the circles of the pockets at its ends (the outer
-    half disc at side pockets, 0-180 degrees; the outer parts at the corners). The corner
-    squares belong to the long rails.
+    half disc at side pockets, 0-180 degrees; the outer parts at the corners; a set-back pocket's
+    circle about its moved centre). The corner squares belong to the long rails.
     """
     L, W = table.length_mm, table.width_mm
     T = table.cushion_width_mm + table.rail_width_mm
-    rc, rs = table.corner_pocket_radius_mm, table.side_pocket_radius_mm
     top_left = [(-T, -T), (L / 2.0, -T)]
-    top_left += _arc(L / 2.0, 0.0, rs, 270.0, 180.0)
-    top_left += _arc(0.0, 0.0, rc, 0.0, -180.0)
+    top_left += _pocket_arc(table, "side", L / 2.0, 0.0, 270.0, 180.0)
+    top_left += _pocket_arc(table, "corner", 0.0, 0.0, 0.0, -180.0)
     top_left += [(-T, 0.0), (-T, -T)]
     top_right = [(L / 2.0, -T), (L + T, -T), (L + T, 0.0)]
-    top_right += _arc(L, 0.0, rc, 0.0, -180.0)
-    top_right += _arc(L / 2.0, 0.0, rs, 0.0, -90.0)
+    top_right += _pocket_arc(table, "corner", L, 0.0, 0.0, -180.0)
+    top_right += _pocket_arc(table, "side", L / 2.0, 0.0, 0.0, -90.0)
     top_right += [(L / 2.0, -T)]
     left = [(-T, 0.0)]
-    left += _arc(0.0, 0.0, rc, 180.0, 90.0)
-    left += _arc(0.0, W, rc, 270.0, 180.0)
+    left += _pocket_arc(table, "corner", 0.0, 0.0, 180.0, 90.0)
+    left += _pocket_arc(table, "corner", 0.0, W, 270.0, 180.0)
     left += [(-T, W), (-T, 0.0)]
 
     def flip_y(poly):
