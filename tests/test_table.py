@@ -33,3 +33,16 @@ def test_camera_scale_matches_paper():
     cam = modality_preset("blackball").camera
     # 3.47 mm per pixel in the paper at 640x480 from 1853 mm
     assert 1 / cam.px_per_mm(640) == pytest.approx(3.53, abs=0.1)
+
+
+def test_pocket_setback_is_bounded_by_the_pocket_size():
+    from molt_core.table import TableSpec
+    TableSpec(corner_pocket_radius_mm=50.0, side_pocket_radius_mm=45.0, corner_pocket_setback_mm=35.0,
+              side_pocket_setback_mm=-44.0)
+    for kw in (dict(corner_pocket_radius_mm=50.0, corner_pocket_setback_mm=35.5),
+               dict(side_pocket_radius_mm=45.0, side_pocket_setback_mm=45.0),
+               dict(side_pocket_radius_mm=45.0, side_pocket_setback_mm=float("nan")),
+               dict(side_pocket_setback_mm=1.0)):  # no side pockets to set back
+        name = next(k for k in kw if k.endswith("setback_mm"))
+        with pytest.raises(ValueError, match=f"TableSpec.{name}="):
+            TableSpec(**kw)
