@@ -61,15 +61,9 @@ CHECKS = (
 )
 
 # Checks missed today. A miss that starts passing fails the run (strict xfail): take it off.
-POCKET_MODEL = (
-    "pocket model: the side pocket is a 47.5 mm mouth circle centred on the cushion line; this rig's hole (dark on "
-    "the frames) is centred about 20 mm behind the line and reaches about 27 mm onto the cloth, and the red's centre "
-    "passes its edge at 61-62 (the keyframe) but the model's circle at about 56 and the cushion line at about 67: the "
-    "tracker follows the red into the hole (never marked potted), read as a pot at its last sample inside the cushion "
-    "line, 67 (with a tracker that marked it potted on crossing the circle it was 56)")
-KNOWN_MISSES = {
-    ("video_1_0233_0240", "pot", "RED", 62): POCKET_MODEL,
-}
+# (video_1's pot came off once the rig config set its pockets where the holes are:
+# tests/data/realrig-snooker.toml's *_pocket_setback_mm; found at 63 against 62.)
+KNOWN_MISSES = {}
 
 
 def _label(check) -> str:
