@@ -426,6 +426,11 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                     ball_f[b, F_SHY] = -ball_f[b, F_CUEY] / nn
                     ball_f[b, F_SHS] = math.hypot(accx[b] - lx0, accy[b] - ly0) / gap
                 ball_f[b, F_CUEN] = -1.0  # struck: the cue has done its work for this shot
+            elif ball_i[b, I_CUE] == 1 and ball_i[b, I_LOCKED] == 0 and \
+                    math.hypot(ball_f[b, F_VX], ball_f[b, F_VY]) * gap > 0.5 * ball_f[b, F_R]:
+                # off its lock and plainly moving (its strike began as a part-frame move): the cue's
+                # direction, seen before the strike, says nothing of where it goes next
+                ball_f[b, F_CUEN] = -1.0
         else:
             if touched[b]:
                 ball_i[b, I_SEEN] = 0  # lost after a touch: it may be anywhere it could have been sent
