@@ -21,7 +21,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.smooth import MOVING
-from molt_core.events_pockets import last_inside, sunk_at
+from molt_core.events_pockets import jaw_points as _jaw_points, last_inside, sunk_at
 from molt_core.smooth_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
 
 CUSHION_NAMES = ("top", "right", "bottom", "left")
@@ -166,25 +166,6 @@ def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: flo
     if dl[pk] <= prm.pocket_reach_ball * info.radius_mm:
         return _event("pot", 0.5 * (t0 + t1), fps, [bid], last, pocket=pk)
     return None
-
-
-def _jaw_points(table: TableFrame) -> np.ndarray:
-    """(J, 3): jaw x, y and the cushion index of the side it ends (as the simulator builds them)."""
-    out = []
-    L, W = table.length_mm, table.width_mm
-    line = table.pockets_mm[:, :2] if table.pocket_line_mm is None else np.asarray(table.pocket_line_mm, np.float64)
-    for (x, y), r in zip(line, table.pockets_mm[:, 2]):
-        corner = (x in (0.0, L)) and (y in (0.0, W))
-        if corner:
-            a = 1.35 * r
-            sx = a if x == 0.0 else L - a
-            sy = a if y == 0.0 else W - a
-            out.append((sx, y, 0 if y == 0.0 else 2))
-            out.append((x, sy, 3 if x == 0.0 else 1))
-        else:
-            side = 0 if y == 0.0 else 2
-            out += [(x - r, y, side), (x + r, y, side)]
-    return np.asarray(out, dtype=np.float64).reshape(-1, 3)
 
 
 def _turned(bd: Boundary, n: np.ndarray) -> bool:

@@ -14,7 +14,7 @@ import numpy as np
 from molt_core.smooth import MOVING
 from molt_core.smooth_motion import BallMotion
 
-__all__ = ["MAX_RETURN_SPEED_M_S", "last_inside", "lost_in_pocket", "on_cloth", "sunk_at"]
+__all__ = ["MAX_RETURN_SPEED_M_S", "jaw_points", "last_inside", "lost_in_pocket", "on_cloth", "sunk_at"]
 
 MAX_RETURN_SPEED_M_S = 3.0  # faster than any ball rattling back out of a pocket's jaws
 
@@ -89,3 +89,27 @@ def lost_in_pocket(frames: np.ndarray, xy_mm: np.ndarray, on: np.ndarray, table,
             last_past = max(q for q in range(k, j + 1) if past[q] and in_mouth[q])
             return int(idx[last_past])
     return None
+
+
+def jaw_points(table) -> np.ndarray:
+    """(J, 3): jaw x, y and the cushion index of the side it ends (as the simulator builds them),
+    measured from each pocket's point on the cushion lines (``pocket_line_mm``), not from its
+    set-back centre: the cushions end where they do wherever the hole sits."""
+    out = []
+    L, W = table.length_mm, table.width_mm
+    line = table.pockets_mm[:, :2] if table.pocket_line_mm is None else np.asarray(table.pocket_line_mm, np.float64)
+    eps = 1e-6 * L
+    for (x, y), r in zip(line, table.pockets_mm[:, 2]):
+        x = 0.0 if abs(x) <= eps else (L if abs(x - L) <= eps else x)
+        y = 0.0 if abs(y) <= eps else W if abs(y - W) <= eps else y
+        corner = (x in (0.0, L)) and (y in (0.0, W))
+        if corner:
+            a = 1.35 * r
+            sx = a if x == 0.0 else L - a
+            sy = a if y == 0.0 else W - a
+            out.append((sx, y, 0 if y == 0.0 else 2))
+            out.append((x, sy, 3 if x == 0.0 else 1))
+        else:
+            side = 0 if y == 0.0 else 2
+            out += [(x - r, y, side), (x + r, y, side)]
+    return np.asarray(out, dtype=np.float64).reshape(-1, 3)

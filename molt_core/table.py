@@ -57,7 +57,8 @@ class PocketSpec:
     long side, y across). ``kind`` is ``corner`` or ``side``. ``setback_mm`` is how far the
     centre lies beyond the cushion line(s), outwards (a corner's beyond both lines; negative:
     onto the cloth); ``outward`` the per-axis direction of that set-back, so the point on the
-    cushion lines the pocket belongs to is ``centre_mm - setback_mm * outward`` (``line_mm``).
+    cushion lines the pocket belongs to (``line_mm``: ``cushion_point_mm`` when given, exact)
+    is ``centre_mm - setback_mm * outward``.
     """
 
     centre_mm: Tuple[float, float]
@@ -65,10 +66,13 @@ class PocketSpec:
     kind: str
     setback_mm: float = 0.0
     outward: Tuple[float, float] = (0.0, 0.0)
+    cushion_point_mm: Optional[Tuple[float, float]] = None
 
     @property
     def line_mm(self) -> Tuple[float, float]:
         """The pocket's point on the cushion lines (a corner, or the middle of a long side)."""
+        if self.cushion_point_mm is not None:
+            return self.cushion_point_mm
         return (self.centre_mm[0] - self.setback_mm * self.outward[0], self.centre_mm[1] - self.setback_mm * self.outward[1])
 
 
@@ -127,7 +131,7 @@ class TableSpec:
         sc, ss = self.corner_pocket_setback_mm, self.side_pocket_setback_mm
 
         def at(x: float, y: float, r: float, kind: str, sb: float, ox: float, oy: float) -> PocketSpec:
-            return PocketSpec((x + sb * ox, y + sb * oy), r, kind, sb, (ox, oy))
+            return PocketSpec((x + sb * ox, y + sb * oy), r, kind, sb, (ox, oy), (x, y))
 
         out = [
             at(0.0, 0.0, rc, "corner", sc, -1.0, -1.0),
