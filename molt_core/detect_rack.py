@@ -8,9 +8,12 @@ it: at the third corner of an equilateral triangle on two touching detections of
 
 ``surrounded_balls`` tries those corners: the point must be free (no detection nearer than
 ``min_separation`` radii), its central disc in the pair's colour, its circle fitted to the
-silhouette (sub-pixel, as every detection) and still free, and, what makes it a surrounded
-ball and not a pocket or a rail, the ring just outside its circle covered by the discs of the
-detected balls of its colour around it. New balls can open new corners: a few rounds are run.
+silhouette (sub-pixel, as every detection; refitted in a narrower window near one radius when
+blur pulls the usual fit small) and still free, and, what makes it a surrounded ball and not a
+pocket or a rail, balls of its colour all round it: the ring just outside its circle covered by
+their discs, or (when their fits are a third of a radius off, as in a blurred, noisy pack) no
+angle wider than ``MAX_GAP_DEG`` free of touching neighbours. New balls can open new corners: a
+few rounds are run.
 """
 from typing import Dict, List, Optional, Tuple
 
@@ -20,11 +23,14 @@ from molt_core.detect_colour import vote_colours
 from molt_core.detect_refine import refine_centres
 from molt_core.table import HsvRange
 
-__all__ = ["third_corners", "ring_covered", "surrounded_balls"]
+__all__ = ["third_corners", "ring_covered", "widest_gap", "surrounded_balls"]
 
 TOUCH = (1.8, 2.3)      # centre distance of touching balls, in radii (fit noise, slight gaps)
 MIN_COVER = 0.85        # share of the ring (1.2-1.45 radii) under neighbouring discs
 MIN_COLOUR = 0.8        # share of the central disc in the colour (a rack's inside is all ball)
+MAX_GAP_DEG = 80.0      # or: no wider angle free of touching neighbours (all round, ``widest_gap``)
+NEIGHBOUR = (1.6, 2.8)  # centre distance of a (nearly) touching neighbour for ``widest_gap``, radii
+NARROW = 0.2            # silhouette window (radii either side of one radius) when the usual fit fails
 
 
 def third_corners(xy: np.ndarray, radius: float) -> np.ndarray:
@@ -58,6 +64,22 @@ def ring_covered(cx: np.ndarray, cy: np.ndarray, others: np.ndarray, radius: flo
     o = np.asarray(others, np.float64).reshape(-1, 2)
     d2 = (px[..., None] - o[:, 0]) ** 2 + (py[..., None] - o[:, 1]) ** 2  # (M, 48, 3, N)
     return (d2.min(axis=-1) <= (1.05 * radius) ** 2).mean(axis=(1, 2))
+
+
+def widest_gap(x: float, y: float, others: np.ndarray, radius: float) -> float:
+    """The widest angle (degrees) around (x, y) free of touching neighbours: of the ``others``
+    (N, 2) centres between ``NEIGHBOUR`` radii away, the largest difference of successive
+    directions (360 with fewer than two such neighbours). A ball inside a hexagonal pack has
+    six neighbours 60 degrees apart; errors of a third of a radius in their centres move a
+    direction by about 10 degrees, where the ring test (``ring_covered``) already fails."""
+    o = np.asarray(others, np.float64).reshape(-1, 2)
+    d = o - np.array([x, y], np.float64)
+    dist = np.hypot(d[:, 0], d[:, 1])
+    sel = (dist >= NEIGHBOUR[0] * radius) & (dist <= NEIGHBOUR[1] * radius)
+    if np.count_nonzero(sel) < 2:
+        return 360.0
+    ang = np.sort(np.degrees(np.arctan2(d[sel, 1], d[sel, 0])))
+    return float(np.max(np.diff(np.concatenate([ang, ang[:1] + 360.0]))))
 
 
 def _on(mask: Optional[np.ndarray], x: float, y: float) -> bool:
@@ -106,6 +128,13 @@ def surrounded_balls(bgr: np.ndarray, ranges: Dict[str, Tuple[HsvRange, ...]], f
             if not len(cand):
                 continue
             x, y, r, ok = refine_centres(bgr, cand[:, 0], cand[:, 1], radius)
+            if not ok.all():
+                # Blur spreads the dark seams to the neighbours inwards: the widest gradient
+                # then lies inside the ball and the fit comes out too small. The seams are
+                # at one radius (the neighbours touch), so look only near it.
+                bad = np.flatnonzero(~ok)
+                x2, y2, r2, ok2 = refine_centres(bgr, cand[bad, 0], cand[bad, 1], radius, passes=(NARROW,))
+                x[bad], y[bad], r[bad], ok[bad] = x2, y2, r2, ok2
             x, y, r = x[ok], y[ok], r[ok]
             if not len(x):
                 continue
@@ -130,8 +159,10 @@ def surrounded_balls(bgr: np.ndarray, ranges: Dict[str, Tuple[HsvRange, ...]], f
             cover = np.array([ring_covered(px[a:a + 1], py[a:a + 1],
                                            np.vstack([same, np.column_stack([np.delete(px, a), np.delete(py, a)])]),
                                            radius)[0] for a in range(len(pick))])
+            gap = np.array([widest_gap(px[a], py[a], np.vstack([same, np.column_stack([np.delete(px, a), np.delete(py, a)])]),
+                                       radius) for a in range(len(pick))])
             for a, q in enumerate(pick):
-                if cover[a] < MIN_COVER:
+                if cover[a] < MIN_COVER and gap[a] > MAX_GAP_DEG:
                     continue
                 balls.append((float(x[q]), float(y[q]), colour))
                 new.append((float(x[q]), float(y[q]), float(r[q]), colour, float(fr[q, k])))

@@ -366,3 +366,50 @@ def test_no_ball_is_invented_in_a_gap_of_the_rack(cloth):
         assert _nearest(reds, x, y)[1] < 1.0
     if cloth == (110, 110, 110):
         assert len(dets) == 14
+
+
+def test_widest_gap_of_a_pack_and_of_a_ball_on_its_edge():
+    from molt_core.detect_rack import widest_gap
+    r = 10.0
+    hexagon = np.array([[2 * r * np.cos(a), 2 * r * np.sin(a)] for a in np.arange(6) * np.pi / 3])
+    assert widest_gap(0.0, 0.0, hexagon, r) == pytest.approx(60.0)
+    # Neighbours off their places (turned alternately by +-9 degrees, 0.3 radii sideways, and
+    # 1.8 to 2.6 radii away, as fits inside a blurred pack) still close the ring; a missing one opens it.
+    ang = np.arange(6) * np.pi / 3 + np.radians(9.0) * np.array([1, -1, 1, -1, 1, -1])
+    dist = r * np.array([1.8, 2.6, 2.0, 2.4, 1.9, 2.2])
+    moved = np.column_stack([dist * np.cos(ang), dist * np.sin(ang)])
+    assert widest_gap(0.0, 0.0, moved, r) == pytest.approx(78.0)
+    assert widest_gap(0.0, 0.0, hexagon[1:], r) == pytest.approx(120.0)
+    # Only touching neighbours count: the hexagon pushed out to 3 radii leaves nothing round it.
+    assert widest_gap(0.0, 0.0, 1.5 * hexagon, r) == 360.0
+    assert widest_gap(0.0, 0.0, hexagon[:1], r) == 360.0
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_hard_tier_rack_every_red_found(seed, monkeypatch):
+    """Hard-tier renders (blur, noise, uneven light; ball radius 7 px) of a full snooker rack,
+    on the still the pipeline detects on (median of the first frames): every ball is found
+    with its colour, within 3 px of the truth (the green 5). Inside the pack the blurred seams pull the
+    usual silhouette fit small and the neighbours' fits are 1-2.5 px off, so without the
+    narrow refit and the all-round neighbour test (``detect_rack``) two or three inside reds
+    are missed."""
+    pytest.importorskip("molt_core.sim")
+    from molt_core import detect_rack
+    from molt_core.pipeline import PipelineOptions, ShotPipeline, still_image
+    m = modality_preset("snooker")
+    clip = sim_clip("snooker", seed, tier="hard")
+    head = clip.frames[:PipelineOptions().still_frames]
+    pipe = ShotPipeline(m, clip.fps, clip.frame_size)
+    img = pipe._work(still_image(head))
+    geom = pipe.find_geometry(head[0])
+    ids = identify_balls(detect_balls(img, geom, m), m)
+    assert len(ids) == len(clip.truth.balls) == 22
+    for b in clip.truth.balls:
+        d, err = _nearest([d for _, d in ids], *b.xy_px[0])
+        # The green is drawn in the cloth's colour (only its shading outlines it): 4.1 px off on seed 2.
+        assert err < (5.0 if b.colour == "green" else 3.0) and d.colour == b.colour, (b.id, err, d.colour)
+    monkeypatch.setattr(detect_rack, "MAX_GAP_DEG", 0.0)
+    monkeypatch.setattr(detect_rack, "NARROW", 0.3)
+    old = detect_balls(img, geom, m)
+    missed = [b.id for b in clip.truth.balls if _nearest(old, *b.xy_px[0])[1] > (5.0 if b.colour == "green" else 3.0)]
+    assert missed and all(k.startswith("red") for k in missed), missed
