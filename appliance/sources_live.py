@@ -171,9 +171,11 @@ _V4L2_OPTIONS = {"fourcc": (str, 0, 0), "w": (int, 16, 8192), "h": (int, 16, 819
 
 def _camera_settings(query: Dict[str, str], url: str, config: Any) -> Dict[str, Any]:
     q = _query(query, url, _V4L2_OPTIONS)
-    s = {"fourcc": getattr(config, "fourcc", "MJPG"), "w": getattr(config, "width_px", 640),
-         "h": getattr(config, "height_px", 480), "fps": getattr(config, "fps", 20.0),
-         "buffer": getattr(config, "buffer_frames", 1), "backoff": getattr(config, "reopen_backoff_max_s", 10.0)}
+    if config is None:  # the [source] section's own defaults, so a bare URL opens the camera as the box would
+        from appliance.config import SourceConfig
+        config = SourceConfig()
+    s = {"fourcc": config.fourcc, "w": config.width_px, "h": config.height_px, "fps": config.fps,
+         "buffer": config.buffer_frames, "backoff": config.reopen_backoff_max_s}
     s.update(q)
     s["fourcc"] = str(s["fourcc"]).upper()
     if s["fourcc"] not in FOURCCS:

@@ -288,6 +288,20 @@ def test_open_source_v4l2_uses_config_defaults():
     src.close()
 
 
+def test_open_v4l2_without_config_takes_the_source_sections_defaults():
+    """A bare camera URL (no config) asks for what the [source] section defaults to, not an
+    older hard-coded mode."""
+    from appliance.config import SourceConfig
+    want = SourceConfig()
+    cam = FakeCamera(["ok"], size=(want.width_px, want.height_px))
+    src = open_v4l2("/dev/video5", {}, "v4l2:/dev/video5", capture_factory=lambda p: cam)
+    assert src.read() is not None
+    assert fourcc_name(cam.props[cv2.CAP_PROP_FOURCC]) == want.fourcc == "YUYV"
+    assert cam.props[cv2.CAP_PROP_FRAME_WIDTH] == want.width_px and cam.props[cv2.CAP_PROP_FPS] == want.fps
+    assert cam.props[cv2.CAP_PROP_BUFFERSIZE] == want.buffer_frames
+    src.close()
+
+
 def test_pipe_capture_reads_raw_frames_from_a_subprocess():
     code = ("import sys\n"
             "for i in range(3): sys.stdout.buffer.write(bytes([i]) * (8 * 6 * 3))\n"
