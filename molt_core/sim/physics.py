@@ -25,7 +25,7 @@ from molt_core.sim.physics_kernel import EV_COLLISION, EV_CUSHION, EV_POT, EV_RE
 from molt_core.table import TableSpec
 
 __all__ = ["EV_COLLISION", "EV_CUSHION", "EV_POT", "EV_REST", "CUSHION_NAMES", "G_MM_S2", "PhysicsParams", "Event",
-           "PhysicsResult", "cushion_segments", "pocket_array", "simulate_motion"]
+           "PhysicsResult", "cushion_segments", "pocket_array", "pocket_line_array", "simulate_motion"]
 
 CUSHION_NAMES = ("top", "right", "bottom", "left")
 
@@ -137,17 +137,23 @@ def cushion_segments(table: TableSpec) -> np.ndarray:
 
     Without pockets each cushion is one full side. With pockets the corner mouths leave the
     first ``1.35 * corner radius`` of each side open and the side pockets ``side radius``
-    either side of the middle of the long sides: the segment end points are the jaws.
+    either side of the middle of the long sides: the segment end points are the jaws. The
+    jaws are measured from each pocket's point on the cushion lines (``PocketSpec.line_mm``,
+    as ``molt_core.events_pockets.jaw_points`` reads them), so a hole set back from the line
+    (``TableSpec.*_pocket_setback_mm``) moves the hole, not the cushion ends.
     """
     L, W = table.length_mm, table.width_mm
     if not table.has_pockets:
         return np.array([[0.0, 0.0, L, 0.0, 0], [L, 0.0, L, W, 1], [L, W, 0.0, W, 2], [0.0, W, 0.0, 0.0, 3]], dtype=np.float64)
     ac = 1.35 * table.corner_pocket_radius_mm
     a_s = table.side_pocket_radius_mm
+    # the corners' line points are the rectangle's corners; the side pockets' (TableSpec.pockets()
+    # 4 and 5, on y = 0 and y = W) the long sides' middles
+    xs = [p.line_mm[0] for p in table.pockets() if p.kind == "side"]
     segs = []
     if a_s > 0.0:
-        segs += [[ac, 0.0, L / 2 - a_s, 0.0, 0], [L / 2 + a_s, 0.0, L - ac, 0.0, 0]]
-        segs += [[L - ac, W, L / 2 + a_s, W, 2], [L / 2 - a_s, W, ac, W, 2]]
+        segs += [[ac, 0.0, xs[0] - a_s, 0.0, 0], [xs[0] + a_s, 0.0, L - ac, 0.0, 0]]
+        segs += [[L - ac, W, xs[1] + a_s, W, 2], [xs[1] - a_s, W, ac, W, 2]]
     else:
         segs += [[ac, 0.0, L - ac, 0.0, 0], [L - ac, W, ac, W, 2]]
     segs += [[L, ac, L, W - ac, 1], [0.0, W - ac, 0.0, ac, 3]]
@@ -155,11 +161,19 @@ def cushion_segments(table: TableSpec) -> np.ndarray:
 
 
 def pocket_array(table: TableSpec) -> np.ndarray:
-    """(P, 3) float64: pocket centre x, y and mouth radius in mm, in TableSpec.pockets() order."""
+    """(P, 3) float64: pocket centre x, y and mouth radius in mm, in TableSpec.pockets() order
+    (the hole's centre: beyond the cushion line when the table sets it back)."""
     pk = table.pockets()
     if not pk:
         return np.zeros((0, 3), dtype=np.float64)
     return np.array([[p.centre_mm[0], p.centre_mm[1], p.radius_mm] for p in pk], dtype=np.float64)
+
+
+def pocket_line_array(table: TableSpec) -> np.ndarray:
+    """(P, 2) float64: each pocket's point on the cushion lines, in TableSpec.pockets() order
+    (equal to its centre unless the hole is set back)."""
+    pk = table.pockets()
+    return np.array([p.line_mm for p in pk], dtype=np.float64).reshape(-1, 2)
 
 
 def simulate_motion(table: TableSpec, radius_mm: np.ndarray, pos_mm: np.ndarray, vel_mm_s: np.ndarray,
@@ -190,14 +204,17 @@ def simulate_motion(table: TableSpec, radius_mm: np.ndarray, pos_mm: np.ndarray,
     L, W = table.length_mm, table.width_mm
     segs = cushion_segments(table)
     pockets = pocket_array(table)
+    pk_line = pocket_line_array(table)
     for i in np.flatnonzero(act):
         x, y = pos[i]
         within = rad[i] - 1e-6 <= x <= L - rad[i] + 1e-6 and rad[i] - 1e-6 <= y <= W - rad[i] + 1e-6
-        # a ball may also rest in a pocket's mouth, past the cushion line but not in the pocket
+        # a ball may also rest in a pocket's mouth (about the pocket's point on the lines), past
+        # the cushion line but not in the hole (about its centre, set back or not)
         if len(pockets):
             dp = np.hypot(pockets[:, 0] - x, pockets[:, 1] - y)
+            dm = np.hypot(pk_line[:, 0] - x, pk_line[:, 1] - y)
             in_mouth = 0.0 <= x <= L and 0.0 <= y <= W and not np.any(dp < pockets[:, 2]) and \
-                bool(np.any(dp < 1.35 * pockets[:, 2] + rad[i]))
+                bool(np.any(dm < 1.35 * pockets[:, 2] + rad[i]))
         else:
             in_mouth = False
         if not (within or in_mouth):
@@ -213,7 +230,7 @@ def simulate_motion(table: TableSpec, radius_mm: np.ndarray, pos_mm: np.ndarray,
     pot_t = np.full(n, np.nan)
     pot_k = np.full(n, -1, dtype=np.int64)
     counts = integrate(pos.copy(), vel.copy(), roll.copy(), act.copy(), rad, geo, segs, pockets,
-                       params.as_array(), every, out_pos, out_vel, out_act, ev_f, ev_i, pot_t, pot_k)
+                       pk_line, params.as_array(), every, out_pos, out_vel, out_act, ev_f, ev_i, pot_t, pot_k)
     n_out, n_ev, t_end_s = int(counts[0]), int(counts[1]), float(counts[2])
     if n_ev >= ev_f.shape[0]:
         raise RuntimeError("physics: event table overflowed (a ball trapped between others?)")

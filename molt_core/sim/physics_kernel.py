@@ -3,7 +3,8 @@ steps, friction at the end of each step. Called only through ``physics.simulate_
 which validates and allocates everything; the tests compare it with a NumPy integrator.
 
 integrate(pos (n, 2), vel (n, 2), roll (n, 2), act (n,) bool, rad (n,), geo (2,) = L, W,
-segs (S, 5) cushion segments, pockets (P, 3), prm (9,) constants, every (samples per step),
+segs (S, 5) cushion segments, pockets (P, 3), pk_line (P, 2) each pocket's point on the cushion
+lines (its centre unless the hole is set back), prm (9,) constants, every (samples per step),
 out_pos (T, n, 2), out_vel (T, n, 2) float32, out_act (T, n), ev_f (E, 3), ev_i (E, 3),
 pot_t (n,), pot_k (n,)) -> (3,) [samples written, events written, time the last ball stopped].
 """
@@ -50,7 +51,7 @@ def _record(ev_f, ev_i, n_ev, kind, t, a, b, x, y):
 
 
 @njit(cache=True, nogil=True)
-def integrate(pos, vel, roll, act, rad, geo, segs, pockets, prm, every,
+def integrate(pos, vel, roll, act, rad, geo, segs, pockets, pk_line, prm, every,
                out_pos, out_vel, out_act, ev_f, ev_i, pot_t, pot_k):
     mu_s = prm[0]
     mu_r = prm[1]
@@ -266,6 +267,16 @@ def integrate(pos, vel, roll, act, rad, geo, segs, pockets, prm, every,
                         if d < dbest:
                             dbest = d
                             kbest = k
+                    if moving[i] and (pockets[kbest, 0] != pk_line[kbest, 0] or pockets[kbest, 1] != pk_line[kbest, 1]):
+                        # a hole set back from the line: a ball in its mouth rolling into it
+                        # drops when it reaches the circle (the pot event above), not here
+                        dx = pos[i, 0] - pockets[kbest, 0]
+                        dy = pos[i, 1] - pockets[kbest, 1]
+                        bb = dx * vel[i, 0] + dy * vel[i, 1]
+                        a = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+                        c = dx * dx + dy * dy - pockets[kbest, 2] * pockets[kbest, 2]
+                        if bb < 0.0 and bb * bb - a * c >= 0.0:
+                            continue
                     act[i] = False
                     moving[i] = False
                     vel[i, 0] = 0.0

@@ -64,12 +64,17 @@ class TableArt:
         cut = np.zeros((th, tw), dtype=bool)
         pocket_dark = np.array([14.0, 14.0, 16.0], np.float32)
         for p in t.pockets():
+            # the mouth (cushions cut away, jaws) about the pocket's point on the lines, the
+            # hole about its centre (set back beyond the line, or onto the cloth, or not)
             rc = 1.35 * p.radius_mm if p.kind == "corner" else p.radius_mm
-            sl = self._window(p.centre_mm, rc * 1.2 + 12.0)
-            d = np.hypot(X[sl] - p.centre_mm[0], Y[sl] - p.centre_mm[1])
+            lx, ly = p.line_mm
+            off = float(np.hypot(p.centre_mm[0] - lx, p.centre_mm[1] - ly))
+            sl = self._window((lx, ly), max(rc * 1.2 + 12.0, off + p.radius_mm + 2.0))
+            d = np.hypot(X[sl] - lx, Y[sl] - ly)
+            dh = d if off == 0.0 else np.hypot(X[sl] - p.centre_mm[0], Y[sl] - p.centre_mm[1])
             cut[sl] |= d < rc
-            depth = np.clip(d / p.radius_mm, 0.0, 1.0)
-            m = (d < rc) & (~inside[sl] | (d < p.radius_mm))
+            depth = np.clip(dh / p.radius_mm, 0.0, 1.0)
+            m = ((d < rc) & ~inside[sl]) | (dh < p.radius_mm)
             baize[sl] = np.where(m[..., None], pocket_dark * (0.6 + 0.6 * depth[..., None]), baize[sl])
         self.baize = np.clip(baize, 0, 255).astype(np.uint8)
         # --- cushion and rail top layer (with alpha) ---
@@ -91,8 +96,8 @@ class TableArt:
         liner_dark = np.array([18.0, 18.0, 20.0], np.float32)
         for p in t.pockets():
             rc = 1.35 * p.radius_mm if p.kind == "corner" else p.radius_mm
-            sl = self._window(p.centre_mm, rc * 1.2 + 12.0)
-            d = np.hypot(X[sl] - p.centre_mm[0], Y[sl] - p.centre_mm[1])
+            sl = self._window(p.line_mm, rc * 1.2 + 12.0)
+            d = np.hypot(X[sl] - p.line_mm[0], Y[sl] - p.line_mm[1])
             liner = (d < rc * 1.2 + 10.0) & (out_dist[sl] > 0)
             shade_l = liner_dark * (1.0 + 0.5 * np.clip(1 - d / (rc * 1.3 + 12), 0, 1)[..., None])
             top[sl] = np.where(liner[..., None], shade_l, top[sl])

@@ -1,10 +1,12 @@
 """Shot physics: analytic limits, conservation, containment, determinism, and the numba kernel
 against a slow, obvious NumPy integrator written here from the same physical rules."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from molt_core.sim.physics import (EV_COLLISION, EV_CUSHION, EV_POT, EV_REST, G_MM_S2, PhysicsParams,
-                                   cushion_segments, simulate_motion)
+                                   cushion_segments, pocket_array, pocket_line_array, simulate_motion)
 from molt_core.sim.scenario import choose_strike, initial_layout
 from molt_core.table import modality_preset
 
@@ -229,3 +231,66 @@ def test_a_ball_resting_in_a_pocket_mouth_is_a_valid_start():
     assert res.on_table[-1, 0]
     with pytest.raises(ValueError, match="not on the baize"):
         simulate_motion(t, np.full(1, 28.5), np.array([[400.0, 10.0]]), np.zeros((1, 2)), np.zeros((1, 2)), np.ones(1, bool))
+
+
+# ----------------------------------------------------------------------------- pocket set-back
+def _old_cushion_segments(table):
+    """The segments as built before the pocket set-back existed (holes centred on the lines)."""
+    L, W = table.length_mm, table.width_mm
+    if not table.has_pockets:
+        return np.array([[0.0, 0.0, L, 0.0, 0], [L, 0.0, L, W, 1], [L, W, 0.0, W, 2], [0.0, W, 0.0, 0.0, 3]])
+    ac, a_s = 1.35 * table.corner_pocket_radius_mm, table.side_pocket_radius_mm
+    segs = []
+    if a_s > 0.0:
+        segs += [[ac, 0.0, L / 2 - a_s, 0.0, 0], [L / 2 + a_s, 0.0, L - ac, 0.0, 0]]
+        segs += [[L - ac, W, L / 2 + a_s, W, 2], [L / 2 - a_s, W, ac, W, 2]]
+    else:
+        segs += [[ac, 0.0, L - ac, 0.0, 0], [L - ac, W, ac, W, 2]]
+    segs += [[L, ac, L, W - ac, 1], [0.0, W - ac, 0.0, ac, 3]]
+    return np.array(segs)
+
+
+@pytest.mark.parametrize("name", ["snooker", "blackball", "carom"])
+def test_set_back_zero_is_the_old_geometry(name):
+    t = modality_preset(name).table
+    assert np.array_equal(cushion_segments(t), _old_cushion_segments(t))
+    assert np.array_equal(pocket_line_array(t), pocket_array(t)[:, :2].reshape(-1, 2))
+
+
+def test_set_back_moves_the_holes_not_the_jaws():
+    t = replace(SNOOKER.table, corner_pocket_setback_mm=25.0, side_pocket_setback_mm=-30.0)
+    assert np.array_equal(cushion_segments(t), _old_cushion_segments(t))
+    centres = pocket_array(t)[:, :2]
+    assert np.allclose(centres[0], (-25.0, -25.0)) and np.allclose(centres[4], (t.length_mm / 2, 30.0))
+    assert np.allclose(pocket_line_array(t)[[0, 4]], [(0.0, 0.0), (t.length_mm / 2, 0.0)])
+
+
+def _roll(table, start, aim, speed=1500.0):
+    d = np.asarray(aim, float) - np.asarray(start, float)
+    v = (d / np.hypot(*d) * speed)[None]
+    res = simulate_motion(table, np.full(1, 25.5), np.array([start], float), v, v, np.ones(1, bool))
+    return [e for e in res.events if e.kind == EV_POT], res
+
+
+@pytest.mark.parametrize("setback", [30.0, -30.0])
+def test_a_ball_rolled_at_a_set_back_side_hole_drops_at_its_edge(setback):
+    t = replace(SNOOKER.table, side_pocket_setback_mm=setback)
+    c = t.pockets()[4].centre_mm
+    pots, res = _roll(t, (t.length_mm / 2, 400.0), c)
+    assert len(pots) == 1 and pots[0].b == 4 and res.pot_pocket[0] == 4
+    # the centre enters the moved circle: 45 mm from the moved centre, 45 -/+ 30 from the line
+    assert np.hypot(pots[0].x_mm - c[0], pots[0].y_mm - c[1]) == pytest.approx(45.0, abs=0.1)
+    assert pots[0].y_mm == pytest.approx(45.0 - setback, abs=0.1)
+
+
+def test_a_ball_in_a_set_back_corner_mouth_rolls_on_to_the_hole():
+    # crosses the top cushion line at x ~ 5 mm (between the jaws), 46 mm from the hole centre
+    # (-30, -30): outside the 43 mm hole, it drops when it reaches the circle, not at the line
+    t = replace(SNOOKER.table, corner_pocket_setback_mm=30.0)
+    pots, res = _roll(t, (300.0, 250.0), (-30.0, -30.0))
+    assert len(pots) == 1 and pots[0].b == 0
+    assert np.hypot(pots[0].x_mm + 30.0, pots[0].y_mm + 30.0) == pytest.approx(43.0, abs=0.1)
+    assert pots[0].y_mm < -1.0  # past the line
+    # the same roll on the preset drops at the old hole's edge, on the cloth
+    pots0, _ = _roll(SNOOKER.table, (300.0, 250.0), (-30.0, -30.0))
+    assert np.hypot(pots0[0].x_mm, pots0[0].y_mm) == pytest.approx(43.0, abs=0.1) and pots0[0].y_mm > 0.0
