@@ -250,3 +250,46 @@ def test_potted_ball_sinks_then_is_reported_potted():
         if found:
             break
     assert found, "no pot in 40 seeds"
+
+
+# ----------------------------------------------------------------------------- pocket set-back
+def _static_with(setback_mm, kind="side", seed=4):
+    from dataclasses import replace
+
+    from molt_core.table import modality_preset
+    m = modality_preset("snooker")
+    m = replace(m, table=replace(m.table, **{f"{kind}_pocket_setback_mm": setback_mm}))
+    _, _, _, renderer = build_scene(m, seed, "clean", (960, 720), 20.0)
+    return m.table, renderer
+
+
+def _pixel(renderer, x_mm, y_mm):
+    u, v = renderer.camera.project_plane(np.array([[x_mm, y_mm]]), 0.0)[0]
+    return renderer.static[int(round(v)), int(round(u))].astype(int)
+
+
+@pytest.mark.parametrize("setback", [-30.0, 30.0])
+def test_the_drawn_side_hole_is_where_tablespec_puts_it(setback):
+    t, moved = _static_with(setback)
+    _, preset = _static_with(0.0)
+    xc, yc = t.pockets()[4].centre_mm
+    assert yc == pytest.approx(setback * -1.0)
+    # 20 mm inside the moved hole, towards the cloth, and 20 mm beyond its cloth-side edge
+    y_in, y_out = yc + 25.0, yc + 65.0
+    dark, green = _pixel(moved, xc, y_in), _pixel(moved, xc, y_out)
+    assert dark.max() < 45, f"moved hole not drawn at y={y_in}: {dark}"
+    assert green[1] > 90, f"cloth expected at y={y_out}: {green}"
+    # the preset's hole (centred on the line) draws the other way round at one of the two
+    old_in = np.hypot(0.0, y_in) < 45.0
+    old_out = np.hypot(0.0, y_out) < 45.0
+    assert (_pixel(preset, xc, y_in).max() < 45) == old_in and (_pixel(preset, xc, y_out).max() < 45) == old_out
+    # the cushions end where the simulator's jaws are (about the line point), wherever the hole is
+    assert np.array_equal(moved.art.top_alpha, preset.art.top_alpha)
+    # away from the pockets the two tables are the same picture
+    diff = np.abs(moved.static.astype(int) - preset.static.astype(int)).max(axis=2)
+    sides = np.array([p.line_mm for p in t.pockets() if p.kind == "side"])
+    px = moved.camera.project_plane(sides, 0.0)
+    mm = np.hypot(*(moved.camera.project_plane(sides + [100.0, 0.0], 0.0) - px).T).min() / 100.0  # px per mm
+    ys, xs = np.nonzero(diff)
+    near = np.min(np.hypot(xs[:, None] - px[None, :, 0], ys[:, None] - px[None, :, 1]), axis=1)
+    assert len(ys) > 0 and near.max() < (abs(setback) + 45.0 + 15.0) * mm * 1.3
