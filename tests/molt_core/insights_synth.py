@@ -1,9 +1,10 @@
 """Synthetic shots with exact truth for the insights tests (independent of molt_core.sim).
 
 A small time-stepped physics (sliding and rolling friction, equal-mass ball collisions, cushion
-reflection, pots at the pocket mouth circle) records every event with its time; the track is
-sampled at frame times, projected to pixels through a nominal baize geometry and given
-tracker-like noise (Gaussian jitter plus occasional outliers, in pixels).
+reflection, pots at the pocket hole circle, the cushions open in front of a set-back hole)
+records every event with its time; the track is sampled at frame times, projected to pixels
+through a nominal baize geometry and given tracker-like noise (Gaussian jitter plus occasional
+outliers, in pixels).
 """
 from typing import Dict, Sequence, Tuple
 
@@ -18,9 +19,23 @@ MU_SLIDE, MU_ROLL, E_BALL, E_CUSHION = 0.2, 0.01, 0.95, 0.8
 CUSHIONS = ("top", "right", "bottom", "left")
 
 
-def _next_event(pos, vel, r, on, moving, L, W, pockets):
+def _mouths(tab) -> list:
+    """(pocket index, cushion point x, y, half opening) of each pocket whose hole is set back
+    from its cushion point (TableSpec.*_pocket_setback_mm != 0): the cushions are open there
+    (corners 1.35 radius from the corner, sides one radius either side, as the simulator's
+    jaws) to a ball rolling into the hole. Empty for holes centred on the lines."""
+    out = []
+    for k, p in enumerate(tab.pockets()):
+        if tuple(p.centre_mm) != tuple(p.line_mm):
+            half = 1.35 * p.radius_mm if p.kind == "corner" else p.radius_mm
+            out.append((k, float(p.line_mm[0]), float(p.line_mm[1]), half))
+    return out
+
+
+def _next_event(pos, vel, r, on, moving, L, W, pockets, mouths=()):
     """Earliest (time, kind, ball, other) of linear motion from now: cushion line, pocket mouth
-    or ball contact; (inf, None, -1, -1) when none."""
+    or ball contact; (inf, None, -1, -1) when none. ``mouths`` (``_mouths``): no cushion contact
+    in a set-back hole's opening for a ball whose path enters that hole."""
     best = (np.inf, None, -1, -1)
     mv = np.flatnonzero(moving)
     if not len(mv):
@@ -33,6 +48,17 @@ def _next_event(pos, vel, r, on, moving, L, W, pockets):
     with np.errstate(divide="ignore", invalid="ignore"):
         tc = np.where(va * sign > 0, (lims - p[:, axis]) / va, np.inf)
     tc = np.where(tc < 0, 0.0, tc)
+    for kp, lx, ly, half in mouths:
+        d = p - pockets[kp, :2]
+        bb = np.sum(d * v, axis=1)
+        cc = np.sum(d * d, axis=1) - pockets[kp, 2] ** 2
+        enters = (cc <= 0) | ((bb < 0) & (bb * bb - np.sum(v * v, axis=1) * cc >= 0))
+        for j, on_line in enumerate((ly == 0.0, lx == L, ly == W, lx == 0.0)):
+            if on_line:
+                along = 0 if j in (0, 2) else 1
+                with np.errstate(invalid="ignore"):
+                    q = p[:, along] + v[:, along] * np.where(np.isfinite(tc[:, j]), tc[:, j], 0.0)
+                tc[enters & (np.abs(q - (lx, ly)[along]) < half), j] = np.inf
     k = np.unravel_index(np.argmin(tc), tc.shape)
     if tc[k] < best[0]:
         best = (float(tc[k]), "cushion", int(mv[k[0]]), int(k[1]))
@@ -80,6 +106,7 @@ def simulate(mod: Modality, pos0: np.ndarray, vel0: np.ndarray, roll0: np.ndarra
     on = np.ones(n, bool)
     moving = np.linalg.norm(vel, axis=1) + np.linalg.norm(roll, axis=1) > 0
     pockets = np.array([(p.centre_mm[0], p.centre_mm[1], p.radius_mm) for p in tab.pockets()]).reshape(-1, 3)
+    mouths = _mouths(tab)
     ts, ps, ons, sp, events = [], [], [], [], []
     t = 0.0
     while t < t_max:
@@ -93,7 +120,7 @@ def simulate(mod: Modality, pos0: np.ndarray, vel0: np.ndarray, roll0: np.ndarra
         if not np.any(moving & (slip > 3.5 * MU_SLIDE * G * dt)):
             # Every moving ball rolls: straight lines with constant deceleration, taken in long
             # exact steps while no contact is near (the linear look-ahead is an underestimate).
-            tc = _next_event(pos, vel, r, on, moving, L, W, pockets)[0]
+            tc = _next_event(pos, vel, r, on, moving, L, W, pockets, mouths)[0]
             h = min(0.02, tc)
             if h > 2 * dt:
                 a = MU_ROLL * G
@@ -113,7 +140,7 @@ def simulate(mod: Modality, pos0: np.ndarray, vel0: np.ndarray, roll0: np.ndarra
                 continue
         rem = dt
         for _guard in range(20):
-            tc, kind, i, k = _next_event(pos, vel, r, on, moving, L, W, pockets)
+            tc, kind, i, k = _next_event(pos, vel, r, on, moving, L, W, pockets, mouths)
             best = min(tc, rem)
             pos[moving] += vel[moving] * best
             rem -= best

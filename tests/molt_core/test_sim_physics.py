@@ -294,3 +294,19 @@ def test_a_ball_in_a_set_back_corner_mouth_rolls_on_to_the_hole():
     # the same roll on the preset drops at the old hole's edge, on the cloth
     pots0, _ = _roll(SNOOKER.table, (300.0, 250.0), (-30.0, -30.0))
     assert np.hypot(pots0[0].x_mm, pots0[0].y_mm) == pytest.approx(43.0, abs=0.1) and pots0[0].y_mm > 0.0
+
+
+@pytest.mark.parametrize("setback", [0.0, 25.0, 40.0])
+def test_the_insights_helper_pots_where_the_simulator_does(setback):
+    # tests/molt_core/insights_synth.py (the insights tests' own physics) and the simulator roll
+    # the same ball into the top side hole; set back 25 mm (the real rig's) the helper used to
+    # bounce it off the cushion line in the mouth (its cushion contact y = r comes before the hole)
+    from insights_synth import simulate as synth_simulate
+    m = replace(SNOOKER, table=replace(SNOOKER.table, side_pocket_setback_mm=setback))
+    one = replace(m, balls=m.balls[:1], min_balls=1)
+    start, v = np.array([[m.table.length_mm / 2 + 10.0, 400.0]]), np.array([[0.0, -1500.0]])
+    synth = [e for e in synth_simulate(one, start, v, v)["events"] if e[0] in ("pot", "cushion")]
+    pots, _ = _roll(m.table, start[0], start[0] + v[0], speed=1500.0)
+    assert [e[0] for e in synth] == ["pot"] and synth[0][3] == pots[0].b == 4
+    assert np.hypot(synth[0][4] - pots[0].x_mm, synth[0][5] - pots[0].y_mm) < 0.5
+    assert pots[0].y_mm == pytest.approx(-setback + np.sqrt(45.0 ** 2 - 10.0 ** 2), abs=0.1)
