@@ -6,6 +6,11 @@ exact ground truth (docs/CONTRACTS.md, "Simulator").
     session = simulate_session("blackball", seed=1, shots=3)
     from molt_core.sim.live import LiveTable            # frame by frame, endless by default
 
+The table is the modality's TableSpec (pass a Modality for a non-preset one): with the pocket
+set-back (``*_pocket_setback_mm``) a ball drops where its centre enters the moved hole, the
+cushions end (jaws, the drawn mouth) about each pocket's cushion point, as
+``molt_core.events_pockets.jaw_points`` reads them.
+
 Clock: frame i's exposure is centred on t = i / fps. A clip opens with ~1 s of still table (the
 player coming in, in tiers with an arm), then the strike, the motion, and ~1 s of stillness.
 
