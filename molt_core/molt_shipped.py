@@ -342,8 +342,10 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                     y = quick[b, 1]
                     done = True
                     still[b] = True
-                elif not touched[b]:
-                    # it did not move by itself: a hand, the cue or a shadow is over it
+                elif not touched[b] or (hard and hitter[b] < 0 and ball_i[b, I_CUE] == 0
+                                        and (x - mx) ** 2 + (y - my) ** 2 < ball_f[b, F_R] ** 2):
+                    # it did not move by itself: a hand, the cue or a shadow is over it, or its
+                    # colour is weak (green on green baize) and nothing hit it
                     x = mx
                     y = my
                     done = True

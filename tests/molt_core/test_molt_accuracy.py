@@ -81,3 +81,24 @@ def test_truth_initialised_tracks_cover_every_frame(clips):
     for ta in res.values():
         assert list(ta.frames) == list(range(len(clip.frames)))
         assert np.all(np.isfinite(ta.xy_px))
+
+
+def test_still_green_on_green_baize_is_not_walked_off_its_place():
+    """Realistic snooker seed 0, through the whole pipeline (detection, then MOLT): the green sits
+    still on the green baize all shot, nothing hits it, and its weak colour match made it wander
+    (mean 3.65 px off the truth, 13 % of frames within 2 px, before a still object ball that no
+    ball could have hit was held at its lock when found within a radius of it: 2.41 px, 55 %)."""
+    from molt_core.metrics import _positions
+    from molt_core.pipeline import PipelineOptions, track_frames
+    from molt_core.table import modality_preset
+
+    clip = simulate_shot("snooker", 0, "realistic")
+    shot = track_frames(clip.frames, modality_preset("snooker"), clip.fps, PipelineOptions(insights=False))
+    frames = np.arange(clip.truth.n_frames)
+    gids, gp, _ = _positions(clip.truth, frames)
+    pids, pp, _ = _positions(shot, frames)
+    truth = gp[:, gids.index("green")]
+    assert np.all(truth == truth[0])  # the premise: the green never moves
+    err = np.linalg.norm(pp[:, pids.index("green")] - truth, axis=1)
+    assert np.all(np.isfinite(err))
+    assert err.mean() < 3.0 and (err < 2.0).mean() > 0.4, (err.mean(), (err < 2.0).mean())
