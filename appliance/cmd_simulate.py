@@ -1,4 +1,4 @@
-"""``molt simulate --modality M --seed N --tier clean|realistic|hard --out DIR``: render a
+"""``molt simulate --modality M [--config FILE] --seed N --tier clean|realistic|hard --out DIR``: render a
 synthetic shot (or, with ``--shots K``, a session of K shots) with its exact ground truth.
 
 Writes, atomically (a temporary folder beside DIR renamed into place, nothing left on error):
@@ -30,7 +30,10 @@ MAX_MEAN_ABS_DIFF = 4.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--modality", required=True, help="blackball, carom or snooker")
+    parser.add_argument("--modality", default=None,
+                        help="blackball, carom or snooker (default: the config's game.modality; one of the two is needed)")
+    parser.add_argument("--config", "-c", default=None, metavar="FILE",
+                        help="config file (TOML) whose [game] (table and pocket sizes, camera, balls) is rendered")
     parser.add_argument("--seed", type=int, default=0, help="random seed (integer >= 0, default 0)")
     parser.add_argument("--tier", default="realistic", help="clean, realistic (default) or hard")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (created; must not exist or be empty)")
@@ -44,7 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _check(args: argparse.Namespace) -> None:
     from molt_core.sim.tiers import TIERS
     from molt_core.table import MODALITIES
-    if args.modality not in MODALITIES:
+    if args.modality is None and args.config is None:
+        raise MoltError("give --modality (blackball, carom or snooker) or --config FILE")
+    if args.config is None and args.modality not in MODALITIES:
         raise MoltError(f"--modality {args.modality!r} is unknown; allowed: {', '.join(MODALITIES)}")
     if args.tier not in TIERS:
         raise MoltError(f"--tier {args.tier!r} is unknown; allowed: {', '.join(TIERS)}")
@@ -111,18 +116,22 @@ def _json_default(o):
 
 def run(args: argparse.Namespace) -> int:
     _check(args)
+    from appliance.config import config_and_modality
     from molt_core.shot import shot_to_dict
     from molt_core.sim import simulate_session, simulate_shot
     size = (args.width, args.height)
+    # the preset by name, or the config's game (its table, pockets, camera and balls) as a Modality
+    modality = args.modality if args.config is None else config_and_modality(args.config, args.modality)[1]
+    name = modality if isinstance(modality, str) else modality.name
     try:
         if args.shots is None:
-            clip = simulate_shot(args.modality, args.seed, tier=args.tier, frame_size=size, fps=args.fps)
+            clip = simulate_shot(modality, args.seed, tier=args.tier, frame_size=size, fps=args.fps)
             frames = clip.frames
             truth = shot_to_dict(clip.truth)
         else:
-            ses = simulate_session(args.modality, args.seed, shots=args.shots, tier=args.tier, frame_size=size, fps=args.fps)
+            ses = simulate_session(modality, args.seed, shots=args.shots, tier=args.tier, frame_size=size, fps=args.fps)
             frames = ses.frames
-            truth = {"schema": SESSION_SCHEMA, "modality": args.modality, "fps": float(args.fps),
+            truth = {"schema": SESSION_SCHEMA, "modality": name, "fps": float(args.fps),
                      "frame_size": [args.width, args.height], "n_frames": len(frames),
                      "shots": [shot_to_dict(s) for s in ses.shots], "disturbances": ses.disturbances, "sim": ses.extra}
     except ValueError as exc:

@@ -18,10 +18,10 @@ from typing import Any, List, Optional, Tuple
 
 import numpy as np
 
-from appliance.config import MoltConfig, build_lens, build_modality, load_config
+from appliance.config import MoltConfig, build_lens, config_and_modality
 from appliance.errors import MoltError
 from appliance.sources import FrameSource, open_source, parse_url
-from molt_core.table import MODALITIES, Modality
+from molt_core.table import Modality
 
 log = logging.getLogger(__name__)
 
@@ -38,18 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _config(args: argparse.Namespace) -> Tuple[MoltConfig, Modality]:
-    cfg = load_config(args.config) if args.config else MoltConfig()
-    game = cfg.game
-    if args.modality is not None:
-        if args.modality not in MODALITIES and game.balls is None:
-            raise MoltError(f"--modality {args.modality!r}: unknown modality; allowed: {', '.join(MODALITIES)} "
-                            f"(or a config file with [game] balls for a custom game)")
-        game = game.model_copy(update={"modality": args.modality})
-    try:
-        modality = build_modality(game)
-    except ValueError as exc:
-        raise MoltError(f"{args.config or 'config'}: {exc}") from None
-    return cfg, modality
+    return config_and_modality(args.config, args.modality)
 
 
 def pipeline_options(cfg: MoltConfig, paper_faithful: bool = False, seed: Optional[int] = None):

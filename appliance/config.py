@@ -219,6 +219,23 @@ def load_config(path: Optional[str] = None, required: bool = False) -> MoltConfi
     return parse_config(data, str(p))
 
 
+def config_and_modality(config_path: Optional[str], modality: Optional[str]) -> Tuple["MoltConfig", Modality]:
+    """The config file (or the defaults when None) and the Modality it describes, ``modality``
+    (a command's --modality) replacing its game.modality when given. Raises MoltError naming the
+    file or the flag."""
+    cfg = load_config(config_path) if config_path else MoltConfig()
+    game = cfg.game
+    if modality is not None:
+        if modality not in MODALITIES and game.balls is None:
+            raise MoltError(f"--modality {modality!r}: unknown modality; allowed: {', '.join(MODALITIES)} "
+                            f"(or a config file with [game] balls for a custom game)")
+        game = game.model_copy(update={"modality": modality})
+    try:
+        return cfg, build_modality(game)
+    except ValueError as exc:
+        raise MoltError(f"{config_path or 'config'}: {exc}") from None
+
+
 def build_modality(game: GameConfig) -> Modality:
     """The Modality the game section describes: the preset with every override applied."""
     if game.modality not in MODALITIES and game.balls is None:

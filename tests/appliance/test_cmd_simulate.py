@@ -98,3 +98,43 @@ def test_write_avi_round_trip_and_empty_input(tmp_path):
     write_avi(tmp_path / "ok.avi", frames, 20.0)
     with pytest.raises(MoltError, match="no frames"):
         write_avi(tmp_path / "none.avi", [], 20.0)
+
+
+def _first_frame(folder):
+    cap = cv2.VideoCapture(str(folder / "clip.avi"))
+    ok, img = cap.read()
+    cap.release()
+    assert ok
+    return img.astype(np.int16)
+
+
+def test_config_table_is_rendered(tmp_path):
+    """--config renders the config's table: a config that restates the preset gives the preset's
+    frames; side pockets set back 25 mm change the frames near the side pockets only."""
+    same = tmp_path / "same.toml"
+    same.write_text('[game]\nmodality = "snooker"\n')
+    moved = tmp_path / "moved.toml"
+    moved.write_text('[game]\nmodality = "snooker"\n[game.table]\nside_pocket_setback_mm = 25.0\n')
+    common = ["--seed", "3", "--tier", "clean", "--width", "320", "--height", "240"]
+    assert main(["simulate", "--modality", "snooker", "--out", str(tmp_path / "preset")] + common) == 0
+    assert main(["simulate", "--config", str(same), "--out", str(tmp_path / "same")] + common) == 0
+    assert main(["simulate", "--config", str(moved), "--out", str(tmp_path / "moved")] + common) == 0
+    preset, restated, setback = (_first_frame(tmp_path / n) for n in ("preset", "same", "moved"))
+    assert np.array_equal(preset, restated)
+    diff = np.abs(setback - preset).max(axis=2) > 40
+    assert diff.any(), "the set-back side pockets were not drawn"
+    ys, xs = np.nonzero(diff)
+    assert np.all(np.abs(xs - 160) < 40), "frames differ away from the side pockets"
+    truth = json.loads((tmp_path / "moved" / "truth.json").read_text())
+    assert truth["modality"] == "snooker"
+
+
+def test_config_errors_name_the_file_and_key(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[game.table]\nside_pocket_setbak_mm = 25.0\n')
+    rc = main(["simulate", "--config", str(bad), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and str(bad) in err and "side_pocket_setbak_mm" in err
+    assert not (tmp_path / "o").exists()
+    rc = main(["simulate", "--out", str(tmp_path / "o")])
+    assert rc == 2 and "--modality" in capsys.readouterr().err
