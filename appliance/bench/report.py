@@ -156,6 +156,17 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> List[str]:
     return lines
 
 
+def _accuracy_table(summary: List[dict]) -> List[str]:
+    """The accuracy table's lines: one row per tier, modality and method of a summary."""
+    rows = []
+    for e in summary:
+        note = "; ".join(e.get("errors", []))[:70] if not e["clips"] else ""
+        rows.append([e["tier"], e["modality"], e["method"], e["clips"], e["idf1"], e["mota"], e["motp_px"],
+                     e["jaccard"], e["id_switches"], e["fps"], note])
+    return _table(["tier", "modality", "method", "clips", "IDF1", "MOTA", "MOTP px", "Jaccard", "IDSW", "fps",
+                   "note"], rows)
+
+
 def render(result: Dict[str, Any]) -> str:
     """The printed report of a bench result (the dict written to the JSON file)."""
     out: List[str] = []
@@ -168,26 +179,14 @@ def render(result: Dict[str, Any]) -> str:
                        + (" (left out by --quick; name them in --methods)" if result["args"].get("quick") else ""))
         if acc.get("window_summary"):
             out.append(f"{', '.join(SLOW_PEERS)}: on a window of each clip only, in the next table")
-        rows = []
-        for e in acc["summary"]:
-            note = "; ".join(e.get("errors", []))[:70] if not e["clips"] else ""
-            rows.append([e["tier"], e["modality"], e["method"], e["clips"], e["idf1"], e["mota"], e["motp_px"],
-                         e["jaccard"], e["id_switches"], e["fps"], note])
-        out += _table(["tier", "modality", "method", "clips", "IDF1", "MOTA", "MOTP px", "Jaccard", "IDSW", "fps",
-                       "note"], rows)
+        out += _accuracy_table(acc["summary"])
         out.append("")
         if acc.get("window_summary"):
             n = acc.get("slow_peer_frames") or "N"
             out.append(f"The same on a {n}-frame window from 2 frames before the strike, where the slow OpenCV "
                        f"trackers ({', '.join(SLOW_PEERS)}) ran alone; every other method's whole-clip run is cut to "
                        f"that window")
-            rows = []
-            for e in acc["window_summary"]:
-                note = "; ".join(e.get("errors", []))[:70] if not e["clips"] else ""
-                rows.append([e["tier"], e["modality"], e["method"], e["clips"], e["idf1"], e["mota"], e["motp_px"],
-                             e["jaccard"], e["id_switches"], e["fps"], note])
-            out += _table(["tier", "modality", "method", "clips", "IDF1", "MOTA", "MOTP px", "Jaccard", "IDSW", "fps",
-                           "note"], rows)
+            out += _accuracy_table(acc["window_summary"])
             out.append("")
     real = result.get("real")
     if real is not None:
