@@ -11,7 +11,7 @@ from numba import njit
 
 from molt_core.molt_kernels import N_BINS
 from molt_core.molt_layout import (BLUR, CUE_MIN_PX, CUE_REACH, F_B, F_CUEN, F_CUEX, F_CUEY, F_LX, F_LY,
-                                   F_OX, F_OY, F_R, F_RE, F_RMM, F_SHS, F_SHX, F_SHY, F_SX, F_SY, I_CUE,
+                                   F_OX, F_OY, F_R, F_RE, F_RMM, F_SHS, F_SHX, F_SHY, F_SX, F_SY, F_VX, F_VY, I_CUE,
                                    I_HALF, I_K, I_LOCKED, I_LOST, I_N, I_OFF, I_STATE, I_STRUCK, MOTION,
                                    ON_TABLE, P_ALPHA, P_BLURW, P_FGTHR, P_FLAGS, P_GAP, P_GEO, P_GROW,
                                    P_HLOST, P_RSMIN, P_SAMPLES, P_SIGMIN, P_SIGWIDE, STRUCK_FRAMES)
@@ -105,7 +105,44 @@ def _contact(b, ball_f, ball_i, endx, endy, margin, gap, vel):
                 if along > 0.0:
                     vel[0] = nx * along
                     vel[1] = ny * along
+    if best >= 0:
+        _incoming_contact(b, best, ball_f, vel)
     return best
+
+
+@njit(cache=True, nogil=True)
+def _incoming_contact(b, o, ball_f, vel):
+    """The velocity hitter o gives b, from o's path as it came in (its velocity before this
+    frame, from its last reported centre), where that path first touches b: the line of
+    centres there, not where o ended the frame (a hitter that stops or turns at the contact
+    ends it beside b, off the line of centres). Leaves vel as it is when the incoming path
+    never touches b, or touched it already at its start."""
+    vx = ball_f[o, F_VX]
+    vy = ball_f[o, F_VY]
+    vv = vx * vx + vy * vy
+    if vv <= 0.0:
+        return
+    dx = ball_f[o, F_OX] - ball_f[b, F_OX]
+    dy = ball_f[o, F_OY] - ball_f[b, F_OY]
+    rr = ball_f[b, F_R] + ball_f[o, F_R]
+    du = dx * vx + dy * vy
+    disc = du * du - vv * (dx * dx + dy * dy - rr * rr)
+    if disc < 0.0:
+        return
+    t = (-du - math.sqrt(disc)) / vv
+    if t <= 0.0 or t > 1.0:
+        return
+    nx = -(dx + t * vx)
+    ny = -(dy + t * vy)
+    nn = math.hypot(nx, ny)
+    if nn <= 0.0:
+        return
+    nx /= nn
+    ny /= nn
+    along = vx * nx + vy * ny
+    if along > 0.0:
+        vel[0] = nx * along
+        vel[1] = ny * along
 
 
 @njit(cache=True, nogil=True)

@@ -334,3 +334,68 @@ def test_foreground_channel_and_fg_centroid_match_reference():
     assert cnt == sel.sum()
     assert cx == pytest.approx(xx[sel].mean()) and cy == pytest.approx(yy[sel].mean())
     assert abs(cx - 29.5) < 1.0 and abs(cy - 24.0) < 0.5
+
+
+# ---------------------------------------------------------------- contact of a hitter
+
+def ref_incoming_hit(a, v, b, rr):
+    """NumPy reference: march the hitter from a along v (one frame, 20001 steps) to the first
+    point within rr of b; the hit ball goes along the line of centres there with the hitter's
+    velocity component along it (equal masses). None when it never gets within rr."""
+    t = np.linspace(0.0, 1.0, 20001)
+    path = a[None, :] + t[:, None] * v[None, :]
+    inside = np.flatnonzero(np.linalg.norm(path - b, axis=1) <= rr)
+    if len(inside) == 0 or inside[0] == 0:
+        return None
+    n = b - path[inside[0]]
+    n /= np.linalg.norm(n)
+    return n * max(float(v @ n), 0.0)
+
+
+@pytest.mark.parametrize("end", [(474.2, 175.2), (480.0, 160.0), (505.0, 168.0)])
+def test_a_hit_goes_along_the_line_of_centres_where_the_incoming_path_touches(end):
+    """Clean blackball seed 3's hit: the white comes in at (30.3, -19.1) px/frame and stops beside
+    the red; the line of centres from where it ended the frame sends the red 9 degrees off its
+    true line (it was followed 10-22 px off for three frames). Wherever the hitter ends, the
+    velocity is the one from the incoming path, as the NumPy reference marches it."""
+    from molt_core import molt_layout as ml
+    from molt_core.molt_priors import _contact
+
+    ball_f = np.zeros((2, ml.NF))
+    ball_i = np.zeros((2, ml.NI), np.int64)
+    ball_i[:, ml.I_STATE] = ml.ON_TABLE
+    ball_i[1, ml.I_LOCKED] = 1
+    white, red = np.array([473.3, 179.1]), np.array([488.8, 171.0])
+    v = np.array([30.3, -19.1])
+    for k, (xy, r) in enumerate([(white, 7.3), (red, 7.3)]):
+        ball_f[k, ml.F_OX], ball_f[k, ml.F_OY], ball_f[k, ml.F_R] = xy[0], xy[1], r
+    ball_f[0, ml.F_VX], ball_f[0, ml.F_VY] = v
+    endx = np.array([end[0], red[0]])
+    endy = np.array([end[1], red[1]])
+    vel = np.zeros(2)
+    assert _contact(1, ball_f, ball_i, endx, endy, 3.0, 1.0, vel) == 0
+    ref = ref_incoming_hit(white, v, red, 14.6)
+    assert ref is not None
+    np.testing.assert_allclose(vel, ref, atol=0.02)
+    # the red's true line in the render: (29.2, -15.0) px/frame, 27 degrees up
+    assert abs(np.degrees(np.arctan2(-vel[1], vel[0])) - 27.2) < 3.0
+
+
+def test_no_incoming_touch_keeps_the_closest_approach():
+    """A hitter whose incoming path never comes within two radii (a glancing pass inside the
+    contact margin) keeps the closest-approach line; one already touching at its start too."""
+    from molt_core import molt_layout as ml
+    from molt_core.molt_priors import _contact
+
+    ball_f = np.zeros((2, ml.NF))
+    ball_i = np.zeros((2, ml.NI), np.int64)
+    ball_i[:, ml.I_STATE] = ml.ON_TABLE
+    ball_i[1, ml.I_LOCKED] = 1
+    ball_f[:, ml.F_R] = 7.0
+    ball_f[0, ml.F_OX], ball_f[0, ml.F_OY] = 100.0, 100.0
+    ball_f[1, ml.F_OX], ball_f[1, ml.F_OY] = 120.0, 116.0   # 16 px off the hitter's line
+    ball_f[0, ml.F_VX] = 40.0
+    vel = np.zeros(2)
+    endx, endy = np.array([140.0, 120.0]), np.array([100.0, 116.0])
+    assert _contact(1, ball_f, ball_i, endx, endy, 3.0, 1.0, vel) == 0
+    assert vel[0] == pytest.approx(0.0) and vel[1] == pytest.approx(0.0)  # closest approach straight below: no push along
