@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from known_misses import case  # noqa: E402  (tests/ is on sys.path through its conftest)
 
 pytest.importorskip("molt_core.detect")
 pytest.importorskip("molt_core.molt")
@@ -135,13 +136,8 @@ def _rows_for(realdata, name):
 
 
 def _params():
-    out = []
-    for name in CLIP_NAMES:
-        for i in range(KEYFRAMES_PER_CLIP[name]):
-            reason = KNOWN_MISSES.get((name, i))
-            marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
-            out.append(pytest.param(name, i, marks=marks, id=f"{name}-{i}"))
-    return out
+    return [case((name, i), (name, i), KNOWN_MISSES, f"{name}-{i}")
+            for name in CLIP_NAMES for i in range(KEYFRAMES_PER_CLIP[name])]
 
 
 @pytest.mark.realdata

@@ -4,6 +4,7 @@ import json
 import cv2
 import numpy as np
 import pytest
+from known_misses import case  # noqa: E402  (tests/ is on sys.path through its conftest)
 
 from drawn_table import draw_table, sim_clip
 from molt_core.baize import BaizeNotFound, BaizeParams, find_baize
@@ -145,13 +146,8 @@ def test_real_still_folders_are_the_expected_ones(realdata):
 
 
 def _real_still_params():
-    out = []
-    for folder, numbers in STILL_FOLDERS.items():
-        for name in [f"{i}.png" for i in numbers]:
-            reason = REAL_MISSES.get((folder, name))
-            marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
-            out.append(pytest.param(folder, name, marks=marks, id=f"{folder}-{name}"))
-    return out
+    return [case((folder, name), (folder, name), REAL_MISSES, f"{folder}-{name}")
+            for folder, numbers in STILL_FOLDERS.items() for name in [f"{i}.png" for i in numbers]]
 
 
 @pytest.mark.realdata

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from known_misses import case  # noqa: E402  (tests/ is on sys.path through its conftest)
 
 pytest.importorskip("molt_core.pipeline")
 pytest.importorskip("molt_core.detect")
@@ -131,12 +132,7 @@ def _chosen_ball(shot, keys, colour):
 
 
 def _params():
-    out = []
-    for check in CHECKS:
-        reason = KNOWN_MISSES.get(check)
-        marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
-        out.append(pytest.param(check, marks=marks, id=_label(check)))
-    return out
+    return [case(check, (check,), KNOWN_MISSES, _label(check)) for check in CHECKS]
 
 
 @pytest.mark.realdata
