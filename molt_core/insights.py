@@ -165,11 +165,15 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
             gone = last_on + 1.0
         infos[b.id] = BallInfo(radius[b.id], last_on, gone)
     strikeable = ("white", "yellow") if modality.name == "carom" else (CUE_BALL_ID,)
-    events, cue = detect_events(motions, infos, table, fps, event_params, strikeable)
+    events, cue, not_balls = detect_events(motions, infos, table, fps, event_params, strikeable)
     if cue is None and CUE_BALL_ID in motions and modality.name != "carom":
         cue = CUE_BALL_ID
+    for bid in not_balls:
+        # an arm, a hand or the cue taken for a ball: no figures, its track left as tracked
+        del motions[bid], infos[bid]
     smoothed = _smoothed(shot, motions, masks)
     summary = _summary(shot, modality, fps, motions, infos, events, cue, sigma_all)
+    summary["not_balls"] = list(not_balls)
     return smoothed, events, summary
 
 

@@ -349,7 +349,10 @@ class ShippedCore(_Core):
 
 def _back_date_pots(data: np.ndarray) -> None:
     """In place: a potted ball is potted from the frame its path entered the pocket mouth (the
-    run of in-mouth and unseen frames just before the pot was decided), z sinking over it."""
+    run of in-mouth and unseen frames just before the pot was decided), z sinking over it. The
+    unseen frames of that run report where the ball was last seen, in the mouth, as the pot
+    does: while it was unseen the tracker coasted it on its velocity, reflected off the cushion
+    line behind the mouth, which puts a sinking ball back up the table."""
     nf, nb, _ = data.shape
     for i in range(nb):
         pot = np.flatnonzero(data[:, i, 3] > 0.5)
@@ -360,6 +363,8 @@ def _back_date_pots(data: np.ndarray) -> None:
         while f > 1 and (data[f - 1, i, 5] > 0.5 or data[f - 1, i, 4] > 0.5):
             f -= 1
         if f < g:
+            unseen = f + np.flatnonzero(data[f:g, i, 4] > 0.5)
+            data[unseen, i, 0:2] = data[g, i, 0:2]
             data[f:g, i, 3] = 1.0
             data[f:g, i, 4] = 0.0
             data[f:g, i, 2] = data[g, i, 2] * np.arange(1, g - f + 1) / (g - f + 1)

@@ -363,7 +363,11 @@ def test_a_ball_nothing_set_moving_makes_no_events():
             xy_mm = np.column_stack([np.full(len(t), 900.0), y])
             b = dataclasses.replace(b, xy_mm=xy_mm, xy_px=geom.mm_to_px(xy_mm))
         balls.append(b)
-    _, events, _ = analyse_shot(dataclasses.replace(shot, balls=balls), mod)
+    _, events, summary = analyse_shot(dataclasses.replace(shot, balls=balls), mod)
     assert not [e for e in events if "yellow_1" in e["balls"]]
+    # ... it is listed as not a ball, with no figures of its own; the real balls keep theirs
+    assert summary["not_balls"] == ["yellow_1"]
+    assert "yellow_1" not in summary["balls"] and {"white", "red_1"} <= set(summary["balls"])
+    assert analyse_shot(shot, mod)[2]["not_balls"] == []
     key = [(e["type"], e["frame"], tuple(e["balls"])) for e in before if "yellow_1" not in e["balls"]]
     assert [(e["type"], e["frame"], tuple(e["balls"])) for e in events] == key

@@ -30,7 +30,6 @@ from appliance.cmd_track import pipeline_options, track_source  # noqa: E402
 from appliance.config import build_modality, load_config  # noqa: E402
 from appliance.errors import MoltError  # noqa: E402
 from molt_core.geometry import BaizeGeometry  # noqa: E402
-from molt_core.insights import analyse_shot  # noqa: E402
 
 TESTS = Path(__file__).resolve().parents[1]
 CONFIG = TESTS / "data" / "realrig-snooker.toml"
@@ -98,7 +97,7 @@ def _analysed(realdata, name):
         clip = json.loads((folder / "keyframes.json").read_text())["clips"][name]
         cfg = load_config(str(CONFIG))
         modality = build_modality(cfg.game)
-        options = dataclasses.replace(pipeline_options(cfg), insights=False)
+        options = dataclasses.replace(pipeline_options(cfg), insights=True)
         keys = corrected_keyframes(name, clip)
         last = max(k["frame"] for k in keys)
         try:
@@ -107,8 +106,8 @@ def _analysed(realdata, name):
         except MoltError as exc:
             _SHOTS[name] = exc
         else:
-            _, events, _ = analyse_shot(shot, modality)
-            _SHOTS[name] = (shot, events, keys, modality)
+            # the pipeline's own analysis (molt_core.insights.analyse_shot), as molt track runs it
+            _SHOTS[name] = (shot, shot.extra["events"], keys, modality)
     got = _SHOTS[name]
     if isinstance(got, Exception):
         pytest.fail(f"{name}: not tracked ({got})")
@@ -198,3 +197,31 @@ def test_real_clip_events_only_for_the_balls_on_the_table(realdata, name):
     invented = [f"{e['type']}@{e['frame']} {'+'.join(e['balls'])}" for e in events
                 if e["type"] != "rest" and not set(e["balls"]) <= real]
     assert not invented, f"events of balls not on the table (tracked: {[b.id for b in shot.balls]}): {invented}"
+
+
+# The balls on the table in each clip, by eye on its frames (the keyframes name the same ones).
+ON_TABLE = {"video_1_0233_0240": ("red", "white"), "video_12_0205_0208": ("red", "white"),
+            "simulation_vs_reality_1_0008_0011": ("red", "white"),
+            "simulation_vs_reality_1_0049_0053": ("red", "white"),
+            "gleitreibungskoeffizient_0000_0005": ("white",), "null_grad_stoss_1_0003_0009": ("red", "white")}
+NOT_BALLS_KEPT = {
+    "simulation_vs_reality_1_0008_0011": (
+        "the bridge hand, read as a pink on the median still, rests on the cloth through the clip's last "
+        "frame: the track never moves and its place never shows cloth, so nothing shows it is not a ball"),
+}
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", [case(n, (n,), NOT_BALLS_KEPT, n) for n in CLIPS_WITH_KEYFRAMES])
+def test_real_clip_shot_holds_only_the_balls_on_the_table(realdata, name):
+    """The shot's balls are the clip's and no others: a hand, a sleeve or an arm taken for a ball
+    at detection (video_1: a pink and a black; gleitreibung: a black; null_grad_stoss: a pink)
+    sets off with nothing to move it, so the pipeline drops it from the shot (and the replay) and
+    lists it under quality["not_balls"]."""
+    if not CONFIG.is_file():
+        pytest.skip(f"{CONFIG} (the real rig's config) is absent")
+    shot, _, _, _ = _analysed(realdata, name)
+    dropped = shot.extra["quality"].get("not_balls", [])
+    assert sorted(b.colour for b in shot.balls) == sorted(ON_TABLE[name]), (
+        f"tracked {[b.id for b in shot.balls]}, dropped {[d['id'] for d in dropped]}")
+    assert all(d["reason"] and d["id"] not in {b.id for b in shot.balls} for d in dropped)
