@@ -21,7 +21,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.smooth import MOVING
-from molt_core.events_notballs import tracks_not_balls
+from molt_core.events_unexplained import unexplained_movers
 from molt_core.events_pockets import jaw_points as _jaw_points, last_inside, sunk_at
 from molt_core.smooth_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
 
@@ -64,10 +64,10 @@ class EventParams:
     ra + rb; cushion_tol_ball: distance from a cushion line as a fraction of the radius; both at
     least ``sigmas`` noise sigmas; cushion_far_ball: how far (radii) a clean reversal of the
     motion towards a cushion may be from its line. pair_frames: how close in time two balls'
-    boundaries must be. not_ball_reach: a track that starts with nothing to start it is not a
-    ball only when no moving ball came within this many sums of the radii of where it started
+    boundaries must be. unexplained_reach: a track that starts with nothing to start it makes no
+    events only when no moving ball came within this many sums of the radii of where it started
     (over the 4 frames before its start and the one after); nearer, it is a ball whose hit was
-    missed."""
+    missed, and keeps its events."""
 
     contact_tol_ball: float = 0.35
     cushion_tol_ball: float = 0.6
@@ -75,11 +75,11 @@ class EventParams:
     pair_frames: float = 2.0
     pocket_reach_ball: float = 3.0
     cushion_far_ball: float = 1.5
-    not_ball_reach: float = 3.0
+    unexplained_reach: float = 3.0
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("contact_tol_ball", 0.01, 2.0), ("cushion_tol_ball", 0.01, 5.0), ("sigmas", 0.0, 50.0),
-                             ("cushion_far_ball", 0.0, 10.0), ("not_ball_reach", 0.0, 50.0),
+                             ("cushion_far_ball", 0.0, 10.0), ("unexplained_reach", 0.0, 50.0),
                              ("pair_frames", 0.1, 20.0), ("pocket_reach_ball", 0.0, 50.0)):
             value = getattr(self, name)
             if not (lo <= value <= hi):
@@ -404,9 +404,9 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
                   prm: EventParams = EventParams(), cue_balls: Optional[Sequence[str]] = None
                   ) -> Tuple[List[dict], Optional[str], List[str]]:
     """All events of a shot, in time order, the cue ball's id (None when nothing moved), and the
-    ids of the tracks that are not balls (sorted; ``molt_core.events_notballs``): an arm, a hand
-    or the cue taken for a ball, which sets off with no cause and no ball near; they make no
-    events.
+    ids (sorted) of the tracks whose motion nothing explains (``molt_core.events_unexplained``):
+    they set off with no cause and no moving ball near, and make no events (an arm, a hand or
+    the cue taken for a ball does that; so does a tracker glitch on a real ball).
 
     cue_balls: the balls a player may strike (the white in pocket games; white or yellow in
     carom). The strike is the earliest unexplained start among them; another ball's earlier
@@ -442,10 +442,10 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
         else:
             events.append(_event("strike", tau, fps, [cue], bd.position))
     jaws = _jaw_points(table) if len(table.pockets_mm) else np.zeros((0, 3))
-    not_balls = tracks_not_balls(motions, infos, cue, used, events, prm.not_ball_reach)
+    unexplained = unexplained_movers(motions, infos, cue, used, events, prm.unexplained_reach)
     for a in ids:
         m, info = motions[a], infos[a]
-        if a in not_balls:
+        if a in unexplained:
             continue
         cushions: List[Tuple[float, int, bool, Boundary]] = []
         sunk = sunk_at(m, table) if info.gone_frame is None else None
@@ -479,4 +479,4 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
         if pot is not None:
             events.append(pot)
     events.sort(key=lambda e: (e["t_s"], TYPE_ORDER[e["type"]]))
-    return events, cue, sorted(not_balls)
+    return events, cue, unexplained

@@ -165,16 +165,36 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
             gone = last_on + 1.0
         infos[b.id] = BallInfo(radius[b.id], last_on, gone)
     strikeable = ("white", "yellow") if modality.name == "carom" else (CUE_BALL_ID,)
-    events, cue, not_balls = detect_events(motions, infos, table, fps, event_params, strikeable)
+    events, cue, unexplained = detect_events(motions, infos, table, fps, event_params, strikeable)
     if cue is None and CUE_BALL_ID in motions and modality.name != "carom":
         cue = CUE_BALL_ID
-    for bid in not_balls:
-        # an arm, a hand or the cue taken for a ball: no figures, its track left as tracked
-        del motions[bid], infos[bid]
-    smoothed = _smoothed(shot, motions, masks)
+    smoothed = mark_pots(_smoothed(shot, motions, masks), events, modality)
     summary = _summary(shot, modality, fps, motions, infos, events, cue, sigma_all)
-    summary["not_balls"] = list(not_balls)
+    summary["unexplained_motion"] = list(unexplained)
     return smoothed, events, summary
+
+
+def mark_pots(shot: ShotTrack, events: List[dict], modality: Modality) -> ShotTrack:
+    """The shot with every ball the events pot marked potted, when the tracker did not mark it
+    at all (it followed the ball into the hole and held it there, on the table as far as it
+    knew): from the pot's frame on, potted, held where it was at that frame, sinking to one
+    diameter below over 3 frames, so the replay sinks it where the events say it dropped."""
+    pots = {e["balls"][0]: e["frame"] for e in events if e["type"] == "pot"}
+    balls = []
+    for b in shot.balls:
+        f = pots.get(b.id)
+        if f is None or b.potted.any() or not np.any(b.frames >= f):
+            balls.append(b)
+            continue
+        after = b.frames >= f
+        k = int(np.flatnonzero(after)[0])
+        xy_px, xy_mm, z, potted = b.xy_px.copy(), b.xy_mm.copy(), b.z_mm.copy(), b.potted.copy()
+        xy_px[after], xy_mm[after] = xy_px[k], xy_mm[k]
+        depth = 2.0 * modality.ball(b.id).radius_mm
+        z[after] = -depth * np.minimum(1.0, (b.frames[after] - f + 1) / 3.0)
+        potted[after] = True
+        balls.append(BallTrack(b.id, b.colour, b.radius_px, b.frames.copy(), xy_px, xy_mm, z, potted))
+    return replace(shot, balls=balls)
 
 
 def _smoothed(shot: ShotTrack, motions: Dict[str, BallMotion], masks: Dict[str, np.ndarray]) -> ShotTrack:

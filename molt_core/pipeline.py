@@ -22,7 +22,7 @@ contact point; that parallax is removed assuming the camera above the table's ce
 ``track_frames`` is the whole offline path over an iterable of frames. No files, no logging
 set-up, no threads here.
 """
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Tuple
 
 import cv2
@@ -244,30 +244,22 @@ class ShotPipeline:
 
     def _insights(self, shot: ShotTrack) -> None:
         try:
-            from molt_core.insights import analyse_shot
+            from molt_core.insights import analyse_shot, mark_pots
         except ImportError:
             shot.extra["quality"]["insights"] = "unavailable"
             return
         smoothed, events, summary = analyse_shot(shot, self.modality)
         shot.extra["events"] = events
         shot.extra["summary"] = summary
-        drop = set(summary.get("not_balls", ()))
-        if drop:
-            # Nothing moves a ball at rest but the cue or another ball: a track that sets off by
-            # itself followed a hand, an arm or the cue taken for a ball at detection (a bridge
-            # hand reads as the pink, a dark sleeve as the black). It leaves the shot and the
-            # replay; quality["not_balls"] says what was dropped and why.
-            quality = shot.extra["quality"]
-            quality["not_balls"] = [
-                {"id": b.id, "colour": b.colour, "x_px": round(float(b.xy_px[0, 0]), 1),
-                 "y_px": round(float(b.xy_px[0, 1]), 1), "reason": "moved with no strike or ball to move it"}
-                for b in shot.balls if b.id in drop]
-            unc = quality.get("uncertain_frames")
-            if isinstance(unc, dict):
-                for bid in drop:
-                    unc.pop(bid, None)
-            shot.balls = [b for b in shot.balls if b.id not in drop]
-            smoothed = replace(smoothed, balls=[b for b in smoothed.balls if b.id not in drop])
+        # the shot's own states agree with its pots (the smoothed track already does)
+        shot.balls = mark_pots(shot, events, self.modality).balls
+        unexplained = summary.get("unexplained_motion", [])
+        if unexplained:
+            # a hand, an arm or the cue taken for a ball, or a tracker glitch: the replay of that
+            # track should not be trusted (molt_core.events_unexplained)
+            shot.extra["quality"]["unexplained_motion"] = [
+                {"id": b.id, "colour": b.colour, "reason": "set off with no strike, collision or moving ball near it"}
+                for b in shot.balls if b.id in unexplained]
         self.smoothed = smoothed
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from insights_synth import aim, make_shot, simulate
-from molt_core.insights import analyse_shot
+from molt_core.insights import analyse_shot, mark_pots
 from molt_core.table import modality_preset
 
 SCORED = ("collision", "cushion", "pot")
@@ -284,12 +284,22 @@ def test_a_ball_held_in_the_pocket_by_the_tracker_is_potted():
     mod, _, shot, truth = _pot_shot()
     true_pot = next(e for e in truth["events"] if e["type"] == "pot")
     held = _held_in_the_pocket(shot, "red_1", (1862.0, -10.0))  # pocket 1 is the corner at (1854, 0)
-    _, events, summary = analyse_shot(held, mod)
+    smoothed, events, summary = analyse_shot(held, mod)
     pots = [e for e in events if e["type"] == "pot"]
     assert [(e["balls"], e["pocket"]) for e in pots] == [(["red_1"], 1)]
     assert abs(pots[0]["frame"] - true_pot["frame"]) <= 2
     assert not [e for e in events if e["type"] == "rest" and e["balls"] == ["red_1"]]
     assert summary["potted"] == [{"ball": "red_1", "pocket": 1, "frame": pots[0]["frame"]}]
+    # ... and the smoothed track (the replay's) sinks it from the pot's frame, as mark_pots does
+    # for the tracker's own track; the other balls are untouched
+    assert not held.ball("red_1").potted.any()
+    for track in (smoothed, mark_pots(held, events, mod)):
+        red = track.ball("red_1")
+        after = red.frames >= pots[0]["frame"]
+        assert red.potted[after].all() and not red.potted[~after].any()
+        assert red.z_mm[after][-1] == -57.0 and np.all(np.diff(red.z_mm[after]) <= 0)
+        assert np.all(red.xy_mm[after] == red.xy_mm[after][0])
+        assert not track.ball("white").potted.any()
     # Held on the cloth instead (inside the cushion lines, in the mouth): not a pot.
     on_cloth = _held_in_the_pocket(shot, "red_1", (1830.0, 20.0))
     _, events, _ = analyse_shot(on_cloth, mod)
@@ -365,9 +375,34 @@ def test_a_ball_nothing_set_moving_makes_no_events():
         balls.append(b)
     _, events, summary = analyse_shot(dataclasses.replace(shot, balls=balls), mod)
     assert not [e for e in events if "yellow_1" in e["balls"]]
-    # ... it is listed as not a ball, with no figures of its own; the real balls keep theirs
-    assert summary["not_balls"] == ["yellow_1"]
-    assert "yellow_1" not in summary["balls"] and {"white", "red_1"} <= set(summary["balls"])
-    assert analyse_shot(shot, mod)[2]["not_balls"] == []
+    # ... and the summary names it as moving with nothing to explain it; the true shot has none
+    assert summary["unexplained_motion"] == ["yellow_1"]
+    assert analyse_shot(shot, mod)[2]["unexplained_motion"] == []
     key = [(e["type"], e["frame"], tuple(e["balls"])) for e in before if "yellow_1" not in e["balls"]]
     assert [(e["type"], e["frame"], tuple(e["balls"])) for e in events] == key
+
+
+def test_a_ball_set_off_beside_a_moving_ball_keeps_its_events():
+    """The same still ball, moved off at the frame the white rolls past it under two ball widths
+    away (a hit the events missed: too far for a contact, too near for an arm): it is not named
+    as moving unexplained, and its cushion is an event. Far from every moving ball (the test above) it is named and makes none."""
+    import dataclasses
+    from molt_core.geometry import BaizeGeometry
+    mod, _, shot, _ = _pot_shot(noise_px=0.0)
+    geom = BaizeGeometry(tuple(map(tuple, np.asarray(shot.corners_px))), shot.size_mm)
+    white = shot.ball("white")
+    f0 = 10
+    p0 = white.xy_mm[white.frames == f0][0] + np.array([0.0, 1.8 * 57.0])   # beside the white's path
+    balls = []
+    for b in shot.balls:
+        if b.id == "yellow_1":
+            t = b.frames.astype(float)
+            bottom = 935.0 - 28.5
+            y = p0[1] + 40.0 * np.clip(t - f0, 0.0, None)
+            y = np.where(y > bottom, 2 * bottom - y, y)  # off the bottom cushion, back up
+            xy_mm = np.column_stack([np.full(len(t), p0[0]), y])
+            b = dataclasses.replace(b, xy_mm=xy_mm, xy_px=geom.mm_to_px(xy_mm))
+        balls.append(b)
+    _, events, summary = analyse_shot(dataclasses.replace(shot, balls=balls), mod)
+    assert summary["unexplained_motion"] == []
+    assert [e["cushion"] for e in events if e["type"] == "cushion" and e["balls"] == ["yellow_1"]] == ["bottom"]

@@ -169,12 +169,17 @@ def test_real_clip_keyframe_found_within_two_frames(realdata, check):
                    for p in modality.table.pockets()]
         assert min(np.linalg.norm(mm - c) for c in pockets) > 300.0
         assert not pots, f"a pot of the red reported although it stays on the table: {listing}"
+        assert not shot.ball(ids[colours[0]]).potted.any(), "the shot sinks the red although it stays on the table"
         return
     want = set(ids.values())
     hit = [e for e in events if e["type"] == kind and want <= set(e["balls"]) and abs(e["frame"] - frame) <= WITHIN_FRAMES]
     assert hit, (f"no {kind} of {sorted(want)} within {WITHIN_FRAMES} frames of {frame} "
                  f"(tracks at the keyframe: {at} px off); events: {listing}")
     print(f"{_label(check)}: {kind} @{hit[0]['frame']} (tracks at the keyframe: {at} px off)")
+    if kind == "pot":
+        # the shot itself (its states, hence the replay) sinks the ball there too
+        sunk = shot.ball(ids[colours[0]]).potted_frame()
+        assert sunk is not None and abs(sunk - frame) <= WITHIN_FRAMES, f"the shot marks it potted at {sunk}"
 
 
 CLIPS_WITH_KEYFRAMES = ("video_1_0233_0240", "video_12_0205_0208", "simulation_vs_reality_1_0008_0011",
@@ -204,24 +209,25 @@ ON_TABLE = {"video_1_0233_0240": ("red", "white"), "video_12_0205_0208": ("red",
             "simulation_vs_reality_1_0008_0011": ("red", "white"),
             "simulation_vs_reality_1_0049_0053": ("red", "white"),
             "gleitreibungskoeffizient_0000_0005": ("white",), "null_grad_stoss_1_0003_0009": ("red", "white")}
-NOT_BALLS_KEPT = {
+NOT_FLAGGED = {
     "simulation_vs_reality_1_0008_0011": (
         "the bridge hand, read as a pink on the median still, rests on the cloth through the clip's last "
-        "frame: the track never moves and its place never shows cloth, so nothing shows it is not a ball"),
+        "frame: its track never moves, so nothing in the motion shows it is not a ball"),
 }
 
 
 @pytest.mark.realdata
-@pytest.mark.parametrize("name", [case(n, (n,), NOT_BALLS_KEPT, n) for n in CLIPS_WITH_KEYFRAMES])
-def test_real_clip_shot_holds_only_the_balls_on_the_table(realdata, name):
-    """The shot's balls are the clip's and no others: a hand, a sleeve or an arm taken for a ball
-    at detection (video_1: a pink and a black; gleitreibung: a black; null_grad_stoss: a pink)
-    sets off with nothing to move it, so the pipeline drops it from the shot (and the replay) and
-    lists it under quality["not_balls"]."""
+@pytest.mark.parametrize("name", [case(n, (n,), NOT_FLAGGED, n) for n in CLIPS_WITH_KEYFRAMES])
+def test_real_clip_tracks_that_are_not_its_balls_are_flagged(realdata, name):
+    """Every track that is none of the clip's balls (video_1: the bridge hand as a pink and the
+    sleeve as a black; gleitreibung: the arm as a black; null_grad_stoss: the hand as a pink)
+    sets off with nothing to move it, and the shot's quality block names it under
+    unexplained_motion; none of the clip's own balls is named there."""
     if not CONFIG.is_file():
         pytest.skip(f"{CONFIG} (the real rig's config) is absent")
-    shot, _, _, _ = _analysed(realdata, name)
-    dropped = shot.extra["quality"].get("not_balls", [])
-    assert sorted(b.colour for b in shot.balls) == sorted(ON_TABLE[name]), (
-        f"tracked {[b.id for b in shot.balls]}, dropped {[d['id'] for d in dropped]}")
-    assert all(d["reason"] and d["id"] not in {b.id for b in shot.balls} for d in dropped)
+    shot, _, keys, _ = _analysed(realdata, name)
+    real = {_chosen_ball(shot, keys, c) for c in {k["ball"] for k in keys}} - {None}
+    assert sorted(shot.ball(b).colour for b in real) == sorted(ON_TABLE[name])
+    flagged = {d["id"] for d in shot.extra["quality"].get("unexplained_motion", [])}
+    others = {b.id for b in shot.balls} - real
+    assert flagged == others, f"flagged {sorted(flagged)}, tracks that are not the clip's balls {sorted(others)}"

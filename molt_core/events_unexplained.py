@@ -1,11 +1,15 @@
-"""Tracks that are not balls: a hand, an arm or the cue taken for a ball at detection.
+"""Tracks whose motion nothing explains (for ``molt_core.events``).
 
-Detection looks at a still frame before the strike, with the player at the table: a bridge hand
-reads as a pink ball, a dark sleeve as the black. Such a track sets off when the arm moves, and
-nothing a ball obeys explains it: no strike (it is not the cue ball), no collision, no unseen hit,
-and no moving ball anywhere near where it started. A ball whose hit the events missed still had
-the hitting ball beside it (within about one sum of the radii, against eight or more for the
-hands and sleeves of the real clips), so it stays a ball.
+Nothing sets a ball at rest moving but the cue (the cue ball's strike) or another ball. A track
+that sets off with no strike, no collision, no unseen hit and no moving ball anywhere near where
+it started is something else: a hand, a sleeve or the cue taken for a ball at detection (on the
+real clips a bridge hand reads as the pink, a sleeve as the black, and they leave with the arm),
+or a tracker glitch on a real ball (a still ball's track jumping, a ball whose hitter was lost).
+Its motion makes no events. The two cannot be told apart from the motion alone (on rendered
+shots real balls glitch as far from any mover and as fast as the real clips' hands go), so the
+track is kept and the shot's quality block names it. A ball whose hit the events missed still
+had its hitter beside it (within about one sum of the radii; the real clips' hands and sleeves
+start 8 or more away), so it keeps its events.
 """
 from typing import Any, Dict, List, Optional
 
@@ -13,15 +17,15 @@ import numpy as np
 
 from molt_core.smooth_motion import START, BallMotion, Boundary
 
-__all__ = ["tracks_not_balls"]
+__all__ = ["unexplained_movers"]
 
 
-def tracks_not_balls(motions: Dict[str, BallMotion], infos: Dict[str, Any], cue: Optional[str], used: set,
-                     events: List[dict], reach: float) -> List[str]:
+def unexplained_movers(motions: Dict[str, BallMotion], infos: Dict[str, Any], cue: Optional[str], used: set,
+                       events: List[dict], reach: float) -> List[str]:
     """Ids (sorted) of the tracks, not the cue ball, whose first start has no cause (not in
     ``used``, the starts the events explained; no collision of theirs before it) and no moving
-    ball within ``reach`` sums of the radii of where they started. infos: per id, with
-    ``radius_mm``."""
+    ball within ``reach`` sums of the radii of where they started (other such tracks do not
+    count as movers). infos: per id, with ``radius_mm``."""
     unexplained = {a: bd for a in motions if a != cue for bd in [_moved_by_nothing(motions[a], a, used, events)]
                    if bd is not None}
     return sorted(a for a, bd in unexplained.items()
