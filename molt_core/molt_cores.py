@@ -4,7 +4,7 @@ Private to ``molt_core.molt``. ``PaperCore`` drives ``molt_paper`` (the paper as
 ``ShippedCore`` drives ``molt_shipped``. Both record one (n_balls, NO) row block per frame and
 turn it into ``TrackArrays`` on demand.
 """
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 import cv2
 import numpy as np
@@ -153,6 +153,15 @@ FIT_TAPS = mf.silhouette_taps(FIT_STEP_PX)
 FIT_LOCK_FRAMES = 8      # fits a lock's report averages before it stays put
 FIT_LOCK_TOL = 0.6       # a fit this many lock tolerances from its lock's mean starts the mean again
 FIT_RESET_WEIGHT = -1.0  # the caller's centre of a ball locked at the reset, in fits (< 0: never refitted)
+# A ball the motion says is streaked is reported from its silhouette when the frames are free of
+# noise (the first frame after the reset differs from the reset still by at most FIT_SHARP_NOISE
+# grey levels rms at the light samples) and the fit follows its edges within FIT_SHARP_RMS of its
+# radius: the shutter froze it. Measured on renders at balls faster than 2 radii a frame: clean
+# 0.004-0.015 radii (the tracker's fits; 0.012 at the true centres); streaked (realistic, hard)
+# 0.035 and up at the true centres, but one realistic fit 0.012 (a part-streak), hence the noise
+# test: frame-to-frame noise clean 0.0, realistic 1.7-1.9, hard 2.4-2.7.
+FIT_SHARP_RMS = 0.02
+FIT_SHARP_NOISE = 0.5
 
 STREAK_COVERAGE = np.linspace(0.1, 1.0, 10)  # the ball's share of a blurred pixel's exposure
 STREAK_LIGHT = (0.55, 0.7, 0.85, 1.0, 1.15, 1.3)  # light falling off or brighter away from the table's middle
@@ -238,6 +247,17 @@ def empty_table(frame: np.ndarray, balls, geom: BaizeGeometry, frame_size: Tuple
     return bg, np.column_stack([xs[pick], ys[pick]]).astype(np.float64)
 
 
+def frame_noise(frame: np.ndarray, xy: np.ndarray, ref: np.ndarray) -> float:
+    """Grey levels rms by which a frame differs from the reset still at baize pixels xy (N, 2)
+    int64 (ref (N, 3) float64 their reset colours), each channel's median change (the light)
+    taken out and changes clipped to +-20 (a ball or an arm passing); 0 with no pixels."""
+    if len(xy) == 0:
+        return 0.0
+    d = frame[xy[:, 1], xy[:, 0]].astype(np.float64) - ref
+    d = np.clip(d - np.median(d, axis=0), -20.0, 20.0)
+    return float(np.sqrt(np.mean(d * d)))
+
+
 class ShippedCore(_Core):
     """MOLT as shipped (molt_shipped): one kernel call a frame for every ball."""
 
@@ -304,6 +324,9 @@ class ShippedCore(_Core):
         cfg[ml.P_FGTHR] = params.foreground_threshold
         geo = geo_block(params, geom)
         bg, samples = empty_table(frame, balls, geom, self.frame_size)
+        self._light_xy = samples.astype(np.int64)
+        self._light_ref = frame[self._light_xy[:, 1], self._light_xy[:, 0]].astype(np.float64)
+        self.sharp_rms: Optional[float] = None   # set on the first step (frame_noise)
         cfg[ml.P_SAMPLES] = ml.P_GEO + len(geo)
         self.cfg = np.ascontiguousarray(np.concatenate([cfg, geo, [len(samples)], samples.ravel()]))
         self.ctr = np.zeros(4, np.int64)
@@ -323,13 +346,17 @@ class ShippedCore(_Core):
                                       FIT_RESET_WEIGHT, FIT_LOCK_FRAMES)
 
     def step(self, frame: np.ndarray, gap: int) -> None:
+        if self.sharp_rms is None:
+            noise = frame_noise(frame, self._light_xy, self._light_ref)
+            self.sharp_rms = FIT_SHARP_RMS if noise <= FIT_SHARP_NOISE else 0.0
         self.cfg[ml.P_GAP] = float(gap)
         ms._shipped_frame(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.ctr,
                           self.sat, self.memo, self.out)
         if self.params.circle_fit:
             mf.report_fits(frame, self.ball_f, self.ball_i, self.out, self.fit_state, FIT_HALVES, FIT_RAYS, FIT_STEP_PX,
                            FIT_TAPS, FIT_LOCK_FRAMES, FIT_LOCK_TOL * self.params.lock_tolerance_px,
-                           self.params.exposure_fraction if self.params.blur_model else 0.0, self.params.still_lock)
+                           self.params.exposure_fraction if self.params.blur_model else 0.0, self.params.still_lock,
+                           self.sharp_rms)
 
     def _out_block(self) -> np.ndarray:
         o = self.out

@@ -12,7 +12,9 @@ Per frame (``report_fits``), every ball seen this frame is fitted, starting from
 centre (two passes of narrowing windows) or, when it was fitted last frame, from that fit moved
 as the tracker's centre moved (one narrow pass), every other ball's disc kept out of it (hard
 bodies). A moving ball reports its fit, unless it is blurred into a streak (whose outline is no
-circle). A still (locked) ball reports the mean of its fits since the lock formed, over its
+circle): when the motion says it should be but the frames are noise-free (``sharp_rms`` > 0, the
+caller's measure) and its silhouette is a sharp circle all round (``edge_rms`` within
+``sharp_rms`` radii: a short exposure froze it), the fit stands there too. A still (locked) ball reports the mean of its fits since the lock formed, over its
 first ``lock_frames`` fits, then that mean stays put (no jitter); a fit far from the mean starts
 it again (the ball was still creeping). A lock made at the reset keeps the caller's centre (the
 detector's fit on a median of still frames, better than one frame's fit where balls touch).
@@ -287,6 +289,30 @@ def edge_points(frame, cx, cy, radius, half, rays, step, taps, others, pxs, pys,
 
 
 @njit(cache=True, nogil=True)
+def edge_rms(frame, cx, cy, radius, half, rays, step, taps, others):
+    """How well the circle (cx, cy, radius) px is the outline there: the root mean square of
+    the distances from it of the valid ``edge_points`` around it (window ``half`` of the
+    radius about it, others (K, 3) x, y, radius px kept out). A sharp ball on a noise-free
+    frame: about a hundredth of its radius; a streak, whose ends are ramps no circle follows:
+    several hundredths. -1 when under half the rays give an edge."""
+    pxs = np.empty(rays)
+    pys = np.empty(rays)
+    valid = np.zeros(rays, np.bool_)
+    if not edge_points(frame, cx, cy, radius, half, rays, step, taps, others, pxs, pys, valid):
+        return -1.0
+    n = 0
+    s2 = 0.0
+    for a in range(rays):
+        if valid[a]:
+            d = math.hypot(pxs[a] - cx, pys[a] - cy) - radius
+            s2 += d * d
+            n += 1
+    if 2 * n < rays:
+        return -1.0
+    return math.sqrt(s2 / n)
+
+
+@njit(cache=True, nogil=True)
 def silhouette_pass(frame, cx, cy, radius, half, rays, step, taps, others, res):
     """One pass of ``detect_refine._refine_pass`` for one ball: res (4,) <- x, y, r, ok. The
     fit fails with too few consistent edge points, a radius more than 12 % off, a centre more
@@ -343,7 +369,8 @@ def fit_silhouettes(frame, xy, radii, halves, first, rays, step, taps, others, o
 
 
 @njit(cache=True, nogil=True)
-def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_frames, lock_tol, exposure, locks):
+def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_frames, lock_tol, exposure, locks,
+                sharp_rms):
     """One frame's reports from the silhouettes (see the module doc), after the frame kernel.
 
     ball_f, ball_i, out: the shipped kernel's arrays (molt_layout); the reported centre
@@ -354,8 +381,10 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
     is still creeping, though the lock's colour measure has settled). Returns the number of
     balls fitted. exposure: the share of the frame interval the shutter is open; a ball whose
     streak over it (its speed times ``exposure``) exceeds STREAK_MAX radii is not fitted (a
-    streak's outline is no circle: the tracker's streak centre stands). locks: whether still
-    balls are locked (``still_lock``); without, every ball reports its fit.
+    streak's outline is no circle: the tracker's streak centre stands), unless sharp_rms > 0
+    (the frames are free of noise) and its fit's ``edge_rms`` is within sharp_rms of its radius
+    (the shutter froze it: the fit stands). locks: whether still balls are locked
+    (``still_lock``); without, every ball reports its fit.
     """
     nb = ball_f.shape[0]
     one = np.zeros((1, 2))
@@ -371,7 +400,8 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
         if ball_i[b, I_STATE] != ON_TABLE or out[b, O_FOUND] < 0.5:
             continue
         locked = locks and ball_i[b, I_LOCKED] == 1
-        if not locked and math.hypot(ball_f[b, F_VX], ball_f[b, F_VY]) * exposure > STREAK_MAX * st[b, S_R]:
+        streaked = not locked and math.hypot(ball_f[b, F_VX], ball_f[b, F_VY]) * exposure > STREAK_MAX * st[b, S_R]
+        if streaked and not (sharp_rms > 0.0):
             continue
         ln = ball_f[b, F_LN]
         if locked:
@@ -386,13 +416,14 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
             kx = ball_f[b, F_MX]   # a lock reports another centre than it measured
             ky = ball_f[b, F_MY]
         else:
-            st[b, S_N] = 0.0
-            st[b, S_SX] = 0.0
-            st[b, S_SY] = 0.0
-            st[b, S_LN] = 0.0
+            if not streaked:   # a streaked ball's state changes only if its fit stands
+                st[b, S_N] = 0.0
+                st[b, S_SX] = 0.0
+                st[b, S_SY] = 0.0
+                st[b, S_LN] = 0.0
             kx = out[b, O_X]
             ky = out[b, O_Y]
-        if had:
+        if had and not streaked:
             one[0, 0] = st[b, S_X] + kx - st[b, S_KX]
             one[0, 1] = st[b, S_Y] + ky - st[b, S_KY]
             f1[0] = last
@@ -416,6 +447,14 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
         fit_silhouettes(frame, one, r1, halves, f1, rays, step, taps, others[:k], res)
         if res[0, 3] < 0.5:
             continue
+        if streaked:
+            rms = edge_rms(frame, res[0, 0], res[0, 1], res[0, 2], halves[last], rays, step, taps, others[:k])
+            if rms < 0.0 or rms > sharp_rms * st[b, S_R]:
+                continue
+            st[b, S_N] = 0.0
+            st[b, S_SX] = 0.0
+            st[b, S_SY] = 0.0
+            st[b, S_LN] = 0.0
         fitted += 1
         st[b, S_OK] = 1.0
         st[b, S_X] = res[0, 0]

@@ -232,3 +232,102 @@ def test_paper_mode_turns_circle_fit_off():
     assert not p.circle_fit
     with pytest.raises(ValueError, match="turn off circle_fit"):
         MoltParams.paper("snooker", 0.3, circle_fit=True)
+
+
+# ---------------------------------------------------------------- sharp fast balls (noise-free frames)
+
+def edge_rms_ref(img, cx, cy, radius, half, rays, step, taps, others):
+    px, py, valid = edge_points_ref(img, cx, cy, radius, half, rays, step, taps, others)
+    if 2 * int(valid.sum()) < rays:
+        return -1.0
+    d = np.hypot(px[valid] - cx, py[valid] - cy) - radius
+    return float(np.sqrt(np.mean(d * d)))
+
+
+def _streak_image(x0, y0, length, r=9.0, size=(120, 72), n_sub=24):
+    """One ball swept along +x over ``length`` px during the exposure (n_sub sub-samples averaged),
+    no noise: its mid-exposure centre is (x0 + length / 2, y0)."""
+    subs = [_ball_image([(x0 + length * (k + 0.5) / n_sub, y0)], r=r, size=size, noise=0.0, seed=1).astype(np.float64)
+            for k in range(n_sub)]
+    return np.clip(np.mean(subs, axis=0) + 0.5, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("length", [0.0, 12.0])
+def test_edge_rms_matches_the_numpy_reference_and_tells_a_sharp_ball_from_a_streak(length):
+    taps = mf.silhouette_taps(0.5)
+    img = _streak_image(40.3, 35.6, length)
+    cx, cy = 40.3 + length / 2.0, 35.6
+    out = np.zeros((1, 4))
+    mf.fit_silhouettes(img, np.array([[cx + 0.6, cy - 0.4]]), np.array([9.0]), HALVES, np.array([0]), RAYS, 0.5, taps,
+                       np.zeros((0, 3)), out)
+    fx, fy, fr = out[0, :3]
+    got = mf.edge_rms(img, fx, fy, fr, 0.3, RAYS, 0.5, taps, np.zeros((0, 3)))
+    assert got == pytest.approx(edge_rms_ref(img, fx, fy, fr, 0.3, RAYS, 0.5, taps, ()), abs=1e-9)
+    if length == 0.0:
+        assert 0.0 <= got < 0.01 * 9.0           # a frozen ball: its edges on the circle
+    else:
+        assert got > 0.03 * 9.0 or got < 0.0     # a streak 1.3 radii long: no circle follows its ends
+    assert mf.edge_rms(np.zeros_like(img), fx, fy, fr, 0.3, RAYS, 0.5, taps, np.zeros((0, 3))) == -1.0
+
+
+def test_frame_noise_is_the_change_from_the_still_less_the_light():
+    from molt_core.molt_cores import frame_noise
+    rng = np.random.default_rng(3)
+    still = _ball_image([(40.0, 30.0)], noise=0.0, seed=2)
+    xy = np.column_stack([rng.integers(0, 96, 400), rng.integers(0, 72, 400)]).astype(np.int64)
+    xy = xy[np.hypot(xy[:, 0] - 40.0, xy[:, 1] - 30.0) > 12.0]     # baize pixels, as the light samples
+    ref = still[xy[:, 1], xy[:, 0]].astype(np.float64)
+    assert frame_noise(still, xy, ref) == 0.0
+    brighter = np.clip(still.astype(np.int64) + 7, 0, 255).astype(np.uint8)    # the light, not noise
+    assert frame_noise(brighter, xy, ref) < 0.2
+    noisy = np.clip(still + rng.normal(0.0, 2.0, still.shape) + 0.5, 0, 255).astype(np.uint8)
+    assert 1.7 < frame_noise(noisy, xy, ref) < 2.3
+    assert frame_noise(still, np.zeros((0, 2), np.int64), np.zeros((0, 3))) == 0.0
+
+
+def _fast_pass(n_sub, seed=5):
+    """Snooker disc scene, no noise, no JPEG: the cue ball still for 3 frames, then 22 px a frame
+    (three radii: the motion model calls it streaked at the default exposure); n_sub exposure
+    sub-samples over half the frame interval (1: frozen)."""
+    ren = DiscRenderer("snooker")
+    rng = np.random.default_rng(seed)
+    mid = ren.geom.corners().mean(axis=0)
+    r_w, r_r = ren.radius_px("white"), ren.radius_px("red_1")
+    t = np.clip(np.arange(12, dtype=np.float64) - 3.0, 0.0, None)
+    white = np.column_stack([mid[0] - 150.0 + 22.0 * t + 0.31, mid[1] + 0.17 + 4.0 * t])
+    red = (mid[0] + 100.0, mid[1] - 90.0)
+    frames = []
+    for f in range(len(t)):
+        moving = f > 3
+        subs = []
+        for k in range(n_sub if moving else 1):
+            off = (k + 0.5) / n_sub - 0.5 if moving else 0.0   # across half the interval, centred
+            subs.append([(red[0], red[1], r_r, "red"),
+                         (white[f, 0] + 11.0 * off, white[f, 1] + 2.0 * off, r_w, "white")])
+        frames.append(ren.frame(subs, rng, noise_sigma=0.0, jpeg_quality=0))
+    balls = [("red_1", "red", red[0], red[1], r_r), ("white", "white", float(white[0, 0]), float(white[0, 1]), r_w)]
+    return ren, frames, balls, white
+
+
+def _white_errors(ren, frames, balls, white, monkeypatch, sharp):
+    from molt_core import molt_cores
+    monkeypatch.setattr(molt_cores, "FIT_SHARP_RMS", molt_cores.FIT_SHARP_RMS if sharp else 0.0)
+    tr = run_tracker(MoltParams.shipped("snooker", ren.ppm), frames, balls, ren.geom)
+    got = tr.result()["white"]
+    return np.linalg.norm(got.xy_px - white, axis=1), got.xy_px
+
+
+def test_a_fast_ball_frozen_by_a_short_exposure_reports_its_silhouette(monkeypatch):
+    ren, frames, balls, white = _fast_pass(1)
+    on, _ = _white_errors(ren, frames, balls, white, monkeypatch, True)
+    off, _ = _white_errors(ren, frames, balls, white, monkeypatch, False)
+    fast = slice(5, None)
+    assert on[fast].max() < 0.3
+    assert off[fast].mean() > 2.0 * on[fast].mean()   # the streak model's centre on a sharp ball
+
+
+def test_a_streaked_ball_is_not_reported_from_a_circle_fit(monkeypatch):
+    ren, frames, balls, white = _fast_pass(16)
+    _, on = _white_errors(ren, frames, balls, white, monkeypatch, True)
+    _, off = _white_errors(ren, frames, balls, white, monkeypatch, False)
+    np.testing.assert_array_equal(on, off)
