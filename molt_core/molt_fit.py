@@ -16,7 +16,9 @@ circle): when the motion says it should be but the frames are noise-free (``shar
 caller's measure) and its silhouette is a sharp circle all round (``edge_rms`` within
 ``sharp_rms`` radii: a short exposure froze it), the fit stands there too. A still (locked) ball reports the mean of its fits since the lock formed, over its
 first ``lock_frames`` fits, then that mean stays put (no jitter); a fit far from the mean starts
-it again (the ball was still creeping). A lock made at the reset keeps the caller's centre (the
+it again (the ball was still creeping). On noise-free frames (``sharp_rms`` > 0) a fit is exact,
+so the first ``LOCK_SKIP`` fits of a lock are reported but left out of its mean: the lock forms
+while the ball creeps its last tenths of a pixel. A lock made at the reset keeps the caller's centre (the
 detector's fit on a median of still frames, better than one frame's fit where balls touch).
 Where a fit fails the tracker's own centre stands. Only the reports change: the searches keep
 the tracker's centres.
@@ -37,8 +39,9 @@ EDGE_MIN = 3.0         # grey levels per px: a weaker change along a ray is no e
 STREAK_MAX = 1.0       # radii of streak over the exposure beyond which a moving ball is not fitted
 
 # the per-ball state ``report_fits`` keeps between frames: (n_balls, NS) float64
-S_OK, S_X, S_Y, S_KX, S_KY, S_SX, S_SY, S_N, S_LN, S_R = range(10)
-NS = 10
+S_OK, S_X, S_Y, S_KX, S_KY, S_SX, S_SY, S_N, S_LN, S_R, S_SK = range(11)
+NS = 11
+LOCK_SKIP = 1   # on noise-free frames, fits a new lock leaves out of its mean (the ball still creeping in)
 
 
 def silhouette_taps(step_px: float = SIL_STEP_PX) -> np.ndarray:
@@ -383,7 +386,8 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
     streak over it (its speed times ``exposure``) exceeds STREAK_MAX radii is not fitted (a
     streak's outline is no circle: the tracker's streak centre stands), unless sharp_rms > 0
     (the frames are free of noise) and its fit's ``edge_rms`` is within sharp_rms of its radius
-    (the shutter froze it: the fit stands). locks: whether still balls are locked
+    (the shutter froze it: the fit stands); sharp_rms > 0 also leaves the first LOCK_SKIP fits of
+    a lock out of its mean. locks: whether still balls are locked
     (``still_lock``); without, every ball reports its fit.
     """
     nb = ball_f.shape[0]
@@ -410,6 +414,7 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
                 st[b, S_N] = 0.0
                 st[b, S_SX] = 0.0
                 st[b, S_SY] = 0.0
+                st[b, S_SK] = 0.0
             st[b, S_LN] = ln
             if st[b, S_N] >= lock_frames:
                 continue
@@ -421,6 +426,7 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
                 st[b, S_SX] = 0.0
                 st[b, S_SY] = 0.0
                 st[b, S_LN] = 0.0
+                st[b, S_SK] = 0.0
             kx = out[b, O_X]
             ky = out[b, O_Y]
         if had and not streaked:
@@ -468,11 +474,16 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
                 st[b, S_N] = 0.0
                 st[b, S_SX] = 0.0
                 st[b, S_SY] = 0.0
-            st[b, S_SX] += rx
-            st[b, S_SY] += ry
-            st[b, S_N] += 1.0
-            rx = st[b, S_SX] / st[b, S_N]
-            ry = st[b, S_SY] / st[b, S_N]
+                st[b, S_SK] = 0.0
+            if sharp_rms > 0.0 and st[b, S_SK] < LOCK_SKIP:
+                # noise-free: an exact fit of a ball still creeping in, reported but not averaged
+                st[b, S_SK] += 1.0
+            else:
+                st[b, S_SX] += rx
+                st[b, S_SY] += ry
+                st[b, S_N] += 1.0
+                rx = st[b, S_SX] / st[b, S_N]
+                ry = st[b, S_SY] / st[b, S_N]
             ball_f[b, F_DX] = rx - ball_f[b, F_MX]
             ball_f[b, F_DY] = ry - ball_f[b, F_MY]
             ball_f[b, F_LX] = rx

@@ -331,3 +331,24 @@ def test_a_streaked_ball_is_not_reported_from_a_circle_fit(monkeypatch):
     _, on = _white_errors(ren, frames, balls, white, monkeypatch, True)
     _, off = _white_errors(ren, frames, balls, white, monkeypatch, False)
     np.testing.assert_array_equal(on, off)
+
+
+def test_on_noise_free_frames_a_lock_leaves_the_creeping_fit_out_of_its_mean():
+    """Clean-tier carom render (no noise, 4 ms shutter): the red rolls to rest, its last frames
+    creeping 0.19, 0.12, 0.05 px; the lock forms in that creep. Mean error over its rest frames:
+    0.078 px with the first fit of the lock left out, 0.109 averaging it in."""
+    from molt_core.pipeline import PipelineOptions, track_frames
+    from molt_core.sim import simulate_shot
+    from molt_core.table import modality_preset
+
+    m = modality_preset("carom")
+    clip = simulate_shot(m, 0, tier="clean")
+    got = track_frames(clip.frames, m, clip.fps, PipelineOptions(seed=0, insights=False)).ball("red")
+    true = clip.truth.ball("red")
+    step = np.r_[np.inf, np.linalg.norm(np.diff(true.xy_px, axis=0), axis=1)]
+    moved = np.flatnonzero(step > 0.05)
+    rest = true.frames[true.frames > true.frames[moved[-1]]]
+    assert len(rest) >= 20
+    pos = {int(f): xy for f, xy in zip(got.frames, got.xy_px)}
+    err = [np.hypot(*(pos[int(f)] - true.xy_px[np.flatnonzero(true.frames == f)[0]])) for f in rest]
+    assert np.mean(err) < 0.09
