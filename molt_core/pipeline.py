@@ -260,7 +260,6 @@ class ShotPipeline:
             shot.extra["quality"]["unexplained_motion"] = [
                 {"id": b.id, "colour": b.colour, "reason": "set off with no strike, collision or moving ball near it"}
                 for b in shot.balls if b.id in unexplained]
-        smoothed.extra["quality"] = shot.extra["quality"]   # the replay draws those see-through
         self.smoothed = smoothed
 
 

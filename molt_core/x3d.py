@@ -24,7 +24,6 @@ from molt_core.table import Modality, TableSpec
 
 BAIZE_THICKNESS_MM = 20.0
 POTTED_DEPTH_MM = 150.0          # how far below the baize a potted ball is parked
-DOUBTFUL_TRANSPARENCY = 0.6      # a ball whose motion nothing explains is drawn see-through
 ARC_SEGMENTS = 12                # polygon segments per 90 degrees of pocket arc
 _KEEP_TOL_MM = 0.05              # interior keys closer than this to both neighbours are dropped
 
@@ -195,18 +194,9 @@ def rotate(axis_angle: Sequence[float], v: Sequence[float]) -> np.ndarray:
     return v * math.cos(a) + np.cross(k, v) * math.sin(a) + k * np.dot(k, v) * (1.0 - math.cos(a))
 
 
-def _material(parent: ET.Element, rgb: Sequence[float], shininess: float = 0.2, transparency: float = 0.0) -> None:
+def _material(parent: ET.Element, rgb: Sequence[float], shininess: float = 0.2) -> None:
     app = ET.SubElement(parent, "Appearance")
-    mat = ET.SubElement(app, "Material", diffuseColor=_vec(rgb), specularColor="0.3 0.3 0.3", shininess=_f(shininess))
-    if transparency > 0.0:
-        mat.set("transparency", _f(transparency))
-
-
-def _doubtful(shot: ShotTrack) -> set:
-    """Ids the shot's quality block names under unexplained_motion (docs/shot-format.md)."""
-    q = shot.extra.get("quality") if isinstance(shot.extra, dict) else None
-    flagged = q.get("unexplained_motion") if isinstance(q, dict) else None
-    return {str(d.get("id")) for d in flagged if isinstance(d, dict)} if isinstance(flagged, list) else set()
+    ET.SubElement(app, "Material", diffuseColor=_vec(rgb), specularColor="0.3 0.3 0.3", shininess=_f(shininess))
 
 
 def _extrusion(parent: ET.Element, outline_mm: List[Tuple[float, float]], y0_mm: float, y1_mm: float,
@@ -298,9 +288,7 @@ def shot_to_x3d(shot: ShotTrack, modality: Modality, title: Optional[str] = None
 
     Pass the smoothed track (``analyse_shot``'s first result, ``ShotPipeline.smoothed``) when
     there is one: the animation replays exactly the positions given. Ball radii come from the
-    modality (``radius_mm``); balls unknown to it use ``radius_px`` at the shot's scale. Balls the
-    shot's ``quality.unexplained_motion`` names (set off with nothing to move them: a hand or the
-    cue taken for a ball, or a tracker glitch) are drawn half transparent, a replay not to trust.
+    modality (``radius_mm``); balls unknown to it use ``radius_px`` at the shot's scale.
     """
     table = modality.table
     L, W = table.length_mm, table.width_mm
@@ -339,7 +327,6 @@ def shot_to_x3d(shot: ShotTrack, modality: Modality, title: Optional[str] = None
     ET.SubElement(scene, "TimeSensor", DEF="clock", cycleInterval=_f(duration), loop="true")
     scale = _shot_px_per_mm(shot)
     routes = []
-    doubtful = _doubtful(shot)
     for b in shot.balls:
         try:
             radius_mm = modality.ball(b.id).radius_mm
@@ -355,7 +342,7 @@ def shot_to_x3d(shot: ShotTrack, modality: Modality, title: Optional[str] = None
             keys, vals = np.array([0.0, 1.0]), np.array([[0.0, -POTTED_DEPTH_MM / 1000.0, 0.0]] * 2)
         tr = ET.SubElement(scene, "Transform", DEF=bname, translation=_vec(vals[0]))
         shape = ET.SubElement(tr, "Shape")
-        _material(shape, rgb, 0.6, DOUBTFUL_TRANSPARENCY if b.id in doubtful else 0.0)
+        _material(shape, rgb, 0.6)
         ET.SubElement(shape, "Sphere", radius=_f(radius_mm / 1000.0))
         ET.SubElement(scene, "PositionInterpolator", DEF=pname, key=_vec(keys), keyValue=_vecs(vals))
         routes.append(("clock", "fraction_changed", pname, "set_fraction"))

@@ -179,25 +179,3 @@ def test_custom_ball_ids_become_valid_def_names():
     shot.balls[0].id = "odd id-1"
     root = ET.fromstring(shot_to_x3d(shot, m).split("\n", 2)[2])
     assert root.find(".//Transform[@DEF='ball_odd_id_1']") is not None
-
-
-def test_a_ball_whose_motion_nothing_explains_is_drawn_see_through():
-    """quality.unexplained_motion (a hand taken for the pink, say) makes that ball's sphere half
-    transparent; every other ball stays opaque, and a shot without the flag has none."""
-    from molt_core.x3d import DOUBTFUL_TRANSPARENCY, def_name
-    m = modality_preset("snooker")
-    shot = _shot(m)
-
-    def transparencies(doc):
-        root = ET.fromstring(doc.split("\n", 2)[2])
-        out = {}
-        for b in shot.balls:
-            mat = root.find(f".//Transform[@DEF='{def_name('ball', b.id)}']/Shape/Appearance/Material")
-            out[b.id] = mat.get("transparency")
-        return out
-
-    assert set(transparencies(shot_to_x3d(shot, m)).values()) == {None}
-    shot.extra["quality"] = {"unexplained_motion": [{"id": "pink", "colour": "pink", "reason": "r"}]}
-    got = transparencies(shot_to_x3d(shot, m))
-    assert float(got.pop("pink")) == DOUBTFUL_TRANSPARENCY
-    assert set(got.values()) == {None}
