@@ -5,11 +5,12 @@ that sets off with no strike, no collision, no unseen hit and no moving ball any
 it started is something else: a hand, a sleeve or the cue taken for a ball at detection (on the
 real clips a bridge hand reads as the pink, a sleeve as the black, and they leave with the arm),
 or a tracker glitch on a real ball (a still ball's track jumping, a ball whose hitter was lost).
-Its motion makes no events. The two cannot be told apart from the motion alone (on rendered
-shots real balls glitch as far from any mover and as fast as the real clips' hands go), so the
-track is kept and the shot's quality block names it. A ball whose hit the events missed still
-had its hitter beside it (within about one sum of the radii; the real clips' hands and sleeves
-start 8 or more away), so it keeps its events.
+Its motion makes no events, and the summary names it. The motion alone does not tell a hand
+from a real ball whose hitter the analysis lost: on rendered shots such balls, tracked to a
+fraction of a pixel, set off as far from any mover and as fast as the real clips' hands do; so
+the track is kept as it is. A ball whose hit the events missed but whose hitter was beside it
+(within about one sum of the radii; the real clips' hands and sleeves start 8 or more away)
+keeps its events.
 """
 from typing import Any, Dict, List, Optional
 

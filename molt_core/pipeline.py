@@ -253,13 +253,6 @@ class ShotPipeline:
         shot.extra["summary"] = summary
         # the shot's own states agree with its pots (the smoothed track already does)
         shot.balls = mark_pots(shot, events, self.modality).balls
-        unexplained = summary.get("unexplained_motion", [])
-        if unexplained:
-            # a hand, an arm or the cue taken for a ball, or a tracker glitch: the replay of that
-            # track should not be trusted (molt_core.events_unexplained)
-            shot.extra["quality"]["unexplained_motion"] = [
-                {"id": b.id, "colour": b.colour, "reason": "set off with no strike, collision or moving ball near it"}
-                for b in shot.balls if b.id in unexplained]
         self.smoothed = smoothed
 
 

@@ -218,16 +218,16 @@ NOT_FLAGGED = {
 
 @pytest.mark.realdata
 @pytest.mark.parametrize("name", [case(n, (n,), NOT_FLAGGED, n) for n in CLIPS_WITH_KEYFRAMES])
-def test_real_clip_tracks_that_are_not_its_balls_are_flagged(realdata, name):
+def test_real_clip_tracks_that_are_not_its_balls_make_no_events(realdata, name):
     """Every track that is none of the clip's balls (video_1: the bridge hand as a pink and the
     sleeve as a black; gleitreibung: the arm as a black; null_grad_stoss: the hand as a pink)
-    sets off with nothing to move it, and the shot's quality block names it under
-    unexplained_motion; none of the clip's own balls is named there."""
+    sets off with nothing to move it, and the summary names it under unexplained_motion (so its
+    motion makes no events); none of the clip's own balls is named there."""
     if not CONFIG.is_file():
         pytest.skip(f"{CONFIG} (the real rig's config) is absent")
     shot, _, keys, _ = _analysed(realdata, name)
     real = {_chosen_ball(shot, keys, c) for c in {k["ball"] for k in keys}} - {None}
     assert sorted(shot.ball(b).colour for b in real) == sorted(ON_TABLE[name])
-    flagged = {d["id"] for d in shot.extra["quality"].get("unexplained_motion", [])}
+    flagged = set(shot.extra["summary"]["unexplained_motion"])
     others = {b.id for b in shot.balls} - real
     assert flagged == others, f"flagged {sorted(flagged)}, tracks that are not the clip's balls {sorted(others)}"
