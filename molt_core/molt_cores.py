@@ -162,6 +162,12 @@ FIT_RESET_WEIGHT = -1.0  # the caller's centre of a ball locked at the reset, in
 # test: frame-to-frame noise clean 0.0, realistic 1.7-1.9, hard 2.4-2.7.
 FIT_SHARP_RMS = 0.02
 FIT_SHARP_NOISE = 0.5
+# On noise-free frames a fit is limited by its sampling, not by noise: twice the rays, every
+# 0.25 px along them (four times the work of a fit; clean bench MOTP carom 0.0486 -> 0.0474,
+# blackball 0.0582 -> 0.0570, snooker 0.1797 -> 0.1762 px).
+FIT_SHARP_RAYS = 64
+FIT_SHARP_STEP_PX = 0.25
+FIT_SHARP_TAPS = mf.silhouette_taps(FIT_SHARP_STEP_PX)
 
 STREAK_COVERAGE = np.linspace(0.1, 1.0, 10)  # the ball's share of a blurred pixel's exposure
 STREAK_LIGHT = (0.55, 0.7, 0.85, 1.0, 1.15, 1.3)  # light falling off or brighter away from the table's middle
@@ -326,7 +332,8 @@ class ShippedCore(_Core):
         bg, samples = empty_table(frame, balls, geom, self.frame_size)
         self._light_xy = samples.astype(np.int64)
         self._light_ref = frame[self._light_xy[:, 1], self._light_xy[:, 0]].astype(np.float64)
-        self.sharp_rms: Optional[float] = None   # set on the first step (frame_noise)
+        self.sharp_rms: Optional[float] = None   # set on the first step (frame_noise), with the fits' sampling
+        self.fit_sampling = (FIT_RAYS, FIT_STEP_PX, FIT_TAPS)
         cfg[ml.P_SAMPLES] = ml.P_GEO + len(geo)
         self.cfg = np.ascontiguousarray(np.concatenate([cfg, geo, [len(samples)], samples.ravel()]))
         self.ctr = np.zeros(4, np.int64)
@@ -349,12 +356,15 @@ class ShippedCore(_Core):
         if self.sharp_rms is None:
             noise = frame_noise(frame, self._light_xy, self._light_ref)
             self.sharp_rms = FIT_SHARP_RMS if noise <= FIT_SHARP_NOISE else 0.0
+            if self.sharp_rms > 0.0:
+                self.fit_sampling = (FIT_SHARP_RAYS, FIT_SHARP_STEP_PX, FIT_SHARP_TAPS)
         self.cfg[ml.P_GAP] = float(gap)
         ms._shipped_frame(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.ctr,
                           self.sat, self.memo, self.out)
         if self.params.circle_fit:
-            mf.report_fits(frame, self.ball_f, self.ball_i, self.out, self.fit_state, FIT_HALVES, FIT_RAYS, FIT_STEP_PX,
-                           FIT_TAPS, FIT_LOCK_FRAMES, FIT_LOCK_TOL * self.params.lock_tolerance_px,
+            rays, step, taps = self.fit_sampling
+            mf.report_fits(frame, self.ball_f, self.ball_i, self.out, self.fit_state, FIT_HALVES, rays, step, taps,
+                           FIT_LOCK_FRAMES, FIT_LOCK_TOL * self.params.lock_tolerance_px,
                            self.params.exposure_fraction if self.params.blur_model else 0.0, self.params.still_lock,
                            self.sharp_rms)
 

@@ -333,10 +333,11 @@ def test_a_streaked_ball_is_not_reported_from_a_circle_fit(monkeypatch):
     np.testing.assert_array_equal(on, off)
 
 
-def test_on_noise_free_frames_a_lock_leaves_the_creeping_fit_out_of_its_mean():
+def test_on_noise_free_frames_a_lock_leaves_the_creeping_fit_out_of_its_mean_and_fits_finer():
     """Clean-tier carom render (no noise, 4 ms shutter): the red rolls to rest, its last frames
     creeping 0.19, 0.12, 0.05 px; the lock forms in that creep. Mean error over its rest frames:
-    0.078 px with the first fit of the lock left out, 0.109 averaging it in."""
+    0.067 px with the first fit of the lock left out and the fine sampling (64 rays, 0.25 px),
+    0.078 with the usual sampling (32 rays, 0.5 px), 0.109 averaging the creeping fit in."""
     from molt_core.pipeline import PipelineOptions, track_frames
     from molt_core.sim import simulate_shot
     from molt_core.table import modality_preset
@@ -351,4 +352,20 @@ def test_on_noise_free_frames_a_lock_leaves_the_creeping_fit_out_of_its_mean():
     assert len(rest) >= 20
     pos = {int(f): xy for f, xy in zip(got.frames, got.xy_px)}
     err = [np.hypot(*(pos[int(f)] - true.xy_px[np.flatnonzero(true.frames == f)[0]])) for f in rest]
-    assert np.mean(err) < 0.09
+    assert np.mean(err) < 0.072
+
+
+def test_the_fits_sample_finer_on_noise_free_frames_only():
+    from molt_core import molt_cores
+    ren = DiscRenderer("snooker")
+    mid = ren.geom.corners().mean(axis=0)
+    r = ren.radius_px("red_1")
+    balls = [("red_1", "red", float(mid[0]), float(mid[1]), r)]
+    for sigma, want in ((0.0, (64, 0.25)), (2.0, (32, 0.5))):
+        rng = np.random.default_rng(1)
+        frames = [ren.frame([[(mid[0], mid[1], r, "red")]], rng, noise_sigma=sigma, jpeg_quality=0) for _ in range(3)]
+        frames[0] = ren.frame([[(mid[0], mid[1], r, "red")]], np.random.default_rng(1), noise_sigma=0.0, jpeg_quality=0)
+        core = run_tracker(MoltParams.shipped("snooker", ren.ppm), frames, balls, ren.geom)._core
+        assert isinstance(core, molt_cores.ShippedCore)
+        assert core.fit_sampling[:2] == want
+        assert (core.sharp_rms > 0.0) == (sigma == 0.0)
