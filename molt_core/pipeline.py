@@ -286,7 +286,15 @@ def track_stream(frames: Iterable[Any], modality: Modality, fps: float, options:
     ahead: List[np.ndarray] = []
     start = 0
     try:
-        pipe.prepare(still)
+        try:
+            pipe.prepare(still)
+        except TooFewBalls:
+            if len(head) < 2:
+                raise
+            # a ball moving through the first frames is smeared out of their median: the
+            # recording starts mid-shot; the first frame alone shows it
+            pipe.prepare(head[0], geom=pipe.find_geometry(still))
+            still = head[0]
     except BaizeNotFound:
         # A player leaning over a cushion, or a camera still settling, can spoil the first
         # frames: look for the baize on the frames that follow (the camera does not move).
@@ -354,7 +362,10 @@ def _baize_ahead(pipe: ShotPipeline, head: List[np.ndarray], it: Iterator[Any], 
 def track_frames(frames: Iterable[Any], modality: Modality, fps: float, options: Optional[PipelineOptions] = None,
                  progress: Optional[Callable[[int], None]] = None) -> ShotTrack:
     """The offline path: detection on the median of the first ``options.still_frames`` frames,
-    MOLT over every frame (frame 0 is the median still), the ShotTrack out.
+    MOLT over every frame (frame 0 is the median still), the ShotTrack out. When the median
+    shows fewer balls than the modality needs, the recording may start mid-shot (a ball rolling
+    through those frames is smeared out of their median): detection looks at the first frame
+    alone, and the track starts on it.
 
     frames: an iterable of (h, w, 3) uint8 BGR arrays (or objects with ``.image``), streamed
     (only the first frames are held, and up to BAIZE_LOOKAHEAD_S more when the baize is hidden

@@ -188,3 +188,26 @@ def test_baize_hidden_on_the_first_frames_is_found_further_on(carom):
     from molt_core.baize import BaizeNotFound
     with pytest.raises(BaizeNotFound):
         track_frames([np.zeros_like(clip.frames[0])] * 60, m, clip.fps)
+
+
+@pytest.mark.parametrize("after_strike", [3, 7, 14])
+def test_a_recording_cut_in_mid_shot_is_tracked_from_its_first_frame(after_strike):
+    """A recording that starts after the strike (a broadcast cut in mid-shot): the cue ball rolls
+    through the first frames, so their median loses it (carom then sees two balls of three).
+    Detection falls back to the first frame, and every ball is followed from there."""
+    import dataclasses
+    from molt_core.shot import BallTrack
+    m = modality_preset("carom")
+    clip = sim.simulate_shot(m, 0, tier="realistic")
+    k = int(clip.truth.extra["start_frame"]) + after_strike
+    frames = clip.frames[k:k + 40]
+    balls = [BallTrack(b.id, b.colour, b.radius_px, b.frames[sel] - k, b.xy_px[sel], b.xy_mm[sel], b.z_mm[sel],
+                       b.potted[sel])
+             for b in clip.truth.balls for sel in [(b.frames >= k) & (b.frames < k + 40)]]
+    truth = dataclasses.replace(clip.truth, balls=balls, n_frames=len(frames))
+    shot = track_frames(frames, m, clip.fps, PipelineOptions(insights=False))
+    assert sorted(b.colour for b in shot.balls) == ["red", "white", "yellow"]
+    moving = [b.id for b in truth.balls if np.linalg.norm(b.xy_px[1] - b.xy_px[0]) > 1.0]
+    assert moving, "the cut must start with a ball rolling"
+    r = evaluate_tracks(truth, shot)
+    assert r["idf1"] == 1.0 and r["mota"] == 1.0 and r["motp_px"] < 0.5, r

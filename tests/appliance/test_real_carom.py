@@ -1,0 +1,83 @@
+"""Real carom footage out of a match broadcast (../shared/realdata/carom-broadcast-frames: 37
+consecutive 1920x1080 frames, TV overlays round the table) through ``molt track`` with the match
+table's config (tests/data/carom-match.toml). The cut starts mid-shot: the white and the yellow
+are already rolling, so the median of the first frames (where detection looks when the shot
+starts from rest) smears them out; the pipeline detects on the first frame instead. Checked by
+eye on the frames: the white rolls down-left, the yellow rolls down-right into the right cushion
+around frame 17 and comes back, the red stays where it is."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from appliance.cli import main
+
+CONFIG = Path(__file__).resolve().parents[1] / "data" / "carom-match.toml"
+FILLED = 5  # frames of the yellow the tracker does not see (it takes every ball for still at the reset)
+
+
+@pytest.fixture(scope="module")
+def shot(realdata, tmp_path_factory):
+    out = tmp_path_factory.mktemp("carom") / "shot.json"
+    rc = main(["track", str(realdata / "carom-broadcast-frames"), "--modality", "carom", "--config", str(CONFIG),
+               "--out", str(out)])
+    assert rc == 0
+    return json.loads(out.read_text())
+
+
+def _xy(ball):
+    return np.array([[p["x_px"], p["y_px"]] for p in ball["track"]])
+
+
+@pytest.mark.realdata
+def test_every_ball_of_a_cut_in_shot_is_found_and_followed(shot):
+    balls = {b["colour"]: b for b in shot["balls"]}
+    assert sorted(balls) == ["red", "white", "yellow"] and shot["n_frames"] == 37
+    white, yellow, red = _xy(balls["white"]), _xy(balls["yellow"]), _xy(balls["red"])
+    assert len(white) == len(yellow) == len(red) == 37
+    # the white rolls down-left the whole cut, a few px every frame
+    step = np.diff(white, axis=0)
+    assert np.all(step[:, 0] < -2.0) and np.all(step[:, 1] > 2.0)
+    # the yellow rolls down-right into the right cushion and back: its centre reaches one
+    # radius from the cushion line (the baize's right side) and then moves left
+    right = max(c[0] for c in shot["baize"]["corners_px"])
+    r = balls["yellow"]["radius_px"]
+    k = int(np.argmax(yellow[:, 0]))
+    assert 14 <= k <= 20 and abs(right - r - yellow[k, 0]) < 4.0
+    seen = yellow[FILLED:]   # (the first frames of the yellow: see the strict xfail below)
+    assert np.all(np.diff(seen[:k + 1 - FILLED, 0]) > 0) and np.all(np.diff(seen[k + 1 - FILLED:, 0]) < 0)
+    assert np.all(np.diff(seen[:, 1]) > 0)
+    # the red never moves
+    assert np.max(np.linalg.norm(red - red[0], axis=1)) < 1.0
+
+
+@pytest.mark.realdata
+def test_the_yellows_cushion_is_an_event(shot):
+    cushions = [(e["frame"], e.get("cushion")) for e in shot["events"] if e["type"] == "cushion"
+                and e["balls"] == ["yellow"]]
+    assert len(cushions) == 1 and cushions[0][1] == "right" and 14 <= cushions[0][0] <= 20, shot["events"]
+    assert not [e for e in shot["events"] if "red" in e["balls"]]
+
+
+@pytest.mark.realdata
+@pytest.mark.xfail(strict=True, reason="tracker: the reset takes every ball for still, and a still ball is looked "
+                   "for only where it rests until it has been lost for a few frames (a ball at rest does not move "
+                   "by itself); the yellow, rolling 1 radius a frame at the cut, is held at frame 1 (13 px behind) "
+                   "and frames 2-4 are filled in a line to where it is found again (6-9 px behind)")
+def test_a_ball_rolling_at_the_cut_is_followed_from_its_first_frames(shot, realdata):
+    """Frames 1-4 of the yellow within 3 px of where detection alone finds it on each frame."""
+    import cv2
+    from appliance.config import build_modality, load_config
+    from molt_core.baize import find_baize
+    from molt_core.detect import detect_balls
+    modality = build_modality(load_config(str(CONFIG)).game)
+    files = sorted((realdata / "carom-broadcast-frames").glob("*.jpg"))[:FILLED]
+    yellow = _xy(next(b for b in shot["balls"] if b["colour"] == "yellow"))
+    geom = None
+    for i, f in enumerate(files[1:], start=1):
+        frame = cv2.imread(str(f))
+        geom = geom or find_baize(frame, (modality.table.length_mm, modality.table.width_mm),
+                                  modality.camera.px_per_mm(frame.shape[1]))
+        d = next(d for d in detect_balls(frame, geom, modality) if d.colour == "yellow")
+        assert np.hypot(d.x_px - yellow[i, 0], d.y_px - yellow[i, 1]) <= 3.0, (i, (d.x_px, d.y_px), yellow[i])
