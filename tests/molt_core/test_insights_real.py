@@ -231,3 +231,28 @@ def test_real_clip_tracks_that_are_not_its_balls_make_no_events(realdata, name):
     flagged = set(shot.extra["summary"]["unexplained_motion"])
     others = {b.id for b in shot.balls} - real
     assert flagged == others, f"flagged {sorted(flagged)}, tracks that are not the clip's balls {sorted(others)}"
+
+
+@pytest.mark.realdata
+def test_a_rolling_ball_on_real_cloth_decelerates_as_rolling_resistance_says(realdata):
+    """gleitreibungskoeffizient (the thesis' friction run): the white, struck along the table,
+    rolls to rest. Its speed from the insights falls in a straight line while it rolls (R^2 >=
+    0.99), at 0.05-0.2 m/s^2: a rolling resistance of 0.005-0.02 g, what billiard cloth shows
+    (the fit here reads 0.0975 m/s^2, 0.0099 g). This checks the rig's millimetres, the clip's
+    frame rate and the speed estimates together on real footage."""
+    if not CONFIG.is_file():
+        pytest.skip(f"{CONFIG} (the real rig's config) is absent")
+    folder = realdata / "overhead-snooker-clips"
+    cfg = load_config(str(CONFIG))
+    shot, _ = track_source(str(folder / "gleitreibungskoeffizient_0000_0005.mp4"), cfg, build_modality(cfg.game),
+                           pipeline_options(cfg), progress=False)
+    speeds = np.array(shot.extra["summary"]["balls"]["white"]["speed_m_s"], dtype=np.float64)
+    peak = int(np.argmax(speeds[:, 1]))
+    # rolling: from 4 frames after the strike (the slide is over) to 0.03 m/s (about to stop)
+    roll = speeds[(speeds[:, 0] >= speeds[peak, 0] + 4) & (speeds[:, 1] > 0.03)]
+    t = roll[:, 0] / shot.fps
+    slope, icpt = np.polyfit(t, roll[:, 1], 1)
+    resid = roll[:, 1] - (slope * t + icpt)
+    r2 = 1.0 - float(np.sum(resid ** 2) / np.sum((roll[:, 1] - roll[:, 1].mean()) ** 2))
+    assert len(roll) >= 40 and r2 >= 0.99, (len(roll), r2)
+    assert 0.05 <= -slope <= 0.2, f"deceleration {-slope:.4f} m/s^2"
