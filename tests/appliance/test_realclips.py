@@ -111,11 +111,14 @@ KEYFRAMES_PER_CLIP = {"video_1_0233_0240": 6, "video_12_0205_0208": 6, "simulati
 GT_OFF_BALL = ("ground truth: the keyframe lies off the ball on the frame (white at rest: video_1 @93 6.9 px "
                "above the 31 px white disc, gleitreibung @104 9.6 px above it, over the ball's shadow); the "
                "track fits the disc")
-TRACKER_STREAK_MID = ("tracker: the white, struck at ~37 px/frame (30 fps), is a streak from about y 480 to the red "
-                      "at frame 30; the track reports the streak's middle (the exposure's mid-point, y 508), 22-23 px "
-                      "before the keyframe's point of contact at its end")
-TRACKER_POT_STREAK = ("tracker: the red, sent at ~35 px/frame into the pocket below, is a streak over the pocket's "
-                      "black at frame 32; the track is held ~24 px short of it (y 645)")
+TRACKER_STREAK_MID = ("frame time: the white, struck at ~37 px/frame (30 fps), stops dead on the red: frame 31 shows "
+                      "it at rest at y 530, the contact point the keyframe gives for frame 30; frame 30's exposure "
+                      "shows a streak whose centre runs y ~494-525 and the red not yet moving (the contact falls "
+                      "between the exposures); the track reports the exposure's middle, y 508, as the shot "
+                      "format's frame times say, 22-23 px before the contact")
+TRACKER_POT_STREAK = ("frame time: the red, sent at ~30 px/frame into the side pocket below, is a streak at frame 32 "
+                      "whose centre runs from y ~640 to ~667 over the exposure, its end over the pocket's black; "
+                      "the keyframe (y 669) marks where it enters, the track the exposure's middle (y 652)")
 KNOWN_MISSES = {
     ("video_1_0233_0240", 5): GT_OFF_BALL,
     ("simulation_vs_reality_1_0008_0011", 1): TRACKER_STREAK_MID,
