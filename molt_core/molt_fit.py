@@ -14,7 +14,9 @@ as the tracker's centre moved (one narrow pass), every other ball's disc kept ou
 bodies). A moving ball reports its fit, unless it is blurred into a streak (whose outline is no
 circle): when the motion says it should be but the frames are noise-free (``sharp_rms`` > 0, the
 caller's measure) and its silhouette is a sharp circle all round (``edge_rms`` within
-``sharp_rms`` radii: a short exposure froze it), the fit stands there too. A still (locked) ball reports the mean of its fits since the lock formed, over its
+``sharp_rms`` radii: a short exposure froze it), the fit stands there too. A fit moved from last
+frame's covers a narrow window only (a fit's result leans to its start); on noise-free frames,
+when that start is over ``CHAIN_GAP`` radii from the tracker's centre, the wide pass first. A still (locked) ball reports the mean of its fits since the lock formed, over its
 first ``lock_frames`` fits, then that mean stays put (no jitter); a fit far from the mean starts
 it again (the ball was still creeping). On noise-free frames (``sharp_rms`` > 0) a fit is exact,
 so the first ``LOCK_SKIP`` fits of a lock are reported but left out of its mean: the lock forms
@@ -41,6 +43,7 @@ STREAK_MAX = 1.0       # radii of streak over the exposure beyond which a moving
 # the per-ball state ``report_fits`` keeps between frames: (n_balls, NS) float64
 S_OK, S_X, S_Y, S_KX, S_KY, S_SX, S_SY, S_N, S_LN, S_R, S_SK = range(11)
 NS = 11
+CHAIN_GAP = 0.15  # radii: on noise-free frames, a fit started this far from the tracker's centre takes the wide pass
 LOCK_SKIP = 1   # on noise-free frames, fits a new lock leaves out of its mean (the ball still creeping in)
 
 
@@ -293,11 +296,10 @@ def edge_points(frame, cx, cy, radius, half, rays, step, taps, others, pxs, pys,
 
 @njit(cache=True, nogil=True)
 def edge_rms(frame, cx, cy, radius, half, rays, step, taps, others):
-    """How well the circle (cx, cy, radius) px is the outline there: the root mean square of
-    the distances from it of the valid ``edge_points`` around it (window ``half`` of the
-    radius about it, others (K, 3) x, y, radius px kept out). A sharp ball on a noise-free
-    frame: about a hundredth of its radius; a streak, whose ends are ramps no circle follows:
-    several hundredths. -1 when under half the rays give an edge."""
+    """Root mean square distance from the circle (cx, cy, radius) px of the valid
+    ``edge_points`` about it (window ``half``, others (K, 3) kept out): a sharp ball on a
+    noise-free frame about 0.01 radii, a streak (its ends are ramps) several hundredths; -1
+    when under half the rays give an edge."""
     pxs = np.empty(rays)
     pys = np.empty(rays)
     valid = np.zeros(rays, np.bool_)
@@ -433,6 +435,8 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
             one[0, 0] = st[b, S_X] + kx - st[b, S_KX]
             one[0, 1] = st[b, S_Y] + ky - st[b, S_KY]
             f1[0] = last
+            if sharp_rms > 0.0 and math.hypot(one[0, 0] - kx, one[0, 1] - ky) > CHAIN_GAP * st[b, S_R]:
+                f1[0] = 0   # noise-free, and last frame's correction of the tracker too big to carry
         else:
             # from the tracker's centre a wider pass first (a colour centroid can sit half a
             # radius off a dark ball, too far for the narrow window)

@@ -369,3 +369,20 @@ def test_the_fits_sample_finer_on_noise_free_frames_only():
         assert isinstance(core, molt_cores.ShippedCore)
         assert core.fit_sampling[:2] == want
         assert (core.sharp_rms > 0.0) == (sigma == 0.0)
+
+
+def test_on_noise_free_frames_a_fit_started_far_from_the_tracker_takes_the_wide_pass():
+    """Clean carom render seed 3: at the strike (frame 21) the tracker's centre lags the white by
+    2.7 px and the fit corrects it; frame 22's fit, started from that correction moved as the
+    tracker moved (2.8 px ahead of the ball), ended 1.24 px off with the narrow pass alone."""
+    from molt_core.pipeline import PipelineOptions, track_frames
+    from molt_core.sim import simulate_shot
+    from molt_core.table import modality_preset
+
+    m = modality_preset("carom")
+    clip = simulate_shot(m, 3, tier="clean")
+    got = track_frames(clip.frames, m, clip.fps, PipelineOptions(seed=0, insights=False)).ball("white")
+    true = clip.truth.ball("white")
+    pos = {int(f): xy for f, xy in zip(got.frames, got.xy_px)}
+    err = np.array([np.hypot(*(pos[int(f)] - xy)) for f, xy in zip(true.frames, true.xy_px) if 20 <= f <= 40])
+    assert err.max() < 0.3
