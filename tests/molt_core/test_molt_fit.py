@@ -386,3 +386,23 @@ def test_on_noise_free_frames_a_fit_started_far_from_the_tracker_takes_the_wide_
     pos = {int(f): xy for f, xy in zip(got.frames, got.xy_px)}
     err = np.array([np.hypot(*(pos[int(f)] - xy)) for f, xy in zip(true.frames, true.xy_px) if 20 <= f <= 40])
     assert err.max() < 0.3
+
+
+def test_on_noise_free_frames_a_settled_lock_nudged_by_a_neighbour_is_refitted():
+    """Clean snooker render seed 1: red_13, locked at the reset in the pack, is nudged 0.41 px by a
+    neighbour (frames 31-34), under the tracker's lock tolerance, so its lock holds; the settled
+    report stayed 0.44 px off (the old place) until the ball moved again at frame 51."""
+    from molt_core.metrics import evaluate_tracks
+    from molt_core.pipeline import PipelineOptions, track_frames
+    from molt_core.sim import simulate_shot
+    from molt_core.table import modality_preset
+
+    m = modality_preset("snooker")
+    clip = simulate_shot(m, 1, tier="clean")
+    shot = track_frames(clip.frames, m, clip.fps, PipelineOptions(seed=0, insights=False))
+    got = shot.ball(evaluate_tracks(clip.truth, shot)["identity"]["red_13"])
+    true = clip.truth.ball("red_13")
+    pos = {int(f): xy for f, xy in zip(got.frames, got.xy_px)}
+    err = np.array([np.hypot(*(pos[int(f)] - xy)) for f, xy in zip(true.frames, true.xy_px) if 36 <= f <= 50])
+    assert np.linalg.norm(true.xy_px[true.frames == 36] - true.xy_px[true.frames == 30]) > 0.35   # it was nudged
+    assert err.max() < 0.2
