@@ -341,7 +341,7 @@ class ShippedCore(_Core):
         self.sat = np.zeros((h + 1, w + 1, C_MAX), np.int32)
         self.memo = np.zeros((h, w, N_MEMO))
         self.memo[:, :, M_BG:M_BG + 3] = bg
-        ms.anchor_locks(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg)
+        ms.anchor_locks(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.memo)
         self.out = np.zeros((nb, ml.NO))
         self.out[:, ml.O_X] = self.ball_f[:, ml.F_X]
         self.out[:, ml.O_Y] = self.ball_f[:, ml.F_Y]

@@ -385,3 +385,61 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
         ball[16 + 2 * j] = float(top_x[jj])
         ball[17 + 2 * j] = float(top_y[jj])
     return float(top_x[0]), float(top_y[0]), top_h[0], top_t[0]
+
+
+@njit(cache=True, nogil=True)
+def table_scan(frame, lut, tab, ball, geo, sat, memo, excl, x0, y0, x1, y1, step):
+    """The best window of one ball's colours over the box [x0, x1) x [y0, y1) (clipped to the
+    frame): the rescaled Bhattacharyya coefficient (``window_score``) at sites on a grid of
+    ``step`` px from (x0 + half, y0 + half), then at every site within a step of the best one.
+    A site off the baize (``site_zone`` < 0, margin ball[12]) or in an excl disc [x, y, d] is
+    not scored; one over a pocket hole counts only what differs from the empty pocket, as in
+    ``search_population``. Returns (x, y, h), h = -1.0 when no site could be scored.
+
+    ball: a search vector (k ball[0], half ball[1], margin ball[12], ball[13] 0: colours only).
+    For a ball lost a while whose place is bare cloth: a unique ball is on the table somewhere.
+    """
+    k = int(ball[0])
+    half = int(ball[1])
+    margin = ball[12]
+    x0 = max(x0, 0)
+    y0 = max(y0, 0)
+    x1 = min(x1, frame.shape[1])
+    y1 = min(y1, frame.shape[0])
+    if x1 - x0 <= 2 * half or y1 - y0 <= 2 * half:
+        return 0.0, 0.0, -1.0
+    build_sat(frame, lut, tab, ball, x0, y0, x1, y1, sat, memo)
+    best = -1.0
+    bx = 0
+    by = 0
+    for sweep in range(2):
+        if sweep == 0:
+            ya, yb, xa, xb, st = y0 + half, y1 - half, x0 + half, x1 - half, step
+        else:
+            if best < 0.0:
+                break
+            ya = max(by - step + 1, y0 + half)
+            yb = min(by + step, y1 - half)
+            xa = max(bx - step + 1, x0 + half)
+            xb = min(bx + step, x1 - half)
+            st = 1
+        for iy in range(ya, yb, st):
+            for ix in range(xa, xb, st):
+                blocked = False
+                for e in range(excl.shape[0]):
+                    if (ix - excl[e, 0]) ** 2 + (iy - excl[e, 1]) ** 2 < excl[e, 2] * excl[e, 2]:
+                        blocked = True
+                        break
+                if blocked:
+                    continue
+                zone = site_zone(geo, float(ix), float(iy), margin)
+                if zone < 0:
+                    continue
+                hv, fg = window_score(sat, tab, k, x0, y0, x1 - x0, y1 - y0, ix, iy, half)
+                if zone == 1:
+                    hv *= foreground_fraction(frame, memo, ix, iy, half, ball)
+                if hv > best:
+                    best = hv
+                    bx = ix
+                    by = iy
+    return float(bx), float(by), best

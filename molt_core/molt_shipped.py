@@ -38,8 +38,9 @@ import math
 import numpy as np
 from numba import njit
 
-from molt_core.molt_kernels import N_BINS
-from molt_core.molt_layout import (CUE_MIN_PX, BLUR, BODY, CUE_IN, CUE_OUT, F_B, F_CUEN, F_CUEX, F_CUEY, F_DIAM, F_DX,
+from molt_core.molt_kernels import N_BINS, lut_bin
+from molt_core.molt_layout import (BARE_FF, BARE_FRAMES, BARE_TESTABLE, CUE_MIN_PX, BLUR, BODY, F_FF0, I_BARE, I_HALF,
+                                   I_K, I_UNIQUE, SCAN, SCAN_EVERY, CUE_IN, CUE_OUT, F_B, F_CUEN, F_CUEX, F_CUEY, F_DIAM, F_DX,
                                    F_DY, F_H, F_LN, F_LX, F_LY, F_MX, F_MY, F_OX, F_OY, F_R, F_RE, F_RMM,
                                    F_SHS, F_SHX, F_SHY, F_SX, F_SY, F_VX, F_VY, F_X, F_Y, F_Z, HARD, I_CUE,
                                    I_INPOCKET, I_LOCKED, I_LOST, I_SEEN, I_STATE, I_STRUCK, I_SWAP, LOCK,
@@ -50,19 +51,78 @@ from molt_core.molt_layout import (CUE_MIN_PX, BLUR, BODY, CUE_IN, CUE_OUT, F_B,
 from molt_core.molt_priors import (_conflicts, _contact, _fill_search, _frame_light, _neighbours, _predict,
                                    _weights, _wide_search)
 from molt_core.molt_refine import fg_centroid, foreign_centroid, refine_centre
-from molt_core.molt_search import N_SV, T_BAIZE, search_population
+from molt_core.molt_search import (B0_SLOT, G_MM2PX, N_SV, T_BAIZE, T_SLOT, T_SQRTP, foreground_fraction,
+                                   search_population, table_scan, to_px)
 from molt_core.molt_update import _update_found, _update_lost, _write_out
 
 
-def anchor_locks(frame, lut, tabs, ball_f, ball_i, params):
-    """At the reset: measure every ball where the caller says it is and lock it there."""
-    _anchor_locks(frame, lut, tabs, ball_f, ball_i, params)
+def anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
+    """At the reset: measure every ball where the caller says it is and lock it there; note
+    which balls can be told from bare cloth and which no other ball looks like."""
+    _anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo)
 
 
 @njit(cache=True, nogil=True)
-def _anchor_locks(frame, lut, tabs, ball_f, ball_i, params):
+def window_coefficient(frame, lut, tab, k, x, y, half):
+    """The rescaled Bhattacharyya coefficient of one ball's model (tab, k channels) over the
+    window of half-size half about pixel (x, y), counted pixel by pixel (as ``window_score``)."""
+    cnt = np.zeros(k)
+    n = 0
+    for yy in range(max(y - half, 0), min(y + half + 1, frame.shape[0])):
+        for xx in range(max(x - half, 0), min(x + half + 1, frame.shape[1])):
+            n += 1
+            s = int(tab[T_SLOT, lut_bin(frame, lut, yy, xx)])
+            if s >= 0:
+                cnt[s] += 1.0
+    if n == 0:
+        return 0.0
+    bc = 0.0
+    for c in range(k):
+        bc += tab[T_SQRTP, c] * math.sqrt(cnt[c] / n)
+    b0 = tab[T_SQRTP, B0_SLOT]
+    return min(max((min(bc, 1.0) - b0) / (1.0 - b0), 0.0), 1.0)
+
+
+@njit(cache=True, nogil=True)
+def _bare_and_unique(frame, lut, tabs, ball_f, ball_i, params, memo):
+    """At the reset: how much of each ball's window differs from the empty table (F_FF0), and
+    whether no other ball's window matches its colours as well as a found ball (I_UNIQUE)."""
+    nb = ball_f.shape[0]
+    sv = np.zeros(N_SV)
+    _frame_light(frame, memo, params, ball_f, ball_i, sv)
+    for b in range(nb):
+        x = int(round(ball_f[b, F_X]))
+        y = int(round(ball_f[b, F_Y]))
+        ball_f[b, F_FF0] = foreground_fraction(frame, memo, x, y, int(ball_i[b, I_HALF]), sv)
+        ball_i[b, I_UNIQUE] = 1
+        for o in range(nb):
+            if o != b and window_coefficient(frame, lut, tabs[b], int(ball_i[b, I_K]), int(round(ball_f[o, F_X])),
+                                             int(round(ball_f[o, F_Y])), int(ball_i[b, I_HALF])) >= params[P_HFOUND]:
+                ball_i[b, I_UNIQUE] = 0
+                break
+
+
+@njit(cache=True, nogil=True)
+def _table_box(geo):
+    """The frame box (x0, y0, x1, y1) holding the table's corners."""
+    x0 = 1e9
+    y0 = 1e9
+    x1 = -1e9
+    y1 = -1e9
+    for cx, cy in ((0.0, 0.0), (geo[0], 0.0), (0.0, geo[1]), (geo[0], geo[1])):
+        px, py = to_px(geo[G_MM2PX:G_MM2PX + 9], cx, cy)
+        x0 = min(x0, px)
+        y0 = min(y0, py)
+        x1 = max(x1, px)
+        y1 = max(y1, py)
+    return int(math.floor(x0)), int(math.floor(y0)), int(math.ceil(x1)) + 1, int(math.ceil(y1)) + 1
+
+
+@njit(cache=True, nogil=True)
+def _anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
     nb = ball_f.shape[0]
     geo = params[P_GEO:]
+    _bare_and_unique(frame, lut, tabs, ball_f, ball_i, params, memo)
     others = np.zeros((nb, 2))
     wts = np.zeros(N_BINS)
     acc = np.ones(nb, np.bool_)
@@ -280,6 +340,31 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                 ball_f[b, F_B + j] = sv[16 + j]
             # a ball searched only because it has been lost a while must match as well as a found one
             need = params[P_HLOST] if touched[b] else params[P_HFOUND]
+            if recover and phase == 1 and h < need and ball_i[b, I_UNIQUE] == 1 \
+                    and ball_i[b, I_BARE] >= BARE_FRAMES and ball_i[b, I_LOST] % SCAN_EVERY == 0:
+                # lost, and where it was is bare cloth: a ball no other looks like is somewhere
+                # on the table, so look over all of it (as well as a found ball must match)
+                _fill_search(sv, b, ball_f, ball_i, params, x, y, 0.0, 0.0, 1.0, 1.0, 0)
+                tx0, ty0, tx1, ty1 = _table_box(geo)
+                sx_, sy_, sh = table_scan(frame, lut, tabs[b], sv, geo, sat, memo, excl[:ne], tx0, ty0, tx1, ty1,
+                                          max(1, int(ball_i[b, I_HALF])))
+                if sh >= params[P_HFOUND]:
+                    x = sx_
+                    y = sy_
+                    h = sh
+                    hw = SCAN
+                    # found afresh: its motion is not known, nor how it got there
+                    ball_f[b, F_X] = x
+                    ball_f[b, F_Y] = y
+                    ball_f[b, F_SX] = x
+                    ball_f[b, F_SY] = y
+                    ball_f[b, F_VX] = 0.0
+                    ball_f[b, F_VY] = 0.0
+                    ball_i[b, I_LOST] = 0
+                    ball_i[b, I_STRUCK] = 0
+                    for j in range(3):
+                        ball_f[b, F_B + 2 * j] = x
+                        ball_f[b, F_B + 2 * j + 1] = y
             if h >= need or (not recover and phase == 1):
                 acc[b] = True
                 accx[b] = x
@@ -397,7 +482,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             _write_out(out, b, ball_f[b, F_OX], ball_f[b, F_OY], ball_f[b, F_Z], 1.0, 0.0, 0.0, 0.0, 0.0)
             out[b, O_INPOCKET] = 0.0
             continue
-        if how[b] >= 2 and acc[b]:
+        if (how[b] == 2 or how[b] == 3) and acc[b]:
             # sent off along a line this frame (a strike or a hit): remember it for the next ones
             if ball_i[b, I_CUE] == 1:
                 ball_f[b, F_CUEN] = -1.0  # struck: the cue has done its work for this shot
@@ -413,6 +498,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             if ball_i[b, I_STRUCK] > STRUCK_FRAMES:
                 ball_i[b, I_STRUCK] = 0
         if acc[b]:
+            ball_i[b, I_BARE] = 0
             was_locked = ball_i[b, I_LOCKED] == 1
             lx0 = ball_f[b, F_LX]
             ly0 = ball_f[b, F_LY]
@@ -436,6 +522,17 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         else:
             if touched[b]:
                 ball_i[b, I_SEEN] = 0  # lost after a touch: it may be anywhere it could have been sent
+            if recover and ball_f[b, F_FF0] >= BARE_TESTABLE:
+                # unseen: does its place look like the empty table (not an arm or the cue over it)?
+                ff = foreground_fraction(frame, memo, int(round(ball_f[b, F_OX])), int(round(ball_f[b, F_OY])),
+                                         int(ball_i[b, I_HALF]), sv)
+                ball_i[b, I_BARE] = ball_i[b, I_BARE] + 1 if ff < BARE_FF else 0
+                if ball_i[b, I_BARE] >= BARE_FRAMES and ball_i[b, I_LOCKED] == 1:
+                    # not held there any longer: lost, and searched for as a lost ball is
+                    ball_i[b, I_LOCKED] = 0
+                    ball_i[b, I_SEEN] = 0
+                    ball_f[b, F_VX] = 0.0
+                    ball_f[b, F_VY] = 0.0
             _update_lost(b, ball_f, ball_i, params, gap, flags, geo)
             uncertain = 0.0 if ball_i[b, I_STATE] != ON_TABLE else 1.0
         potted = 1.0 if ball_i[b, I_STATE] != ON_TABLE else 0.0
