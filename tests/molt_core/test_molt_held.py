@@ -1,0 +1,120 @@
+"""A ball gone from bare cloth is lost, not held there forever (issue #3): the table scan
+against a NumPy reference, and the tracker on small rendered scenes (DiscRenderer)."""
+import numpy as np
+
+from molt_core import molt_layout as ml
+from molt_core import molt_search as msr
+from molt_core.molt import MoltParams
+from molt_core.molt_bench import DiscRenderer, run_tracker
+from test_molt_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
+
+
+def ref_table_scan(bins, tab, k, half, x0, y0, x1, y1, step, excl):
+    """Direct counts: the best window over a grid of step px, then about the best one."""
+    def score(ix, iy):
+        if any((ix - ex) ** 2 + (iy - ey) ** 2 < ed * ed for ex, ey, ed in excl):
+            return None
+        return ref_window_score(bins, tab, k, x0, y0, x1, y1, ix, iy, half)[0]
+    best, bx, by = -1.0, 0, 0
+    for iy in range(y0 + half, y1 - half, step):
+        for ix in range(x0 + half, x1 - half, step):
+            s = score(ix, iy)
+            if s is not None and s > best:
+                best, bx, by = s, ix, iy
+    if best >= 0:
+        cx, cy = bx, by
+        for iy in range(max(cy - step + 1, y0 + half), min(cy + step, y1 - half)):
+            for ix in range(max(cx - step + 1, x0 + half), min(cx + step, x1 - half)):
+                s = score(ix, iy)
+                if s is not None and s > best:
+                    best, bx, by = s, ix, iy
+    return float(bx), float(by), best
+
+
+def test_table_scan_matches_direct_counts():
+    frame = random_frame(3)
+    bins = ref_bins(frame)
+    present = np.unique(bins)
+    tab = make_tab(list(present[1:3]), np.sqrt([0.6, 0.4]))
+    tab[msr.T_SQRTP, msr.B0_SLOT] = 0.2
+    # a patch of the model's colours: the best window sits in it
+    frame[20:29, 40:49] = frame[bins == present[1]][0]
+    bins = ref_bins(frame)
+    geo = msr.make_geo(64.0, 48.0, np.eye(3), np.zeros((0, 3)))   # pixels are mm: every site on the baize
+    ball = np.zeros(msr.N_SV)
+    ball[0], ball[1] = 2, 3
+    sat = np.zeros((49, 65, msr.C_MAX), np.int32)
+    memo = np.zeros((48, 64, msr.N_MEMO))
+    for excl, step in [(np.zeros((0, 3)), 3), (np.array([[44.0, 24.0, 5.0]]), 2), (np.zeros((0, 3)), 1)]:
+        got = msr.table_scan(frame, LUT, tab, ball, geo, sat, memo, excl, 2, 1, 62, 47, step)
+        want = ref_table_scan(bins, tab, 2, 3, 2, 1, 62, 47, step, excl)
+        np.testing.assert_allclose(got, want, atol=1e-12)
+        if len(excl) == 0:
+            assert 40 <= got[0] <= 48 and 20 <= got[1] <= 28 and got[2] > 0.5
+        else:
+            assert np.hypot(got[0] - 44.0, got[1] - 24.0) >= 5.0
+
+
+def _frames(ren, tracks, n, seed, boxes=None):
+    rng = np.random.default_rng(seed)
+    out = []
+    for f in range(n):
+        balls = [(xy[f, 0], xy[f, 1], ren.radius_px(bid), colour) for bid, (colour, xy) in tracks.items()]
+        out.append(ren.frame([balls], rng, boxes=(boxes or {}).get(f, ())))
+    return out
+
+
+def _reset(ren, tracks):
+    return [(bid, colour, float(xy[0, 0]), float(xy[0, 1]), ren.radius_px(bid)) for bid, (colour, xy) in tracks.items()]
+
+
+def test_white_gone_from_bare_cloth_is_found_again_across_the_table():
+    ren = DiscRenderer("snooker")
+    n = 20
+    white = np.tile([[180.0, 240.0]], (n, 1))
+    white[6:] = [520.0, 300.0]   # gone from its place, at rest far beyond any wide search of it
+    tracks = {"white": ("white", white), "red_1": ("red", np.tile([[330.0, 200.0]], (n, 1))),
+              "pink": ("pink", np.tile([[420.0, 330.0]], (n, 1)))}
+    p = MoltParams.shipped("snooker", ren.ppm)
+    assert 340.0 > 2.0 * p.cue_exploration_radius_px   # the jump: out of reach of the wide search
+    tr = run_tracker(p, _frames(ren, tracks, n, 0), _reset(ren, tracks), ren.geom)
+    res = tr.result()
+    err = np.linalg.norm(res["white"].xy_px - white, axis=1)
+    found = np.flatnonzero(~res["white"].uncertain[6:]) + 6
+    # three frames of bare cloth, then the scan on an even lost count: seen again by frame 11
+    assert len(found) > 0 and found[0] <= 11, res["white"].uncertain
+    assert err[found[0]:].max() < 1.0
+    assert np.all(res["white"].uncertain[6:found[0]])
+    for bid in ("red_1", "pink"):
+        assert not res[bid].uncertain.any() and np.all(res[bid].xy_px == res[bid].xy_px[0]), bid
+
+
+def test_a_ball_under_an_arm_is_not_bare_cloth_and_stays_held():
+    ren = DiscRenderer("snooker")
+    n = 20
+    red = np.tile([[330.0, 200.0]], (n, 1))
+    tracks = {"white": ("white", np.tile([[180.0, 240.0]], (n, 1))), "red_1": ("red", red),
+              "pink": ("pink", np.tile([[420.0, 330.0]], (n, 1)))}
+    arm = (310, 180, 355, 220, (90, 120, 170))   # a skin-coloured box over the red for 12 frames
+    boxes = {f: [arm] for f in range(4, 16)}
+    tr = run_tracker(MoltParams.shipped("snooker", ren.ppm), _frames(ren, tracks, n, 1, boxes),
+                     _reset(ren, tracks), ren.geom)
+    res = tr.result()
+    assert list(np.flatnonzero(res["red_1"].uncertain)) == list(range(4, 16))
+    assert np.abs(res["red_1"].xy_px - red).max() < 0.3     # held where it was, then found there
+    i = list(tracks).index("red_1")
+    assert tr._core.ball_i[i, ml.I_LOCKED] == 1 and tr._core.ball_i[i, ml.I_BARE] == 0
+
+
+def test_which_balls_can_be_told_from_bare_cloth_and_which_are_unique():
+    ren = DiscRenderer("snooker")
+    tracks = {"white": ("white", np.array([[180.0, 240.0]])), "red_1": ("red", np.array([[330.0, 200.0]])),
+              "red_2": ("red", np.array([[360.0, 260.0]])), "pink": ("pink", np.array([[420.0, 330.0]])),
+              "green": ("green", np.array([[250.0, 330.0]]))}
+    tr = run_tracker(MoltParams.shipped("snooker", ren.ppm), _frames(ren, tracks, 1, 2), _reset(ren, tracks), ren.geom)
+    f, i = tr._core.ball_f, tr._core.ball_i
+    unique = dict(zip(tracks, i[:, ml.I_UNIQUE]))
+    assert unique == {"white": 1, "red_1": 0, "red_2": 0, "pink": 1, "green": 1}
+    ff0 = dict(zip(tracks, f[:, ml.F_FF0]))
+    for bid in ("white", "red_1", "red_2", "pink"):
+        assert ff0[bid] >= ml.BARE_TESTABLE, (bid, ff0[bid])
