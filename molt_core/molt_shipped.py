@@ -52,7 +52,7 @@ from molt_core.molt_priors import (_conflicts, _contact, _fill_search, _frame_li
                                    _weights, _wide_search)
 from molt_core.molt_refine import fg_centroid, foreign_centroid, refine_centre
 from molt_core.molt_search import (B0_SLOT, G_MM2PX, N_SV, T_BAIZE, T_SLOT, T_SQRTP, foreground_fraction,
-                                   search_population, table_scan, to_px)
+                                   search_population, site_zone, table_scan, to_px)
 from molt_core.molt_update import _update_found, _update_lost, _write_out
 
 
@@ -522,8 +522,10 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         else:
             if touched[b]:
                 ball_i[b, I_SEEN] = 0  # lost after a touch: it may be anywhere it could have been sent
-            if recover and ball_f[b, F_FF0] >= BARE_TESTABLE:
-                # unseen: does its place look like the empty table (not an arm or the cue over it)?
+            if recover and ball_f[b, F_FF0] >= BARE_TESTABLE and ball_i[b, I_INPOCKET] == 0 \
+                    and site_zone(geo, ball_f[b, F_OX], ball_f[b, F_OY], 0.8 * ball_f[b, F_RMM]) == 0:
+                # unseen on the open cloth (a pot is decided from the path, not here): does its
+                # place look like the empty table (not an arm or the cue over it)?
                 ff = foreground_fraction(frame, memo, int(round(ball_f[b, F_OX])), int(round(ball_f[b, F_OY])),
                                          int(ball_i[b, I_HALF]), sv)
                 ball_i[b, I_BARE] = ball_i[b, I_BARE] + 1 if ff < BARE_FF else 0
