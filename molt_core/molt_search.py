@@ -396,7 +396,8 @@ def table_scan(frame, lut, tab, ball, geo, sat, memo, excl, x0, y0, x1, y1, step
     not scored; one over a pocket hole counts only what differs from the empty pocket, as in
     ``search_population``. Returns (x, y, h), h = -1.0 when no site could be scored.
 
-    ball: a search vector (k ball[0], half ball[1], margin ball[12], ball[13] 0: colours only).
+    ball: a search vector (k ball[0], half ball[1], blur weight ball[11], margin ball[12]); with
+    ball[13] == 1 a window scores the larger of that and ball[11] * its share of streak colours.
     For a ball lost a while whose place is bare cloth: a unique ball is on the table somewhere.
     """
     k = int(ball[0])
@@ -436,6 +437,8 @@ def table_scan(frame, lut, tab, ball, geo, sat, memo, excl, x0, y0, x1, y1, step
                 if zone < 0:
                     continue
                 hv, fg = window_score(sat, tab, k, x0, y0, x1 - x0, y1 - y0, ix, iy, half)
+                if ball[13] > 0.5 and ball[11] * fg > hv:
+                    hv = ball[11] * fg   # a blurred ball: its streak colours (ball[11] their weight)
                 if zone == 1:
                     hv *= foreground_fraction(frame, memo, ix, iy, half, ball)
                 if hv > best:

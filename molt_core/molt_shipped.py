@@ -341,10 +341,12 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             # a ball searched only because it has been lost a while must match as well as a found one
             need = params[P_HLOST] if touched[b] else params[P_HFOUND]
             if recover and phase == 1 and h < need and ball_i[b, I_UNIQUE] == 1 \
-                    and ball_i[b, I_BARE] >= BARE_FRAMES and ball_i[b, I_LOST] % SCAN_EVERY == 0:
-                # lost, and where it was is bare cloth: a ball no other looks like is somewhere
-                # on the table, so look over all of it (as well as a found ball must match)
-                _fill_search(sv, b, ball_f, ball_i, params, x, y, 0.0, 0.0, 1.0, 1.0, 0)
+                    and ball_i[b, I_LOST] % SCAN_EVERY == 0 and (ball_i[b, I_BARE] >= BARE_FRAMES or (
+                        ball_i[b, I_LOCKED] == 0 and ball_i[b, I_LOST] >= int(params[P_LOSTWIDE]))):
+                # lost, and where it was is bare cloth, or lost while moving and not found about
+                # its path: a ball no other looks like is somewhere on the table, so look over all
+                # of it, on its colours and its streak's (as well as a found ball must match)
+                _fill_search(sv, b, ball_f, ball_i, params, x, y, 0.0, 0.0, 1.0, 1.0, 1 if blur else 0)
                 tx0, ty0, tx1, ty1 = _table_box(geo)
                 sx_, sy_, sh = table_scan(frame, lut, tabs[b], sv, geo, sat, memo, excl[:ne], tx0, ty0, tx1, ty1,
                                           max(1, int(ball_i[b, I_HALF])))

@@ -9,12 +9,14 @@ from molt_core.molt_bench import DiscRenderer, run_tracker
 from test_molt_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
 
 
-def ref_table_scan(bins, tab, k, half, x0, y0, x1, y1, step, excl):
-    """Direct counts: the best window over a grid of step px, then about the best one."""
+def ref_table_scan(bins, tab, k, half, x0, y0, x1, y1, step, excl, blur_w=0.0):
+    """Direct counts: the best window over a grid of step px, then about the best one; with
+    blur_w > 0 a window scores the larger of its coefficient and blur_w * its streak share."""
     def score(ix, iy):
         if any((ix - ex) ** 2 + (iy - ey) ** 2 < ed * ed for ex, ey, ed in excl):
             return None
-        return ref_window_score(bins, tab, k, x0, y0, x1, y1, ix, iy, half)[0]
+        bc, fg = ref_window_score(bins, tab, k, x0, y0, x1, y1, ix, iy, half)
+        return max(bc, blur_w * fg)
     best, bx, by = -1.0, 0, 0
     for iy in range(y0 + half, y1 - half, step):
         for ix in range(x0 + half, x1 - half, step):
@@ -35,7 +37,7 @@ def test_table_scan_matches_direct_counts():
     frame = random_frame(3)
     bins = ref_bins(frame)
     present = np.unique(bins)
-    tab = make_tab(list(present[1:3]), np.sqrt([0.6, 0.4]))
+    tab = make_tab(list(present[1:3]), np.sqrt([0.6, 0.4]), fg_bins=present[3:4])
     tab[msr.T_SQRTP, msr.B0_SLOT] = 0.2
     # a patch of the model's colours: the best window sits in it
     frame[20:29, 40:49] = frame[bins == present[1]][0]
@@ -53,6 +55,16 @@ def test_table_scan_matches_direct_counts():
             assert 40 <= got[0] <= 48 and 20 <= got[1] <= 28 and got[2] > 0.5
         else:
             assert np.hypot(got[0] - 44.0, got[1] - 24.0) >= 5.0
+    # a blurred ball: its streak colours count too (a patch of them outscores the model's patch)
+    frame[5:14, 8:17] = frame[bins == present[3]][0]
+    bins = ref_bins(frame)
+    ball[13], ball[11] = 1.0, 0.9
+    got = msr.table_scan(frame, LUT, tab, ball, geo, sat, memo, np.zeros((0, 3)), 2, 1, 62, 47, 2)
+    want = ref_table_scan(bins, tab, 2, 3, 2, 1, 62, 47, 2, [], blur_w=0.9)
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    assert 8 <= got[0] <= 16 and 5 <= got[1] <= 13 and abs(got[2] - 0.9) < 1e-9
+    ball[13] = 0.0
+    assert msr.table_scan(frame, LUT, tab, ball, geo, sat, memo, np.zeros((0, 3)), 2, 1, 62, 47, 2)[0] >= 40
 
 
 def _frames(ren, tracks, n, seed, boxes=None):
