@@ -28,6 +28,12 @@ Per frame:
    whose measured path enters a pocket mouth and vanishes (or stays in it) is potted, the caller
    back-dating the pot to the mouth; one that vanishes elsewhere is held and marked uncertain
    until it is found again, the caller interpolating the gap.
+5. Bare cloth (issue #3). A ball unseen on the open cloth whose window has looked like the
+   empty table for ``BARE_FRAMES`` frames is not there: a lock is dropped, so it is searched for
+   as lost (a ball under an arm or the cue is not bare cloth and stays held; one whose colours
+   hardly differ from the baize at the reset, green on green, is never tested). A unique ball
+   (``molt_held``) lost so, or lost while moving and not found about its path, is looked for
+   over the whole table every ``SCAN_EVERY`` frames (``molt_search.table_scan``).
 
 Development note: numba's on-disk cache keys each function on its own file, so after editing
 a kernel module other than the one holding a cached caller, delete
@@ -38,10 +44,10 @@ import math
 import numpy as np
 from numba import njit
 
-from molt_core.molt_kernels import N_BINS, lut_bin
-from molt_core.molt_layout import (BARE_FF, BARE_FRAMES, BARE_TESTABLE, CUE_MIN_PX, BLUR, BODY, F_FF0, I_BARE, I_HALF,
-                                   I_K, I_UNIQUE, SCAN, SCAN_EVERY, CUE_IN, CUE_OUT, F_B, F_CUEN, F_CUEX, F_CUEY, F_DIAM, F_DX,
-                                   F_DY, F_H, F_LN, F_LX, F_LY, F_MX, F_MY, F_OX, F_OY, F_R, F_RE, F_RMM,
+from molt_core.molt_kernels import N_BINS
+from molt_core.molt_layout import (BARE_FF, BARE_FRAMES, BARE_TESTABLE, CUE_MIN_PX, BLUR, BODY, F_FF0, I_BARE,
+                                   I_HALF, I_UNIQUE, SCAN, SCAN_EVERY, CUE_IN, CUE_OUT, F_B, F_CUEN, F_CUEX,
+                                   F_CUEY, F_DIAM, F_DX, F_DY, F_H, F_LN, F_LX, F_LY, F_MX, F_MY, F_OX, F_OY, F_R, F_RE, F_RMM,
                                    F_SHS, F_SHX, F_SHY, F_SX, F_SY, F_VX, F_VY, F_X, F_Y, F_Z, HARD, I_CUE,
                                    I_INPOCKET, I_LOCKED, I_LOST, I_SEEN, I_STATE, I_STRUCK, I_SWAP, LOCK,
                                    LOCK_FREEZE, LOCK_KEEP, MOTION, ON_TABLE, O_INPOCKET, POTPATH, POTTED, P_BLURW,
@@ -50,9 +56,9 @@ from molt_core.molt_layout import (BARE_FF, BARE_FRAMES, BARE_TESTABLE, CUE_MIN_
                                    P_SINK, RECOVER, SINKING, STRUCK_FRAMES, SUBPX)
 from molt_core.molt_priors import (_conflicts, _contact, _fill_search, _frame_light, _neighbours, _predict,
                                    _weights, _wide_search)
+from molt_core.molt_held import _bare_and_unique, _table_box
 from molt_core.molt_refine import fg_centroid, foreign_centroid, refine_centre
-from molt_core.molt_search import (B0_SLOT, G_MM2PX, N_SV, T_BAIZE, T_SLOT, T_SQRTP, foreground_fraction,
-                                   search_population, site_zone, table_scan, to_px)
+from molt_core.molt_search import N_SV, T_BAIZE, foreground_fraction, search_population, site_zone, table_scan
 from molt_core.molt_update import _update_found, _update_lost, _write_out
 
 
@@ -60,62 +66,6 @@ def anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
     """At the reset: measure every ball where the caller says it is and lock it there; note
     which balls can be told from bare cloth and which no other ball looks like."""
     _anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo)
-
-
-@njit(cache=True, nogil=True)
-def window_coefficient(frame, lut, tab, k, x, y, half):
-    """The rescaled Bhattacharyya coefficient of one ball's model (tab, k channels) over the
-    window of half-size half about pixel (x, y), counted pixel by pixel (as ``window_score``)."""
-    cnt = np.zeros(k)
-    n = 0
-    for yy in range(max(y - half, 0), min(y + half + 1, frame.shape[0])):
-        for xx in range(max(x - half, 0), min(x + half + 1, frame.shape[1])):
-            n += 1
-            s = int(tab[T_SLOT, lut_bin(frame, lut, yy, xx)])
-            if s >= 0:
-                cnt[s] += 1.0
-    if n == 0:
-        return 0.0
-    bc = 0.0
-    for c in range(k):
-        bc += tab[T_SQRTP, c] * math.sqrt(cnt[c] / n)
-    b0 = tab[T_SQRTP, B0_SLOT]
-    return min(max((min(bc, 1.0) - b0) / (1.0 - b0), 0.0), 1.0)
-
-
-@njit(cache=True, nogil=True)
-def _bare_and_unique(frame, lut, tabs, ball_f, ball_i, params, memo):
-    """At the reset: how much of each ball's window differs from the empty table (F_FF0), and
-    whether no other ball's window matches its colours as well as a found ball (I_UNIQUE)."""
-    nb = ball_f.shape[0]
-    sv = np.zeros(N_SV)
-    _frame_light(frame, memo, params, ball_f, ball_i, sv)
-    for b in range(nb):
-        x = int(round(ball_f[b, F_X]))
-        y = int(round(ball_f[b, F_Y]))
-        ball_f[b, F_FF0] = foreground_fraction(frame, memo, x, y, int(ball_i[b, I_HALF]), sv)
-        ball_i[b, I_UNIQUE] = 1
-        for o in range(nb):
-            if o != b and window_coefficient(frame, lut, tabs[b], int(ball_i[b, I_K]), int(round(ball_f[o, F_X])),
-                                             int(round(ball_f[o, F_Y])), int(ball_i[b, I_HALF])) >= params[P_HFOUND]:
-                ball_i[b, I_UNIQUE] = 0
-                break
-
-
-@njit(cache=True, nogil=True)
-def _table_box(geo):
-    """The frame box (x0, y0, x1, y1) holding the table's corners."""
-    x0 = 1e9
-    y0 = 1e9
-    x1 = -1e9
-    y1 = -1e9
-    for cx, cy in ((0.0, 0.0), (geo[0], 0.0), (0.0, geo[1]), (geo[0], geo[1])):
-        px, py = to_px(geo[G_MM2PX:G_MM2PX + 9], cx, cy)
-        x0 = min(x0, px)
-        y0 = min(y0, py)
-        x1 = max(x1, px)
-        y1 = max(y1, py)
-    return int(math.floor(x0)), int(math.floor(y0)), int(math.ceil(x1)) + 1, int(math.ceil(y1)) + 1
 
 
 @njit(cache=True, nogil=True)

@@ -6,6 +6,7 @@ from molt_core import molt_layout as ml
 from molt_core import molt_search as msr
 from molt_core.molt import MoltParams
 from molt_core.molt_bench import DiscRenderer, run_tracker
+from molt_core.molt_held import window_coefficient
 from test_molt_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
 
 
@@ -65,6 +66,17 @@ def test_table_scan_matches_direct_counts():
     assert 8 <= got[0] <= 16 and 5 <= got[1] <= 13 and abs(got[2] - 0.9) < 1e-9
     ball[13] = 0.0
     assert msr.table_scan(frame, LUT, tab, ball, geo, sat, memo, np.zeros((0, 3)), 2, 1, 62, 47, 2)[0] >= 40
+
+
+def test_window_coefficient_matches_direct_counts():
+    frame = random_frame(4)
+    bins = ref_bins(frame)
+    present = np.unique(bins)
+    tab = make_tab(list(present[:3]), np.sqrt([0.5, 0.3, 0.2]))
+    tab[msr.T_SQRTP, msr.B0_SLOT] = 0.25
+    for x, y, half in [(10, 10, 3), (0, 0, 4), (63, 47, 2), (30, 20, 6)]:
+        want = ref_window_score(bins, tab, 3, 0, 0, 64, 48, x, y, half)[0]
+        assert abs(window_coefficient(frame, LUT, tab, 3, x, y, half) - want) < 1e-12
 
 
 def _frames(ren, tracks, n, seed, boxes=None):
