@@ -6,6 +6,7 @@ import pytest
 from molt_core.molt import PAPER_PX_PER_MM, MoltParams, MoltTracker, TrackArrays
 from molt_core.molt_bench import DiscRenderer, disc_clip, run_tracker
 from molt_core.table import modality_preset
+from disc_scenes import reset_list, scene_frames
 
 SNOOKER = modality_preset("snooker")
 
@@ -150,19 +151,6 @@ def test_shipped_follows_a_moving_ball_sub_pixel_and_keeps_still_balls_still():
     assert perr["white"].mean() > 2 * err["white"].mean() + 0.3   # the paper: whole-pixel windows, no refinement
 
 
-def _scene_frames(ren, tracks, n, rng, boxes=None):
-    """tracks: {id: (colour, (n, 2) centres)}; boxes: {frame: [box, ...]}."""
-    frames = []
-    for f in range(n):
-        balls = [(xy[f, 0], xy[f, 1], ren.radius_px(bid), colour) for bid, (colour, xy) in tracks.items()]
-        frames.append(ren.frame([balls], rng, boxes=(boxes or {}).get(f, ())))
-    return frames
-
-
-def _reset_list(ren, tracks):
-    return [(bid, colour, float(xy[0, 0]), float(xy[0, 1]), ren.radius_px(bid)) for bid, (colour, xy) in tracks.items()]
-
-
 def test_identical_balls_keep_their_identities_when_one_rolls_past_the_other():
     ren = DiscRenderer("snooker")
     r = ren.radius_px("red_1")
@@ -172,11 +160,11 @@ def test_identical_balls_keep_their_identities_when_one_rolls_past_the_other():
     t = np.arange(n)
     rolling = np.column_stack([260.0 + 5.5 * t, np.full(n, 240.0 + 2.3 * r)])
     tracks = {"red_1": ("red", still), "red_2": ("red", rolling)}
-    frames = _scene_frames(ren, tracks, n, np.random.default_rng(0))
+    frames = scene_frames(ren, tracks, n, np.random.default_rng(0))
     # the rolling ball was set moving before the clip: as far as the tracker knows, it was hit
     p = MoltParams.shipped("snooker", ren.ppm)
     tr = MoltTracker(p)
-    tr.reset(frames[0], _reset_list(ren, tracks), ren.geom, 0)
+    tr.reset(frames[0], reset_list(ren, tracks), ren.geom, 0)
     tr._core.ball_i[1, 10] = 0  # red_2 unlocked (I_LOCKED): it is moving at the reset
     tr._core.ball_f[1, 2] = 5.5  # and its velocity is known (F_VX)
     for i in range(1, n):
@@ -195,8 +183,8 @@ def test_ball_under_an_arm_is_held_uncertain_and_found_again():
               "red_1": ("red", np.tile([[400.0, 300.0]], (n, 1)))}
     arm = (385, 280, 430, 320, (90, 120, 170))  # a skin-coloured box over red_1
     boxes = {f: [arm] for f in range(4, 8)}
-    frames = _scene_frames(ren, tracks, n, np.random.default_rng(1), boxes)
-    tr = run_tracker(MoltParams.shipped("blackball", ren.ppm), frames, _reset_list(ren, tracks), ren.geom)
+    frames = scene_frames(ren, tracks, n, np.random.default_rng(1), boxes)
+    tr = run_tracker(MoltParams.shipped("blackball", ren.ppm), frames, reset_list(ren, tracks), ren.geom)
     res = tr.result()
     assert list(np.flatnonzero(res["red_1"].uncertain)) == [4, 5, 6, 7]
     assert np.abs(res["red_1"].xy_px - [400.0, 300.0]).max() < 0.3   # held where it was, then found there
@@ -242,9 +230,9 @@ def test_paper_mode_sinks_a_ball_over_a_pocket():
     ren = DiscRenderer("blackball")
     corner = ren.geom.mm_to_px(np.array([[20.0, 20.0]]))[0]          # a ball sitting in the jaws
     tracks = {"black": ("black", np.tile(corner, (25, 1))), "white": ("white", np.tile([[300.0, 250.0]], (25, 1)))}
-    frames = _scene_frames(ren, tracks, 25, np.random.default_rng(3))
+    frames = scene_frames(ren, tracks, 25, np.random.default_rng(3))
     p = MoltParams.paper("blackball", ren.ppm, cue_trackers=100, other_trackers=100)
-    res = run_tracker(p, frames, _reset_list(ren, tracks), ren.geom).result()
+    res = run_tracker(p, frames, reset_list(ren, tracks), ren.geom).result()
     z = res["black"].z_mm
     assert z[0] == 0.0 and np.all(np.diff(z) <= 0) and z[-1] <= -57.0
     assert res["black"].potted[-1] and not res["black"].potted[0]

@@ -7,6 +7,7 @@ from molt_core import molt_search as msr
 from molt_core.molt import MoltParams
 from molt_core.molt_bench import DiscRenderer, run_tracker
 from molt_core.molt_held import window_coefficient
+from disc_scenes import reset_list, scene_frames
 from test_molt_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
 
 
@@ -79,19 +80,6 @@ def test_window_coefficient_matches_direct_counts():
         assert abs(window_coefficient(frame, LUT, tab, 3, x, y, half) - want) < 1e-12
 
 
-def _frames(ren, tracks, n, seed, boxes=None):
-    rng = np.random.default_rng(seed)
-    out = []
-    for f in range(n):
-        balls = [(xy[f, 0], xy[f, 1], ren.radius_px(bid), colour) for bid, (colour, xy) in tracks.items()]
-        out.append(ren.frame([balls], rng, boxes=(boxes or {}).get(f, ())))
-    return out
-
-
-def _reset(ren, tracks):
-    return [(bid, colour, float(xy[0, 0]), float(xy[0, 1]), ren.radius_px(bid)) for bid, (colour, xy) in tracks.items()]
-
-
 def test_white_gone_from_bare_cloth_is_found_again_across_the_table():
     ren = DiscRenderer("snooker")
     n = 20
@@ -101,7 +89,7 @@ def test_white_gone_from_bare_cloth_is_found_again_across_the_table():
               "pink": ("pink", np.tile([[420.0, 330.0]], (n, 1)))}
     p = MoltParams.shipped("snooker", ren.ppm)
     assert 340.0 > 2.0 * p.cue_exploration_radius_px   # the jump: out of reach of the wide search
-    tr = run_tracker(p, _frames(ren, tracks, n, 0), _reset(ren, tracks), ren.geom)
+    tr = run_tracker(p, scene_frames(ren, tracks, n, np.random.default_rng(0)), reset_list(ren, tracks), ren.geom)
     res = tr.result()
     err = np.linalg.norm(res["white"].xy_px - white, axis=1)
     found = np.flatnonzero(~res["white"].uncertain[6:]) + 6
@@ -121,8 +109,8 @@ def test_a_ball_under_an_arm_is_not_bare_cloth_and_stays_held():
               "pink": ("pink", np.tile([[420.0, 330.0]], (n, 1)))}
     arm = (310, 180, 355, 220, (90, 120, 170))   # a skin-coloured box over the red for 12 frames
     boxes = {f: [arm] for f in range(4, 16)}
-    tr = run_tracker(MoltParams.shipped("snooker", ren.ppm), _frames(ren, tracks, n, 1, boxes),
-                     _reset(ren, tracks), ren.geom)
+    frames = scene_frames(ren, tracks, n, np.random.default_rng(1), boxes)
+    tr = run_tracker(MoltParams.shipped("snooker", ren.ppm), frames, reset_list(ren, tracks), ren.geom)
     res = tr.result()
     assert list(np.flatnonzero(res["red_1"].uncertain)) == list(range(4, 16))
     assert np.abs(res["red_1"].xy_px - red).max() < 0.3     # held where it was, then found there
@@ -135,7 +123,8 @@ def test_which_balls_can_be_told_from_bare_cloth_and_which_are_unique():
     tracks = {"white": ("white", np.array([[180.0, 240.0]])), "red_1": ("red", np.array([[330.0, 200.0]])),
               "red_2": ("red", np.array([[360.0, 260.0]])), "pink": ("pink", np.array([[420.0, 330.0]])),
               "green": ("green", np.array([[250.0, 330.0]]))}
-    tr = run_tracker(MoltParams.shipped("snooker", ren.ppm), _frames(ren, tracks, 1, 2), _reset(ren, tracks), ren.geom)
+    frames = scene_frames(ren, tracks, 1, np.random.default_rng(2))
+    tr = run_tracker(MoltParams.shipped("snooker", ren.ppm), frames, reset_list(ren, tracks), ren.geom)
     f, i = tr._core.ball_f, tr._core.ball_i
     unique = dict(zip(tracks, i[:, ml.I_UNIQUE]))
     assert unique == {"white": 1, "red_1": 0, "red_2": 0, "pink": 1, "green": 1}
