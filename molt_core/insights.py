@@ -67,12 +67,21 @@ def _on_table(b: BallTrack, radius_mm: float) -> np.ndarray:
 
 
 def _uncertain(shot: ShotTrack) -> Dict[str, set]:
-    """Frames the tracker marked uncertain per ball (shot.extra["quality"]["uncertain_frames"])."""
+    """Frames per ball that are no measurement of it: those the tracker marked uncertain
+    (shot.extra["quality"]["uncertain_frames"]) and, for every ball, the frames that repeated
+    the picture before (``quality["repeated_frames"]``, filled in between the pictures)."""
     q = shot.extra.get("quality") if isinstance(shot.extra, dict) else None
-    frames = q.get("uncertain_frames") if isinstance(q, dict) else None
-    if not isinstance(frames, dict):
+    if not isinstance(q, dict):
         return {}
-    return {str(k): {int(f) for f in v} for k, v in frames.items() if isinstance(v, (list, tuple))}
+    frames = q.get("uncertain_frames")
+    out = {str(k): {int(f) for f in v} for k, v in frames.items() if isinstance(v, (list, tuple))} \
+        if isinstance(frames, dict) else {}
+    repeated = q.get("repeated_frames")
+    if isinstance(repeated, (list, tuple)) and repeated:
+        rep = {int(f) for f in repeated}
+        for b in shot.balls:
+            out[b.id] = out.get(b.id, set()) | rep
+    return out
 
 
 def _fresh(b: BallTrack, on: np.ndarray, uncertain: set, max_hold: int) -> np.ndarray:
@@ -83,7 +92,8 @@ def _fresh(b: BallTrack, on: np.ndarray, uncertain: set, max_hold: int) -> np.nd
     same = np.zeros(len(b.frames), dtype=bool)
     same[1:] = np.all(np.abs(np.diff(b.xy_px, axis=0)) < 1e-3, axis=1) & on[1:] & on[:-1]
     held = same.copy()
-    # Long runs of one position are a still ball (kept: they say when it stood still).
+    # Long runs of one position are a still ball (kept: they say when it stood still), and so is
+    # a run from the first sample: every ball starts at rest where the reset found it.
     k = 0
     while k < len(same):
         if not same[k]:
@@ -92,7 +102,7 @@ def _fresh(b: BallTrack, on: np.ndarray, uncertain: set, max_hold: int) -> np.nd
         j = k
         while j < len(same) and same[j]:
             j += 1
-        if j - k > max_hold:
+        if j - k > max_hold or k == 1:
             held[k:j] = False
         k = j
     doubt = np.isin(b.frames, np.fromiter(uncertain, dtype=np.int64, count=len(uncertain)))

@@ -298,6 +298,14 @@ class MoltTracker:
         core.step(frame, int(frame_index) - core.frames[-1])
         core.record(int(frame_index))
 
+    @property
+    def noise_free(self) -> Optional[bool]:
+        """Whether the frames are noise-free (a clean render: the first step's frame differs from
+        the reset still by at most FIT_SHARP_NOISE grey levels rms), as the shipped tracker
+        measured on its first step; None before that step and for the paper-faithful tracker."""
+        rms = getattr(self._need(), "sharp_rms", None)
+        return None if rms is None else bool(rms > 0.0)
+
     def result(self) -> Dict[str, TrackArrays]:
         """Every ball's track since the reset, keyed by ball id (see TrackArrays)."""
         return self._need().result()

@@ -32,6 +32,7 @@ from molt_core.baize import BaizeNotFound, find_baize
 from molt_core.detect import DetectionParams, TooFewBalls, detect_balls, identify_balls
 from molt_core.geometry import BaizeGeometry, LensModel, lens_or_none, order_corners
 from molt_core.molt import MoltParams, MoltTracker
+from molt_core.repeats import fill_repeats, frame_repeats
 from molt_core.shot import BallTrack, ShotTrack
 from molt_core.table import Modality
 
@@ -109,6 +110,8 @@ class ShotPipeline:
         self._first: Optional[int] = None
         self._last: Optional[int] = None
         self._params: Optional[MoltParams] = None
+        self._previous: Optional[np.ndarray] = None    # the last frame fed (source pixels), to tell repeats
+        self._repeats: List[int] = []                   # frame indices that repeated the picture before
 
     # --- frames ----------------------------------------------------------------------------
 
@@ -183,15 +186,31 @@ class ShotPipeline:
         self._tracker.reset(self._work(frame), list(self.state.balls), self.state.geom, int(frame_index))
         self._first = self._last = int(frame_index)
         self.smoothed = None
+        self._previous = np.array(frame, dtype=np.uint8, copy=True)
+        self._repeats = []
 
     def feed(self, frame: np.ndarray, frame_index: int) -> None:
-        """One frame after the start frame (indices increasing)."""
+        """One frame after the start frame (indices increasing).
+
+        A frame that repeats the picture before it (``molt_core.repeats``) is not tracked: once
+        the tracker knows the source is noisy, such a frame's track is filled in at ``finish``
+        between the pictures around it (the paper-faithful tracker tracks every frame)."""
         if self._tracker is None or self._last is None:
             raise RuntimeError("start() must be called before feed()")
         if int(frame_index) <= self._last:
             raise ValueError(f"frame_index {frame_index} must be greater than the last one ({self._last})")
+        img = np.asarray(frame)
+        if self._tracker.noise_free is False and self._previous is not None and img.shape == self._previous.shape \
+                and img.dtype == np.uint8 and frame_repeats(img, self._previous):
+            self._repeats.append(int(frame_index))
+            self._last = int(frame_index)
+            return
         self._tracker.step(self._work(frame), int(frame_index))
         self._last = int(frame_index)
+        if self._tracker.noise_free is False:
+            self._previous = np.array(img, dtype=np.uint8, copy=True)
+        else:
+            self._previous = None
 
     def finish(self) -> ShotTrack:
         """The tracked shot (see the module docstring)."""
@@ -204,10 +223,10 @@ class ShotPipeline:
         colours = {b[0]: b[1] for b in self.state.balls}
         for bid, _, _, _, _ in self.state.balls:
             tr = result[bid]
-            xy = np.asarray(tr.xy_px, dtype=np.float64).reshape(-1, 2)
+            frames, xy, z, potted, _ = fill_repeats(tr.frames, tr.xy_px, tr.z_mm, tr.potted, tr.uncertain,
+                                                    self._repeats)
             mm = self._contact_mm(geom, xy, bid)
-            balls.append(BallTrack(bid, colours[bid], radius_px[bid], np.asarray(tr.frames), self._to_source(xy), mm,
-                                   np.asarray(tr.z_mm), np.asarray(tr.potted)))
+            balls.append(BallTrack(bid, colours[bid], radius_px[bid], frames, self._to_source(xy), mm, z, potted))
         corners_src = self._to_source(geom.corners())
         quality: Dict[str, Any] = dict(self._tracker.quality())
         quality.update({
@@ -220,6 +239,7 @@ class ShotPipeline:
             "mm_approximate": self.lens is None,
             "paper_faithful": bool(self.options.paper_faithful),
             "seed": int(self.options.seed),
+            "repeated_frames": list(self._repeats),
         })
         shot = ShotTrack(self.modality.name, self.fps, self.frame_size, self._last - self._first + 1, corners_src,
                          geom.size_mm, balls, {"quality": quality})

@@ -92,9 +92,10 @@ class SmoothParams:
 
 
 def noise_sigma(t: np.ndarray, y: np.ndarray) -> Tuple[float, int]:
-    """Robust per-coordinate noise from third differences of consecutive frames.
+    """Robust per-coordinate noise from third differences of consecutive samples.
 
-    t: (n,) frame numbers; y: (n, d) positions. A quadratic has zero third difference, so only
+    t: (n,) frame numbers; y: (n, d) positions. The differences are taken over runs of four
+    samples at the track's usual (median) spacing, rounded to whole frames. A quadratic has zero third difference, so only
     noise (and the rare event) remains; the MAD ignores the events. Returns (sigma, count of
     differences used); sigma is 0.0 when fewer than 8 differences exist.
     """
@@ -102,7 +103,13 @@ def noise_sigma(t: np.ndarray, y: np.ndarray) -> Tuple[float, int]:
     if len(t) < 4:
         return 0.0, 0
     y = np.asarray(y, dtype=np.float64).reshape(len(t), -1)
-    ok = (np.abs(t[3:] - t[:-3] - 3.0) < 1e-9) & np.all(np.isfinite(y[3:]) & np.isfinite(y[:-3]), axis=1)
+    # runs of four equally spaced samples at the track's usual spacing: one frame, or two for a
+    # camera at half the file's rate (its repeated frames are no samples)
+    h = max(float(np.round(np.median(np.diff(t)))), 1.0)
+    ok = np.ones(len(t) - 3, dtype=bool)
+    for k in range(3):
+        ok &= np.abs(t[k + 1:len(t) - 2 + k] - t[k:len(t) - 3 + k] - h) < 1e-9
+    ok &= np.all(np.isfinite(y[3:]) & np.isfinite(y[:-3]), axis=1)
     ok &= np.all(np.isfinite(y[1:-2]) & np.isfinite(y[2:-1]), axis=1)
     d3 = (y[3:] - 3.0 * y[2:-1] + 3.0 * y[1:-2] - y[:-3])[ok].ravel()
     if len(d3) < 8:
