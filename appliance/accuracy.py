@@ -16,7 +16,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 
 from molt_core.table import MODALITIES, modality_preset
 
-TIERS = ("clean", "realistic", "hard")
+TIERS = ("clean", "realistic", "hard", "halfrate")
 METRICS = ("idf1", "mota", "motp_px", "jaccard")
 # Issue 2's targets on realistic renders: (comparison, value).
 TARGETS: Dict[str, Any] = {"idf1": (">=", 0.98), "mota": (">=", 0.97), "motp_px": ("<=", 1.0), "jaccard": (">=", 0.80)}

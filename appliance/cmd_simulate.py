@@ -1,4 +1,4 @@
-"""``molt simulate --modality M [--config FILE] --seed N --tier clean|realistic|hard --out DIR``: render a
+"""``molt simulate --modality M [--config FILE] --seed N --tier clean|realistic|hard|halfrate --out DIR``: render a
 synthetic shot (or, with ``--shots K``, a session of K shots) with its exact ground truth.
 
 Writes, atomically (a temporary folder beside DIR renamed into place, nothing left on error):
@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", "-c", default=None, metavar="FILE",
                         help="config file (TOML) whose [game] (table and pocket sizes, camera, balls) is rendered")
     parser.add_argument("--seed", type=int, default=0, help="random seed (integer >= 0, default 0)")
-    parser.add_argument("--tier", default="realistic", help="clean, realistic (default) or hard")
+    parser.add_argument("--tier", default="realistic", help="clean, realistic (default), hard, or halfrate (realistic, the camera at half the file's rate)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (created; must not exist or be empty)")
     parser.add_argument("--width", type=int, default=640, help="frame width in px (64-8192, default 640)")
     parser.add_argument("--height", type=int, default=480, help="frame height in px (48-8192, default 480)")

@@ -32,7 +32,7 @@ def summarise(rows: Sequence[Dict[str, Any]], clips: Optional[Sequence[str]] = N
             continue
         groups.setdefault((r["tier"], r["modality"], r["method"]), []).append(r)
     order = {m: k for k, m in enumerate(METHODS)}
-    tiers = {"clean": 0, "realistic": 1, "hard": 2}
+    tiers = {"clean": 0, "realistic": 1, "hard": 2, "halfrate": 3}
     out = []
     for (tier, modality, method), rs in sorted(groups.items(), key=lambda kv: (tiers.get(kv[0][0], 9), kv[0][1],
                                                                                 order.get(kv[0][2], 99))):

@@ -80,6 +80,8 @@ class FrameMaker:
         self.renderer = renderer
         self.seed = int(seed)
         self.fps = renderer.fps
+        self.picture_every = int(renderer.tier.picture_every)
+        self._last = None          # (frame, image, occlusion) of the last picture taken
 
     def subsample_times(self, i: int) -> np.ndarray:
         t = i / self.fps
@@ -95,7 +97,18 @@ class FrameMaker:
 
     def frame(self, i: int, want_occlusion: bool = False):
         """(image, occlusion) for frame i: (h, w, 3) uint8 and (n,) fraction of each ball the
-        player covers (None when not asked or nobody is at the table)."""
+        player covers (None when not asked or nobody is at the table). With the tier's
+        ``picture_every`` > 1, a frame between pictures is the last picture again (the same
+        array: a camera slower than the file)."""
+        taken = i - i % self.picture_every
+        if taken != i and self._last is not None and self._last[0] == taken:
+            occ = self._last[2]
+            return self._last[1], (None if occ is None or not want_occlusion else occ.copy())
+        img, occ = self._picture(taken, want_occlusion)
+        self._last = (taken, img, occ)
+        return img, occ
+
+    def _picture(self, i: int, want_occlusion: bool):
         t = i / self.fps
         times = self.subsample_times(i)
         centres, _, _, vis, bright, shrink = self.world.states_at(times)

@@ -1,7 +1,7 @@
 """Rendering tiers: how hard the simulated camera and player make the tracker's job."""
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-TIERS = ("clean", "realistic", "hard")
+TIERS = ("clean", "realistic", "hard", "halfrate")
 
 
 @dataclass(frozen=True)
@@ -17,6 +17,9 @@ class TierParams:
     speed_mps: (lo, hi) cue ball speed range for ordinary shots; break_speed_mps for breaks.
     lens_blur_sigma_px: optical blur before the sensor. white_balance: largest per-channel
     white-balance error (fraction). saturation: colour saturation factor of the camera.
+    picture_every: the camera takes a picture every this many frames of the file and the
+    frames between show it again (2: a 10 fps camera in a 20 fps file; the truth stays at
+    every frame's own time).
     """
 
     name: str
@@ -34,14 +37,19 @@ class TierParams:
     lens_blur_sigma_px: float
     white_balance: float = 0.0
     saturation: float = 1.0
+    picture_every: int = 1
 
 
 def tier_params(name: str) -> TierParams:
-    """The parameters of ``clean``, ``realistic`` or ``hard``; ValueError naming the allowed ones."""
+    """The parameters of ``clean``, ``realistic``, ``hard`` or ``halfrate`` (realistic, every
+    picture shown twice); ValueError naming the allowed ones."""
     if name == "clean":
         return TierParams("clean", 0.004, 0.0, 0, 0.0, 0.0, 0.0, False, 0.0, 0.0, (0.5, 3.0), (3.0, 4.0), 0.0, 0.0, 1.0)
     if name == "realistic":
         return TierParams("realistic", 0.025, 2.5, 75, 0.18, 0.25, 0.06, True, 1.0, 0.0, (0.5, 4.0), (3.5, 5.0), 0.6, 0.04, 0.9)
     if name == "hard":
         return TierParams("hard", 0.045, 4.0, 55, 0.28, 0.35, 0.18, True, 1.6, -0.03, (1.0, 6.0), (4.5, 6.0), 0.8, 0.08, 0.82)
+    if name == "halfrate":
+        # the realistic camera at half the file's rate: every picture shown twice
+        return replace(tier_params("realistic"), name="halfrate", picture_every=2)
     raise ValueError(f"unknown tier {name!r}; allowed: {', '.join(TIERS)}")

@@ -106,22 +106,27 @@ def test_fill_rejects_repeats_it_cannot_place():
         fill_repeats(np.array([3, 5]), np.zeros((2, 2)), z, p, u, [5])
 
 
-def _half_rate(clip):
-    """The clip as a camera at half its rate would have filled the file: every odd frame a copy
-    of the frame before, the truth still at every frame's own time."""
-    frames = list(clip.frames)
-    for i in range(1, len(frames), 2):
-        frames[i] = frames[i - 1]
-    return frames
+def test_the_halfrate_tier_shows_every_picture_twice():
+    """``molt simulate --tier halfrate``: the realistic camera at half the file's rate, the
+    truth at every frame's own time."""
+    m = modality_preset("carom")
+    half = sim.simulate_shot(m, 1, tier="halfrate")
+    full = sim.simulate_shot(m, 1, tier="realistic")
+    assert len(half.frames) == len(full.frames)
+    for i in range(0, 40, 2):
+        assert np.array_equal(half.frames[i], full.frames[i])
+        assert np.array_equal(half.frames[i + 1], half.frames[i])
+    for a, b in zip(half.truth.balls, full.truth.balls):
+        np.testing.assert_array_equal(a.xy_px, b.xy_px)
 
 
 def test_a_half_rate_camera_in_a_full_rate_file_is_tracked_at_its_frame_times():
-    """Realistic carom (seed 1) with every picture shown twice. Tracking each copy as a new
-    instant scored IDF1 0.89, MOTA 0.79, MOTP 0.88 px, Jaccard 0.77; skipping the copies and
-    filling them in between the pictures: 0.999, 0.997, 0.20 px, 0.946."""
+    """Halfrate carom (seed 1: realistic, every picture shown twice). Tracking each copy as a
+    new instant scored IDF1 0.89, MOTA 0.79, MOTP 0.88 px, Jaccard 0.77; skipping the copies
+    and filling them in between the pictures: 0.999, 0.997, 0.20 px, 0.946."""
     m = modality_preset("carom")
-    clip = sim.simulate_shot(m, 1, tier="realistic")
-    frames = _half_rate(clip)
+    clip = sim.simulate_shot(m, 1, tier="halfrate")
+    frames = clip.frames
     shot = track_frames(frames, m, clip.fps, PipelineOptions(insights=False))
     # frame 1 is tracked whatever it shows: the tracker learns there whether the source is noisy
     assert shot.extra["quality"]["repeated_frames"] == list(range(3, len(frames), 2))
@@ -138,6 +143,6 @@ def test_noise_free_and_paper_faithful_tracking_see_no_repeats():
     clip = sim.simulate_shot(m, 1, tier="clean")
     shot = track_frames(clip.frames[:40], m, clip.fps, PipelineOptions(insights=False))
     assert shot.extra["quality"]["repeated_frames"] == []
-    noisy = sim.simulate_shot(m, 1, tier="realistic")
-    paper = track_frames(_half_rate(noisy)[:40], m, noisy.fps, PipelineOptions(paper_faithful=True, insights=False))
+    noisy = sim.simulate_shot(m, 1, tier="halfrate")
+    paper = track_frames(noisy.frames[:40], m, noisy.fps, PipelineOptions(paper_faithful=True, insights=False))
     assert paper.extra["quality"]["repeated_frames"] == []
