@@ -58,6 +58,7 @@ def keyframe_rows(clip_dir: Path, name: str, clip: dict):
     rows = []
     try:
         shot, _ = track_source(str(clip_dir / clip["video"]), cfg, modality, options, progress=False, max_frames=last + 1)
+        REPEATED[name] = list(shot.extra["quality"]["repeated_frames"])
     except MoltError as exc:
         return [dict(clip=name, ball=k["ball"], event=k["event"], frame=k["frame"], truth=tuple(k["pixel"]),
                      pred=None, pred_px=None, error_px=None, ok=False, note=str(exc)) for k in keyframes]
@@ -129,6 +130,7 @@ KNOWN_MISSES = {
 
 
 _CACHE = {}
+REPEATED = {}   # clip -> quality.repeated_frames of its keyframe track
 
 
 def _rows_for(realdata, name):
@@ -151,6 +153,35 @@ def test_real_clip_keyframe_matched_within_4px(realdata, name, i):
         print("\n" + format_rows(rows))
     row = rows[i]
     assert row["ok"], "keyframe missed:\n" + format_rows([row])
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", CLIP_NAMES)
+def test_repeated_pictures_are_the_frames_that_repeat(realdata, name):
+    """video_1 and video_12_0205 are a 15 fps camera in a 30 fps file (every picture twice),
+    the others a 30 fps camera. The track names as repeated exactly the frames whose decoded
+    picture is the one before again (mean |difference| under 0.05 grey; distinct pictures of
+    these clips differ by 0.2 and more), from frame 2 on (frame 1 is always tracked: the
+    tracker learns there whether the source is noisy)."""
+    import cv2
+    _rows_for(realdata, name)
+    assert name in REPEATED, f"{name}: not tracked"
+    folder, clips = _clips(realdata)
+    last = max(k["frame"] for k in corrected_keyframes(name, clips[name]))
+    cap = cv2.VideoCapture(str(folder / clips[name]["video"]))
+    same, prev = [], None
+    try:
+        for i in range(last + 1):
+            ok, im = cap.read()
+            assert ok, f"{name}: frame {i} not decoded"
+            if prev is not None and i >= 2 and float(cv2.absdiff(im, prev).mean()) < 0.05:
+                same.append(i)
+            prev = im
+    finally:
+        cap.release()
+    assert REPEATED[name] == same
+    halves = {"video_1_0233_0240", "video_12_0205_0208"}
+    assert (len(same) >= (last - 2) // 2) if name in halves else not same, (name, len(same), last)
 
 
 @pytest.mark.realdata
