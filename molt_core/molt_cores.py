@@ -13,6 +13,7 @@ from molt_core import molt_paper as mp
 from molt_core import molt_fit as mf
 from molt_core import molt_layout as ml
 from molt_core import molt_shipped as ms
+from molt_core import molt_streak as mk
 from molt_core.geometry import BaizeGeometry
 from molt_core.molt_kernels import N_BINS, bgr_bin_lut, bins_via_lut, disc_hist, hsv_to_bins, rng_state, window_hist
 from molt_core.molt_search import (B0_SLOT, C_MAX, K_MAX, M_BG, N_MEMO, N_TAB, T_BAIZE, T_LIKE, T_SLOT, T_SQRTP,
@@ -168,6 +169,15 @@ FIT_SHARP_NOISE = 0.5
 FIT_SHARP_RAYS = 64
 FIT_SHARP_STEP_PX = 0.25
 FIT_SHARP_TAPS = mf.silhouette_taps(FIT_SHARP_STEP_PX)
+
+# A streaked mover (over molt_streak.STREAK_MIN radii of streak) reports the middle of its streak
+# (molt_streak) on frames that are noisy (over FIT_SHARP_NOISE: a noise-free frame freezes or
+# fits it already) but not beyond STREAK_NOISE grey levels rms: that measure's edges are the
+# middles of ramps whose slope is the ball's colour contrast over the streak's length, and on
+# noisier frames (hard renders, 2.5-3.0; realistic 1.6-2.0) it scattered more than the tracker's
+# streak centre (hard carom seeds 1-2, balls at 12-20 px a frame: 0.53 px mean error against 0.35;
+# realistic carom seeds 0 and 3 at 8-20 px a frame: 0.15 against 0.43).
+STREAK_NOISE = 2.25
 
 STREAK_COVERAGE = np.linspace(0.1, 1.0, 10)  # the ball's share of a blurred pixel's exposure
 STREAK_LIGHT = (0.55, 0.7, 0.85, 1.0, 1.15, 1.3)  # light falling off or brighter away from the table's middle
@@ -334,6 +344,7 @@ class ShippedCore(_Core):
         self._light_ref = frame[self._light_xy[:, 1], self._light_xy[:, 0]].astype(np.float64)
         self.sharp_rms: Optional[float] = None   # set on the first step (frame_noise), with the fits' sampling
         self.fit_sampling = (FIT_RAYS, FIT_STEP_PX, FIT_TAPS)
+        self.streak_fit = False   # set on the first step (frame_noise): streaked movers from molt_streak
         cfg[ml.P_SAMPLES] = ml.P_GEO + len(geo)
         self.cfg = np.ascontiguousarray(np.concatenate([cfg, geo, [len(samples)], samples.ravel()]))
         self.ctr = np.zeros(4, np.int64)
@@ -356,6 +367,7 @@ class ShippedCore(_Core):
         if self.sharp_rms is None:
             noise = frame_noise(frame, self._light_xy, self._light_ref)
             self.sharp_rms = FIT_SHARP_RMS if noise <= FIT_SHARP_NOISE else 0.0
+            self.streak_fit = FIT_SHARP_NOISE < noise <= STREAK_NOISE
             if self.sharp_rms > 0.0:
                 self.fit_sampling = (FIT_SHARP_RAYS, FIT_SHARP_STEP_PX, FIT_SHARP_TAPS)
         self.cfg[ml.P_GAP] = float(gap)
@@ -367,6 +379,10 @@ class ShippedCore(_Core):
                            FIT_LOCK_FRAMES, FIT_LOCK_TOL * self.params.lock_tolerance_px,
                            self.params.exposure_fraction if self.params.blur_model else 0.0, self.params.still_lock,
                            self.sharp_rms)
+            if self.params.blur_model and self.streak_fit:
+                # noisy frames: a streaked mover's centre is its streak's middle (molt_streak)
+                mk.report_streaks(frame, self.ball_f, self.ball_i, self.out, self.memo, self.params.exposure_fraction,
+                                  FIT_RAYS, FIT_STEP_PX, FIT_TAPS)
 
     def _out_block(self) -> np.ndarray:
         o = self.out
