@@ -6,6 +6,7 @@ import pytest
 from molt_core import molt_fit as mf
 from molt_core import molt_layout as ml
 from molt_core import molt_streak as mk
+from molt_core.molt_cores import STREAK_NOISE
 from molt_core.molt_search import M_BG, N_MEMO
 
 CLOTH = np.array([40.0, 120.0, 30.0])   # BGR
@@ -190,3 +191,56 @@ def test_report_streaks_moves_only_the_reports_of_streaked_movers():
         out[0, ml.O_FOUND] = found
         assert mk.report_streaks(img, ball_f, ball_i, out, memo, exposure, RAYS, STEP, TAPS) == 0
         assert out[0, ml.O_X] == mid[0] + 1.2
+
+
+def _disc_pass(speed_px, seed, noise_sigma):
+    """Carom disc scene (molt_bench.DiscRenderer, JPEG 85 when noisy): the white still for 4
+    frames, then ``speed_px`` a frame, swept over half the interval (16 sub-samples), the red
+    still. Returns the renderer, frames, reset list and the white's mid-exposure centres."""
+    from molt_core.molt_bench import DiscRenderer
+    ren = DiscRenderer("carom")
+    rng = np.random.default_rng(seed)
+    mid = ren.geom.corners().mean(axis=0)
+    r_w, r_r = ren.radius_px("white"), ren.radius_px("red")
+    t = np.clip(np.arange(16, dtype=np.float64) - 3.0, 0.0, None)
+    white = np.column_stack([mid[0] - 150.0 + speed_px * t + 0.31, mid[1] + 0.17 + 0.3 * speed_px * t])
+    red = (mid[0] + 100.0, mid[1] - 90.0)
+    frames = []
+    for f in range(len(t)):
+        n_sub = 16 if f > 3 else 1
+        subs = []
+        for k in range(n_sub):
+            off = (k + 0.5) / n_sub - 0.5 if n_sub > 1 else 0.0
+            subs.append([(red[0], red[1], r_r, "red"),
+                         (white[f, 0] + 0.5 * speed_px * off, white[f, 1] + 0.15 * speed_px * off, r_w, "white")])
+        frames.append(ren.frame(subs, rng, noise_sigma=noise_sigma, jpeg_quality=85 if noise_sigma > 0 else 0))
+    balls = [("red", "red", red[0], red[1], r_r), ("white", "white", float(white[0, 0]), float(white[0, 1]), r_w)]
+    return ren, frames, balls, white
+
+
+def _white_track(scene, monkeypatch, streak_fit):
+    from molt_core import molt_cores
+    from molt_core.molt import MoltParams
+    from molt_core.molt_bench import run_tracker
+    ren, frames, balls, white = scene
+    monkeypatch.setattr(molt_cores, "STREAK_NOISE", STREAK_NOISE if streak_fit else 0.0)
+    tr = run_tracker(MoltParams.shipped("carom", ren.ppm), frames, balls, ren.geom)
+    return tr.result()["white"].xy_px
+
+
+def test_the_tracker_reports_a_streaked_mover_at_its_streaks_middle_on_noisy_frames(monkeypatch):
+    """14 px a frame (a 7 px streak, 0.86 radii), noise 1.5 and JPEG: mean error over the moving
+    frames with the streak fit 0.064-0.067 px on seeds 5-7, without it 0.076-0.139."""
+    on, off = [], []
+    for seed in (5, 6, 7):
+        scene = _disc_pass(14.0, seed, 1.5)
+        white = scene[3]
+        on.append(np.linalg.norm(_white_track(scene, monkeypatch, True) - white, axis=1)[5:].mean())
+        off.append(np.linalg.norm(_white_track(scene, monkeypatch, False) - white, axis=1)[5:].mean())
+    assert np.mean(on) < 0.08
+    assert np.mean(on) < 0.75 * np.mean(off)
+
+
+def test_the_streak_fit_leaves_noise_free_frames_alone(monkeypatch):
+    scene = _disc_pass(14.0, 5, 0.0)
+    np.testing.assert_array_equal(_white_track(scene, monkeypatch, True), _white_track(scene, monkeypatch, False))
