@@ -91,7 +91,8 @@ class MoltParams:
     still_lock: bool = True
     pot_from_path: bool = True
     recovery: bool = True
-    circle_fit: bool = True   # reported centres from a sub-pixel fit to the ball's silhouette
+    circle_fit: bool = True   # reported centres from a sub-pixel fit to the ball's silhouette (with blur_model, on
+    # noisy frames a streaked mover's from the middle of its streak: molt_streak)
     # shipped-mode tunables (pixels at the frames' scale)
     narrow_radius_px: float = 3.0
     locked_radius_px: float = 1.0

@@ -26,7 +26,9 @@ so the first ``LOCK_SKIP`` fits of a lock are reported but left out of its mean:
 while the ball creeps its last tenths of a pixel. A lock made at the reset keeps the caller's centre (the
 detector's fit on a median of still frames, better than one frame's fit where balls touch).
 Where a fit fails the tracker's own centre stands. Only the reports change: the searches keep
-the tracker's centres.
+the tracker's centres. On noisy frames a mover streaked over half a radius is then measured
+again, as the middle of its streak (``molt_streak.report_streaks``, after these fits); its
+chained fit here (the start of next frame's) is left as it was.
 
 Private to the tracker (``molt_cores.ShippedCore`` calls ``report_fits``); the silhouette kernels
 live in ``molt_silhouette`` (re-exported here).
