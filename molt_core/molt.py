@@ -20,7 +20,7 @@ Pixels are source-frame pixels of the (undistorted) frames the caller passes; (0
 centre of the top-left pixel. Distances named ``_px`` are pixels, ``_mm`` table millimetres.
 """
 from dataclasses import dataclass, fields, replace
-from typing import Dict, List, Optional, Sequence, Tuple, Union
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -247,6 +247,31 @@ def check_balls(balls: Sequence[BallInit], frame_size: Tuple[int, int]) -> List[
     return out
 
 
+def check_moving(moving: Optional[Mapping[str, Tuple[float, float]]], balls: Sequence[BallInit],
+                 frame_size: Tuple[int, int]) -> Dict[str, Tuple[float, float]]:
+    """Validate reset velocities: {ball id: (vx, vy) px per frame}, ids among ``balls``, finite,
+    no faster than the frame's longer side a frame. None is no ball moving ({})."""
+    if moving is None:
+        return {}
+    if not isinstance(moving, Mapping):
+        raise ValueError(f"reset: moving must be a mapping of ball id to (vx, vy) px/frame, got {type(moving).__name__}")
+    ids = {b[0] for b in balls}
+    limit = float(max(frame_size))
+    out: Dict[str, Tuple[float, float]] = {}
+    for bid, v in moving.items():
+        if bid not in ids:
+            raise ValueError(f"reset: moving names ball {bid!r}, which is not among the balls {sorted(ids)}")
+        try:
+            vx, vy = (float(c) for c in v)
+        except (TypeError, ValueError):
+            raise ValueError(f"reset: moving[{bid!r}]={v!r} must be (vx, vy) px/frame") from None
+        if not (np.isfinite(vx) and np.isfinite(vy)) or np.hypot(vx, vy) > limit:
+            raise ValueError(f"reset: moving[{bid!r}]=({vx}, {vy}) px/frame must be finite and at most {limit:g} "
+                             "px/frame (the frame's longer side)")
+        out[bid] = (vx, vy)
+    return out
+
+
 def check_frame(frame: np.ndarray, expect: Optional[Tuple[int, int]] = None) -> np.ndarray:
     """A (H, W, 3) uint8 BGR frame, made C-contiguous; raises ValueError naming the problem."""
     if not isinstance(frame, np.ndarray) or frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
@@ -271,15 +296,22 @@ class MoltTracker:
         self.seed = int(seed)
         self._core = None
 
-    def reset(self, frame_bgr: np.ndarray, balls: Sequence[BallInit], geom: BaizeGeometry, frame_index: int) -> None:
+    def reset(self, frame_bgr: np.ndarray, balls: Sequence[BallInit], geom: BaizeGeometry, frame_index: int,
+              moving: Optional[Mapping[str, Tuple[float, float]]] = None) -> None:
         """Start a shot: build every ball's model and population on this frame (MOLT Init_Structure).
 
         frame_bgr: (H, W, 3) uint8. balls: [(id, colour, x_px, y_px, radius_px)], ids unique.
         geom: the baize (its corners give the pockets and the mm mapping). frame_index: int >= 0.
+        moving: {ball id: (vx, vy) px per frame} of the balls already rolling on this frame (a
+        recording cut in mid-shot), or None: every ball is at rest (a shot filmed from before
+        the strike). The shipped tracker starts those balls unlocked, their motion prior seeded
+        with the velocity; every other ball is locked where it rests. The paper-faithful tracker
+        ignores it (the paper's trackers start on every ball with no motion).
         """
         frame = check_frame(frame_bgr)
         size = (frame.shape[1], frame.shape[0])
         checked = check_balls(balls, size)
+        rolling = check_moving(moving, checked, size)
         if not isinstance(geom, BaizeGeometry):
             raise ValueError(f"geom must be a BaizeGeometry, got {type(geom).__name__}")
         _check_index(frame_index, None)
@@ -288,7 +320,7 @@ class MoltTracker:
             self._core = PaperCore(self.params, self.seed, frame, checked, geom)
         else:
             from molt_core.molt_cores import ShippedCore
-            self._core = ShippedCore(self.params, self.seed, frame, checked, geom)
+            self._core = ShippedCore(self.params, self.seed, frame, checked, geom, rolling)
         self._core.record(int(frame_index))
 
     def step(self, frame_bgr: np.ndarray, frame_index: int) -> None:

@@ -4,7 +4,7 @@ Private to ``molt_core.molt``. ``PaperCore`` drives ``molt_paper`` (the paper as
 ``ShippedCore`` drives ``molt_shipped``. Both record one (n_balls, NO) row block per frame and
 turn it into ``TrackArrays`` on demand.
 """
-from typing import List, Optional, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import cv2
 import numpy as np
@@ -279,7 +279,8 @@ class ShippedCore(_Core):
 
     mode = "shipped"
 
-    def __init__(self, params, seed: int, frame: np.ndarray, balls, geom: BaizeGeometry) -> None:
+    def __init__(self, params, seed: int, frame: np.ndarray, balls, geom: BaizeGeometry,
+                 moving: Optional[Dict[str, Tuple[float, float]]] = None) -> None:
         super().__init__(params, balls, frame)
         nb = len(balls)
         w, h = self.frame_size
@@ -353,6 +354,9 @@ class ShippedCore(_Core):
         self.memo = np.zeros((h, w, N_MEMO))
         self.memo[:, :, M_BG:M_BG + 3] = bg
         ms.anchor_locks(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.memo)
+        for i, bid in enumerate(self.ids):
+            if moving and bid in moving:
+                _start_rolling(self.ball_f[i], self.ball_i[i], moving[bid])
         self.out = np.zeros((nb, ml.NO))
         self.out[:, ml.O_X] = self.ball_f[:, ml.F_X]
         self.out[:, ml.O_Y] = self.ball_f[:, ml.F_Y]
@@ -398,6 +402,16 @@ class ShippedCore(_Core):
         if self.params.recovery:
             _fill_gaps(data)
         return data[:, :, :5]
+
+
+def _start_rolling(f: np.ndarray, bi: np.ndarray, v: Tuple[float, float]) -> None:
+    """In place: a ball rolling at the reset (a recording cut in mid-shot) is not locked where
+    it is, its motion prior is its velocity (px/frame), and a cue ball's cue has done its work."""
+    bi[ml.I_LOCKED] = 0
+    f[ml.F_LN] = 0.0
+    f[ml.F_VX], f[ml.F_VY] = float(v[0]), float(v[1])
+    if bi[ml.I_CUE] == 1:
+        f[ml.F_CUEN] = -1.0
 
 
 def _back_date_pots(data: np.ndarray) -> None:

@@ -38,6 +38,12 @@ from molt_core.table import Modality
 
 STILL_FRAMES = 5
 BAIZE_LOOKAHEAD_S = 2.0      # how far into a clip to look for a baize hidden on the first frames
+# A recording cut in mid-shot: a ball detected on the next frame within CUT_REACH radii of where
+# it was on the first (and nearer it than to any other ball of its colour) has moved by that
+# much; more than CUT_STILL radii is rolling (the detector's centres of a still ball on two
+# frames of the real carom broadcast differ by 0.02 radii; the rolling yellow moved 0.9, the white 0.55)
+CUT_REACH = 4.0
+CUT_STILL = 0.1
 
 
 @dataclass(frozen=True)
@@ -177,13 +183,40 @@ class ShotPipeline:
             raise ValueError(f"tracker override: {exc}") from None
         return params
 
-    def start(self, frame: np.ndarray, frame_index: int) -> None:
-        """The first frame of the shot: reset MOLT on it with the prepared balls."""
+    def rolling(self, next_frame: np.ndarray) -> Dict[str, Tuple[float, float]]:
+        """{ball id: (vx, vy) px/frame} of the prepared balls that moved between the frame they
+        were detected on and ``next_frame`` (the source frame after it): each found there by the
+        detector within CUT_REACH radii, of its colour, nearer it than any other ball of that
+        colour, and moved over CUT_STILL radii. For a recording cut in mid-shot, where the
+        balls were prepared on its first frame."""
+        if self.state is None:
+            raise RuntimeError("prepare() must be called before rolling()")
+        img = self._work(next_frame)
+        dets = detect_balls(img, self.state.geom, self.modality, params=self.options.detection or DetectionParams())
+        out: Dict[str, Tuple[float, float]] = {}
+        for bid, colour, x, y, r in self.state.balls:
+            near = [(float(np.hypot(d.x_px - x, d.y_px - y)), d) for d in dets if d.colour == colour]
+            near = [nd for nd in near if nd[0] <= CUT_REACH * r]
+            if not near:
+                continue
+            dist, d = min(near, key=lambda nd: nd[0])
+            mine = all(np.hypot(d.x_px - o[2], d.y_px - o[3]) > dist for o in self.state.balls
+                       if o[0] != bid and o[1] == colour)
+            if mine and dist > CUT_STILL * r:
+                out[bid] = (float(d.x_px - x), float(d.y_px - y))
+        return out
+
+    def start(self, frame: np.ndarray, frame_index: int,
+              moving: Optional[Dict[str, Tuple[float, float]]] = None) -> None:
+        """The first frame of the shot: reset MOLT on it with the prepared balls.
+
+        moving: {ball id: (vx, vy) px/frame} of balls already rolling on it (``rolling``), or
+        None (every ball at rest): see ``MoltTracker.reset``."""
         if self.state is None:
             raise RuntimeError("prepare() must be called before start()")
         self._params = self.tracker_params()
         self._tracker = MoltTracker(self._params, seed=self.options.seed)
-        self._tracker.reset(self._work(frame), list(self.state.balls), self.state.geom, int(frame_index))
+        self._tracker.reset(self._work(frame), list(self.state.balls), self.state.geom, int(frame_index), moving)
         self._first = self._last = int(frame_index)
         self.smoothed = None
         self._previous = np.array(frame, dtype=np.uint8, copy=True)
@@ -305,6 +338,7 @@ def track_stream(frames: Iterable[Any], modality: Modality, fps: float, options:
     still = still_image(head)
     ahead: List[np.ndarray] = []
     start = 0
+    moving: Optional[Dict[str, Tuple[float, float]]] = None
     try:
         try:
             pipe.prepare(still)
@@ -315,6 +349,7 @@ def track_stream(frames: Iterable[Any], modality: Modality, fps: float, options:
             # recording starts mid-shot; the first frame alone shows it
             pipe.prepare(head[0], geom=pipe.find_geometry(still))
             still = head[0]
+            moving = pipe.rolling(head[1])
     except BaizeNotFound:
         # A player leaning over a cushion, or a camera still settling, can spoil the first
         # frames: look for the baize on the frames that follow (the camera does not move).
@@ -334,7 +369,7 @@ def track_stream(frames: Iterable[Any], modality: Modality, fps: float, options:
     if start:
         frames_left = frames_left[start:]
         still = frames_left[0]
-    pipe.start(still, start)
+    pipe.start(still, start, moving)
     done = start + 1
     if progress is not None:
         progress(done)

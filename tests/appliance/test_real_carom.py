@@ -2,9 +2,10 @@
 consecutive 1920x1080 frames, TV overlays round the table) through ``molt track`` with the match
 table's config (tests/data/carom-match.toml). The cut starts mid-shot: the white and the yellow
 are already rolling, so the median of the first frames (where detection looks when the shot
-starts from rest) smears them out; the pipeline detects on the first frame instead. Checked by
-eye on the frames: the white rolls down-left, the yellow rolls down-right into the right cushion
-around frame 17 and comes back, the red stays where it is."""
+starts from rest) smears them out; the pipeline detects on the first frame instead, and on the
+second to tell which balls are rolling and how fast (the tracker starts those unlocked, moving).
+Checked by eye on the frames: the white rolls down-left, the yellow rolls down-right into the
+right cushion around frame 17 and comes back, the red stays where it is."""
 import json
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import pytest
 from appliance.cli import main
 
 CONFIG = Path(__file__).resolve().parents[1] / "data" / "carom-match.toml"
-FILLED = 5  # frames of the yellow the tracker does not see (it takes every ball for still at the reset)
+FIRST = 5  # the yellow's first frames, checked against detection alone
 
 
 @pytest.fixture(scope="module")
@@ -45,9 +46,8 @@ def test_every_ball_of_a_cut_in_shot_is_found_and_followed(shot):
     r = balls["yellow"]["radius_px"]
     k = int(np.argmax(yellow[:, 0]))
     assert 14 <= k <= 20 and abs(right - r - yellow[k, 0]) < 4.0
-    seen = yellow[FILLED:]   # (the first frames of the yellow: see the strict xfail below)
-    assert np.all(np.diff(seen[:k + 1 - FILLED, 0]) > 0) and np.all(np.diff(seen[k + 1 - FILLED:, 0]) < 0)
-    assert np.all(np.diff(seen[:, 1]) > 0)
+    assert np.all(np.diff(yellow[:k + 1, 0]) > 0) and np.all(np.diff(yellow[k:, 0]) < 0)
+    assert np.all(np.diff(yellow[:, 1]) > 0)
     # the red never moves
     assert np.max(np.linalg.norm(red - red[0], axis=1)) < 1.0
 
@@ -61,23 +61,25 @@ def test_the_yellows_cushion_is_an_event(shot):
 
 
 @pytest.mark.realdata
-@pytest.mark.xfail(strict=True, reason="tracker: the reset takes every ball for still, and a still ball is looked "
-                   "for only where it rests until it has been lost for a few frames (a ball at rest does not move "
-                   "by itself); the yellow, rolling 1 radius a frame at the cut, is held at frame 1 (13 px behind) "
-                   "and frames 2-4 are filled in a line to where it is found again (6-9 px behind)")
 def test_a_ball_rolling_at_the_cut_is_followed_from_its_first_frames(shot, realdata):
-    """Frames 1-4 of the yellow within 3 px of where detection alone finds it on each frame."""
+    """Frames 1-4 of the yellow and the white within 1 px of where detection alone finds them on
+    each frame. Before the reset was told which balls roll, it took the yellow (not the cue ball,
+    which is always searched for widely) for still: held at frame 1, 13 px behind, frames 2-4
+    filled in a line, 6-9 px behind. Now the yellow is 0.04-0.23 px off, the white 0.02-0.19."""
     import cv2
     from appliance.config import build_modality, load_config
     from molt_core.baize import find_baize
     from molt_core.detect import detect_balls
     modality = build_modality(load_config(str(CONFIG)).game)
-    files = sorted((realdata / "carom-broadcast-frames").glob("*.jpg"))[:FILLED]
-    yellow = _xy(next(b for b in shot["balls"] if b["colour"] == "yellow"))
+    files = sorted((realdata / "carom-broadcast-frames").glob("*.jpg"))[:FIRST]
+    tracks = {b["colour"]: _xy(b) for b in shot["balls"]}
     geom = None
     for i, f in enumerate(files[1:], start=1):
         frame = cv2.imread(str(f))
         geom = geom or find_baize(frame, (modality.table.length_mm, modality.table.width_mm),
                                   modality.camera.px_per_mm(frame.shape[1]))
-        d = next(d for d in detect_balls(frame, geom, modality) if d.colour == "yellow")
-        assert np.hypot(d.x_px - yellow[i, 0], d.y_px - yellow[i, 1]) <= 3.0, (i, (d.x_px, d.y_px), yellow[i])
+        dets = detect_balls(frame, geom, modality)
+        for colour in ("yellow", "white"):
+            d = next(d for d in dets if d.colour == colour)
+            xy = tracks[colour][i]
+            assert np.hypot(d.x_px - xy[0], d.y_px - xy[1]) <= 1.0, (colour, i, (d.x_px, d.y_px), xy)

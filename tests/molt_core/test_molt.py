@@ -88,6 +88,20 @@ def test_tracker_arguments_are_checked():
         tr.reset(f0, clip.balls, None, 0)
     with pytest.raises(ValueError, match="frame_index=-1"):
         tr.reset(f0, clip.balls, clip.geom, -1)
+    with pytest.raises(ValueError, match="moving must be a mapping"):
+        tr.reset(f0, clip.balls, clip.geom, 0, moving=[("white", (1.0, 2.0))])
+    with pytest.raises(ValueError, match=r"moving names ball 'pink', which is not among the balls"):
+        tr.reset(f0, clip.balls, clip.geom, 0, moving={"pink": (1.0, 2.0)})
+    with pytest.raises(ValueError, match=r"moving\['red'\]=3.0 must be \(vx, vy\) px/frame"):
+        tr.reset(f0, clip.balls, clip.geom, 0, moving={"red": 3.0})
+    with pytest.raises(ValueError, match=r"moving\['red'\]=\(1.0, 2.0, 3.0\) must be"):
+        tr.reset(f0, clip.balls, clip.geom, 0, moving={"red": (1.0, 2.0, 3.0)})
+    with pytest.raises(ValueError, match=r"moving\['red'\]=\('a', 2.0\) must be"):
+        tr.reset(f0, clip.balls, clip.geom, 0, moving={"red": ("a", 2.0)})
+    with pytest.raises(ValueError, match=r"moving\['red'\]=\(nan, 0.0\) px/frame must be finite"):
+        tr.reset(f0, clip.balls, clip.geom, 0, moving={"red": (float("nan"), 0.0)})
+    with pytest.raises(ValueError, match=r"moving\['red'\]=\(0.0, 700.0\) px/frame must be finite and at most 640"):
+        tr.reset(f0, clip.balls, clip.geom, 0, moving={"red": (0.0, 700.0)})
     tr.reset(f0, clip.balls, clip.geom, 10)
     with pytest.raises(ValueError, match="must be greater than the previous frame's"):
         tr.step(clip.frames[1], 10)
@@ -164,9 +178,7 @@ def test_identical_balls_keep_their_identities_when_one_rolls_past_the_other():
     # the rolling ball was set moving before the clip: as far as the tracker knows, it was hit
     p = MoltParams.shipped("snooker", ren.ppm)
     tr = MoltTracker(p)
-    tr.reset(frames[0], reset_list(ren, tracks), ren.geom, 0)
-    tr._core.ball_i[1, 10] = 0  # red_2 unlocked (I_LOCKED): it is moving at the reset
-    tr._core.ball_f[1, 2] = 5.5  # and its velocity is known (F_VX)
+    tr.reset(frames[0], reset_list(ren, tracks), ren.geom, 0, moving={"red_2": (5.5, 0.0)})
     for i in range(1, n):
         tr.step(frames[i], i)
     res = tr.result()
@@ -174,6 +186,52 @@ def test_identical_balls_keep_their_identities_when_one_rolls_past_the_other():
     assert err["red_1"].max() < 0.3
     assert err["red_2"].max() < 1.5
     assert not res["red_1"].uncertain.any() and not res["red_2"].uncertain.any()
+
+
+def _rolling_scene(speed_radii, n=10):
+    """Carom, the white and the red at rest, the yellow rolling ``speed_radii`` radii a frame."""
+    ren = DiscRenderer("carom")
+    v = np.array([0.8, 0.6]) * speed_radii * ren.radius_px("yellow")
+    t = np.arange(n)
+    tracks = {"white": ("white", np.tile([[200.0, 300.0]], (n, 1))),
+              "yellow": ("yellow", np.column_stack([250.0 + v[0] * t, 150.0 + v[1] * t])),
+              "red": ("red", np.tile([[450.0, 320.0]], (n, 1)))}
+    return ren, tracks, scene_frames(ren, tracks, n, np.random.default_rng(0)), (float(v[0]), float(v[1]))
+
+
+def _run_from(p, ren, tracks, frames, moving):
+    tr = MoltTracker(p)
+    tr.reset(frames[0], reset_list(ren, tracks), ren.geom, 0, moving=moving)
+    for i in range(1, len(frames)):
+        tr.step(frames[i], i)
+    return tr.result()
+
+
+@pytest.mark.parametrize("speed_radii", [0.5, 2.0])
+def test_a_ball_rolling_at_the_reset_is_followed_from_the_first_frame(speed_radii):
+    """A recording cut in mid-shot: told which ball rolls and how fast, the shipped tracker
+    starts it unlocked with its velocity and sees it on every frame; taken for still (the
+    default), it is held at its reset place and lost for the first frames (measured: uncertain
+    at frames 2-4 at half a radius a frame, 4 px behind at frame 1; 1-3 at two radii)."""
+    ren, tracks, frames, v = _rolling_scene(speed_radii)
+    p = MoltParams.shipped("carom", ren.ppm)
+    res = _run_from(p, ren, tracks, frames, {"yellow": v})
+    err = _errors(res, {k: xy for k, (_c, xy) in tracks.items()})
+    assert not any(ta.uncertain.any() for ta in res.values())
+    assert err["yellow"].max() < 0.5, err["yellow"]
+    for bid in ("white", "red"):   # the balls at rest stay locked where they rest
+        assert np.all(res[bid].xy_px == res[bid].xy_px[0]) and err[bid].max() < 0.2, bid
+    still = _run_from(p, ren, tracks, frames, None)
+    assert still["yellow"].uncertain[1:5].any()
+
+
+def test_the_paper_faithful_tracker_ignores_which_balls_roll():
+    ren, tracks, frames, v = _rolling_scene(1.0, n=4)
+    p = MoltParams.paper("carom", ren.ppm, cue_trackers=200, other_trackers=60)
+    a = _run_from(p, ren, tracks, frames, {"yellow": v})
+    b = _run_from(p, ren, tracks, frames, None)
+    for bid in a:
+        np.testing.assert_array_equal(a[bid].xy_px, b[bid].xy_px)
 
 
 def test_ball_under_an_arm_is_held_uncertain_and_found_again():
