@@ -41,8 +41,9 @@ BAIZE_LOOKAHEAD_S = 2.0      # how far into a clip to look for a baize hidden on
 # A recording cut in mid-shot: a ball detected on the next frame within CUT_REACH radii of where
 # it was on the first (and nearer it than to any other ball of its colour) has moved by that
 # much; more than CUT_STILL radii is rolling (the detector's centres of a still ball on two
-# frames of the real carom broadcast differ by 0.02 radii; the rolling yellow moved 0.9, the white 0.55)
-CUT_REACH = 4.0
+# frames of the real carom broadcast differ by 0.02 radii; the rolling yellow moved 0.9, the
+# white 0.55; a red just hit on rendered carom seeds 1 and 2, 4.2-4.7, hence a reach of 8)
+CUT_REACH = 8.0
 CUT_STILL = 0.1
 
 

@@ -190,24 +190,73 @@ def test_baize_hidden_on_the_first_frames_is_found_further_on(carom):
         track_frames([np.zeros_like(clip.frames[0])] * 60, m, clip.fps)
 
 
+def _cut_in(seed, after_strike):
+    """Realistic carom seed ``seed`` cut in ``after_strike`` frames after the strike, 40 frames:
+    (the truth over them, from frame 0, and the first 5 frames of it; the tracked shot)."""
+    import dataclasses
+    from molt_core.shot import BallTrack
+    m = modality_preset("carom")
+    clip = sim.simulate_shot(m, seed, tier="realistic")
+    k = int(clip.truth.extra["start_frame"]) + after_strike
+    frames = clip.frames[k:k + 40]
+
+    def truth(n):
+        balls = [BallTrack(b.id, b.colour, b.radius_px, b.frames[sel] - k, b.xy_px[sel], b.xy_mm[sel], b.z_mm[sel],
+                           b.potted[sel])
+                 for b in clip.truth.balls for sel in [(b.frames >= k) & (b.frames < k + n)]]
+        return dataclasses.replace(clip.truth, balls=balls, n_frames=n)
+    return truth(len(frames)), truth(5), track_frames(frames, m, clip.fps, PipelineOptions(insights=False))
+
+
+def _first(shot, n):
+    import dataclasses
+    return dataclasses.replace(shot, n_frames=n, balls=[dataclasses.replace(
+        b, frames=b.frames[:n], xy_px=b.xy_px[:n], xy_mm=b.xy_mm[:n], z_mm=b.z_mm[:n], potted=b.potted[:n])
+        for b in shot.balls])
+
+
 @pytest.mark.parametrize("after_strike", [3, 7, 14])
 def test_a_recording_cut_in_mid_shot_is_tracked_from_its_first_frame(after_strike):
     """A recording that starts after the strike (a broadcast cut in mid-shot): the cue ball rolls
     through the first frames, so their median loses it (carom then sees two balls of three).
     Detection falls back to the first frame, and every ball is followed from there."""
-    import dataclasses
-    from molt_core.shot import BallTrack
-    m = modality_preset("carom")
-    clip = sim.simulate_shot(m, 0, tier="realistic")
-    k = int(clip.truth.extra["start_frame"]) + after_strike
-    frames = clip.frames[k:k + 40]
-    balls = [BallTrack(b.id, b.colour, b.radius_px, b.frames[sel] - k, b.xy_px[sel], b.xy_mm[sel], b.z_mm[sel],
-                       b.potted[sel])
-             for b in clip.truth.balls for sel in [(b.frames >= k) & (b.frames < k + 40)]]
-    truth = dataclasses.replace(clip.truth, balls=balls, n_frames=len(frames))
-    shot = track_frames(frames, m, clip.fps, PipelineOptions(insights=False))
+    truth, _, shot = _cut_in(0, after_strike)
     assert sorted(b.colour for b in shot.balls) == ["red", "white", "yellow"]
     moving = [b.id for b in truth.balls if np.linalg.norm(b.xy_px[1] - b.xy_px[0]) > 1.0]
     assert moving, "the cut must start with a ball rolling"
     r = evaluate_tracks(truth, shot)
     assert r["idf1"] == 1.0 and r["mota"] == 1.0 and r["motp_px"] < 0.5, r
+
+
+@pytest.mark.parametrize("seed,after_strike", [(1, 6), (2, 6), (1, 30)])
+def test_an_object_ball_rolling_at_the_cut_is_followed_from_its_first_frames(seed, after_strike):
+    """Cut in after the white hit the red: the red rolls at the cut (4.5, 4.2 and 2.4 radii a
+    frame). Told it rolls, the tracker sees it on every one of the first frames (taken for still
+    it was lost there: MOTA 0.6 over the first 5 frames, 0.95 over the 40, 24-57 px off)."""
+    truth, truth5, shot = _cut_in(seed, after_strike)
+    assert np.linalg.norm(truth.ball("red").xy_px[1] - truth.ball("red").xy_px[0]) > 2.0 * truth.ball("red").radius_px
+    r5 = evaluate_tracks(truth5, _first(shot, 5))
+    assert r5["idf1"] == 1.0 and r5["mota"] == 1.0, r5
+    r = evaluate_tracks(truth, shot)
+    assert r["idf1"] == 1.0 and r["mota"] == 1.0 and r["motp_px"] < 0.5, r
+
+def test_the_balls_rolling_at_a_cut_and_their_speeds_are_told_apart_from_those_at_rest():
+    """A cut in after the white hit the red: both roll (the red about 1.2 radii a frame, the
+    white half a radius), the yellow rests. ``rolling`` finds the two and their velocities
+    (px/frame) from the detections on the first and second frames; the yellow is left out."""
+    m = modality_preset("carom")
+    clip = sim.simulate_shot(m, 0, tier="realistic")
+    k = int(clip.truth.extra["start_frame"]) + 20
+    frames = clip.frames[k:k + 5]
+    pipe = ShotPipeline(m, clip.fps, clip.frame_size, PipelineOptions(insights=False))
+    pipe.prepare(frames[0], geom=pipe.find_geometry(still_image(frames)))
+    moving = pipe.rolling(frames[1])
+    assert sorted(moving) == ["red", "white"]
+    for bid, v in moving.items():
+        t = clip.truth.ball(bid)
+        want = t.xy_px[k + 1] - t.xy_px[k]
+        assert np.linalg.norm(np.asarray(v) - want) < 0.5, (bid, v, want)
+    # nothing rolls from one frame to the same again
+    assert pipe.rolling(frames[0]) == {}
+    with pytest.raises(RuntimeError, match="prepare"):
+        ShotPipeline(m, clip.fps, clip.frame_size).rolling(frames[1])
