@@ -5,6 +5,7 @@ A small object driven once per frame (after Norfair)::
     params = MoltParams.shipped(modality, px_per_mm)   # or MoltParams.paper(...) for the baseline
     tr = MoltTracker(params, seed=0)
     tr.reset(frame_bgr, balls, geom, frame_index)      # balls: [(id, colour, x_px, y_px, radius_px)]
+                                                       # (moving={id: (vx, vy)}: balls rolling already)
     for each later frame: tr.step(frame_bgr, frame_index)
     tracks = tr.result()                               # {ball id: TrackArrays}
     tr.quality()                                       # uncertain frames, swaps corrected, confidence
@@ -254,7 +255,8 @@ def check_moving(moving: Optional[Mapping[str, Tuple[float, float]]], balls: Seq
     if moving is None:
         return {}
     if not isinstance(moving, Mapping):
-        raise ValueError(f"reset: moving must be a mapping of ball id to (vx, vy) px/frame, got {type(moving).__name__}")
+        raise ValueError("reset: moving must be a mapping of ball id to (vx, vy) px/frame, "
+                         f"got {type(moving).__name__}")
     ids = {b[0] for b in balls}
     limit = float(max(frame_size))
     out: Dict[str, Tuple[float, float]] = {}

@@ -5,7 +5,8 @@ offline path can stream a file without holding it in memory:
 
 1. ``prepare(still)``: the baize (``find_baize``, or manual corners) and the balls on it
    (``detect_balls`` + ``identify_balls``) on a still frame before the strike.
-2. ``start(frame, index)``: the first frame of the shot; MOLT is reset with the detected balls.
+2. ``start(frame, index)``: the first frame of the shot; MOLT is reset with the detected balls
+   (and, for a recording cut in mid-shot, which of them roll: ``rolling``).
 3. ``feed(frame, index)``: every following frame, one MOLT step each.
 4. ``finish()``: the ``ShotTrack`` (source pixels and table millimetres), with
    ``extra["quality"]``, and the insights (``extra["events"]``, ``extra["summary"]``) and the
@@ -421,7 +422,8 @@ def track_frames(frames: Iterable[Any], modality: Modality, fps: float, options:
     MOLT over every frame (frame 0 is the median still), the ShotTrack out. When the median
     shows fewer balls than the modality needs, the recording may start mid-shot (a ball rolling
     through those frames is smeared out of their median): detection looks at the first frame
-    alone, and the track starts on it.
+    alone, the track starts on it, and the balls that moved from it to the second frame start
+    the track rolling at that velocity (``ShotPipeline.rolling``), not locked at rest.
 
     frames: an iterable of (h, w, 3) uint8 BGR arrays (or objects with ``.image``), streamed
     (only the first frames are held, and up to BAIZE_LOOKAHEAD_S more when the baize is hidden
