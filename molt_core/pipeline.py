@@ -45,6 +45,10 @@ BAIZE_LOOKAHEAD_S = 2.0      # how far into a clip to look for a baize hidden on
 # frames of the real carom broadcast differ by 0.02 radii; the rolling yellow moved 0.9, the
 # white 0.55; a red just hit on rendered carom seeds 1 and 2, 4.2-4.7, hence a reach of 8)
 CUT_REACH = 8.0
+# A shot started on one picture: up to this many frames showing it again are skipped before the
+# tracker's first step (a camera at a third of the file's rate repeats twice); a picture that
+# stays the same longer is a still noise-free scene, and is tracked
+LEADING_REPEATS = 3
 CUT_STILL = 0.1
 
 
@@ -118,6 +122,7 @@ class ShotPipeline:
         self._first: Optional[int] = None
         self._last: Optional[int] = None
         self._params: Optional[MoltParams] = None
+        self._picture_start = True
         self._previous: Optional[np.ndarray] = None    # the last frame fed (source pixels), to tell repeats
         self._repeats: List[int] = []                   # frame indices that repeated the picture before
 
@@ -185,35 +190,43 @@ class ShotPipeline:
             raise ValueError(f"tracker override: {exc}") from None
         return params
 
-    def rolling(self, next_frame: np.ndarray) -> Dict[str, Tuple[float, float]]:
+    def rolling(self, next_frame: np.ndarray, frames_apart: int = 1) -> Dict[str, Tuple[float, float]]:
         """{ball id: (vx, vy) px/frame} of the prepared balls that moved between the frame they
-        were detected on and ``next_frame`` (the source frame after it): each found there by the
-        detector within CUT_REACH radii, of its colour, nearer it than any other ball of that
+        were detected on and ``next_frame`` (``frames_apart`` source frames after it: more than
+        one when the frames between repeated the picture): each found there by the detector
+        within CUT_REACH radii a frame, of its colour, nearer it than any other ball of that
         colour, and moved over CUT_STILL radii. For a recording cut in mid-shot, where the
         balls were prepared on its first frame."""
         if self.state is None:
             raise RuntimeError("prepare() must be called before rolling()")
+        if isinstance(frames_apart, bool) or not isinstance(frames_apart, (int, np.integer)) or frames_apart < 1:
+            raise ValueError(f"frames_apart={frames_apart!r} must be an integer >= 1")
+        k = int(frames_apart)
         img = self._work(next_frame)
         dets = detect_balls(img, self.state.geom, self.modality, params=self.options.detection or DetectionParams())
         out: Dict[str, Tuple[float, float]] = {}
         for bid, colour, x, y, r in self.state.balls:
             near = [(float(np.hypot(d.x_px - x, d.y_px - y)), d) for d in dets if d.colour == colour]
-            near = [nd for nd in near if nd[0] <= CUT_REACH * r]
+            near = [nd for nd in near if nd[0] <= CUT_REACH * r * k]
             if not near:
                 continue
             dist, d = min(near, key=lambda nd: nd[0])
             mine = all(np.hypot(d.x_px - o[2], d.y_px - o[3]) > dist for o in self.state.balls
                        if o[0] != bid and o[1] == colour)
             if mine and dist > CUT_STILL * r:
-                out[bid] = (float(d.x_px - x), float(d.y_px - y))
+                out[bid] = (float(d.x_px - x) / k, float(d.y_px - y) / k)
         return out
 
     def start(self, frame: np.ndarray, frame_index: int,
-              moving: Optional[Dict[str, Tuple[float, float]]] = None) -> None:
+              moving: Optional[Dict[str, Tuple[float, float]]] = None, median: bool = False) -> None:
         """The first frame of the shot: reset MOLT on it with the prepared balls.
 
         moving: {ball id: (vx, vy) px/frame} of balls already rolling on it (``rolling``), or
-        None (every ball at rest): see ``MoltTracker.reset``."""
+        None (every ball at rest): see ``MoltTracker.reset``. median: the frame is the median
+        of several (``track_stream``'s still), not one picture of the source: then the next
+        frame cannot repeat it. One picture can be repeated by the next frames, and up to
+        LEADING_REPEATS of them are not tracked again before the tracker's first step (it learns
+        there whether the source is noisy, and a repeat looks noise-free)."""
         if self.state is None:
             raise RuntimeError("prepare() must be called before start()")
         self._params = self.tracker_params()
@@ -223,6 +236,7 @@ class ShotPipeline:
         self.smoothed = None
         self._previous = np.array(frame, dtype=np.uint8, copy=True)
         self._repeats = []
+        self._picture_start = not median
 
     def feed(self, frame: np.ndarray, frame_index: int) -> None:
         """One frame after the start frame (indices increasing).
@@ -235,7 +249,10 @@ class ShotPipeline:
         if int(frame_index) <= self._last:
             raise ValueError(f"frame_index {frame_index} must be greater than the last one ({self._last})")
         img = np.asarray(frame)
-        if self._tracker.noise_free is False and self._previous is not None and img.shape == self._previous.shape \
+        noise_free = self._tracker.noise_free
+        check = noise_free is False or (noise_free is None and self._picture_start
+                                        and len(self._repeats) < LEADING_REPEATS)
+        if check and self._previous is not None and img.shape == self._previous.shape \
                 and img.dtype == np.uint8 and frame_repeats(img, self._previous):
             self._repeats.append(int(frame_index))
             self._last = int(frame_index)
@@ -338,6 +355,7 @@ def track_stream(frames: Iterable[Any], modality: Modality, fps: float, options:
     h, w = head[0].shape[:2]
     pipe = ShotPipeline(modality, fps, (w, h), opts)
     still = still_image(head)
+    median = len(head) > 1
     ahead: List[np.ndarray] = []
     start = 0
     moving: Optional[Dict[str, Tuple[float, float]]] = None
@@ -350,8 +368,10 @@ def track_stream(frames: Iterable[Any], modality: Modality, fps: float, options:
             # a ball moving through the first frames is smeared out of their median: the
             # recording starts mid-shot; the first frame alone shows it
             pipe.prepare(head[0], geom=pipe.find_geometry(still))
-            still = head[0]
-            moving = pipe.rolling(head[1])
+            still, median = head[0], False
+            # the next picture (a camera slower than its file shows the first one again)
+            k = next((i for i in range(1, len(head)) if not frame_repeats(head[i], head[0])), None)
+            moving = pipe.rolling(head[k], k) if k is not None else None
     except BaizeNotFound:
         # A player leaning over a cushion, or a camera still settling, can spoil the first
         # frames: look for the baize on the frames that follow (the camera does not move).
@@ -363,15 +383,15 @@ def track_stream(frames: Iterable[Any], modality: Modality, fps: float, options:
             pipe.prepare(still, geom=geom)
         except TooFewBalls:
             # The first frames show no usable table at all: the shot starts where it does.
-            still = head[k] if k < len(head) else ahead[k - len(head)]
+            still, median = (head[k] if k < len(head) else ahead[k - len(head)]), False
             pipe.prepare(still, geom=geom)
             start = k
     frames_left: List[np.ndarray] = head + ahead
     head, ahead = [], []
     if start:
         frames_left = frames_left[start:]
-        still = frames_left[0]
-    pipe.start(still, start, moving)
+        still, median = frames_left[0], False
+    pipe.start(still, start, moving, median=median)
     done = start + 1
     if progress is not None:
         progress(done)

@@ -97,7 +97,7 @@ def test_streaming_api_matches_track_frames(carom):
     still = still_image(frames[:5])
     state = p.prepare(still)
     assert len(state.balls) == 3 and state.baize_source == "found"
-    p.start(still, 0)
+    p.start(still, 0, median=True)
     for i in range(1, N_FRAMES):
         p.feed(frames[i], i)
     shot_b = p.finish()
@@ -190,13 +190,13 @@ def test_baize_hidden_on_the_first_frames_is_found_further_on(carom):
         track_frames([np.zeros_like(clip.frames[0])] * 60, m, clip.fps)
 
 
-def _cut_in(seed, after_strike):
-    """Realistic carom seed ``seed`` cut in ``after_strike`` frames after the strike, 40 frames:
+def _cut_in(seed, after_strike, tier="realistic"):
+    """Carom seed ``seed`` (``tier``) cut in ``after_strike`` frames after the strike, 40 frames:
     (the truth over them, from frame 0, and the first 5 frames of it; the tracked shot)."""
     import dataclasses
     from molt_core.shot import BallTrack
     m = modality_preset("carom")
-    clip = sim.simulate_shot(m, seed, tier="realistic")
+    clip = sim.simulate_shot(m, seed, tier=tier)
     k = int(clip.truth.extra["start_frame"]) + after_strike
     frames = clip.frames[k:k + 40]
 
@@ -239,6 +239,32 @@ def test_an_object_ball_rolling_at_the_cut_is_followed_from_its_first_frames(see
     assert r5["idf1"] == 1.0 and r5["mota"] == 1.0, r5
     r = evaluate_tracks(truth, shot)
     assert r["idf1"] == 1.0 and r["mota"] == 1.0 and r["motp_px"] < 0.5, r
+
+def test_a_half_rate_recording_cut_in_mid_shot_finds_its_rolling_balls_on_the_next_picture():
+    """The same cut from a camera at half the file's rate (tier halfrate) starting on a picture:
+    the second frame shows the first picture again, so the speeds come from the third (two
+    frames on), and the red rolling at the cut is still seen on every one of the first frames
+    (MOTP 0.39 px over them)."""
+    m = modality_preset("carom")
+    clip = sim.simulate_shot(m, 1, tier="halfrate")
+    start = int(clip.truth.extra["start_frame"])
+    after = 12 + (start + 12) % 2        # a picture, not a repeat; the red rolls ~20 px a frame
+    truth, truth5, shot = _cut_in(1, after, tier="halfrate")
+    # frame 1 repeats the first picture, which the track starts on: it is not tracked either
+    assert shot.extra["quality"]["repeated_frames"][:3] == [1, 3, 5]
+    r5 = evaluate_tracks(truth5, _first(shot, 5))
+    assert r5["idf1"] == 1.0 and r5["mota"] == 1.0 and r5["motp_px"] < 0.6, r5
+    k = start + after
+    pipe = ShotPipeline(m, clip.fps, clip.frame_size, PipelineOptions(insights=False))
+    pipe.prepare(clip.frames[k], geom=pipe.find_geometry(clip.frames[k]))
+    assert pipe.rolling(clip.frames[k + 1]) == {}      # the same picture again
+    moving = pipe.rolling(clip.frames[k + 2], 2)
+    t = clip.truth.ball("red")
+    want = (t.xy_px[k + 2] - t.xy_px[k]) / 2.0
+    assert "red" in moving and np.linalg.norm(np.asarray(moving["red"]) - want) < 0.5, (moving, want)
+    with pytest.raises(ValueError, match="frames_apart=0"):
+        pipe.rolling(clip.frames[k + 2], 0)
+
 
 def test_the_balls_rolling_at_a_cut_and_their_speeds_are_told_apart_from_those_at_rest():
     """A cut in after the white hit the red: both roll (the red about 1.2 radii a frame, the
