@@ -21,10 +21,11 @@ on noise-free frames, a settled lock is fitted again while a moving ball is with
 a fit over ``lock_tol`` from its report starts its mean again (a nudge under the tracker's
 lock tolerance, which the settled report would never see). A still (locked) ball reports the mean of its fits since the lock formed, over its
 first ``lock_frames`` fits, then that mean stays put (no jitter); a fit far from the mean starts
-it again (the ball was still creeping). On noise-free frames (``sharp_rms`` > 0) a fit is exact,
-so the first ``LOCK_SKIP`` fits of a lock are reported but left out of its mean: the lock forms
-while the ball creeps its last tenths of a pixel. A lock made at the reset keeps the caller's centre (the
-detector's fit on a median of still frames, better than one frame's fit where balls touch).
+it again (the ball was still creeping). On noise-free frames (``sharp_rms`` > 0) a fit has no
+noise to average away, so a lock reports its latest fit over those ``lock_frames`` fits, then
+stays put: the lock forms while the ball creeps its last tenths of a pixel, which a mean lags.
+A lock made at the reset keeps the caller's centre (the detector's fit on a median of still
+frames, better than one frame's fit where balls touch).
 Where a fit fails the tracker's own centre stands. Only the reports change: the searches keep
 the tracker's centres. On noisy frames a mover streaked over half a radius is then measured
 again, as the middle of its streak (``molt_streak.report_streaks``, after these fits); its
@@ -46,11 +47,10 @@ from molt_core.molt_silhouette import (EDGE_MIN, SIL_SIGMA_PX, SIL_STEP_PX, edge
 STREAK_MAX = 1.0       # radii of streak over the exposure beyond which a moving ball is not fitted
 
 # the per-ball state ``report_fits`` keeps between frames: (n_balls, NS) float64
-S_OK, S_X, S_Y, S_KX, S_KY, S_SX, S_SY, S_N, S_LN, S_R, S_SK = range(11)
-NS = 11
+S_OK, S_X, S_Y, S_KX, S_KY, S_SX, S_SY, S_N, S_LN, S_R = range(10)
+NS = 10
 CHAIN_GAP = 0.15  # radii: on noise-free frames, a fit started this far from the tracker's centre takes the wide pass
 RECHECK_MARGIN = 0.5  # radii of slack in "a moving ball could touch it" (noise-free lock re-checks)
-LOCK_SKIP = 1   # on noise-free frames, fits a new lock leaves out of its mean (the ball still creeping in)
 
 
 def new_state(xy: np.ndarray, radius_px: np.ndarray, diameter_mm: np.ndarray, lock_ln: np.ndarray,
@@ -104,8 +104,8 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
     streak over it (its speed times ``exposure``) exceeds STREAK_MAX radii is not fitted (a
     streak's outline is no circle: the tracker's streak centre stands), unless sharp_rms > 0
     (the frames are free of noise) and its fit's ``edge_rms`` is within sharp_rms of its radius
-    (the shutter froze it: the fit stands); sharp_rms > 0 also leaves the first LOCK_SKIP fits of
-    a lock out of its mean. locks: whether still balls are locked
+    (the shutter froze it: the fit stands); sharp_rms > 0 also has a lock report its latest fit
+    rather than the mean of its fits. locks: whether still balls are locked
     (``still_lock``); without, every ball reports its fit.
     """
     nb = ball_f.shape[0]
@@ -133,7 +133,6 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
                 st[b, S_N] = 0.0
                 st[b, S_SX] = 0.0
                 st[b, S_SY] = 0.0
-                st[b, S_SK] = 0.0
             st[b, S_LN] = ln
             if st[b, S_N] >= lock_frames:
                 if not (sharp_rms > 0.0) or not _near_mover(b, ball_f, ball_i, out, st):
@@ -147,7 +146,6 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
                 st[b, S_SX] = 0.0
                 st[b, S_SY] = 0.0
                 st[b, S_LN] = 0.0
-                st[b, S_SK] = 0.0
             kx = out[b, O_X]
             ky = out[b, O_Y]
         if recheck:
@@ -203,16 +201,17 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
             st[b, S_N] = 0.0        # nudged less than the tracker's lock takes in: a new mean
             st[b, S_SX] = 0.0
             st[b, S_SY] = 0.0
-            st[b, S_SK] = 0.0
         if locked:
             if st[b, S_N] > 0.0 and math.hypot(rx - st[b, S_SX] / st[b, S_N], ry - st[b, S_SY] / st[b, S_N]) > lock_tol:
                 st[b, S_N] = 0.0
                 st[b, S_SX] = 0.0
                 st[b, S_SY] = 0.0
-                st[b, S_SK] = 0.0
-            if sharp_rms > 0.0 and st[b, S_SK] < LOCK_SKIP:
-                # noise-free: an exact fit of a ball still creeping in, reported but not averaged
-                st[b, S_SK] += 1.0
+            if sharp_rms > 0.0:
+                # noise-free: a fit has no jitter to average away, and a mean of the fits lags
+                # a ball still creeping in (its last tenths of a pixel): the latest fit stands
+                st[b, S_N] += 1.0
+                st[b, S_SX] = rx * st[b, S_N]
+                st[b, S_SY] = ry * st[b, S_N]
             else:
                 st[b, S_SX] += rx
                 st[b, S_SY] += ry

@@ -333,11 +333,12 @@ def test_a_streaked_ball_is_not_reported_from_a_circle_fit(monkeypatch):
     np.testing.assert_array_equal(on, off)
 
 
-def test_on_noise_free_frames_a_lock_leaves_the_creeping_fit_out_of_its_mean_and_fits_finer():
+def test_on_noise_free_frames_a_lock_reports_its_latest_fit_and_fits_finer():
     """Clean-tier carom render (no noise, 4 ms shutter): the red rolls to rest, its last frames
     creeping 0.19, 0.12, 0.05 px; the lock forms in that creep. Mean error over its rest frames:
-    0.067 px with the first fit of the lock left out and the fine sampling (64 rays, 0.25 px),
-    0.078 with the usual sampling (32 rays, 0.5 px), 0.109 averaging the creeping fit in."""
+    0.057 px reporting the lock's latest fit with the fine sampling (64 rays, 0.25 px), 0.067
+    with the mean of its fits but the first, 0.109 with the mean of them all; 0.078 with the
+    usual sampling (32 rays, 0.5 px)."""
     from molt_core.pipeline import PipelineOptions, track_frames
     from molt_core.sim import simulate_shot
     from molt_core.table import modality_preset
@@ -352,7 +353,7 @@ def test_on_noise_free_frames_a_lock_leaves_the_creeping_fit_out_of_its_mean_and
     assert len(rest) >= 20
     pos = {int(f): xy for f, xy in zip(got.frames, got.xy_px)}
     err = [np.hypot(*(pos[int(f)] - true.xy_px[np.flatnonzero(true.frames == f)[0]])) for f in rest]
-    assert np.mean(err) < 0.072
+    assert np.mean(err) < 0.062
 
 
 def test_the_fits_sample_finer_on_noise_free_frames_only():
