@@ -16,7 +16,10 @@ circle): when the motion says it should be but the frames are noise-free (``shar
 caller's measure) and its silhouette is a sharp circle all round (``edge_rms`` within
 ``sharp_rms`` radii: a short exposure froze it), the fit stands there too. A fit moved from last
 frame's covers a narrow window only (a fit's result leans to its start); on noise-free frames,
-when that start is over ``CHAIN_GAP`` radii from the tracker's centre, the wide pass first. Also
+when that start is over ``CHAIN_GAP`` radii from the tracker's centre, the wide pass first; and
+a fit that moved from its start (by over ``REFIT_STILL`` radii) is run again from where it ended,
+up to ``REFIT_MAX`` times, so that it ends at the silhouette's own centre rather than between it
+and a lagging tracker's. Also
 on noise-free frames, a settled lock is fitted again while a moving ball is within reach of it:
 a fit over ``lock_tol`` from its report starts its mean again (a nudge under the tracker's
 lock tolerance, which the settled report would never see). A still (locked) ball reports the mean of its fits since the lock formed, over its
@@ -51,6 +54,8 @@ S_OK, S_X, S_Y, S_KX, S_KY, S_SX, S_SY, S_N, S_LN, S_R = range(10)
 NS = 10
 CHAIN_GAP = 0.15  # radii: on noise-free frames, a fit started this far from the tracker's centre takes the wide pass
 RECHECK_MARGIN = 0.5  # radii of slack in "a moving ball could touch it" (noise-free lock re-checks)
+REFIT_MAX = 3   # on noise-free frames, times a fit that moved from its start is run again from its end
+REFIT_STILL = 0.02  # radii: a fit that moved less than this from its start has converged
 
 
 def new_state(xy: np.ndarray, radius_px: np.ndarray, diameter_mm: np.ndarray, lock_ln: np.ndarray,
@@ -113,6 +118,7 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
     r1 = np.zeros(1)
     f1 = np.zeros(1, np.int64)
     res = np.zeros((1, 4))
+    res2 = np.zeros((1, 4))
     last = halves.shape[0] - 1
     fitted = 0
     others = np.zeros((nb, 3))
@@ -178,6 +184,20 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
         fit_silhouettes(frame, one, r1, halves, f1, rays, step, taps, others[:k], res)
         if res[0, 3] < 0.5:
             continue
+        if sharp_rms > 0.0:
+            # noise-free: a fit leans to its start, so one that moved from it is run again from
+            # where it ended until it stays (a start off a lagging tracker's centre)
+            for _ in range(REFIT_MAX):
+                if math.hypot(res[0, 0] - one[0, 0], res[0, 1] - one[0, 1]) <= REFIT_STILL * st[b, S_R]:
+                    break
+                one[0, 0] = res[0, 0]
+                one[0, 1] = res[0, 1]
+                f1[0] = 0
+                fit_silhouettes(frame, one, r1, halves, f1, rays, step, taps, others[:k], res2)
+                if res2[0, 3] < 0.5:
+                    break
+                for q in range(4):
+                    res[0, q] = res2[0, q]
         if streaked:
             rms = edge_rms(frame, res[0, 0], res[0, 1], res[0, 2], halves[last], rays, step, taps, others[:k])
             if rms < 0.0 or rms > sharp_rms * st[b, S_R]:

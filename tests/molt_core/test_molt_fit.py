@@ -407,3 +407,23 @@ def test_on_noise_free_frames_a_settled_lock_nudged_by_a_neighbour_is_refitted()
     err = np.array([np.hypot(*(pos[int(f)] - xy)) for f, xy in zip(true.frames, true.xy_px) if 36 <= f <= 50])
     assert np.linalg.norm(true.xy_px[true.frames == 36] - true.xy_px[true.frames == 30]) > 0.35   # it was nudged
     assert err.max() < 0.2
+
+
+def test_on_noise_free_frames_a_fit_that_moved_from_its_start_is_run_again_from_its_end():
+    """Clean carom render seed 7: after a kiss the red's tracker centre lags it by 2-3.7 px every
+    other frame (frames 73-81); the fit from there, one narrow pass from the chained start, moved
+    only part of the way (it leans to its start) and ended 0.8-1.9 px off; run again from its end
+    until it stays, it ends on the ball."""
+    from molt_core.metrics import evaluate_tracks
+    from molt_core.pipeline import PipelineOptions, track_frames
+    from molt_core.sim import simulate_shot
+    from molt_core.table import modality_preset
+
+    m = modality_preset("carom")
+    clip = simulate_shot(m, 7, tier="clean")
+    shot = track_frames(clip.frames, m, clip.fps, PipelineOptions(seed=0, insights=False))
+    got = shot.ball(evaluate_tracks(clip.truth, shot)["identity"]["red"])
+    true = clip.truth.ball("red")
+    pos = {int(f): xy for f, xy in zip(got.frames, got.xy_px)}
+    err = np.array([np.hypot(*(pos[int(f)] - xy)) for f, xy in zip(true.frames, true.xy_px) if 72 <= f <= 90])
+    assert err.max() < 0.3
