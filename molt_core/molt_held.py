@@ -5,7 +5,10 @@ Private to the tracker. At the reset every ball's window is measured against the
 (``foreground_fraction``: a green ball on green baize differs over little of it, and is then never
 tested for bare cloth), and against every other ball's window with its own colour model: a ball
 none of them matches as well as a found ball must (the white, a colour; not a red among reds) is
-unique, and only a unique ball is looked for over the whole table when it is lost.
+unique, and only a unique ball is looked for over the whole table when it is lost. A window
+found away from where a ball was (a wide search, the scan) must differ from the empty table
+over FOUND_FF of it (``cloth_only``): a ball whose colours hardly differ from the baize matches
+a spot mark as well as it matches itself.
 """
 import math
 
@@ -13,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from molt_core.molt_kernels import lut_bin
-from molt_core.molt_layout import F_FF0, F_X, F_Y, I_HALF, I_K, I_UNIQUE, P_HFOUND
+from molt_core.molt_layout import F_FF0, F_X, F_Y, FOUND_FF, I_HALF, I_K, I_UNIQUE, P_HFOUND
 from molt_core.molt_priors import _frame_light
 from molt_core.molt_search import B0_SLOT, G_MM2PX, N_SV, T_SLOT, T_SQRTP, foreground_fraction, to_px
 
@@ -72,3 +75,11 @@ def _table_box(geo):
         x1 = max(x1, px)
         y1 = max(y1, py)
     return int(math.floor(x0)), int(math.floor(y0)), int(math.ceil(x1)) + 1, int(math.ceil(y1)) + 1
+
+
+@njit(cache=True, nogil=True)
+def cloth_only(frame, memo, sv, half, x, y):
+    """True when the window of half-size half about pixel (x, y) (rounded) differs from the empty
+    table (``foreground_fraction``, sv holding the frame's light) over less than FOUND_FF of it:
+    bare cloth or a marking on it, not a ball."""
+    return foreground_fraction(frame, memo, int(round(x)), int(round(y)), half, sv) < FOUND_FF

@@ -46,6 +46,12 @@ BARE_FF = 0.5
 BARE_FRAMES = 3
 SCAN_EVERY = 2
 SCAN = 4  # ``how``: found by the table scan
+# a window found by a wide search or the table scan that differs from the empty table over less
+# than FOUND_FF of it is the cloth's own marking (a spot, a line), not a ball: measured on
+# snooker realistic/hard/halfrate seeds 0-3 (found within a radius of a ball, the window at its
+# centre: a green ball on green baize >= 0.09, any other ball >= 0.69; the blue's spot mark,
+# bare once the blue has left it, 0.00-0.03, where a green ball's colours matched 0.77)
+FOUND_FF = 0.06
 # out columns
 O_X, O_Y, O_Z, O_POTTED, O_UNCERTAIN, O_H, O_LOCKED, O_FOUND, O_INPOCKET = range(9)
 NO = 9

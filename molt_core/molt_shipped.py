@@ -33,7 +33,8 @@ Per frame:
    as lost (a ball under an arm or the cue is not bare cloth and stays held; one whose colours
    hardly differ from the baize at the reset, green on green, is never tested). A unique ball
    (``molt_held``) lost so, or lost while moving and not found about its path, is looked for
-   over the whole table every ``SCAN_EVERY`` frames (``molt_search.table_scan``).
+   over the whole table every ``SCAN_EVERY`` frames (``molt_search.table_scan``). A window the
+   wide searches or the scan find that is bare cloth (``molt_held.cloth_only``) is not taken.
 
 Development note: numba's on-disk cache keys each function on its own file, so after editing
 a kernel module other than the one holding a cached caller, delete
@@ -56,7 +57,7 @@ from molt_core.molt_layout import (BARE_FF, BARE_FRAMES, BARE_TESTABLE, CUE_MIN_
                                    P_SINK, RECOVER, SINKING, STRUCK_FRAMES, SUBPX)
 from molt_core.molt_priors import (_conflicts, _contact, _fill_search, _frame_light, _neighbours, _predict,
                                    _weights, _wide_search)
-from molt_core.molt_held import _bare_and_unique, _table_box
+from molt_core.molt_held import _bare_and_unique, _table_box, cloth_only
 from molt_core.molt_refine import fg_centroid, foreign_centroid, refine_centre
 from molt_core.molt_search import N_SV, T_BAIZE, foreground_fraction, search_population, site_zone, table_scan
 from molt_core.molt_update import _update_found, _update_lost, _write_out
@@ -300,7 +301,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                 tx0, ty0, tx1, ty1 = _table_box(geo)
                 sx_, sy_, sh = table_scan(frame, lut, tabs[b], sv, geo, sat, memo, excl[:ne], tx0, ty0, tx1, ty1,
                                           max(1, int(ball_i[b, I_HALF])))
-                if sh >= params[P_HFOUND]:
+                if sh >= params[P_HFOUND] and not cloth_only(frame, memo, sv, int(ball_i[b, I_HALF]), sx_, sy_):
                     x = sx_
                     y = sy_
                     h = sh
@@ -317,6 +318,8 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                     for j in range(3):
                         ball_f[b, F_B + 2 * j] = x
                         ball_f[b, F_B + 2 * j + 1] = y
+            if recover and h >= need and cloth_only(frame, memo, sv, int(ball_i[b, I_HALF]), x, y):
+                h = -1.0  # a marking on the cloth matched its colours (a spot for a green on green)
             if h >= need or (not recover and phase == 1):
                 acc[b] = True
                 accx[b] = x
