@@ -6,7 +6,7 @@ from molt_core import molt_layout as ml
 from molt_core import molt_search as msr
 from molt_core.molt import MoltParams
 from molt_core.molt_bench import DiscRenderer, run_tracker
-from molt_core.molt_held import window_coefficient
+from molt_core.molt_held import cloth_only, window_coefficient
 from disc_scenes import reset_list, scene_frames
 from test_molt_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
 
@@ -131,3 +131,43 @@ def test_which_balls_can_be_told_from_bare_cloth_and_which_are_unique():
     ff0 = dict(zip(tracks, f[:, ml.F_FF0]))
     for bid in ("white", "red_1", "red_2", "pink"):
         assert ff0[bid] >= ml.BARE_TESTABLE, (bid, ff0[bid])
+
+
+def test_foreground_fraction_and_cloth_only_match_direct_counts():
+    rng = np.random.default_rng(5)
+    frame = rng.integers(0, 256, (40, 50, 3)).astype(np.uint8)
+    memo = np.zeros((40, 50, msr.N_MEMO))
+    bg = frame.astype(np.float64)
+    bg[10:20, 10:30] += rng.choice([0.0, 40.0], (10, 20, 3))   # some pixels differ by 40 levels
+    memo[:, :, msr.M_BG:msr.M_BG + 3] = bg
+    sv = np.zeros(msr.N_SV)
+    sv[msr.S_GAIN:msr.S_GAIN + msr.N_BANDS] = 1.0
+    sv[msr.S_FGTHR] = 20.0
+    fg = np.abs(frame.astype(np.float64) - bg).max(axis=2) > 20.0
+    for x, y, half in [(15, 15, 3), (0, 0, 4), (49, 39, 2), (40, 30, 5), (12.6, 19.4, 3)]:
+        xi, yi = int(round(x)), int(round(y))
+        want = fg[max(yi - half, 0):yi + half + 1, max(xi - half, 0):xi + half + 1].mean()
+        assert abs(msr.foreground_fraction(frame, memo, xi, yi, half, sv) - want) < 1e-12
+        assert cloth_only(frame, memo, sv, half, x, y) == (want < ml.FOUND_FF)
+
+
+def test_a_marking_on_the_cloth_is_not_taken_for_a_lost_ball():
+    # halfrate snooker seed 0: the green, lost a few frames, matched the blue's spot mark 160 px
+    # off. Here a disc of the green's colours is printed on the cloth (on the empty table from
+    # the reset), and the green is hidden under a baize-coloured box long enough to be searched
+    # for all round: it must not be reported on the marking, and is found at its place again.
+    ren = DiscRenderer("snooker")
+    n = 18
+    green = np.tile([[250.0, 330.0]], (n, 1))
+    tracks = {"white": ("white", np.tile([[180.0, 240.0]], (n, 1))), "green": ("green", green),
+              "pink": ("pink", np.tile([[420.0, 330.0]], (n, 1)))}
+    drawn = dict(tracks, blue=("green", np.tile([[300.0, 300.0]], (n, 1))))   # drawn, never tracked
+    baize = tuple(int(v) for v in np.array(ren.m.table.baize_rgb[::-1]) * 255.0)
+    boxes = {f: [(236, 316, 265, 345, baize)] for f in range(3, 11)}
+    frames = scene_frames(ren, drawn, n, np.random.default_rng(3), boxes)
+    rl = [r for r in reset_list(ren, drawn) if r[0] != "blue"]
+    tr = run_tracker(MoltParams.shipped("snooker", ren.ppm), frames, rl, ren.geom)
+    res = tr.result()["green"]
+    err = np.linalg.norm(res.xy_px - green, axis=1)
+    assert err.max() < 3.0, err.round(1)
+    assert not res.uncertain[12:].any(), res.uncertain
