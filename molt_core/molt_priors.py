@@ -285,7 +285,7 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
         # the strike: the cue ball leaves away from the cue and the hand behind it (and nowhere
         # else: the cue's tip, where the ball was, looks like it)
         nn = math.hypot(ball_f[b, F_CUEX], ball_f[b, F_CUEY])
-        reach = CUE_REACH * ball_f[b, F_RE] * (1.0 + lost)
+        reach = CUE_REACH * ball_f[b, F_RE] * gap * (1.0 + lost)   # gap: frames a step spans
         vx = -ball_f[b, F_CUEX] / nn * reach
         vy = -ball_f[b, F_CUEY] / nn * reach
         _fill_search(sv, b, ball_f, ball_i, params, ball_f[b, F_LX], ball_f[b, F_LY], vx, vy,

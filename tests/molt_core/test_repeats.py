@@ -146,3 +146,15 @@ def test_noise_free_and_paper_faithful_tracking_see_no_repeats():
     noisy = sim.simulate_shot(m, 1, tier="halfrate")
     paper = track_frames(noisy.frames[:40], m, noisy.fps, PipelineOptions(paper_faithful=True, insights=False))
     assert paper.extra["quality"]["repeated_frames"] == []
+
+
+def test_a_strike_across_a_repeated_frame_is_found():
+    """Halfrate snooker seed 3: the white struck between two pictures is two frames' travel
+    further on at the next picture; the strike search reaches that far (it reached one frame's:
+    the white was missed, and red_6 after it: IDF1 0.963, MOTA 0.924, Jaccard 0.48; now 0.993,
+    0.986, 0.68)."""
+    m = modality_preset("snooker")
+    clip = sim.simulate_shot(m, 3, tier="halfrate")
+    shot = track_frames(clip.frames, m, clip.fps, PipelineOptions(insights=False))
+    r = evaluate_tracks(clip.truth, shot)
+    assert r["idf1"] >= 0.985 and r["mota"] >= 0.975, r
