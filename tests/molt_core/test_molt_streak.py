@@ -8,6 +8,7 @@ from molt_core import molt_layout as ml
 from molt_core import molt_streak as mk
 from molt_core.molt_cores import STREAK_NOISE
 from molt_core.molt_search import M_BG, N_MEMO
+from test_molt_fit import _bilinear_ref  # one bilinear sampler for both kernels' references
 
 CLOTH = np.array([40.0, 120.0, 30.0])   # BGR
 RAYS = 32
@@ -48,22 +49,6 @@ def _unit(v):
 
 
 # ---------------------------------------------------------------- NumPy references
-
-def _bilinear_ref(img, x, y):
-    h, w = img.shape[:2]
-    x = np.clip(x, 0.0, w - 1.0)
-    y = np.clip(y, 0.0, h - 1.0)
-    x0 = np.floor(x).astype(int)
-    y0 = np.floor(y).astype(int)
-    x1 = np.minimum(x0 + 1, w - 1)
-    y1 = np.minimum(y0 + 1, h - 1)
-    fx = (x - x0)[..., None]
-    fy = (y - y0)[..., None]
-    f = img.astype(np.float64)
-    top = f[y0, x0] * (1 - fx) + f[y0, x1] * fx
-    bot = f[y1, x0] * (1 - fx) + f[y1, x1] * fx
-    return top * (1 - fy) + bot * fy
-
 
 def chroma_edges_ref(img, cx, cy, radius, length, rays, step, taps, cloth, others):
     lo, hi = mk.STREAK_LO * radius, mk.STREAK_HI * radius + 0.5 * length
