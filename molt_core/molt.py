@@ -101,7 +101,9 @@ class MoltParams:
     sigma_min_px: float = 1.5
     lock_tolerance_px: float = 0.35
     contact_margin_px: float = 3.0
-    exposure_fraction: float = 0.5
+    exposure_fraction: float = 0.5   # the shutter's share of the frame interval, as assumed
+    exposure_measured: bool = True   # shipped, with blur_model: the fits' exposure (molt_fit, molt_streak) is then
+    # measured from the movers' streaks (molt_expo), exposure_fraction until there is enough; the motion prior keeps it
     h_found: float = 0.6
     h_lost: float = 0.5
     blur_weight: float = 0.8
@@ -340,6 +342,14 @@ class MoltTracker:
         measured on its first step; None before that step and for the paper-faithful tracker."""
         rms = getattr(self._need(), "sharp_rms", None)
         return None if rms is None else bool(rms > 0.0)
+
+    @property
+    def exposure_fraction(self) -> Optional[float]:
+        """The shutter's share of the frame interval the shipped tracker's fits take: the
+        assumption (MoltParams.exposure_fraction) or, once the movers' streaks measured it off
+        that, the measurement (molt_expo); None for the paper-faithful tracker."""
+        expo = getattr(self._need(), "expo", None)
+        return None if expo is None else float(expo.value)
 
     def result(self) -> Dict[str, TrackArrays]:
         """Every ball's track since the reset, keyed by ball id (see TrackArrays)."""

@@ -11,6 +11,7 @@ import numpy as np
 
 from molt_core import molt_paper as mp
 from molt_core import molt_fit as mf
+from molt_core import molt_expo as me
 from molt_core import molt_layout as ml
 from molt_core import molt_shipped as ms
 from molt_core import molt_streak as mk
@@ -176,7 +177,10 @@ FIT_SHARP_TAPS = mf.silhouette_taps(FIT_SHARP_STEP_PX)
 # middles of ramps whose slope is the ball's colour contrast over the streak's length, and on
 # noisier frames (hard renders, 2.5-3.0; realistic 1.6-2.0) it scattered more than the tracker's
 # streak centre (hard carom seeds 1-2, balls at 12-20 px a frame: 0.53 px mean error against 0.35;
-# realistic carom seeds 0 and 3 at 8-20 px a frame: 0.15 against 0.43).
+# realistic carom seeds 0 and 3 at 8-20 px a frame: 0.15 against 0.43). Not the exposure's doing:
+# with it measured (molt_expo, 0.90-0.91 on hard renders, the shutter's 0.9) and the gate at 3.5,
+# hard carom seeds 0 and 3 and snooker seeds 1 and 2 lost Jaccard (carom 0: 0.9611 -> 0.9455) and
+# MOTP (snooker 2: 0.604 -> 0.614 px) against the gate at 2.25.
 STREAK_NOISE = 2.25
 
 STREAK_COVERAGE = np.linspace(0.1, 1.0, 10)  # the ball's share of a blurred pixel's exposure
@@ -346,6 +350,9 @@ class ShippedCore(_Core):
         self.sharp_rms: Optional[float] = None   # set on the first step (frame_noise), with the fits' sampling
         self.fit_sampling = (FIT_RAYS, FIT_STEP_PX, FIT_TAPS)
         self.streak_fit = False   # set on the first step (frame_noise): streaked movers from molt_streak
+        # the shutter's share of the frame interval: assumed, and with the blur model measured as movers streak
+        self.expo = me.ExposureEstimate(params.exposure_fraction, nb)
+        self.expo_vel = np.zeros((nb, 2))
         cfg[ml.P_SAMPLES] = ml.P_GEO + len(geo)
         self.cfg = np.ascontiguousarray(np.concatenate([cfg, geo, [len(samples)], samples.ravel()]))
         self.ctr = np.zeros(4, np.int64)
@@ -375,18 +382,26 @@ class ShippedCore(_Core):
             if self.sharp_rms > 0.0:
                 self.fit_sampling = (FIT_SHARP_RAYS, FIT_SHARP_STEP_PX, FIT_SHARP_TAPS)
         self.cfg[ml.P_GAP] = float(gap)
+        # the fits take the measured exposure; the motion prior's streak tests (cfg P_EXPOSURE) keep
+        # the assumption they were tuned at (hard snooker seed 1 with the measured 0.91 there: IDF1
+        # 0.9845 -> 0.9790, MOTA 0.9691 -> 0.9579; carom seeds 0 and 3 no better)
+        exposure = self.expo.value
         ms._shipped_frame(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.ctr,
                           self.sat, self.memo, self.out)
         if self.params.circle_fit:
             rays, step, taps = self.fit_sampling
             mf.report_fits(frame, self.ball_f, self.ball_i, self.out, self.fit_state, FIT_HALVES, rays, step, taps,
                            FIT_LOCK_FRAMES, FIT_LOCK_TOL * self.params.lock_tolerance_px,
-                           self.params.exposure_fraction if self.params.blur_model else 0.0, self.params.still_lock,
+                           exposure if self.params.blur_model else 0.0, self.params.still_lock,
                            self.sharp_rms)
             if self.params.blur_model and self.streak_fit:
                 # noisy frames: a streaked mover's centre is its streak's middle (molt_streak)
-                mk.report_streaks(frame, self.ball_f, self.ball_i, self.out, self.memo, self.params.exposure_fraction,
+                mk.report_streaks(frame, self.ball_f, self.ball_i, self.out, self.memo, exposure,
                                   FIT_RAYS, FIT_STEP_PX, FIT_TAPS)
+        if self.params.blur_model and self.params.exposure_measured:
+            self.expo_vel[:] = self.expo.velocity(self.out, gap)
+            me.measure_streaks(frame, self.memo, self.ball_f, self.ball_i, self.out, self.expo_vel, self.expo.l2)
+            self.expo.update(self.out, gap)
 
     def _out_block(self) -> np.ndarray:
         o = self.out
