@@ -32,7 +32,9 @@ from numba import njit
 from molt_core.molt_layout import F_R, I_LOCKED, I_STATE, ON_TABLE, O_FOUND, O_X, O_Y
 from molt_core.molt_search import M_BG
 
-EXPO_SPEED = 1.0        # radii a frame from which a mover's streak is measured (at e = 0.5 a streak of half a radius)
+EXPO_SPEED = 1.5        # radii a frame from which a mover's streak is measured: shorter streaks read long
+                        # (the ball's own shading is not quite isotropic; realistic carom seed 3, its samples
+                        # all at 1-1.5 radii a frame: 0.576 for the shutter's 0.5)
 EXPO_MARGIN = 3.0       # px of window beyond the longest streak (the whole interval) and the disc
 EXPO_CORE = 0.5         # radii about the centre whose colour gives the ball's direction off the cloth
 EXPO_CONTRAST = 30.0    # grey levels of colour off the cloth the ball's core must show (black, green on green: not)
