@@ -150,14 +150,14 @@ def test_estimate_ignores_turns_and_counts_gaps():
     assert est.samples == [pytest.approx(0.6)]
 
 
-@pytest.mark.parametrize("exposure,expect", [(0.9, 0.9), (0.5, 0.5)])
+@pytest.mark.parametrize("exposure,expect", [(0.9, 0.9), (0.5, 0.5), (0.3, 0.3)])
 def test_the_tracker_measures_the_shutter(exposure, expect):
-    # molt_bench's disc clip, three balls swept over ``exposure`` of the interval at 8-14 px a
-    # frame (noise 2, JPEG 85): the tracker, assuming 0.5, measures a long shutter and keeps
+    # molt_bench's disc clip, three balls swept over ``exposure`` of the interval at 12-18 px a
+    # frame (noise 2, JPEG 85): the tracker, assuming 0.5, measures a long or short shutter (0.890, 0.296) and keeps
     # its assumption when the shutter is what it assumed
     from molt_core import molt_bench as mb
     from molt_core.molt import MoltParams
-    clip = mb.disc_clip("carom", n_frames=24, seed=2, speed_px=(8.0, 14.0), exposure=exposure)
+    clip = mb.disc_clip("carom", n_frames=24, seed=2, speed_px=(12.0, 18.0), exposure=exposure)
     tr = mb.run_tracker(MoltParams.shipped("carom", clip.px_per_mm), clip.frames[:1], clip.balls, clip.geom)
     assert tr.exposure_fraction == 0.5
     for i in range(1, len(clip.frames)):
