@@ -189,25 +189,34 @@ class ExposureEstimate:
         self._gap = 1.0                                  # frame intervals between those two
         self._l2 = np.full(n_balls, np.nan)             # last frame's streaks, awaiting this frame's report
         self.l2 = np.full(n_balls, np.nan)
+        self._xy = np.full((n_balls, 2), np.nan)        # this frame's reports (velocity)
 
     def velocity(self, out: np.ndarray, gap: int) -> np.ndarray:
         """(nb, 2) px a frame from last frame's report to this one's (NaN where either is unknown)."""
-        found = out[:, O_FOUND] > 0.5
-        xy = np.where(found[:, None], out[:, [O_X, O_Y]], np.nan)
-        return (xy - self._pos[0]) / float(gap)
+        return (self._take(out) - self._pos[0]) / float(gap)
+
+    def _take(self, out: np.ndarray) -> np.ndarray:
+        xy = self._xy
+        xy[:, 0] = out[:, O_X]
+        xy[:, 1] = out[:, O_Y]
+        xy[out[:, O_FOUND] < 0.5] = np.nan
+        return xy
 
     def update(self, out: np.ndarray, gap: int) -> None:
         """After this frame's report (out) and ``measure_streaks`` into ``self.l2``: last frame's
         streaks paired with the speed across it, the estimate updated, the history moved on."""
-        found = out[:, O_FOUND] > 0.5
-        xy = np.where(found[:, None], out[:, [O_X, O_Y]], np.nan)
-        g0 = self._gap
-        back = (self._pos[0] - self._pos[1]) / g0
-        fwd = (xy - self._pos[0]) / float(gap)
-        mid = (xy - self._pos[1]) / (g0 + gap)
-        speed = np.hypot(mid[:, 0], mid[:, 1])
-        turn = np.hypot(fwd[:, 0] - back[:, 0], fwd[:, 1] - back[:, 1])
-        ok = np.isfinite(self._l2) & np.isfinite(speed) & (speed > 0.0) & (turn <= EXPO_TURN * speed)
+        xy = self._take(out)
+        pending = np.isfinite(self._l2)
+        if pending.any():   # (most frames have no mover measured: the tracking core's time)
+            g0 = self._gap
+            back = (self._pos[0] - self._pos[1]) / g0
+            fwd = (xy - self._pos[0]) / float(gap)
+            mid = (xy - self._pos[1]) / (g0 + gap)
+            speed = np.hypot(mid[:, 0], mid[:, 1])
+            turn = np.hypot(fwd[:, 0] - back[:, 0], fwd[:, 1] - back[:, 1])
+            ok = pending & np.isfinite(speed) & (speed > 0.0) & (turn <= EXPO_TURN * speed)
+        else:
+            ok = pending
         if ok.any():
             self.samples.extend((np.sqrt(np.maximum(self._l2[ok], 0.0)) / speed[ok]).tolist())
             if len(self.samples) >= EXPO_SAMPLES:
@@ -217,4 +226,4 @@ class ExposureEstimate:
         self._pos[1] = self._pos[0]
         self._pos[0] = xy
         self._gap = float(gap)
-        self._l2 = self.l2.copy()
+        self._l2[:] = self.l2
