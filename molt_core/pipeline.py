@@ -33,7 +33,7 @@ from molt_core.baize import BaizeNotFound, find_baize
 from molt_core.detect import DetectionParams, TooFewBalls, detect_balls, identify_balls
 from molt_core.geometry import BaizeGeometry, LensModel, lens_or_none, order_corners
 from molt_core.molt import MoltParams, MoltTracker
-from molt_core.repeats import fill_repeats, frame_repeats
+from molt_core.repeats import REPEAT_ROWS, fill_repeats, frame_repeats, picture_sample
 from molt_core.shot import BallTrack, ShotTrack
 from molt_core.table import Modality
 
@@ -123,7 +123,7 @@ class ShotPipeline:
         self._last: Optional[int] = None
         self._params: Optional[MoltParams] = None
         self._picture_start = True
-        self._previous: Optional[np.ndarray] = None    # the last frame fed (source pixels), to tell repeats
+        self._previous: Optional[np.ndarray] = None    # the last frame fed (picture_sample), to tell repeats
         self._repeats: List[int] = []                   # frame indices that repeated the picture before
 
     # --- frames ----------------------------------------------------------------------------
@@ -234,7 +234,7 @@ class ShotPipeline:
         self._tracker.reset(self._work(frame), list(self.state.balls), self.state.geom, int(frame_index), moving)
         self._first = self._last = int(frame_index)
         self.smoothed = None
-        self._previous = np.array(frame, dtype=np.uint8, copy=True)
+        self._previous = picture_sample(frame)
         self._repeats = []
         self._picture_start = not median
 
@@ -252,15 +252,16 @@ class ShotPipeline:
         noise_free = self._tracker.noise_free
         check = noise_free is False or (noise_free is None and self._picture_start
                                         and len(self._repeats) < LEADING_REPEATS)
-        if check and self._previous is not None and img.shape == self._previous.shape \
-                and img.dtype == np.uint8 and frame_repeats(img, self._previous):
+        sample = img[::REPEAT_ROWS] if img.ndim == 3 else img
+        if check and self._previous is not None and sample.shape == self._previous.shape \
+                and img.dtype == np.uint8 and frame_repeats(sample, self._previous, REPEAT_ROWS):
             self._repeats.append(int(frame_index))
             self._last = int(frame_index)
             return
         self._tracker.step(self._work(frame), int(frame_index))
         self._last = int(frame_index)
         if self._tracker.noise_free is False:
-            self._previous = np.array(img, dtype=np.uint8, copy=True)
+            self._previous = picture_sample(img)
         else:
             self._previous = None
 

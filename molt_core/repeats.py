@@ -25,27 +25,37 @@ import numpy as np
 REPEAT_MEAN_GREY = 0.1     # mean |difference| (grey levels, over the frame) below which a frame may be a repeat
 REPEAT_BLOCK_GREY = 6.0    # and the largest 8 x 8 block's mean |difference| below which it is one
 REPEAT_BLOCK_PX = 8
+REPEAT_ROWS = 2            # the pipeline compares every 2nd row (half the work; a ball's edge crosses 4 and more)
 
 
-def frame_repeats(frame: np.ndarray, previous: np.ndarray) -> bool:
+def picture_sample(frame: np.ndarray) -> np.ndarray:
+    """Every REPEAT_ROWS-th row of a (h, w, 3) frame, copied (what the next frame is compared with)."""
+    return np.ascontiguousarray(np.asarray(frame)[::REPEAT_ROWS])
+
+
+def frame_repeats(frame: np.ndarray, previous: np.ndarray, row_step: int = 1) -> bool:
     """True when ``frame`` shows the same picture as ``previous`` (both (h, w, 3) uint8 of one
-    size): the mean absolute difference under REPEAT_MEAN_GREY (over every 4th row, then over
-    the frame) and no 8 x 8 block's mean absolute difference at REPEAT_BLOCK_GREY or more."""
+    size, whole frames or every ``row_step``-th row of them): the mean absolute difference under
+    REPEAT_MEAN_GREY (over every 4th row, then over all) and no block of 8 x 8 frame pixels
+    (8 columns by 8 / row_step rows) with a mean absolute difference of REPEAT_BLOCK_GREY or more."""
     a = np.asarray(frame)
     b = np.asarray(previous)
     if a.shape != b.shape or a.dtype != np.uint8 or b.dtype != np.uint8 or a.ndim != 3:
         raise ValueError(f"frames must be (h, w, 3) uint8 of one size, got {a.shape} {a.dtype} and {b.shape} {b.dtype}")
+    if not (1 <= int(row_step) <= REPEAT_BLOCK_PX):
+        raise ValueError(f"row_step={row_step} must be in [1, {REPEAT_BLOCK_PX}]")
     # every 4th row says whether the noise is new (a quarter of the work on every distinct
     # frame); only a candidate is compared whole
-    if float(np.mean(cv2.mean(cv2.absdiff(a[::4], b[::4]))[:3])) >= REPEAT_MEAN_GREY:
+    if sum(cv2.mean(cv2.absdiff(a[::4], b[::4]))[:3]) / 3.0 >= REPEAT_MEAN_GREY:
         return False
     d = cv2.absdiff(a, b)
-    if float(np.mean(cv2.mean(d)[:3])) >= REPEAT_MEAN_GREY:
+    if sum(cv2.mean(d)[:3]) / 3.0 >= REPEAT_MEAN_GREY:
         return False
     h, w = d.shape[:2]
-    bw, bh = max(w // REPEAT_BLOCK_PX, 1), max(h // REPEAT_BLOCK_PX, 1)
-    grey = cv2.cvtColor(d, cv2.COLOR_BGR2GRAY)
-    blocks = cv2.resize(grey[:bh * REPEAT_BLOCK_PX, :bw * REPEAT_BLOCK_PX], (bw, bh), interpolation=cv2.INTER_AREA)
+    rows = max(REPEAT_BLOCK_PX // int(row_step), 1)
+    bw, bh = max(w // REPEAT_BLOCK_PX, 1), max(h // rows, 1)
+    grey = cv2.cvtColor(np.ascontiguousarray(d), cv2.COLOR_BGR2GRAY)
+    blocks = cv2.resize(grey[:bh * rows, :bw * REPEAT_BLOCK_PX], (bw, bh), interpolation=cv2.INTER_AREA)
     return float(blocks.max()) < REPEAT_BLOCK_GREY
 
 

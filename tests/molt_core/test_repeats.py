@@ -3,7 +3,7 @@ track in, and the pipeline on a render whose camera took half the frames its fil
 import numpy as np
 import pytest
 
-from molt_core.repeats import REPEAT_MEAN_GREY, fill_repeats, frame_repeats
+from molt_core.repeats import REPEAT_MEAN_GREY, fill_repeats, frame_repeats, picture_sample
 
 sim = pytest.importorskip("molt_core.sim")
 
@@ -43,6 +43,9 @@ def test_a_ball_moving_a_pixel_is_not_a_repeat():
     b = _ball(_cloth(0, noise=0.0, size=(640, 480)), 51.0, 60.0)
     assert float(np.abs(a.astype(int) - b.astype(int)).mean()) < REPEAT_MEAN_GREY
     assert not frame_repeats(b, a)
+    # the pipeline's half of the rows sees it too, and a repeat still repeats there
+    assert not frame_repeats(b[::2], picture_sample(a), row_step=2)
+    assert frame_repeats(picture_sample(a), picture_sample(a.copy()), row_step=2)
 
 
 def test_frame_repeats_rejects_mismatched_frames():
@@ -50,6 +53,8 @@ def test_frame_repeats_rejects_mismatched_frames():
         frame_repeats(_cloth(0), _cloth(0)[:60])
     with pytest.raises(ValueError, match="uint8"):
         frame_repeats(_cloth(0).astype(np.float32), _cloth(0).astype(np.float32))
+    with pytest.raises(ValueError, match="row_step=0"):
+        frame_repeats(_cloth(0), _cloth(0), row_step=0)
 
 
 def _flat(n):
