@@ -165,6 +165,39 @@ def fit_circle(px, py, valid, cx0, cy0, r0, min_points, res):
 
 
 @njit(cache=True, nogil=True)
+def ray_samples(frame, cx, cy, ex, ey, lo, step, ns, kh, samp):
+    """samp (ns + 2 kh, 3) <- the frame's bilinear samples along the ray from (cx, cy) in
+    direction (ex, ey), every ``step`` px from ``lo`` px (ns of them, at rows kh..kh + ns - 1),
+    with kh reflected about each end (OpenCV's BORDER_REFLECT_101) for a smoothing kernel.
+    Shared by ``edge_points`` and ``molt_streak``."""
+    for j in range(ns):
+        s = lo + j * step
+        _bilinear3(frame, cx + s * ex, cy + s * ey, samp, kh + j)
+    for j in range(kh):
+        q = _reflect101(j - kh, ns)
+        q2 = _reflect101(ns + j, ns)
+        for c in range(3):
+            samp[j, c] = samp[kh + q, c]
+            samp[kh + ns + j, c] = samp[kh + q2, c]
+
+
+@njit(cache=True, nogil=True)
+def keep_edges(strength, inner, pxs, pys, others, tmp, valid):
+    """valid[a] <- the edge point (pxs[a], pys[a]) of ray a counts: not at its window's ends
+    (``inner``), at least 0.3 of the median ``strength`` and EDGE_MIN, and not inside another
+    ball (others (K, 3) x, y, radius px: a touching ball's far edge is not this ball's). tmp is
+    a scratch array as long as strength. Shared by ``edge_points`` and ``molt_streak``."""
+    rays = strength.shape[0]
+    smed = _median_of(strength, np.ones(rays, np.bool_), tmp)
+    for a in range(rays):
+        ok = inner[a] and strength[a] >= max(0.3 * smed, EDGE_MIN)
+        for o in range(others.shape[0]):
+            if ok and (pxs[a] - others[o, 0]) ** 2 + (pys[a] - others[o, 1]) ** 2 < others[o, 2] ** 2:
+                ok = False
+        valid[a] = ok
+
+
+@njit(cache=True, nogil=True)
 def edge_points(frame, cx, cy, radius, half, rays, step, taps, others, pxs, pys, valid):
     """The silhouette along ``rays`` rays from (cx, cy), as ``detect_refine._refine_pass``:
     each ray sampled every ``step`` px (bilinear) from (1 - half) to (1 + half) * radius,
@@ -186,20 +219,12 @@ def edge_points(frame, cx, cy, radius, half, rays, step, taps, others, pxs, pys,
     der = np.empty(nd)
     strength = np.empty(rays)
     tmp = np.empty(rays)
-    kidx = np.empty(rays, np.int64)
+    inner = np.empty(rays, np.bool_)
     for a in range(rays):
         ang = a * 2.0 * math.pi / rays
         ex = math.cos(ang)
         ey = math.sin(ang)
-        for j in range(ns):
-            s = lo + j * step
-            _bilinear3(frame, cx + s * ex, cy + s * ey, samp, kh + j)
-        for j in range(kh):   # reflected about the ends (OpenCV's BORDER_REFLECT_101)
-            q = _reflect101(j - kh, ns)
-            q2 = _reflect101(ns + j, ns)
-            for c in range(3):
-                samp[j, c] = samp[kh + q, c]
-                samp[kh + ns + j, c] = samp[kh + q2, c]
+        ray_samples(frame, cx, cy, ex, ey, lo, step, ns, kh, samp)
         prev0 = prev1 = prev2 = 0.0
         best = -1.0
         kb = 0
@@ -228,17 +253,10 @@ def edge_points(frame, cx, cy, radius, half, rays, step, taps, others, pxs, pys,
         frac = min(max(frac, -0.5), 0.5)
         dist = lo + (kk + 0.5) * step + frac * step
         strength[a] = best
-        kidx[a] = kb
+        inner[a] = kb > 0 and kb < nd - 1
         pxs[a] = cx + dist * ex
         pys[a] = cy + dist * ey
-    allv = np.ones(rays, np.bool_)
-    smed = _median_of(strength, allv, tmp)
-    for a in range(rays):
-        ok = kidx[a] > 0 and kidx[a] < nd - 1 and strength[a] >= max(0.3 * smed, EDGE_MIN)
-        for o in range(others.shape[0]):
-            if ok and (pxs[a] - others[o, 0]) ** 2 + (pys[a] - others[o, 1]) ** 2 < others[o, 2] ** 2:
-                ok = False
-        valid[a] = ok
+    keep_edges(strength, inner, pxs, pys, others, tmp, valid)
     return True
 
 

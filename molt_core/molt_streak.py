@@ -29,7 +29,7 @@ from numba import njit
 
 from molt_core.molt_layout import F_OX, F_OY, F_R, F_VX, F_VY, I_LOCKED, I_STATE, ON_TABLE, O_FOUND, O_X, O_Y
 from molt_core.molt_search import M_BG
-from molt_core.molt_silhouette import EDGE_MIN, _bilinear3, _median_of, _reflect101, fit_circle
+from molt_core.molt_silhouette import _median_of, fit_circle, keep_edges, ray_samples
 
 STREAK_MIN = 0.5       # radii of streak over the exposure from which a moving ball reports the streak fit
 STREAK_LO = 0.5        # rays sampled from this many radii out ...
@@ -60,7 +60,7 @@ def chroma_edges(frame, cx, cy, radius, length, rays, step, taps, cloth, others,
     nd = ns - 1
     if nd < 3:
         return -1.0
-    samp = np.empty((ns, 3))
+    samp = np.empty((ns + 2 * kh, 3))
     prof = np.empty(ns + 2 * kh)
     der = np.empty(nd)
     strength = np.empty(rays)
@@ -71,16 +71,13 @@ def chroma_edges(frame, cx, cy, radius, length, rays, step, taps, cloth, others,
         ang = a * 2.0 * math.pi / rays
         ex = math.cos(ang)
         ey = math.sin(ang)
-        for j in range(ns):
-            _bilinear3(frame, cx + (lo + j * step) * ex, cy + (lo + j * step) * ey, samp, j)
+        ray_samples(frame, cx, cy, ex, ey, lo, step, ns, kh, samp)
+        for j in range(ns + 2 * kh):
             dot = samp[j, 0] * cloth[0] + samp[j, 1] * cloth[1] + samp[j, 2] * cloth[2]
             q0 = samp[j, 0] - dot * cloth[0]
             q1 = samp[j, 1] - dot * cloth[1]
             q2 = samp[j, 2] - dot * cloth[2]
-            prof[kh + j] = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-        for j in range(kh):   # reflected about the ends (OpenCV's BORDER_REFLECT_101)
-            prof[j] = prof[kh + _reflect101(j - kh, ns)]
-            prof[kh + ns + j] = prof[kh + _reflect101(ns + j, ns)]
+            prof[j] = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
         prev = 0.0
         pmin = 1e300
         pmax = -1e300
@@ -117,15 +114,8 @@ def chroma_edges(frame, cx, cy, radius, length, rays, step, taps, cloth, others,
         edge[a] = i0 > 0 and i1 < nd - 1
         pxs[a] = cx + dist * ex
         pys[a] = cy + dist * ey
-    allv = np.ones(rays, np.bool_)
-    smed = _median_of(strength, allv, tmp)
-    for a in range(rays):
-        ok = edge[a] and strength[a] >= max(0.3 * smed, EDGE_MIN)
-        for o in range(others.shape[0]):
-            if ok and (pxs[a] - others[o, 0]) ** 2 + (pys[a] - others[o, 1]) ** 2 < others[o, 2] ** 2:
-                ok = False
-        valid[a] = ok
-    return _median_of(span, allv, tmp)
+    keep_edges(strength, edge, pxs, pys, others, tmp, valid)
+    return _median_of(span, np.ones(rays, np.bool_), tmp)
 
 
 @njit(cache=True, nogil=True)

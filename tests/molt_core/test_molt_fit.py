@@ -389,22 +389,29 @@ def test_on_noise_free_frames_a_fit_started_far_from_the_tracker_takes_the_wide_
     assert err.max() < 0.3
 
 
-def test_on_noise_free_frames_a_settled_lock_nudged_by_a_neighbour_is_refitted():
-    """Clean snooker render seed 1: red_13, locked at the reset in the pack, is nudged 0.41 px by a
-    neighbour (frames 31-34), under the tracker's lock tolerance, so its lock holds; the settled
-    report stayed 0.44 px off (the old place) until the ball moved again at frame 51."""
+def _clean_render_errors(modality, seed, ball, first, last):
+    """A clean render tracked through the pipeline: (the true BallTrack of ``ball``, the
+    distances (px) of the ball it was matched to from it over frames first..last)."""
     from molt_core.metrics import evaluate_tracks
     from molt_core.pipeline import PipelineOptions, track_frames
     from molt_core.sim import simulate_shot
     from molt_core.table import modality_preset
 
-    m = modality_preset("snooker")
-    clip = simulate_shot(m, 1, tier="clean")
+    m = modality_preset(modality)
+    clip = simulate_shot(m, seed, tier="clean")
     shot = track_frames(clip.frames, m, clip.fps, PipelineOptions(seed=0, insights=False))
-    got = shot.ball(evaluate_tracks(clip.truth, shot)["identity"]["red_13"])
-    true = clip.truth.ball("red_13")
+    got = shot.ball(evaluate_tracks(clip.truth, shot)["identity"][ball])
+    true = clip.truth.ball(ball)
     pos = {int(f): xy for f, xy in zip(got.frames, got.xy_px)}
-    err = np.array([np.hypot(*(pos[int(f)] - xy)) for f, xy in zip(true.frames, true.xy_px) if 36 <= f <= 50])
+    return true, np.array([np.hypot(*(pos[int(f)] - xy)) for f, xy in zip(true.frames, true.xy_px)
+                           if first <= f <= last])
+
+
+def test_on_noise_free_frames_a_settled_lock_nudged_by_a_neighbour_is_refitted():
+    """Clean snooker render seed 1: red_13, locked at the reset in the pack, is nudged 0.41 px by a
+    neighbour (frames 31-34), under the tracker's lock tolerance, so its lock holds; the settled
+    report stayed 0.44 px off (the old place) until the ball moved again at frame 51."""
+    true, err = _clean_render_errors("snooker", 1, "red_13", 36, 50)
     assert np.linalg.norm(true.xy_px[true.frames == 36] - true.xy_px[true.frames == 30]) > 0.35   # it was nudged
     assert err.max() < 0.2
 
@@ -414,16 +421,5 @@ def test_on_noise_free_frames_a_fit_that_moved_from_its_start_is_run_again_from_
     other frame (frames 73-81); the fit from there, one narrow pass from the chained start, moved
     only part of the way (it leans to its start) and ended 0.8-1.9 px off; run again from its end
     until it stays, it ends on the ball."""
-    from molt_core.metrics import evaluate_tracks
-    from molt_core.pipeline import PipelineOptions, track_frames
-    from molt_core.sim import simulate_shot
-    from molt_core.table import modality_preset
-
-    m = modality_preset("carom")
-    clip = simulate_shot(m, 7, tier="clean")
-    shot = track_frames(clip.frames, m, clip.fps, PipelineOptions(seed=0, insights=False))
-    got = shot.ball(evaluate_tracks(clip.truth, shot)["identity"]["red"])
-    true = clip.truth.ball("red")
-    pos = {int(f): xy for f, xy in zip(got.frames, got.xy_px)}
-    err = np.array([np.hypot(*(pos[int(f)] - xy)) for f, xy in zip(true.frames, true.xy_px) if 72 <= f <= 90])
+    _, err = _clean_render_errors("carom", 7, "red", 72, 90)
     assert err.max() < 0.3
