@@ -16,14 +16,15 @@ still since its frame. Switched lights keep the reference (the balls did not mov
 import logging
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Deque, List, Optional, Tuple
 
 from appliance.config import MoltConfig
 from appliance.motion import MotionMeter, MotionParams, SettledBall
 from appliance.shot_record import ShotMeta
 from appliance.shotdetect import ARMED, IDLE, SETTLING, SHOT, DetectorParams, ShotDetector
-from appliance.tracking_worker import ShotFailed, ShotSaved, TableFailed, TableState, TrackingWorker
+from appliance.tracking_worker import HandMoved, ShotFailed, ShotSaved, TableFailed, TableState, TrackingWorker
+from molt_core.pipeline import still_image
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import CUE_BALL_ID, Modality
 
@@ -31,6 +32,12 @@ log = logging.getLogger(__name__)
 
 CORNER_MOVE_PX = 8.0  # the baize found again further than this from the old one: the camera moved
 TABLE_HOLD_S = 3.0    # frames wait at most this long for a table detection in flight
+MOTION_WAIT_S = 2.0   # a shot frame waits at most this long for the tracker's ball motion
+# With no table state and no still table (power-on with a player at the table), the balls are
+# detected on the per-pixel median of this many frames, every MEDIAN_STEP-th of the last ones:
+# a player moving over the table is gone from it, the balls that stay are there.
+MEDIAN_FRAMES = 9
+MEDIAN_STEP = 2
 
 
 def wall_time(t_monotonic: float) -> float:
@@ -114,8 +121,11 @@ class FrameLoop:
         # start_window + start_lookback frames before the frame confirming it; preroll_s (the
         # configured pre-roll) is kept if longer. Each frame is 0.9 MB at 640x480.
         needed = self.dparams.start_window + self.dparams.start_lookback_frames + self.dparams.motion_lag_frames + 2
+        # ... and back to the frame the balls stopped on when the end is declared (the next
+        # table state is checked on it: the player has often leaned in again since)
+        needed = max(needed, self.dparams.frames(self.dparams.still_time_s) + self.dparams.motion_lag_frames + 4,
+                     MEDIAN_FRAMES * MEDIAN_STEP)
         self.preroll: Deque[Any] = deque(maxlen=max(needed, int(round(cfg.shot.preroll_s * self.fps))))
-        self.settle_buffer: List[Any] = []
         self.shot: Optional[_Shot] = None
         self.table_generation = 0
         self.table_pending: Optional[int] = None  # generation of the request in flight
@@ -135,6 +145,10 @@ class FrameLoop:
         self.holds_abandoned = 0
         self._holding = False
         self._request_still_since: Optional[int] = None
+        self._confirmed_generation = -1
+        self._settle_sent = False
+        self.hand_moves = 0
+        tracker.motion_lag_frames = self.dparams.motion_lag_frames
         tracker.configure(modality, self.fps, self.frame_size, cfg.baize.corners_px)
 
     # -- helpers -----------------------------------------------------------------------------
@@ -190,16 +204,20 @@ class FrameLoop:
     def _process(self, frame: Any) -> None:
         idx = int(frame.index)
         sample = self.meter.measure(frame.image)
+        if self.shot is not None:
+            # During a shot every frame is tracked, and whether the shot goes on is the balls'
+            # motion as tracked on this very frame (the frame loop waits for it: the decision
+            # never depends on how far behind the tracker runs).
+            self.shot.last_index = idx
+            self.tracker.feed(frame)
+            sample = replace(sample, ball_motion=self.tracker.wait_motion(idx, MOTION_WAIT_S))
         events = self.detector.update(idx, sample)
         self.preroll.append(frame)
-        routed = False
         for ev in events:
             if ev.kind == "shot_start":
                 self._start_shot(ev.frame, frame)
-                routed = True
             elif ev.kind == "shot_end":
                 self._end_shot(ev.frame, ev.data.get("reason", "still"), frame)
-                routed = True
             elif ev.kind in ("lights", "bumped"):
                 log.info("%s at frame %d: the table state will be taken again", ev.kind, idx)
                 self.invalidate_table(refind=ev.kind == "bumped", keep_reference=ev.kind == "lights")
@@ -208,21 +226,15 @@ class FrameLoop:
                 self._set_state("armed")
             elif ev.kind == "disarmed":
                 self._set_state("idle")
-        if self.shot is not None and not routed:
-            self.shot.last_index = idx
-            if self.detector.state == SETTLING:
-                if not self.settle_buffer:
-                    self.tracker.settling()  # the balls just stopped: reconstruct meanwhile
-                self.settle_buffer.append(frame)
-            else:
-                self._flush_settle()
-                self.tracker.feed(frame)
+        if self.shot is not None:
+            if self.detector.state == SETTLING and not self._settle_sent:
+                since = self.detector.still_since_frame
+                if since is not None:  # the balls just stopped: reconstruct meanwhile
+                    self.tracker.settling(max(self.shot.start_frame, since))
+                self._settle_sent = True
+            elif self.detector.state == SHOT:
+                self._settle_sent = False
         self._maybe_request_table(frame)
-
-    def _flush_settle(self) -> None:
-        for f in self.settle_buffer:
-            self.tracker.feed(f)
-        self.settle_buffer = []
 
     def _start_shot(self, start: int, frame: Any) -> None:
         frames = [f for f in self.preroll if f.index >= start - 1]
@@ -232,7 +244,7 @@ class FrameLoop:
                           int(frame.index))
         self.shots_started += 1
         self.invalidate_table()
-        self.settle_buffer = []
+        self._settle_sent = False
         self.tracker.start_shot(frames)
         self._set_state("shot")
         self._publish("shot_start", {"start_frame": start})
@@ -242,10 +254,6 @@ class FrameLoop:
         shot = self.shot
         if shot is None:
             return
-        for f in self.settle_buffer:
-            if f.index <= end:
-                self.tracker.feed(f)
-        self.settle_buffer = []
         end = max(end, shot.start_frame)
         end_t = next((f.t_monotonic for f in self.preroll if f.index == end), getattr(frame, "t_monotonic", time.monotonic()))
         if declared is None:
@@ -254,7 +262,14 @@ class FrameLoop:
             declared = float(getattr(frame, "t_monotonic", None) or time.monotonic())
         meta = ShotMeta(shot.start_frame, end, shot.wall_start, wall_time(end_t), reason, self.source_url,
                         declared_monotonic=declared)
-        self.tracker.end_shot(meta)
+        # The next shot starts from where the balls stopped: the tracker carries its state over,
+        # checked on the frame of that moment, and the frames wait for it (as for a detection).
+        at_end = next((f for f in self.preroll if f.index == end), frame)
+        self.invalidate_table()
+        self.table_pending = self.table_generation
+        self._request_still_since = None
+        self._holding = True
+        self.tracker.end_shot(meta, at_end)
         self.shot = None
         self._set_state("processing")
         self._publish("shot_end", {"start_frame": shot.start_frame, "end_frame": end, "reason": reason,
@@ -279,12 +294,26 @@ class FrameLoop:
         return True
 
     def _maybe_request_table(self, frame: Any) -> None:
-        if self.table_known or self.table_pending is not None or self.shot is not None:
+        """Between shots: detect the table when there is no state (on a still table, or, with
+        someone moving at it, on the median of the last frames), and confirm a carried state
+        once the table is still."""
+        if self.table_pending is not None or self.shot is not None:
             return
-        if self.detector.state not in (IDLE, ARMED) or not self.detector.table_still:
+        if self.detector.state not in (IDLE, ARMED) or frame.index < self.next_table_frame:
             return
-        if frame.index < self.next_table_frame:
-            return
+        still = self.detector.table_still
+        if self.table_known:
+            carried = self.last_table is not None and self.last_table.carried
+            if not (still and carried and self._confirmed_generation != self.table_generation):
+                return
+            self._confirmed_generation = self.table_generation
+        elif not still:
+            if self.refind_requested or self.detector.in_holdoff(int(frame.index)):
+                return  # after a bump or switched lights: a still table first
+            frames = list(self.preroll)[::-1][::MEDIAN_STEP][:MEDIAN_FRAMES]
+            if len(frames) < MEDIAN_FRAMES and self.frames_seen > 1:
+                return
+            frame = type(frame)(int(frame.index), frame.t_monotonic, still_image([f.image for f in frames]))
         self.table_pending = self.table_generation
         self._request_still_since = self.detector.still_since_frame
         self._holding = True
@@ -313,6 +342,13 @@ class FrameLoop:
             if self.status is not None:
                 self.status.update(last_shot_id=result.shot_id, last_shot_time=result.meta.wall_end,
                                    last_error=None)
+            if self.shot is None:
+                self._set_state("idle" if self.detector.state == IDLE else "armed")
+        elif isinstance(result, HandMoved):
+            self.hand_moves += 1
+            log.info("frames %d-%d: a ball moved but none rolled on its own (moved by hand): no shot; "
+                     "the table state is taken where the balls are", result.meta.start_frame, result.meta.end_frame)
+            self._publish("hand_moved", {"start_frame": result.meta.start_frame, "end_frame": result.meta.end_frame})
             if self.shot is None:
                 self._set_state("idle" if self.detector.state == IDLE else "armed")
         elif isinstance(result, ShotFailed):
@@ -347,6 +383,7 @@ class FrameLoop:
         balls = [SettledBall(x, y, r, bid in cues) for bid, _, x, y, r in state.balls]
         n = self.meter.set_reference(state.image, balls)
         self.table_known = True
+        self.detector.accept_table()
         log.info("table state at frame %d: %d balls (%d comparable), detected in %.0f ms", state.frame_index,
                  len(balls), n, state.seconds * 1000)
         self._publish("table", {"frame": state.frame_index, "n_balls": len(balls)})

@@ -56,6 +56,9 @@ class MotionSample:
     ball_blob: the largest changed region inside the baize, away from its edge, shaped like a
         moving ball, in ball areas (0: none). Arms and cues reach in over the cushion; a ball
         rolling away from under the cue is a region of its own.
+    ball_motion: during a shot, how fast the fastest tracked ball moved over the comparison lag,
+        in ball radii a frame (``ShotPipeline.ball_motion``: balls hidden under an arm or gone
+        down a pocket left out); None when the tracker gave no figure for this frame.
     """
 
     motion: float
@@ -65,6 +68,7 @@ class MotionSample:
     brightness_change: float = 0.0
     n_balls: int = 0
     ball_blob: float = 0.0
+    ball_motion: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -89,6 +93,7 @@ class DetectorParams:
     arm_hold_s: float = 3.0
     lights_step: float = 0.06
     lights_holdoff_s: float = 1.0
+    ball_still_radii: float = 0.04
 
     def __post_init__(self) -> None:
         checks = (
@@ -101,6 +106,7 @@ class DetectorParams:
             ("bump_share", self.bump_share, 0.0, 1.0), ("bump_min_balls", self.bump_min_balls, 1, 100),
             ("arm_threshold", self.arm_threshold, 1e-6, 1.0), ("arm_hold_s", self.arm_hold_s, 0.0, 60.0),
             ("lights_step", self.lights_step, 1e-3, 10.0), ("lights_holdoff_s", self.lights_holdoff_s, 0.0, 60.0),
+            ("ball_still_radii", self.ball_still_radii, 1e-4, 1.0),
         )
         for name, value, lo, hi in checks:
             if not (lo <= value <= hi):
@@ -165,9 +171,10 @@ class ShotDetector:
 
     # -- helpers -------------------------------------------------------------------------------
 
-    def _classify_still(self, motion: float) -> bool:
-        """True when the table counts as still this frame (with hysteresis)."""
-        hi = self.p.motion_threshold
+    def _classify_still(self, motion: float, hi: Optional[float] = None) -> bool:
+        """True when the table counts as still this frame (with hysteresis); ``hi``: the
+        threshold ``motion`` is judged by (default the whole-baize motion_threshold)."""
+        hi = self.p.motion_threshold if hi is None else hi
         lo = hi * self.p.still_hysteresis
         if self._moving:
             if motion < lo:
@@ -218,6 +225,15 @@ class ShotDetector:
 
     def in_holdoff(self, frame: int) -> bool:
         return frame <= self._holdoff_until
+
+    def accept_table(self) -> None:
+        """The caller has a table state for the next start (carried from the shot that just
+        ended, or detected at power-on on the still parts of a few frames): starts are possible
+        from the next frame, without waiting for the whole table to be still."""
+        if self.state in (SHOT, SETTLING):
+            return
+        self.needs_table_state = False
+        self._starts_blocked = False
 
     # -- the machine ---------------------------------------------------------------------------
 
@@ -315,7 +331,16 @@ class ShotDetector:
         events: List[DetectorEvent] = []
         assert self.start_frame is not None
         if not in_holdoff:
-            self._track_still(frame, self._classify_still(s.motion))
+            if s.ball_motion is not None:
+                # The balls, not the picture: a player leaning in over still balls, a cue
+                # addressing the next ball or someone walking past do not keep the shot going;
+                # a ball rolling on its own (a ball-like region of change) does, even one the
+                # tracker lost.
+                still = self._classify_still(s.ball_motion, self.p.ball_still_radii) \
+                    and s.ball_blob < self.p.blob_threshold
+            else:
+                still = self._classify_still(s.motion)
+            self._track_still(frame, still)
         elif self._still_since is not None:
             self._still_last = frame
         # In a hold-off the still run neither grows nor breaks.

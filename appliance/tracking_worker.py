@@ -30,13 +30,17 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class TableState:
-    """The settled table found on one still frame: the baize and every ball (source pixels)."""
+    """The settled table found on one still frame: the baize and every ball (source pixels).
+
+    carried: the state the last shot ended in (the tracker's balls, checked against a detection
+    on the frame the balls stopped on), not a detection on an empty still table."""
 
     frame_index: int
     image: np.ndarray
     geometry: BaizeGeometry
     balls: List[Tuple[str, str, float, float, float]]  # (id, colour, x_px, y_px, radius_px)
     seconds: float = 0.0
+    carried: bool = False
 
 
 @dataclass
@@ -58,6 +62,14 @@ class WarmedUp:
     """The first table state was also run through a still dry shot (kernels loaded)."""
 
     seconds: float
+
+
+@dataclass
+class HandMoved:
+    """What looked like a shot had no ball rolling on its own (a hand moved a ball, an arm
+    swept over the table): nothing is stored; the table state is taken where the balls are."""
+
+    meta: ShotMeta
 
 
 @dataclass
@@ -89,6 +101,7 @@ class _Start:
 @dataclass
 class _End:
     meta: ShotMeta
+    frame: Any = None  # the frame the balls stopped on: the next table state is checked on it
 
 
 @dataclass
@@ -98,10 +111,12 @@ class _Abort:
 
 @dataclass
 class _Settling:
-    """Every ball looks still: the shot probably ends here (if the balls stay still)."""
+    """Every ball looks still: the shot probably ends at end_frame (if the balls stay still)."""
+
+    end_frame: int = -1
 
 
-def table_state_from(pipeline: Any, prepared: Any, frame: Any, seconds: float) -> TableState:
+def table_state_from(pipeline: Any, prepared: Any, frame: Any, seconds: float, carried: bool = False) -> TableState:
     """Read the baize and balls a ``ShotPipeline.prepare`` found (its return value or attributes)."""
     src = prepared if prepared is not None else pipeline
     geom = None
@@ -130,7 +145,7 @@ def table_state_from(pipeline: Any, prepared: Any, frame: Any, seconds: float) -
         if lens is not None:
             x, y = lens.distort_points(np.array([[x, y]], np.float64))[0]
         out.append((str(bid), str(colour), float(x), float(y), float(r)))
-    return TableState(int(frame.index), frame.image, geom, out, seconds)
+    return TableState(int(frame.index), frame.image, geom, out, seconds, carried)
 
 
 class TrackingWorker(threading.Thread):
@@ -173,6 +188,15 @@ class TrackingWorker(threading.Thread):
         self.warmed = False
         self.speculations_used = 0
         self.finishing_since: Optional[float] = None
+        self.motion_lag_frames = 3   # the frame loop's comparison lag (ball_motion's span)
+        self.hand_moves = 0
+        self._geom: Any = None       # the baize once found (undistorted px): the camera does not move
+        # The frame loop waits for each shot frame's ball motion (wait_motion): the index of the
+        # last shot frame handled and the motion figure after it (None: not tracking).
+        self._progress = threading.Condition()
+        self._done_index = -1
+        self._motion: Optional[float] = None
+        self._open = False
         self._finish_thread = threading.Thread(target=self._finisher, name=name + "-finish", daemon=True)
 
     # -- the frame loop's side ---------------------------------------------------------------
@@ -185,20 +209,52 @@ class TrackingWorker(threading.Thread):
 
     def start_shot(self, frames: List[Any]) -> None:
         """frames: the reset frame (last still one) first, then any later frames already seen."""
+        with self._progress:
+            self._open = True
+            self._done_index = -1
+            self._motion = None
         self.ring.put(_Start(list(frames)), droppable=False)
+
+    def wait_motion(self, frame_index: int, timeout: float) -> Optional[float]:
+        """The tracked balls' motion (``ShotPipeline.ball_motion``, radii a frame) once the
+        tracker has handled shot frame ``frame_index`` (or a later one: a frame dropped when
+        tracking fell behind); None when the shot is not being tracked, or after ``timeout``
+        seconds (the frame loop then judges by the picture alone)."""
+        deadline = time.monotonic() + max(0.0, float(timeout))
+        with self._progress:
+            while self._open and self._done_index < frame_index:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._progress.wait(left)
+            return self._motion if self._open else None
+
+    def _handled(self, index: int, motion: Optional[float], tracking: bool) -> None:
+        with self._progress:
+            self._done_index = max(self._done_index, int(index))
+            self._motion = motion
+            if not tracking:
+                self._open = False
+            self._progress.notify_all()
 
     def feed(self, frame: Any) -> bool:
         """A frame of the shot in progress; may drop the oldest queued frame when behind."""
         return self.ring.put(frame, droppable=True, timeout=None)
 
-    def settling(self) -> None:
-        """Every ball has just stopped: reconstruct the shot so far while the box waits for the
-        still time to pass. If no frame is fed before ``end_shot``, that reconstruction is the
-        shot's (the same frames went into it), so only the save remains when the end is declared."""
-        self.ring.put(_Settling(), droppable=False)
+    def settling(self, end_frame: int) -> None:
+        """Every ball has just stopped (at ``end_frame``): reconstruct the shot up to there while
+        the box waits for the still time to pass. If the shot then ends at that frame, that
+        reconstruction is the shot's, so only the save remains when the end is declared."""
+        self.ring.put(_Settling(int(end_frame)), droppable=False)
 
-    def end_shot(self, meta: ShotMeta) -> None:
-        self.ring.put(_End(meta), droppable=False)
+    def end_shot(self, meta: ShotMeta, frame: Any = None) -> None:
+        """The shot ended at ``meta.end_frame``; frame: the frame of that moment (the next table
+        state is checked on it), or None. Results: the carried ``TableState`` (or
+        ``TableFailed``) first, then ``ShotSaved``, ``ShotFailed`` or ``HandMoved``."""
+        with self._progress:
+            self._open = False
+            self._progress.notify_all()
+        self.ring.put(_End(meta, frame), droppable=False)
 
     def abort_shot(self, reason: str) -> None:
         self.ring.put(_Abort(reason), droppable=False)
@@ -255,13 +311,14 @@ class TrackingWorker(threading.Thread):
         elif isinstance(item, _Start):
             self._start(item.frames)
         elif isinstance(item, _End):
-            self._end(item.meta)
+            self._end(item.meta, item.frame)
         elif isinstance(item, _Settling):
             if self._active and self._tracked:
+                self._spec_stale = self._spec_id  # a still run that broke off: its reconstruction is stale
                 self._spec_id += 1
-                self._spec = (self._spec_id, self._tracked)
+                self._spec = (self._spec_id, item.end_frame)
                 self.speculations += 1
-                self._finish_jobs.put(("speculate", copy.deepcopy(self.pipeline), self._spec_id))
+                self._finish_jobs.put(("speculate", copy.deepcopy(self.pipeline), self._spec_id, item.end_frame))
         elif isinstance(item, _Abort):
             if self._active:
                 log.info("shot discarded: %s", item.reason)
@@ -277,13 +334,22 @@ class TrackingWorker(threading.Thread):
             self.results.put(TableFailed(int(item.frame.index), "not configured"))
             return
         t0 = time.monotonic()
+        if item.refind_baize:
+            self._geom = None
+        before = getattr(self.pipeline, "state", None) if self._table_ready else None
         try:
-            if item.refind_baize and hasattr(self.pipeline, "refind_baize"):
-                self.pipeline.refind_baize()
-            prepared = self.pipeline.prepare(item.frame.image)
+            prepared = self.pipeline.prepare(item.frame.image, geom=self._geom)
+            self._geom = getattr(prepared, "geom", self._geom)
+            if before is not None and not item.refind_baize:
+                # confirming a carried state: the tracker's identities stay, the detection
+                # corrects the centres and adds balls put back on the table
+                prepared = self._merged(before, prepared)
             state = table_state_from(self.pipeline, prepared, item.frame, time.monotonic() - t0)
         except ValueError as exc:  # BaizeNotFound, TooFewBalls: the table is not ready (yet)
-            self._table_ready = False
+            if before is not None and not item.refind_baize:
+                self.pipeline.state = before  # the carried state stands
+            else:
+                self._table_ready = False
             self.results.put(TableFailed(int(item.frame.index), f"{type(exc).__name__}: {exc}"))
             return
         self._table_ready = True
@@ -315,9 +381,11 @@ class TrackingWorker(threading.Thread):
         self._dropped_at_start = self.ring.dropped
         if not frames:
             self._active, self._failed = False, "no frames"
+            self._handled(-1, None, False)
             return
         if self.pipeline is None or not self._table_ready:
             self._active, self._failed = False, "no table state when the shot started"
+            self._handled(int(frames[-1].index), None, False)
             return
         first = frames[0]
         self._refresh_table(first)
@@ -325,32 +393,39 @@ class TrackingWorker(threading.Thread):
             self.pipeline.start(first.image, int(first.index))
         except ValueError as exc:
             self._active, self._failed = False, f"cannot start tracking: {exc}"
+            self._handled(int(frames[-1].index), None, False)
             return
         self._table_ready = False  # a pipeline is prepared for one shot
         self._active = True
         self._fps_count, self._fps_t = 0, time.monotonic()
         self._last_index = int(first.index)
         self._tracked = 1
+        self._handled(int(first.index), 0.0, True)
         for f in frames[1:]:
             self._feed(f)
 
     def _refresh_table(self, frame: Any) -> None:
-        """Detect the balls again on the last still frame before the strike.
-
-        Balls put on the table since the settled state (a re-spotted colour, the cue ball after
-        a foul) are then tracked too. The player is usually over the table by then, so the
-        fresher state is taken only when it sees at least as many balls as the settled one.
-        """
+        """Detect the balls again on the last still frame before the strike, checked against
+        the table state (``molt_core.carry.carry_over``): a ball the detection finds near its
+        place takes the fresh centre, one it misses (the player is usually over the table by
+        now) keeps its place, and balls put on the table since (a re-spotted colour, the cue
+        ball after a foul) are tracked too."""
         old = getattr(self.pipeline, "state", None)
         try:
-            new = self.pipeline.prepare(frame.image)
+            new = self.pipeline.prepare(frame.image, geom=self._geom if old is None else old.geom)
         except ValueError:
             new = None
-        if old is not None and (new is None or len(new.balls) < len(old.balls)):
-            self.pipeline.state = old
+        if old is not None:
+            self.pipeline.state = old if new is None else self._merged(old, new)
+
+    def _merged(self, old: Any, new: Any) -> Any:
+        """The pipeline TableState ``old`` checked against the detected ``new`` (same pixels)."""
+        from molt_core.carry import carry_over
+        return type(old)(old.geom, carry_over(old.balls, new.balls, self.modality), old.baize_source)
 
     def _feed(self, frame: Any) -> None:
         if not self._active:
+            self._handled(int(frame.index), None, False)
             return
         if int(frame.index) <= self._last_index:
             return
@@ -359,12 +434,11 @@ class TrackingWorker(threading.Thread):
         except ValueError as exc:
             log.warning("tracking failed at frame %d: %s", frame.index, exc)
             self._active, self._failed = False, f"tracking failed at frame {frame.index}: {exc}"
+            self._handled(int(frame.index), None, False)
             return
         self._last_index = int(frame.index)
         self._tracked += 1
-        if self._spec is not None:  # the balls moved on: a reconstruction taken while they looked still is stale
-            self._spec_stale = self._spec[0]
-            self._spec = None
+        self._handled(int(frame.index), self.pipeline.ball_motion(self.motion_lag_frames), True)
         self._fps_count += 1
         now = time.monotonic()
         if now - self._fps_t >= 1.0:
@@ -373,21 +447,55 @@ class TrackingWorker(threading.Thread):
             if self.status is not None:
                 self.status.update(tracking_fps=round(self.tracking_fps, 2))
 
-    def _end(self, meta: ShotMeta) -> None:
+    def _end(self, meta: ShotMeta, frame: Any = None) -> None:
         if not self._active:
+            self._spec = None
+            self._table_ready = False
+            self.pipeline = self._make_pipeline(*self._pipeline_args)
+            if frame is not None:  # the frame loop waits for a table state: none is carried
+                self.results.put(TableFailed(int(frame.index), "the shot was not tracked: no table state to carry"))
             self.results.put(ShotFailed(meta, self._failed or "the shot was not tracked"))
             return
         self._active = False
         meta.frames_tracked = self._tracked
         meta.frames_dropped = self.ring.dropped - self._dropped_at_start
         meta.timings["tracked_s"] = self._since_declared(meta)
-        # The reconstruction (and its insights) runs on the finisher thread with this shot's
-        # pipeline, unless the one taken when the balls stopped covers the same frames; a fresh
-        # pipeline detects the table for the next shot meanwhile.
-        spec = self._spec[0] if self._spec is not None and self._spec[1] == self._tracked else None
-        self._spec = None
-        self._finish_jobs.put(("end", self.pipeline, self.modality, meta, spec))
+        shot_pipeline = self.pipeline
+        rolled = shot_pipeline.rolled_freely() if hasattr(shot_pipeline, "rolled_freely") else True
         self.pipeline = self._make_pipeline(*self._pipeline_args)
+        self._carry(shot_pipeline, frame)
+        if not rolled:
+            self.hand_moves += 1
+            self._spec_stale = self._spec_id
+            self._spec = None
+            self.results.put(HandMoved(meta))
+            return
+        # The reconstruction (and its insights) runs on the finisher thread with this shot's
+        # pipeline, unless the one taken when the balls stopped covers the same frames; the
+        # fresh pipeline starts from where the balls stopped.
+        spec = self._spec[0] if self._spec is not None and self._spec[1] == meta.end_frame else None
+        self._spec = None
+        self._finish_jobs.put(("end", shot_pipeline, self.modality, meta, spec))
+
+    def _carry(self, shot_pipeline: Any, frame: Any) -> None:
+        """The next shot's table state: where the tracker left the balls, checked against a
+        detection on ``frame`` (the balls had stopped on it); given to the fresh pipeline and
+        sent to the frame loop (``TableState`` with carried=True)."""
+        if frame is None or not hasattr(shot_pipeline, "table_now"):
+            self._table_ready = False
+            if frame is not None:
+                self.results.put(TableFailed(int(frame.index), "the pipeline cannot carry a table state"))
+            return
+        t0 = time.monotonic()
+        carried = shot_pipeline.table_now()
+        try:
+            found = self.pipeline.prepare(frame.image, geom=carried.geom)
+            carried = self._merged(carried, found)
+        except ValueError:  # the player hides too much of the table: the tracker's state stands
+            pass
+        self.pipeline.state = carried
+        self._table_ready = True
+        self.results.put(table_state_from(self.pipeline, carried, frame, time.monotonic() - t0, carried=True))
 
     def _finisher(self) -> None:
         while True:
@@ -397,7 +505,7 @@ class TrackingWorker(threading.Thread):
             self.finishing_since = time.monotonic()
             try:
                 if job[0] == "speculate":
-                    self._speculate(job[1], job[2])
+                    self._speculate(job[1], job[2], job[3])
                 else:
                     self._finish(*job[1:])
             except Exception:  # one bad shot must not stop the next ones being stored
@@ -412,14 +520,14 @@ class TrackingWorker(threading.Thread):
     def _since_declared(meta: ShotMeta) -> Optional[float]:
         return None if meta.declared_monotonic is None else round(time.monotonic() - meta.declared_monotonic, 4)
 
-    def _speculate(self, pipeline: Any, spec_id: int) -> None:
-        """Reconstruct a copy of the shot's pipeline (taken when the balls stopped), unless the
-        balls moved on before the finisher got to it."""
+    def _speculate(self, pipeline: Any, spec_id: int, end_frame: int) -> None:
+        """Reconstruct a copy of the shot's pipeline (taken when the balls stopped) up to
+        ``end_frame``, unless the balls moved on before the finisher got to it."""
         self._spec_results = {k: v for k, v in self._spec_results.items() if k > spec_id - 2}
         if spec_id <= self._spec_stale:
             return
         try:
-            shot = pipeline.finish()
+            shot = pipeline.finish(last_frame=end_frame)
         except ValueError:  # the end will reconstruct (and report) it again
             return
         self._spec_results[spec_id] = (shot, getattr(pipeline, "smoothed", None))
@@ -432,7 +540,7 @@ class TrackingWorker(threading.Thread):
             self.speculations_used += 1
         else:
             try:
-                shot = pipeline.finish()
+                shot = pipeline.finish(last_frame=meta.end_frame)
             except ValueError as exc:
                 self.results.put(ShotFailed(meta, f"reconstruction failed: {exc}"))
                 return

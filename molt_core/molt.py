@@ -355,6 +355,19 @@ class MoltTracker:
         """Every ball's track since the reset, keyed by ball id (see TrackArrays)."""
         return self._need().result()
 
+    def latest(self, back: int = 0) -> Tuple[int, np.ndarray]:
+        """(frame index, (n_balls, 4) float64 x_px, y_px, potted, uncertain) as reported on the
+        ``back``-th most recent tracked frame (0: the last one; clamped to the reset frame), in
+        the order of the reset's balls. Cheap (no track assembly): for deciding, frame by frame,
+        whether the balls still roll. Pots are not back-dated here (``result`` does that)."""
+        frame, block = self._need().latest(back)
+        return frame, np.array(block[:, [0, 1, 3, 4]], dtype=np.float64)
+
+    @property
+    def ball_ids(self) -> List[str]:
+        """The tracked balls' ids, in the reset's order (the rows of ``latest``)."""
+        return list(self._need().ids)
+
     def quality(self) -> dict:
         """{"uncertain_frames": {id: [frame, ...]}, "swaps_corrected": int, "lost_recovered": int,
         "confidence": float in [0, 1], "mode": "paper" | "shipped"}."""

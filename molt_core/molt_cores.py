@@ -63,6 +63,12 @@ class _Core:
     def _swaps_this_frame(self) -> int:
         return 0
 
+    def latest(self, back: int) -> Tuple[int, np.ndarray]:
+        """(frame index, its output block) of the ``back``-th most recent recorded frame
+        (clamped to the first); columns x, y, z, potted, uncertain[, in pocket]."""
+        k = max(0, len(self.frames) - 1 - max(0, int(back)))
+        return int(self.frames[k]), self._outs[k]
+
     def _stack(self) -> np.ndarray:
         """(n_frames, n_balls, 5): x, y, z, potted, uncertain."""
         return np.stack(self._outs, axis=0)

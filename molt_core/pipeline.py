@@ -265,23 +265,85 @@ class ShotPipeline:
         else:
             self._previous = None
 
-    def finish(self) -> ShotTrack:
-        """The tracked shot (see the module docstring)."""
+    # --- while a shot is tracked ------------------------------------------------------------
+
+    def ball_motion(self, lag_frames: int) -> Optional[float]:
+        """How fast the fastest tracked ball moved over about the last ``lag_frames`` source
+        frames, in ball radii per frame (None before the first step). Only balls on the table
+        and seen at both ends count: a ball hidden under an arm is held where it was, and a
+        ball going down a pocket is done. For deciding, frame by frame, that a shot is over."""
+        if self._tracker is None or self._last is None or self._first is None or self._last == self._first:
+            return None
+        now_frame, now = self._tracker.latest(0)
+        back = 1
+        then_frame, then = self._tracker.latest(back)
+        while now_frame - then_frame < lag_frames and then_frame > self._first:
+            back += 1
+            then_frame, then = self._tracker.latest(back)
+        span = max(1, now_frame - then_frame)
+        radii = np.array([b[4] for b in self.state.balls], np.float64) if self.state is not None else None
+        ok = (now[:, 2] < 0.5) & (then[:, 2] < 0.5) & (now[:, 3] < 0.5) & (then[:, 3] < 0.5)
+        if not ok.any() or radii is None:
+            return 0.0
+        d = np.hypot(now[ok, 0] - then[ok, 0], now[ok, 1] - then[ok, 1]) / np.maximum(radii[ok], 0.5)
+        return float(d.max()) / span
+
+    def table_now(self) -> TableState:
+        """The balls where the tracker last reported them (undistorted px), potted ones left
+        out: the table state the next shot starts from once every ball has stopped."""
+        if self._tracker is None or self.state is None:
+            raise RuntimeError("start() must be called before table_now()")
+        _, now = self._tracker.latest(0)
+        balls = tuple((bid, colour, float(now[i, 0]), float(now[i, 1]), float(r))
+                      for i, (bid, colour, _, _, r) in enumerate(self.state.balls) if now[i, 2] < 0.5)
+        return TableState(self.state.geom, balls, self.state.baize_source)
+
+    def rolled_freely(self, min_frames: int = 3, min_speed_radii: float = 0.3) -> bool:
+        """Whether some ball rolled on its own: seen (not uncertain) on ``min_frames``
+        consecutive tracked frames, each at least ``min_speed_radii`` radii a frame from the one
+        before. A ball carried by hand is hidden under it while it moves, and a still table
+        under a moving arm has no such run: neither is a shot."""
+        if self._tracker is None or self.state is None:
+            raise RuntimeError("start() must be called before rolled_freely()")
+        for tr in self._tracker.result().values():
+            if len(tr.frames) <= min_frames:
+                continue
+            step = np.hypot(*np.diff(tr.xy_px, axis=0).T) / np.maximum(np.diff(tr.frames), 1)
+            fast = (step >= min_speed_radii * tr.radius_px) & ~tr.uncertain[1:] & ~tr.uncertain[:-1] \
+                & ~tr.potted[1:]
+            run = 0
+            for f in fast:
+                run = run + 1 if f else 0
+                if run >= min_frames:
+                    return True
+        return False
+
+    def finish(self, last_frame: Optional[int] = None) -> ShotTrack:
+        """The tracked shot (see the module docstring). last_frame: the shot's last frame when
+        frames after it were tracked too (the balls had stopped there; the box tracks on for
+        the still time that tells it so); None: every tracked frame."""
         if self._tracker is None or self.state is None or self._first is None or self._last is None:
             raise RuntimeError("start() must be called before finish()")
         geom = self.state.geom
         result = self._tracker.result()
+        last = self._last if last_frame is None else max(self._first, min(self._last, int(last_frame)))
+        if last < self._last:
+            result = {bid: _trimmed(tr, last) for bid, tr in result.items()}
+        repeats = [r for r in self._repeats if r <= last]
         balls: List[BallTrack] = []
         radius_px = {b[0]: b[4] for b in self.state.balls}
         colours = {b[0]: b[1] for b in self.state.balls}
         for bid, _, _, _, _ in self.state.balls:
             tr = result[bid]
             frames, xy, z, potted, _ = fill_repeats(tr.frames, tr.xy_px, tr.z_mm, tr.potted, tr.uncertain,
-                                                    self._repeats)
+                                                    repeats)
             mm = self._contact_mm(geom, xy, bid)
             balls.append(BallTrack(bid, colours[bid], radius_px[bid], frames, self._to_source(xy), mm, z, potted))
         corners_src = self._to_source(geom.corners())
         quality: Dict[str, Any] = dict(self._tracker.quality())
+        if last < self._last:
+            quality["uncertain_frames"] = {bid: [f for f in fs if f <= last]
+                                           for bid, fs in quality.get("uncertain_frames", {}).items()}
         quality.update({
             "baize_source": self.state.baize_source,
             "baize_confidence": float(geom.confidence),
@@ -292,9 +354,9 @@ class ShotPipeline:
             "mm_approximate": self.lens is None,
             "paper_faithful": bool(self.options.paper_faithful),
             "seed": int(self.options.seed),
-            "repeated_frames": list(self._repeats),
+            "repeated_frames": list(repeats),
         })
-        shot = ShotTrack(self.modality.name, self.fps, self.frame_size, self._last - self._first + 1, corners_src,
+        shot = ShotTrack(self.modality.name, self.fps, self.frame_size, last - self._first + 1, corners_src,
                          geom.size_mm, balls, {"quality": quality})
         if self.options.insights:
             self._insights(shot)
@@ -327,6 +389,14 @@ class ShotPipeline:
         # the shot's own states agree with its pots (the smoothed track already does)
         shot.balls = mark_pots(shot, events, self.modality).balls
         self.smoothed = smoothed
+
+
+def _trimmed(tr: Any, last: int) -> Any:
+    """A TrackArrays cut after frame ``last``."""
+    from dataclasses import replace
+    keep = tr.frames <= last
+    return replace(tr, frames=tr.frames[keep], xy_px=tr.xy_px[keep], z_mm=tr.z_mm[keep], potted=tr.potted[keep],
+                   uncertain=tr.uncertain[keep])
 
 
 def _image(frame: Any) -> np.ndarray:
