@@ -146,6 +146,7 @@ class FrameLoop:
         self._holding = False
         self._request_still_since: Optional[int] = None
         self._confirmed_generation = -1
+        self._awaiting_carry = False
         self._settle_sent = False
         self.hand_moves = 0
         tracker.motion_lag_frames = self.dparams.motion_lag_frames
@@ -232,7 +233,8 @@ class FrameLoop:
                 if since is not None:  # the balls just stopped: reconstruct meanwhile
                     self.tracker.settling(max(self.shot.start_frame, since))
                 self._settle_sent = True
-            elif self.detector.state == SHOT:
+            elif self.detector.state == SHOT and self._settle_sent:
+                self.tracker.moving_again()
                 self._settle_sent = False
         self._maybe_request_table(frame)
 
@@ -269,6 +271,7 @@ class FrameLoop:
         self.table_pending = self.table_generation
         self._request_still_since = None
         self._holding = True
+        self._awaiting_carry = True
         self.tracker.end_shot(meta, at_end)
         self.shot = None
         self._set_state("processing")
@@ -315,7 +318,9 @@ class FrameLoop:
                 return
             frame = type(frame)(int(frame.index), frame.t_monotonic, still_image([f.image for f in frames]))
         self.table_pending = self.table_generation
-        self._request_still_since = self.detector.still_since_frame
+        # a result that comes back after frames stopped waiting is taken only if the table has
+        # been still since this request's frame (never for a median of moving frames)
+        self._request_still_since = self.detector.still_since_frame if still else -1
         self._holding = True
         self.tracker.request_table(frame, refind_baize=self.refind_requested)
         self.refind_requested = False
@@ -324,10 +329,15 @@ class FrameLoop:
 
     def on_result(self, result: Any) -> None:
         if isinstance(result, TableState):
+            self._awaiting_carry = False
             self._on_table(result)
             self.release_held()
         elif isinstance(result, TableFailed):
             self.table_pending = None
+            if self._awaiting_carry:  # no state to carry (the shot was not tracked): detect at once
+                self._awaiting_carry = False
+                self.release_held()
+                return
             self.table_failures += 1
             self.next_table_frame = self.last_index + max(1, int(round(self.cfg.shot.table_retry_s * self.fps)))
             if self.table_failures in (1, 5) or self.table_failures % 50 == 0:

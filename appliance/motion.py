@@ -270,7 +270,8 @@ class MotionMeter:
             n = self._ref_n
             share = float((gone > self.p.moved_threshold).mean())
         return MotionSample(motion=motion, ball_moved=ball_moved, balls_moved_share=share, cue_motion=cue_motion,
-                            brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob)
+                            brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob,
+                            ball_shares=None if self._ref is None else tuple(float(g) for g in gone))
 
     def _ball_blob(self, step: np.ndarray, small: np.ndarray, mean: float, n_changed: int) -> float:
         """The largest changed region that looks like a moving ball, in ball areas (0: none).

@@ -59,6 +59,9 @@ class MotionSample:
     ball_motion: during a shot, how fast the fastest tracked ball moved over the comparison lag,
         in ball radii a frame (``ShotPipeline.ball_motion``: balls hidden under an arm or gone
         down a pocket left out); None when the tracker gave no figure for this frame.
+    ball_shares: each settled ball's share of its disc that looks like bare baize (ball_moved
+        is their largest), or None: the start is walked back on the ball that moved, not on
+        whichever ball's disc a player's shadow or cue happens to touch.
     """
 
     motion: float
@@ -69,6 +72,7 @@ class MotionSample:
     n_balls: int = 0
     ball_blob: float = 0.0
     ball_motion: Optional[float] = None
+    ball_shares: Optional[Tuple[float, ...]] = None
 
 
 @dataclass(frozen=True)
@@ -165,7 +169,8 @@ class ShotDetector:
         self._still_last = -1
         self._holdoff_until = -1
         self._last_cue_motion = -10 ** 9
-        self._history: Deque[Tuple[int, float]] = deque(maxlen=max(self.p.start_lookback_frames, self.p.start_window) + 1)
+        # (frame, ball_moved or 1 for a rolling ball's region, per-ball shares or None)
+        self._history: Deque[Tuple[int, float, Optional[Tuple[float, ...]]]] = deque(maxlen=max(self.p.start_lookback_frames, self.p.start_window) + 1)
         self._evidence: Deque[Tuple[int, bool]] = deque(maxlen=self.p.start_window)
         self._above = 0
 
@@ -280,7 +285,7 @@ class ShotDetector:
         else:
             blob = s.ball_blob >= self.p.blob_threshold
             evidence = s.ball_moved > self.p.ball_moved_threshold or blob
-            self._history.append((frame, float(s.ball_moved) if not blob else 1.0))
+            self._history.append((frame, float(s.ball_moved) if not blob else 1.0, None if blob else s.ball_shares))
             self._evidence.append((frame, evidence))
             # start_frames frames with a ball gone (or rolling) among the last start_window:
             # a cue following the ball through hides it now and then.
@@ -297,7 +302,7 @@ class ShotDetector:
                     self._above = 0
                     self._track_still(frame, False)
                     return events
-                start = self._walk_back(next(f for f, e in self._evidence if e))
+                start = self._walk_back(next(f for f, e in self._evidence if e), s.ball_shares)
                 self.state = SHOT
                 self.start_frame = start
                 self.needs_table_state = True
@@ -316,11 +321,15 @@ class ShotDetector:
             events.append(DetectorEvent("settled", frame))
         return events
 
-    def _walk_back(self, first: int) -> int:
+    def _walk_back(self, first: int, shares: Optional[Tuple[float, ...]] = None) -> int:
         """``first`` or earlier: the first frame of the run up to it with ball_moved above the low
-        threshold (the history holds consecutive calls: a dropped frame does not end the run)."""
+        threshold (the history holds consecutive calls: a dropped frame does not end the run).
+        With per-ball shares, the run is that of the ball gone furthest on the confirming frame."""
+        k = int(max(range(len(shares)), key=lambda i: shares[i])) if shares else None
         start = first
-        for f, v in reversed([fv for fv in self._history if fv[0] < first]):
+        for f, v, per in reversed([fv for fv in self._history if fv[0] < first]):
+            if k is not None and per is not None and len(per) == len(shares):
+                v = max(per[k], 0.0)
             if v > self.p.ball_moved_low:
                 start = f
             else:

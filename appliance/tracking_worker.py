@@ -247,6 +247,10 @@ class TrackingWorker(threading.Thread):
         reconstruction is the shot's, so only the save remains when the end is declared."""
         self.ring.put(_Settling(int(end_frame)), droppable=False)
 
+    def moving_again(self) -> None:
+        """The balls rolled on after ``settling``: its reconstruction is stale."""
+        self.ring.put(_Settling(-1), droppable=False)
+
     def end_shot(self, meta: ShotMeta, frame: Any = None) -> None:
         """The shot ended at ``meta.end_frame``; frame: the frame of that moment (the next table
         state is checked on it), or None. Results: the carried ``TableState`` (or
@@ -313,8 +317,9 @@ class TrackingWorker(threading.Thread):
         elif isinstance(item, _End):
             self._end(item.meta, item.frame)
         elif isinstance(item, _Settling):
-            if self._active and self._tracked:
-                self._spec_stale = self._spec_id  # a still run that broke off: its reconstruction is stale
+            self._spec_stale = self._spec_id  # a still run that broke off: its reconstruction is stale
+            self._spec = None
+            if self._active and self._tracked and item.end_frame >= 0:
                 self._spec_id += 1
                 self._spec = (self._spec_id, item.end_frame)
                 self.speculations += 1
@@ -474,6 +479,8 @@ class TrackingWorker(threading.Thread):
         # pipeline, unless the one taken when the balls stopped covers the same frames; the
         # fresh pipeline starts from where the balls stopped.
         spec = self._spec[0] if self._spec is not None and self._spec[1] == meta.end_frame else None
+        if spec is None:
+            self._spec_stale = self._spec_id
         self._spec = None
         self._finish_jobs.put(("end", shot_pipeline, self.modality, meta, spec))
 

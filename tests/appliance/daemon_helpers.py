@@ -106,7 +106,7 @@ class FakePipeline:
         self.prepared = 0
         FakePipeline.instances.append(self)
 
-    def prepare(self, image):
+    def prepare(self, image, geom=None):
         self.prepared += 1
         pts = find_white(image)
         if not pts:
@@ -136,15 +136,32 @@ class FakePipeline:
             track.append((index, x, y))
         self._last = index
 
-    def finish(self):
+    def ball_motion(self, lag):
+        """ShotPipeline.ball_motion: the fastest ball over the last ``lag`` frames, radii a frame."""
+        best = 0.0
+        for track in self._pos.values():
+            a, b = track[max(0, len(track) - 1 - lag)], track[-1]
+            if b[0] > a[0]:
+                best = max(best, float(np.hypot(b[1] - a[1], b[2] - a[2])) / R / (b[0] - a[0]))
+        return best
+
+    def table_now(self):
+        balls = tuple((bid, "white", self._pos[bid][-1][1], self._pos[bid][-1][2], R) for bid in self._ids)
+        return TableState(self.state.geom, balls, self.state.baize_source)
+
+    def rolled_freely(self):
+        return any(np.hypot(t[-1][1] - t[0][1], t[-1][2] - t[0][2]) > 2 * R for t in self._pos.values())
+
+    def finish(self, last_frame=None):
         balls = []
         for bid in self._ids:
-            t = np.asarray(self._pos[bid])
+            t = np.asarray([p for p in self._pos[bid] if last_frame is None or p[0] <= last_frame])
             xy = t[:, 1:]
             balls.append(BallTrack(bid, "white", R, t[:, 0].astype(np.int64), xy, GEOM.px_to_mm(xy), np.zeros(len(t)),
                                    np.zeros(len(t), bool)))
         first = int(balls[0].frames[0])
-        return ShotTrack(self.modality.name, self.fps, self.frame_size, self._last - first + 1, GEOM.corners(),
+        last = int(balls[0].frames[-1])
+        return ShotTrack(self.modality.name, self.fps, self.frame_size, last - first + 1, GEOM.corners(),
                          GEOM.size_mm, balls, {"quality": {"confidence": 1.0}})
 
 

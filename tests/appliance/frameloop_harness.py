@@ -70,16 +70,24 @@ class DelayedTracker:
         self._current = PlayedShot(-1, first_fed=int(frames[0].index), fed=[int(f.index) for f in frames])
         self.shots.append(self._current)
 
-    def settling(self) -> None:
+    def settling(self, end_frame: int = -1) -> None:
         if self._current is not None:
             self._current.settled_at.append(self._current.fed[-1])
+
+    def moving_again(self) -> None:
+        pass
+
+    def wait_motion(self, frame_index: int, timeout: float) -> Optional[float]:
+        return None  # not tracked: the frame loop judges the end by the picture
 
     def feed(self, frame: Any) -> bool:
         if self._current is not None:
             self._current.fed.append(int(frame.index))
         return True
 
-    def end_shot(self, meta: Any) -> None:
+    def end_shot(self, meta: Any, frame: Any = None) -> None:
+        if frame is not None:  # nothing tracked, so no table state to carry
+            self._pending.append((int(frame.index), TableFailed(int(frame.index), "not tracked")))
         shot = self._current if self._current is not None else PlayedShot(-1)
         shot.start_frame, shot.end_frame, shot.end_reason = int(meta.start_frame), int(meta.end_frame), meta.end_reason
         if self._current is None:

@@ -53,7 +53,7 @@ def test_the_reconstruction_taken_when_the_balls_stopped_is_the_shots(tmp_path):
         w.start_shot([Frame(9, time.monotonic(), moving[0].image)])
         for f in moving:
             w.feed(f)
-        w.settling()                      # balls still from here; nothing fed until the end
+        w.settling(21)                    # balls still from frame 21; nothing fed until the end
         assert wait_for(lambda: w.speculations == 1 and w.idle, 10.0)
         now = time.monotonic()
         w.end_shot(ShotMeta(9, 21, time.time() - 2, time.time(), declared_monotonic=now))
@@ -75,7 +75,8 @@ def test_motion_after_the_stop_makes_the_early_reconstruction_stale(tmp_path):
         w.start_shot([Frame(9, time.monotonic(), moving[0].image)])
         for f in moving[:6]:
             w.feed(f)
-        w.settling()                      # looked still, then the ball rolled on
+        w.settling(15)                    # looked still at 15, then the ball rolled on
+        w.moving_again()
         for f in moving[6:]:
             w.feed(f)
         w.end_shot(ShotMeta(9, 21, time.time() - 2, time.time(), declared_monotonic=time.monotonic()))
@@ -92,10 +93,10 @@ def test_motion_after_the_stop_makes_the_early_reconstruction_stale(tmp_path):
 class SlowFinish(FakePipeline):
     finishes = 0
 
-    def finish(self):
+    def finish(self, last_frame=None):
         SlowFinish.finishes += 1
         time.sleep(0.3)
-        return super().finish()
+        return super().finish(last_frame)
 
 
 def test_stale_early_reconstructions_are_skipped_not_queued_before_the_end(tmp_path):
@@ -107,7 +108,8 @@ def test_stale_early_reconstructions_are_skipped_not_queued_before_the_end(tmp_p
         w.start_shot([Frame(9, time.monotonic(), moving[0].image)])
         w.feed(moving[0])
         for f in moving[1:7]:
-            w.settling()
+            w.settling(int(f.index) - 1)
+            w.moving_again()
             w.feed(f)
         for f in moving[7:]:
             w.feed(f)
