@@ -15,6 +15,8 @@ still since its frame. Switched lights keep the reference (the balls did not mov
 """
 import logging
 import time
+
+import numpy as np
 from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any, Deque, List, Optional, Tuple
@@ -33,6 +35,7 @@ log = logging.getLogger(__name__)
 CORNER_MOVE_PX = 8.0  # the baize found again further than this from the old one: the camera moved
 TABLE_HOLD_S = 3.0    # frames wait at most this long for a table detection in flight
 MOTION_WAIT_S = 2.0   # a shot frame waits at most this long for the tracker's ball motion
+WINDOW_CHANGED = 0.05  # a tracked ball counts as moving only if this share of its window changed
 # With no table state and no still table (power-on with a player at the table), the balls are
 # detected on the per-pixel median of this many frames, every MEDIAN_STEP-th of the last ones:
 # a player moving over the table is gone from it, the balls that stay are there.
@@ -196,6 +199,21 @@ class FrameLoop:
             return
         self._process(frame)
 
+    def _ball_motion(self, motions: Any) -> Optional[float]:
+        """The fastest tracked ball (radii a frame) whose window changed in the picture too,
+        from the tracker's (speeds, centres, radii); None without a figure."""
+        if motions is None:
+            return None
+        speed, xy, radius = motions
+        speed = np.nan_to_num(np.asarray(speed, np.float64), nan=0.0)
+        cand = speed > self.dparams.ball_still_radii * self.dparams.still_hysteresis
+        if not cand.any():
+            return float(speed.max()) if len(speed) else 0.0
+        changed = np.zeros(len(speed))
+        changed[cand] = self.meter.window_change(np.asarray(xy)[cand], np.asarray(radius)[cand])
+        moving = np.where(changed >= WINDOW_CHANGED, speed, np.minimum(speed, 0.0))
+        return float(moving.max())
+
     def release_held(self) -> None:
         """Process the frames that waited for a table detection (now, in order)."""
         self._holding = False
@@ -211,7 +229,7 @@ class FrameLoop:
             # never depends on how far behind the tracker runs).
             self.shot.last_index = idx
             self.tracker.feed(frame)
-            sample = replace(sample, ball_motion=self.tracker.wait_motion(idx, MOTION_WAIT_S))
+            sample = replace(sample, ball_motion=self._ball_motion(self.tracker.wait_motion(idx, MOTION_WAIT_S)))
         events = self.detector.update(idx, sample)
         self.preroll.append(frame)
         for ev in events:

@@ -213,6 +213,40 @@ class MotionMeter:
 
     # -- per frame ---------------------------------------------------------------------------------
 
+    def window_change(self, xy_px: np.ndarray, radius_px: np.ndarray, reach: float = 1.5) -> np.ndarray:
+        """For each ball window (centre (n, 2) source px, radius (n,) px; a disc of ``reach``
+        radii), the share of its pixels that changed between the last measured frame and the
+        one lag_frames before it (brightness-compensated, as ``motion``); 0 where the history
+        is too short or the window lies outside the frame. A tracker's report that a ball moved
+        while its window shows no change is the tracker's jitter, not a rolling ball."""
+        xy = np.asarray(xy_px, np.float64).reshape(-1, 2)
+        rad = np.broadcast_to(np.asarray(radius_px, np.float64), (len(xy),))
+        out = np.zeros(len(xy))
+        if len(self._history) < 2:
+            return out
+        old, old_mean = self._history[0]
+        new, new_mean = self._history[-1]
+        h, w = self._small_size[1], self._small_size[0]
+        t = np.float32(self.p.pixel_threshold)
+        gain = np.float32(new_mean / old_mean)
+        for i, ((x, y), r) in enumerate(zip(xy, rad)):
+            if not (np.isfinite(x) and np.isfinite(y) and r > 0):
+                continue
+            cx, cy, rr = x * self._scale, y * self._scale, max(1.0, reach * r * self._scale)
+            x0, x1 = int(max(0, np.floor(cx - rr))), int(min(w, np.ceil(cx + rr) + 1))
+            y0, y1 = int(max(0, np.floor(cy - rr))), int(min(h, np.ceil(cy + rr) + 1))
+            if x0 >= x1 or y0 >= y1:
+                continue
+            yy, xx = np.mgrid[y0:y1, x0:x1]
+            disc = (xx - cx) ** 2 + (yy - cy) ** 2 <= rr * rr
+            if not disc.any():
+                continue
+            a = new[y0:y1, x0:x1].astype(np.float32)
+            b = old[y0:y1, x0:x1].astype(np.float32) * gain
+            changed = (np.abs(a - b) > t).any(axis=2)
+            out[i] = float(changed[disc].mean())
+        return out
+
     def _check(self, frame_bgr: np.ndarray) -> np.ndarray:
         w, h = self.frame_size
         if not isinstance(frame_bgr, np.ndarray) or frame_bgr.dtype != np.uint8 or frame_bgr.shape != (h, w, 3):

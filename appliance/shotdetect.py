@@ -164,6 +164,7 @@ class ShotDetector:
         self._starts_blocked = True  # no start until the table settled (boot, after a shot or a bump)
         self._last_frame: Optional[int] = None
         self._moving = False
+        self._balls_moving = False
         self._still_since: Optional[int] = None  # first frame of the current still run (comparison frame)
         self._still_count = 0
         self._still_last = -1
@@ -187,6 +188,16 @@ class ShotDetector:
         elif motion > hi:
             self._moving = True
         return not self._moving
+
+    def _classify_balls_still(self, ball_motion: float) -> bool:
+        """True when every tracked ball counts as still this frame (with hysteresis)."""
+        hi = self.p.ball_still_radii
+        if self._balls_moving:
+            if ball_motion < hi * self.p.still_hysteresis:
+                self._balls_moving = False
+        elif ball_motion > hi:
+            self._balls_moving = True
+        return not self._balls_moving
 
     def _track_still(self, frame: int, still: bool) -> None:
         """Counts source frames, not calls: frames the caller never saw (dropped when the box
@@ -308,6 +319,7 @@ class ShotDetector:
                 self.needs_table_state = True
                 self._starts_blocked = True
                 self._moving = True
+                self._balls_moving = True
                 self._track_still(frame, False)
                 self._history.clear()
                 self._evidence.clear()
@@ -340,15 +352,16 @@ class ShotDetector:
         events: List[DetectorEvent] = []
         assert self.start_frame is not None
         if not in_holdoff:
+            picture_still = self._classify_still(s.motion)
             if s.ball_motion is not None:
                 # The balls, not the picture: a player leaning in over still balls, a cue
                 # addressing the next ball or someone walking past do not keep the shot going;
                 # a ball rolling on its own (a ball-like region of change) does, even one the
-                # tracker lost.
-                still = self._classify_still(s.ball_motion, self.p.ball_still_radii) \
-                    and s.ball_blob < self.p.blob_threshold
+                # tracker lost. A still picture is a still table, whatever the tracker says.
+                balls_still = self._classify_balls_still(s.ball_motion) and s.ball_blob < self.p.blob_threshold
+                still = picture_still or balls_still
             else:
-                still = self._classify_still(s.motion)
+                still = picture_still
             self._track_still(frame, still)
         elif self._still_since is not None:
             self._still_last = frame

@@ -116,6 +116,9 @@ class _Settling:
     end_frame: int = -1
 
 
+_NO_MOTION = (np.zeros(0), np.zeros((0, 2)), np.zeros(0))  # tracking, and no ball has moved yet
+
+
 def table_state_from(pipeline: Any, prepared: Any, frame: Any, seconds: float, carried: bool = False) -> TableState:
     """Read the baize and balls a ``ShotPipeline.prepare`` found (its return value or attributes)."""
     src = prepared if prepared is not None else pipeline
@@ -195,7 +198,7 @@ class TrackingWorker(threading.Thread):
         # last shot frame handled and the motion figure after it (None: not tracking).
         self._progress = threading.Condition()
         self._done_index = -1
-        self._motion: Optional[float] = None
+        self._motion: Any = None
         self._open = False
         self._finish_thread = threading.Thread(target=self._finisher, name=name + "-finish", daemon=True)
 
@@ -215,11 +218,12 @@ class TrackingWorker(threading.Thread):
             self._motion = None
         self.ring.put(_Start(list(frames)), droppable=False)
 
-    def wait_motion(self, frame_index: int, timeout: float) -> Optional[float]:
-        """The tracked balls' motion (``ShotPipeline.ball_motion``, radii a frame) once the
-        tracker has handled shot frame ``frame_index`` (or a later one: a frame dropped when
-        tracking fell behind); None when the shot is not being tracked, or after ``timeout``
-        seconds (the frame loop then judges by the picture alone)."""
+    def wait_motion(self, frame_index: int, timeout: float) -> Any:
+        """The tracked balls' motion (``ShotPipeline.ball_motions``: speeds in radii a frame,
+        centres in source px, radii) once the tracker has handled shot frame ``frame_index``
+        (or a later one: a frame dropped when tracking fell behind); None when the shot is not
+        being tracked, or after ``timeout`` seconds (the frame loop then judges by the picture
+        alone)."""
         deadline = time.monotonic() + max(0.0, float(timeout))
         with self._progress:
             while self._open and self._done_index < frame_index:
@@ -229,7 +233,7 @@ class TrackingWorker(threading.Thread):
                 self._progress.wait(left)
             return self._motion if self._open else None
 
-    def _handled(self, index: int, motion: Optional[float], tracking: bool) -> None:
+    def _handled(self, index: int, motion: Any, tracking: bool) -> None:
         with self._progress:
             self._done_index = max(self._done_index, int(index))
             self._motion = motion
@@ -405,7 +409,7 @@ class TrackingWorker(threading.Thread):
         self._fps_count, self._fps_t = 0, time.monotonic()
         self._last_index = int(first.index)
         self._tracked = 1
-        self._handled(int(first.index), 0.0, True)
+        self._handled(int(first.index), _NO_MOTION, True)
         for f in frames[1:]:
             self._feed(f)
 
@@ -443,7 +447,7 @@ class TrackingWorker(threading.Thread):
             return
         self._last_index = int(frame.index)
         self._tracked += 1
-        self._handled(int(frame.index), self.pipeline.ball_motion(self.motion_lag_frames), True)
+        self._handled(int(frame.index), self.pipeline.ball_motions(self.motion_lag_frames), True)
         self._fps_count += 1
         now = time.monotonic()
         if now - self._fps_t >= 1.0:

@@ -267,12 +267,15 @@ class ShotPipeline:
 
     # --- while a shot is tracked ------------------------------------------------------------
 
-    def ball_motion(self, lag_frames: int) -> Optional[float]:
-        """How fast the fastest tracked ball moved over about the last ``lag_frames`` source
-        frames, in ball radii per frame (None before the first step). Only balls on the table
-        and seen at both ends count: a ball hidden under an arm is held where it was, and a
-        ball going down a pocket is done. For deciding, frame by frame, that a shot is over."""
-        if self._tracker is None or self._last is None or self._first is None or self._last == self._first:
+    def ball_motions(self, lag_frames: int) -> Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """How fast each tracked ball moved over about the last ``lag_frames`` source frames:
+        (speed (n,) float64 ball radii a frame, NaN for a ball that does not count; xy (n, 2)
+        float64 its centre now in source px; radius (n,) float64 px), in the reset's ball
+        order; None before the first step. Only balls on the table and seen at both ends count:
+        a ball hidden under an arm is held where it was, and a ball going down a pocket is done.
+        For deciding, frame by frame, that a shot is over."""
+        if self._tracker is None or self._last is None or self._first is None or self.state is None \
+                or self._last == self._first:
             return None
         now_frame, now = self._tracker.latest(0)
         back = 1
@@ -281,12 +284,20 @@ class ShotPipeline:
             back += 1
             then_frame, then = self._tracker.latest(back)
         span = max(1, now_frame - then_frame)
-        radii = np.array([b[4] for b in self.state.balls], np.float64) if self.state is not None else None
+        radii = np.array([b[4] for b in self.state.balls], np.float64)
         ok = (now[:, 2] < 0.5) & (then[:, 2] < 0.5) & (now[:, 3] < 0.5) & (then[:, 3] < 0.5)
-        if not ok.any() or radii is None:
-            return 0.0
-        d = np.hypot(now[ok, 0] - then[ok, 0], now[ok, 1] - then[ok, 1]) / np.maximum(radii[ok], 0.5)
-        return float(d.max()) / span
+        speed = np.hypot(now[:, 0] - then[:, 0], now[:, 1] - then[:, 1]) / np.maximum(radii, 0.5) / span
+        speed[~ok] = np.nan
+        return speed, self._to_source(np.ascontiguousarray(now[:, :2])), radii
+
+    def ball_motion(self, lag_frames: int) -> Optional[float]:
+        """The fastest counted ball of ``ball_motions`` (radii a frame; 0 when none counts), or
+        None before the first step."""
+        m = self.ball_motions(lag_frames)
+        if m is None:
+            return None
+        ok = ~np.isnan(m[0])
+        return float(m[0][ok].max()) if ok.any() else 0.0
 
     def table_now(self) -> TableState:
         """The balls where the tracker last reported them (undistorted px), potted ones left

@@ -136,14 +136,16 @@ class FakePipeline:
             track.append((index, x, y))
         self._last = index
 
-    def ball_motion(self, lag):
-        """ShotPipeline.ball_motion: the fastest ball over the last ``lag`` frames, radii a frame."""
-        best = 0.0
-        for track in self._pos.values():
+    def ball_motions(self, lag):
+        """ShotPipeline.ball_motions: each ball's speed over the last ``lag`` frames (radii a
+        frame), its centre now and its radius."""
+        speed, xy = [], []
+        for bid in self._ids:
+            track = self._pos[bid]
             a, b = track[max(0, len(track) - 1 - lag)], track[-1]
-            if b[0] > a[0]:
-                best = max(best, float(np.hypot(b[1] - a[1], b[2] - a[2])) / R / (b[0] - a[0]))
-        return best
+            speed.append(float(np.hypot(b[1] - a[1], b[2] - a[2])) / R / max(1, b[0] - a[0]))
+            xy.append((b[1], b[2]))
+        return np.array(speed), np.array(xy, float).reshape(-1, 2), np.full(len(speed), R)
 
     def table_now(self):
         balls = tuple((bid, "white", self._pos[bid][-1][1], self._pos[bid][-1][2], R) for bid in self._ids)

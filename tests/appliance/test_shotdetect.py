@@ -288,3 +288,65 @@ def test_bad_params_name_the_field(kwargs, name):
     args.update(kwargs)
     with pytest.raises(ValueError, match=name):
         DetectorParams(**args)
+
+
+def _shot_with_tracked_motion(picture, balls, blob=None):
+    """A shot started at 30, then per frame the whole-baize motion ``picture[i]`` and the
+    tracked balls' motion ``balls[i]`` (radii a frame) from frame 40 on."""
+    det = ShotDetector(P)
+    ev, _ = feed(det, still(30) + [(0.02, 0.9, 0.1, 0.05, 0.0)] * 10)
+    assert ("shot_start", 30) in kinds(ev)
+    for i, (m, b) in enumerate(zip(picture, balls)):
+        ev += det.update(40 + i, MotionSample(m, None, ball_motion=b, ball_blob=0.0 if blob is None else blob[i]))
+    return det, ev
+
+
+def test_a_player_leaning_in_over_still_balls_does_not_extend_the_shot():
+    # balls roll until 59, stop at 60; the player leans in at 65 and stays over the table
+    picture = [0.02] * 100
+    balls = [0.3] * 20 + [0.0] * 80
+    det, ev = _shot_with_tracked_motion(picture, balls)
+    ends = [e for e in ev if e.kind == "shot_end"]
+    # the first still comparison is frame 60 (lag 3: every ball still from 57), declared 20 frames on
+    assert [(e.frame, e.data["declared_frame"]) for e in ends] == [(57, 77)]
+    # judged by the picture alone, the shot would go on as long as the player stays
+    det2, ev2 = _shot_with_tracked_motion(picture, [None] * 100)
+    assert not [e for e in ev2 if e.kind == "shot_end"] and det2.state == SHOT
+
+
+def test_a_still_picture_ends_the_shot_whatever_the_tracker_jitters():
+    picture = [0.02] * 20 + [0.0] * 40
+    balls = [0.3] * 20 + [0.06, 0.0, 0.07, 0.05] * 10        # a tracker wobbling on a stopped ball
+    _, ev = _shot_with_tracked_motion(picture, balls)
+    assert [e.frame for e in ev if e.kind == "shot_end"] == [57]
+
+
+def test_a_ball_rolling_on_after_the_tracker_lost_it_keeps_the_shot_going():
+    picture = [0.02] * 60                                       # frames 40..99: the player at the table
+    balls = [0.3] * 10 + [0.0] * 50                             # the tracker holds a lost ball still from 50
+    blob = [1.0] * 40 + [0.0] * 20                              # but a ball-like region rolls on to 79
+    _, ev = _shot_with_tracked_motion(picture, balls, blob)
+    # still from 80 (every ball from 77), declared at 97; without the region, from 50 (47)
+    assert [(e.frame, e.data["declared_frame"]) for e in ev if e.kind == "shot_end"] == [(77, 97)]
+    _, ev = _shot_with_tracked_motion(picture, balls, [0.0] * 60)
+    assert [e.frame for e in ev if e.kind == "shot_end"] == [47]
+
+
+def test_a_carried_table_state_allows_a_start_at_once():
+    det = ShotDetector(P)
+    ev, _ = feed(det, [(0.02, None, 0.0, 0.0, 0.0)] * 5)         # someone moving at the table from boot
+    assert det.needs_table_state
+    det.accept_table()
+    ev, _ = feed(det, [(0.02, 0.0, 0.0, 0.0, 0.0)] * 3 + [(0.02, 0.9, 0.1, 0.0, 0.0)] * 3, first_frame=5)
+    assert kinds(ev) == [("shot_start", 8)]
+
+
+def test_the_start_is_walked_back_on_the_ball_that_left_its_spot():
+    det = ShotDetector(P)
+    feed(det, still(20))
+    # ball 0's disc is touched by a shadow (0.15) all along; ball 1 leaves its spot from 25
+    shares = [(0.15, 0.0)] * 5 + [(0.15, 0.1), (0.15, 0.3), (0.15, 0.5), (0.15, 0.8), (0.15, 0.9)]
+    ev = []
+    for i, sh in enumerate(shares):
+        ev += det.update(20 + i, MotionSample(0.002, max(sh), ball_shares=sh))
+    assert [e.frame for e in ev if e.kind == "shot_start"] == [25]
