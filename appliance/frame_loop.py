@@ -35,6 +35,7 @@ log = logging.getLogger(__name__)
 CORNER_MOVE_PX = 8.0  # the baize found again further than this from the old one: the camera moved
 TABLE_HOLD_S = 3.0    # frames wait at most this long for a table detection in flight
 MOTION_WAIT_S = 2.0   # a shot frame waits at most this long for the tracker's ball motion
+START_MARGIN = 6      # frames tracked before the detected start (see _start_shot)
 WINDOW_CHANGED = 0.05  # a tracked ball counts as moving only if this share of its window changed
 # With no table state and no still table (power-on with a player at the table), the balls are
 # detected on the per-pixel median of this many frames, every MEDIAN_STEP-th of the last ones:
@@ -126,8 +127,8 @@ class FrameLoop:
         needed = self.dparams.start_window + self.dparams.start_lookback_frames + self.dparams.motion_lag_frames + 2
         # ... and back to the frame the balls stopped on when the end is declared (the next
         # table state is checked on it: the player has often leaned in again since)
-        needed = max(needed, self.dparams.frames(self.dparams.still_time_s) + self.dparams.motion_lag_frames + 4,
-                     MEDIAN_FRAMES * MEDIAN_STEP)
+        needed = max(needed + START_MARGIN, self.dparams.frames(self.dparams.still_time_s)
+                     + self.dparams.motion_lag_frames + 4, MEDIAN_FRAMES * MEDIAN_STEP)
         self.preroll: Deque[Any] = deque(maxlen=max(needed, int(round(cfg.shot.preroll_s * self.fps))))
         self.shot: Optional[_Shot] = None
         self.table_generation = 0
@@ -257,10 +258,14 @@ class FrameLoop:
         self._maybe_request_table(frame)
 
     def _start_shot(self, start: int, frame: Any) -> None:
-        frames = [f for f in self.preroll if f.index >= start - 1]
+        # Tracking begins START_MARGIN frames before the detected start: a cue lying over the
+        # cue ball's spot after the strike hides that it left, and the tracker then tells when
+        # the first ball moved (the shot's start is refined to that).
+        frames = [f for f in self.preroll if f.index >= start - 1 - START_MARGIN]
         if not frames:
             frames = [frame]
-        self.shot = _Shot(start, wall_time(getattr(frames[min(1, len(frames) - 1)], "t_monotonic", time.monotonic())),
+        at_start = next((f for f in frames if f.index >= start), frames[-1])
+        self.shot = _Shot(start, wall_time(getattr(at_start, "t_monotonic", time.monotonic())),
                           int(frame.index))
         self.shots_started += 1
         self.invalidate_table()

@@ -296,7 +296,7 @@ class ShotDetector:
         else:
             blob = s.ball_blob >= self.p.blob_threshold
             evidence = s.ball_moved > self.p.ball_moved_threshold or blob
-            self._history.append((frame, float(s.ball_moved) if not blob else 1.0, None if blob else s.ball_shares))
+            self._history.append((frame, float(s.ball_moved) if not blob else 1.0, s.ball_shares))
             self._evidence.append((frame, evidence))
             # start_frames frames with a ball gone (or rolling) among the last start_window:
             # a cue following the ball through hides it now and then.
@@ -313,7 +313,7 @@ class ShotDetector:
                     self._above = 0
                     self._track_still(frame, False)
                     return events
-                start = self._walk_back(next(f for f, e in self._evidence if e), s.ball_shares)
+                start = self._walk_back(next(f for f, e in self._evidence if e))
                 self.state = SHOT
                 self.start_frame = start
                 self.needs_table_state = True
@@ -333,15 +333,17 @@ class ShotDetector:
             events.append(DetectorEvent("settled", frame))
         return events
 
-    def _walk_back(self, first: int, shares: Optional[Tuple[float, ...]] = None) -> int:
+    def _walk_back(self, first: int) -> int:
         """``first`` or earlier: the first frame of the run up to it with ball_moved above the low
         threshold (the history holds consecutive calls: a dropped frame does not end the run).
-        With per-ball shares, the run is that of the ball gone furthest on the confirming frame."""
-        k = int(max(range(len(shares)), key=lambda i: shares[i])) if shares else None
+        With per-ball shares, the run is that of the balls already gone on the first frame of
+        evidence (not of a ball whose disc a shadow or the cue happens to touch)."""
+        shares = next((per for f, _, per in self._history if f == first), None)
+        gone = [k for k, v in enumerate(shares) if v > self.p.ball_moved_threshold] if shares else []
         start = first
         for f, v, per in reversed([fv for fv in self._history if fv[0] < first]):
-            if k is not None and per is not None and len(per) == len(shares):
-                v = max(per[k], 0.0)
+            if gone and per is not None and len(per) == len(shares):
+                v = max(per[k] for k in gone)
             if v > self.p.ball_moved_low:
                 start = f
             else:

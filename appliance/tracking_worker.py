@@ -325,9 +325,10 @@ class TrackingWorker(threading.Thread):
             self._spec = None
             if self._active and self._tracked and item.end_frame >= 0:
                 self._spec_id += 1
-                self._spec = (self._spec_id, item.end_frame)
+                first = self._first_frame()
+                self._spec = (self._spec_id, item.end_frame, first)
                 self.speculations += 1
-                self._finish_jobs.put(("speculate", copy.deepcopy(self.pipeline), self._spec_id, item.end_frame))
+                self._finish_jobs.put(("speculate", copy.deepcopy(self.pipeline), self._spec_id, item.end_frame, first))
         elif isinstance(item, _Abort):
             if self._active:
                 log.info("shot discarded: %s", item.reason)
@@ -471,6 +472,12 @@ class TrackingWorker(threading.Thread):
         meta.timings["tracked_s"] = self._since_declared(meta)
         shot_pipeline = self.pipeline
         rolled = shot_pipeline.rolled_freely() if hasattr(shot_pipeline, "rolled_freely") else True
+        first = self._first_frame()
+        if first is not None and first + 1 <= meta.end_frame:
+            # tracking began a few frames before the detected start: the shot starts where the
+            # tracker saw the first ball leave its place, its track on the still frame before
+            meta.start_frame = first + 1
+            meta.first_tracked_frame = first
         self.pipeline = self._make_pipeline(*self._pipeline_args)
         self._carry(shot_pipeline, frame)
         if not rolled:
@@ -482,11 +489,17 @@ class TrackingWorker(threading.Thread):
         # The reconstruction (and its insights) runs on the finisher thread with this shot's
         # pipeline, unless the one taken when the balls stopped covers the same frames; the
         # fresh pipeline starts from where the balls stopped.
-        spec = self._spec[0] if self._spec is not None and self._spec[1] == meta.end_frame else None
+        spec = self._spec[0] if self._spec is not None and self._spec[1:] == (meta.end_frame, first) else None
         if spec is None:
             self._spec_stale = self._spec_id
         self._spec = None
         self._finish_jobs.put(("end", shot_pipeline, self.modality, meta, spec))
+
+    def _first_frame(self) -> Optional[int]:
+        """The still frame before the first ball moved (``ShotPipeline.motion_onset`` - 1), or
+        None when the pipeline cannot tell or no ball has moved yet."""
+        onset = self.pipeline.motion_onset() if hasattr(self.pipeline, "motion_onset") else None
+        return None if onset is None else int(onset) - 1
 
     def _carry(self, shot_pipeline: Any, frame: Any) -> None:
         """The next shot's table state: where the tracker left the balls, checked against a
@@ -516,7 +529,7 @@ class TrackingWorker(threading.Thread):
             self.finishing_since = time.monotonic()
             try:
                 if job[0] == "speculate":
-                    self._speculate(job[1], job[2], job[3])
+                    self._speculate(job[1], job[2], job[3], job[4])
                 else:
                     self._finish(*job[1:])
             except Exception:  # one bad shot must not stop the next ones being stored
@@ -531,14 +544,14 @@ class TrackingWorker(threading.Thread):
     def _since_declared(meta: ShotMeta) -> Optional[float]:
         return None if meta.declared_monotonic is None else round(time.monotonic() - meta.declared_monotonic, 4)
 
-    def _speculate(self, pipeline: Any, spec_id: int, end_frame: int) -> None:
-        """Reconstruct a copy of the shot's pipeline (taken when the balls stopped) up to
-        ``end_frame``, unless the balls moved on before the finisher got to it."""
+    def _speculate(self, pipeline: Any, spec_id: int, end_frame: int, first_frame: Optional[int]) -> None:
+        """Reconstruct a copy of the shot's pipeline (taken when the balls stopped) from
+        ``first_frame`` to ``end_frame``, unless the balls moved on before the finisher got to it."""
         self._spec_results = {k: v for k, v in self._spec_results.items() if k > spec_id - 2}
         if spec_id <= self._spec_stale:
             return
         try:
-            shot = pipeline.finish(last_frame=end_frame)
+            shot = pipeline.finish(last_frame=end_frame, first_frame=first_frame)
         except ValueError:  # the end will reconstruct (and report) it again
             return
         self._spec_results[spec_id] = (shot, getattr(pipeline, "smoothed", None))
@@ -551,7 +564,7 @@ class TrackingWorker(threading.Thread):
             self.speculations_used += 1
         else:
             try:
-                shot = pipeline.finish(last_frame=meta.end_frame)
+                shot = pipeline.finish(last_frame=meta.end_frame, first_frame=meta.first_tracked_frame)
             except ValueError as exc:
                 self.results.put(ShotFailed(meta, f"reconstruction failed: {exc}"))
                 return

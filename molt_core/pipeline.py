@@ -329,18 +329,37 @@ class ShotPipeline:
                     return True
         return False
 
-    def finish(self, last_frame: Optional[int] = None) -> ShotTrack:
+    def motion_onset(self, min_radii: float = 0.3) -> Optional[int]:
+        """The first tracked frame on which some ball, seen, lies ``min_radii`` radii or more
+        from where it was at the reset (the strike, when the reset frame was still); None when
+        no ball has moved that far."""
+        if self._tracker is None or self.state is None:
+            raise RuntimeError("start() must be called before motion_onset()")
+        onset: Optional[int] = None
+        for tr in self._tracker.result().values():
+            if len(tr.frames) < 2:
+                continue
+            d = np.hypot(*(tr.xy_px - tr.xy_px[0]).T)
+            far = np.flatnonzero((d >= min_radii * tr.radius_px) & ~tr.uncertain)
+            if len(far):
+                f = int(tr.frames[far[0]])
+                onset = f if onset is None else min(onset, f)
+        return onset
+
+    def finish(self, last_frame: Optional[int] = None, first_frame: Optional[int] = None) -> ShotTrack:
         """The tracked shot (see the module docstring). last_frame: the shot's last frame when
         frames after it were tracked too (the balls had stopped there; the box tracks on for
-        the still time that tells it so); None: every tracked frame."""
+        the still time that tells it so); first_frame: its first (the still frame before the
+        strike) when tracking began earlier; None: every tracked frame."""
         if self._tracker is None or self.state is None or self._first is None or self._last is None:
             raise RuntimeError("start() must be called before finish()")
         geom = self.state.geom
         result = self._tracker.result()
         last = self._last if last_frame is None else max(self._first, min(self._last, int(last_frame)))
-        if last < self._last:
-            result = {bid: _trimmed(tr, last) for bid, tr in result.items()}
-        repeats = [r for r in self._repeats if r <= last]
+        first = self._first if first_frame is None else max(self._first, min(last, int(first_frame)))
+        if last < self._last or first > self._first:
+            result = {bid: _trimmed(tr, first, last) for bid, tr in result.items()}
+        repeats = [r for r in self._repeats if first < r <= last]
         balls: List[BallTrack] = []
         radius_px = {b[0]: b[4] for b in self.state.balls}
         colours = {b[0]: b[1] for b in self.state.balls}
@@ -352,8 +371,8 @@ class ShotPipeline:
             balls.append(BallTrack(bid, colours[bid], radius_px[bid], frames, self._to_source(xy), mm, z, potted))
         corners_src = self._to_source(geom.corners())
         quality: Dict[str, Any] = dict(self._tracker.quality())
-        if last < self._last:
-            quality["uncertain_frames"] = {bid: [f for f in fs if f <= last]
+        if last < self._last or first > self._first:
+            quality["uncertain_frames"] = {bid: [f for f in fs if first <= f <= last]
                                            for bid, fs in quality.get("uncertain_frames", {}).items()}
         quality.update({
             "baize_source": self.state.baize_source,
@@ -367,7 +386,7 @@ class ShotPipeline:
             "seed": int(self.options.seed),
             "repeated_frames": list(repeats),
         })
-        shot = ShotTrack(self.modality.name, self.fps, self.frame_size, last - self._first + 1, corners_src,
+        shot = ShotTrack(self.modality.name, self.fps, self.frame_size, last - first + 1, corners_src,
                          geom.size_mm, balls, {"quality": quality})
         if self.options.insights:
             self._insights(shot)
@@ -402,10 +421,10 @@ class ShotPipeline:
         self.smoothed = smoothed
 
 
-def _trimmed(tr: Any, last: int) -> Any:
-    """A TrackArrays cut after frame ``last``."""
+def _trimmed(tr: Any, first: int, last: int) -> Any:
+    """A TrackArrays cut to frames ``first``..``last``."""
     from dataclasses import replace
-    keep = tr.frames <= last
+    keep = (tr.frames >= first) & (tr.frames <= last)
     return replace(tr, frames=tr.frames[keep], xy_px=tr.xy_px[keep], z_mm=tr.z_mm[keep], potted=tr.potted[keep],
                    uncertain=tr.uncertain[keep])
 

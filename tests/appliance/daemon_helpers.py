@@ -154,10 +154,11 @@ class FakePipeline:
     def rolled_freely(self):
         return any(np.hypot(t[-1][1] - t[0][1], t[-1][2] - t[0][2]) > 2 * R for t in self._pos.values())
 
-    def finish(self, last_frame=None):
+    def finish(self, last_frame=None, first_frame=None):
         balls = []
         for bid in self._ids:
-            t = np.asarray([p for p in self._pos[bid] if last_frame is None or p[0] <= last_frame])
+            t = np.asarray([p for p in self._pos[bid] if (last_frame is None or p[0] <= last_frame)
+                            and (first_frame is None or p[0] >= first_frame)])
             xy = t[:, 1:]
             balls.append(BallTrack(bid, "white", R, t[:, 0].astype(np.int64), xy, GEOM.px_to_mm(xy), np.zeros(len(t)),
                                    np.zeros(len(t), bool)))

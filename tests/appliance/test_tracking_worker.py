@@ -93,10 +93,10 @@ def test_motion_after_the_stop_makes_the_early_reconstruction_stale(tmp_path):
 class SlowFinish(FakePipeline):
     finishes = 0
 
-    def finish(self, last_frame=None):
+    def finish(self, last_frame=None, first_frame=None):
         SlowFinish.finishes += 1
         time.sleep(0.3)
-        return super().finish(last_frame)
+        return super().finish(last_frame, first_frame)
 
 
 def test_stale_early_reconstructions_are_skipped_not_queued_before_the_end(tmp_path):
