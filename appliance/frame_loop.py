@@ -223,6 +223,7 @@ class FrameLoop:
 
     def _process(self, frame: Any) -> None:
         idx = int(frame.index)
+        self.meter.judge_rollers = self.shot is not None
         sample = self.meter.measure(frame.image)
         if self.shot is not None:
             # During a shot every frame is tracked, and whether the shot goes on is the balls'

@@ -133,6 +133,9 @@ class MotionMeter:
         self._cue_zone: Optional[np.ndarray] = None
         self._cue_zone_u8 = np.zeros_like(self._mask_u8)
         self._cue_zone_n = 0
+        # During a shot: look for ball-like regions in the difference with the lagged frame too
+        # (``roller_blob``): a ball rolling a few pixels a frame that the tracker lost
+        self.judge_rollers = False
 
     # -- reference (the settled table state) ---------------------------------------------------
 
@@ -277,18 +280,22 @@ class MotionMeter:
         motion = 0.0
         cue_motion = 0.0
         ball_blob = 0.0
+        roller_blob = 0.0
         if self._history:  # against the frame lag_frames back (fewer while the history fills)
             old, old_mean = self._history[0]
             prev, prev_mean = self._history[-1]
             # Against the previous frame too (``step``): a ball put down by hand changes one
             # frame only, a rolling ball every frame.
             step = np.empty(self._mask_u8.shape, np.uint8)
+            lagm = np.empty(self._mask_u8.shape, np.uint8)
             gains = np.array([mean / old_mean, mean / prev_mean], np.float32)
             counts = _diff_kernel(small, old, prev, gains, np.float32(self.p.pixel_threshold), self._mask_u8,
-                                  self._cue_zone_u8, step)
+                                  self._cue_zone_u8, step, lagm)
             motion = float(counts[0]) / self._mask_count
             if counts[0]:
                 ball_blob = self._ball_blob(step, small, mean, int(counts[2]))
+                if self.judge_rollers:
+                    roller_blob = self._ball_blob(lagm, small, mean, int(counts[0]))
             if self._cue_zone_n:
                 cue_motion = float(counts[1]) / self._cue_zone_n
         self._history.append((small, mean))
@@ -305,7 +312,8 @@ class MotionMeter:
             share = float((gone > self.p.moved_threshold).mean())
         return MotionSample(motion=motion, ball_moved=ball_moved, balls_moved_share=share, cue_motion=cue_motion,
                             brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob,
-                            ball_shares=None if self._ref is None else tuple(float(g) for g in gone))
+                            ball_shares=None if self._ref is None else tuple(float(g) for g in gone),
+                            roller_blob=roller_blob)
 
     def _ball_blob(self, step: np.ndarray, small: np.ndarray, mean: float, n_changed: int) -> float:
         """The largest changed region that looks like a moving ball, in ball areas (0: none).
@@ -411,7 +419,7 @@ def _level_kernel(small, ys, xs):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _diff_kernel(small, old, prev, gains, threshold, mask, cue_zone, step):  # pragma: no cover - compiled
+def _diff_kernel(small, old, prev, gains, threshold, mask, cue_zone, step, lagm):  # pragma: no cover - compiled
     """Both brightness-compensated differences of the working image in one pass.
 
     small, old, prev: C-contiguous (h, w, 3) uint8 (this frame, lag_frames back, the previous
@@ -419,7 +427,8 @@ def _diff_kernel(small, old, prev, gains, threshold, mask, cue_zone, step):  # p
     levels; mask, cue_zone: C-contiguous (h, w) uint8 (nonzero inside). A pixel changed when
     some channel has |this - gain * earlier| > threshold, in float32 as the NumPy reference
     computes it. Fills step (h, w) uint8 (255 where the pixel inside the mask changed against
-    prev, else 0) and returns int64 (3,): changed pixels against old inside the mask, changed
+    prev, else 0) and lagm (h, w) uint8 (the same against old) and returns int64 (3,): changed
+    pixels against old inside the mask, changed
     pixels against old inside cue_zone, changed pixels in step. Branch-free over the flat
     arrays (about 3x faster here than a per-channel loop with early exits).
     """
@@ -431,6 +440,7 @@ def _diff_kernel(small, old, prev, gains, threshold, mask, cue_zone, step):  # p
     m = mask.reshape(n)
     cz = cue_zone.reshape(n)
     st = step.reshape(n)
+    lg = lagm.reshape(n)
     g0 = gains[0]
     g1 = gains[1]
     t = threshold
@@ -448,7 +458,9 @@ def _diff_kernel(small, old, prev, gains, threshold, mask, cue_zone, step):  # p
                | (abs(v2 - np.float32(p[j + 2]) * g1) > t))
         inside = m[i] != 0
         moved = stp & inside
-        c0 += lag & inside
+        lag_in = lag & inside
+        lg[i] = 255 if lag_in else 0
+        c0 += lag_in
         c1 += lag & (cz[i] != 0)
         c2 += moved
         st[i] = 255 if moved else 0

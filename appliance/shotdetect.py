@@ -62,6 +62,8 @@ class MotionSample:
     ball_shares: each settled ball's share of its disc that looks like bare baize (ball_moved
         is their largest), or None: the start is walked back on the ball that moved, not on
         whichever ball's disc a player's shadow or cue happens to touch.
+    roller_blob: as ball_blob, in the difference with the frame ``motion`` compares with (a ball
+        rolling a few pixels a frame shows there); measured during shots only, else 0.
     """
 
     motion: float
@@ -73,6 +75,7 @@ class MotionSample:
     ball_blob: float = 0.0
     ball_motion: Optional[float] = None
     ball_shares: Optional[Tuple[float, ...]] = None
+    roller_blob: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -360,7 +363,8 @@ class ShotDetector:
                 # addressing the next ball or someone walking past do not keep the shot going;
                 # a ball rolling on its own (a ball-like region of change) does, even one the
                 # tracker lost. A still picture is a still table, whatever the tracker says.
-                balls_still = self._classify_balls_still(s.ball_motion) and s.ball_blob < self.p.blob_threshold
+                balls_still = (self._classify_balls_still(s.ball_motion) and s.ball_blob < self.p.blob_threshold
+                               and s.roller_blob < self.p.blob_threshold)
                 still = picture_still or balls_still
             else:
                 still = picture_still

@@ -26,7 +26,7 @@ class ReferenceMeter(MotionMeter):
         mean = self._level(small)
         brightness_change = 0.0 if self._prev_mean is None else abs(mean / self._prev_mean - 1.0)
         self._prev_mean = mean
-        motion_, cue_motion, ball_blob = 0.0, 0.0, 0.0
+        motion_, cue_motion, ball_blob, roller_blob = 0.0, 0.0, 0.0, 0.0
         if self._history:
             old, old_mean = self._history[0]
             diff = np.abs(small - old * (mean / old_mean)).max(axis=2) > self.p.pixel_threshold
@@ -36,20 +36,23 @@ class ReferenceMeter(MotionMeter):
                 prev, prev_mean = self._history[-1]
                 step = (np.abs(small - prev * (mean / prev_mean)).max(axis=2) > self.p.pixel_threshold) & self._mask
                 ball_blob = self._reference_blob(step, small, mean)
+                if self.judge_rollers:
+                    roller_blob = self._reference_blob(changed, small, mean)
             zone_n = int(self._cue_zone.sum()) if self._cue_zone is not None else 0
             if zone_n:
                 cue_motion = float((diff & self._cue_zone).sum()) / zone_n
         self._history.append((small, mean))
-        ball_moved, share, n = None, 0.0, 0
+        ball_moved, share, n, shares = None, 0.0, 0, None
         if self._ref is not None:
             idx, baize, owner = self._ref
             pix = img.reshape(-1, 3)[idx].astype(np.float32) * (self._ref_mean / mean)
             like_baize = np.abs(pix - baize).max(axis=1) <= self.p.baize_tolerance
             gone = np.bincount(owner, weights=like_baize.astype(np.float64), minlength=self._ref_n) / self._ref_counts
-            ball_moved, n = float(gone.max()), self._ref_n
+            ball_moved, n, shares = float(gone.max()), self._ref_n, tuple(float(g) for g in gone)
             share = float((gone > self.p.moved_threshold).mean())
         return MotionSample(motion=motion_, ball_moved=ball_moved, balls_moved_share=share, cue_motion=cue_motion,
-                            brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob)
+                            brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob,
+                            ball_shares=shares, roller_blob=roller_blob)
 
     def _reference_blob(self, changed, small, mean):
         n, labels, stats, _ = cv2.connectedComponentsWithStats(changed.astype(np.uint8), connectivity=8)
@@ -108,23 +111,28 @@ def _same(a: MotionSample, b: MotionSample, where: str) -> None:
         x, y = getattr(a, f.name), getattr(b, f.name)
         if x is None or y is None:
             assert x is y, f"{where}: {f.name} {x} != {y}"
+        elif isinstance(x, tuple):
+            assert len(x) == len(y) and all(abs(u - v) <= 1e-6 for u, v in zip(x, y)), f"{where}: {f.name} {x} != {y}"
         else:
             assert abs(x - y) <= 1e-6 * max(1.0, abs(x)), f"{where}: {f.name} {x} != {y}"
 
 
-@pytest.mark.parametrize("lag", [1, 3])
-def test_the_meter_reports_what_the_numpy_meter_reported(lag):
+@pytest.mark.parametrize("lag,rollers", [(1, False), (3, False), (3, True)])
+def test_the_meter_reports_what_the_numpy_meter_reported(lag, rollers):
     fast = MotionMeter((W, H), GEOM, MotionParams(lag_frames=lag))
     ref = ReferenceMeter((W, H), GEOM, MotionParams(lag_frames=lag))
+    fast.judge_rollers = ref.judge_rollers = rollers
     assert fast.set_reference(frame(), settled()) == ref.set_reference(frame(), settled())
-    seen_blob = seen_motion = 0
+    seen_blob = seen_motion = seen_roller = 0
     for i, img in enumerate(_scene()):
         a, b = fast.measure(img), ref.measure(img)
         _same(a, b, f"frame {i}")
         seen_blob += b.ball_blob > 0
         seen_motion += b.motion > 0
+        seen_roller += b.roller_blob > 0
     # the scene exercises the figures (a comparison of zeros would prove nothing)
     assert seen_blob >= 3 and seen_motion >= 10
+    assert (seen_roller >= 3) if rollers else seen_roller == 0
 
 
 def _ref_diff(small, old, prev, gains, t, mask, cue):
@@ -133,7 +141,7 @@ def _ref_diff(small, old, prev, gains, t, mask, cue):
     stp = (np.abs(sf - prev.astype(np.float32) * gains[1]) > t).any(axis=2)
     inside, cz = mask != 0, cue != 0
     counts = [int((lag & inside).sum()), int((lag & cz).sum()), int((stp & inside).sum())]
-    return counts, np.where(stp & inside, 255, 0).astype(np.uint8)
+    return counts, np.where(stp & inside, 255, 0).astype(np.uint8), np.where(lag & inside, 255, 0).astype(np.uint8)
 
 
 @pytest.mark.parametrize("gain", [(1.0, 1.0), (1.0731, 0.9137), (0.5, 1.9)])
@@ -147,10 +155,11 @@ def test_diff_kernel_matches_numpy(gain):
     cue = ((rng.random((h, w)) < 0.2) & (mask > 0)).astype(np.uint8)
     gains = np.array(gain, np.float32)
     step = np.full((h, w), 7, np.uint8)
-    counts = motion._diff_kernel(small, old, prev, gains, np.float32(18), mask, cue, step)
-    want, want_step = _ref_diff(small, old, prev, gains, np.float32(18), mask, cue)
+    lagm = np.full((h, w), 7, np.uint8)
+    counts = motion._diff_kernel(small, old, prev, gains, np.float32(18), mask, cue, step, lagm)
+    want, want_step, want_lag = _ref_diff(small, old, prev, gains, np.float32(18), mask, cue)
     assert counts.tolist() == want
-    assert np.array_equal(step, want_step)
+    assert np.array_equal(step, want_step) and np.array_equal(lagm, want_lag)
     assert 0 < want[0] < mask.astype(bool).sum()
 
 
