@@ -224,6 +224,8 @@ class Daemon:
             item = self.ring.get(timeout=0.1)
             now = time.monotonic()
             self._drain_results()
+            if self.loop is not None:
+                self.loop.poll()
             self._apply_requests()
             if item is END_OF_STREAM:
                 self._end_of_stream()
@@ -252,6 +254,7 @@ class Daemon:
         if self.loop is None:
             fps = float(getattr(self.capture.source, "fps", 0.0) or self.cfg.source.fps)
             self.loop = FrameLoop(self.cfg, self.modality, fps, size, self.tracker, self.status, self.bus, self.url)
+            self.loop.wait_for_tracker = self.lossless
             log.info("first frame: %dx%d at %.1f fps from %s", size[0], size[1], fps, self.url)
         self._odd_size = None
         raw = int(frame.index)
@@ -387,6 +390,7 @@ class Daemon:
             self.modality = build_modality(game)
             fps, size = self.loop.fps, self.loop.frame_size
             self.loop = FrameLoop(self.cfg, self.modality, fps, size, self.tracker, self.status, self.bus, self.url)
+            self.loop.wait_for_tracker = self.lossless
             self.status.update(modality=name)
             log.info("modality switched to %s for the next shot", name)
         if refind:

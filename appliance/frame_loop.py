@@ -151,6 +151,8 @@ class FrameLoop:
         self._request_still_since: Optional[int] = None
         self._confirmed_generation = -1
         self._awaiting_carry = False
+        self._awaiting: Deque[Tuple[Any, Any, float]] = deque()  # shot frames waiting for the tracker
+        self.wait_for_tracker = False  # block on it (a file read as fast as it is tracked)
         self._settle_sent = False
         self.hand_moves = 0
         tracker.motion_lag_frames = self.dparams.motion_lag_frames
@@ -189,7 +191,7 @@ class FrameLoop:
         self.last_index = int(frame.index)
         self.frames_seen += 1
         if self._holding:
-            self.held.append(frame)
+            self.held.append((frame, None))
             if len(self.held) > self.hold_limit:
                 # The detection takes too long: go on without it. Its result is taken only if
                 # the table has stayed still since its frame (see _on_table).
@@ -200,9 +202,14 @@ class FrameLoop:
             return
         self._process(frame)
 
-    def _ball_motion(self, motions: Any) -> Optional[float]:
-        """The fastest tracked ball (radii a frame) whose window changed in the picture too,
-        from the tracker's (speeds, centres, radii); None without a figure."""
+    def poll(self) -> None:
+        """Decide on the shot frames whose tracking has come back since (the daemon calls it
+        between frames and results)."""
+        self._drain(block=False)
+
+    def _ball_motion(self, motions: Any, index: int) -> Optional[float]:
+        """The fastest tracked ball (radii a frame) whose window changed in the picture too
+        on frame ``index``, from the tracker's (speeds, centres, radii); None without a figure."""
         if motions is None:
             return None
         speed, xy, radius = motions
@@ -211,27 +218,54 @@ class FrameLoop:
         if not cand.any():
             return float(speed.max()) if len(speed) else 0.0
         changed = np.zeros(len(speed))
-        changed[cand] = self.meter.window_change(np.asarray(xy)[cand], np.asarray(radius)[cand])
+        changed[cand] = self.meter.window_change(np.asarray(xy)[cand], np.asarray(radius)[cand], index)
         moving = np.where(changed >= WINDOW_CHANGED, speed, np.minimum(speed, 0.0))
         return float(moving.max())
 
     def release_held(self) -> None:
         """Process the frames that waited for a table detection (now, in order)."""
         self._holding = False
-        while self.held:
-            self._process(self.held.popleft())
+        while self.held and not self._holding:
+            self._process(*self.held.popleft())
 
-    def _process(self, frame: Any) -> None:
+    def _process(self, frame: Any, sample: Any = None) -> None:
         idx = int(frame.index)
-        self.meter.judge_rollers = self.shot is not None
-        sample = self.meter.measure(frame.image)
+        if sample is None:
+            self.meter.judge_rollers = self.shot is not None
+            sample = self.meter.measure(frame.image, idx if self.shot is not None else None)
         if self.shot is not None:
             # During a shot every frame is tracked, and whether the shot goes on is the balls'
-            # motion as tracked on this very frame (the frame loop waits for it: the decision
-            # never depends on how far behind the tracker runs).
+            # motion as tracked on this very frame: the frame waits (in order) until the tracker
+            # has handled it, so the decision never depends on how far behind the tracker runs;
+            # a camera is never held up for it (a file source is: nothing is dropped there).
             self.shot.last_index = idx
             self.tracker.feed(frame)
-            sample = replace(sample, ball_motion=self._ball_motion(self.tracker.wait_motion(idx, MOTION_WAIT_S)))
+            self._awaiting.append((frame, sample, time.monotonic()))
+            self._drain(block=self.wait_for_tracker)
+            return
+        self._step(frame, sample)
+
+    def _drain(self, block: bool) -> None:
+        """Decide, in order, on the shot frames the tracker has handled (waiting for it when
+        ``block``); a frame the tracker has not reached after MOTION_WAIT_S is judged by the
+        picture alone. Frames after the shot's end go on as frames between shots."""
+        while self._awaiting and not self._holding:
+            frame, sample, t_fed = self._awaiting[0]
+            left = MOTION_WAIT_S - (time.monotonic() - t_fed)
+            ready, motions = self.tracker.motion_at(int(frame.index), max(0.0, left) if block else 0.0)
+            if not ready and time.monotonic() - t_fed < MOTION_WAIT_S:
+                return
+            self._awaiting.popleft()
+            if self.shot is not None:
+                sample = replace(sample, ball_motion=self._ball_motion(motions, int(frame.index)))
+            self._step(frame, sample)
+        if self._holding and self._awaiting:
+            # the shot ended: the frames after it wait (measured already) for the carried state
+            self.held.extendleft(reversed([(f, s) for f, s, _ in self._awaiting]))
+            self._awaiting.clear()
+
+    def _step(self, frame: Any, sample: Any) -> None:
+        idx = int(frame.index)
         events = self.detector.update(idx, sample)
         self.preroll.append(frame)
         for ev in events:
@@ -306,8 +340,9 @@ class FrameLoop:
     def end_now(self, reason: str) -> bool:
         """End the shot in progress without waiting for a still table (camera lost, stop, end of
         stream); returns whether there was one. Frames still waiting for a table detection are
-        processed first."""
+        processed first, and the shot frames the tracker has handled are decided on."""
         self.release_held()
+        self._drain(block=True)
         if self.shot is None:
             self.detector.abort()
             return False

@@ -28,6 +28,9 @@ from appliance.shotdetect import MotionSample
 from molt_core.geometry import BaizeGeometry
 
 
+RECENT_FRAMES = 64  # frames window_change can look back on (the tracker may run this far behind)
+
+
 @dataclass(frozen=True)
 class MotionParams:
     """How motion is measured. Levels are 8-bit intensity steps; sizes in pixels or millimetres.
@@ -127,6 +130,8 @@ class MotionMeter:
         self._band = self._mask & (inner == 0)
         self._ball_r_small = self.p.ball_radius_px * self._scale
         self._history: Deque[Tuple[np.ndarray, float]] = deque(maxlen=self.p.lag_frames + 1)
+        # (index, working image, level) of the last frames measured with an index (window_change)
+        self._recent: Deque[Tuple[Optional[int], np.ndarray, float]] = deque(maxlen=RECENT_FRAMES)
         self._prev_mean: Optional[float] = None
         self._ref = None  # set by set_reference
         self._baize_model: Optional[Tuple[np.ndarray, float]] = None
@@ -212,23 +217,28 @@ class MotionMeter:
     def reset_history(self) -> None:
         """Forget earlier frames (after a gap in the stream): the next sample has no motion."""
         self._history.clear()
+        self._recent.clear()
         self._prev_mean = None
 
     # -- per frame ---------------------------------------------------------------------------------
 
-    def window_change(self, xy_px: np.ndarray, radius_px: np.ndarray, reach: float = 1.5) -> np.ndarray:
+    def window_change(self, xy_px: np.ndarray, radius_px: np.ndarray, index: Optional[int] = None,
+                      reach: float = 1.5) -> np.ndarray:
         """For each ball window (centre (n, 2) source px, radius (n,) px; a disc of ``reach``
-        radii), the share of its pixels that changed between the last measured frame and the
-        one lag_frames before it (brightness-compensated, as ``motion``); 0 where the history
-        is too short or the window lies outside the frame. A tracker's report that a ball moved
-        while its window shows no change is the tracker's jitter, not a rolling ball."""
+        radii), the share of its pixels that changed between frame ``index`` (one of the last
+        RECENT_FRAMES measured with their index; None: the last measured) and the one measured
+        lag_frames before it (brightness-compensated, as ``motion``); 0 where that history is
+        missing or the window lies outside the frame. A tracker's report that a ball moved while
+        its window shows no change is the tracker's jitter, not a rolling ball."""
         xy = np.asarray(xy_px, np.float64).reshape(-1, 2)
         rad = np.broadcast_to(np.asarray(radius_px, np.float64), (len(xy),))
         out = np.zeros(len(xy))
-        if len(self._history) < 2:
+        recent = list(self._recent)
+        k = len(recent) - 1 if index is None else next((i for i, r in enumerate(recent) if r[0] == index), -1)
+        if k < 1:
             return out
-        old, old_mean = self._history[0]
-        new, new_mean = self._history[-1]
+        _, old, old_mean = recent[max(0, k - self.p.lag_frames)]
+        _, new, new_mean = recent[k]
         h, w = self._small_size[1], self._small_size[0]
         t = np.float32(self.p.pixel_threshold)
         gain = np.float32(new_mean / old_mean)
@@ -265,10 +275,11 @@ class MotionMeter:
             return float(small.mean()) + 1e-3
         return _level_kernel(small, self._level_idx[0], self._level_idx[1]) / 3.0 + 1e-3
 
-    def measure(self, frame_bgr: np.ndarray) -> MotionSample:
+    def measure(self, frame_bgr: np.ndarray, index: Optional[int] = None) -> MotionSample:
         """The motion sample of this frame (and remember the frame for the next ones).
 
-        frame_bgr: (h, w, 3) uint8 BGR of this meter's frame size. Under a millisecond a
+        frame_bgr: (h, w, 3) uint8 BGR of this meter's frame size. index: the frame's source
+        index, kept with it for ``window_change`` (None: the frame is not kept for it). Under a millisecond a
         640x480 frame on one core here: both differences are one pass of ``_diff_kernel`` over
         the uint8 working image, and connected regions are labelled only when enough pixels
         changed for a ball-sized one, and only inside the changed pixels' bounding box."""
@@ -299,6 +310,8 @@ class MotionMeter:
             if self._cue_zone_n:
                 cue_motion = float(counts[1]) / self._cue_zone_n
         self._history.append((small, mean))
+        if index is not None:
+            self._recent.append((int(index), small, mean))
         ball_moved: Optional[float] = None
         share = 0.0
         n = 0

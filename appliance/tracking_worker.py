@@ -10,6 +10,7 @@ the save), and a fresh pipeline takes the next table detection, so a slow recons
 makes the box miss the next strike. Results come back on ``results`` (a queue the frame loop polls): ``TableState`` after a table
 detection, ``TableFailed``, ``ShotSaved`` or ``ShotFailed``.
 """
+import collections
 import copy
 import logging
 import queue
@@ -117,6 +118,7 @@ class _Settling:
 
 
 _NO_MOTION = (np.zeros(0), np.zeros((0, 2)), np.zeros(0))  # tracking, and no ball has moved yet
+MOTIONS_KEPT = 256  # per-frame ball motions kept for the frame loop (which may lag the tracker)
 
 
 def table_state_from(pipeline: Any, prepared: Any, frame: Any, seconds: float, carried: bool = False) -> TableState:
@@ -174,6 +176,7 @@ class TrackingWorker(threading.Thread):
         self._active = False
         self._failed: Optional[str] = None
         self._tracked = 0
+        self._gaps = 0   # source frames of the shot never tracked (dropped by the capture or tracking ring)
         self._dropped_at_start = 0
         self._last_index = -1
         self._fps_count = 0
@@ -194,11 +197,11 @@ class TrackingWorker(threading.Thread):
         self.motion_lag_frames = 3   # the frame loop's comparison lag (ball_motion's span)
         self.hand_moves = 0
         self._geom: Any = None       # the baize once found (undistorted px): the camera does not move
-        # The frame loop waits for each shot frame's ball motion (wait_motion): the index of the
-        # last shot frame handled and the motion figure after it (None: not tracking).
+        # The frame loop decides on each shot frame once its ball motion is here (motion_at):
+        # the index of the last shot frame handled and the motion figures by frame.
         self._progress = threading.Condition()
         self._done_index = -1
-        self._motion: Any = None
+        self._motions: "collections.OrderedDict[int, Any]" = collections.OrderedDict()
         self._open = False
         self._finish_thread = threading.Thread(target=self._finisher, name=name + "-finish", daemon=True)
 
@@ -215,29 +218,34 @@ class TrackingWorker(threading.Thread):
         with self._progress:
             self._open = True
             self._done_index = -1
-            self._motion = None
+            self._motions.clear()
         self.ring.put(_Start(list(frames)), droppable=False)
 
-    def wait_motion(self, frame_index: int, timeout: float) -> Any:
-        """The tracked balls' motion (``ShotPipeline.ball_motions``: speeds in radii a frame,
-        centres in source px, radii) once the tracker has handled shot frame ``frame_index``
-        (or a later one: a frame dropped when tracking fell behind); None when the shot is not
-        being tracked, or after ``timeout`` seconds (the frame loop then judges by the picture
-        alone)."""
+    def motion_at(self, frame_index: int, timeout: float = 0.0) -> Tuple[bool, Any]:
+        """(ready, motion): the tracked balls' motion on shot frame ``frame_index``
+        (``ShotPipeline.ball_motions``: speeds in radii a frame, centres in source px, radii;
+        on the next frame tracked when this one was dropped), once the tracker has got that far,
+        waiting up to ``timeout`` seconds; (True, None) when the shot is not being tracked;
+        (False, None) when the tracker is not there yet."""
         deadline = time.monotonic() + max(0.0, float(timeout))
         with self._progress:
             while self._open and self._done_index < frame_index:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    return None
+                    return False, None
                 self._progress.wait(left)
-            return self._motion if self._open else None
+            if not self._open:
+                return True, None
+            return True, next((m for i, m in self._motions.items() if i >= frame_index), None)
 
     def _handled(self, index: int, motion: Any, tracking: bool) -> None:
         with self._progress:
             self._done_index = max(self._done_index, int(index))
-            self._motion = motion
-            if not tracking:
+            if tracking:
+                self._motions[int(index)] = motion
+                while len(self._motions) > MOTIONS_KEPT:
+                    self._motions.popitem(last=False)
+            else:
                 self._open = False
             self._progress.notify_all()
 
@@ -410,6 +418,7 @@ class TrackingWorker(threading.Thread):
         self._fps_count, self._fps_t = 0, time.monotonic()
         self._last_index = int(first.index)
         self._tracked = 1
+        self._gaps = 0
         self._handled(int(first.index), _NO_MOTION, True)
         for f in frames[1:]:
             self._feed(f)
@@ -446,6 +455,7 @@ class TrackingWorker(threading.Thread):
             self._active, self._failed = False, f"tracking failed at frame {frame.index}: {exc}"
             self._handled(int(frame.index), None, False)
             return
+        self._gaps += max(0, int(frame.index) - self._last_index - 1)
         self._last_index = int(frame.index)
         self._tracked += 1
         self._handled(int(frame.index), self.pipeline.ball_motions(self.motion_lag_frames), True)
@@ -468,7 +478,9 @@ class TrackingWorker(threading.Thread):
             return
         self._active = False
         meta.frames_tracked = self._tracked
-        meta.frames_dropped = self.ring.dropped - self._dropped_at_start
+        # every frame missing from the shot, wherever it was dropped (the capture ring when the
+        # frame loop waits for a slow tracker, this thread's ring otherwise)
+        meta.frames_dropped = max(self._gaps, self.ring.dropped - self._dropped_at_start)
         meta.timings["tracked_s"] = self._since_declared(meta)
         shot_pipeline = self.pipeline
         rolled = shot_pipeline.rolled_freely() if hasattr(shot_pipeline, "rolled_freely") else True

@@ -77,8 +77,8 @@ class DelayedTracker:
     def moving_again(self) -> None:
         pass
 
-    def wait_motion(self, frame_index: int, timeout: float) -> Optional[float]:
-        return None  # not tracked: the frame loop judges the end by the picture
+    def motion_at(self, frame_index: int, timeout: float = 0.0) -> Tuple[bool, Any]:
+        return True, None  # not tracked: the frame loop judges the end by the picture
 
     def feed(self, frame: Any) -> bool:
         if self._current is not None:

@@ -153,8 +153,9 @@ def test_a_slow_tracker_drops_and_counts_frames_from_a_live_source(tmp_path):
     import json
     recs = [json.loads(store.file_path(m["id"], "shot.json").read_text()) for m in shots]
     store.close()
-    # a live source on a loaded machine can also lose frames before the frame loop; what must
-    # hold is that the shot is stored and the tracking ring's drops are counted in it
+    # the frame loop waits for each shot frame's tracking, so a slow tracker makes the capture
+    # ring drop frames (a live camera is never blocked); what must hold is that the shot is
+    # stored and the frames it lacks are counted in it
     assert shots and sum(r["quality"]["frames_dropped"] for r in recs) > 0
     assert d.status.snapshot()["frames_dropped"] >= 0
 
@@ -168,9 +169,9 @@ def test_a_slow_table_detection_loses_no_shot_from_a_live_source(tmp_path):
     import time
 
     class SlowTable(FakePipeline):
-        def prepare(self, image):
+        def prepare(self, image, geom=None):
             time.sleep(1.2)
-            return super().prepare(image)
+            return super().prepare(image, geom)
 
     script, truth = session_script(shots=2, still=40, roll=20)
     cfg = make_config(tmp_path, source={"realtime": True})

@@ -9,6 +9,8 @@ import pytest
 
 from frameloop_harness import play
 
+from appliance.frame_loop import START_MARGIN
+
 pytestmark = pytest.mark.slow
 
 START_TOL, END_TOL = 3, 10
@@ -36,9 +38,10 @@ def test_late_table_detections_change_no_shot(session, delay):
     path, truth, _ = session
     r = play(path, delay_frames=delay)
     _matches(r["shots"], truth)
-    # the shots were seen from the last still frame on, whatever the detection's delay
+    # the shots were seen from START_MARGIN frames before the last still frame on (the tracker
+    # then tells when the first ball moved), whatever the detection's delay
     for shot, (start, _) in zip(r["played"], r["shots"]):
-        assert shot.first_fed == start - 1
+        assert shot.first_fed == start - 1 - START_MARGIN
         assert shot.fed == list(range(shot.first_fed, shot.fed[-1] + 1))
 
 
