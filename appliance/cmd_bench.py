@@ -52,7 +52,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="tiers on which the slow OpenCV trackers run (default: all)")
     p.add_argument("--methods", default=None, metavar="LIST", help="comma-separated methods (default: all)")
     p.add_argument("--modalities", default=None, metavar="LIST", help="comma-separated modalities (default: all)")
-    p.add_argument("--tiers", default=None, metavar="LIST", help="comma-separated tiers (default: clean,realistic,hard,halfrate)")
+    p.add_argument("--tiers", default=None, metavar="LIST", help="comma-separated tiers (default: clean,realistic,hard,halfrate,looks)")
     p.add_argument("--write-baseline", action="store_true",
                    help="run only the accuracy gate's pass and write tests/baselines/bench.json from it")
     p.add_argument("--merge", nargs="+", default=None, metavar="FILE",

@@ -1,5 +1,11 @@
-"""``molt simulate --modality M [--config FILE] --seed N --tier clean|realistic|hard|halfrate --out DIR``: render a
-synthetic shot (or, with ``--shots K``, a session of K shots) with its exact ground truth.
+"""``molt simulate --modality M [--config FILE] --seed N --tier clean|realistic|hard|halfrate|looks [--look L] --out DIR``:
+render a synthetic shot (or, with ``--shots K``, a session of K shots) with its exact ground truth.
+
+``--look random`` (the ``looks`` tier's default) draws the table's look from the seed: cloth
+colour from real cloth ranges, ball albedo, gloss and diameter, 1-4 lamps, exposure, noise,
+white balance, JPEG quality and defocus (molt_core.sim.looks); a cloth name (green, olive,
+blue, red, grey, purple) draws the rest on that cloth; ``tier`` is the tier's own look. The
+truth's ``sim.look`` records what was drawn.
 
 Writes, atomically (a temporary folder beside DIR renamed into place, nothing left on error):
 - ``DIR/clip.avi``: the frames as Motion-JPEG (cv2.VideoWriter, MJPG), checked by reading it
@@ -35,7 +41,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", "-c", default=None, metavar="FILE",
                         help="config file (TOML) whose [game] (table and pocket sizes, camera, balls) is rendered")
     parser.add_argument("--seed", type=int, default=0, help="random seed (integer >= 0, default 0)")
-    parser.add_argument("--tier", default="realistic", help="clean, realistic (default), hard, or halfrate (realistic, the camera at half the file's rate)")
+    parser.add_argument("--tier", default="realistic", help="clean, realistic (default), hard, halfrate (realistic, the camera at half "
+                                                            "the file's rate) or looks (realistic, a randomised look per seed)")
+    parser.add_argument("--look", default=None,
+                        help="tier (the tier's own look), random (drawn from the seed), or a cloth: green, olive, blue, red, "
+                             "grey, purple (default: the tier's; random for --tier looks)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (created; must not exist or be empty)")
     parser.add_argument("--width", type=int, default=640, help="frame width in px (64-8192, default 640)")
     parser.add_argument("--height", type=int, default=480, help="frame height in px (48-8192, default 480)")
@@ -45,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
+    from molt_core.sim.looks import LOOKS
     from molt_core.sim.tiers import TIERS
     from molt_core.table import MODALITIES
     if args.modality is None and args.config is None:
@@ -53,6 +64,8 @@ def _check(args: argparse.Namespace) -> None:
         raise MoltError(f"--modality {args.modality!r} is unknown; allowed: {', '.join(MODALITIES)}")
     if args.tier not in TIERS:
         raise MoltError(f"--tier {args.tier!r} is unknown; allowed: {', '.join(TIERS)}")
+    if args.look is not None and args.look not in LOOKS:
+        raise MoltError(f"--look {args.look!r} is unknown; allowed: {', '.join(LOOKS)}")
     if args.seed < 0:
         raise MoltError(f"--seed {args.seed} must be an integer >= 0")
     if not (64 <= args.width <= 8192):
@@ -125,11 +138,12 @@ def run(args: argparse.Namespace) -> int:
     name = modality if isinstance(modality, str) else modality.name
     try:
         if args.shots is None:
-            clip = simulate_shot(modality, args.seed, tier=args.tier, frame_size=size, fps=args.fps)
+            clip = simulate_shot(modality, args.seed, tier=args.tier, frame_size=size, fps=args.fps, look=args.look)
             frames = clip.frames
             truth = shot_to_dict(clip.truth)
         else:
-            ses = simulate_session(modality, args.seed, shots=args.shots, tier=args.tier, frame_size=size, fps=args.fps)
+            ses = simulate_session(modality, args.seed, shots=args.shots, tier=args.tier, frame_size=size, fps=args.fps,
+                                   look=args.look)
             frames = ses.frames
             truth = {"schema": SESSION_SCHEMA, "modality": name, "fps": float(args.fps),
                      "frame_size": [args.width, args.height], "n_frames": len(frames),

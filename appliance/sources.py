@@ -387,8 +387,8 @@ def open_source(url: str, realtime: bool = False, config: Any = None,
         q = _query(query, url, {"seed": (int, 0, 2 ** 31 - 1), "shots": (int, 1, 100), "tier": (str, 0, 0),
                                 "w": (int, 64, 4096), "h": (int, 48, 4096), "fps": (float, 5.0, 240.0)})
         tier = q.get("tier", "realistic")
-        if tier not in ("clean", "realistic", "hard"):
-            raise MoltError(f"source {url!r}: tier {tier!r} not one of clean, realistic, hard")
+        if tier not in ("clean", "realistic", "hard", "looks"):
+            raise MoltError(f"source {url!r}: tier {tier!r} not one of clean, realistic, hard, looks")
         size = (q.get("w", 640), q.get("h", 480))
         return SynthSource(rest or "snooker", seed=q.get("seed", 0), shots=q.get("shots"), tier=tier,
                            realtime=realtime, url=url, frame_size=size, fps=q.get("fps", DEFAULT_FPS))

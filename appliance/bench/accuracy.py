@@ -30,7 +30,8 @@ MOLT = "molt"
 MOLT_PAPER = "molt-paper"
 CIRCLE = "circle-hungarian"
 METHODS: Tuple[str, ...] = (MOLT, MOLT_PAPER) + tuple(peers.OPENCV_TRACKERS) + (CIRCLE,)
-TIERS: Tuple[str, ...] = ("clean", "realistic", "hard", "halfrate")  # halfrate: realistic, every picture twice
+# halfrate: realistic, every picture twice; looks: realistic over a randomised look per seed (molt_core.sim.looks)
+TIERS: Tuple[str, ...] = ("clean", "realistic", "hard", "halfrate", "looks")
 METRIC_KEYS: Tuple[str, ...] = ("idf1", "mota", "motp_px", "jaccard", "id_switches")
 SLOW_PEERS: Tuple[str, ...] = ("CSRT", "MIL", "Boosting", "TLD")  # 15-30 ms per ball and frame here
 

@@ -23,10 +23,10 @@ class LiveTable:
     """Iterator of rendered frames of an (endless when shots is None) session."""
 
     def __init__(self, modality: Union[str, Modality], seed: int, shots: Optional[int] = None, tier: str = "realistic",
-                 frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0):
+                 frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0, look: Optional[str] = None):
         if shots is not None and (isinstance(shots, bool) or not isinstance(shots, (int, np.integer)) or not (1 <= int(shots) <= 100)):
             raise ValueError(f"shots={shots!r} must be None (endless) or an integer in [1, 100]")
-        self.modality, self.tier, self._world, self._renderer = build_scene(modality, seed, tier, frame_size, fps)
+        self.modality, self.tier, self._world, self._renderer = build_scene(modality, seed, tier, frame_size, fps, look=look)
         self.fps = float(fps)
         self.frame_size = self._renderer.frame_size
         self._planner = SessionPlanner(self._world, self.fps, None if shots is None else int(shots))

@@ -14,6 +14,7 @@ import numpy as np
 from molt_core.sim import kernels
 from molt_core.sim.arm import draw_player
 from molt_core.sim.camera import SimCamera
+from molt_core.sim.looks import Look
 from molt_core.sim.table_art import TableArt, render_static
 from molt_core.sim.tiers import TierParams
 from molt_core.table import Modality
@@ -47,11 +48,19 @@ class SceneRenderer:
     """Renders frames of one table under one camera and tier (deterministic for the seed)."""
 
     def __init__(self, modality: Modality, tier: TierParams, frame_size: Tuple[int, int], fps: float,
-                 rng: np.random.Generator, camera: Optional[SimCamera] = None, baize_rgb=None):
+                 rng: np.random.Generator, camera: Optional[SimCamera] = None, baize_rgb=None, look: Optional[Look] = None):
+        """look: a drawn ``looks.Look`` (its cloth, balls, lamps and camera figures replace the
+        tier's; ``modality`` should then be ``look.modality(nominal)``), or None for the tier's
+        own look (the renders of before looks existed, bit for bit)."""
         self.modality = modality
+        self.look = look
+        if look is not None:
+            tier = look.tier
         self.tier = tier
         self.fps = float(fps)
         self.camera = camera if camera is not None else choose_camera(modality, frame_size, tier, rng)
+        if look is not None and baize_rgb is None:
+            baize_rgb = look.baize_rgb
         self.baize_rgb = baize_rgb if baize_rgb is not None else default_baize_rgb(modality, rng)
         self.exposure_s = min(tier.exposure_s, 0.9 / self.fps)
         w, h = self.camera.frame_size
@@ -60,20 +69,29 @@ class SceneRenderer:
         self.art = TableArt(modality, rng, self.baize_rgb, scale)
         self.static = render_static(self.art, self.camera)
         self.radius_mm = np.array([b.radius_mm for b in modality.balls], dtype=np.float64)
-        self.albedo = np.array([[c * 255.0 for c in reversed(modality.colours[b.colour].display_rgb)] for b in modality.balls])
         t = modality.table
-        jit = rng.uniform(-60.0, 60.0, 4)
-        self.lamps = np.array([[0.3 * t.length_mm + jit[0], 0.5 * t.width_mm + jit[1], -LAMP_HEIGHT_MM],
-                               [0.7 * t.length_mm + jit[2], 0.5 * t.width_mm + jit[3], -LAMP_HEIGHT_MM]])
-        self.gain = self._gain_map(rng)
+        if look is None:
+            self.albedo = np.array([[c * 255.0 for c in reversed(modality.colours[b.colour].display_rgb)] for b in modality.balls])
+            jit = rng.uniform(-60.0, 60.0, 4)
+            self.lamps = np.array([[0.3 * t.length_mm + jit[0], 0.5 * t.width_mm + jit[1], -LAMP_HEIGHT_MM],
+                                   [0.7 * t.length_mm + jit[2], 0.5 * t.width_mm + jit[3], -LAMP_HEIGHT_MM]])
+            self.gain = self._gain_map(rng)
+        else:
+            self.albedo = np.array([[c * 255.0 for c in reversed(rgb)] for rgb in look.ball_rgb])
+            self.lamps = np.array([[x, y, -hgt] for x, y, hgt in look.lamps_mm], dtype=np.float64)
+            self.gain = self._lamp_gain_map(look)
         self.mains_hz = 50.0 + float(rng.uniform(-0.08, 0.08))
         self.flicker_phase = float(rng.uniform(0.0, 2.0 * np.pi))
         pad = 24
         self.noise = self._noise_banks(rng, h + pad, w + pad) if tier.noise_sigma > 0 else np.zeros((2, h + pad, w + pad, 3), np.float32)
         self._pad = pad
-        self.shadow_strength = 0.42
         # the camera's white balance and colour rendering (webcams wash colours out a little)
-        wb = 1.0 + rng.uniform(-1.0, 1.0, 3) * tier.white_balance
+        if look is None:
+            self.shadow_strength = 0.42
+            wb = 1.0 + rng.uniform(-1.0, 1.0, 3) * tier.white_balance
+        else:
+            self.shadow_strength = look.shadow_strength
+            wb = np.asarray(look.wb_gains, dtype=np.float64)
         self.colour = np.array([wb[0], wb[1], wb[2], tier.saturation], dtype=np.float32)
 
     @staticmethod
@@ -106,6 +124,30 @@ class SceneRenderer:
             g = g * (1.0 + u * (0.5 * lin + blob - 0.4))
         return np.ascontiguousarray(g.astype(np.float32))
 
+    def _lamp_gain_map(self, look: Look) -> np.ndarray:
+        """(h, w) float32 light over the frame from the look's lamps: each lamp's light on the
+        bed falls off as cos^beam(angle off vertical) * cos(incidence) / distance^2, plus the
+        room's share; normalised to the look's brightness over the bed, times the tier's
+        vignetting."""
+        w, h = self.frame_size
+        y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+        bx, by = self.camera.rays_to_plane(x, y, 0.0)
+        e = np.zeros((h, w))
+        for lx, ly, hgt in look.lamps_mm:
+            # a hood is a bar of bulbs, not a point: five along the table
+            for dx in np.linspace(-0.5, 0.5, 5) * look.lamp_length_mm:
+                d2 = (bx - lx - dx) ** 2 + (by - ly) ** 2 + hgt * hgt
+                cos = hgt / np.sqrt(d2)
+                e += cos ** (look.beam + 1.0) * (hgt * hgt) / d2
+        t = self.modality.table
+        on_bed = (bx >= 0) & (bx <= t.length_mm) & (by >= 0) & (by <= t.width_mm)
+        mean = float(e[on_bed].mean()) if on_bed.any() else float(e.mean())
+        light = look.room_light + (1.0 - look.room_light) * e / max(mean, 1e-12)
+        cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+        r2 = ((x - cx) ** 2 + (y - cy) ** 2) / (cx ** 2 + cy ** 2)
+        g = look.brightness * light * (1.0 - self.tier.vignetting * r2)
+        return np.ascontiguousarray(g.astype(np.float32))
+
     def row_gain(self, t_mid_s: float, light_gain: float = 1.0) -> np.ndarray:
         """(h,) float32: 100 Hz lamp flicker averaged over each row's exposure (rolling shutter)."""
         w, h = self.frame_size
@@ -126,7 +168,9 @@ class SceneRenderer:
 
     def _shading(self, centres_mid: np.ndarray) -> np.ndarray:
         """(n, 3) centres -> (n, 9) kernel shading rows: mean lamp direction and the two
-        lamps' highlight positions on the unit disc (camera frame, z towards the camera)."""
+        lamps' highlight positions on the unit disc (camera frame, z towards the camera).
+        Under a look: every lamp in the mean direction, the highlights of the two nearest
+        lamps (the second off the disc when there is one lamp), the look's gloss and ambient."""
         r = self.camera.r()
         flip = np.array([1.0, 1.0, -1.0])
 
@@ -137,11 +181,23 @@ class SceneRenderer:
         out = np.zeros((len(centres_mid), kernels.N_SHADE))
         # the lamps are broad hoods and the room adds light from above: soft, mostly vertical
         up = np.array([0.0, 0.0, 1.0])
-        out[:, 0:3] = unit(ls[0] + ls[1] + 2.5 * up[None])
-        out[:, 3:5] = unit(ls[0] + view)[:, :2]
-        out[:, 5:7] = unit(ls[1] + view)[:, :2]
-        out[:, 7] = 0.55
-        out[:, 8] = 0.45
+        if self.look is None:
+            out[:, 0:3] = unit(ls[0] + ls[1] + 2.5 * up[None])
+            out[:, 3:5] = unit(ls[0] + view)[:, :2]
+            out[:, 5:7] = unit(ls[1] + view)[:, :2]
+            out[:, 7] = 0.55
+            out[:, 8] = 0.45
+            return out
+        k = len(ls)
+        out[:, 0:3] = unit(sum(ls) * (2.0 / k) + 2.5 * up[None])
+        dist = np.stack([np.linalg.norm(centres_mid - lamp[None], axis=1) for lamp in self.lamps], axis=1)
+        order = np.argsort(dist, axis=1)
+        halves = np.stack([unit(l_ + view)[:, :2] for l_ in ls], axis=1)   # (n, k, 2)
+        rows = np.arange(len(centres_mid))
+        out[:, 3:5] = halves[rows, order[:, 0]]
+        out[:, 5:7] = halves[rows, order[:, 1]] if k > 1 else 10.0   # off the disc: no second highlight
+        out[:, 7] = np.asarray(self.look.gloss, dtype=np.float64)
+        out[:, 8] = self.look.ambient
         return out
 
     def ball_layers(self, centres_mm: np.ndarray, vis: np.ndarray, bright: np.ndarray, shrink: np.ndarray):
@@ -188,7 +244,9 @@ class SceneRenderer:
         if player_parts:
             draw_player(img, self.camera, player_parts, mask)
         if self.tier.lens_blur_sigma_px > 0:
-            img = cv2.GaussianBlur(img, (3, 3), self.tier.lens_blur_sigma_px)
+            # a look's defocus can be wider than the tiers' 3 x 3 taps hold
+            ksize = (3, 3) if self.look is None else (0, 0)
+            img = cv2.GaussianBlur(img, ksize, self.tier.lens_blur_sigma_px)
         out = np.empty_like(img)
         p = self._pad
         if rng is not None:

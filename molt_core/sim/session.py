@@ -13,6 +13,7 @@ from typing import Dict, List, Optional, Tuple, Union
 import numpy as np
 
 from molt_core.shot import ShotTrack
+from molt_core.sim.looks import draw_look
 from molt_core.sim.render import SceneRenderer
 from molt_core.sim.tiers import TIERS, TierParams, tier_params
 from molt_core.sim.timeline import World
@@ -69,6 +70,14 @@ def check_args(seed: int, tier: str, frame_size: Tuple[int, int], fps: float) ->
     if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not (5.0 <= float(fps) <= 240.0):
         raise ValueError(f"fps={fps!r} must be in [5, 240]")
     return tier_params(tier)
+
+
+def sim_extra(seed: int, tier: TierParams, renderer: SceneRenderer) -> dict:
+    """The truth's ``sim`` seed and tier, and the look when one was drawn."""
+    out = {"seed": int(seed), "tier": tier.name}
+    if renderer.look is not None:
+        out["look"] = renderer.look.summary()
+    return out
 
 
 class FrameMaker:
@@ -141,26 +150,31 @@ class FrameMaker:
         return out
 
 
-def build_scene(modality, seed, tier, frame_size, fps, layout=None):
+def build_scene(modality, seed, tier, frame_size, fps, layout=None, look=None):
     """(Modality, TierParams, World, SceneRenderer) for the arguments, all checked; the World
     and the renderer draw from separate seeded streams (so the layout does not depend on the
-    frame size)."""
+    frame size). look: a name of ``looks.LOOKS`` (None: the tier's, ``"tier"`` unless the tier
+    names another); a drawn look's ball set (its diameters) is the one the World plays with."""
     m = resolve_modality(modality)
     tp = check_args(seed, tier, frame_size, fps)
-    world = World(m, tp, np.random.default_rng([int(seed), 11]), layout)
-    renderer = SceneRenderer(m, tp, (int(frame_size[0]), int(frame_size[1])), float(fps), np.random.default_rng([int(seed), 12]))
+    lk = draw_look(m, tp, int(seed), tp.look if look is None else look)
+    played = m if lk is None else lk.modality(m)
+    world = World(played, tp, np.random.default_rng([int(seed), 11]), layout)
+    renderer = SceneRenderer(played, tp, (int(frame_size[0]), int(frame_size[1])), float(fps),
+                             np.random.default_rng([int(seed), 12]), look=lk)
     return m, tp, world, renderer
 
 
 def simulate_shot(modality: Union[str, Modality], seed: int, tier: str = "realistic", frame_size: Tuple[int, int] = (640, 480),
-                  fps: float = 20.0, layout: Optional[str] = None) -> SimClip:
+                  fps: float = 20.0, layout: Optional[str] = None, look: Optional[str] = None) -> SimClip:
     """Render one shot: ~1 s of still table (the player coming in, in tiers with an arm), the
     strike, every ball's motion until all are still, then ~1 s of still table.
 
     modality: name or Modality. layout: ``rack``, ``midgame`` or None (seeded choice).
+    look: ``random``, a cloth name or ``tier`` (molt_core.sim.looks; None: the tier's).
     Raises ValueError naming a bad argument.
     """
-    m, tp, world, renderer = build_scene(modality, seed, tier, frame_size, fps, layout)
+    m, tp, world, renderer = build_scene(modality, seed, tier, frame_size, fps, layout, look)
     fps = float(fps)
     lead = 1.5 if tp.arm else 1.0
     shot = world.plan_shot(still_before_s=lead, lead_s=1.5, fps=fps)
@@ -172,7 +186,7 @@ def simulate_shot(modality: Union[str, Modality], seed: int, tier: str = "realis
         frames.append(img)
         if o is not None:
             occ[i] = o
-    truth = build_truth(world, renderer, shot, fps, 0, n - 1, {"seed": int(seed), "tier": tp.name}, occ)
+    truth = build_truth(world, renderer, shot, fps, 0, n - 1, sim_extra(seed, tp, renderer), occ)
     return SimClip(frames, truth, fps, renderer.frame_size)
 
 
@@ -223,7 +237,7 @@ class SessionPlanner:
 
 
 def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, tier: str = "realistic",
-                     frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0) -> SimSession:
+                     frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0, look: Optional[str] = None) -> SimSession:
     """Render ``shots`` shots separated by 3-6 s still periods, the player coming in before each
     strike, one period with the room lights switched and one with a player over the table
     who does not strike. Each shot starts from where the previous one left the balls.
@@ -233,7 +247,7 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
     """
     if isinstance(shots, bool) or not isinstance(shots, (int, np.integer)) or not (1 <= int(shots) <= 100):
         raise ValueError(f"shots={shots!r} must be an integer in [1, 100]")
-    m, tp, world, renderer = build_scene(modality, seed, tier, frame_size, fps)
+    m, tp, world, renderer = build_scene(modality, seed, tier, frame_size, fps, look=look)
     fps = float(fps)
     planner = SessionPlanner(world, fps, int(shots))
     while not planner.done():
@@ -255,9 +269,9 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
         lo = max(0, start - int(round(2 * fps)), bounds[k - 1][1] if k else 0, first[k])
         hi = min(n - 1, end + int(round(2 * fps)), bounds[k + 1][0] - 1 if k + 1 < len(bounds) else n - 1,
                  first[k + 1] - 1 if k + 1 < len(bounds) and first[k + 1] > 0 else n - 1)
-        truths.append(build_truth(world, renderer, s, fps, lo, hi, {"seed": int(seed), "tier": tp.name, "shot": k}, occ))
+        truths.append(build_truth(world, renderer, s, fps, lo, hi, dict(sim_extra(seed, tp, renderer), shot=k), occ))
     return SimSession(frames, truths, disturbance_list(world, fps), fps, renderer.frame_size,
-                      {"seed": int(seed), "tier": tp.name, "modality": m.name, "n_frames": n})
+                      dict(sim_extra(seed, tp, renderer), modality=m.name, n_frames=n))
 
 
 def disturbance_list(world: World, fps: float) -> List[dict]:

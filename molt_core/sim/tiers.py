@@ -1,7 +1,7 @@
 """Rendering tiers: how hard the simulated camera and player make the tracker's job."""
 from dataclasses import dataclass, replace
 
-TIERS = ("clean", "realistic", "hard", "halfrate")
+TIERS = ("clean", "realistic", "hard", "halfrate", "looks")
 
 
 @dataclass(frozen=True)
@@ -19,7 +19,8 @@ class TierParams:
     white-balance error (fraction). saturation: colour saturation factor of the camera.
     picture_every: the camera takes a picture every this many frames of the file and the
     frames between show it again (2: a 10 fps camera in a 20 fps file; the truth stays at
-    every frame's own time).
+    every frame's own time). look: the look drawn per seed (molt_core.sim.looks: ``tier``
+    for the tier's own, ``random`` for a randomised one).
     """
 
     name: str
@@ -38,11 +39,13 @@ class TierParams:
     white_balance: float = 0.0
     saturation: float = 1.0
     picture_every: int = 1
+    look: str = "tier"
 
 
 def tier_params(name: str) -> TierParams:
-    """The parameters of ``clean``, ``realistic``, ``hard`` or ``halfrate`` (realistic, every
-    picture shown twice); ValueError naming the allowed ones."""
+    """The parameters of ``clean``, ``realistic``, ``hard``, ``halfrate`` (realistic, every
+    picture shown twice) or ``looks`` (realistic over a randomised look per seed); ValueError
+    naming the allowed ones."""
     if name == "clean":
         return TierParams("clean", 0.004, 0.0, 0, 0.0, 0.0, 0.0, False, 0.0, 0.0, (0.5, 3.0), (3.0, 4.0), 0.0, 0.0, 1.0)
     if name == "realistic":
@@ -52,4 +55,7 @@ def tier_params(name: str) -> TierParams:
     if name == "halfrate":
         # the realistic camera at half the file's rate: every picture shown twice
         return replace(tier_params("realistic"), name="halfrate", picture_every=2)
+    if name == "looks":
+        # the realistic camera and player over a randomised look per seed (cloth, balls, lamps, camera)
+        return replace(tier_params("realistic"), name="looks", look="random")
     raise ValueError(f"unknown tier {name!r}; allowed: {', '.join(TIERS)}")

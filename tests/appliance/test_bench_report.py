@@ -18,7 +18,8 @@ def row(clip, method, tier="realistic", modality="snooker", **figs):
 def test_clip_plan_and_methods_are_checked():
     plan = clip_plan(1, ["carom"], ["hard"])
     assert plan == [ClipSpec("carom", "hard", 0)] and plan[0].name == "carom/hard/seed0"
-    assert len(clip_plan(2)) == 4 * 3 * 2    # clean, realistic, hard, halfrate
+    assert len(clip_plan(2)) == 5 * 3 * 2    # clean, realistic, hard, halfrate, looks
+    assert clip_plan(1, ["snooker"], ["looks"]) == [ClipSpec("snooker", "looks", 1)]
     with pytest.raises(ValueError, match="n_seeds=0"):
         clip_plan(0)
     with pytest.raises(ValueError, match="unknown tier 'medium'"):
