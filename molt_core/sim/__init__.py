@@ -34,6 +34,11 @@ the strike, every frame.
   frame), ``distance_mm`` (per ball, whole shot), ``occluded`` (per ball, [frame, fraction of
   the ball covered by the player]) and ``placed`` (balls put back on the table before the shot).
 
+Looks (``look=`` of simulate_shot / simulate_session / LiveTable, or the ``looks`` tier):
+``molt_core.sim.looks`` draws from the seed the cloth, the balls' albedo, gloss and diameter,
+1-4 lamps and the camera's exposure, noise, white balance, JPEG quality and defocus; the truth's
+``sim.look`` records them. Without a look a tier renders exactly as it always has.
+
 Sessions: ``session.shots`` are such truths in session frame indices (from up to 2 s before the
 strike to up to 2 s after the stop, never reaching into a neighbour shot's table);
 ``session.disturbances`` lists ``lights`` (whole-frame brightness step, ``gain``), ``arm`` (a
