@@ -45,6 +45,23 @@ def test_session_truth(tmp_path):
     assert {"lights", "arm"} <= kinds
 
 
+def test_a_look_is_drawn_and_recorded(tmp_path):
+    """--look green: the seed's randomised look on a green cloth, recorded in the truth, the
+    frames written as rendered; --tier looks draws a random one."""
+    out = tmp_path / "green"
+    assert main(["simulate", "--modality", "carom", "--seed", "3", "--tier", "clean", "--look", "green", "--out", str(out),
+                 "--width", "160", "--height", "120"]) == 0
+    sim = json.loads((out / "truth.json").read_text())["sim"]
+    assert sim["look"]["cloth"] == "green" and sim["tier"] == "clean"
+    h, s, v = cv2.cvtColor(np.uint8([[[round(c * 255) for c in reversed(sim["look"]["baize_rgb"])]]]), cv2.COLOR_BGR2HSV)[0, 0]
+    assert 60 <= h <= 82 and s > 150   # OpenCV hue is degrees / 2: the green family's 125-162
+    out2 = tmp_path / "looks"
+    assert main(["simulate", "--modality", "carom", "--seed", "3", "--tier", "looks", "--out", str(out2),
+                 "--width", "160", "--height", "120"]) == 0
+    sim2 = json.loads((out2 / "truth.json").read_text())["sim"]
+    assert sim2["tier"] == "looks" and sim2["look"]["name"] == "random"
+
+
 @pytest.mark.parametrize("argv, needle", [
     (["--modality", "pool"], "--modality 'pool'"),
     (["--tier", "extreme"], "--tier 'extreme'"),
@@ -52,6 +69,7 @@ def test_session_truth(tmp_path):
     (["--width", "10"], "--width 10"),
     (["--fps", "0"], "--fps 0"),
     (["--shots", "0"], "--shots 0"),
+    (["--look", "shiny"], "--look 'shiny' is unknown; allowed: tier, random, green"),
 ])
 def test_rejects_bad_input_on_one_line(tmp_path, capsys, argv, needle):
     base = {"--modality": "carom", "--tier": "clean", "--seed": "1"}
