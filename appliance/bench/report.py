@@ -87,6 +87,12 @@ def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[st
 
     summary = summarise(accuracy_rows)
     for e in summary:
+        if e["method"] == MOLT and e["tier"] in TIER_TARGETS and e.get("errors"):
+            # a clip molt could not track (no baize, too few balls) is a miss, not a clip left out of the means
+            ran = len([r for r in accuracy_rows if r["method"] == MOLT and r["tier"] == e["tier"]
+                       and r["modality"] == e["modality"] and "window" not in r])
+            add(f"{e['tier']} {e['modality']} molt tracks every clip", f"{ran - e['clips']} of {ran} failed: "
+                + "; ".join(e["errors"]), False)
         if e["method"] != MOLT or e["tier"] not in TIER_TARGETS or not e["clips"]:
             continue
         for k, goal in TIER_TARGETS[e["tier"]].items():

@@ -51,6 +51,20 @@ def test_targets_compare_molt_with_peers_on_common_clips():
     assert t["realistic snooker molt motp_px <= 0.5"]["ok"] is True
 
 
+def test_a_clip_molt_cannot_track_is_a_failed_target_not_a_clip_left_out():
+    rows = [row("a", "molt", tier="looks", modality="carom"),
+            {"clip": "b", "method": "molt", "tier": "looks", "modality": "carom", "error": "TooFewBalls: found 2 balls"},
+            {"clip": "c", "method": "molt", "tier": "looks", "modality": "snooker", "error": "TooFewBalls: found 1 balls"}]
+    t = {x["target"]: x for x in report.targets(rows, [], None, None)}
+    assert t["looks carom molt tracks every clip"]["ok"] is False
+    assert t["looks carom molt tracks every clip"]["value"] == "1 of 2 failed: TooFewBalls: found 2 balls"
+    assert t["looks carom molt idf1 >= 0.98"]["ok"] is True          # the clip it tracked, on its own
+    assert t["looks snooker molt tracks every clip"]["value"].startswith("1 of 1 failed")
+    assert "looks snooker molt idf1 >= 0.98" not in t
+    clean = {x["target"] for x in report.targets([row("a", "molt", tier="looks")], [], None, None)}
+    assert not [k for k in clean if k.endswith("tracks every clip")]
+
+
 def test_speed_and_system_targets():
     speed = {"core_fps": {"snooker": 1200.0}, "paper_faithful_core_fps": {"snooker": 100.0},
              "frame_fps": {"snooker": 350.0}}
