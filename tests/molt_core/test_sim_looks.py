@@ -45,7 +45,8 @@ def test_cloths_come_from_their_families_and_six_seeds_see_them_all():
         seen = set()
         for seed in range(12):
             lk = draw_look(m, tp, seed)
-            seen.add(lk.cloth) if seed < 6 else None
+            if seed < 6:
+                seen.add(lk.cloth)
             (h0, h1), (s0, s1), (v0, v1) = CLOTH_HSV[lk.cloth]
             h, s, v = _hsv(lk.baize_rgb)
             assert s0 - 1e-9 <= s <= s1 + 1e-9, (name, seed, lk.cloth, s)
