@@ -336,6 +336,13 @@ def test_synth_source_plays_a_live_table():
     endless = open_source("synth:snooker?w=96&h=72")
     assert not endless.finite and endless.read().image.shape == (72, 96, 3)
     endless.close()
+    # tier=looks: the live table under the seed's randomised look (the simulator's frames exactly)
+    from molt_core.sim.live import LiveTable
+    with open_source("synth:blackball?seed=2&tier=looks&w=96&h=72") as looks:
+        got = looks.read().image
+    want = LiveTable("blackball", 2, tier="looks", frame_size=(96, 72)).next_frame()
+    plain = LiveTable("blackball", 2, tier="realistic", frame_size=(96, 72)).next_frame()
+    assert np.array_equal(got, want) and np.abs(got.astype(int) - plain).mean() > 5.0
     with pytest.raises(MoltError, match="unknown modality 'pool'"):
         open_source("synth:pool")
     with pytest.raises(MoltError, match="tier 'muddy'"):
