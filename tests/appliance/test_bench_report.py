@@ -18,7 +18,8 @@ def row(clip, method, tier="realistic", modality="snooker", **figs):
 def test_clip_plan_and_methods_are_checked():
     plan = clip_plan(1, ["carom"], ["hard"])
     assert plan == [ClipSpec("carom", "hard", 0)] and plan[0].name == "carom/hard/seed0"
-    assert len(clip_plan(2)) == 4 * 3 * 2    # clean, realistic, hard, halfrate
+    assert len(clip_plan(2)) == 5 * 3 * 2    # clean, realistic, hard, halfrate, looks
+    assert clip_plan(1, ["snooker"], ["looks"]) == [ClipSpec("snooker", "looks", 1)]
     with pytest.raises(ValueError, match="n_seeds=0"):
         clip_plan(0)
     with pytest.raises(ValueError, match="unknown tier 'medium'"):
@@ -48,6 +49,20 @@ def test_targets_compare_molt_with_peers_on_common_clips():
     assert t["realistic snooker molt ahead of circle-hungarian"]["ok"] is False
     assert t["realistic snooker molt idf1 >= 0.995"]["ok"] is False
     assert t["realistic snooker molt motp_px <= 0.5"]["ok"] is True
+
+
+def test_a_clip_molt_cannot_track_is_a_failed_target_not_a_clip_left_out():
+    rows = [row("a", "molt", tier="looks", modality="carom"),
+            {"clip": "b", "method": "molt", "tier": "looks", "modality": "carom", "error": "TooFewBalls: found 2 balls"},
+            {"clip": "c", "method": "molt", "tier": "looks", "modality": "snooker", "error": "TooFewBalls: found 1 balls"}]
+    t = {x["target"]: x for x in report.targets(rows, [], None, None)}
+    assert t["looks carom molt tracks every clip"]["ok"] is False
+    assert t["looks carom molt tracks every clip"]["value"] == "1 of 2 failed: TooFewBalls: found 2 balls"
+    assert t["looks carom molt idf1 >= 0.98"]["ok"] is True          # the clip it tracked, on its own
+    assert t["looks snooker molt tracks every clip"]["value"].startswith("1 of 1 failed")
+    assert "looks snooker molt idf1 >= 0.98" not in t
+    clean = {x["target"] for x in report.targets([row("a", "molt", tier="looks")], [], None, None)}
+    assert not [k for k in clean if k.endswith("tracks every clip")]
 
 
 def test_speed_and_system_targets():
