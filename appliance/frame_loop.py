@@ -150,6 +150,7 @@ class FrameLoop:
         self._holding = False
         self._request_still_since: Optional[int] = None
         self._confirmed_generation = -1
+        self._median_due = False  # the first table state came from one frame with someone moving
         self._awaiting_carry = False
         self._awaiting: Deque[Tuple[Any, Any, float]] = deque()  # shot frames waiting for the tracker
         self.wait_for_tracker = False  # block on it (a file read as fast as it is tracked)
@@ -364,18 +365,26 @@ class FrameLoop:
         if self.detector.state not in (IDLE, ARMED) or frame.index < self.next_table_frame:
             return
         still = self.detector.table_still
+        frames = list(self.preroll)[::-1][::MEDIAN_STEP][:MEDIAN_FRAMES]
         if self.table_known:
             carried = self.last_table is not None and self.last_table.carried
-            if not (still and carried and self._confirmed_generation != self.table_generation):
+            if still and (carried or self._median_due) and self._confirmed_generation != self.table_generation:
+                self._confirmed_generation = self.table_generation   # confirmed on a still table
+                self._median_due = False
+            elif self._median_due and not still and len(frames) == MEDIAN_FRAMES:
+                # power-on on the first frame alone with someone at the table: once enough
+                # frames are in, the balls the player hid there are found on their median
+                self._median_due = False
+                frame = self._median_frame(frame, frames)
+            else:
                 return
-            self._confirmed_generation = self.table_generation
         elif not still:
             if self.refind_requested or self.detector.in_holdoff(int(frame.index)):
                 return  # after a bump or switched lights: a still table first
-            frames = list(self.preroll)[::-1][::MEDIAN_STEP][:MEDIAN_FRAMES]
             if len(frames) < MEDIAN_FRAMES and self.frames_seen > 1:
                 return
-            frame = type(frame)(int(frame.index), frame.t_monotonic, still_image([f.image for f in frames]))
+            self._median_due = len(frames) < MEDIAN_FRAMES
+            frame = self._median_frame(frame, frames)
         self.table_pending = self.table_generation
         # a result that comes back after frames stopped waiting is taken only if the table has
         # been still since this request's frame (never for a median of moving frames)
@@ -383,6 +392,14 @@ class FrameLoop:
         self._holding = True
         self.tracker.request_table(frame, refind_baize=self.refind_requested)
         self.refind_requested = False
+
+    @staticmethod
+    def _median_frame(frame: Any, frames: List[Any]) -> Any:
+        """``frame`` with the per-pixel median of ``frames`` as its picture: whatever moved
+        through them (a player, an arm) is gone from it, what stayed (the balls) is there."""
+        if len(frames) <= 1:
+            return frame
+        return type(frame)(int(frame.index), frame.t_monotonic, still_image([f.image for f in frames]))
 
     # -- results from the tracking thread ----------------------------------------------------------
 
