@@ -98,6 +98,7 @@ class _Shot:
     start_frame: int
     wall_start: float
     last_index: int
+    free_frames: int = 0  # frames with a ball-like region rolling clear of whatever reaches in
 
 
 class FrameLoop:
@@ -259,6 +260,8 @@ class FrameLoop:
             self._awaiting.popleft()
             if self.shot is not None:
                 sample = replace(sample, ball_motion=self._ball_motion(motions, int(frame.index)))
+                if max(sample.ball_blob, sample.roller_blob) >= self.dparams.blob_threshold:
+                    self.shot.free_frames += 1
             self._step(frame, sample)
         if self._holding and self._awaiting:
             # the shot ended: the frames after it wait (measured already) for the carried state
@@ -322,7 +325,7 @@ class FrameLoop:
             # however long it then waited in the rings.
             declared = float(getattr(frame, "t_monotonic", None) or time.monotonic())
         meta = ShotMeta(shot.start_frame, end, shot.wall_start, wall_time(end_t), reason, self.source_url,
-                        declared_monotonic=declared)
+                        declared_monotonic=declared, free_roll_frames=shot.free_frames)
         # The next shot starts from where the balls stopped: the tracker carries its state over,
         # checked on the frame of that moment, and the frames wait for it (as for a detection).
         at_end = next((f for f in self.preroll if f.index == end), frame)

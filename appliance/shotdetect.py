@@ -175,7 +175,8 @@ class ShotDetector:
         self._last_cue_motion = -10 ** 9
         # (frame, ball_moved or 1 for a rolling ball's region, per-ball shares or None)
         self._history: Deque[Tuple[int, float, Optional[Tuple[float, ...]]]] = deque(maxlen=max(self.p.start_lookback_frames, self.p.start_window) + 1)
-        self._evidence: Deque[Tuple[int, bool]] = deque(maxlen=self.p.start_window)
+        # (frame, evidence of a ball gone, share of the settled balls gone)
+        self._evidence: Deque[Tuple[int, bool, float]] = deque(maxlen=self.p.start_window)
         self._above = 0
 
     # -- helpers -------------------------------------------------------------------------------
@@ -300,13 +301,16 @@ class ShotDetector:
             blob = s.ball_blob >= self.p.blob_threshold
             evidence = s.ball_moved > self.p.ball_moved_threshold or blob
             self._history.append((frame, float(s.ball_moved) if not blob else 1.0, s.ball_shares))
-            self._evidence.append((frame, evidence))
+            self._evidence.append((frame, evidence, float(s.balls_moved_share)))
             # start_frames frames with a ball gone (or rolling) among the last start_window:
             # a cue following the ball through hides it now and then.
-            self._above = sum(1 for _, e in self._evidence if e) if evidence else 0
+            self._above = sum(1 for _, e, _ in self._evidence if e) if evidence else 0
             if self._above >= self.p.start_frames:
+                # A bumped camera moves every ball at once, from the first frame of evidence on;
+                # a break scatters a rack as many balls, but the cue ball left its place first.
+                first_share = next(sh for _, e, sh in self._evidence if e)
                 if (s.balls_moved_share >= self.p.bump_share and s.n_balls >= self.p.bump_min_balls
-                        and s.ball_moved > self.p.ball_moved_threshold):
+                        and s.ball_moved > self.p.ball_moved_threshold and first_share >= 0.5 * self.p.bump_share):
                     events.append(DetectorEvent("bumped", frame, {"balls_moved_share": float(s.balls_moved_share)}))
                     self.needs_table_state = True
                     self._starts_blocked = True
@@ -316,7 +320,7 @@ class ShotDetector:
                     self._above = 0
                     self._track_still(frame, False)
                     return events
-                start = self._walk_back(next(f for f, e in self._evidence if e))
+                start = self._walk_back(next(f for f, e, _ in self._evidence if e))
                 self.state = SHOT
                 self.start_frame = start
                 self.needs_table_state = True

@@ -118,6 +118,7 @@ class _Settling:
 
 
 _NO_MOTION = (np.zeros(0), np.zeros((0, 2)), np.zeros(0))  # tracking, and no ball has moved yet
+FREE_ROLL_FRAMES = 2  # a shot's picture shows a ball rolling clear of any arm on at least this many frames
 MOTIONS_KEPT = 256  # per-frame ball motions kept for the frame loop (which may lag the tracker)
 
 
@@ -484,6 +485,8 @@ class TrackingWorker(threading.Thread):
         meta.timings["tracked_s"] = self._since_declared(meta)
         shot_pipeline = self.pipeline
         rolled = shot_pipeline.rolled_freely() if hasattr(shot_pipeline, "rolled_freely") else True
+        if meta.free_roll_frames is not None and meta.free_roll_frames < FREE_ROLL_FRAMES:
+            rolled = False  # the tracker followed a ball, but it never rolled clear of a hand
         first = self._first_frame()
         if first is not None and first + 1 <= meta.end_frame:
             # tracking began a few frames before the detected start: the shot starts where the

@@ -329,10 +329,11 @@ class ShotPipeline:
                     return True
         return False
 
-    def motion_onset(self, min_radii: float = 0.3) -> Optional[int]:
-        """The first tracked frame on which some ball, seen, lies ``min_radii`` radii or more
-        from where it was at the reset (the strike, when the reset frame was still); None when
-        no ball has moved that far."""
+    def motion_onset(self, min_radii: float = 0.5, hold: int = 3) -> Optional[int]:
+        """The first tracked frame from which some ball lies ``min_radii`` radii or more from
+        where it was at the reset (the strike, when the reset frame was still), seen there and
+        on the ``hold`` tracked frames after it (a cue tip brushing the ball, or a fit pulled
+        by it for a frame, is not the ball leaving); None when no ball has left its place."""
         if self._tracker is None or self.state is None:
             raise RuntimeError("start() must be called before motion_onset()")
         onset: Optional[int] = None
@@ -340,10 +341,12 @@ class ShotPipeline:
             if len(tr.frames) < 2:
                 continue
             d = np.hypot(*(tr.xy_px - tr.xy_px[0]).T)
-            far = np.flatnonzero((d >= min_radii * tr.radius_px) & ~tr.uncertain)
-            if len(far):
-                f = int(tr.frames[far[0]])
-                onset = f if onset is None else min(onset, f)
+            away = (d >= min_radii * tr.radius_px) & ~tr.uncertain
+            for k in np.flatnonzero(away):
+                if away[k:k + hold + 1].all() or k + hold + 1 > len(away) and away[k:].all():
+                    f = int(tr.frames[k])
+                    onset = f if onset is None else min(onset, f)
+                    break
         return onset
 
     def finish(self, last_frame: Optional[int] = None, first_frame: Optional[int] = None) -> ShotTrack:

@@ -350,3 +350,12 @@ def test_the_start_is_walked_back_on_the_ball_that_left_its_spot():
     for i, sh in enumerate(shares):
         ev += det.update(20 + i, MotionSample(0.002, max(sh), ball_shares=sh))
     assert [e.frame for e in ev if e.kind == "shot_start"] == [25]
+
+
+def test_a_break_scattering_the_rack_is_a_shot_not_a_bumped_camera():
+    det = ShotDetector(P)
+    feed(det, still(20, moved=0.0))
+    # the cue ball leaves first (1 of 16 balls), then the rack scatters: 12 of 16 gone
+    rows = [(0.02, 0.7, 1 / 16, 0.0, 0.0, 16), (0.03, 1.0, 10 / 16, 0.0, 0.0, 16), (0.05, 1.0, 12 / 16, 0.0, 0.0, 16)]
+    ev, _ = feed(det, rows, first_frame=20)
+    assert kinds(ev) == [("shot_start", 20)]
