@@ -98,7 +98,8 @@ class _Shot:
     start_frame: int
     wall_start: float
     last_index: int
-    free_frames: int = 0  # frames with a ball-like region rolling clear of whatever reaches in
+    free_run: int = 0     # the current run of frames with a ball-like region rolling clear of any arm
+    free_frames: int = 0  # the longest such run
 
 
 class FrameLoop:
@@ -260,8 +261,9 @@ class FrameLoop:
             self._awaiting.popleft()
             if self.shot is not None:
                 sample = replace(sample, ball_motion=self._ball_motion(motions, int(frame.index)))
-                if max(sample.ball_blob, sample.roller_blob) >= self.dparams.blob_threshold:
-                    self.shot.free_frames += 1
+                free = max(sample.ball_blob, sample.roller_blob) >= self.dparams.blob_threshold
+                self.shot.free_run = self.shot.free_run + 1 if free else 0
+                self.shot.free_frames = max(self.shot.free_frames, self.shot.free_run)
             self._step(frame, sample)
         if self._holding and self._awaiting:
             # the shot ended: the frames after it wait (measured already) for the carried state
@@ -339,7 +341,8 @@ class FrameLoop:
         self._set_state("processing")
         self._publish("shot_end", {"start_frame": shot.start_frame, "end_frame": end, "reason": reason,
                                    "declared_at": round(wall_time(declared), 4)})
-        log.info("shot ended at frame %d (%s), declared at %d", end, reason, frame.index if frame is not None else -1)
+        log.info("shot ended at frame %d (%s), declared at %d; a ball rolled clear on %d frames running", end, reason,
+                 frame.index if frame is not None else -1, shot.free_frames)
 
     def end_now(self, reason: str) -> bool:
         """End the shot in progress without waiting for a still table (camera lost, stop, end of

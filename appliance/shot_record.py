@@ -30,7 +30,7 @@ class ShotMeta:
     frames_tracked: int = 0
     declared_monotonic: Optional[float] = None  # when the end was decided (for latency)
     first_tracked_frame: Optional[int] = None   # the still frame the saved track starts on (None: the first tracked)
-    free_roll_frames: Optional[int] = None      # frames the picture showed a ball rolling clear of any arm (None: not measured)
+    free_roll_frames: Optional[int] = None      # frames running the picture showed a ball rolling clear of any arm (None: not measured)
     extra: Dict[str, Any] = field(default_factory=dict)
     # seconds from the end decision to each step (tracked, finish_started, reconstructed), for the log
     timings: Dict[str, Optional[float]] = field(default_factory=dict)
