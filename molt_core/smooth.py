@@ -21,6 +21,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from molt_core import smooth_kernels as _kernels
+
 STILL = 0
 MOVING = 1
 
@@ -196,18 +198,13 @@ def partition(t: np.ndarray, y: np.ndarray, w: np.ndarray, sigma: float, penalty
     Returns (S,) int64 start indices of the segments, the first one 0.
     """
     n = len(t)
-    cost = segment_costs(t, y, w, max_len, accel_ridge) / (sigma * sigma)
-    L = cost.shape[1]
-    best = np.full(n + 1, np.inf)
-    best[0] = 0.0
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    y = np.ascontiguousarray(np.asarray(y, dtype=np.float64).reshape(n, -1))
+    cost = np.empty((n, int(min(max_len, n))))
+    # running-sum costs (the NumPy ``segment_costs`` is their reference) and the dynamic programme
+    _kernels._segment_costs(t, y, np.ascontiguousarray(w, dtype=np.float64), int(max_len), float(accel_ridge), cost)
     back = np.zeros(n + 1, dtype=np.int64)
-    lengths = np.arange(1, L + 1)
-    for e in range(n):
-        ls = lengths[: min(L, e + 1)]
-        cand = best[e + 1 - ls] + cost[e, ls - 1] + penalty
-        k = int(np.argmin(cand))
-        best[e + 1] = cand[k]
-        back[e + 1] = e + 1 - ls[k]
+    _kernels._partition(cost, 1.0 / (sigma * sigma), float(penalty), back)
     starts = []
     e = n
     while e > 0:
@@ -260,11 +257,35 @@ def fit_piecewise(t: np.ndarray, y: np.ndarray, w: np.ndarray, kinds: np.ndarray
                   conts: np.ndarray, accel_ridge: float = 0.0) -> PiecewiseMotion:
     """Constrained weighted least squares of a chain of pieces.
 
-    t: (n,) frames, y: (n, d), w: (n,) weights >= 0; kinds (P,), taus (P - 1,), conts (P - 1,).
-    Every piece has three parameters per coordinate; STILL pieces are constrained to v = q = 0
-    and boundaries to C0 / C1 continuity; the constraints' null space is solved in the least
-    squares sense (minimum norm where a piece has too few samples).
+    t: (n,) frames, increasing, y: (n, d), w: (n,) weights >= 0; kinds (P,), taus (P - 1,),
+    conts (P - 1,). Every piece has three parameters per coordinate; STILL pieces are
+    constrained to v = q = 0, pieces of fewer than four samples to q = 0, and boundaries to
+    C0 / C1 continuity. Solved from per-piece sums by a banded KKT system in O(n + P)
+    (``molt_core.smooth_kernels``); where that system is singular (a piece without samples left
+    free by its constraints) by the dense reference, which takes the minimum-norm answer.
     """
+    t = np.ascontiguousarray(t, dtype=np.float64).ravel()
+    n = len(t)
+    y = np.ascontiguousarray(np.asarray(y, dtype=np.float64).reshape(n, -1))
+    P = len(kinds)
+    if n == 0 or P == 0 or len(taus) != P - 1 or len(conts) != P - 1 or len(w) != n:
+        return fit_piecewise_reference(t, y, w, kinds, taus, conts, accel_ridge)
+    kinds_a = np.ascontiguousarray(kinds, dtype=np.int64)
+    taus_a = np.ascontiguousarray(taus, dtype=np.float64)
+    conts_a = np.ascontiguousarray(conts, dtype=np.int64)
+    mids = np.empty(P)
+    coef = np.empty((P, 3, y.shape[1]))
+    if _kernels._fit_chain(t, y, np.ascontiguousarray(w, dtype=np.float64), kinds_a, taus_a, conts_a,
+                           float(accel_ridge), mids, coef):
+        return PiecewiseMotion(kinds_a.copy(), taus_a.copy(), conts_a.copy(), mids, coef)
+    return fit_piecewise_reference(t, y, w, kinds, taus, conts, accel_ridge)
+
+
+def fit_piecewise_reference(t: np.ndarray, y: np.ndarray, w: np.ndarray, kinds: np.ndarray, taus: np.ndarray,
+                            conts: np.ndarray, accel_ridge: float = 0.0) -> PiecewiseMotion:
+    """``fit_piecewise`` as a dense least-squares problem: the constraints' null space (SVD) is
+    solved in the least squares sense (minimum norm where a piece has too few samples). The
+    reference of the kernel, and its fallback on singular systems."""
     t = np.asarray(t, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64).reshape(len(t), -1)
     P = len(kinds)
@@ -335,7 +356,20 @@ class BoundaryFit:
 
 
 def _profile_scan(t, y, w, taus, left_moving, right_moving, ridge, zero_left_v):
-    """Batched two-sided fits for each tau of a grid: (theta (G, 5, d), rss (G,), gram (G, 5, 5), ok (G,))."""
+    """Two-sided fits for each tau of a grid: (theta (G, 5, d), rss (G,), gram (G, 5, 5)), by the
+    kernel ``molt_core.smooth_kernels._profile_scan`` (reference: ``_profile_scan_reference``)."""
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    y = np.ascontiguousarray(np.asarray(y, dtype=np.float64).reshape(len(t), -1))
+    taus = np.ascontiguousarray(taus, dtype=np.float64)
+    G, d = len(taus), y.shape[1]
+    th, rss, g = np.zeros((G, 5, d)), np.empty(G), np.empty((G, 5, 5))
+    flags = np.array([bool(left_moving), bool(right_moving), bool(zero_left_v)], dtype=np.int64)
+    _kernels._profile_scan(t, y, np.ascontiguousarray(w, dtype=np.float64), taus, flags, float(ridge), th, rss, g)
+    return th, rss, g
+
+
+def _profile_scan_reference(t, y, w, taus, left_moving, right_moving, ridge, zero_left_v):
+    """Batched two-sided fits for each tau of a grid: (theta (G, 5, d), rss (G,), gram (G, 5, 5))."""
     G, m = len(taus), len(t)
     du = t[None, :] - taus[:, None]
     left = du < 0.0
@@ -446,23 +480,42 @@ def search_boundary_time(t, y, w, m: PiecewiseMotion, b: int, lo: float, hi: flo
                 ridge: float, reach: int = 1) -> PiecewiseMotion:
     """Move boundary b over [lo, hi] (coarse grid, then 0.05 frame) to the least squares of the
     pieces within ``reach`` of it (the rest of the chain barely depends on it); refit the chain."""
-    p0, p1 = max(0, b - reach + 1), min(len(m.kinds) - 1, b + reach)
-    piece = m.piece_of(t)
-    sel = (piece >= p0) & (piece <= p1)
-    ts, ys, ws = t[sel], y[sel], w[sel]
-    kinds, conts = m.kinds[p0:p1 + 1], m.conts[p0:p1]
-    best = (np.inf, m.taus[b])
+    taus = m.taus.copy()
+    taus[b] = search_boundary_tau(t, y, w, m.kinds, m.taus, m.conts, b, lo, hi, coarse, ridge, reach)
+    return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
+
+
+def search_boundary_tau(t, y, w, kinds: np.ndarray, taus: np.ndarray, conts: np.ndarray, b: int, lo: float,
+                        hi: float, coarse: float, ridge: float, reach: int = 1) -> float:
+    """``search_boundary_time``'s boundary time alone (no refit): t (n,) increasing frames, y (n, d),
+    w (n,); the chain given by kinds (P,), taus (P - 1,), conts (P - 1,). Returns tau (frames);
+    taus[b] when no candidate fits."""
+    p0, p1 = max(0, b - reach + 1), min(len(kinds) - 1, b + reach)
+    i0, i1 = _local_range(t, taus, p0, p1)
+    ts = np.ascontiguousarray(t[i0:i1], dtype=np.float64)
+    ys = np.ascontiguousarray(np.asarray(y, dtype=np.float64)[i0:i1].reshape(len(ts), -1))
+    ws = np.ascontiguousarray(w[i0:i1], dtype=np.float64)
+    kinds_l = np.ascontiguousarray(kinds[p0:p1 + 1], dtype=np.int64)
+    conts_l = np.ascontiguousarray(conts[p0:p1], dtype=np.int64)
+    local = np.ascontiguousarray(taus[p0:p1], dtype=np.float64)
+    best = (np.inf, float(taus[b]))
     grid = np.arange(lo, hi + 1e-9, coarse)
     for fine in (False, True):
         if fine:
             grid = np.arange(max(lo, best[1] - 0.5 * coarse), min(hi, best[1] + 0.5 * coarse) + 1e-9, 0.05)
-        for tau in grid:
-            taus = m.taus[p0:p1].copy()
-            taus[b - p0] = tau
-            cand = fit_piecewise(ts, ys, ws, kinds, taus, conts, ridge)
-            rss = weighted_rss(ts, ys, ws, cand)
-            if rss < best[0]:
-                best = (rss, tau)
-    taus = m.taus.copy()
-    taus[b] = best[1]
-    return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
+        if not len(grid) or not len(ts):
+            continue
+        rss = np.empty(len(grid))
+        _kernels._search_rss(ts, ys, ws, kinds_l, local, conts_l, b - p0, np.ascontiguousarray(grid, dtype=np.float64),
+                             float(ridge), rss)
+        k = int(np.argmin(rss))
+        if rss[k] < best[0]:
+            best = (float(rss[k]), float(grid[k]))
+    return best[1]
+
+
+def _local_range(t: np.ndarray, taus: np.ndarray, p0: int, p1: int) -> Tuple[int, int]:
+    """Sample index range [i0, i1) of pieces p0..p1 (t increasing; pieces by side="right")."""
+    i0 = 0 if p0 == 0 else int(np.searchsorted(t, taus[p0 - 1], side="left"))
+    i1 = len(t) if p1 >= len(taus) else int(np.searchsorted(t, taus[p1], side="left"))
+    return i0, i1

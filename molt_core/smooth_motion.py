@@ -15,7 +15,7 @@ import numpy as np
 
 from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, BoundaryFit, PiecewiseMotion, SmoothParams,
                               accel_ridge, fit_piecewise, local_sigma, partition, profile_boundary,
-                              profile_time, robust_weights, search_boundary_time, weighted_rss)
+                              profile_time, robust_weights, search_boundary_tau, weighted_rss)
 
 # Boundary labels (what the two sides are, before any cross-ball interpretation).
 START = "start"    # still -> moving
@@ -85,6 +85,41 @@ def _still_constant(y: np.ndarray, w: np.ndarray) -> np.ndarray:
     if np.sum(w) <= 0:
         return np.median(y, axis=0)
     return np.sum(w[:, None] * y, axis=0) / np.sum(w)
+
+
+class _Memo:
+    """Boundary placements and boundary time searches of one ball's analysis, keyed by every
+    input they read (sample range, the weights there, kinds, constraints, times, search range):
+    the candidate chains of ``_drop_short`` and the refits after a merge or split repeat most
+    of them unchanged. Same inputs, same answer: the memo changes no result."""
+
+    def __init__(self) -> None:
+        self.bounds: dict = {}
+        self.searches: dict = {}
+
+    def boundary(self, t, y, w, la: int, ra: int, lm: bool, rm: bool, lo: float, hi: float, sigma: float,
+                 params: SmoothParams, ridge: float) -> BoundaryFit:
+        key = (la, ra, lm, rm, lo, hi, sigma, ridge, w[la:ra].tobytes())
+        fit = self.bounds.get(key)
+        if fit is None:
+            fit = profile_boundary(t[la:ra], y[la:ra], w[la:ra], lm, rm, lo, hi, sigma, params.stop_c1_chi2,
+                                   accel_ridge=ridge)
+            self.bounds[key] = fit
+        return fit
+
+    def search(self, t, y, w, kinds: np.ndarray, taus: np.ndarray, conts: np.ndarray, b: int, lo: float, hi: float,
+               coarse: float, ridge: float, reach: int) -> float:
+        p0, p1 = max(0, b - reach + 1), min(len(kinds) - 1, b + reach)
+        i0 = 0 if p0 == 0 else int(np.searchsorted(t, taus[p0 - 1], side="left"))
+        i1 = len(t) if p1 >= len(taus) else int(np.searchsorted(t, taus[p1], side="left"))
+        others = tuple(float(x) for k, x in enumerate(taus[p0:p1]) if k != b - p0)
+        key = (i0, i1, b - p0, tuple(int(k) for k in kinds[p0:p1 + 1]), tuple(int(c) for c in conts[p0:p1]), others,
+               lo, hi, coarse, ridge, reach, w[i0:i1].tobytes())
+        tau = self.searches.get(key)
+        if tau is None:
+            tau = search_boundary_tau(t, y, w, kinds, taus, conts, b, lo, hi, coarse, ridge, reach)
+            self.searches[key] = tau
+        return tau
 
 
 class _Chain:
@@ -197,7 +232,8 @@ def _bounces(fit: BoundaryFit, box: Optional[Tuple[float, float, float, float]],
     return False
 
 
-def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None) -> List[Boundary]:
+def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None, memo: Optional[_Memo] = None) -> List[Boundary]:
+    memo = memo if memo is not None else _Memo()
     out = []
     rng = chain.ranges()
     W = params.local_samples
@@ -216,8 +252,7 @@ def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None) -> L
         lo = t[max(a1 - 1 - back, a0)]
         hi = t[min(b0 + fwd, b1 - 1)]
         la, ra = max(a0, min(a1 - W, a1 - 1 - back)), min(b1, b0 + fwd + W)
-        fit = profile_boundary(t[la:ra], y[la:ra], w[la:ra], lm, rm, lo, hi, sigma, params.stop_c1_chi2,
-                               accel_ridge=accel_ridge(sigma, fps, params))
+        fit = memo.boundary(t, y, w, la, ra, lm, rm, lo, hi, sigma, params, accel_ridge(sigma, fps, params))
         bounce = False
         if label == JUMP and not _is_jump(fit.v_left, fit.v_right, fit.chi2, fps, params):
             bounce = _bounces(fit, box, sigma, params)
@@ -239,12 +274,13 @@ def _conts(boundaries: List[Boundary]) -> np.ndarray:
     return np.asarray(c, dtype=np.int64)
 
 
-def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
+def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None, memo: Optional[_Memo] = None):
     """Place the chain's boundaries in time (merging pieces left empty) and fit it robustly."""
     n = len(t)
     ymm = y[:, :2]
+    memo = memo if memo is not None else _Memo()
     for _ in range(len(chain.kinds) + 1):
-        bds = _place_boundaries(t, ymm, w, chain, sigma, fps, params, box)
+        bds = _place_boundaries(t, ymm, w, chain, sigma, fps, params, box, memo)
         taus = np.array([b.tau for b in bds])
         counts = np.bincount(np.searchsorted(taus, t, side="right"), minlength=len(chain.kinds)) if len(taus) else np.array([n])
         bad = [p for p in range(len(chain.kinds)) if counts[p] == 0]
@@ -257,19 +293,21 @@ def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
     rng = chain.ranges()
     ridge = accel_ridge(sigma, fps, params)
     for it in range(params.irls_iterations):
-        m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
         if it == 0:
             shorts = [b for b, bd in enumerate(bds) if bd.short]
-            # Neighbouring short boundaries depend on each other: a second pass then.
-            passes = 2 if any(b + 1 in shorts for b in shorts) else 1
-            for _pass in range(passes):
-                for b, bd in enumerate(bds):
-                    if bd.short:
+            conts = _conts(bds)
+            if shorts:
+                # Neighbouring short boundaries depend on each other: a second pass then.
+                passes = 2 if any(b + 1 in shorts for b in shorts) else 1
+                taus = np.asarray(taus, dtype=np.float64).copy()
+                for _pass in range(passes):
+                    for b in shorts:
                         # Keep the partition's samples on each side: search only the gap between them.
-                        m = search_boundary_time(t, y, w, m, b, t[rng[b][1] - 1] + 0.025, t[rng[b + 1][0]], 0.25, ridge, 2)
-            taus = m.taus.copy()
-            for b, bd in enumerate(bds):
-                if bd.short:
+                        taus[b] = memo.search(t, y, w, kinds, taus, conts, b, t[rng[b][1] - 1] + 0.025, t[rng[b + 1][0]],
+                                              0.25, ridge, 2)
+                m = fit_piecewise(t, y, w, kinds, taus, conts, ridge)
+                for b in shorts:
+                    bd = bds[b]
                     bd.tau = float(taus[b])
                     bd.v_left = m.velocity(np.array([bd.tau]), side="left")[0, :2]
                     bd.v_right = m.velocity(np.array([bd.tau]), side="right")[0, :2]
@@ -277,7 +315,7 @@ def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
                     bd.chi2 = dv * dv / (2.0 * sigma * sigma)
                     if bd.label == JUMP and not _is_jump(bd.v_left, bd.v_right, bd.chi2, fps, params):
                         bd.label = KINK
-            m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
+        m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
         w = robust_weights(ymm - m.position(t)[:, :2], sigma, params.robust_c, t, m.taus)
     return m, bds, w
 
@@ -328,7 +366,8 @@ def _refine_stops(t, y, w, m: PiecewiseMotion, bds: List[Boundary], ridge: float
     return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
 
 
-def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, box=None) -> bool:
+def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, box=None,
+                memo: Optional[_Memo] = None) -> bool:
     """A moving piece of one or two samples between two moving pieces is often a corner the
     partition cut in two (one cushion or collision seen as two): join its samples to the left or
     the right neighbour when one boundary explains the data within the segment penalty."""
@@ -345,7 +384,7 @@ def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, 
         for join in (p - 1, p):
             cand = _Chain(chain.starts, chain.kinds, chain.n)
             cand.merge(join)
-            m2, _, _ = _fit_chain(t, y, w, cand, sigma, fps, params, box)
+            m2, _, _ = _fit_chain(t, y, w, cand, sigma, fps, params, box, memo)
             cost = (weighted_rss(t, y, w, m2) - base) / (sigma * sigma)
             if cost < params.penalty and (best is None or cost < best[0]):
                 best = (cost, cand, m2)
@@ -470,6 +509,7 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
             m = fit_piecewise(t, y, w, np.array([STILL]), np.zeros(0), np.zeros(0, np.int64))
             w = robust_weights(ymm - m.position(t)[:, :2], sigma, params.robust_c)
         return BallMotion(t, m, [], sigma, w, ymm.copy())
+    memo = _Memo()
     for _round in range(2):
         starts = partition(t, ymm, w, sigma, params.penalty, params.max_segment_samples, accel_ridge(sigma, fps, params))
         tol = max(6.0 * sigma, 0.25 * radius_mm)
@@ -477,19 +517,19 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
         _merge_stills(chain, ymm, w, tol)
         _suppress_small_motion(chain, ymm, w, reach)
         _bridge_pauses(chain, t, max(3.0, params.max_pause_s * fps))
-        m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
-        if _drop_short(t, y, w, chain, m, sigma, fps, params, box):
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+        m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
+        if _drop_short(t, y, w, chain, m, sigma, fps, params, box, memo):
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         if _merge_kinks(t, ymm, w, chain, bds, sigma, params.penalty):
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         for _ in range(4):
             if not _split_at_cushion(t, m, chain, box, max(params.bounce_tol_mm, 4.0 * sigma)):
                 break
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         if _split_at_rest(t, m, chain, params.jump_min_mm_s / fps):
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         if _split_at_start(t, ymm, w, m, chain, sigma, fps, params):
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         if _round == 0:
             # The tracker's error on a moving ball (blur, lag, held positions) is often larger
             # than its jitter on a still one: measure it on the moving samples.
