@@ -13,6 +13,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
+from molt_core import smooth_kernels as _kernels
 from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, BoundaryFit, PiecewiseMotion, SmoothParams,
                               accel_ridge, fit_piecewise, local_sigma, partition, profile_boundary,
                               profile_time, robust_weights, search_boundary_tau, weighted_rss)
@@ -81,6 +82,21 @@ def _quad_chi(t: np.ndarray, y: np.ndarray, w: np.ndarray, sigma: float) -> floa
     return float((rc - rq) / (sigma * sigma))
 
 
+def _quad_chis(t: np.ndarray, y: np.ndarray, w: np.ndarray, starts, ends, sigma: float) -> np.ndarray:
+    """``_quad_chi`` of every segment [starts[s], ends[s]) at once (kernel; the reference where
+    a segment's quadratic is singular). Returns (S,) float64."""
+    st = np.ascontiguousarray(starts, dtype=np.int64)
+    en = np.ascontiguousarray(ends, dtype=np.int64)
+    out = np.empty(len(st))
+    _kernels._quad_gains(np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64),
+                         np.ascontiguousarray(w, dtype=np.float64), st, en, out)
+    out /= sigma * sigma
+    for s in np.flatnonzero(~np.isfinite(out)):
+        a, b = int(st[s]), int(en[s])
+        out[s] = _quad_chi(t[a:b], y[a:b], w[a:b], sigma)
+    return out
+
+
 def _still_constant(y: np.ndarray, w: np.ndarray) -> np.ndarray:
     if np.sum(w) <= 0:
         return np.median(y, axis=0)
@@ -143,9 +159,8 @@ class _Chain:
 def _classify_segments(t, y, w, starts, sigma, params, tol: float) -> _Chain:
     n = len(t)
     ends = list(starts[1:]) + [n]
-    kinds = []
-    for s0, s1 in zip(starts, ends):
-        kinds.append(STILL if _quad_chi(t[s0:s1], y[s0:s1], w[s0:s1], sigma) < params.still_chi2 else MOVING)
+    chis = _quad_chis(t, y, w, starts, ends, sigma)
+    kinds = [STILL if c < params.still_chi2 else MOVING for c in chis]
     # One or two samples cannot be tested: still only where they sit on a still neighbour.
     for i, (s0, s1) in enumerate(zip(starts, ends)):
         if s1 - s0 >= 3:

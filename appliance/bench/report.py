@@ -118,6 +118,10 @@ def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[st
             add(f"snooker core >= {CORE_FPS_TARGET:g} fps (1 thread)", core["snooker"], core["snooker"] >= CORE_FPS_TARGET)
             sp = core["snooker"] / max(paper.get("snooker") or 1e-9, 1e-9)
             add(f"snooker core >= {CORE_SPEEDUP_TARGET:g}x paper-faithful", sp, sp >= CORE_SPEEDUP_TARGET)
+        an = speed.get("analysis") or {}
+        if an.get("break_s") is not None:
+            add(f"30 s 22-ball break analysed <= {an.get('budget_s', 0.3):g} s (1 thread)", an["break_s"],
+                an["break_s"] <= an.get("budget_s", 0.3))
         fr = speed.get("frame_fps", {})
         if "snooker" in fr:
             add(f"snooker frame path >= {FRAME_FPS_TARGET:g} fps (1 thread)", fr["snooker"], fr["snooker"] >= FRAME_FPS_TARGET)
@@ -235,6 +239,7 @@ def render(result: Dict[str, Any]) -> str:
             out.append("Per-frame path by camera format: " + speed.get("frame_path_what", "decode, motion, feed"))
             out += _table(["modality", "format", "", "frame fps", "decode ms", "motion ms", "track ms", "wall fps"],
                           rows)
+            out += _analysis_lines(speed.get("analysis"))
             j = speed.get("jit", {})
             out.append(f"JIT ({j.get('what', '')}): cold {_fmt(j.get('cold_s'), 1)} s, warm cache "
                        f"{_fmt(j.get('warm_s'), 1)} s, the same work compiled {_fmt(j.get('steady_s'), 2)} s")
@@ -273,3 +278,19 @@ def render(result: Dict[str, Any]) -> str:
         out += _table(["target", "value", "ok"], [[t["target"], _fmt(t["value"]), {True: "PASS", False: "FAIL",
                                                                                      None: "?"}[t["ok"]]] for t in tg])
     return "\n".join(out)
+
+
+def _analysis_lines(an: Optional[Dict[str, Any]]) -> List[str]:
+    """The shot analysis' time per clip, median and worst, the break case, with Nano estimates."""
+    if not an:
+        return []
+    k = an.get("nano_factor", 4.5)
+    out = [f"Shot analysis (smoothing, events, figures), CPU s on one thread; Nano estimate x{k:g}"]
+    rows = []
+    for label, s in sorted((an.get("per_clip_s") or {}).items()):
+        rows.append([label, (an.get("balls") or {}).get(label), "", s, s * k])
+    rows.append(["median over the clips", "", "", an.get("median_s"), an.get("nano_median_s")])
+    rows.append(["worst over the clips", "", "", an.get("worst_s"), an.get("nano_worst_s")])
+    rows.append([an.get("break_what", "break"), an.get("break_balls"), "", an.get("break_s"), an.get("nano_break_s")])
+    out += _table(["shot", "balls", "", "analysis s", "Nano s"], rows)
+    return out

@@ -14,6 +14,9 @@ prints on its last line:
   inside the tracker), the motion figure (``appliance.motion.MotionMeter`` with the daemon's
   settings) and one ``ShotPipeline.feed``; ``frame_fps_by_format`` has both formats,
   ``frame_path_ms`` / ``frame_path_ms_by_format`` the milliseconds of each stage;
+- ``analysis``: the shot analysis' CPU time (``appliance.bench.analysis_time``): per clip (each
+  modality's clip tracked with the insights off), median and worst over them, a 30 s 22-ball
+  snooker break, and the Jetson Nano estimates (x4.5);
 - ``jit``: compile time, from two more children sharing a fresh ``NUMBA_CACHE_DIR`` (cold, then
   warm): seconds for the imports and a first tracker run and detection, and the same work again
   in the same process (``steady_s``) so that first minus steady is what the JIT costs.
@@ -139,8 +142,13 @@ def measure(quick: bool, modalities: Sequence[str] = MODALITY_NAMES) -> Dict[str
                            "frame_path_what": FRAME_PATH_WHAT,
                            "n_trackers": {}, "frames": {}, "clip": {}, "threads": 1,
                            "numba_num_threads": os.environ.get("NUMBA_NUM_THREADS")}
+    tracked = []
     for name in modalities:
         m, frames, balls, geom, fps, a, end, still, label = _clip(name, quick)
+        if not quick:
+            from molt_core.pipeline import PipelineOptions, track_stream
+            shot, _ = track_stream(frames, m, fps, PipelineOptions(insights=False))
+            tracked.append((f"{name} {label}", shot, m))
         seg = frames[a:end + 1] if not quick else frames
         if quick:
             seg = seg[:24]
@@ -159,6 +167,8 @@ def measure(quick: bool, modalities: Sequence[str] = MODALITY_NAMES) -> Dict[str
             out["frame_path_ms_by_format"][fourcc][name] = path
         out["frame_fps"][name] = out["frame_fps_by_format"][default][name]
         out["frame_path_ms"][name] = out["frame_path_ms_by_format"][default][name]
+    from appliance.bench import analysis_time
+    out["analysis"] = analysis_time.measure(tracked, repeats=1 if quick else 2)
     return out
 
 
