@@ -64,7 +64,7 @@ def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
         opts = PipelineOptions(lens=build_lens(cfg.lens), paper_faithful=t.paper_faithful, seed=t.seed,
                                corners_px=tuple(map(tuple, corners_px)) if corners_px else None,
                                tracker=overrides if overrides and not t.paper_faithful else None,
-                               insights=cfg.shot.insights)
+                               insights=False)  # the tracking worker analyses (appliance.shot_analysis)
         return ShotPipeline(modality, fps, frame_size, opts)
     return make
 
@@ -102,7 +102,7 @@ class Daemon:
     def __init__(self, cfg: MoltConfig, notifier: Optional[Notifier] = None,
                  open_source: Optional[Callable[..., Any]] = None, make_pipeline: Optional[Callable[..., Any]] = None,
                  exit_at_end: bool = False, install_signals: bool = True, serve_http: bool = True,
-                 http_port: Optional[int] = None) -> None:
+                 http_port: Optional[int] = None, analyse: Optional[Callable[..., Any]] = None) -> None:
         from appliance.store import ShotStore
         tune_malloc()
         self.memory_releases = 0
@@ -124,8 +124,12 @@ class Daemon:
                                min_free_bytes=cfg.store.min_free_bytes)
         self.controller = DaemonController(self)
         self._open_source = open_source
+        if analyse is None and make_pipeline is None and cfg.shot.insights:
+            # the default pipelines reconstruct only; the shot analysis runs beside, on a budget
+            from appliance.shot_analysis import analyse
         self.tracker = TrackingWorker(make_pipeline or default_pipeline_factory(cfg), self.store,
-                                      cfg.shot.tracking_ring_frames, self.lossless, self.status)
+                                      cfg.shot.tracking_ring_frames, self.lossless, self.status,
+                                      analyse=analyse, analysis_budget_s=cfg.shot.analysis_budget_s)
         self.ring = FrameRing(cfg.source.capture_ring_frames, block_when_full=self.lossless)
         self.capture = CaptureThread(self._open, self.ring, finite=self.finite, status=self.status,
                                      backoff_max_s=cfg.source.reopen_backoff_max_s)

@@ -8,7 +8,7 @@ source, and a ``quality`` block (the tracker's own plus the frames the box dropp
 import datetime as _dt
 import time
 from dataclasses import dataclass, field
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Tuple
 
 from molt_core.shot import ShotTrack, shot_to_dict
 from molt_core.table import Modality
@@ -69,6 +69,18 @@ def shot_record(shot: ShotTrack, meta: ShotMeta) -> Dict[str, Any]:
     return d
 
 
+def shot_files(shot: ShotTrack, modality: Modality, meta: ShotMeta,
+               replay: Optional[ShotTrack] = None) -> Tuple[Dict[str, Any], str, bytes]:
+    """(shot.json dict, shot.x3d text, thumbnail PNG bytes) of a shot; replay: the track the
+    X3D animates (the smoothed track), default ``shot``."""
+    from appliance.store_thumbnail import render_thumbnail
+    from molt_core.x3d import shot_to_x3d
+
+    record = shot_record(shot, meta)
+    x3d = shot_to_x3d(replay if replay is not None else shot, modality)
+    return record, x3d, render_thumbnail(record)
+
+
 def save_shot(store: Any, shot: ShotTrack, modality: Modality, meta: ShotMeta,
               replay: Optional[ShotTrack] = None) -> str:
     """Build shot.json, shot.x3d and the thumbnail and save them atomically; returns the shot id.
@@ -76,10 +88,12 @@ def save_shot(store: Any, shot: ShotTrack, modality: Modality, meta: ShotMeta,
     replay: the track the X3D animates (the pipeline's smoothed track), default ``shot``.
     Raises what ``ShotStore.save`` raises (StoreFullError on a full disk: nothing is left behind).
     """
-    from appliance.store_thumbnail import render_thumbnail
-    from molt_core.x3d import shot_to_x3d
-
-    record = shot_record(shot, meta)
-    x3d = shot_to_x3d(replay if replay is not None else shot, modality)
-    png = render_thumbnail(record)
+    record, x3d, png = shot_files(shot, modality, meta, replay)
     return store.save(record, x3d, png, created_at=meta.wall_start if meta.wall_start > 0 else time.time())
+
+
+def update_shot(store: Any, shot_id: str, shot: ShotTrack, modality: Modality, meta: ShotMeta,
+                replay: Optional[ShotTrack] = None) -> Dict[str, Any]:
+    """Replace stored shot ``shot_id`` by this version, in place (``ShotStore.update``)."""
+    record, x3d, png = shot_files(shot, modality, meta, replay)
+    return store.update(shot_id, record, x3d, png)

@@ -13,6 +13,12 @@ A save writes every file into a fresh folder under ``tmp/``, fsyncs the files an
 renames the folder into ``shots/`` and fsyncs ``shots/``: after a power cut a shot is there whole
 or not at all. Leftover temporary folders are removed when the store is opened.
 
+An update (``update``: a shot stored before its analysis finished, completed) writes the new
+version whole into ``tmp/<id>.next.<pid>.<token>`` first, then moves the old folder to
+``tmp/<id>.prev.<pid>.<token>`` and the new one into its place. A power cut leaves the old
+version or the new one: opening the store moves a complete ``.next`` folder whose shot is
+missing from ``shots/`` into place (and an orphaned ``.prev`` back), before removing leftovers.
+
 Ids sort by time: ``YYYYmmdd-HHMMSS-fff`` in UTC, plus ``-N`` when two saves share a millisecond.
 
 Metadata keys: ``id``, ``created_at`` (ISO 8601 UTC), ``modality``, ``n_balls``, ``n_potted``,
@@ -90,6 +96,20 @@ class ShotStore:
         self._clean_tmp()
         self._index = self._open_index()
         self.sync()
+        self._refresh_partial()
+
+    def _refresh_partial(self) -> None:
+        """Index rows of shots stored partial whose folder holds a newer version (an update cut
+        between its rename and the index) take the folder's metadata."""
+        for row in self._index.list(MAX_LIST_LIMIT, None):
+            if row.get("analysis") != "partial":
+                continue
+            try:
+                meta = json.loads((self.shots_dir / row["id"] / META).read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError, ValueError):
+                continue
+            if isinstance(meta, dict) and meta.get("id") == row["id"] and meta != row:
+                self._index.upsert(meta)
 
     # -- opening and consistency ------------------------------------------------------------
     def _open_index(self) -> ShotIndex:
@@ -105,7 +125,21 @@ class ShotStore:
             return ShotIndex(path)
 
     def _clean_tmp(self) -> None:
-        """Remove temporary folders left by a crash (those of live other processes are kept)."""
+        """Remove temporary folders left by a crash (those of live other processes are kept);
+        an update cut between its two renames is finished first (see the module docstring)."""
+        for kind in ("next", "prev"):
+            for p in sorted(self.tmp_dir.glob(f"*.{kind}.*.*")):
+                parts = p.name.split(".")
+                if len(parts) != 4 or not parts[2].isdigit() or not valid_shot_id(parts[0]):
+                    continue
+                if int(parts[2]) != os.getpid() and pid_alive(int(parts[2])):
+                    continue
+                home = self.shots_dir / parts[0]
+                if not home.exists() and p.is_dir() and all((p / n).is_file() for n in FILES + (META,)):
+                    log.warning("shot %s: finishing an update cut short (%s version put in place)", parts[0],
+                                "new" if kind == "next" else "old")
+                    os.rename(str(p), str(home))
+                    fsync_dir(self.shots_dir)
         for p in self.tmp_dir.iterdir():
             pid = None
             parts = p.name.split(".")
@@ -255,17 +289,8 @@ class ShotStore:
         ValueError for bad input, StoreFullError when the disk is too full, StoreError on other
         I/O failures; in every failure case nothing is left behind.
         """
-        try:
-            shot_from_dict(shot_dict)
-        except ShotFormatError as exc:
-            raise ValueError(f"ShotStore.save: shot_dict is not a valid {SCHEMA} shot: {exc}") from None
-        if not isinstance(x3d_text, str) or "<X3D" not in x3d_text[:4096]:
-            raise ValueError("ShotStore.save: x3d_text must be X3D XML text (no <X3D element in its first 4 KiB)")
-        if not isinstance(thumbnail_png, (bytes, bytearray)) or not bytes(thumbnail_png[:8]) == PNG_SIGNATURE:
-            raise ValueError("ShotStore.save: thumbnail_png must be PNG bytes (bad signature)")
+        blobs = self._blobs("ShotStore.save", shot_dict, x3d_text, thumbnail_png)
         t = time.time() if created_at is None else float(created_at)
-        blobs = {"shot.json": json.dumps(shot_dict, separators=(",", ":")).encode("utf-8"),
-                 "shot.x3d": x3d_text.encode("utf-8"), "thumbnail.png": bytes(thumbnail_png)}
         with self._lock:
             shot_id = self._new_id(t)
             self._reserved.add(shot_id)
@@ -309,6 +334,71 @@ class ShotStore:
             except Exception:  # a listener's failure must not fail the save
                 log.exception("shot store on_saved callback failed for %s", shot_id)
         return shot_id
+
+    def update(self, shot_id: str, shot_dict: Dict[str, Any], x3d_text: str, thumbnail_png: bytes) -> Dict[str, Any]:
+        """Replace a stored shot's files with a new version (same id, creation time and pin),
+        atomically (see the module docstring); returns its new metadata. KeyError when the shot
+        is unknown (deleted meanwhile), ValueError for bad input, StoreFullError / StoreError as
+        ``save``; on failure the stored version is left as it was. Listeners (``on_saved``) hear
+        the new metadata."""
+        blobs = self._blobs("ShotStore.update", shot_dict, x3d_text, thumbnail_png)
+        old = self.get(shot_id)
+        meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=old["created_at"],
+                    pinned=bool(old.get("pinned")))
+        meta_len = len(json.dumps(meta, sort_keys=True, indent=1)) + 32
+        meta["bytes"] = int(sum(len(b) for b in blobs.values()) + meta_len)
+        blobs[META] = json.dumps(meta, sort_keys=True, indent=1).encode("utf-8")
+        token = f"{os.getpid()}.{secrets.token_hex(4)}"
+        nxt, prev = self.tmp_dir / f"{shot_id}.next.{token}", self.tmp_dir / f"{shot_id}.prev.{token}"
+        try:
+            nxt.mkdir()
+            for name in ("shot.json", "shot.x3d", "thumbnail.png", META):
+                write_file_durably(nxt / name, blobs[name])
+            fsync_dir(nxt)
+            fsync_dir(self.tmp_dir)
+        except OSError as exc:
+            shutil.rmtree(str(nxt), ignore_errors=True)
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                raise StoreFullError(f"{self.root}: disk full while updating shot {shot_id}; "
+                                     f"the stored version is kept ({exc.strerror})") from None
+            raise StoreError(f"{nxt}: cannot write shot {shot_id}: {exc.strerror or exc}") from None
+        with self._lock:
+            home = self.shots_dir / shot_id
+            if not home.is_dir():
+                shutil.rmtree(str(nxt), ignore_errors=True)
+                raise KeyError(shot_id)
+            try:
+                os.rename(str(home), str(prev))
+                os.rename(str(nxt), str(home))
+                fsync_dir(self.shots_dir)
+                fsync_dir(self.tmp_dir)
+            except OSError as exc:
+                if not home.exists() and prev.exists():
+                    os.rename(str(prev), str(home))
+                shutil.rmtree(str(nxt), ignore_errors=True)
+                raise StoreError(f"{home}: cannot put the new version of shot {shot_id} in place: "
+                                 f"{exc.strerror or exc}") from None
+            self._index.upsert(meta)
+            self._trash.append(prev)
+        self._empty_trash()
+        if self.on_saved is not None:
+            try:
+                self.on_saved(dict(meta))
+            except Exception:  # a listener's failure must not fail the update
+                log.exception("shot store on_saved callback failed for %s", shot_id)
+        return meta
+
+    def _blobs(self, what: str, shot_dict: Dict[str, Any], x3d_text: str, thumbnail_png: bytes) -> Dict[str, bytes]:
+        try:
+            shot_from_dict(shot_dict)
+        except ShotFormatError as exc:
+            raise ValueError(f"{what}: shot_dict is not a valid {SCHEMA} shot: {exc}") from None
+        if not isinstance(x3d_text, str) or "<X3D" not in x3d_text[:4096]:
+            raise ValueError(f"{what}: x3d_text must be X3D XML text (no <X3D element in its first 4 KiB)")
+        if not isinstance(thumbnail_png, (bytes, bytearray)) or not bytes(thumbnail_png[:8]) == PNG_SIGNATURE:
+            raise ValueError(f"{what}: thumbnail_png must be PNG bytes (bad signature)")
+        return {"shot.json": json.dumps(shot_dict, separators=(",", ":")).encode("utf-8"),
+                "shot.x3d": x3d_text.encode("utf-8"), "thumbnail.png": bytes(thumbnail_png)}
 
     # -- reading ----------------------------------------------------------------------------
     @property

@@ -81,6 +81,11 @@ def shot_metadata(shot_dict: Dict[str, Any]) -> Dict[str, Any]:
     summary = shot_dict.get("summary")
     if isinstance(summary, dict) and len(json.dumps(summary)) <= SUMMARY_MAX_CHARS:
         meta["summary"] = summary
+    analysis = shot_dict.get("analysis")
+    if isinstance(analysis, dict) and isinstance(analysis.get("state"), str):
+        # "partial": stored before the analysis finished (raw tracks), "complete" once it did
+        meta["analysis"] = analysis["state"]
+        meta["revision"] = int(analysis.get("revision") or 1)
     for key in ("wall_start", "wall_end", "started_at", "ended_at"):
         if key in shot_dict and isinstance(shot_dict[key], (str, int, float)):
             meta[key] = shot_dict[key]

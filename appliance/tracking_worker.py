@@ -7,8 +7,12 @@ in Numba kernels compiled with ``nogil=True``, so capture, the frame loop and HT
 
 At the end of a shot its pipeline goes to a second, finisher thread (reconstruction, insights,
 the save), and a fresh pipeline takes the next table detection, so a slow reconstruction never
-makes the box miss the next strike. Results come back on ``results`` (a queue the frame loop polls): ``TableState`` after a table
-detection, ``TableFailed``, ``ShotSaved`` or ``ShotFailed``.
+makes the box miss the next strike. With an ``analyse`` function (the daemon's: insights on) the
+pipelines reconstruct only, and the analysis runs on a thread of its own per shot
+(``appliance.shot_analysis``): the finisher waits for it at most ``analysis_budget_s``, then
+stores the shot partial (raw tracks, ``analysis.state`` "partial" in the shot file) and the
+analysis completes it in place when done (``ShotCompleted``). Results come back on ``results`` (a queue the frame loop polls): ``TableState`` after a table
+detection, ``TableFailed``, ``ShotSaved``, ``ShotCompleted`` or ``ShotFailed``.
 """
 import collections
 import copy
@@ -22,7 +26,8 @@ from typing import Any, Callable, List, Optional, Tuple
 import numpy as np
 
 from appliance.capture import FrameRing
-from appliance.shot_record import ShotMeta, save_shot
+from appliance.shot_analysis import Analyse, AnalysisJob, mark_analysis
+from appliance.shot_record import ShotMeta, save_shot, update_shot
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import Modality
 
@@ -56,6 +61,17 @@ class ShotSaved:
     meta: ShotMeta
     latency_s: Optional[float]  # from the end decision to the store listing it
     n_balls: int = 0
+    partial: bool = False       # stored before its analysis finished (a ShotCompleted follows)
+
+
+@dataclass
+class ShotCompleted:
+    """A shot stored partial was completed in place: its analysis state ("complete", or
+    "failed": kept raw) and the analysis' seconds."""
+
+    shot_id: str
+    state: str
+    analysis_s: Optional[float]
 
 
 @dataclass
@@ -162,8 +178,16 @@ class TrackingWorker(threading.Thread):
     """
 
     def __init__(self, make_pipeline: Callable[..., Any], store: Any, ring_frames: int = 64, lossless: bool = False,
-                 status: Any = None, name: str = "molt-tracking") -> None:
+                 status: Any = None, name: str = "molt-tracking", analyse: Optional[Analyse] = None,
+                 analysis_budget_s: float = 1.0) -> None:
         super().__init__(name=name, daemon=True)
+        if not (0.0 <= float(analysis_budget_s) <= 600.0):
+            raise ValueError(f"TrackingWorker: analysis_budget_s={analysis_budget_s} must be in [0, 600]")
+        self._analyse = analyse
+        self.analysis_budget_s = float(analysis_budget_s)
+        self.shots_partial = 0
+        self.shots_completed = 0
+        self._analyses: List[AnalysisJob] = []
         self._make_pipeline = make_pipeline
         self.store = store
         self.status = status
@@ -283,10 +307,18 @@ class TrackingWorker(threading.Thread):
     @property
     def idle(self) -> bool:
         return (len(self.ring) == 0 and self.busy_since is None and self.finishing_since is None
-                and self._finish_jobs.unfinished_tasks == 0)
+                and self._finish_jobs.unfinished_tasks == 0 and not self.analysing)
+
+    @property
+    def analysing(self) -> int:
+        """Analyses still running for shots already stored partial."""
+        self._analyses = [j for j in self._analyses if not j.done]
+        return len(self._analyses)
 
     def start(self) -> None:
         super().start()
+        if self._analyse is not None:
+            self._finish_jobs.put(("warm",))
         self._finish_thread.start()
 
     def join(self, timeout: Optional[float] = None) -> None:
@@ -545,6 +577,9 @@ class TrackingWorker(threading.Thread):
             try:
                 if job[0] == "speculate":
                     self._speculate(job[1], job[2], job[3], job[4])
+                elif job[0] == "warm":
+                    from appliance.shot_analysis import warm_up
+                    warm_up()
                 else:
                     self._finish(*job[1:])
             except Exception:  # one bad shot must not stop the next ones being stored
@@ -569,13 +604,16 @@ class TrackingWorker(threading.Thread):
             shot = pipeline.finish(last_frame=end_frame, first_frame=first_frame)
         except ValueError:  # the end will reconstruct (and report) it again
             return
-        self._spec_results[spec_id] = (shot, getattr(pipeline, "smoothed", None))
+        # the analysis starts now, on its own thread: the end finds it done, or nearly
+        job = AnalysisJob(self._analyse, shot, pipeline.modality) if self._analyse is not None else None
+        self._spec_results[spec_id] = (shot, getattr(pipeline, "smoothed", None), job)
 
     def _finish(self, pipeline: Any, modality: Modality, meta: ShotMeta, spec_id: Optional[int] = None) -> None:
         meta.timings["finish_started_s"] = self._since_declared(meta)
         done = self._spec_results.pop(spec_id, None) if spec_id is not None else None
+        job: Optional[AnalysisJob] = None
         if done is not None:
-            shot, smoothed = done
+            shot, smoothed, job = done
             self.speculations_used += 1
         else:
             try:
@@ -585,19 +623,61 @@ class TrackingWorker(threading.Thread):
                 return
             smoothed = getattr(pipeline, "smoothed", None)
         meta.timings["reconstructed_s"] = self._since_declared(meta)
-        from appliance.store import StoreError, StoreFullError
-        try:
-            shot_id = save_shot(self.store, shot, modality, meta, smoothed)
-        except StoreFullError as exc:
-            log.error("shot not stored: %s", exc)
-            self.results.put(ShotFailed(meta, str(exc), disk_full=True))
-            return
-        except (StoreError, OSError, ValueError) as exc:
-            log.error("shot not stored: %s", exc)
-            self.results.put(ShotFailed(meta, str(exc)))
+        partial = False
+        if self._analyse is not None:
+            if job is None:
+                job = AnalysisJob(self._analyse, shot, modality)
+            if job.wait(self.analysis_budget_s):
+                shot, smoothed = self._analysed(job, shot, 1)
+            else:
+                # over budget: the shot is stored now as tracked, and completed when the analysis ends
+                shot, smoothed, partial = mark_analysis(shot, "partial", 1), None, True
+            meta.timings["analysed_s"] = self._since_declared(meta)
+        shot_id = self._save(shot, modality, meta, smoothed)
+        if shot_id is None:
             return
         latency = None if meta.declared_monotonic is None else time.monotonic() - meta.declared_monotonic
         if latency is not None:
             self.latencies.append(latency)
         self.shots_saved += 1
-        self.results.put(ShotSaved(shot_id, meta, latency, len(shot.balls)))
+        if partial:
+            self.shots_partial += 1
+            self._analyses.append(job)
+        self.results.put(ShotSaved(shot_id, meta, latency, len(shot.balls), partial))
+        if partial:
+            job.then(lambda j: self._complete(shot_id, j, modality, meta))
+
+    def _analysed(self, job: AnalysisJob, raw: Any, revision: int) -> Tuple[Any, Any]:
+        """(shot, smoothed) from a finished analysis, marked complete (or failed: kept raw)."""
+        if job.result is None:
+            return mark_analysis(raw, "failed", revision, job.seconds, job.error), None
+        shot, smoothed = job.result
+        return mark_analysis(shot, "complete", revision, job.seconds), smoothed
+
+    def _save(self, shot: Any, modality: Modality, meta: ShotMeta, smoothed: Any) -> Optional[str]:
+        from appliance.store import StoreError, StoreFullError
+        try:
+            return save_shot(self.store, shot, modality, meta, smoothed)
+        except StoreFullError as exc:
+            log.error("shot not stored: %s", exc)
+            self.results.put(ShotFailed(meta, str(exc), disk_full=True))
+        except (StoreError, OSError, ValueError) as exc:
+            log.error("shot not stored: %s", exc)
+            self.results.put(ShotFailed(meta, str(exc)))
+        return None
+
+    def _complete(self, shot_id: str, job: AnalysisJob, modality: Modality, meta: ShotMeta) -> None:
+        """On the analysis' thread: replace the partial shot by the analysed one, in place."""
+        from appliance.store import StoreError
+        shot, smoothed = self._analysed(job, job.shot, 2)
+        try:
+            update_shot(self.store, shot_id, shot, modality, meta, smoothed)
+        except KeyError:
+            log.info("shot %s was deleted before its analysis finished", shot_id)
+            return
+        except (StoreError, OSError, ValueError) as exc:
+            log.error("shot %s stays partial: %s", shot_id, exc)
+            return
+        self.shots_completed += 1
+        log.info("shot %s completed in place (analysis %.2f s)", shot_id, job.seconds or 0.0)
+        self.results.put(ShotCompleted(shot_id, shot.extra["analysis"]["state"], job.seconds))

@@ -1,0 +1,112 @@
+"""The shot analysis on its own thread, with a time budget (the daemon's finisher side).
+
+``analyse(shot, modality)`` is what ``ShotPipeline`` does at the end of a shot when its insights
+are on (``molt_core.insights.analyse_shot``: the smoothed track, events, figures, pots marked),
+as a function of the reconstructed shot. ``AnalysisJob`` runs it on a thread of its own, so a
+slow analysis holds up no other shot: the finisher waits for it at most the budget
+(``[shot] analysis_budget_s``), stores the shot as it is (raw tracks, marked partial in the shot
+file's ``analysis`` block) when the budget is spent, and the job completes the stored shot in
+place when it finishes.
+"""
+import copy
+import logging
+import threading
+import time
+from typing import Any, Callable, Optional, Tuple
+
+from molt_core.shot import ShotTrack
+from molt_core.table import Modality
+
+log = logging.getLogger(__name__)
+
+Analyse = Callable[[ShotTrack, Modality], Tuple[ShotTrack, Optional[ShotTrack]]]
+
+
+def analyse(shot: ShotTrack, modality: Modality) -> Tuple[ShotTrack, Optional[ShotTrack]]:
+    """(the shot with its events, summary and pots, the smoothed track the replay shows)."""
+    from molt_core.insights import analyse_shot, mark_pots
+    smoothed, events, summary = analyse_shot(shot, modality)
+    out = copy.copy(shot)
+    out.extra = dict(shot.extra, events=events, summary=summary)
+    out.balls = mark_pots(shot, events, modality).balls
+    return out, smoothed
+
+
+def mark_analysis(shot: ShotTrack, state: str, revision: int, seconds: Optional[float] = None,
+                  error: Optional[str] = None) -> ShotTrack:
+    """A copy of ``shot`` whose shot file says how far its analysis got: ``analysis`` =
+    {"state": "partial" | "complete" | "failed", "revision": n, "seconds": s, "error": text}."""
+    out = copy.copy(shot)
+    block = {"state": state, "revision": int(revision)}
+    if seconds is not None:
+        block["seconds"] = round(float(seconds), 3)
+    if error:
+        block["error"] = error
+    out.extra = dict(shot.extra, analysis=block)
+    return out
+
+
+class AnalysisJob:
+    """``analyse(shot, modality)`` on a thread of its own (started at once). ``wait(timeout)``
+    says whether it finished; ``result`` is (shot, smoothed) or None with ``error`` set;
+    ``then(callback)`` runs callback(job) on the job's thread when it finishes (at once if done)."""
+
+    def __init__(self, fn: Analyse, shot: ShotTrack, modality: Modality, name: str = "molt-analysis") -> None:
+        self.shot = shot
+        self.result: Optional[Tuple[ShotTrack, Optional[ShotTrack]]] = None
+        self.error: Optional[str] = None
+        self.seconds: Optional[float] = None
+        self._done = threading.Event()
+        self._lock = threading.Lock()
+        self._callback: Optional[Callable[["AnalysisJob"], None]] = None
+        self._thread = threading.Thread(target=self._run, args=(fn, shot, modality), name=name, daemon=True)
+        self._thread.start()
+
+    def _run(self, fn: Analyse, shot: ShotTrack, modality: Modality) -> None:
+        t0 = time.monotonic()
+        try:
+            self.result = fn(shot, modality)
+        except Exception as exc:  # a failed analysis leaves the shot stored raw, never lost
+            log.exception("shot analysis failed")
+            self.error = f"{type(exc).__name__}: {exc}"
+        self.seconds = time.monotonic() - t0
+        with self._lock:
+            self._done.set()
+            callback = self._callback
+        if callback is not None:
+            self._call(callback)
+
+    def _call(self, callback: Callable[["AnalysisJob"], None]) -> None:
+        try:
+            callback(self)
+        except Exception:
+            log.exception("completing the analysed shot failed")
+
+    @property
+    def done(self) -> bool:
+        return self._done.is_set()
+
+    def wait(self, timeout: Optional[float]) -> bool:
+        return self._done.wait(timeout)
+
+    def then(self, callback: Callable[["AnalysisJob"], None]) -> None:
+        with self._lock:
+            if not self._done.is_set():
+                self._callback = callback
+                return
+        self._call(callback)
+
+
+def warm_up() -> float:
+    """Load (or compile) the analysis kernels on a small synthetic track, so that the first shot's
+    analysis does not pay for it. Returns the seconds it took."""
+    import numpy as np
+    from molt_core.smooth_motion import analyse_motion
+    t0 = time.monotonic()
+    t = np.arange(60, dtype=np.float64)
+    x = np.where(t < 10, 100.0, 100.0 + 12.0 * (t - 10) - 0.08 * (t - 10) ** 2)
+    x = np.where(t < 40, x, x[40] - 6.0 * (t - 40))
+    y = np.column_stack([x, np.full(60, 300.0), x * 0.3, np.full(60, 90.0)])
+    y[:, :2] += np.random.default_rng(0).normal(0.0, 0.3, (60, 2))
+    analyse_motion(t, y, 0.3, 26.0, 20.0, box=(26.0, 26.0, 1800.0, 900.0))
+    return time.monotonic() - t0
