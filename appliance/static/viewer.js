@@ -12,7 +12,7 @@
   const P = window.MoltPanels;
   const $ = (id) => document.getElementById(id);
   const viewer = (window.moltViewer = {
-    ready: false, shotId: null, live: true, time: 0, duration: 0, playing: false, speed: 1,
+    ready: false, shotId: null, revision: 0, live: true, time: 0, duration: 0, playing: false, speed: 1,
     loads: 0, errors: [], status: null,
   });
 
@@ -131,7 +131,7 @@
 
   async function load3D(id, seq) {
     if (!browser) return false;
-    await browser.loadURL(new X3D.MFString("/api/shots/" + encodeURIComponent(id) + "/shot.x3d"));
+    await browser.loadURL(new X3D.MFString("/api/shots/" + encodeURIComponent(id) + "/shot.x3d?rev=" + viewer.revision));
     if (seq !== loadSeq) return false;
     scene = browser.currentScene;
     const clock = named("clock");
@@ -222,7 +222,10 @@
     setPlaying(false);
     let meta;
     try {
-      [meta, shot] = await Promise.all([getJSON("/api/shots/" + id), getJSON("/api/shots/" + id + "/shot.json")]);
+      // a shot stored before its analysis finished is completed in place: its files are asked
+      // for by revision (they are cached as immutable under each URL)
+      meta = await getJSON("/api/shots/" + id);
+      shot = await getJSON("/api/shots/" + id + "/shot.json?rev=" + (meta.revision || 1));
     } catch (err) {
       stageMessage("That shot is no longer on the box.");
       fail("load " + id, err);
@@ -230,6 +233,7 @@
     }
     if (seq !== loadSeq) return;
     viewer.shotId = id;
+    viewer.revision = meta.revision || 1;
     noShotYet = false;
     if (pendingId === id) pendingId = null;
     firstFrame = shotFirstFrame(shot);
@@ -239,7 +243,7 @@
     $("shot-title").textContent = "Shot of " + P.localTime(meta.created_at);
     const potted = meta.n_potted === 1 ? "1 ball potted" : meta.n_potted + " balls potted";
     $("shot-info").textContent = meta.modality + " \u00b7 " + meta.n_balls + " balls \u00b7 " + potted +
-      (meta.pinned ? " \u00b7 \u2605 pinned" : "");
+      (meta.pinned ? " \u00b7 \u2605 pinned" : "") + (meta.analysis === "partial" ? " \u00b7 analysing\u2026" : "");
     markers = P.drawPaths($("paths"), shot);
     P.fillBalls(document.querySelector("#balls tbody"), shot, firstFrame);
     P.fillEvents($("events-panel"), $("events"), $("summary"), shot, firstFrame, (t) => applyTime(t));
@@ -323,7 +327,12 @@
 
   function onNewShot(meta) {
     refreshHistory(false);
-    if (!meta || !meta.id || meta.id === viewer.shotId) return;
+    if (meta && meta.id && meta.id === viewer.shotId) {
+      // the shot on screen was completed in place (its analysis finished): show that version
+      if ((meta.revision || 1) > viewer.revision) showShot(meta.id, { autoplay: false });
+      return;
+    }
+    if (!meta || !meta.id) return;
     noShotYet = false;
     if (viewer.live) {
       showShot(meta.id, { autoplay: true });

@@ -221,3 +221,39 @@ def test_a_crash_in_the_middle_of_an_update_loses_nothing(tmp_path, monkeypatch,
     assert [m["id"] for m in again.list(10)] == [shot_id]
     assert os.listdir(tmp_path / "state" / "tmp") == []
     again.close()
+
+
+def test_the_daemon_lists_a_slow_shot_at_once_and_its_analysed_version_after(tmp_path):
+    """The real daemon (scripted file source, stand-in pipeline, real uvicorn): the shot whose
+    analysis is held is listed in the HTTP API as partial, with its raw shot file, and the same
+    id turns complete with its events once the analysis is let go; the daemon, at the end of its
+    file, waits for that analysis before it exits."""
+    import httpx
+    from appliance.daemon import Daemon
+    from appliance.sdnotify import Notifier
+    from daemon_helpers import ScriptSource, make_config, run_in_thread, session_script
+
+    script, _ = session_script(shots=1, still=120)
+    gate = threading.Event()
+    cfg = make_config(tmp_path, shot={"analysis_budget_s": 0.2})
+    d = Daemon(cfg, notifier=Notifier(""), open_source=lambda url, rt: ScriptSource(script, pace_s=0.01),
+               make_pipeline=FakePipeline, exit_at_end=True, install_signals=False, http_port=0,
+               analyse=SlowAnalysis({0: gate}))
+    t, result = run_in_thread(d)
+    try:
+        assert wait_for(lambda: d.ready, 20)
+        listed = wait_for(lambda: httpx.get(d.http_url + "/api/shots", timeout=5).json()["shots"], 30)
+        sid = listed[0]["id"]
+        assert listed[0]["analysis"] == "partial" and listed[0]["revision"] == 1
+        raw = httpx.get(f"{d.http_url}/api/shots/{sid}/shot.json?rev=1", timeout=5).json()
+        assert raw["analysis"]["state"] == "partial" and "events" not in raw
+        gate.set()
+        assert wait_for(lambda: httpx.get(f"{d.http_url}/api/shots/{sid}", timeout=5).json().get("analysis")
+                        == "complete", 20)
+        done = httpx.get(f"{d.http_url}/api/shots/{sid}/shot.json?rev=2", timeout=5).json()
+        assert done["analysis"]["revision"] == 2 and [e["type"] for e in done["events"]] == ["rest"]
+        assert [m["id"] for m in httpx.get(d.http_url + "/api/shots", timeout=5).json()["shots"]] == [sid]
+    finally:
+        gate.set()
+        t.join(60)
+    assert result == [0]
