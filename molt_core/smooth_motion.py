@@ -128,9 +128,11 @@ class _Memo:
         p0, p1 = max(0, b - reach + 1), min(len(kinds) - 1, b + reach)
         i0 = 0 if p0 == 0 else int(np.searchsorted(t, taus[p0 - 1], side="left"))
         i1 = len(t) if p1 >= len(taus) else int(np.searchsorted(t, taus[p1], side="left"))
-        others = tuple(float(x) for k, x in enumerate(taus[p0:p1]) if k != b - p0)
-        key = (i0, i1, b - p0, tuple(int(k) for k in kinds[p0:p1 + 1]), tuple(int(c) for c in conts[p0:p1]), others,
-               lo, hi, coarse, ridge, reach, w[i0:i1].tobytes())
+        others = np.array(taus[p0:p1], dtype=np.float64)
+        others[b - p0] = np.nan          # the searched time is no input
+        key = (i0, i1, b - p0, np.asarray(kinds[p0:p1 + 1], dtype=np.int64).tobytes(),
+               np.asarray(conts[p0:p1], dtype=np.int64).tobytes(), others.tobytes(), lo, hi, coarse, ridge, reach,
+               w[i0:i1].tobytes())
         tau = self.searches.get(key)
         if tau is None:
             tau = search_boundary_tau(t, y, w, kinds, taus, conts, b, lo, hi, coarse, ridge, reach)
@@ -321,11 +323,12 @@ def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None, memo: Optio
                         taus[b] = memo.search(t, y, w, kinds, taus, conts, b, t[rng[b][1] - 1] + 0.025, t[rng[b + 1][0]],
                                               0.25, ridge, 2)
                 m = fit_piecewise(t, y, w, kinds, taus, conts, ridge)
-                for b in shorts:
+                at = taus[shorts]
+                v_left, v_right = m.velocity(at, side="left")[:, :2], m.velocity(at, side="right")[:, :2]
+                for k, b in enumerate(shorts):
                     bd = bds[b]
                     bd.tau = float(taus[b])
-                    bd.v_left = m.velocity(np.array([bd.tau]), side="left")[0, :2]
-                    bd.v_right = m.velocity(np.array([bd.tau]), side="right")[0, :2]
+                    bd.v_left, bd.v_right = v_left[k].copy(), v_right[k].copy()
                     dv = float(np.linalg.norm(bd.v_right - bd.v_left))
                     bd.chi2 = dv * dv / (2.0 * sigma * sigma)
                     if bd.label == JUMP and not _is_jump(bd.v_left, bd.v_right, bd.chi2, fps, params):
