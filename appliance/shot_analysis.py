@@ -6,7 +6,8 @@ as a function of the reconstructed shot. ``AnalysisJob`` runs it on a thread of 
 slow analysis holds up no other shot: the finisher waits for it at most the budget
 (``[shot] analysis_budget_s``), stores the shot as it is (raw tracks, marked partial in the shot
 file's ``analysis`` block) when the budget is spent, and the job completes the stored shot in
-place when it finishes.
+place when it finishes. ``resume_partial`` does the same at start-up for shots a crash or a stop
+left partial (their raw tracks are in their shot file).
 """
 import copy
 import logging
@@ -110,3 +111,53 @@ def warm_up() -> float:
     y[:, :2] += np.random.default_rng(0).normal(0.0, 0.3, (60, 2))
     analyse_motion(t, y, 0.3, 26.0, 20.0, box=(26.0, 26.0, 1800.0, 900.0))
     return time.monotonic() - t0
+
+
+def completed_record(record: dict, shot: ShotTrack) -> dict:
+    """The shot.json dict of a stored record's analysed version: the box's own keys kept (start
+    and end frames, wall times, quality, source), the tracks, events, summary and analysis block
+    taken from ``shot``."""
+    from molt_core.shot import shot_to_dict
+    out = dict(record)
+    out.pop("events", None)
+    out.pop("summary", None)
+    out.update(shot_to_dict(shot))
+    return out
+
+
+def resume_partial(store: Any, fn: Analyse, modality_of: Callable[[str], Modality],
+                   limit: int = 500) -> int:
+    """Analyse and complete in place every stored shot still marked partial (a crash or a stop
+    came before its analysis ended), newest first; a shot that cannot be read or analysed stays
+    as it is (logged). Returns how many were completed. modality_of: modality name -> Modality."""
+    import json
+    from appliance.store_thumbnail import render_thumbnail
+    from molt_core.shot import ShotFormatError, shot_from_dict
+    from molt_core.x3d import shot_to_x3d
+    done = 0
+    for meta in store.list(limit):
+        if meta.get("analysis") != "partial":
+            continue
+        sid = meta["id"]
+        try:
+            record = json.loads(store.file_path(sid, "shot.json").read_text(encoding="utf-8"))
+            raw = shot_from_dict(record)
+            modality = modality_of(raw.modality)
+            t0 = time.monotonic()
+            shot, smoothed = fn(raw, modality)
+            revision = int((record.get("analysis") or {}).get("revision") or 1) + 1
+            shot = mark_analysis(shot, "complete", revision, time.monotonic() - t0)
+            new = completed_record(record, shot)
+            store.update(sid, new, shot_to_x3d(smoothed if smoothed is not None else shot, modality),
+                         render_thumbnail(new))
+        except KeyError:
+            continue  # deleted meanwhile
+        except (OSError, ValueError, ShotFormatError) as exc:
+            log.warning("shot %s stays partial: %s", sid, exc)
+            continue
+        except Exception:
+            log.exception("shot %s stays partial", sid)
+            continue
+        log.info("shot %s, left partial, completed in place", sid)
+        done += 1
+    return done

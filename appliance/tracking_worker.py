@@ -187,6 +187,8 @@ class TrackingWorker(threading.Thread):
         self.analysis_budget_s = float(analysis_budget_s)
         self.shots_partial = 0
         self.shots_completed = 0
+        self.shots_resumed = 0
+        self._resuming: Optional[threading.Thread] = None
         self._analyses: List[AnalysisJob] = []
         self._make_pipeline = make_pipeline
         self.store = store
@@ -311,9 +313,17 @@ class TrackingWorker(threading.Thread):
 
     @property
     def analysing(self) -> int:
-        """Analyses still running for shots already stored partial."""
+        """Analyses still running for shots already stored partial (and the start-up's
+        completion of shots left partial, counted as one)."""
         self._analyses = [j for j in self._analyses if not j.done]
-        return len(self._analyses)
+        resuming = self._resuming is not None and self._resuming.is_alive()
+        return len(self._analyses) + int(resuming)
+
+    def _resume(self, resume_partial: Callable[..., int]) -> None:
+        try:
+            self.shots_resumed += resume_partial(self.store, self._analyse, self._modality_of)
+        except Exception:  # the store may be closing under it; the shots stay partial, not lost
+            log.exception("completing the shots left partial failed")
 
     def start(self) -> None:
         super().start()
@@ -578,8 +588,12 @@ class TrackingWorker(threading.Thread):
                 if job[0] == "speculate":
                     self._speculate(job[1], job[2], job[3], job[4])
                 elif job[0] == "warm":
-                    from appliance.shot_analysis import warm_up
+                    from appliance.shot_analysis import resume_partial, warm_up
                     warm_up()
+                    # shots a crash or a stop left partial are completed beside, on their own thread
+                    self._resuming = threading.Thread(target=self._resume, args=(resume_partial,),
+                                                      name=self.name + "-resume", daemon=True)
+                    self._resuming.start()
                 else:
                     self._finish(*job[1:])
             except Exception:  # one bad shot must not stop the next ones being stored
@@ -646,6 +660,13 @@ class TrackingWorker(threading.Thread):
         self.results.put(ShotSaved(shot_id, meta, latency, len(shot.balls), partial))
         if partial:
             job.then(lambda j: self._complete(shot_id, j, modality, meta))
+
+    def _modality_of(self, name: str) -> Modality:
+        """The configured modality when the name is its, else the preset of that name."""
+        if self.modality is not None and self.modality.name == name:
+            return self.modality
+        from molt_core.table import modality_preset
+        return modality_preset(name)
 
     def _analysed(self, job: AnalysisJob, raw: Any, revision: int) -> Tuple[Any, Any]:
         """(shot, smoothed) from a finished analysis, marked complete (or failed: kept raw)."""

@@ -257,3 +257,24 @@ def test_the_daemon_lists_a_slow_shot_at_once_and_its_analysed_version_after(tmp
         gate.set()
         t.join(60)
     assert result == [0]
+
+
+def test_shots_left_partial_by_a_crash_are_completed_when_the_worker_starts(tmp_path):
+    store, shot_id, _, meta = _stored(tmp_path)
+    store.pin(shot_id)
+    store.close()
+    again = ShotStore(tmp_path / "state", min_free_bytes=0)
+    w = TrackingWorker(FakePipeline, again, ring_frames=16, lossless=True, analyse=SlowAnalysis())
+    w.start()
+    try:
+        assert wait_for(lambda: w.shots_resumed == 1 and w.idle, 30.0)
+        rec = _record(again, shot_id)
+        assert rec["analysis"]["state"] == "complete" and rec["analysis"]["revision"] == 2
+        assert [e["type"] for e in rec["events"]] == ["rest"]
+        assert rec["start_frame"] == 0 and rec["end_frame"] == 5 and rec["quality"]["frames_tracked"] == 0
+        got = again.get(shot_id)
+        assert got["analysis"] == "complete" and got["pinned"] is True
+    finally:
+        w.stop()
+        w.join(5.0)
+        again.close()
