@@ -3,7 +3,8 @@
 Each client gets its own bounded bus queue (a slow phone loses its oldest events, it never
 holds up the pipeline). The stream opens with a ``status`` event (the current snapshot and the
 newest shot id), sends every bus event as ``event: <kind>`` with JSON ``data``, drops a
-``shot`` event whose id it already sent (the store and the daemon may both announce a shot),
+``shot`` event whose id and revision it already sent (the store and the daemon may both announce
+a shot; a shot completed in place comes again with a higher ``revision``),
 sends a ``: keep-alive`` comment when idle, and ends when the app is stopping.
 """
 import asyncio
@@ -57,7 +58,7 @@ class EventStreams:
         q = self.bus.subscribe() if self.bus is not None else None
         sent_shots = set()
         if hello.get("latest_shot_id"):
-            sent_shots.add(hello["latest_shot_id"])
+            sent_shots.add((hello["latest_shot_id"], 1))
         try:
             yield f"retry: {RETRY_MS}\n\n"
             yield self.format("status", hello, next(self._ids))
@@ -73,7 +74,7 @@ class EventStreams:
                     data = dict(ev.get("data") or {})
                     kind = str(ev.get("kind") or "message")
                     if kind == "shot":
-                        sid = data.get("id") or data.get("shot_id")
+                        sid = (data.get("id") or data.get("shot_id"), int(data.get("revision") or 1))
                         if sid in sent_shots:
                             continue
                         sent_shots.add(sid)

@@ -182,3 +182,35 @@ def test_says_no_shot_yet_and_camera_off(chromium, tmp_path):
             page.close()
     finally:
         s.server.stop()
+
+
+def test_a_shot_stored_partial_shows_at_once_and_its_completed_version_after(chromium, served, tmp_path):
+    """A shot stored before its analysis ended (no events, analysis partial) is shown at once,
+    marked as being analysed; completed in place (ShotStore.update, same id), the page shows
+    the analysed version without a reload."""
+    _keep_fresh(served)
+    d, x, p, _ = served.shots[1]                  # the snooker shot: events and a summary
+    assert d.get("events")
+    partial = {k: v for k, v in d.items() if k not in ("events", "summary")}
+    partial["analysis"] = {"state": "partial", "revision": 1}
+    page = chromium.new_page()
+    try:
+        page.navigate(served.url + "/")
+        page.wait_for("window.moltViewer && window.moltViewer.ready", LOAD_S)
+        page.evaluate("window.__sameDocument = 'yes'")
+        sid = served.store.save(partial, x, p)
+        page.wait_for(f"moltViewer.shotId === {json.dumps(sid)} && moltViewer.ready", LOAD_S)
+        assert page.evaluate("moltViewer.revision") == 1
+        assert "analysing" in page.evaluate("document.getElementById('shot-info').textContent")
+        assert page.evaluate("document.getElementById('events-panel').hidden") is True
+        served.store.update(sid, dict(d, analysis={"state": "complete", "revision": 2}), x, p)
+        page.wait_for("moltViewer.revision === 2 && moltViewer.ready", LOAD_S)
+        assert page.evaluate("window.__sameDocument") == "yes"
+        assert page.evaluate("moltViewer.shotId") == sid
+        assert "analysing" not in page.evaluate("document.getElementById('shot-info').textContent")
+        assert page.evaluate("document.getElementById('events-panel').hidden") is False
+        assert page.evaluate("document.getElementById('events').children.length") == len(d["events"])
+        _save_screenshot(page, tmp_path, "viewer-completed-shot.png")
+        assert page.console_errors == []
+    finally:
+        page.close()
