@@ -140,9 +140,10 @@ class ShotConfig(_Model):
     table_retry_s: float = Field(default=2.0, ge=0.1, le=600.0)
     # Shot insights (events, smoothed replay) at the end of each shot; off lists shots sooner.
     insights: bool = True
-    # Seconds the finisher waits for a shot's analysis before storing it partial (raw tracks,
-    # completed in place when the analysis ends); 0 stores every shot first, then completes it.
-    analysis_budget_s: float = Field(default=1.0, ge=0.0, le=600.0)
+    # Seconds from the end decision the shot's analysis may take before the shot is stored
+    # partial (raw tracks, completed in place when the analysis ends), so that it is listed
+    # within about a second; 0 stores every shot first, then completes it.
+    analysis_budget_s: float = Field(default=0.8, ge=0.0, le=600.0)
 
 
 class StoreConfig(_Model):

@@ -9,7 +9,8 @@ At the end of a shot its pipeline goes to a second, finisher thread (reconstruct
 the save), and a fresh pipeline takes the next table detection, so a slow reconstruction never
 makes the box miss the next strike. With an ``analyse`` function (the daemon's: insights on) the
 pipelines reconstruct only, and the analysis runs on a thread of its own per shot
-(``appliance.shot_analysis``): the finisher waits for it at most ``analysis_budget_s``, then
+(``appliance.shot_analysis``): the finisher waits for it until ``analysis_budget_s`` after the
+end was declared, then
 stores the shot partial (raw tracks, ``analysis.state`` "partial" in the shot file) and the
 analysis completes it in place when done (``ShotCompleted``). Results come back on ``results`` (a queue the frame loop polls): ``TableState`` after a table
 detection, ``TableFailed``, ``ShotSaved``, ``ShotCompleted`` or ``ShotFailed``.
@@ -179,7 +180,7 @@ class TrackingWorker(threading.Thread):
 
     def __init__(self, make_pipeline: Callable[..., Any], store: Any, ring_frames: int = 64, lossless: bool = False,
                  status: Any = None, name: str = "molt-tracking", analyse: Optional[Analyse] = None,
-                 analysis_budget_s: float = 1.0) -> None:
+                 analysis_budget_s: float = 0.8) -> None:
         super().__init__(name=name, daemon=True)
         if not (0.0 <= float(analysis_budget_s) <= 600.0):
             raise ValueError(f"TrackingWorker: analysis_budget_s={analysis_budget_s} must be in [0, 600]")
@@ -641,7 +642,9 @@ class TrackingWorker(threading.Thread):
         if self._analyse is not None:
             if job is None:
                 job = AnalysisJob(self._analyse, shot, modality)
-            if job.wait(self.analysis_budget_s):
+            # the budget runs from the end decision: the shot is listed within it (plus the save)
+            spent = 0.0 if meta.declared_monotonic is None else time.monotonic() - meta.declared_monotonic
+            if job.wait(max(0.0, self.analysis_budget_s - spent)):
                 shot, smoothed = self._analysed(job, shot, 1)
             else:
                 # over budget: the shot is stored now as tracked, and completed when the analysis ends

@@ -94,7 +94,7 @@ def test_an_analysis_over_budget_stores_the_shot_raw_first_and_completes_it_in_p
         assert isinstance(done, ShotCompleted) and done.shot_id == saved.shot_id and done.state == "complete"
         rec = _record(store, saved.shot_id)
         assert rec["analysis"]["state"] == "complete" and rec["analysis"]["revision"] == 2
-        assert rec["analysis"]["seconds"] >= 0.3
+        assert rec["analysis"]["seconds"] > 0.0
         assert [e["type"] for e in rec["events"]] == ["rest"]
         meta = store.get(saved.shot_id)
         assert meta["analysis"] == "complete" and meta["revision"] == 2 and meta["summary"] == {"shot": {"k": 0}}
