@@ -40,10 +40,10 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Set
 
 from appliance.errors import MoltError
-from appliance.store_files import (FILES, META, PNG_SIGNATURE, SHOT_ID_RE, fsync_dir, id_base, id_time,
-                                   pid_alive, shot_metadata, utc_iso, valid_shot_id, write_file_durably)
+from appliance.store_files import (FILES, META, SHOT_ID_RE, finish_cut_updates, fsync_dir, id_base, id_time,
+                                   pid_alive, shot_blobs, shot_metadata, utc_iso, valid_shot_id, write_file_durably)
 from appliance.store_index import IndexUnusable, ShotIndex
-from molt_core.shot import SCHEMA, ShotFormatError, shot_from_dict
+from molt_core.shot import SCHEMA
 
 log = logging.getLogger(__name__)
 
@@ -127,19 +127,7 @@ class ShotStore:
     def _clean_tmp(self) -> None:
         """Remove temporary folders left by a crash (those of live other processes are kept);
         an update cut between its two renames is finished first (see the module docstring)."""
-        for kind in ("next", "prev"):
-            for p in sorted(self.tmp_dir.glob(f"*.{kind}.*.*")):
-                parts = p.name.split(".")
-                if len(parts) != 4 or not parts[2].isdigit() or not valid_shot_id(parts[0]):
-                    continue
-                if int(parts[2]) != os.getpid() and pid_alive(int(parts[2])):
-                    continue
-                home = self.shots_dir / parts[0]
-                if not home.exists() and p.is_dir() and all((p / n).is_file() for n in FILES + (META,)):
-                    log.warning("shot %s: finishing an update cut short (%s version put in place)", parts[0],
-                                "new" if kind == "next" else "old")
-                    os.rename(str(p), str(home))
-                    fsync_dir(self.shots_dir)
+        finish_cut_updates(self.tmp_dir, self.shots_dir)
         for p in self.tmp_dir.iterdir():
             pid = None
             parts = p.name.split(".")
@@ -289,7 +277,7 @@ class ShotStore:
         ValueError for bad input, StoreFullError when the disk is too full, StoreError on other
         I/O failures; in every failure case nothing is left behind.
         """
-        blobs = self._blobs("ShotStore.save", shot_dict, x3d_text, thumbnail_png)
+        blobs = shot_blobs("ShotStore.save", shot_dict, x3d_text, thumbnail_png)
         t = time.time() if created_at is None else float(created_at)
         with self._lock:
             shot_id = self._new_id(t)
@@ -341,7 +329,7 @@ class ShotStore:
         is unknown (deleted meanwhile), ValueError for bad input, StoreFullError / StoreError as
         ``save``; on failure the stored version is left as it was. Listeners (``on_saved``) hear
         the new metadata."""
-        blobs = self._blobs("ShotStore.update", shot_dict, x3d_text, thumbnail_png)
+        blobs = shot_blobs("ShotStore.update", shot_dict, x3d_text, thumbnail_png)
         old = self.get(shot_id)
         meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=old["created_at"],
                     pinned=bool(old.get("pinned")))
@@ -387,18 +375,6 @@ class ShotStore:
             except Exception:  # a listener's failure must not fail the update
                 log.exception("shot store on_saved callback failed for %s", shot_id)
         return meta
-
-    def _blobs(self, what: str, shot_dict: Dict[str, Any], x3d_text: str, thumbnail_png: bytes) -> Dict[str, bytes]:
-        try:
-            shot_from_dict(shot_dict)
-        except ShotFormatError as exc:
-            raise ValueError(f"{what}: shot_dict is not a valid {SCHEMA} shot: {exc}") from None
-        if not isinstance(x3d_text, str) or "<X3D" not in x3d_text[:4096]:
-            raise ValueError(f"{what}: x3d_text must be X3D XML text (no <X3D element in its first 4 KiB)")
-        if not isinstance(thumbnail_png, (bytes, bytearray)) or not bytes(thumbnail_png[:8]) == PNG_SIGNATURE:
-            raise ValueError(f"{what}: thumbnail_png must be PNG bytes (bad signature)")
-        return {"shot.json": json.dumps(shot_dict, separators=(",", ":")).encode("utf-8"),
-                "shot.x3d": x3d_text.encode("utf-8"), "thumbnail.png": bytes(thumbnail_png)}
 
     # -- reading ----------------------------------------------------------------------------
     @property

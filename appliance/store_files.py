@@ -92,6 +92,43 @@ def shot_metadata(shot_dict: Dict[str, Any]) -> Dict[str, Any]:
     return meta
 
 
+def shot_blobs(what: str, shot_dict: Dict[str, Any], x3d_text: str, thumbnail_png: bytes) -> Dict[str, bytes]:
+    """The bytes of shot.json, shot.x3d and thumbnail.png, every input checked (ValueError
+    naming ``what`` and the input)."""
+    from molt_core.shot import SCHEMA, ShotFormatError, shot_from_dict
+    try:
+        shot_from_dict(shot_dict)
+    except ShotFormatError as exc:
+        raise ValueError(f"{what}: shot_dict is not a valid {SCHEMA} shot: {exc}") from None
+    if not isinstance(x3d_text, str) or "<X3D" not in x3d_text[:4096]:
+        raise ValueError(f"{what}: x3d_text must be X3D XML text (no <X3D element in its first 4 KiB)")
+    if not isinstance(thumbnail_png, (bytes, bytearray)) or not bytes(thumbnail_png[:8]) == PNG_SIGNATURE:
+        raise ValueError(f"{what}: thumbnail_png must be PNG bytes (bad signature)")
+    return {"shot.json": json.dumps(shot_dict, separators=(",", ":")).encode("utf-8"),
+            "shot.x3d": x3d_text.encode("utf-8"), "thumbnail.png": bytes(thumbnail_png)}
+
+
+def finish_cut_updates(tmp_dir: Path, shots_dir: Path) -> None:
+    """Finish updates a crash cut between their two renames (``ShotStore.update``): a whole
+    ``tmp/<id>.next.<pid>.<token>`` folder whose shot is missing from ``shots/`` is put in place,
+    else a ``.prev`` one (the old version) is put back. Folders of live processes are left."""
+    import logging
+    for kind in ("next", "prev"):
+        for p in sorted(tmp_dir.glob(f"*.{kind}.*.*")):
+            parts = p.name.split(".")
+            if len(parts) != 4 or not parts[2].isdigit() or not valid_shot_id(parts[0]):
+                continue
+            if int(parts[2]) != os.getpid() and pid_alive(int(parts[2])):
+                continue
+            home = shots_dir / parts[0]
+            if not home.exists() and p.is_dir() and all((p / n).is_file() for n in FILES + (META,)):
+                logging.getLogger("appliance.store").warning(
+                    "shot %s: finishing an update cut short (%s version put in place)", parts[0],
+                    "new" if kind == "next" else "old")
+                os.rename(str(p), str(home))
+                fsync_dir(shots_dir)
+
+
 def pid_alive(pid: int) -> bool:
     """True when a process with this id exists (for the leftover-temporary-folder check)."""
     try:
@@ -104,4 +141,4 @@ def pid_alive(pid: int) -> bool:
 
 
 __all__ = ["FILES", "META", "SHOT_ID_RE", "PNG_SIGNATURE", "valid_shot_id", "fsync_dir", "write_file_durably",
-           "utc_iso", "id_base", "id_time", "shot_metadata", "pid_alive"]
+           "utc_iso", "id_base", "id_time", "shot_metadata", "shot_blobs", "finish_cut_updates", "pid_alive"]

@@ -13,10 +13,11 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from molt_core import smooth_kernels as _kernels
+from molt_core import partition_kernels as _partition_kernels
 from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, BoundaryFit, PiecewiseMotion, SmoothParams,
-                              accel_ridge, fit_piecewise, local_sigma, partition, profile_boundary,
-                              profile_time, robust_weights, search_boundary_tau, weighted_rss)
+                              accel_ridge, fit_piecewise, local_sigma, partition, profile_time, robust_weights,
+                              weighted_rss)
+from molt_core.smooth_memo import FitMemo as _Memo
 
 # Boundary labels (what the two sides are, before any cross-ball interpretation).
 START = "start"    # still -> moving
@@ -88,7 +89,7 @@ def _quad_chis(t: np.ndarray, y: np.ndarray, w: np.ndarray, starts, ends, sigma:
     st = np.ascontiguousarray(starts, dtype=np.int64)
     en = np.ascontiguousarray(ends, dtype=np.int64)
     out = np.empty(len(st))
-    _kernels._quad_gains(np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64),
+    _partition_kernels._quad_gains(np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64),
                          np.ascontiguousarray(w, dtype=np.float64), st, en, out)
     out /= sigma * sigma
     for s in np.flatnonzero(~np.isfinite(out)):
@@ -101,43 +102,6 @@ def _still_constant(y: np.ndarray, w: np.ndarray) -> np.ndarray:
     if np.sum(w) <= 0:
         return np.median(y, axis=0)
     return np.sum(w[:, None] * y, axis=0) / np.sum(w)
-
-
-class _Memo:
-    """Boundary placements and boundary time searches of one ball's analysis, keyed by every
-    input they read (sample range, the weights there, kinds, constraints, times, search range):
-    the candidate chains of ``_drop_short`` and the refits after a merge or split repeat most
-    of them unchanged. Same inputs, same answer: the memo changes no result."""
-
-    def __init__(self) -> None:
-        self.bounds: dict = {}
-        self.searches: dict = {}
-
-    def boundary(self, t, y, w, la: int, ra: int, lm: bool, rm: bool, lo: float, hi: float, sigma: float,
-                 params: SmoothParams, ridge: float) -> BoundaryFit:
-        key = (la, ra, lm, rm, lo, hi, sigma, ridge, w[la:ra].tobytes())
-        fit = self.bounds.get(key)
-        if fit is None:
-            fit = profile_boundary(t[la:ra], y[la:ra], w[la:ra], lm, rm, lo, hi, sigma, params.stop_c1_chi2,
-                                   accel_ridge=ridge)
-            self.bounds[key] = fit
-        return fit
-
-    def search(self, t, y, w, kinds: np.ndarray, taus: np.ndarray, conts: np.ndarray, b: int, lo: float, hi: float,
-               coarse: float, ridge: float, reach: int) -> float:
-        p0, p1 = max(0, b - reach + 1), min(len(kinds) - 1, b + reach)
-        i0 = 0 if p0 == 0 else int(np.searchsorted(t, taus[p0 - 1], side="left"))
-        i1 = len(t) if p1 >= len(taus) else int(np.searchsorted(t, taus[p1], side="left"))
-        others = np.array(taus[p0:p1], dtype=np.float64)
-        others[b - p0] = np.nan          # the searched time is no input
-        key = (i0, i1, b - p0, np.asarray(kinds[p0:p1 + 1], dtype=np.int64).tobytes(),
-               np.asarray(conts[p0:p1], dtype=np.int64).tobytes(), others.tobytes(), lo, hi, coarse, ridge, reach,
-               w[i0:i1].tobytes())
-        tau = self.searches.get(key)
-        if tau is None:
-            tau = search_boundary_tau(t, y, w, kinds, taus, conts, b, lo, hi, coarse, ridge, reach)
-            self.searches[key] = tau
-        return tau
 
 
 class _Chain:

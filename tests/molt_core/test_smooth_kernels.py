@@ -1,12 +1,15 @@
-"""The motion analysis kernels (molt_core.smooth_kernels) against their NumPy references: the
+"""The motion analysis kernels (molt_core.smooth_kernels, molt_core.partition_kernels) against their NumPy references: the
 chain fit against the dense null-space solve, the boundary profile scan, the segment costs of
 the partition, the still/moving test's quadratic gain and the boundary time search."""
 import numpy as np
 import pytest
 
+from molt_core import partition_kernels as PK
 from molt_core import smooth_kernels as K
-from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, _profile_scan, _profile_scan_reference, fit_piecewise,
-                              fit_piecewise_reference, search_boundary_tau, segment_costs, weighted_rss)
+from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, _profile_scan, fit_piecewise, search_boundary_tau,
+                              segment_costs, weighted_rss)
+from molt_core.smooth_reference import fit_piecewise_reference
+from molt_core.smooth_reference import profile_scan_reference as _profile_scan_reference
 from molt_core.smooth_motion import _quad_chi, _quad_chis
 
 
@@ -84,7 +87,7 @@ def test_partition_costs_match_segment_costs(ridge):
         L = int(rng.integers(4, 60))
         ref = segment_costs(t, y, w, L, ridge)
         out = np.empty((n, min(L, n)))
-        K._segment_costs(t, y, w, L, ridge, out)
+        PK._segment_costs(t, y, w, L, ridge, out)
         ok = np.isfinite(ref)
         assert np.array_equal(np.isfinite(out), ok)
         assert np.allclose(out[ok], ref[ok], rtol=1e-8, atol=1e-7)
@@ -95,7 +98,7 @@ def test_partition_back_pointers_are_the_dynamic_programme():
     cost = rng.uniform(0.0, 50.0, (40, 8))
     cost[np.arange(8)[None, :] > np.arange(40)[:, None]] = np.inf
     back = np.zeros(41, np.int64)
-    K._partition(cost, 0.5, 3.0, back)
+    PK._partition(cost, 0.5, 3.0, back)
     best = np.full(41, np.inf)
     best[0] = 0.0
     for e in range(40):
