@@ -23,20 +23,26 @@ log = logging.getLogger(__name__)
 Analyse = Callable[[ShotTrack, Modality], Tuple[ShotTrack, Optional[ShotTrack]]]
 
 
-def analyse(shot: ShotTrack, modality: Modality) -> Tuple[ShotTrack, Optional[ShotTrack]]:
-    """(the shot with its events, summary and pots, the smoothed track the replay shows)."""
+def analyse(shot: ShotTrack, modality: Modality,
+            progress: Optional[Callable[..., None]] = None) -> Tuple[ShotTrack, Optional[ShotTrack]]:
+    """(the shot with its events, summary and pots, the smoothed track the replay shows).
+    progress: ``molt_core.insights.analyse_shot``'s, called as each ball is analysed."""
     from molt_core.insights import analyse_shot, mark_pots
-    smoothed, events, summary = analyse_shot(shot, modality)
+    smoothed, events, summary = analyse_shot(shot, modality, progress=progress)
     out = copy.copy(shot)
     out.extra = dict(shot.extra, events=events, summary=summary)
     out.balls = mark_pots(shot, events, modality).balls
     return out, smoothed
 
 
+analyse.reports_progress = True  # type: ignore[attr-defined]  # AnalysisJob passes it a progress
+
+
 def mark_analysis(shot: ShotTrack, state: str, revision: int, seconds: Optional[float] = None,
-                  error: Optional[str] = None) -> ShotTrack:
+                  error: Optional[str] = None, events: Optional[list] = None) -> ShotTrack:
     """A copy of ``shot`` whose shot file says how far its analysis got: ``analysis`` =
-    {"state": "partial" | "complete" | "failed", "revision": n, "seconds": s, "error": text}."""
+    {"state": "partial" | "complete" | "failed", "revision": n, "seconds": s, "error": text};
+    events: a partial version's events found so far (stored as ``events``)."""
     out = copy.copy(shot)
     block = {"state": state, "revision": int(revision)}
     if seconds is not None:
@@ -44,16 +50,23 @@ def mark_analysis(shot: ShotTrack, state: str, revision: int, seconds: Optional[
     if error:
         block["error"] = error
     out.extra = dict(shot.extra, analysis=block)
+    if events:
+        out.extra["events"] = list(events)
     return out
 
 
 class AnalysisJob:
     """``analyse(shot, modality)`` on a thread of its own (started at once). ``wait(timeout)``
     says whether it finished; ``result`` is (shot, smoothed) or None with ``error`` set;
-    ``then(callback)`` runs callback(job) on the job's thread when it finishes (at once if done)."""
+    ``then(callback)`` runs callback(job) on the job's thread when it finishes (at once if done);
+    ``events_so_far()`` the events among the balls analysed so far, when the function reports
+    its progress (an attribute ``reports_progress``: it takes ``progress=`` as ``analyse``)."""
 
     def __init__(self, fn: Analyse, shot: ShotTrack, modality: Modality, name: str = "molt-analysis") -> None:
         self.shot = shot
+        self.modality = modality
+        self._motions: dict = {}
+        self._infos: dict = {}
         self.result: Optional[Tuple[ShotTrack, Optional[ShotTrack]]] = None
         self.error: Optional[str] = None
         self.seconds: Optional[float] = None
@@ -66,7 +79,10 @@ class AnalysisJob:
     def _run(self, fn: Analyse, shot: ShotTrack, modality: Modality) -> None:
         t0 = time.monotonic()
         try:
-            self.result = fn(shot, modality)
+            if getattr(fn, "reports_progress", False):
+                self.result = fn(shot, modality, progress=self._progress)
+            else:
+                self.result = fn(shot, modality)
         except Exception as exc:  # a failed analysis leaves the shot stored raw, never lost
             log.exception("shot analysis failed")
             self.error = f"{type(exc).__name__}: {exc}"
@@ -76,6 +92,22 @@ class AnalysisJob:
             callback = self._callback
         if callback is not None:
             self._call(callback)
+
+    def _progress(self, ball_id: str, motion: Any, info: Any) -> None:
+        with self._lock:
+            self._motions[ball_id] = motion
+            self._infos[ball_id] = info
+
+    def events_so_far(self) -> list:
+        """The events among the balls analysed so far ([] when none, or on any error)."""
+        from molt_core.insights import events_so_far
+        with self._lock:
+            motions, infos = dict(self._motions), dict(self._infos)
+        try:
+            return events_so_far(self.shot, self.modality, motions, infos)
+        except Exception:  # a partial answer is a courtesy: never worth losing the shot over
+            log.exception("events of the balls analysed so far")
+            return []
 
     def _call(self, callback: Callable[["AnalysisJob"], None]) -> None:
         try:

@@ -647,8 +647,9 @@ class TrackingWorker(threading.Thread):
             if job.wait(max(0.0, self.analysis_budget_s - spent)):
                 shot, smoothed = self._analysed(job, shot, 1)
             else:
-                # over budget: the shot is stored now as tracked, and completed when the analysis ends
-                shot, smoothed, partial = mark_analysis(shot, "partial", 1), None, True
+                # over budget: the shot is stored now as tracked, with the events among the balls
+                # analysed so far, and completed when the analysis ends
+                shot, smoothed, partial = mark_analysis(shot, "partial", 1, events=job.events_so_far()), None, True
             meta.timings["analysed_s"] = self._since_declared(meta)
         shot_id = self._save(shot, modality, meta, smoothed)
         if shot_id is None:

@@ -13,7 +13,7 @@
 Pure numerics: no files, no logging. Speeds are m/s, distances mm, angles degrees.
 """
 from dataclasses import replace
-from typing import Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -126,12 +126,15 @@ def _pooled_sigma(shot: ShotTrack, masks: Dict[str, np.ndarray]) -> float:
 
 
 def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = None,
-                 params: SmoothParams = SmoothParams(), event_params: EventParams = EventParams()
+                 params: SmoothParams = SmoothParams(), event_params: EventParams = EventParams(),
+                 progress: Optional[Callable[[str, BallMotion, BallInfo], None]] = None
                  ) -> Tuple[ShotTrack, List[dict], dict]:
     """Smooth a tracked shot and find its events and figures.
 
     shot: the tracker's ShotTrack (frames are source frame numbers; xy_mm table mm; xy_px source
-    px). modality: its game. fps: frames per second (default ``shot.fps``). Returns
+    px). modality: its game. fps: frames per second (default ``shot.fps``). progress: called
+    with (ball id, BallMotion, BallInfo) as each ball's motion is analysed (``events_so_far``
+    turns what it collected into the events among those balls). Returns
     ``(smoothed ShotTrack, events list, summary dict)``; see docs/insights.md for the formats.
     Raises ValueError naming the ball or value when the shot does not fit the modality.
     """
@@ -174,7 +177,9 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
         elif last_on < last_frame - 1 and not len(after):
             gone = last_on + 1.0
         infos[b.id] = BallInfo(radius[b.id], last_on, gone)
-    strikeable = ("white", "yellow") if modality.name == "carom" else (CUE_BALL_ID,)
+        if progress is not None:
+            progress(b.id, motions[b.id], infos[b.id])
+    strikeable = _strikeable(modality)
     events, cue, unexplained = detect_events(motions, infos, table, fps, event_params, strikeable)
     if cue is None and CUE_BALL_ID in motions and modality.name != "carom":
         cue = CUE_BALL_ID
@@ -182,6 +187,24 @@ def analyse_shot(shot: ShotTrack, modality: Modality, fps: Optional[float] = Non
     summary = _summary(shot, modality, fps, motions, infos, events, cue, sigma_all)
     summary["unexplained_motion"] = list(unexplained)
     return smoothed, events, summary
+
+
+def _strikeable(modality: Modality) -> Tuple[str, ...]:
+    return ("white", "yellow") if modality.name == "carom" else (CUE_BALL_ID,)
+
+
+def events_so_far(shot: ShotTrack, modality: Modality, motions: Dict[str, BallMotion], infos: Dict[str, BallInfo],
+                  fps: Optional[float] = None, event_params: EventParams = EventParams()) -> List[dict]:
+    """The events among the balls analysed so far (what ``analyse_shot``'s progress collected:
+    ball id -> BallMotion, BallInfo), as ``analyse_shot`` would list them for a shot of those
+    balls alone: an unfinished analysis' partial answer. [] when no ball is analysed yet."""
+    if not motions:
+        return []
+    fps = float(shot.fps if fps is None else fps)
+    table = _table_frame(shot, modality)
+    have = {k: motions[k] for k in motions if k in infos}
+    events, _, _ = detect_events(have, {k: infos[k] for k in have}, table, fps, event_params, _strikeable(modality))
+    return events
 
 
 def mark_pots(shot: ShotTrack, events: List[dict], modality: Modality) -> ShotTrack:

@@ -278,3 +278,40 @@ def test_shots_left_partial_by_a_crash_are_completed_when_the_worker_starts(tmp_
         w.stop()
         w.join(5.0)
         again.close()
+
+
+def test_an_unfinished_analysis_gives_the_events_of_the_balls_analysed_so_far():
+    """The real analysis (molt_core.insights through shot_analysis.analyse) held after its first
+    ball: the job's events so far are that ball's (the strike), the finished job has them all."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "molt_core"))
+    from insights_synth import aim, make_shot
+    from appliance.shot_analysis import analyse
+    mod = modality_preset("blackball")
+    placed = {"white": (500.0, 400.0), "red_1": (1300.0, 300.0), "yellow_1": (900.0, 800.0)}
+    d = aim(placed["white"], placed["red_1"], (1854.0, 0.0), 28.5)
+    shot, _ = make_shot(mod, placed, "white", tuple(d * 2500.0), roll_ratio=0.3, noise_px=0.4, seed=1)
+    gate, first_done = threading.Event(), threading.Event()
+
+    def held(s, m, progress):
+        def report(bid, motion, info):
+            progress(bid, motion, info)
+            if bid == "white":
+                first_done.set()
+                assert gate.wait(30.0)
+        return analyse(s, m, progress=report)
+
+    held.reports_progress = True
+    job = AnalysisJob(held, shot, mod)
+    try:
+        assert first_done.wait(30.0) and not job.done
+        early = job.events_so_far()
+        assert [e["type"] for e in early][:1] == ["strike"] and all(set(e["balls"]) <= {"white"} for e in early)
+        partial = mark_analysis(shot, "partial", 1, events=early)
+        assert partial.extra["events"] == early and "events" not in shot.extra
+    finally:
+        gate.set()
+    assert job.wait(30.0) and job.error is None
+    final = job.result[0].extra["events"]
+    assert {e["type"] for e in final} >= {"strike", "collision"}

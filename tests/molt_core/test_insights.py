@@ -406,3 +406,20 @@ def test_a_ball_set_off_beside_a_moving_ball_keeps_its_events():
     _, events, summary = analyse_shot(dataclasses.replace(shot, balls=balls), mod)
     assert summary["unexplained_motion"] == []
     assert [e["cushion"] for e in events if e["type"] == "cushion" and e["balls"] == ["yellow_1"]] == ["bottom"]
+
+
+def test_progress_reports_every_ball_and_events_so_far_are_the_analysed_balls_events():
+    from molt_core.insights import events_so_far
+    mod, placed, shot, truth = _pot_shot()
+    seen = {}
+    _, events, _ = analyse_shot(shot, mod, progress=lambda bid, m, info: seen.setdefault(bid, (m, info)))
+    assert list(seen) == [b.id for b in shot.balls]
+    motions = {k: v[0] for k, v in seen.items()}
+    infos = {k: v[1] for k, v in seen.items()}
+    assert events_so_far(shot, mod, motions, infos) == events      # every ball in: the shot's events
+    assert events_so_far(shot, mod, {}, {}) == []
+    first = {"white": motions["white"]}
+    early = events_so_far(shot, mod, first, {"white": infos["white"]})
+    assert [e["type"] for e in early][:1] == ["strike"]            # the cue ball alone: its strike
+    assert all(set(e["balls"]) <= {"white"} for e in early)
+    assert not [e for e in early if e["type"] == "collision"]     # no partner analysed yet
