@@ -131,18 +131,39 @@ class AnalysisJob:
 
 
 def warm_up() -> float:
-    """Load (or compile) the analysis kernels on a small synthetic track, so that the first shot's
-    analysis does not pay for it. Returns the seconds it took."""
-    import numpy as np
-    from molt_core.smooth_motion import analyse_motion
+    """Load (or compile) everything the analysis runs (its kernels, the events code) on a short
+    simulated break, so that the first shot's analysis does not pay for it. Returns seconds."""
     t0 = time.monotonic()
-    t = np.arange(60, dtype=np.float64)
-    x = np.where(t < 10, 100.0, 100.0 + 12.0 * (t - 10) - 0.08 * (t - 10) ** 2)
-    x = np.where(t < 40, x, x[40] - 6.0 * (t - 40))
-    y = np.column_stack([x, np.full(60, 300.0), x * 0.3, np.full(60, 90.0)])
-    y[:, :2] += np.random.default_rng(0).normal(0.0, 0.3, (60, 2))
-    analyse_motion(t, y, 0.3, 26.0, 20.0, box=(26.0, 26.0, 1800.0, 900.0))
+    shot = sample_break(0, seconds=4.0)
+    from molt_core.table import modality_preset
+    analyse(shot, modality_preset("snooker"))
     return time.monotonic() - t0
+
+
+def sample_break(seed: int = 0, seconds: float = 30.0, fps: float = 20.0, noise_px: float = 0.3) -> ShotTrack:
+    """A snooker break from the full rack, ``seconds`` long from frame 0 (the strike after 1 s;
+    the balls still once they stopped): the simulator's true track of every ball (22) with
+    Gaussian noise of ``noise_px`` px per coordinate (and the same displacement in mm).
+    Returns a ShotTrack as the tracker makes it (no events, no truth)."""
+    from dataclasses import replace
+    import numpy as np
+    from molt_core.shot import BallTrack
+    from molt_core.sim.session import build_scene
+    from molt_core.sim.truth import build_truth
+    if not (1.0 <= seconds <= 600.0):
+        raise ValueError(f"sample_break: seconds={seconds} must be in [1, 600]")
+    m, _, world, renderer = build_scene("snooker", seed, "realistic", (640, 480), fps, "rack")
+    plan = world.plan_shot(still_before_s=1.0, lead_s=1.0, fps=fps)
+    n = int(round(seconds * fps))
+    truth = build_truth(world, renderer, plan, fps, 0, n - 1, {"seed": int(seed)})
+    rng = np.random.default_rng([int(seed), 13])
+    balls = []
+    for b in truth.balls:
+        e = rng.normal(0.0, noise_px, b.xy_px.shape)
+        px_per_mm = b.radius_px / m.ball(b.id).radius_mm
+        balls.append(BallTrack(b.id, b.colour, b.radius_px, b.frames, b.xy_px + e, b.xy_mm + e / px_per_mm,
+                               b.z_mm, b.potted))
+    return replace(truth, balls=balls, extra={})
 
 
 def completed_record(record: dict, shot: ShotTrack) -> dict:

@@ -16,10 +16,7 @@ Nano estimate (NANO_FACTOR times one x86 core, measured on this code's NumPy/Num
 """
 import statistics
 import time
-from dataclasses import replace
 from typing import Any, Callable, Dict, List, Sequence, Tuple
-
-import numpy as np
 
 NANO_FACTOR = 4.5
 BREAK_BUDGET_S = 0.3
@@ -28,27 +25,9 @@ BREAK_NOISE_PX = 0.3
 
 
 def break_shot(seed: int = 0, seconds: float = BREAK_SECONDS, fps: float = 20.0, noise_px: float = BREAK_NOISE_PX):
-    """A snooker break from the full rack, ``seconds`` long from frame 0 (the strike after 1 s;
-    the balls still once they stopped): the simulator's true track of every ball (22) with
-    Gaussian noise of ``noise_px`` px per coordinate (and the same displacement in mm).
-    Returns a ShotTrack as the tracker makes it (no events, no truth)."""
-    from molt_core.shot import BallTrack
-    from molt_core.sim.session import build_scene
-    from molt_core.sim.truth import build_truth
-    if not (1.0 <= seconds <= 600.0):
-        raise ValueError(f"break_shot: seconds={seconds} must be in [1, 600]")
-    m, _, world, renderer = build_scene("snooker", seed, "realistic", (640, 480), fps, "rack")
-    plan = world.plan_shot(still_before_s=1.0, lead_s=1.0, fps=fps)
-    n = int(round(seconds * fps))
-    truth = build_truth(world, renderer, plan, fps, 0, n - 1, {"seed": int(seed)})
-    rng = np.random.default_rng([int(seed), 13])
-    balls = []
-    for b in truth.balls:
-        e = rng.normal(0.0, noise_px, b.xy_px.shape)
-        px_per_mm = b.radius_px / m.ball(b.id).radius_mm
-        balls.append(BallTrack(b.id, b.colour, b.radius_px, b.frames, b.xy_px + e, b.xy_mm + e / px_per_mm,
-                               b.z_mm, b.potted))
-    return replace(truth, balls=balls, extra={})
+    """The bench's break case (``appliance.shot_analysis.sample_break``)."""
+    from appliance.shot_analysis import sample_break
+    return sample_break(seed, seconds, fps, noise_px)
 
 
 def cpu_seconds(work: Callable[[], Any], repeats: int) -> float:

@@ -13,7 +13,7 @@ def test_break_case_is_a_30_s_22_ball_snooker_break_with_noise():
     assert len(moved) >= 5                   # a break: the pack is spread
     still = shot.balls[0].xy_px[:15]         # before the strike: noise only
     assert 0.15 < float(np.std(np.diff(still, axis=0))) / np.sqrt(2.0) < 0.5
-    with pytest.raises(ValueError, match="seconds=0.5"):
+    with pytest.raises(ValueError, match="sample_break: seconds=0.5"):
         analysis_time.break_shot(0, seconds=0.5)
 
 
