@@ -21,6 +21,9 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from molt_core import partition_kernels as _partition_kernels
+from molt_core import smooth_kernels as _kernels
+
 STILL = 0
 MOVING = 1
 
@@ -196,18 +199,13 @@ def partition(t: np.ndarray, y: np.ndarray, w: np.ndarray, sigma: float, penalty
     Returns (S,) int64 start indices of the segments, the first one 0.
     """
     n = len(t)
-    cost = segment_costs(t, y, w, max_len, accel_ridge) / (sigma * sigma)
-    L = cost.shape[1]
-    best = np.full(n + 1, np.inf)
-    best[0] = 0.0
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    y = np.ascontiguousarray(np.asarray(y, dtype=np.float64).reshape(n, -1))
+    cost = np.empty((n, int(min(max_len, n))))
+    # running-sum costs (the NumPy ``segment_costs`` is their reference) and the dynamic programme
+    _partition_kernels._segment_costs(t, y, np.ascontiguousarray(w, dtype=np.float64), int(max_len), float(accel_ridge), cost)
     back = np.zeros(n + 1, dtype=np.int64)
-    lengths = np.arange(1, L + 1)
-    for e in range(n):
-        ls = lengths[: min(L, e + 1)]
-        cand = best[e + 1 - ls] + cost[e, ls - 1] + penalty
-        k = int(np.argmin(cand))
-        best[e + 1] = cand[k]
-        back[e + 1] = e + 1 - ls[k]
+    _partition_kernels._partition(cost, 1.0 / (sigma * sigma), float(penalty), back)
     starts = []
     e = n
     while e > 0:
@@ -252,6 +250,12 @@ class PiecewiseMotion:
         return c[:, 1] + 2.0 * c[:, 2] * u
 
 
+def _reference():
+    """The NumPy references (imported late: they build on this module's types)."""
+    from molt_core import smooth_reference
+    return smooth_reference
+
+
 def _piece_spans(t: np.ndarray, taus: np.ndarray) -> np.ndarray:
     return np.searchsorted(taus, t, side="right")
 
@@ -260,66 +264,28 @@ def fit_piecewise(t: np.ndarray, y: np.ndarray, w: np.ndarray, kinds: np.ndarray
                   conts: np.ndarray, accel_ridge: float = 0.0) -> PiecewiseMotion:
     """Constrained weighted least squares of a chain of pieces.
 
-    t: (n,) frames, y: (n, d), w: (n,) weights >= 0; kinds (P,), taus (P - 1,), conts (P - 1,).
-    Every piece has three parameters per coordinate; STILL pieces are constrained to v = q = 0
-    and boundaries to C0 / C1 continuity; the constraints' null space is solved in the least
-    squares sense (minimum norm where a piece has too few samples).
+    t: (n,) frames, increasing, y: (n, d), w: (n,) weights >= 0; kinds (P,), taus (P - 1,),
+    conts (P - 1,). Every piece has three parameters per coordinate; STILL pieces are
+    constrained to v = q = 0, pieces of fewer than four samples to q = 0, and boundaries to
+    C0 / C1 continuity. Solved from per-piece sums by a banded KKT system in O(n + P)
+    (``molt_core.smooth_kernels``); where that system is singular (a piece without samples left
+    free by its constraints) by the dense reference, which takes the minimum-norm answer.
     """
-    t = np.asarray(t, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64).reshape(len(t), -1)
+    t = np.ascontiguousarray(t, dtype=np.float64).ravel()
+    n = len(t)
+    y = np.ascontiguousarray(np.asarray(y, dtype=np.float64).reshape(n, -1))
     P = len(kinds)
-    piece = _piece_spans(t, taus)
-    edges = np.concatenate([[t[0] if len(t) else 0.0], taus, [t[-1] if len(t) else 0.0]])
-    counts = np.bincount(piece, minlength=P)
-    sums = np.bincount(piece, weights=t, minlength=P)
-    mids = np.where(counts > 0, sums / np.maximum(counts, 1), 0.5 * (edges[:-1] + edges[1:]))
-    rows = []
-    for p in range(P):
-        if kinds[p] == STILL or counts[p] < 4:
-            # Still: no velocity, no acceleration; fewer than four samples: no acceleration.
-            for k in ((1, 2) if kinds[p] == STILL else (2,)):
-                r = np.zeros(3 * P)
-                r[3 * p + k] = 1.0
-                rows.append(r)
-    for b in range(P - 1):
-        if conts[b] == FREE:
-            continue
-        tau = taus[b]
-        ua, ub = tau - mids[b], tau - mids[b + 1]
-        r = np.zeros(3 * P)
-        r[3 * b: 3 * b + 3] = (1.0, ua, ua * ua)
-        r[3 * b + 3: 3 * b + 6] = (-1.0, -ub, -ub * ub)
-        rows.append(r)
-        if conts[b] == C1:
-            r = np.zeros(3 * P)
-            r[3 * b: 3 * b + 3] = (0.0, 1.0, 2.0 * ua)
-            r[3 * b + 3: 3 * b + 6] = (0.0, -1.0, -2.0 * ub)
-            rows.append(r)
-    a = np.zeros((len(t), 3 * P))
-    u = t - mids[piece]
-    idx = np.arange(len(t))
-    a[idx, 3 * piece] = 1.0
-    a[idx, 3 * piece + 1] = u
-    a[idx, 3 * piece + 2] = u * u
-    if rows:
-        c = np.asarray(rows)
-        _, sv, vt = np.linalg.svd(c)
-        rank = int(np.sum(sv > 1e-10 * max(sv[0], 1.0)))
-        null = vt[rank:].T
-    else:
-        null = np.eye(3 * P)
-    sw = np.sqrt(np.maximum(w, 0.0))[:, None]
-    design, rhs = sw * (a @ null), sw * y
-    if accel_ridge > 0.0:
-        prior = np.zeros((P, 3 * P))
-        prior[np.arange(P), 3 * np.arange(P) + 2] = np.sqrt(accel_ridge)
-        design = np.vstack([design, prior @ null])
-        rhs = np.vstack([rhs, np.zeros((P, y.shape[1]))])
-    phi, *_ = np.linalg.lstsq(design, rhs, rcond=None)
-    theta = null @ phi
-    coef = theta.reshape(P, 3, y.shape[1])
-    return PiecewiseMotion(np.asarray(kinds, dtype=np.int64).copy(), np.asarray(taus, dtype=np.float64).copy(),
-                           np.asarray(conts, dtype=np.int64).copy(), mids, coef)
+    if n == 0 or P == 0 or len(taus) != P - 1 or len(conts) != P - 1 or len(w) != n:
+        return _reference().fit_piecewise_reference(t, y, w, kinds, taus, conts, accel_ridge)
+    kinds_a = np.ascontiguousarray(kinds, dtype=np.int64)
+    taus_a = np.ascontiguousarray(taus, dtype=np.float64)
+    conts_a = np.ascontiguousarray(conts, dtype=np.int64)
+    mids = np.empty(P)
+    coef = np.empty((P, 3, y.shape[1]))
+    if _kernels._fit_chain(t, y, np.ascontiguousarray(w, dtype=np.float64), kinds_a, taus_a, conts_a,
+                           float(accel_ridge), mids, coef):
+        return PiecewiseMotion(kinds_a.copy(), taus_a.copy(), conts_a.copy(), mids, coef)
+    return _reference().fit_piecewise_reference(t, y, w, kinds, taus, conts, accel_ridge)
 
 
 @dataclass
@@ -335,39 +301,16 @@ class BoundaryFit:
 
 
 def _profile_scan(t, y, w, taus, left_moving, right_moving, ridge, zero_left_v):
-    """Batched two-sided fits for each tau of a grid: (theta (G, 5, d), rss (G,), gram (G, 5, 5), ok (G,))."""
-    G, m = len(taus), len(t)
-    du = t[None, :] - taus[:, None]
-    left = du < 0.0
-    cols = np.zeros((G, m, 5))
-    cols[:, :, 0] = 1.0
-    wpos = (w > 0)[None, :]
-    n_left = np.sum(left & wpos, axis=1)
-    n_right = np.sum(~left & wpos, axis=1)
-    if left_moving:
-        if not zero_left_v:
-            cols[:, :, 1] = np.where(left, du, 0.0)
-        cols[:, :, 2] = np.where(left & (n_left >= 4)[:, None], du * du, 0.0)
-    if right_moving:
-        cols[:, :, 3] = np.where(~left, du, 0.0)
-        cols[:, :, 4] = np.where(~left & (n_right >= 4)[:, None], du * du, 0.0)
-    aw = cols * w[None, :, None]
-    awt = np.swapaxes(aw, 1, 2)
-    g = awt @ cols + np.diag([1e-8, 1e-8, ridge + 1e-8, 1e-8, ridge + 1e-8])
-    th = np.linalg.solve(g, awt @ y)
-    res = y[None] - cols @ th
-    rss = np.sum(w[None, :, None] * res * res, axis=(1, 2)) + ridge * np.sum(th[:, 2] ** 2 + th[:, 4] ** 2, axis=1)
-    ok = (n_left >= 1) & (n_right >= 1)
-    if right_moving and not left_moving:
-        # A ball set going only slows down: a right piece whose speed grows from tau is a start
-        # placed too early (a flat-then-rising quadratic), so it is not a candidate.
-        # (the speed at the end of the window above the one at tau: flat-then-rising)
-        v0, q = th[:, 3], th[:, 4]
-        v_end = v0 + 2.0 * q * np.max(du, axis=1)[:, None]
-        rising = (np.sum(v0 * q, axis=1) > 0.0) | (np.sum(v_end ** 2, axis=1) > np.sum(v0 ** 2, axis=1))
-        if np.any(ok & ~rising):
-            ok &= ~rising
-    return th, np.where(ok, rss, np.inf), g
+    """Two-sided fits for each tau of a grid: (theta (G, 5, d), rss (G,), gram (G, 5, 5)), by the
+    kernel ``molt_core.smooth_kernels._profile_scan`` (reference: ``molt_core.smooth_reference.profile_scan_reference``)."""
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    y = np.ascontiguousarray(np.asarray(y, dtype=np.float64).reshape(len(t), -1))
+    taus = np.ascontiguousarray(taus, dtype=np.float64)
+    G, d = len(taus), y.shape[1]
+    th, rss, g = np.zeros((G, 5, d)), np.empty(G), np.empty((G, 5, 5))
+    flags = np.array([bool(left_moving), bool(right_moving), bool(zero_left_v)], dtype=np.int64)
+    _kernels._profile_scan(t, y, np.ascontiguousarray(w, dtype=np.float64), taus, flags, float(ridge), th, rss, g)
+    return th, rss, g
 
 
 def profile_time(t, y, w, lo, hi, step, left_moving, right_moving, ridge, zero_left_v=False):
@@ -446,23 +389,42 @@ def search_boundary_time(t, y, w, m: PiecewiseMotion, b: int, lo: float, hi: flo
                 ridge: float, reach: int = 1) -> PiecewiseMotion:
     """Move boundary b over [lo, hi] (coarse grid, then 0.05 frame) to the least squares of the
     pieces within ``reach`` of it (the rest of the chain barely depends on it); refit the chain."""
-    p0, p1 = max(0, b - reach + 1), min(len(m.kinds) - 1, b + reach)
-    piece = m.piece_of(t)
-    sel = (piece >= p0) & (piece <= p1)
-    ts, ys, ws = t[sel], y[sel], w[sel]
-    kinds, conts = m.kinds[p0:p1 + 1], m.conts[p0:p1]
-    best = (np.inf, m.taus[b])
+    taus = m.taus.copy()
+    taus[b] = search_boundary_tau(t, y, w, m.kinds, m.taus, m.conts, b, lo, hi, coarse, ridge, reach)
+    return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
+
+
+def search_boundary_tau(t, y, w, kinds: np.ndarray, taus: np.ndarray, conts: np.ndarray, b: int, lo: float,
+                        hi: float, coarse: float, ridge: float, reach: int = 1) -> float:
+    """``search_boundary_time``'s boundary time alone (no refit): t (n,) increasing frames, y (n, d),
+    w (n,); the chain given by kinds (P,), taus (P - 1,), conts (P - 1,). Returns tau (frames);
+    taus[b] when no candidate fits."""
+    p0, p1 = max(0, b - reach + 1), min(len(kinds) - 1, b + reach)
+    i0, i1 = _local_range(t, taus, p0, p1)
+    ts = np.ascontiguousarray(t[i0:i1], dtype=np.float64)
+    ys = np.ascontiguousarray(np.asarray(y, dtype=np.float64)[i0:i1].reshape(len(ts), -1))
+    ws = np.ascontiguousarray(w[i0:i1], dtype=np.float64)
+    kinds_l = np.ascontiguousarray(kinds[p0:p1 + 1], dtype=np.int64)
+    conts_l = np.ascontiguousarray(conts[p0:p1], dtype=np.int64)
+    local = np.ascontiguousarray(taus[p0:p1], dtype=np.float64)
+    best = (np.inf, float(taus[b]))
     grid = np.arange(lo, hi + 1e-9, coarse)
     for fine in (False, True):
         if fine:
             grid = np.arange(max(lo, best[1] - 0.5 * coarse), min(hi, best[1] + 0.5 * coarse) + 1e-9, 0.05)
-        for tau in grid:
-            taus = m.taus[p0:p1].copy()
-            taus[b - p0] = tau
-            cand = fit_piecewise(ts, ys, ws, kinds, taus, conts, ridge)
-            rss = weighted_rss(ts, ys, ws, cand)
-            if rss < best[0]:
-                best = (rss, tau)
-    taus = m.taus.copy()
-    taus[b] = best[1]
-    return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
+        if not len(grid) or not len(ts):
+            continue
+        rss = np.empty(len(grid))
+        _kernels._search_rss(ts, ys, ws, kinds_l, local, conts_l, b - p0, np.ascontiguousarray(grid, dtype=np.float64),
+                             float(ridge), rss)
+        k = int(np.argmin(rss))
+        if rss[k] < best[0]:
+            best = (float(rss[k]), float(grid[k]))
+    return best[1]
+
+
+def _local_range(t: np.ndarray, taus: np.ndarray, p0: int, p1: int) -> Tuple[int, int]:
+    """Sample index range [i0, i1) of pieces p0..p1 (t increasing; pieces by side="right")."""
+    i0 = 0 if p0 == 0 else int(np.searchsorted(t, taus[p0 - 1], side="left"))
+    i1 = len(t) if p1 >= len(taus) else int(np.searchsorted(t, taus[p1], side="left"))
+    return i0, i1

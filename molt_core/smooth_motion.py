@@ -13,9 +13,11 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
+from molt_core import partition_kernels as _partition_kernels
 from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, BoundaryFit, PiecewiseMotion, SmoothParams,
-                              accel_ridge, fit_piecewise, local_sigma, partition, profile_boundary,
-                              profile_time, robust_weights, search_boundary_time, weighted_rss)
+                              accel_ridge, fit_piecewise, local_sigma, partition, profile_time, robust_weights,
+                              weighted_rss)
+from molt_core.smooth_memo import FitMemo as _Memo
 
 # Boundary labels (what the two sides are, before any cross-ball interpretation).
 START = "start"    # still -> moving
@@ -81,6 +83,21 @@ def _quad_chi(t: np.ndarray, y: np.ndarray, w: np.ndarray, sigma: float) -> floa
     return float((rc - rq) / (sigma * sigma))
 
 
+def _quad_chis(t: np.ndarray, y: np.ndarray, w: np.ndarray, starts, ends, sigma: float) -> np.ndarray:
+    """``_quad_chi`` of every segment [starts[s], ends[s]) at once (kernel; the reference where
+    a segment's quadratic is singular). Returns (S,) float64."""
+    st = np.ascontiguousarray(starts, dtype=np.int64)
+    en = np.ascontiguousarray(ends, dtype=np.int64)
+    out = np.empty(len(st))
+    _partition_kernels._quad_gains(np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64),
+                         np.ascontiguousarray(w, dtype=np.float64), st, en, out)
+    out /= sigma * sigma
+    for s in np.flatnonzero(~np.isfinite(out)):
+        a, b = int(st[s]), int(en[s])
+        out[s] = _quad_chi(t[a:b], y[a:b], w[a:b], sigma)
+    return out
+
+
 def _still_constant(y: np.ndarray, w: np.ndarray) -> np.ndarray:
     if np.sum(w) <= 0:
         return np.median(y, axis=0)
@@ -108,9 +125,8 @@ class _Chain:
 def _classify_segments(t, y, w, starts, sigma, params, tol: float) -> _Chain:
     n = len(t)
     ends = list(starts[1:]) + [n]
-    kinds = []
-    for s0, s1 in zip(starts, ends):
-        kinds.append(STILL if _quad_chi(t[s0:s1], y[s0:s1], w[s0:s1], sigma) < params.still_chi2 else MOVING)
+    chis = _quad_chis(t, y, w, starts, ends, sigma)
+    kinds = [STILL if c < params.still_chi2 else MOVING for c in chis]
     # One or two samples cannot be tested: still only where they sit on a still neighbour.
     for i, (s0, s1) in enumerate(zip(starts, ends)):
         if s1 - s0 >= 3:
@@ -197,7 +213,8 @@ def _bounces(fit: BoundaryFit, box: Optional[Tuple[float, float, float, float]],
     return False
 
 
-def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None) -> List[Boundary]:
+def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None, memo: Optional[_Memo] = None) -> List[Boundary]:
+    memo = memo if memo is not None else _Memo()
     out = []
     rng = chain.ranges()
     W = params.local_samples
@@ -216,8 +233,7 @@ def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None) -> L
         lo = t[max(a1 - 1 - back, a0)]
         hi = t[min(b0 + fwd, b1 - 1)]
         la, ra = max(a0, min(a1 - W, a1 - 1 - back)), min(b1, b0 + fwd + W)
-        fit = profile_boundary(t[la:ra], y[la:ra], w[la:ra], lm, rm, lo, hi, sigma, params.stop_c1_chi2,
-                               accel_ridge=accel_ridge(sigma, fps, params))
+        fit = memo.boundary(t, y, w, la, ra, lm, rm, lo, hi, sigma, params, accel_ridge(sigma, fps, params))
         bounce = False
         if label == JUMP and not _is_jump(fit.v_left, fit.v_right, fit.chi2, fps, params):
             bounce = _bounces(fit, box, sigma, params)
@@ -239,12 +255,13 @@ def _conts(boundaries: List[Boundary]) -> np.ndarray:
     return np.asarray(c, dtype=np.int64)
 
 
-def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
+def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None, memo: Optional[_Memo] = None):
     """Place the chain's boundaries in time (merging pieces left empty) and fit it robustly."""
     n = len(t)
     ymm = y[:, :2]
+    memo = memo if memo is not None else _Memo()
     for _ in range(len(chain.kinds) + 1):
-        bds = _place_boundaries(t, ymm, w, chain, sigma, fps, params, box)
+        bds = _place_boundaries(t, ymm, w, chain, sigma, fps, params, box, memo)
         taus = np.array([b.tau for b in bds])
         counts = np.bincount(np.searchsorted(taus, t, side="right"), minlength=len(chain.kinds)) if len(taus) else np.array([n])
         bad = [p for p in range(len(chain.kinds)) if counts[p] == 0]
@@ -257,27 +274,30 @@ def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None):
     rng = chain.ranges()
     ridge = accel_ridge(sigma, fps, params)
     for it in range(params.irls_iterations):
-        m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
         if it == 0:
             shorts = [b for b, bd in enumerate(bds) if bd.short]
-            # Neighbouring short boundaries depend on each other: a second pass then.
-            passes = 2 if any(b + 1 in shorts for b in shorts) else 1
-            for _pass in range(passes):
-                for b, bd in enumerate(bds):
-                    if bd.short:
+            conts = _conts(bds)
+            if shorts:
+                # Neighbouring short boundaries depend on each other: a second pass then.
+                passes = 2 if any(b + 1 in shorts for b in shorts) else 1
+                taus = np.asarray(taus, dtype=np.float64).copy()
+                for _pass in range(passes):
+                    for b in shorts:
                         # Keep the partition's samples on each side: search only the gap between them.
-                        m = search_boundary_time(t, y, w, m, b, t[rng[b][1] - 1] + 0.025, t[rng[b + 1][0]], 0.25, ridge, 2)
-            taus = m.taus.copy()
-            for b, bd in enumerate(bds):
-                if bd.short:
+                        taus[b] = memo.search(t, y, w, kinds, taus, conts, b, t[rng[b][1] - 1] + 0.025, t[rng[b + 1][0]],
+                                              0.25, ridge, 2)
+                m = fit_piecewise(t, y, w, kinds, taus, conts, ridge)
+                at = taus[shorts]
+                v_left, v_right = m.velocity(at, side="left")[:, :2], m.velocity(at, side="right")[:, :2]
+                for k, b in enumerate(shorts):
+                    bd = bds[b]
                     bd.tau = float(taus[b])
-                    bd.v_left = m.velocity(np.array([bd.tau]), side="left")[0, :2]
-                    bd.v_right = m.velocity(np.array([bd.tau]), side="right")[0, :2]
+                    bd.v_left, bd.v_right = v_left[k].copy(), v_right[k].copy()
                     dv = float(np.linalg.norm(bd.v_right - bd.v_left))
                     bd.chi2 = dv * dv / (2.0 * sigma * sigma)
                     if bd.label == JUMP and not _is_jump(bd.v_left, bd.v_right, bd.chi2, fps, params):
                         bd.label = KINK
-            m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
+        m = fit_piecewise(t, y, w, kinds, taus, _conts(bds), ridge)
         w = robust_weights(ymm - m.position(t)[:, :2], sigma, params.robust_c, t, m.taus)
     return m, bds, w
 
@@ -328,7 +348,8 @@ def _refine_stops(t, y, w, m: PiecewiseMotion, bds: List[Boundary], ridge: float
     return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
 
 
-def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, box=None) -> bool:
+def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, box=None,
+                memo: Optional[_Memo] = None) -> bool:
     """A moving piece of one or two samples between two moving pieces is often a corner the
     partition cut in two (one cushion or collision seen as two): join its samples to the left or
     the right neighbour when one boundary explains the data within the segment penalty."""
@@ -345,7 +366,7 @@ def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, 
         for join in (p - 1, p):
             cand = _Chain(chain.starts, chain.kinds, chain.n)
             cand.merge(join)
-            m2, _, _ = _fit_chain(t, y, w, cand, sigma, fps, params, box)
+            m2, _, _ = _fit_chain(t, y, w, cand, sigma, fps, params, box, memo)
             cost = (weighted_rss(t, y, w, m2) - base) / (sigma * sigma)
             if cost < params.penalty and (best is None or cost < best[0]):
                 best = (cost, cand, m2)
@@ -470,6 +491,7 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
             m = fit_piecewise(t, y, w, np.array([STILL]), np.zeros(0), np.zeros(0, np.int64))
             w = robust_weights(ymm - m.position(t)[:, :2], sigma, params.robust_c)
         return BallMotion(t, m, [], sigma, w, ymm.copy())
+    memo = _Memo()
     for _round in range(2):
         starts = partition(t, ymm, w, sigma, params.penalty, params.max_segment_samples, accel_ridge(sigma, fps, params))
         tol = max(6.0 * sigma, 0.25 * radius_mm)
@@ -477,19 +499,19 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
         _merge_stills(chain, ymm, w, tol)
         _suppress_small_motion(chain, ymm, w, reach)
         _bridge_pauses(chain, t, max(3.0, params.max_pause_s * fps))
-        m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
-        if _drop_short(t, y, w, chain, m, sigma, fps, params, box):
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+        m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
+        if _drop_short(t, y, w, chain, m, sigma, fps, params, box, memo):
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         if _merge_kinks(t, ymm, w, chain, bds, sigma, params.penalty):
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         for _ in range(4):
             if not _split_at_cushion(t, m, chain, box, max(params.bounce_tol_mm, 4.0 * sigma)):
                 break
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         if _split_at_rest(t, m, chain, params.jump_min_mm_s / fps):
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         if _split_at_start(t, ymm, w, m, chain, sigma, fps, params):
-            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box)
+            m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         if _round == 0:
             # The tracker's error on a moving ball (blur, lag, held positions) is often larger
             # than its jitter on a still one: measure it on the moving samples.
