@@ -527,9 +527,11 @@ class TrackingWorker(threading.Thread):
         meta.frames_dropped = max(self._gaps, self.ring.dropped - self._dropped_at_start)
         meta.timings["tracked_s"] = self._since_declared(meta)
         shot_pipeline = self.pipeline
-        rolled = shot_pipeline.rolled_freely() if hasattr(shot_pipeline, "rolled_freely") else True
-        if meta.free_roll_frames is not None and meta.free_roll_frames < FREE_ROLL_FRAMES:
-            rolled = False  # the tracker followed a ball, but it never rolled clear of a hand
+        rolled = True
+        if meta.end_reason == "still":  # a shot cut short (stop, camera lost) is kept as it is
+            rolled = shot_pipeline.rolled_freely() if hasattr(shot_pipeline, "rolled_freely") else True
+            if meta.free_roll_frames is not None and meta.free_roll_frames < FREE_ROLL_FRAMES:
+                rolled = False  # the tracker followed a ball, but it never rolled clear of a hand
         first = self._first_frame()
         if first is not None and first + 1 <= meta.end_frame:
             # tracking began a few frames before the detected start: the shot starts where the
