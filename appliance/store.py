@@ -13,11 +13,19 @@ A save writes every file into a fresh folder under ``tmp/``, fsyncs the files an
 renames the folder into ``shots/`` and fsyncs ``shots/``: after a power cut a shot is there whole
 or not at all. Leftover temporary folders are removed when the store is opened.
 
-Ids sort by time: ``YYYYmmdd-HHMMSS-fff`` in UTC, plus ``-N`` when two saves share a millisecond.
+Ids name the time: ``YYYYmmdd-HHMMSS-fff`` in UTC, plus ``-N`` when two saves share a millisecond.
+Order is not the clock's: each save takes the next insertion number (``seq`` in meta.json), and
+"newest", listing and retention follow it, so a box that boots with its clock behind (no RTC
+battery, no NTP yet) still lists its newest shot first and drops its oldest. When the clock reads
+earlier than the newest stored shot, ``clock_warning()`` says so (in /api/status and the log).
+
+On open the index is reconciled with every folder's meta.json (the truth: it is fsynced, the
+index's last commits may be lost in a power cut), ``pinned`` and ``seq`` included.
 
 Metadata keys: ``id``, ``created_at`` (ISO 8601 UTC), ``modality``, ``n_balls``, ``n_potted``,
-``pinned``, ``start_frame``, ``end_frame`` (source frame indices), ``duration_s`` (s), ``bytes``
-(folder size), ``fps``, ``n_frames``, and ``summary`` (the insights summary, when small).
+``pinned``, ``seq`` (insertion number), ``start_frame``, ``end_frame`` (source frame indices),
+``duration_s`` (s), ``bytes`` (folder size), ``fps``, ``n_frames``, and ``summary`` (the insights
+summary, when small).
 
 Thread-safe: the daemon saves from its thread while the HTTP app reads. Files are written outside
 the lock, so readers never wait behind an fsync.
@@ -61,10 +69,12 @@ class ShotStore:
     (oldest unpinned shots are dropped past either). min_free_bytes: a save that would leave
     less free disk than this first drops the oldest unpinned shots, then refuses with
     ``StoreFullError``. on_saved: optional callback ``f(meta)`` after each save (for events).
+    clock: the wall clock (Unix seconds), for ``created_at`` and ``clock_warning`` (tests set it back).
     """
 
     def __init__(self, root: Any, max_shots: int = 1000, max_bytes: float = 2e9, min_free_bytes: float = 2e8,
-                 on_saved: Optional[Callable[[Dict[str, Any]], None]] = None) -> None:
+                 on_saved: Optional[Callable[[Dict[str, Any]], None]] = None,
+                 clock: Callable[[], float] = time.time) -> None:
         if not isinstance(max_shots, int) or isinstance(max_shots, bool) or max_shots < 1:
             raise ValueError(f"ShotStore: max_shots must be an integer >= 1 (got {max_shots!r})")
         if not (float(max_bytes) >= 1):
@@ -76,12 +86,16 @@ class ShotStore:
         self.max_bytes = int(max_bytes)
         self.min_free_bytes = int(min_free_bytes)
         self.on_saved = on_saved
+        self.clock = clock
         self.shots_dir = self.root / "shots"
         self.tmp_dir = self.root / "tmp"
         self._lock = threading.RLock()
         self._reserved: Set[str] = set()
         self._trash: List[Path] = []  # renamed-away shot folders, removed outside the lock
         self._bad: Dict[str, float] = {}  # folder id -> mtime when found unreadable
+        self._last_seq = 0
+        self._newest_created: Optional[str] = None
+        self._clock_warned = False
         try:
             self.shots_dir.mkdir(parents=True, exist_ok=True)
             self.tmp_dir.mkdir(parents=True, exist_ok=True)
@@ -89,7 +103,11 @@ class ShotStore:
             raise StoreError(f"{self.root}: cannot create the shot store: {exc.strerror or exc}") from None
         self._clean_tmp()
         self._index = self._open_index()
-        self.sync()
+        self.sync(reconcile=True)
+        with self._lock:
+            self._last_seq = self._index.max_seq()
+            self._newest_created = self._index.newest_created_at()
+        self.clock_warning()
 
     # -- opening and consistency ------------------------------------------------------------
     def _open_index(self) -> ShotIndex:
@@ -129,8 +147,11 @@ class ShotStore:
     def _folder_ids(self) -> Set[str]:
         return {p.name for p in self.shots_dir.iterdir() if valid_shot_id(p.name) and p.is_dir()}
 
-    def sync(self) -> bool:
-        """Bring the index in line with the folders; returns True when anything changed."""
+    def sync(self, reconcile: bool = False) -> bool:
+        """Bring the index in line with the folders; returns True when anything changed.
+
+        reconcile: also compare every indexed row with its folder's meta.json and take the
+        folder's (on open: a power cut may have lost the index's last commits, a pin's included)."""
         with self._lock:
             folders = self._folder_ids()
             try:
@@ -149,9 +170,44 @@ class ShotStore:
                 if meta is not None:
                     self._index.upsert(meta)
                     changed = True
+            if reconcile:
+                rows = self._index.all_metas()
+                for shot_id in sorted(folders & set(rows)):
+                    meta = self._read_meta(shot_id)
+                    if meta is not None and meta != rows[shot_id]:
+                        log.warning("shot %s: the index disagreed with its meta.json (pinned %s -> %s); "
+                                    "took the folder's", shot_id, rows[shot_id].get("pinned"), meta.get("pinned"))
+                        self._index.upsert(meta)
+                        changed = True
             if changed:
                 log.info("shot index synchronised with %d folders", len(folders))
             return changed
+
+    def _read_meta(self, shot_id: str) -> Optional[Dict[str, Any]]:
+        """A folder's meta.json when it is readable and names the folder, else None."""
+        try:
+            meta = json.loads((self.shots_dir / shot_id / META).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError):
+            return None
+        if not isinstance(meta, dict) or meta.get("id") != shot_id:
+            return None
+        meta["pinned"] = bool(meta.get("pinned"))
+        return meta
+
+    def clock_warning(self, now: Optional[float] = None) -> Optional[str]:
+        """A warning when the clock (``now``, default time.time()) reads earlier than the newest
+        stored shot, else None; logged once each time it starts."""
+        newest = self._newest_created
+        now_iso = utc_iso(self.clock() if now is None else float(now))
+        if newest is None or now_iso >= newest:
+            self._clock_warned = False
+            return None
+        text = (f"the clock reads {now_iso}, earlier than the newest stored shot ({newest}): no RTC battery "
+                f"or NTP yet? Shots stay in the order they were stored")
+        if not self._clock_warned:
+            self._clock_warned = True
+            log.warning("%s", text)
+        return text
 
     def _load_folder(self, shot_id: str) -> Optional[Dict[str, Any]]:
         """The metadata of a stored folder, or None (logged) when it is incomplete or corrupt."""
@@ -263,14 +319,16 @@ class ShotStore:
             raise ValueError("ShotStore.save: x3d_text must be X3D XML text (no <X3D element in its first 4 KiB)")
         if not isinstance(thumbnail_png, (bytes, bytearray)) or not bytes(thumbnail_png[:8]) == PNG_SIGNATURE:
             raise ValueError("ShotStore.save: thumbnail_png must be PNG bytes (bad signature)")
-        t = time.time() if created_at is None else float(created_at)
+        t = self.clock() if created_at is None else float(created_at)
         blobs = {"shot.json": json.dumps(shot_dict, separators=(",", ":")).encode("utf-8"),
                  "shot.x3d": x3d_text.encode("utf-8"), "thumbnail.png": bytes(thumbnail_png)}
+        self.clock_warning(t)
         with self._lock:
             shot_id = self._new_id(t)
             self._reserved.add(shot_id)
+            self._last_seq = seq = max(self._last_seq, self._index.max_seq()) + 1
         try:
-            meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=utc_iso(t), pinned=False)
+            meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=utc_iso(t), pinned=False, seq=seq)
             meta_len = len(json.dumps(meta, sort_keys=True, indent=1)) + 32
             meta["bytes"] = int(sum(len(b) for b in blobs.values()) + meta_len)
             blobs[META] = json.dumps(meta, sort_keys=True, indent=1).encode("utf-8")
@@ -298,6 +356,8 @@ class ShotStore:
                     raise StoreError(f"{self.shots_dir}: cannot move shot {shot_id} in place: "
                                      f"{exc.strerror or exc}") from None
                 self._index.upsert(meta)
+                if self._newest_created is None or meta["created_at"] > self._newest_created:
+                    self._newest_created = meta["created_at"]
                 self._apply_retention(keep=shot_id)
         finally:
             with self._lock:
@@ -392,6 +452,7 @@ class ShotStore:
         with self._lock:
             self.get(shot_id)
             self._delete_locked(shot_id)
+            self._newest_created = self._index.newest_created_at()
         self._empty_trash()
 
     def _delete_locked(self, shot_id: str) -> None:

@@ -15,7 +15,8 @@ from typing import Any, Dict, List, Optional, Set
 
 log = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 1
+# 2: the ``seq`` column (insertion order: listing and retention follow it, not the clock).
+SCHEMA_VERSION = 2
 
 _COLUMNS = ("id", "created_at", "modality", "n_balls", "n_potted", "pinned", "start_frame",
             "end_frame", "duration_s", "bytes")
@@ -32,8 +33,10 @@ CREATE TABLE IF NOT EXISTS shots (
     end_frame INTEGER,
     duration_s REAL,
     bytes INTEGER NOT NULL,
+    seq INTEGER NOT NULL DEFAULT 0,
     meta TEXT NOT NULL
 );
+CREATE INDEX IF NOT EXISTS shots_seq ON shots(seq, id);
 CREATE TABLE IF NOT EXISTS info (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
 
@@ -52,7 +55,9 @@ class ShotIndex:
 
     Rows hold the metadata dict (``meta.json``) of each shot: ``id`` (sortable by time),
     ``created_at`` (ISO 8601 UTC), ``modality``, ``n_balls``, ``n_potted``, ``pinned`` (bool),
-    ``start_frame``, ``end_frame``, ``duration_s`` (seconds), ``bytes`` (folder size).
+    ``start_frame``, ``end_frame``, ``duration_s`` (seconds), ``bytes`` (folder size), ``seq``
+    (the store's insertion number; 0 for shots stored before it existed, which then follow their
+    ids). Newest and oldest are by (seq, id), never by the wall clock.
     """
 
     def __init__(self, path: Path) -> None:
@@ -90,10 +95,10 @@ class ShotIndex:
         self.version = next(_VERSIONS)
         self._db.execute(
             "INSERT OR REPLACE INTO shots(id, created_at, modality, n_balls, n_potted, pinned, start_frame, "
-            "end_frame, duration_s, bytes, meta) VALUES(?,?,?,?,?,?,?,?,?,?,?)",
+            "end_frame, duration_s, bytes, seq, meta) VALUES(?,?,?,?,?,?,?,?,?,?,?,?)",
             (meta["id"], meta["created_at"], meta.get("modality"), int(meta.get("n_balls", 0)),
              int(meta.get("n_potted", 0)), 1 if meta.get("pinned") else 0, meta.get("start_frame"),
-             meta.get("end_frame"), meta.get("duration_s"), int(meta.get("bytes", 0)),
+             meta.get("end_frame"), meta.get("duration_s"), int(meta.get("bytes", 0)), int(meta.get("seq") or 0),
              json.dumps(meta, sort_keys=True)))
 
     def remove(self, shot_id: str) -> None:
@@ -126,19 +131,36 @@ class ShotIndex:
         row = self._db.execute("SELECT meta, pinned FROM shots WHERE id=?", (shot_id,)).fetchone()
         return None if row is None else self._row_meta(row)
 
+    def all_metas(self) -> Dict[str, Dict[str, Any]]:
+        """Every row's metadata by id (for the store's reconciliation with the folders)."""
+        return {r[0]: self._row_meta(r[1:]) for r in self._db.execute("SELECT id, meta, pinned FROM shots")}
+
     def list(self, limit: int, before: Optional[str] = None) -> List[Dict[str, Any]]:
-        """Newest first; ``before`` keeps ids strictly older than it (for paging)."""
+        """Newest first (by seq, then id); ``before`` keeps the shots stored before it (for
+        paging; an id no longer indexed pages by id)."""
         if before is None:
-            rows = self._db.execute("SELECT meta, pinned FROM shots ORDER BY id DESC LIMIT ?", (limit,))
+            rows = self._db.execute("SELECT meta, pinned FROM shots ORDER BY seq DESC, id DESC LIMIT ?", (limit,))
         else:
-            rows = self._db.execute("SELECT meta, pinned FROM shots WHERE id < ? ORDER BY id DESC LIMIT ?",
-                                    (before, limit))
+            at = self._db.execute("SELECT seq FROM shots WHERE id=?", (before,)).fetchone()
+            if at is None:
+                rows = self._db.execute("SELECT meta, pinned FROM shots WHERE id < ? ORDER BY seq DESC, id DESC "
+                                        "LIMIT ?", (before, limit))
+            else:
+                rows = self._db.execute("SELECT meta, pinned FROM shots WHERE seq < ? OR (seq = ? AND id < ?) "
+                                        "ORDER BY seq DESC, id DESC LIMIT ?", (at[0], at[0], before, limit))
         return [self._row_meta(r) for r in rows]
 
     def oldest_unpinned(self, exclude: Optional[str] = None) -> Optional[str]:
-        row = self._db.execute("SELECT id FROM shots WHERE pinned=0 AND id != ? ORDER BY id ASC LIMIT 1",
+        row = self._db.execute("SELECT id FROM shots WHERE pinned=0 AND id != ? ORDER BY seq ASC, id ASC LIMIT 1",
                                (exclude or "",)).fetchone()
         return None if row is None else row[0]
+
+    def max_seq(self) -> int:
+        return int(self._db.execute("SELECT COALESCE(MAX(seq), 0) FROM shots").fetchone()[0])
+
+    def newest_created_at(self) -> Optional[str]:
+        """The latest ``created_at`` (ISO 8601 UTC strings sort as times), or None."""
+        return self._db.execute("SELECT MAX(created_at) FROM shots").fetchone()[0]
 
     def totals(self) -> Dict[str, int]:
         """``shots``, ``bytes`` and ``pinned`` over the whole index."""

@@ -240,9 +240,12 @@ def test_thread_safety_saves_while_reading(tmp_path, shots):
         t.join()
     assert not errors
     assert len(set(saved)) == 20
-    listed = [m["id"] for m in store.list(limit=100)]
-    assert len(listed) == 15 and listed == sorted(listed, reverse=True)
-    assert sorted(listed) == sorted(saved)[-15:]
+    # Listing and retention follow the order of storage (seq), not the ids' times: the two
+    # writers' times interleave (T0+k and T0+100+k) however their saves did.
+    metas = store.list(limit=100)
+    seqs = [m["seq"] for m in metas]
+    assert len(metas) == 15 and seqs == list(range(20, 5, -1))
+    assert set(m["id"] for m in metas) <= set(saved)
 
 
 def test_thumbnail_draws_paths(shots):

@@ -195,3 +195,68 @@ def test_folder_missing_a_file_is_skipped(tmp_path, shot, caplog):
         store = ShotStore(tmp_path)
     assert store.list() == []
     assert any("missing shot.x3d" in r.getMessage() for r in caplog.records)
+
+
+def _index_files(root: Path):
+    return [root / ("index.sqlite" + s) for s in ("", "-wal", "-shm")]
+
+
+def test_a_pin_survives_an_index_rolled_back_by_a_power_cut(tmp_path, shot, capsys):
+    """meta.json is fsynced, the index's last commit may not be (WAL, synchronous=NORMAL): an
+    index rolled back to before a pin must not unpin the shot, nor let retention drop it."""
+    d, x, p, _ = shot
+    store = ShotStore(tmp_path, max_shots=3)
+    ids = [store.save(d, x, p, created_at=T0 + k) for k in range(3)]
+    store.close()
+    saved = {f.name: f.read_bytes() for f in _index_files(tmp_path) if f.exists()}
+    store = ShotStore(tmp_path, max_shots=3)
+    store.pin(ids[0])                                  # the oldest: retention's first choice
+    store.close()
+    for f in _index_files(tmp_path):                   # the power cut: the pin's commit is lost
+        if f.exists():
+            f.unlink()
+    for name, data in saved.items():
+        (tmp_path / name).write_bytes(data)
+    assert json.loads((tmp_path / "shots" / ids[0] / "meta.json").read_text())["pinned"] is True
+    store = ShotStore(tmp_path, max_shots=3)
+    assert store.get(ids[0])["pinned"] is True
+    assert store.disk_usage()["pinned"] == 1
+    new = store.save(d, x, p, created_at=T0 + 10)      # over max_shots: the oldest unpinned goes
+    kept = [m["id"] for m in store.list()]
+    with capsys.disabled():
+        print(f"\n[probe] pinned shot after a rolled-back index: pinned={store.get(ids[0])['pinned']}, "
+              f"kept after retention={ids[0] in kept}")
+    assert kept == [new, ids[2], ids[0]]
+    store.close()
+
+
+def test_a_clock_set_back_a_day_keeps_the_order_of_storage(tmp_path, shot, caplog):
+    from types import SimpleNamespace
+
+    from appliance.config import MoltConfig
+    from appliance.http.api import status_dict
+    from appliance.state import Status
+    d, x, p, _ = shot
+    store = ShotStore(tmp_path, max_shots=4)
+    before = [store.save(d, x, p, created_at=T0 + k) for k in range(3)]
+    assert store.clock_warning(now=T0 + 10) is None
+    day_back = T0 - 86400.0
+    with caplog.at_level(logging.WARNING, logger="appliance.store"):
+        after = [store.save(d, x, p, created_at=day_back + k) for k in range(2)]
+    assert any("earlier than the newest stored shot" in r.getMessage() for r in caplog.records)
+    # Newest is the last stored, whatever its clock said; retention dropped the first stored.
+    assert store.latest()["id"] == after[-1]
+    assert [m["id"] for m in store.list()] == after[::-1] + before[:0:-1]
+    assert [m["id"] for m in store.list(limit=2, before=after[0])] == [before[2], before[1]]
+    warning = store.clock_warning(now=day_back + 5)
+    assert warning and "earlier than the newest stored shot" in warning
+    # Reopened (the index rebuilt from the folders keeps the order: seq is in meta.json).
+    store.close()
+    for f in _index_files(tmp_path):
+        if f.exists():
+            f.unlink()
+    store = ShotStore(tmp_path, max_shots=4, clock=lambda: day_back + 5)
+    assert [m["id"] for m in store.list()] == after[::-1] + before[:0:-1]
+    svc = SimpleNamespace(store=store, status=Status(), config=MoltConfig())
+    assert "earlier than the newest stored shot" in (status_dict(svc)["clock_warning"] or "")
+    store.close()
