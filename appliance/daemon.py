@@ -11,9 +11,12 @@ pages the imports and kernel loading touched once are released at start, after t
 detections and after saves; the first table state is followed by a dry shot so that loading
 kernels (which runs LLVM) happens between shots.
 
-systemd: READY=1 once the camera delivered a frame and the HTTP socket is bound; WATCHDOG=1
-from the frame loop while frames arrive (or the camera is being reopened) and the tracking
-thread is not stuck; STATUS= lines say what the box is doing.
+systemd: READY=1 once the HTTP socket is bound and the motion kernels are loaded (a box booted
+without its camera serves its stored shots, and boot does not wait on it); the camera is in the
+STATUS= line ("waiting for the camera", then "camera ok"). WATCHDOG=1 from the frame loop while
+frames arrive (or the camera is being reopened), the tracking thread is not stuck and the HTTP
+loop answers its heartbeat. An exception on one frame is caught, counted (``frame_errors`` in the
+status and /metrics) and logged; the loop goes on with the next frame.
 """
 import logging
 import signal
@@ -35,6 +38,8 @@ from molt_core.table import MODALITIES
 log = logging.getLogger(__name__)
 
 FINITE_SCHEMES = ("file", "frames", "bgrdat")
+HTTP_STUCK_S = 10.0      # the HTTP event loop not ticking this long (or its thread gone): stuck
+FRAME_ERROR_LOG_EVERY = 100  # after the first 5, one traceback per this many per-frame errors
 TRACKER_STUCK_S = 20.0   # one frame or one table detection taking longer: the tracker is stuck
 FINISH_STUCK_S = 180.0   # one reconstruction (with insights) taking longer: stuck
 RESIZE_ACCEPT_S = 2.0
@@ -145,7 +150,9 @@ class Daemon:
         self.wrong_size_frames = 0
         self._stalled = False
         self.ended = False
-        self.ready = False
+        self.ready = False          # the camera delivered a frame
+        self.notified_ready = False  # READY=1 sent (HTTP bound)
+        self.frame_errors = 0
         self._wd_interval = watchdog_interval_s()
         self._wd_last = 0.0
         self.watchdog_pings = 0
@@ -208,7 +215,8 @@ class Daemon:
                 self._start_http()
             warm_motion_kernels(self.cfg, self.modality)
             release_unused_pages()  # what the imports touched once (LLVM's initialisers)
-            self.notifier.status(f"serving {self.http_url or '(no HTTP)'}; waiting for the camera ({self.url})")
+            self.notifier.ready(f"serving {self.http_url or '(no HTTP)'}; waiting for the camera ({self.url})")
+            self.notified_ready = True
             self.tracker.start()
             self.capture.start()
             self._start_panel()
@@ -235,7 +243,10 @@ class Daemon:
                     self.stop_reason = "end of stream"
                     return
             elif item is not None:
-                self._on_frame(item, now)
+                try:
+                    self._on_frame(item, now)
+                except Exception:  # one bad frame must not end the process (and the shot in progress)
+                    self._frame_error(item)
                 if self.ring.dropped != self._capture_dropped_seen:
                     log.warning("capture ring full: %d frames dropped so far (the frame loop fell %.2f s behind the "
                                 "camera at frame %d)", self.ring.dropped, now - float(getattr(item, "t_monotonic", now)),
@@ -244,6 +255,14 @@ class Daemon:
             else:
                 self._check_stall(now)
             self._watchdog(now)
+
+    def _frame_error(self, frame: Any) -> None:
+        self.frame_errors += 1
+        n = self.frame_errors
+        self.status.update(frame_errors=n)
+        if n <= 5 or n % FRAME_ERROR_LOG_EVERY == 0:
+            log.exception("frame %s: the frame loop failed on it (%d such frames so far); going on",
+                          getattr(frame, "index", "?"), n)
 
     def _on_frame(self, frame: Any, now: float) -> None:
         img = frame.image
@@ -274,7 +293,7 @@ class Daemon:
             self._await_table()
         if not self.ready:
             self.ready = True
-            self.notifier.ready(f"camera ok ({size[0]}x{size[1]}); serving {self.http_url or '(no HTTP)'}")
+            self.notifier.status(f"camera ok ({size[0]}x{size[1]}); serving {self.http_url or '(no HTTP)'}")
         if self.loop.frames_seen % 20 == 0:
             self.status.update(frames_dropped=self.ring.dropped + self.tracker.ring.dropped,
                                frames_dropped_capture=self.ring.dropped, frames_dropped_tracking=self.tracker.ring.dropped,
@@ -332,7 +351,7 @@ class Daemon:
             self.loop.meter.reset_history()
 
     def _watchdog(self, now: float) -> None:
-        if self._wd_interval is None or not self.ready or now - self._wd_last < min(self._wd_interval, 5.0):
+        if self._wd_interval is None or not self.notified_ready or now - self._wd_last < min(self._wd_interval, 5.0):
             return
         frames_flowing = self._last_frame_t is not None and now - self._last_frame_t <= self.cfg.source.stall_timeout_s
         reopening = not self._camera_connected() and now - self.capture.last_alive < 60.0 or self.ended
@@ -340,7 +359,9 @@ class Daemon:
         fin = self.tracker.finishing_since
         tracker_ok = (self.tracker.is_alive() and (busy is None or now - busy < TRACKER_STUCK_S)
                       and (fin is None or now - fin < FINISH_STUCK_S))
-        if (frames_flowing or reopening) and tracker_ok:
+        http_ok = self.http is None or self.http.answering(HTTP_STUCK_S)
+        waiting = not self.ready and self.capture.is_alive() and now - self.capture.last_alive < 60.0
+        if (frames_flowing or reopening or waiting) and tracker_ok and http_ok:
             if self.notifier.watchdog():
                 self.watchdog_pings += 1
             self._wd_last = now

@@ -55,7 +55,7 @@ class Status:
     """The live status of the box, updated by the pipeline, read as a snapshot dict.
 
     Keys: state, camera_connected, capture_fps, tracking_fps, frames_captured, frames_dropped,
-    modality, source, last_shot_id, last_shot_time, last_frame_monotonic, baize_confidence,
+    frame_errors (frames the frame loop failed on), modality, source, last_shot_id, last_shot_time, last_frame_monotonic, baize_confidence,
     version. ``update`` publishes a ``state`` event on the bus when ``state`` or ``modality``
     changes.
     """
@@ -66,7 +66,7 @@ class Status:
         self._bus = bus
         self._data: Dict[str, Any] = {
             "state": "idle", "camera_connected": False, "capture_fps": 0.0, "tracking_fps": 0.0,
-            "frames_captured": 0, "frames_dropped": 0, "modality": None, "source": None,
+            "frames_captured": 0, "frames_dropped": 0, "frame_errors": 0, "modality": None, "source": None,
             "last_shot_id": None, "last_shot_time": None, "last_frame_monotonic": None,
             "baize_confidence": None, "version": __version__,
         }

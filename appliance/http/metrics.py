@@ -31,6 +31,8 @@ def render_metrics(status: Dict[str, Any], fresh: bool, disk: Dict[str, Any], re
     metric("molt_frames_captured_total", "counter", "Frames delivered by the camera.", status.get("frames_captured", 0))
     metric("molt_frames_dropped_total", "counter", "Frames dropped because tracking fell behind.",
            status.get("frames_dropped", 0))
+    metric("molt_frame_errors_total", "counter", "Frames the frame loop failed on (caught, logged, skipped).",
+           status.get("frame_errors", 0))
     metric("molt_capture_fps", "gauge", "Camera frame rate (frames per second).", float(status.get("capture_fps") or 0.0))
     metric("molt_tracking_fps", "gauge", "Tracking frame rate (frames per second).",
            float(status.get("tracking_fps") or 0.0))

@@ -112,6 +112,32 @@ def test_watchdog_is_fed_while_frames_flow_and_not_when_the_camera_stalls(tmp_pa
     assert result == [0]
 
 
+def test_watchdog_stops_when_the_http_thread_dies(tmp_path, monkeypatch):
+    import time
+    monkeypatch.setenv("WATCHDOG_USEC", "100000")
+    monkeypatch.delenv("WATCHDOG_PID", raising=False)
+    script, _ = session_script(shots=0, still=4000)
+    notify = NotifySocket(tmp_path / "n.sock")
+    d = _daemon(tmp_path, script, notify, source=lambda url, rt: ScriptSource(script, pace_s=0.02))
+    d.exit_at_end = False
+    t, result = run_in_thread(d)
+    try:
+        assert wait_for(lambda: notify.poll() and d.watchdog_pings >= 3, 20)
+        assert d.http.answering()
+        d.http.server.should_exit = True          # uvicorn's thread ends; frames keep flowing
+        assert wait_for(lambda: not d.http._thread.is_alive(), 20)
+        assert not d.http.answering()
+        time.sleep(0.3)
+        before = d.watchdog_pings
+        time.sleep(0.6)                            # 12 watchdog intervals
+        assert d.watchdog_pings == before and d.capture.frames_read > 0 and d.ready
+    finally:
+        d.request_stop("test")
+        t.join(30)
+        notify.close()
+    assert result == [0]
+
+
 def test_controller_switches_the_game_between_shots(tmp_path):
     script, _ = session_script(shots=0, still=200)
     d = _daemon(tmp_path, script, source=lambda url, rt: ScriptSource(script, pace_s=0.005))

@@ -60,13 +60,39 @@ def test_camera_missing_at_boot_keeps_serving(tmp_path):
         assert wait_for(lambda: d.http is not None and len(attempts) >= 3, 20)
         st = httpx.get(d.http_url + "/api/status", timeout=5).json()
         assert st["camera_connected"] is False
-        assert "READY=1" not in notify.lines()
-        assert any("waiting for the camera" in ln for ln in notify.lines())
+        # READY=1 once HTTP is bound (boot does not wait on a camera), the camera in STATUS=.
+        assert wait_for(lambda: notify.poll() and "READY=1" in notify.lines(), 10)
+        ready = next(m for m in notify.messages if "READY=1" in m.split("\n"))
+        assert "STATUS=serving http://127.0.0.1:" in ready and "waiting for the camera" in ready
     finally:
         d.request_stop("test")
         t.join(30)
         notify.close()
     assert result == [0]
+
+
+def test_an_exception_on_one_frame_is_counted_and_the_shot_still_stored(tmp_path, monkeypatch):
+    from appliance.frame_loop import FrameLoop
+    from appliance.http.metrics import render_metrics
+    script, truth = session_script(shots=2, still=40, roll=20)
+    mid_shot = truth[0][0] + 8
+    on_frame = FrameLoop.on_frame
+
+    def failing_on_one_frame(self, frame):   # a bug the frame loop meets on one frame mid-shot
+        if frame.index == mid_shot:
+            raise IndexError("injected: index 3 is out of bounds for axis 0 with size 3")
+        return on_frame(self, frame)
+
+    monkeypatch.setattr(FrameLoop, "on_frame", failing_on_one_frame)
+    d = _daemon(tmp_path, lambda url, rt: ScriptSource(script))
+    t, result = run_in_thread(d)
+    t.join(60)
+    assert result == [0]
+    assert d.frame_errors == 1 and d.status.snapshot()["frame_errors"] == 1
+    metas = sorted(_check_store(d.cfg.store.state_dir), key=lambda m: m["start_frame"])
+    assert len(metas) == 2, metas
+    text = render_metrics(d.status.snapshot(), False, {}, {}, 0)
+    assert "molt_frame_errors_total 1" in text
 
 
 def test_camera_unplugged_mid_shot(tmp_path):
