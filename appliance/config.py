@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Dict, List, Optional, Tuple
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from appliance.errors import MoltError
 from molt_core.geometry import LensModel
@@ -149,11 +149,38 @@ class StoreConfig(_Model):
     min_free_bytes: int = Field(default=200_000_000, ge=0, le=10 ** 13)
 
 
+PLACEHOLDER_TOKEN = "change-me-to-16+-characters"  # deploy/molt.toml.example's, refused
+
+
 class HttpConfig(_Model):
     host: str = "0.0.0.0"
     port: int = Field(default=8080, ge=1, le=65535)
     admin_token: Optional[str] = Field(default=None, min_length=16, max_length=256)
     max_body_bytes: int = Field(default=65536, ge=256, le=10_000_000)
+    # Host names served besides the box's own (localhost, its host name and <name>.local, its
+    # addresses); ["*"] serves any Host (no DNS-rebinding guard).
+    allowed_hosts: List[str] = Field(default=[], max_length=64)
+    # Open sockets before the oldest idle one is closed, and the seconds a connection has to send
+    # a request's line and headers (appliance.http.connections).
+    max_connections: int = Field(default=256, ge=16, le=8000)
+    header_timeout_s: float = Field(default=10.0, ge=0.5, le=300.0)
+    max_event_streams_per_client: int = Field(default=4, ge=1, le=64)
+
+    @field_validator("admin_token")
+    @classmethod
+    def _not_the_placeholder(cls, v: Optional[str]) -> Optional[str]:
+        if v is not None and (v == PLACEHOLDER_TOKEN or v.lower().startswith("change-me")):
+            raise ValueError("is the example's placeholder; set a secret of 16 or more characters of your own "
+                             "(e.g. the output of: openssl rand -hex 16)")
+        return v
+
+    @field_validator("allowed_hosts")
+    @classmethod
+    def _host_names(cls, v: List[str]) -> List[str]:
+        for h in v:
+            if not (1 <= len(h) <= 253) or any(c.isspace() or c in "/?#@" for c in h):
+                raise ValueError(f"{h!r} is not a host name or address (no spaces, '/', '?', '#', '@'; 1..253 chars)")
+        return v
 
 
 class PanelConfig(_Model):

@@ -144,6 +144,10 @@ def status_dict(svc: Any) -> Dict[str, Any]:
     out["latest_shot_id"] = latest["id"] if latest else None
     out["disk"] = svc.store.disk_usage()
     out["admin_enabled"] = bool(svc.config.http.admin_token)
+    # A synthetic table (synth:...) is a demonstration, never a camera: the viewer says so.
+    out["synthetic"] = str(snap.get("source") or "").startswith("synth:")
+    warn = getattr(svc.store, "clock_warning", None)
+    out["clock_warning"] = warn() if callable(warn) else None
     return out
 
 
@@ -154,15 +158,23 @@ def status(request: Request) -> JSONResponse:
 
 @router.get("/api/events")
 async def events(request: Request) -> Response:
+    """Server-sent events (appliance.http.events); ``Last-Event-ID`` brings a missed newest shot."""
     svc = _services(request)
-    if not svc.events.try_open():
-        raise ApiError(503, "too many event streams open; retry later")
+    client = request.client.host if request.client else ""
+    refused = svc.events.try_open(client)
+    if refused is not None:
+        raise ApiError(503, refused, {"Retry-After": "5"})
+    last_event_id = request.headers.get("last-event-id")
     try:
         hello = await anyio.to_thread.run_sync(status_dict, svc)
+        missed = await anyio.to_thread.run_sync(svc.events.missed_shot, last_event_id, hello.get("latest_shot_id"))
     except BaseException:
-        svc.events.release()
+        svc.events.release(client)
         raise
-    return StreamingResponse(svc.events.stream(request, hello), media_type="text/event-stream",
+    if missed is not None:
+        missed = _with_links(missed)
+    return StreamingResponse(svc.events.stream(request, hello, client, last_event_id, missed),
+                             media_type="text/event-stream",
                              headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
 
 

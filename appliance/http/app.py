@@ -5,11 +5,14 @@ on ``app.state`` (``store``, ``status``, ``config``, ``controller``, ``bus``, ``
 ``file_cache``, ``request_counter``, ``stopping``). Routes and their rules: docs/http-api.md.
 
 No CORS (no cross-origin headers are ever sent), no interactive docs (they load from a CDN),
-JSON errors without stack traces, request bodies capped at ``config.http.max_body_bytes``.
+JSON errors without stack traces, request bodies capped at ``config.http.max_body_bytes``, no
+Range requests and only the box's own host names (``appliance.http.guard``).
 """
+import asyncio
 import contextlib
 import logging
 import threading
+import time
 from pathlib import Path
 from typing import Any, AsyncIterator, Optional
 
@@ -22,6 +25,7 @@ from appliance.http import api as api_routes
 from appliance.http.errors import ApiError, check_shot_id, install_error_handlers
 from appliance.http.events import EventStreams
 from appliance.http.files import FileCache
+from appliance.http.guard import HostAllowList, StripRange, box_names
 from appliance.http.middleware import (BodyLimitMiddleware, GzipExceptEvents, RequestCounter, ResponseCounts,
                                        SecurityHeaders)
 from appliance.state import Controller, EventBus
@@ -65,11 +69,21 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
         store.on_saved = lambda meta: bus.publish("shot", meta)
     stopping = threading.Event()
 
+    async def heartbeat() -> None:
+        # The daemon feeds the systemd watchdog only while this loop ticks (ServerThread.answering).
+        while True:
+            app.state.heartbeat_monotonic = time.monotonic()
+            await asyncio.sleep(1.0)
+
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         stopping.clear()
-        yield
-        stopping.set()
+        beat = asyncio.ensure_future(heartbeat())
+        try:
+            yield
+        finally:
+            stopping.set()
+            beat.cancel()
 
     from molt_core import __version__
     app = FastAPI(title="molt", version=__version__, docs_url=None, redoc_url=None,
@@ -80,7 +94,9 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
     app.state.controller = controller if controller is not None else Controller(store, status)
     app.state.bus = bus
     app.state.stopping = stopping
-    app.state.events = EventStreams(bus, sse_keepalive_s, stopping)
+    app.state.heartbeat_monotonic = None
+    app.state.events = EventStreams(bus, sse_keepalive_s, stopping,
+                                    per_client=config.http.max_event_streams_per_client, store=store)
     app.state.file_cache = FileCache()
     app.state.path_cache = {}   # (shot id, file name) -> (store version, path): see api.shot_file
     app.state.latest_cache = None
@@ -110,15 +126,22 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
 
     app.include_router(api_routes.router)
     app.include_router(admin_routes.router)
-    app.mount("/static", CachedStaticFiles(directory=str(STATIC_DIR), check_dir=False), name="static")
+    # follow_symlink: a development checkout links vendor/ to the npm build (an install copies it);
+    # Starlette 0.41 answers 404 for a symlinked folder without it. ".." is refused either way.
+    app.mount("/static", CachedStaticFiles(directory=str(STATIC_DIR), check_dir=False, follow_symlink=True),
+              name="static")
     if not (VENDOR_X_ITE / "x_ite.min.js").is_file():
         log.warning("the viewer's X3D browser is missing from %s (run `make viewer`)", VENDOR_X_ITE)
 
-    # Outermost last: counting sees every response, the body limit runs before any route.
+    # Outermost last: Range is gone before anything, counting sees every response (a refused
+    # host too), the body limit runs before any route.
     app.add_middleware(GzipExceptEvents, minimum_size=1000)
     app.add_middleware(BodyLimitMiddleware, max_bytes=config.http.max_body_bytes)
     app.add_middleware(SecurityHeaders)
+    allowed = config.http.allowed_hosts
+    app.add_middleware(HostAllowList, names=None if "*" in allowed else box_names(allowed))
     app.add_middleware(RequestCounter, counts=app.state.request_counter)
+    app.add_middleware(StripRange)
     return app
 
 

@@ -7,9 +7,15 @@ shutdown takes well under a second. The daemon and the tests run the app through
 import inspect
 import socket
 import threading
+import time
 from typing import Any, Optional
 
 import uvicorn
+
+from appliance.http.connections import bounded_protocol
+
+HEARTBEAT_MAX_AGE_S = 10.0
+ACCEPT_BACKLOG = 64
 
 
 def request_stop(app: Any) -> None:
@@ -43,7 +49,7 @@ def bind_socket(host: str, port: int) -> socket.socket:
     except OSError as exc:
         sock.close()
         raise OSError(exc.errno, f"cannot listen on {host}:{port}: {exc.strerror}") from None
-    sock.listen(128)
+    sock.listen(ACCEPT_BACKLOG)
     sock.setblocking(False)
     return sock
 
@@ -52,11 +58,16 @@ class ServerThread:
     """The app served by uvicorn on its own thread (for the daemon and the tests).
 
     ``start()`` returns once the socket is bound and uvicorn has started; ``url`` is the base
-    URL; ``stop()`` shuts down (event streams included) and joins the thread.
+    URL; ``stop()`` shuts down (event streams included) and joins the thread. ``answering()``
+    is True while the thread runs and its event loop ticks (the app's heartbeat).
+
+    header_timeout_s, max_connections: see ``appliance.http.connections`` (default: the app's
+    ``config.http`` values, else 10 s and 256).
     """
 
     def __init__(self, app: Any, host: str = "127.0.0.1", port: int = 0, log_level: str = "warning",
-                 graceful_timeout_s: float = 5.0) -> None:
+                 graceful_timeout_s: float = 5.0, header_timeout_s: Optional[float] = None,
+                 max_connections: Optional[int] = None) -> None:
         self.app = app
         self.host = host
         self.sock = bind_socket(host, port)
@@ -64,7 +75,19 @@ class ServerThread:
         kwargs = {}
         if "timeout_graceful_shutdown" in inspect.signature(uvicorn.Config).parameters:  # uvicorn >= 0.24
             kwargs["timeout_graceful_shutdown"] = graceful_timeout_s
-        config = uvicorn.Config(app, log_level=log_level, lifespan="on", access_log=False, **kwargs)
+        http_cfg = getattr(getattr(getattr(app, "state", None), "config", None), "http", None)
+        if header_timeout_s is None:
+            header_timeout_s = float(getattr(http_cfg, "header_timeout_s", 10.0))
+        if max_connections is None:
+            max_connections = int(getattr(http_cfg, "max_connections", 256))
+        protocol = bounded_protocol(header_timeout_s, int(max_connections))
+        # The protocol keeps the sockets at max_connections; uvicorn's own limit (a 503 at that
+        # many connections or running requests) stays one above it, as the backstop for requests.
+        # backlog: asyncio accepts up to this many sockets per loop pass before any protocol
+        # sees them (uvicorn's 2048 let a burst take every file before the cap could act).
+        config = uvicorn.Config(app, log_level=log_level, lifespan="on", access_log=False, http=protocol,
+                                limit_concurrency=int(max_connections) + 1, timeout_keep_alive=5,
+                                backlog=ACCEPT_BACKLOG, **kwargs)
         self.server = MoltServer(config, app=app)
         self._thread: Optional[threading.Thread] = None
         self.error: Optional[BaseException] = None
@@ -73,6 +96,14 @@ class ServerThread:
     def url(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"http://{host}:{self.port}"
+
+    def answering(self, max_age_s: float = HEARTBEAT_MAX_AGE_S) -> bool:
+        """True while the server thread runs, has not failed, and its event loop ticked within
+        ``max_age_s`` (the app's lifespan updates ``app.state.heartbeat_monotonic`` every second)."""
+        if self.error is not None or self._thread is None or not self._thread.is_alive():
+            return False
+        beat = getattr(getattr(self.app, "state", None), "heartbeat_monotonic", None)
+        return beat is not None and time.monotonic() - float(beat) <= max_age_s
 
     def _run(self) -> None:
         try:

@@ -40,13 +40,14 @@ class Served:
 
 
 def serve(root: Any, n_shots: int = 3, token: Any = TOKEN, max_body_bytes: int = 1024,
-          keepalive_s: float = 0.5) -> Served:
+          keepalive_s: float = 0.5, http_extra: Any = None) -> Served:
+    """``http_extra``: more [http] keys for the config (allowed_hosts, max_connections, ...)."""
     store = ShotStore(root)
     shots = [standard_shot(k) for k in range(n_shots)]
     ids = [store.save(d, x, p, created_at=1_700_000_000.0 + k) for k, (d, x, p, _) in enumerate(shots)]
     bus = EventBus()
     status = Status(bus, camera_connected=True, last_frame_monotonic=time.monotonic(), modality="snooker")
-    http = {"max_body_bytes": max_body_bytes}
+    http = dict({"max_body_bytes": max_body_bytes}, **(http_extra or {}))
     if token:
         http["admin_token"] = token
     config = parse_config({"http": http}, "<test>")

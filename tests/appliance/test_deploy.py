@@ -140,3 +140,18 @@ def test_lock_resolves_to_aarch64_wheels_for_python_38(tmp_path):
         assert tags[0] in ("py3", "py2.py3", "cp38", "cp37") or tags[0].startswith("py3"), f"{w} is not for CPython 3.8"
     # the lock is complete: resolving it pulls in nothing that is not pinned, at its pin
     assert got == _pins()
+
+
+def test_the_examples_placeholder_token_is_refused(tmp_path):
+    from appliance.errors import MoltError
+    text = EXAMPLE.read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("# admin_token"))
+    uncommented = text.replace(line, line[2:].split("#")[0].rstrip())
+    cfg = tmp_path / "molt.toml"
+    cfg.write_text(uncommented)
+    with pytest.raises(MoltError) as err:
+        load_config(str(cfg))
+    msg = str(err.value)
+    assert str(cfg) in msg and "http.admin_token" in msg and "placeholder" in msg and "openssl rand" in msg
+    cfg.write_text(text.replace(line, 'admin_token = "a-real-secret-0123456789"'))
+    assert load_config(str(cfg)).http.admin_token == "a-real-secret-0123456789"
