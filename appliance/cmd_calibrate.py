@@ -20,6 +20,7 @@ import cv2
 
 from appliance.config import LensConfig, build_lens
 from appliance.errors import MoltError
+from appliance.file_modes import match_config_mode
 from molt_core.geometry import LensModel
 
 if sys.version_info >= (3, 11):
@@ -133,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(new)
+        match_config_mode(tmp, out)  # mkstemp's 0600 would lock the service out of its config
         os.replace(tmp, out)
     except OSError as exc:
         if os.path.exists(tmp):

@@ -20,6 +20,7 @@ import numpy as np
 
 from appliance.config import MoltConfig, build_lens, config_and_modality
 from appliance.errors import MoltError
+from appliance.file_modes import make_output_readable
 from appliance.sources import FrameSource, open_source, parse_url
 from molt_core.table import Modality
 
@@ -137,6 +138,7 @@ def write_atomically(outputs: List[Tuple[str, bytes]]) -> None:
                 fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())
+            make_output_readable(tmp)  # 0644, not mkstemp's 0600
         for tmp, path in temps:
             os.replace(tmp, path)
             done.append(path)

@@ -1,8 +1,11 @@
 """``molt calibrate``: chessboard photos in, a [lens] table in the config out, the rest kept."""
+import os
+import stat
 import sys
 
 import cv2
 import numpy as np
+
 import pytest
 
 from appliance.cli import main
@@ -76,10 +79,33 @@ def test_writes_the_lens_table_and_keeps_everything_else(tmp_path, board_files, 
 
 
 def test_creates_a_new_file(tmp_path, board_files):
+    import grp
     cfg = tmp_path / "sub" / "new.toml"
     assert main(["calibrate", *board_files, "--out", str(cfg)]) == 0
     data = tomllib.loads(cfg.read_text())
     assert list(data) == ["lens"] and data["lens"]["frame_size"] == [W, H]
+    st = cfg.stat()
+    assert stat.S_IMODE(st.st_mode) == 0o640    # not mkstemp's 0600: the service's group reads it
+    try:
+        molt_gid = grp.getgrnam("molt").gr_gid
+    except KeyError:
+        molt_gid = None
+    if os.geteuid() == 0 and molt_gid is not None:
+        assert (st.st_uid, st.st_gid) == (0, molt_gid)
+
+
+@pytest.mark.parametrize("mode", [0o640, 0o644, 0o600])
+def test_a_replaced_config_keeps_its_mode_and_group(tmp_path, board_files, mode):
+    cfg = tmp_path / "molt.toml"
+    cfg.write_text('[game]\nmodality = "carom"\n')
+    groups = os.getgroups() or [os.getgid()]
+    gid = groups[-1]
+    os.chown(str(cfg), -1, gid)
+    os.chmod(str(cfg), mode)
+    assert main(["calibrate", *board_files, "--out", str(cfg)]) == 0
+    st = cfg.stat()
+    assert stat.S_IMODE(st.st_mode) == mode and st.st_gid == gid
+    assert "[lens]" in cfg.read_text()
 
 
 def test_an_image_without_a_board_is_named(tmp_path, board_files, capsys):

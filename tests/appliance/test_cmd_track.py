@@ -1,6 +1,7 @@
 """molt track end to end (simulate -> track -> evaluate) and its bad-input contract: a one-line
 error naming the file and the problem, exit 2, and no output file (or temporary) left behind."""
 import json
+import stat
 import xml.etree.ElementTree as ET
 
 import cv2
@@ -72,6 +73,7 @@ def test_track_frames_folder_and_config(tmp_path, clip):
     cfg.write_text("[game]\nmodality = \"carom\"\n[baize]\ncorners_px = " + json.dumps(corners) + "\n[tracker]\nseed = 5\n")
     out = tmp_path / "shot.json"
     assert main(["track", f"frames:{frames_dir}?fps=20", "--config", str(cfg), "--out", str(out)]) == 0
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644   # readable by others, not mkstemp's 0600
     d = json.loads(out.read_text())
     assert d["n_frames"] == 12 and d["quality"]["baize_source"] == "manual" and d["quality"]["seed"] == 5
     assert all(len(b["track"]) == 12 for b in d["balls"])
