@@ -75,7 +75,9 @@ class GameConfig(_Model):
 
 
 class SourceConfig(_Model):
-    url: Optional[str] = None  # None: a synthetic table (synth:<modality>)
+    # The camera by default: a synthetic table (synth:<modality>) runs only when asked for, and
+    # the viewer and /api/status then say "synthetic".
+    url: str = Field(default="v4l2:/dev/video0", min_length=1, max_length=4096)
     fourcc: str = Field(default="YUYV", pattern=r"^(MJPG|YUYV)$")
     width_px: int = Field(default=640, ge=160, le=4096)
     height_px: int = Field(default=480, ge=120, le=4096)

@@ -9,8 +9,10 @@
 #   2. the molt user, in the video (cameras) and dialout (serial panel) groups
 #   3. /opt/molt/venv: a Python 3.8 venv with the pinned lock (aarch64 wheels only), then molt
 #   4. the viewer's JavaScript (X_ITE), built by `make viewer` or taken from npm if node is here
-#   5. /etc/molt/molt.toml from deploy/molt.toml.example (an existing file is never touched)
-#   6. the systemd unit and the avahi service file
+#   5. /etc/molt/molt.toml from deploy/molt.toml.example (an existing file keeps its settings),
+#      0640 root:molt: it may hold the admin token
+#   6. the systemd unit, the hardening drop-ins this systemd knows (molt.service.d/hardening-vNNN
+#      .conf where systemd >= NNN; JetPack 4.6 has 237), csi.conf for a csi: camera, avahi
 #   7. the Numba JIT cache warmed as the molt user, so the first real shot is not a compile
 #   8. systemctl enable --now molt
 set -euo pipefail
@@ -81,10 +83,13 @@ fi
 say "5/8 configuration in $CONF_DIR"
 install -d -m 0755 "$CONF_DIR"
 if [ ! -f "$CONF_DIR/molt.toml" ]; then
-    install -m 0644 "$SRC/deploy/molt.toml.example" "$CONF_DIR/molt.toml"
-    say "wrote $CONF_DIR/molt.toml (set [source] url to your camera, e.g. v4l2:/dev/video0)"
+    install -m 0640 -o root -g molt "$SRC/deploy/molt.toml.example" "$CONF_DIR/molt.toml"
+    say "wrote $CONF_DIR/molt.toml (the camera is v4l2:/dev/video0; set [source] url for another)"
 else
-    say "kept the existing $CONF_DIR/molt.toml"
+    # Readable by the service, never by everyone (the admin token).
+    chgrp molt "$CONF_DIR/molt.toml"
+    chmod g+r,o-rwx "$CONF_DIR/molt.toml"
+    say "kept the existing $CONF_DIR/molt.toml (group molt, not world-readable)"
 fi
 # Refuse to install a unit that would not start: the config must validate.
 MOLT_CONFIG="$CONF_DIR/molt.toml" "$VENV/bin/python" -c \
@@ -93,6 +98,17 @@ MOLT_CONFIG="$CONF_DIR/molt.toml" "$VENV/bin/python" -c \
 say "6/8 systemd unit and avahi service"
 install -d -o molt -g molt -m 0750 "$STATE_DIR" "$CACHE_DIR" "$CACHE_DIR/numba"
 install -m 0644 "$SRC/systemd/molt.service" /etc/systemd/system/molt.service
+DROPINS=/etc/systemd/system/molt.service.d
+SYSTEMD_VERSION="$(systemctl --version | awk 'NR == 1 { print $2 }')"
+case "$SYSTEMD_VERSION" in ''|*[!0-9]*) die "cannot read the systemd version from 'systemctl --version'";; esac
+SOURCE_URL="$(MOLT_CONFIG="$CONF_DIR/molt.toml" "$VENV/bin/python" -c \
+    'from appliance.config import load_config; print(load_config(None, required=True).source.url)')"
+install -d -m 0755 "$DROPINS"
+rm -f "$DROPINS"/hardening-v*.conf "$DROPINS"/csi.conf
+"$SRC/deploy/systemd-dropins.sh" "$SYSTEMD_VERSION" "$SOURCE_URL" | while read -r dropin; do
+    install -m 0644 "$dropin" "$DROPINS/"
+done
+say "systemd $SYSTEMD_VERSION, source $SOURCE_URL: drop-ins $(cd "$DROPINS" && ls -- *.conf 2>/dev/null | tr '\n' ' ')"
 if [ -d /etc/avahi/services ]; then
     install -m 0644 "$SRC/deploy/avahi/molt.service" /etc/avahi/services/molt.service
 fi

@@ -183,7 +183,9 @@ def healthz(request: Request) -> JSONResponse:
     """200 while frames arrive, 503 otherwise (a stalled or missing camera)."""
     st = _services(request).status
     fresh = st.frames_fresh()
-    body = {"ok": bool(fresh), "camera_connected": bool(st.snapshot().get("camera_connected"))}
+    snap = st.snapshot()
+    body = {"ok": bool(fresh), "camera_connected": bool(snap.get("camera_connected")),
+            "synthetic": str(snap.get("source") or "").startswith("synth:")}
     if not fresh:
         body["error"] = "no frame from the camera in the last 2 s"
     return JSONResponse(body, status_code=200 if fresh else 503, headers=NO_STORE)

@@ -155,3 +155,27 @@ def test_the_examples_placeholder_token_is_refused(tmp_path):
     assert str(cfg) in msg and "http.admin_token" in msg and "placeholder" in msg and "openssl rand" in msg
     cfg.write_text(text.replace(line, 'admin_token = "a-real-secret-0123456789"'))
     assert load_config(str(cfg)).http.admin_token == "a-real-secret-0123456789"
+
+
+def test_an_installed_box_defaults_to_the_camera_and_says_when_it_is_synthetic(tmp_path):
+    from types import SimpleNamespace
+
+    from appliance.daemon import Daemon
+    from appliance.http.api import status_dict
+    from appliance.state import Status
+    from appliance.store import ShotStore
+    assert load_config(str(EXAMPLE)).source.url == "v4l2:/dev/video0" == MoltConfig().source.url
+    cfg = load_config(str(EXAMPLE)).model_copy(update={"store": MoltConfig().store.model_copy(
+        update={"state_dir": str(tmp_path / "s"), "min_free_bytes": 0})})
+    d = Daemon(cfg, install_signals=False, serve_http=False)
+    try:
+        assert d.url == "v4l2:/dev/video0" and d.status.snapshot()["source"] == "v4l2:/dev/video0"
+    finally:
+        d.store.close()
+    store = ShotStore(tmp_path / "t", min_free_bytes=0)
+    try:
+        for source, synthetic in (("synth:snooker", True), ("v4l2:/dev/video0", False)):
+            svc = SimpleNamespace(store=store, status=Status(source=source), config=MoltConfig())
+            assert status_dict(svc)["synthetic"] is synthetic
+    finally:
+        store.close()
