@@ -78,6 +78,7 @@
       }
     }
     if (pendingId) action.textContent = "Show it";
+    if (st && st.synthetic) words = "Synthetic table (a demonstration, not a camera). " + words;
     text.textContent = words;
     $("banner").className = "banner " + kind;
   }
@@ -91,6 +92,10 @@
     try {
       applyStatus(await getJSON("/api/status"));
       connectionLost = false;
+      // Without the event stream, the status poll is how a new shot gets here.
+      if (viewer.events && viewer.events.readyState !== EventSource.OPEN && viewer.ready) {
+        catchUp(viewer.status.latest_shot_id);
+      }
     } catch (err) {
       connectionLost = true;
       fail("status", err);
@@ -334,11 +339,59 @@
   }
 
   /* ---------- live events ---------- */
+  // The stream is the fast path; a phone loses it (wifi, sleep, a 503 when the box has too many
+  // open). The browser retries a dropped stream by itself (sending Last-Event-ID, which brings a
+  // missed shot); a refused one is closed for good, so it is reopened here with backoff. Every
+  // (re)open starts with a status event, and the page becoming visible asks /api/shots/latest:
+  // either way a shot newer than the one on screen is shown (or offered, off live).
+  let eventsBackoffMs = 1000;
+  let eventsTimer = null;
+  let eventsOpens = 0;
+  viewer.eventsReconnects = 0;
+
+  function catchUp(latestId) {
+    if (!latestId || latestId === viewer.shotId || latestId === pendingId) return;
+    onNewShot({ id: latestId });
+  }
+
+  async function checkLatest() {
+    try {
+      const r = await fetch("/api/shots/latest", { headers: { Accept: "application/json" }, cache: "no-cache" });
+      if (r.ok) catchUp((await r.json()).id);
+    } catch (err) {
+      fail("latest", err);
+    }
+  }
+
+  function reconnectEvents() {
+    if (eventsTimer !== null) return;
+    const wait = eventsBackoffMs * (0.8 + 0.4 * Math.random());
+    eventsBackoffMs = Math.min(eventsBackoffMs * 2, 30000);
+    eventsTimer = setTimeout(() => {
+      eventsTimer = null;
+      viewer.eventsReconnects += 1;
+      checkLatest();
+      connectEvents();
+    }, wait);
+  }
+
   function connectEvents() {
     const es = new EventSource("/api/events");
-    es.addEventListener("open", () => { connectionLost = false; updateBanner(); });
-    es.addEventListener("error", () => { connectionLost = es.readyState !== EventSource.OPEN; updateBanner(); });
-    es.addEventListener("status", (e) => applyStatus(JSON.parse(e.data)));
+    es.addEventListener("open", () => { connectionLost = false; eventsBackoffMs = 1000; updateBanner(); });
+    es.addEventListener("error", () => {
+      connectionLost = es.readyState !== EventSource.OPEN;
+      if (es.readyState === EventSource.CLOSED) {
+        es.close();
+        reconnectEvents();
+      }
+      updateBanner();
+    });
+    es.addEventListener("status", (e) => {
+      const st = JSON.parse(e.data);
+      applyStatus(st);
+      eventsOpens += 1;
+      if (eventsOpens > 1 || viewer.eventsReconnects > 0) catchUp(st.latest_shot_id);
+    });
     es.addEventListener("state", (e) => applyStatus({ state: JSON.parse(e.data).state }));
     es.addEventListener("modality", (e) => applyStatus({ modality: JSON.parse(e.data).modality }));
     es.addEventListener("shot", (e) => onNewShot(JSON.parse(e.data)));
@@ -346,6 +399,12 @@
     es.addEventListener("pinned", () => refreshHistory(false));
     viewer.events = es;
   }
+
+  document.addEventListener("visibilitychange", () => {
+    if (document.visibilityState !== "visible") return;
+    checkLatest();
+    if (viewer.events && viewer.events.readyState === EventSource.CLOSED) reconnectEvents();
+  });
 
   /* ---------- start ---------- */
   function wireControls() {

@@ -182,3 +182,30 @@ def test_says_no_shot_yet_and_camera_off(chromium, tmp_path):
             page.close()
     finally:
         s.server.stop()
+
+
+def test_reconnects_after_a_refused_stream_and_catches_up(chromium, tmp_path):
+    """A stream refused with 503 is closed for good by EventSource: the viewer reopens it with
+    backoff and, once back, shows the shot it missed."""
+    import httpx
+    s = serve(tmp_path, n_shots=2, http_extra={"max_event_streams_per_client": 1})
+    try:
+        _keep_fresh(s)
+        with httpx.Client(timeout=30) as c, c.stream("GET", s.url + "/api/events") as held:
+            lines = held.iter_lines()          # holds 127.0.0.1's one slot: the page's stream is refused
+            assert next(lines) == "retry: 3000"
+            page = chromium.new_page()
+            try:
+                page.navigate(s.url + "/")
+                page.wait_for("window.moltViewer && window.moltViewer.ready", LOAD_S)
+                page.wait_for("moltViewer.eventsReconnects >= 1", 60)
+                d, x, p, _ = s.shots[0]
+                missed = s.store.save(d, x, p)
+                held.close()
+                page.wait_for("moltViewer.events.readyState === EventSource.OPEN", 90)
+                page.wait_for(f"moltViewer.shotId === {json.dumps(missed)} && moltViewer.ready", LOAD_S)
+                assert not page.evaluate("document.getElementById('banner').className").endswith("bad")
+            finally:
+                page.close()
+    finally:
+        s.server.stop()
