@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 VIEWER_STAMP := appliance/static/vendor/.installed
 LISTEN ?= 127.0.0.1:8080
 
-.PHONY: install viewer browser run test bench bench-venv clean
+.PHONY: install viewer browser run test test-nano nano-venv bench bench-venv clean
 
 install: $(STAMP)
 
@@ -38,6 +38,34 @@ run: install viewer
 
 test: install viewer browser
 	$(PY) -m pytest -q
+	$(MAKE) --no-print-directory test-nano
+
+# The Nano's own stack: Python 3.8 with deploy/requirements-nano.txt (x86 wheels of the same
+# pins), running the HTTP, store and daemon tests, the hostile-client ones among them (the
+# Starlette/uvicorn/h11 releases there are not the ones above). Python 3.8 from PATH, else
+# pyenv's newest 3.8 (NANO_PYTHON=/path/to/python3.8 to choose).
+NANO_PYTHON ?= $(shell command -v python3.8 2>/dev/null || ls -d "$$(pyenv root 2>/dev/null)"/versions/3.8*/bin/python3.8 2>/dev/null | sort -V | tail -n 1)
+NANO_VENV   ?= .venv-nano
+NANO_PY     := $(NANO_VENV)/bin/python
+NANO_STAMP  := $(NANO_VENV)/.installed
+# Test tools for Python 3.8 (not in the lock: the box does not run tests).
+NANO_TEST_PINS := pytest==8.3.5 httpx==0.28.1
+NANO_TESTS  := tests/appliance/test_http_hostile.py tests/appliance/test_http.py tests/appliance/test_http_events.py \
+               tests/appliance/test_http_admin.py tests/appliance/test_store.py tests/appliance/test_store_faults.py \
+               tests/appliance/test_sdnotify.py tests/appliance/test_daemon.py
+
+nano-venv: $(NANO_STAMP)
+
+$(NANO_STAMP): deploy/requirements-nano.txt
+	@test -n "$(NANO_PYTHON)" || { echo "make test-nano: no Python 3.8 (PATH or pyenv); set NANO_PYTHON=" >&2; exit 1; }
+	$(NANO_PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 8), sys.version'
+	test -x $(NANO_PY) || $(NANO_PYTHON) -m venv $(NANO_VENV)
+	$(NANO_PY) -m pip install --quiet --upgrade 'pip<25'
+	$(NANO_PY) -m pip install --quiet --only-binary=:all: -r deploy/requirements-nano.txt $(NANO_TEST_PINS)
+	touch $(NANO_STAMP)
+
+test-nano: nano-venv
+	PYTHONPATH=$(CURDIR) $(NANO_PY) -m pytest -q -p no:cacheprovider $(NANO_TESTS)
 
 # The bench runs in its own venv: the OpenCV trackers the paper compared (MOSSE, MedianFlow,
 # Boosting, TLD are in cv2.legacy of 4.10, not 5.x) need opencv-contrib-python-headless, whose cv2
@@ -66,4 +94,4 @@ bench: install viewer bench-venv
 	$(BENCH_VENV)/bin/molt bench $(BENCH_ARGS)
 
 clean:
-	rm -rf $(VENV) .venv-bench viewer/node_modules appliance/static/vendor var bench-results
+	rm -rf $(VENV) .venv-bench $(NANO_VENV) viewer/node_modules appliance/static/vendor var bench-results

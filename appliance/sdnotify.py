@@ -5,8 +5,8 @@ named by ``$NOTIFY_SOCKET``. A name starting with ``@`` is in the abstract names
 byte becomes NUL). Without ``NOTIFY_SOCKET`` every call is a no-op that returns False, so the
 daemon behaves the same under systemd, in a terminal and in tests.
 
-The daemon sends ``READY=1`` once the camera delivered a frame and the HTTP socket is bound,
-``WATCHDOG=1`` from its frame loop, ``STATUS=...`` as a one-line human summary and
+The daemon sends ``READY=1`` once the HTTP socket is bound (the camera is in ``STATUS=``),
+``WATCHDOG=1`` from its frame loop while the HTTP loop answers its heartbeat, ``STATUS=...`` as a one-line human summary and
 ``STOPPING=1`` on SIGTERM.
 """
 import logging

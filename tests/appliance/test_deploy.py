@@ -81,6 +81,8 @@ def test_install_script_parses_and_installs_what_the_unit_expects():
     assert "ExecStart=/opt/molt/venv/bin/molt" in unit and 'PREFIX="${MOLT_PREFIX:-/opt/molt}"' in text
     assert "systemctl enable --now molt" in text and "avahi" in text
     assert "x_ite" in text  # the viewer's JavaScript
+    # the config may hold the admin token: the service's group reads it, nobody else
+    assert 'install -m 0640 -o root -g molt "$SRC/deploy/molt.toml.example"' in text and "o-rwx" in text
     if shutil.which("shellcheck"):
         r = subprocess.run(["shellcheck", "-S", "warning", str(INSTALL)], capture_output=True, text=True)
         assert r.returncode == 0, r.stdout
