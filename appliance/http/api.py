@@ -173,7 +173,7 @@ async def events(request: Request) -> Response:
         raise
     if missed is not None:
         missed = _with_links(missed)
-    return StreamingResponse(svc.events.stream(request, hello, client, last_event_id, missed),
+    return StreamingResponse(svc.events.stream(request, hello, client, missed),
                              media_type="text/event-stream",
                              headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
 

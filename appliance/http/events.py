@@ -82,10 +82,10 @@ class EventStreams:
         return "\n".join(lines) + "\n\n"
 
     async def stream(self, request: Request, hello: Dict[str, Any], client: str = "",
-                     last_event_id: Optional[str] = None, missed: Optional[Dict[str, Any]] = None) -> AsyncIterator[str]:
+                     missed: Optional[Dict[str, Any]] = None) -> AsyncIterator[str]:
         """The event stream body (the caller has already counted it in with ``try_open(client)``).
 
-        last_event_id: the client's Last-Event-ID header; missed: the shot it lacks (``missed_shot``)."""
+        missed: the newest shot a reconnecting client lacks (``missed_shot`` of its Last-Event-ID)."""
         q = self.bus.subscribe() if self.bus is not None else None
         sent_shots = set()
         newest = hello.get("latest_shot_id") or "0"
