@@ -81,6 +81,8 @@ def test_install_script_parses_and_installs_what_the_unit_expects():
     assert "ExecStart=/opt/molt/venv/bin/molt" in unit and 'PREFIX="${MOLT_PREFIX:-/opt/molt}"' in text
     assert "systemctl enable --now molt" in text and "avahi" in text
     assert "x_ite" in text  # the viewer's JavaScript
+    # the config may hold the admin token: the service's group reads it, nobody else
+    assert 'install -m 0640 -o root -g molt "$SRC/deploy/molt.toml.example"' in text and "o-rwx" in text
     if shutil.which("shellcheck"):
         r = subprocess.run(["shellcheck", "-S", "warning", str(INSTALL)], capture_output=True, text=True)
         assert r.returncode == 0, r.stdout
@@ -140,3 +142,42 @@ def test_lock_resolves_to_aarch64_wheels_for_python_38(tmp_path):
         assert tags[0] in ("py3", "py2.py3", "cp38", "cp37") or tags[0].startswith("py3"), f"{w} is not for CPython 3.8"
     # the lock is complete: resolving it pulls in nothing that is not pinned, at its pin
     assert got == _pins()
+
+
+def test_the_examples_placeholder_token_is_refused(tmp_path):
+    from appliance.errors import MoltError
+    text = EXAMPLE.read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("# admin_token"))
+    uncommented = text.replace(line, line[2:].split("#")[0].rstrip())
+    cfg = tmp_path / "molt.toml"
+    cfg.write_text(uncommented)
+    with pytest.raises(MoltError) as err:
+        load_config(str(cfg))
+    msg = str(err.value)
+    assert str(cfg) in msg and "http.admin_token" in msg and "placeholder" in msg and "openssl rand" in msg
+    cfg.write_text(text.replace(line, 'admin_token = "a-real-secret-0123456789"'))
+    assert load_config(str(cfg)).http.admin_token == "a-real-secret-0123456789"
+
+
+def test_an_installed_box_defaults_to_the_camera_and_says_when_it_is_synthetic(tmp_path):
+    from types import SimpleNamespace
+
+    from appliance.daemon import Daemon
+    from appliance.http.api import status_dict
+    from appliance.state import Status
+    from appliance.store import ShotStore
+    assert load_config(str(EXAMPLE)).source.url == "v4l2:/dev/video0" == MoltConfig().source.url
+    cfg = load_config(str(EXAMPLE)).model_copy(update={"store": MoltConfig().store.model_copy(
+        update={"state_dir": str(tmp_path / "s"), "min_free_bytes": 0})})
+    d = Daemon(cfg, install_signals=False, serve_http=False)
+    try:
+        assert d.url == "v4l2:/dev/video0" and d.status.snapshot()["source"] == "v4l2:/dev/video0"
+    finally:
+        d.store.close()
+    store = ShotStore(tmp_path / "t", min_free_bytes=0)
+    try:
+        for source, synthetic in (("synth:snooker", True), ("v4l2:/dev/video0", False)):
+            svc = SimpleNamespace(store=store, status=Status(source=source), config=MoltConfig())
+            assert status_dict(svc)["synthetic"] is synthetic
+    finally:
+        store.close()
