@@ -101,6 +101,7 @@ class DetectorParams:
     lights_step: float = 0.06
     lights_holdoff_s: float = 1.0
     ball_still_radii: float = 0.04
+    resume_frames: int = 6
 
     def __post_init__(self) -> None:
         checks = (
@@ -113,7 +114,7 @@ class DetectorParams:
             ("bump_share", self.bump_share, 0.0, 1.0), ("bump_min_balls", self.bump_min_balls, 1, 100),
             ("arm_threshold", self.arm_threshold, 1e-6, 1.0), ("arm_hold_s", self.arm_hold_s, 0.0, 60.0),
             ("lights_step", self.lights_step, 1e-3, 10.0), ("lights_holdoff_s", self.lights_holdoff_s, 0.0, 60.0),
-            ("ball_still_radii", self.ball_still_radii, 1e-4, 1.0),
+            ("ball_still_radii", self.ball_still_radii, 1e-4, 1.0), ("resume_frames", self.resume_frames, 1, 100),
         )
         for name, value, lo, hi in checks:
             if not (lo <= value <= hi):
@@ -367,9 +368,15 @@ class ShotDetector:
                 # addressing the next ball or someone walking past do not keep the shot going;
                 # a ball rolling on its own (a ball-like region of change) does, even one the
                 # tracker lost. A still picture is a still table, whatever the tracker says.
-                balls_still = (self._classify_balls_still(s.ball_motion) and s.ball_blob < self.p.blob_threshold
-                               and s.roller_blob < self.p.blob_threshold)
-                still = picture_still or balls_still
+                rolling = s.ball_blob >= self.p.blob_threshold or s.roller_blob >= self.p.blob_threshold
+                tracked_still = self._classify_balls_still(s.ball_motion)
+                if self._still_since is not None and self._still_count >= self.p.resume_frames:
+                    # Balls at rest this long do not set off by themselves: only a ball seen
+                    # rolling clear of everything resumes the shot, not a tracker pulled along by
+                    # an arm that leans in over a ball (a stun-screw's cue ball stops for a frame
+                    # or two, not for resume_frames)
+                    tracked_still = True
+                still = picture_still or (tracked_still and not rolling)
             else:
                 still = picture_still
             self._track_still(frame, still)

@@ -359,3 +359,15 @@ def test_a_break_scattering_the_rack_is_a_shot_not_a_bumped_camera():
     rows = [(0.02, 0.7, 1 / 16, 0.0, 0.0, 16), (0.03, 1.0, 10 / 16, 0.0, 0.0, 16), (0.05, 1.0, 12 / 16, 0.0, 0.0, 16)]
     ev, _ = feed(det, rows, first_frame=20)
     assert kinds(ev) == [("shot_start", 20)]
+
+
+def test_a_tracker_pulled_by_an_arm_after_the_stop_does_not_resume_the_shot():
+    # still from 60; at 70 the player leans in over a ball and the tracker follows the arm
+    picture = [0.02] * 60
+    balls = [0.3] * 20 + [0.0] * 10 + [0.1] * 30
+    _, ev = _shot_with_tracked_motion(picture, balls)
+    assert [e.frame for e in ev if e.kind == "shot_end"] == [57]
+    # a cue ball that stops for a frame or two (back spin) and rolls back is the same shot
+    balls = [0.3] * 20 + [0.0] * 2 + [0.3] * 10 + [0.0] * 28
+    _, ev = _shot_with_tracked_motion(picture, balls)
+    assert [e.frame for e in ev if e.kind == "shot_end"] == [69]
