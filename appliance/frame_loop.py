@@ -127,10 +127,9 @@ class FrameLoop:
         # start_window + start_lookback frames before the frame confirming it; preroll_s (the
         # configured pre-roll) is kept if longer. Each frame is 0.9 MB at 640x480.
         needed = self.dparams.start_window + self.dparams.start_lookback_frames + self.dparams.motion_lag_frames + 2
-        # ... and back to the frame the balls stopped on when the end is declared (the next
-        # table state is checked on it: the player has often leaned in again since)
-        needed = max(needed + START_MARGIN, self.dparams.frames(self.dparams.still_time_s)
-                     + self.dparams.motion_lag_frames + 4, MEDIAN_FRAMES * MEDIAN_STEP)
+        # ... tracking begins START_MARGIN frames earlier, and a power-on median spans
+        # MEDIAN_FRAMES * MEDIAN_STEP frames
+        needed = max(needed + START_MARGIN, MEDIAN_FRAMES * MEDIAN_STEP)
         self.preroll: Deque[Any] = deque(maxlen=max(needed, int(round(cfg.shot.preroll_s * self.fps))))
         self.shot: Optional[_Shot] = None
         self.table_generation = 0
@@ -311,7 +310,7 @@ class FrameLoop:
         self.shots_started += 1
         self.invalidate_table()
         self._settle_sent = False
-        self.tracker.start_shot(frames)
+        self.tracker.start_shot(frames, start)
         self._set_state("shot")
         self._publish("shot_start", {"start_frame": start})
         log.info("shot started at frame %d (confirmed at %d)", start, frame.index)
@@ -328,15 +327,15 @@ class FrameLoop:
             declared = float(getattr(frame, "t_monotonic", None) or time.monotonic())
         meta = ShotMeta(shot.start_frame, end, shot.wall_start, wall_time(end_t), reason, self.source_url,
                         declared_monotonic=declared, free_roll_frames=shot.free_frames)
-        # The next shot starts from where the balls stopped: the tracker carries its state over,
-        # checked on the frame of that moment, and the frames wait for it (as for a detection).
-        at_end = next((f for f in self.preroll if f.index == end), frame)
+        # The next shot starts from where the balls are now: the tracker carries its state over,
+        # checked on this frame (a ball crawling on after the end moved on since), and the frames
+        # wait for it (as for a detection).
         self.invalidate_table()
         self.table_pending = self.table_generation
         self._request_still_since = None
         self._holding = True
         self._awaiting_carry = True
-        self.tracker.end_shot(meta, at_end)
+        self.tracker.end_shot(meta, frame)
         self.shot = None
         self._set_state("processing")
         self._publish("shot_end", {"start_frame": shot.start_frame, "end_frame": end, "reason": reason,

@@ -114,6 +114,7 @@ class _Table:
 @dataclass
 class _Start:
     frames: List[Any] = field(default_factory=list)
+    start_frame: Optional[int] = None  # the shot detector's start (the tracker may find it earlier)
 
 
 @dataclass
@@ -222,6 +223,7 @@ class TrackingWorker(threading.Thread):
         self.warmed = False
         self.speculations_used = 0
         self.finishing_since: Optional[float] = None
+        self._detected_start: Optional[int] = None
         self.motion_lag_frames = 3   # the frame loop's comparison lag (ball_motion's span)
         self.hand_moves = 0
         self._geom: Any = None       # the baize once found (undistorted px): the camera does not move
@@ -241,13 +243,14 @@ class TrackingWorker(threading.Thread):
     def request_table(self, frame: Any, refind_baize: bool = False) -> None:
         self.ring.put(_Table(frame, refind_baize), droppable=False)
 
-    def start_shot(self, frames: List[Any]) -> None:
-        """frames: the reset frame (last still one) first, then any later frames already seen."""
+    def start_shot(self, frames: List[Any], start_frame: Optional[int] = None) -> None:
+        """frames: the reset frame (a still one before the start) first, then any later frames
+        already seen; start_frame: the detected start (None: the frame after the reset one)."""
         with self._progress:
             self._open = True
             self._done_index = -1
             self._motions.clear()
-        self.ring.put(_Start(list(frames)), droppable=False)
+        self.ring.put(_Start(list(frames), start_frame), droppable=False)
 
     def motion_at(self, frame_index: int, timeout: float = 0.0) -> Tuple[bool, Any]:
         """(ready, motion): the tracked balls' motion on shot frame ``frame_index``
@@ -369,6 +372,7 @@ class TrackingWorker(threading.Thread):
         elif isinstance(item, _Table):
             self._prepare(item)
         elif isinstance(item, _Start):
+            self._detected_start = item.start_frame
             self._start(item.frames)
         elif isinstance(item, _End):
             self._end(item.meta, item.frame)
@@ -556,10 +560,16 @@ class TrackingWorker(threading.Thread):
         self._finish_jobs.put(("end", shot_pipeline, self.modality, meta, spec))
 
     def _first_frame(self) -> Optional[int]:
-        """The still frame before the first ball moved (``ShotPipeline.motion_onset`` - 1), or
-        None when the pipeline cannot tell or no ball has moved yet."""
+        """The still frame before the shot: before the first ball moved as the tracker saw it
+        (``ShotPipeline.motion_onset``) or as the shot detector did, whichever came first (a ball
+        the tracker loses at the strike is found leaving late; a cue over the cue ball's spot
+        hides from the detector that it left); None when the pipeline cannot tell."""
         onset = self.pipeline.motion_onset() if hasattr(self.pipeline, "motion_onset") else None
-        return None if onset is None else int(onset) - 1
+        if onset is None:
+            return None
+        if self._detected_start is not None:
+            onset = min(int(onset), int(self._detected_start))
+        return int(onset) - 1
 
     def _carry(self, shot_pipeline: Any, frame: Any) -> None:
         """The next shot's table state: where the tracker left the balls, checked against a
@@ -577,6 +587,8 @@ class TrackingWorker(threading.Thread):
             carried = self._merged(carried, found)
         except ValueError:  # the player hides too much of the table: the tracker's state stands
             pass
+        if hasattr(self.pipeline, "without_vanished"):
+            carried = self.pipeline.without_vanished(carried, frame.image)
         self.pipeline.state = carried
         self._table_ready = True
         self.results.put(table_state_from(self.pipeline, carried, frame, time.monotonic() - t0, carried=True))

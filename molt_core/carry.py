@@ -81,3 +81,51 @@ def carry_over(carried: Sequence[Ball], detected: Sequence[Ball], modality: Moda
     order = {b.id: k for k, b in enumerate(modality.balls)}
     merged.sort(key=lambda b: order.get(b[0], len(order)))
     return tuple(merged)  # type: ignore[return-value]
+
+
+def bare_cloth_share(image: np.ndarray, x_px: float, y_px: float, radius_px: float, tolerance: float = 30.0,
+                     disc: float = 0.7, ring: Tuple[float, float] = (1.6, 2.4),
+                     cloth: Optional[Sequence[float]] = None) -> float:
+    """The share of a ball's disc (``disc`` radii) that looks like the cloth around it: within
+    ``tolerance`` levels, every channel, of the median of the ring ``ring`` radii out. image:
+    (h, w, 3) uint8; cloth: the table's cloth colour (B, G, R), when known: a ring whose median
+    is not within ``tolerance`` of it is not cloth (an arm over the place), and the answer is
+    NaN, as when the disc or the ring falls outside the image. A ball there shows next to
+    nothing of the cloth; a place a ball has left shows nearly all of it."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"image must be (h, w, 3) uint8, got {img.shape} {img.dtype}")
+    r = float(radius_px)
+    if not (r > 0.5):
+        raise ValueError(f"radius_px={radius_px} must be > 0.5")
+    h, w = img.shape[:2]
+    reach = ring[1] * r
+    x0, x1 = int(np.floor(x_px - reach)), int(np.ceil(x_px + reach)) + 1
+    y0, y1 = int(np.floor(y_px - reach)), int(np.ceil(y_px + reach)) + 1
+    if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+        return float("nan")
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    d2 = (xx - x_px) ** 2 + (yy - y_px) ** 2
+    win = img[y0:y1, x0:x1].astype(np.float32)
+    inner = d2 <= (disc * r) ** 2
+    outer = (d2 >= (ring[0] * r) ** 2) & (d2 <= (ring[1] * r) ** 2)
+    if inner.sum() < 3 or outer.sum() < 8:
+        return float("nan")
+    around = np.median(win[outer], axis=0)
+    if cloth is not None and float(np.abs(around - np.asarray(cloth, np.float32)).max()) > tolerance:
+        return float("nan")
+    return float((np.abs(win[inner] - around).max(axis=1) <= tolerance).mean())
+
+
+def drop_vanished(balls: Sequence[Ball], image: np.ndarray, cloth: Sequence[float],
+                  share: float = 0.6) -> Tuple[Ball, ...]:
+    """The balls whose place in ``image`` does not look like bare cloth of colour ``cloth``
+    (``bare_cloth_share`` below ``share``, or unknown: under an arm, at the frame's edge): a
+    carried ball the tracker lost, or potted unseen, is not left on the table to start a
+    phantom shot."""
+    out = []
+    for b in balls:
+        s = bare_cloth_share(image, b[2], b[3], b[4], cloth=cloth)
+        if not (s >= share):
+            out.append(tuple(b))
+    return tuple(out)  # type: ignore[return-value]

@@ -309,6 +309,14 @@ class ShotPipeline:
                       for i, (bid, colour, _, _, r) in enumerate(self.state.balls) if now[i, 2] < 0.5)
         return TableState(self.state.geom, balls, self.state.baize_source)
 
+    def without_vanished(self, state: TableState, frame: np.ndarray) -> TableState:
+        """``state`` less the balls whose place on ``frame`` (a source frame) is bare cloth
+        (``molt_core.carry.drop_vanished``)."""
+        from molt_core.carry import drop_vanished
+        img = self._work(frame)
+        cloth = np.median(img[state.geom.mask((img.shape[1], img.shape[0])) > 0], axis=0)
+        return TableState(state.geom, drop_vanished(state.balls, img, cloth), state.baize_source)
+
     def rolled_freely(self, min_frames: int = 3, min_speed_radii: float = 0.3) -> bool:
         """Whether some ball rolled on its own: seen (not uncertain) on ``min_frames``
         consecutive tracked frames, each at least ``min_speed_radii`` radii a frame from the one

@@ -66,7 +66,7 @@ class DelayedTracker:
         self._pending = [(at, r) for at, r in self._pending if at > source_index]
         return out
 
-    def start_shot(self, frames: List[Any]) -> None:
+    def start_shot(self, frames: List[Any], start_frame: Optional[int] = None) -> None:
         self._current = PlayedShot(-1, first_fed=int(frames[0].index), fed=[int(f.index) for f in frames])
         self.shots.append(self._current)
 

@@ -1,7 +1,9 @@
 """The table state carried over between shots, checked against a detection (molt_core.carry)."""
 import pytest
 
-from molt_core.carry import carry_over
+import numpy as np
+
+from molt_core.carry import bare_cloth_share, carry_over, drop_vanished
 from molt_core.table import modality_preset
 
 SNOOKER = modality_preset("snooker")
@@ -53,3 +55,38 @@ def test_bad_input_is_refused():
         carry_over([_b("white", "white", 1, 1), _b("white", "white", 5, 5)], [], SNOOKER)
     with pytest.raises(ValueError, match="near_radii"):
         carry_over([], [], SNOOKER, near_radii=0)
+
+
+def _cloth_with_ball(at=(60, 40), r=7.0):
+    import cv2
+    img = np.full((80, 120, 3), (40, 120, 30), np.uint8)
+    rng = np.random.default_rng(0)
+    img = np.clip(img + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+    if at is not None:
+        cv2.circle(img, at, int(r), (30, 30, 200), -1)
+    return img
+
+
+def test_bare_cloth_share_tells_a_ball_from_its_empty_place():
+    img = _cloth_with_ball()
+    assert bare_cloth_share(img, 60, 40, R) < 0.05        # the ball
+    assert bare_cloth_share(img, 30, 40, R) > 0.95        # cloth
+    assert np.isnan(bare_cloth_share(img, 3, 40, R))       # the ring leaves the frame
+    # the NumPy reference: the disc against the ring's median, every channel within 30
+    yy, xx = np.mgrid[0:80, 0:120]
+    d2 = (xx - 62.5) ** 2 + (yy - 40) ** 2
+    cloth = np.median(img[(d2 >= (1.6 * R) ** 2) & (d2 <= (2.4 * R) ** 2)].astype(np.float32), axis=0)
+    inner = img[d2 <= (0.7 * R) ** 2].astype(np.float32)
+    want = float((np.abs(inner - cloth).max(axis=1) <= 30).mean())
+    assert bare_cloth_share(img, 62.5, 40, R) == pytest.approx(want)
+    with pytest.raises(ValueError, match="radius_px"):
+        bare_cloth_share(img, 60, 40, 0.2)
+
+
+def test_a_carried_ball_on_bare_cloth_is_dropped_and_one_under_an_arm_kept():
+    img = _cloth_with_ball()
+    img[10:30, 0:50] = (90, 110, 150)                      # an arm over the cushion end
+    balls = [_b("red_1", "red", 60, 40), _b("red_2", "red", 90, 40), _b("white", "white", 20, 20)]
+    assert [b[0] for b in drop_vanished(balls, img, (40, 120, 30))] == ["red_1", "white"]
+    assert np.isnan(bare_cloth_share(img, 20, 20, R, cloth=(40, 120, 30)))
+    assert bare_cloth_share(img, 20, 20, R) > 0.9          # without the cloth's colour, the arm looks like it
