@@ -151,7 +151,7 @@ class FrameLoop:
         self._holding = False
         self._request_still_since: Optional[int] = None
         self._confirmed_generation = -1
-        self._median_due = False  # the first table state came from one frame with someone moving
+        self._confirm_due = False  # the table state was not taken on a still table: confirm it on one
         self._awaiting_carry = False
         self._awaiting: Deque[Tuple[Any, Any, float]] = deque()  # shot frames waiting for the tracker
         self.wait_for_tracker = False  # block on it (a file read as fast as it is tracked)
@@ -373,14 +373,9 @@ class FrameLoop:
         frames = list(self.preroll)[::-1][::MEDIAN_STEP][:MEDIAN_FRAMES]
         if self.table_known:
             carried = self.last_table is not None and self.last_table.carried
-            if still and (carried or self._median_due) and self._confirmed_generation != self.table_generation:
+            if still and (carried or self._confirm_due) and self._confirmed_generation != self.table_generation:
                 self._confirmed_generation = self.table_generation   # confirmed on a still table
-                self._median_due = False
-            elif self._median_due and not still and len(frames) == MEDIAN_FRAMES:
-                # power-on on the first frame alone with someone at the table: once enough
-                # frames are in, the balls the player hid there are found on their median
-                self._median_due = False
-                frame = self._median_frame(frame, frames)
+                self._confirm_due = False
             else:
                 return
         elif not still:
@@ -388,7 +383,7 @@ class FrameLoop:
                 return  # after a bump or switched lights: a still table first
             if len(frames) < MEDIAN_FRAMES and self.frames_seen > 1:
                 return
-            self._median_due = len(frames) < MEDIAN_FRAMES
+            self._confirm_due = True
             frame = self._median_frame(frame, frames)
         self.table_pending = self.table_generation
         # a result that comes back after frames stopped waiting is taken only if the table has

@@ -409,7 +409,7 @@ class TrackingWorker(threading.Thread):
             if before is not None and not item.refind_baize:
                 # confirming a carried state: the tracker's identities stay, the detection
                 # corrects the centres and adds balls put back on the table
-                prepared = self._merged(before, prepared)
+                prepared = self._merged(before, prepared, moves=False)
             state = table_state_from(self.pipeline, prepared, item.frame, time.monotonic() - t0)
         except ValueError as exc:  # BaizeNotFound, TooFewBalls: the table is not ready (yet)
             if before is not None and not item.refind_baize:
@@ -483,12 +483,13 @@ class TrackingWorker(threading.Thread):
         except ValueError:
             new = None
         if old is not None:
-            self.pipeline.state = old if new is None else self._merged(old, new)
+            self.pipeline.state = old if new is None else self._merged(old, new, moves=False)
 
-    def _merged(self, old: Any, new: Any) -> Any:
-        """The pipeline TableState ``old`` checked against the detected ``new`` (same pixels)."""
+    def _merged(self, old: Any, new: Any, moves: bool = True) -> Any:
+        """The pipeline TableState ``old`` checked against the detected ``new`` (same pixels);
+        moves: a lone ball of its colour found far from its place was moved there by hand."""
         from molt_core.carry import carry_over
-        return type(old)(old.geom, carry_over(old.balls, new.balls, self.modality), old.baize_source)
+        return type(old)(old.geom, carry_over(old.balls, new.balls, self.modality, moves=moves), old.baize_source)
 
     def _feed(self, frame: Any) -> None:
         if not self._active:

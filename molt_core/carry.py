@@ -22,7 +22,7 @@ NEAR_RADII = 2.0  # a detection this close (ball radii) to a carried ball of its
 
 
 def carry_over(carried: Sequence[Ball], detected: Sequence[Ball], modality: Modality,
-               near_radii: float = NEAR_RADII) -> Tuple[Ball, ...]:
+               near_radii: float = NEAR_RADII, moves: bool = True) -> Tuple[Ball, ...]:
     """The carried balls, checked against the detected ones (both (id, colour, x_px, y_px,
     radius_px), the same pixel frame); returns the merged state in the modality's ball order.
 
@@ -32,7 +32,9 @@ def carry_over(carried: Sequence[Ball], detected: Sequence[Ball], modality: Moda
        and a detection of it is left over too: the ball was moved by hand (the cue ball in
        hand, a colour re-spotted), and that detection is its new place. (Of a colour with
        several balls, a left-over detection is more likely a ball the carried state lacked
-       than a hidden one moved: it takes a free id, step 3.)
+       than a hidden one moved: it takes a free id, step 3.) ``moves=False`` skips this step:
+       for a detection with a player over the table (a hand or a cue ferrule can look like the
+       cue ball), where a hand move would have been seen as one.
     3. Detections still left over take a free id of their colour from the modality's set
        (a ball put back on the table); beyond the set's count of that colour they are dropped.
     """
@@ -62,7 +64,8 @@ def carry_over(carried: Sequence[Ball], detected: Sequence[Ball], modality: Moda
             free_det.discard(j)
     single = {c for c, n in modality.count_by_colour().items() if n == 1}
     far = sorted(((float(np.hypot(carried[i][2] - detected[j][2], carried[i][3] - detected[j][3])), i, j)
-                  for i in free_car for j in free_det if carried[i][1] == detected[j][1] and carried[i][1] in single))
+                  for i in free_car for j in free_det if carried[i][1] == detected[j][1] and carried[i][1] in single)
+                 if moves else ())
     for _, i, j in far:
         if i in free_car and j in free_det:
             d = detected[j]

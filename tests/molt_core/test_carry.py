@@ -90,3 +90,10 @@ def test_a_carried_ball_on_bare_cloth_is_dropped_and_one_under_an_arm_kept():
     assert [b[0] for b in drop_vanished(balls, img, (40, 120, 30))] == ["red_1", "white"]
     assert np.isnan(bare_cloth_share(img, 20, 20, R, cloth=(40, 120, 30)))
     assert bare_cloth_share(img, 20, 20, R) > 0.9          # without the cloth's colour, the arm looks like it
+
+
+def test_without_moves_a_far_lone_ball_is_not_taken_for_the_carried_one():
+    carried = [_b("white", "white", 100, 100)]
+    detected = [_b("white", "white", 300, 200)]   # a hand or a cue ferrule, with a player at the table
+    assert carry_over(carried, detected, SNOOKER, moves=False) == tuple(carried)
+    assert carry_over(carried, detected, SNOOKER)[0][2:4] == (300.0, 200.0)
