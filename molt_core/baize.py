@@ -16,12 +16,13 @@ Pixel coordinates follow ``molt_core.geometry``: (0, 0) is the centre of the top
 Frames are expected undistorted (see ``molt_core.lens``); with mild barrel distortion the
 corners still come out right because each side is fitted as the best straight line.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import List, Optional, Tuple
 
 import cv2
 import numpy as np
 
+from molt_core.baize_bed import to_bed_plane
 from molt_core.baize_lines import (_families, _intersections, _line_support, _offsets, _oriented, _refit_lines,
                                   _strong_lines, _symmetric_pairs, edge_map, side_support)
 from molt_core.baize_refine import colour_gradients, expand_over_shadow, refine_corners
@@ -51,6 +52,10 @@ class BaizeParams:
     ``_opposite_sides_mismatch``) of a quadrilateral that may be the baize; above it a side
     is not what its opposite side is (an arm over a cushion, a rail edge paired with a nose)
     and no baize is better than that one (callers look at other frames).
+    weak_edge_factor: the Canny thresholds are multiplied by it for a second search when the
+    first finds nothing or is less confident than retry_below_confidence (1 disables it); its
+    answer is taken when more confident than the first and at least retry_min_confidence (the
+    weaker edges find more, wrong rectangles among them).
     """
 
     work_width_px: int = 640
@@ -71,6 +76,9 @@ class BaizeParams:
     max_corner_deviation_deg: float = 1.5
     shadow_band_frac: float = 0.03
     max_mismatch: float = 0.5
+    weak_edge_factor: float = 0.5
+    retry_below_confidence: float = 0.7
+    retry_min_confidence: float = 0.5
 
     def __post_init__(self) -> None:
         checks = (("work_width_px", self.work_width_px, 160, 4096), ("canny_low", self.canny_low, 1.0, 500.0),
@@ -82,7 +90,9 @@ class BaizeParams:
                   ("line_support_ratio", self.line_support_ratio, 0.0, 1.0),
                   ("scale_sigma", self.scale_sigma, 0.01, 1.0), ("mismatch_sigma", self.mismatch_sigma, 0.001, 10.0), ("min_side_support", self.min_side_support, 0.0, 1.0), ("max_side_angle_deg", self.max_side_angle_deg, 0.1, 20.0),
                   ("max_corner_deviation_deg", self.max_corner_deviation_deg, 0.1, 20.0), ("shadow_band_frac", self.shadow_band_frac, 0.0, 0.1),
-                  ("max_mismatch", self.max_mismatch, 0.01, 10.0))
+                  ("max_mismatch", self.max_mismatch, 0.01, 10.0), ("weak_edge_factor", self.weak_edge_factor, 0.1, 1.0),
+                  ("retry_below_confidence", self.retry_below_confidence, 0.0, 1.0),
+                  ("retry_min_confidence", self.retry_min_confidence, 0.0, 1.0))
         for name, value, lo, hi in checks:
             if not (lo <= value <= hi):
                 raise ValueError(f"BaizeParams.{name}={value} must be in [{lo}, {hi}]")
@@ -269,6 +279,11 @@ def find_baize_candidates(frame_bgr: np.ndarray, size_mm: Tuple[float, float],
     return cands, scale, info
 
 
+# Up to three quarters of a side may be covered (an arm, a cue, a body leaning over the cushion)
+# and the rest still be compared with the opposite side.
+MISMATCH_QUANTILE = 0.25
+
+
 def _chromaticity(frame_bgr: np.ndarray) -> np.ndarray:
     """(h, w, 3) float32 normalised colour b, g, r / (b + g + r): brightness taken out."""
     f = cv2.GaussianBlur(frame_bgr, (0, 0), 1.0).astype(np.float32) + 4.0
@@ -280,12 +295,16 @@ def _opposite_sides_mismatch(chroma: np.ndarray, corners: np.ndarray, band_px: f
 
     A table is symmetric: just inside opposite sides of the nose rectangle lies the same
     cloth, just outside the same cushion. A mix of lines (one side's nose with the other
-    side's rail edge) has cloth beyond one and wood beyond the other. Returns the larger,
-    over the two pairs, of the L1 chromaticity differences of the bands just inside plus
-    just outside (medians along the middle 70 % of each side).
+    side's rail edge) has cloth beyond one and wood beyond the other all along. Each side is
+    sampled at 48 places along its middle 70 % (the bands just inside and just outside: six
+    chromaticities); a side's colour is the median of its samples. The mismatch of a pair is
+    the ``MISMATCH_QUANTILE`` quantile of the L1 distances of one side's samples from the other
+    side's colour, the lesser of the two ways round: a player's arm or cue over part of a
+    cushion changes some samples of one side, not the rest, so the pair still matches where the
+    cushion shows. Returns the larger over the two pairs.
     """
     centre = corners.mean(axis=0)
-    bands = []
+    sides = []
     for i in range(4):
         p0, p1 = corners[i], corners[(i + 1) % 4]
         u = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-9)
@@ -297,12 +316,14 @@ def _opposite_sides_mismatch(chroma: np.ndarray, corners: np.ndarray, band_px: f
         out = []
         for sign in (-1.0, 1.0):
             q = pts + sign * band_px * n[None, :]
-            v = cv2.remap(chroma, q[:, 0].astype(np.float32)[None], q[:, 1].astype(np.float32)[None],
-                          cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
-            out.append(np.median(v, axis=0))
-        bands.append(out)
-    return float(max(np.abs(bands[i][0] - bands[i + 2][0]).sum() + np.abs(bands[i][1] - bands[i + 2][1]).sum()
-                     for i in (0, 1)))
+            out.append(cv2.remap(chroma, q[:, 0].astype(np.float32)[None], q[:, 1].astype(np.float32)[None],
+                                 cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0])
+        sides.append(np.concatenate(out, axis=1))  # (48, 6)
+
+    def one_way(a: np.ndarray, b: np.ndarray) -> float:
+        return float(np.quantile(np.abs(a - np.median(b, axis=0)).sum(axis=1), MISMATCH_QUANTILE))
+
+    return max(min(one_way(sides[i], sides[i + 2]), one_way(sides[i + 2], sides[i])) for i in (0, 1))
 
 
 def _score(c: _Candidate, params: BaizeParams) -> float:
@@ -332,16 +353,59 @@ def _choose(cands: List[_Candidate], params: BaizeParams) -> Optional[_Candidate
 
 
 def find_baize(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_per_mm: Optional[float] = None,
-               params: BaizeParams = BaizeParams()) -> BaizeGeometry:
+               params: BaizeParams = BaizeParams(), camera_height_mm: Optional[float] = None,
+               cushion_height_mm: Optional[float] = None) -> BaizeGeometry:
     """The playing area in a frame (paper Procedure 1).
 
     frame_bgr: (h, w, 3) uint8 BGR, undistorted. size_mm: (length, width) of the playing area
     inside the cushion noses, mm. expected_px_per_mm: the scale the camera set-up implies,
     if known; candidates more than ``params.scale_tolerance`` off it are rejected.
+    camera_height_mm, cushion_height_mm: the camera's height above the bed and the cushion
+    noses' (both or neither): given, the corners are the noses' feet on the bed plane
+    (``molt_core.baize_bed``), the plane the geometry maps; without them, the seen noses.
     Returns a BaizeGeometry with corners in frame pixels, clockwise from the top-left with
     corners[0] -> corners[1] along a long side, and a confidence in [0, 1].
     Raises BaizeNotFound when no quadrilateral fits.
+
+    A blurred, noisy or low-contrast frame (a dark cloth against a dark cushion) may leave a
+    side's edge under Canny's thresholds: when nothing is found, or only with a confidence
+    under ``params.retry_below_confidence``, the search is run again with the thresholds times
+    ``params.weak_edge_factor``, and the more confident answer is kept.
     """
+    if (camera_height_mm is None) != (cushion_height_mm is None):
+        raise ValueError("camera_height_mm and cushion_height_mm go together: give both or neither, got "
+                         f"{camera_height_mm!r} and {cushion_height_mm!r}")
+    if camera_height_mm is not None and not (0.0 <= float(cushion_height_mm) < 0.5 * float(camera_height_mm)):
+        raise ValueError(f"cushion_height_mm={cushion_height_mm} must be in [0, camera_height_mm / 2 = "
+                         f"{0.5 * float(camera_height_mm):g})")
+    first: Optional[BaizeGeometry] = None
+    failure: Optional[BaizeNotFound] = None
+    try:
+        first = _find_once(frame_bgr, size_mm, expected_px_per_mm, params, camera_height_mm, cushion_height_mm)
+    except BaizeNotFound as exc:
+        failure = exc
+    if (first is not None and first.confidence >= params.retry_below_confidence) or params.weak_edge_factor >= 1.0:
+        if first is None:
+            raise failure
+        return first
+    weak = replace(params, canny_low=params.canny_low * params.weak_edge_factor,
+                   canny_high=params.canny_high * params.weak_edge_factor)
+    try:
+        second = _find_once(frame_bgr, size_mm, expected_px_per_mm, weak, camera_height_mm, cushion_height_mm)
+    except BaizeNotFound:
+        second = None
+    if second is not None and second.confidence >= params.retry_min_confidence and (
+            first is None or second.confidence > first.confidence):
+        return second
+    if first is None:
+        raise failure
+    return first
+
+
+def _find_once(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_per_mm: Optional[float],
+               params: BaizeParams, camera_height_mm: Optional[float],
+               cushion_height_mm: Optional[float]) -> BaizeGeometry:
+    """``find_baize`` at one set of edge thresholds."""
     cands, scale, info = find_baize_candidates(frame_bgr, size_mm, expected_px_per_mm, params)
     length, width = _check_size(size_mm)
     h0, w0 = frame_bgr.shape[:2]
@@ -368,12 +432,18 @@ def find_baize(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_
     # The shadow band's inner edge is the nose's near-twin; the band is cloth: go on to the nose.
     # Done on the refined sides (the chosen lines may be a pixel or two off their edges).
     refined = order_corners(refined)
-    expanded = expand_over_shadow(frame_bgr, refined, params.shadow_band_frac, (length, width),
-                                  expected_px_per_mm)
-    if np.abs(expanded - refined).max() > 0.5:
-        refined, residual_px = refine_corners(frame_bgr, expanded, window_px=window, gradients=gradients)
+    if camera_height_mm is not None and cushion_height_mm is not None:
+        refined, _ = to_bed_plane(frame_bgr, refined, float(cushion_height_mm) / float(camera_height_mm))
+    else:
+        expanded = expand_over_shadow(frame_bgr, refined, params.shadow_band_frac, (length, width),
+                                      expected_px_per_mm)
+        if np.abs(expanded - refined).max() > 0.5:
+            refined, residual_px = refine_corners(frame_bgr, expanded, window_px=window, gradients=gradients)
     aspect_term = float(np.exp(-(chosen.aspect_error / params.aspect_tolerance) ** 2))
     fit_term = float(np.exp(-max(0.0, residual_px - 0.5)))
-    confidence = float(np.clip(chosen.support * (0.5 + 0.5 * aspect_term) * fit_term, 0.0, 1.0))
+    # Opposite sides that do not look alike (an arm over a cushion, a rail edge paired with a
+    # nose) make any answer doubtful.
+    match_term = float(np.exp(-(chosen.mismatch / params.max_mismatch) ** 2))
+    confidence = float(np.clip(chosen.support * (0.5 + 0.5 * aspect_term) * fit_term * match_term, 0.0, 1.0))
     ordered = order_corners(refined)
     return BaizeGeometry(tuple(map(tuple, ordered.tolist())), (length, width), confidence)

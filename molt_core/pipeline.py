@@ -158,7 +158,8 @@ class ShotPipeline:
                 c = self.lens.undistort_points(c)
             return BaizeGeometry(tuple(map(tuple, order_corners(c).tolist())), size_mm, 1.0), "manual"
         expected = self.modality.camera.px_per_mm(self.frame_size[0])
-        return find_baize(img, size_mm, expected_px_per_mm=expected), "found"
+        return find_baize(img, size_mm, expected_px_per_mm=expected, camera_height_mm=self.modality.camera.height_mm,
+                          cushion_height_mm=table.cushion_height_mm), "found"
 
     def prepare(self, still_frame: np.ndarray, geom: Optional[BaizeGeometry] = None) -> TableState:
         """Baize and balls on a still frame (before the strike). Raises BaizeNotFound when no

@@ -105,9 +105,6 @@ STILL_FOLDERS = {"projector_off": (1, 5, 10, 15), "projector_on-with_halo": (1,)
 # Stills where the segmentation is still wrong, each looked at on 4x crops with the found sides
 # drawn. A still that starts passing fails the run (strict xfail): take it off this list.
 REAL_MISSES = {
-    ("projector_on-with_halo", "15.png"): "the noses' rectangle is not among the candidates; the ones there pair rail "
-                                         "edges with noses (opposite sides' mismatch 0.67 > 0.5) and are refused: "
-                                         "no baize found (before: the rails' rectangle, every side 24-53 px out)",
     ("projector_on-with_halo_2", "18.png"): "no quadrilateral of the baize's aspect: the right nose's Hough lines "
                                            "(4, tilted 0.5-2.5 deg) all fail the refit's runs-along test (80-160 "
                                            "oriented edge px near them), so no line is left there",
