@@ -54,8 +54,8 @@ class BaizeParams:
     and no baize is better than that one (callers look at other frames).
     weak_edge_factor: the Canny thresholds are multiplied by it for a second search when the
     first finds nothing or is less confident than retry_below_confidence (1 disables it); its
-    answer is taken when more confident than the first and at least retry_min_confidence (the
-    weaker edges find more, wrong rectangles among them).
+    answer is taken when at least retry_min_confidence and, if the first found one, more
+    confident by ``RETRY_MARGIN`` (the weaker edges find more, wrong rectangles among them).
     """
 
     work_width_px: int = 640
@@ -108,7 +108,7 @@ class _Candidate:
     area: float
     scale_error: float = 0.0  # |log(px_per_mm / expected)|, 0 when no scale is expected
     symmetry: float = 0.0     # distance of the pairs' midpoints from the midlines, in tolerances
-    mismatch: float = 0.0     # chromaticity difference across opposite sides (L1)
+    mismatch: float = 0.0     # chromaticity difference across opposite sides (L1), arm-tolerant
 
 
 def _check_frame(frame_bgr: np.ndarray) -> None:
@@ -279,6 +279,14 @@ def find_baize_candidates(frame_bgr: np.ndarray, size_mm: Tuple[float, float],
     return cands, scale, info
 
 
+# The weak-edge search's answer replaces a first one only when clearly more confident: its extra
+# edges offer near-twins of the right rectangle (a cushion back where the nose is) that score
+# about as well (a real rig's clip: 0.666 against 0.660 for the right one).
+RETRY_MARGIN = 0.1
+# Near-twin rectangles (a few px apart) scoring within this ratio of the best are told apart by
+# the expected scale: their scores differ by the noise of the sides' colours (a real still: 0.010
+# against 0.007 for one whose top side is the nose, 8 px further out, the right one).
+TIE_RATIO = 0.5
 # Up to three quarters of a side may be covered (an arm, a cue, a body leaning over the cushion)
 # and the rest still be compared with the opposite side.
 MISMATCH_QUANTILE = 0.25
@@ -298,10 +306,11 @@ def _opposite_sides_mismatch(chroma: np.ndarray, corners: np.ndarray, band_px: f
     side's rail edge) has cloth beyond one and wood beyond the other all along. Each side is
     sampled at 48 places along its middle 70 % (the bands just inside and just outside: six
     chromaticities); a side's colour is the median of its samples. The mismatch of a pair is
-    the ``MISMATCH_QUANTILE`` quantile of the L1 distances of one side's samples from the other
-    side's colour, the lesser of the two ways round: a player's arm or cue over part of a
-    cushion changes some samples of one side, not the rest, so the pair still matches where the
-    cushion shows. Returns the larger over the two pairs.
+    the L1 distance of the two sides' colours or, when less, the ``MISMATCH_QUANTILE`` quantile
+    of the L1 distances of one side's samples from the other side's colour (the lesser of the
+    two ways round): a player's arm or cue over part of a cushion changes some samples of one
+    side, not the rest, so the pair still matches where the cushion shows. Returns the larger
+    over the two pairs.
     """
     centre = corners.mean(axis=0)
     sides = []
@@ -323,7 +332,11 @@ def _opposite_sides_mismatch(chroma: np.ndarray, corners: np.ndarray, band_px: f
     def one_way(a: np.ndarray, b: np.ndarray) -> float:
         return float(np.quantile(np.abs(a - np.median(b, axis=0)).sum(axis=1), MISMATCH_QUANTILE))
 
-    return max(min(one_way(sides[i], sides[i + 2]), one_way(sides[i + 2], sides[i])) for i in (0, 1))
+    def pair(a: np.ndarray, b: np.ndarray) -> float:
+        medians = float(np.abs(np.median(a, axis=0) - np.median(b, axis=0)).sum())
+        return min(medians, one_way(a, b), one_way(b, a))
+
+    return max(pair(sides[i], sides[i + 2]) for i in (0, 1))
 
 
 def _score(c: _Candidate, params: BaizeParams) -> float:
@@ -335,7 +348,7 @@ def _score(c: _Candidate, params: BaizeParams) -> float:
                                     - (c.mismatch / params.mismatch_sigma) ** 2))
 
 
-def _choose(cands: List[_Candidate], params: BaizeParams) -> Optional[_Candidate]:
+def _choose(cands: List[_Candidate], params: BaizeParams, inner_twin: bool = False) -> Optional[_Candidate]:
     good = [c for c in cands if c.support >= params.min_support and c.mismatch <= params.max_mismatch]
     if not good:
         return None
@@ -346,8 +359,10 @@ def _choose(cands: List[_Candidate], params: BaizeParams) -> Optional[_Candidate
     # independent evidence); without it the inner rectangle wins (the simulator's convention:
     # a thin dark line belongs to the cushion).
     near = 0.025 * np.sqrt(best.area / 2.0)
-    tied = [c for c in good if _score(c, params) >= 0.9 * top and np.abs(c.corners - best.corners).max() <= near]
-    if any(c.scale_error > 0.0 for c in tied):
+    tied = [c for c in good if _score(c, params) >= TIE_RATIO * top and np.abs(c.corners - best.corners).max() <= near]
+    # Told the camera's and the cushions' heights, the caller takes a seen nose to its foot by
+    # perspective (``baize_bed``), and the inner twin, the foot itself, is the better fit.
+    if not inner_twin and any(c.scale_error > 0.0 for c in tied):
         return min(tied, key=lambda c: (round(c.scale_error, 3), c.area))
     return min(tied, key=lambda c: c.area)
 
@@ -370,7 +385,7 @@ def find_baize(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_
     A blurred, noisy or low-contrast frame (a dark cloth against a dark cushion) may leave a
     side's edge under Canny's thresholds: when nothing is found, or only with a confidence
     under ``params.retry_below_confidence``, the search is run again with the thresholds times
-    ``params.weak_edge_factor``, and the more confident answer is kept.
+    ``params.weak_edge_factor``, and its answer kept when clearly more confident.
     """
     if (camera_height_mm is None) != (cushion_height_mm is None):
         raise ValueError("camera_height_mm and cushion_height_mm go together: give both or neither, got "
@@ -395,7 +410,7 @@ def find_baize(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_
     except BaizeNotFound:
         second = None
     if second is not None and second.confidence >= params.retry_min_confidence and (
-            first is None or second.confidence > first.confidence):
+            first is None or second.confidence >= first.confidence + RETRY_MARGIN):
         return second
     if first is None:
         raise failure
@@ -414,7 +429,7 @@ def _find_once(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_
             f"no baize found in the {w0}x{h0} frame: {info['lines']} straight lines, {info['quads']} quadrilaterals "
             f"with the aspect {length / width:.3f} (+/-{params.aspect_tolerance:.1%}) of a {length:g} x {width:g} mm baize"
             + ("" if expected_px_per_mm is None else f" at {expected_px_per_mm:.3f} px/mm (+/-{params.scale_tolerance:.0%})"))
-    chosen = _choose(cands, params)
+    chosen = _choose(cands, params, inner_twin=camera_height_mm is not None)
     if chosen is None:
         top = max(c.support for c in cands)
         if top >= params.min_support:

@@ -186,3 +186,28 @@ def test_independent_renders_baize_corners(clip):
     err = np.array([np.linalg.norm(want - p, axis=1).min() for p in got])
     assert err.max() <= 4.0 and err.mean() <= 2.5, f"corner errors {np.round(err, 2)} px"
     assert geom.confidence >= 0.6
+
+
+@pytest.mark.realdata
+def test_real_stills_ball_millimetres_through_the_bed_plane(realdata):
+    """The real rig (tests/data/realrig-snooker.toml: camera 1524 mm above the bed, 37 mm
+    cushions, 52.3 mm balls) with balls at hand-measured table mm (projector_on-with_halo_2,
+    origin the table's centre, y up): a ball's pixel centre, pulled to its contact point (the
+    pipeline's parallax rule), through the geometry found with the heights. On the first ten
+    stills the median of the per-still mean errors is 4.2 mm at this commit; through the seen
+    noses' rectangle (no heights) it is 12.3 mm: the noses' band on this rig is the perspective
+    of the raised nose, not cloth."""
+    folder = realdata / "overhead-snooker-stills" / "projector_on-with_halo_2"
+    cases = json.loads((folder / "testcases.json").read_text())["cases"][:10]
+    height, radius, size = 1524.0, 52.3 / 2.0, (1881.0, 943.0)
+    per_still = []
+    for case in cases:
+        frame = cv2.imread(str(folder / case["image"].split("/")[-1]))
+        geom = find_baize(frame, size, 0.6017, camera_height_mm=height, cushion_height_mm=37.0)
+        px = np.array([[b["pixelX"], b["pixelY"]] for b in case["balls"]], dtype=np.float64)
+        want = np.array([[b["x"], b["y"]] for b in case["balls"]], dtype=np.float64)
+        nadir = np.array([(frame.shape[1] - 1) / 2.0, (frame.shape[0] - 1) / 2.0])
+        xy = geom.px_to_mm(nadir + (px - nadir) * (height - radius) / height)
+        got = np.column_stack([xy[:, 0] - size[0] / 2.0, size[1] / 2.0 - xy[:, 1]])
+        per_still.append(float(np.linalg.norm(got - want, axis=1).mean()))
+    assert np.median(per_still) <= 6.0, np.round(per_still, 1)
