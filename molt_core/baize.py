@@ -22,7 +22,7 @@ from typing import List, Optional, Tuple
 import cv2
 import numpy as np
 
-from molt_core.baize_bed import to_bed_plane
+from molt_core.baize_bed import snap_to_falling_edges, to_bed_plane
 from molt_core.baize_lines import (_families, _intersections, _line_support, _offsets, _oriented, _refit_lines,
                                   _strong_lines, _symmetric_pairs, edge_map, side_support)
 from molt_core.baize_refine import colour_gradients, expand_over_shadow, refine_corners
@@ -449,6 +449,7 @@ def _find_once(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_
     refined = order_corners(refined)
     if camera_height_mm is not None and cushion_height_mm is not None:
         refined, _ = to_bed_plane(frame_bgr, refined, float(cushion_height_mm) / float(camera_height_mm))
+        refined = snap_to_falling_edges(frame_bgr, refined)
     else:
         expanded = expand_over_shadow(frame_bgr, refined, params.shadow_band_frac, (length, width),
                                       expected_px_per_mm)

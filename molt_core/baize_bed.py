@@ -18,7 +18,9 @@ from typing import Tuple
 import cv2
 import numpy as np
 
-__all__ = ["band_side", "to_bed_plane"]
+from molt_core.baize_refine import colour_gradients, fit_line
+
+__all__ = ["band_side", "snap_to_falling_edges", "to_bed_plane"]
 
 # The band must be darker than the cloth and the cushion top beside it by this fraction of
 # their brightness for a side to be told nose from foot (JPEG noise and the cloth's texture
@@ -112,3 +114,74 @@ def to_bed_plane(frame_bgr: np.ndarray, corners_px: np.ndarray, rise: float) -> 
             out = _shift(out, i, -dist * rise * n)
             moved += 1
     return out, moved
+
+
+def _falling_points(gx: np.ndarray, gy: np.ndarray, p0: np.ndarray, p1: np.ndarray, n_out: np.ndarray,
+                    window_px: float, step_px: float = 2.0, end_margin: float = 0.07) -> np.ndarray:
+    """Sub-pixel points (K, 2) where the frame darkens most steeply going outwards, within
+    +-window_px of the segment p0-p1: per sample, the largest fall over the colour channels
+    (rises score nothing), its peak refined with a parabola; weak peaks (under 35 % of the upper
+    quartile) and peaks at the window's ends are dropped."""
+    d = p1 - p0
+    length = float(np.hypot(*d))
+    if length < 8.0:
+        return np.zeros((0, 2))
+    k = max(8, int(length * (1.0 - 2.0 * end_margin) / step_px))
+    t = np.linspace(end_margin, 1.0 - end_margin, k)
+    pts = p0[None, :] + t[:, None] * d[None, :]
+    step = 0.25
+    offsets = np.arange(-window_px, window_px + step / 2, step)
+    xs = (pts[:, 0][:, None] + offsets[None, :] * n_out[0]).astype(np.float32)
+    ys = (pts[:, 1][:, None] + offsets[None, :] * n_out[1]).astype(np.float32)
+    sx = cv2.remap(gx, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    sy = cv2.remap(gy, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    prof = np.maximum(-(sx * n_out[0] + sy * n_out[1]), 0.0).max(axis=2)  # (K, S)
+    peak = np.argmax(prof, axis=1)
+    strength = prof[np.arange(k), peak]
+    ok = (peak > 0) & (peak < len(offsets) - 1) & (strength > 0.0)
+    if not np.any(ok):
+        return np.zeros((0, 2))
+    ok &= strength >= 0.35 * np.percentile(strength[ok], 75)
+    idx = np.nonzero(ok)[0]
+    pk = peak[idx]
+    ym, y0, yp = prof[idx, pk - 1], prof[idx, pk], prof[idx, pk + 1]
+    denom = ym - 2.0 * y0 + yp
+    safe = np.where(np.abs(denom) > 1e-9, denom, 1.0)
+    frac = np.where(np.abs(denom) > 1e-9, 0.5 * (ym - yp) / safe, 0.0)
+    off = offsets[pk] + np.clip(frac, -0.5, 0.5) * step
+    return pts[idx] + off[:, None] * n_out[None, :]
+
+
+def snap_to_falling_edges(frame_bgr: np.ndarray, corners_px: np.ndarray, window_px: float = 2.0) -> np.ndarray:
+    """Fit every side of a quadrilateral to the edge where the cloth darkens going outwards.
+
+    The foot of a cushion nose is a fall (lit cloth into the band); the nose a few pixels out is
+    a rise (band onto the lit cushion top). A fit that takes the strongest edge of either sign
+    mixes the two where the lamps favour one along part of a side and the other elsewhere, and
+    tilts the side (up to 5 px at a corner on the independent renders). Each side is refitted
+    to the falls only, within +-window_px; a side with too few falls, or whose fit moves a corner
+    by more than twice the window, keeps its line. corners_px: (4, 2) around the quadrilateral.
+    Returns (4, 2) float64 corners.
+    """
+    c = np.asarray(corners_px, dtype=np.float64).reshape(4, 2)
+    gx, gy = colour_gradients(frame_bgr)
+    centre = c.mean(axis=0)
+    lines = []
+    for i in range(4):
+        p0, p1 = c[i], c[(i + 1) % 4]
+        u = (p1 - p0) / max(float(np.linalg.norm(p1 - p0)), 1e-9)
+        n = np.array([-u[1], u[0]])
+        if n @ (p0 - centre) < 0:
+            n = -n
+        fit = fit_line(_falling_points(gx, gy, p0, p1, n, window_px))
+        lines.append((p0, u) if fit is None else (fit[0], fit[1]))
+    out = c.copy()
+    for i in range(4):
+        (p, u), (q, v) = lines[(i - 1) % 4], lines[i]
+        m = np.column_stack([u, -v])
+        if abs(np.linalg.det(m)) < 1e-9:
+            continue
+        x = p + np.linalg.solve(m, q - p)[0] * u
+        if np.linalg.norm(x - c[i]) <= 2.0 * window_px:
+            out[i] = x
+    return out

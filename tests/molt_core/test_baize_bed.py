@@ -10,7 +10,8 @@ import pytest
 
 from drawn_table import draw_table
 from molt_core.baize import BaizeNotFound, BaizeParams, find_baize
-from molt_core.baize_bed import band_side, to_bed_plane
+from molt_core.baize_bed import band_side, snap_to_falling_edges, to_bed_plane
+from molt_core.baize_refine import refine_corners
 
 SIZE = (1854.0, 935.0)
 RISE = 37.0 / 1853.0
@@ -89,6 +90,21 @@ def test_band_side_reads_the_band_from_either_edge():
     assert band_side(flat, FOOT[3], FOOT[0], n_out, band) == 0
 
 
+def test_a_side_half_on_the_nose_is_refitted_to_the_foot():
+    # The bottom side's right end starts on the nose (the band there is 2.7 px) and the lit
+    # cushion top is brighter than the cloth, so the nose is the stronger edge: a fit of either
+    # sign goes to it; the falls alone are the foot all along.
+    frame = _raised_table(FOOT, RISE, cushion_gain=1.3)
+    d = FOOT[2] - FOOT[3]
+    out = np.array([-d[1], d[0]]) / np.linalg.norm(d)  # the bottom side's outward normal (y down)
+    guess = FOOT.copy()
+    guess[2] = FOOT[2] + 2.7 * out
+    snapped = snap_to_falling_edges(frame, guess)
+    assert np.abs(snapped - FOOT).max() < 0.75  # the band is 2.7 px: the blurred rise pulls on the fall
+    either, _ = refine_corners(frame, guess)
+    assert np.abs(either - FOOT).max() > 1.0  # what the sign-blind refinement leaves
+
+
 def test_zero_rise_is_the_identity_and_a_bad_rise_is_named():
     frame = _raised_table(FOOT, RISE)
     out, moved = to_bed_plane(frame, FOOT, 0.0)
@@ -159,7 +175,7 @@ def test_an_arm_over_part_of_a_cushion_does_not_hide_the_baize():
 #   snooker_hard_shot00      1.5 / 1.0   (before: no baize, the faint bed edges under Canny's thresholds)
 #   snooker_hard_shot01      3.4 / 1.7   (before: no baize, rail edges paired with noses only)
 #   carom_realistic_shot00   0.7 / 0.4   (before: 7.4 / 6.3, the seen noses)
-#   blackball_hard_shot03    2.4 / 1.3   (before: 20.3 / 19.1, the cushion backs on the short sides)
+#   blackball_hard_shot03    0.7 / 0.5   (before: 20.3 / 19.1, the cushion backs on the short sides)
 #   snooker_realistic_session01 3.5 / 2.2 (before: 19.9 / 17.6)
 #   blackball_realistic_shot02  0.5 / 0.3 (unchanged)
 INDEPENDENT_CLIPS = ("snooker_hard_shot00_s1", "snooker_hard_shot01_s1", "carom_realistic_shot00_s1",
