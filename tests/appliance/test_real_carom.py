@@ -40,12 +40,15 @@ def test_every_ball_of_a_cut_in_shot_is_found_and_followed(shot):
     # the white rolls down-left the whole cut, a few px every frame
     step = np.diff(white, axis=0)
     assert np.all(step[:, 0] < -2.0) and np.all(step[:, 1] > 2.0)
-    # the yellow rolls down-right into the right cushion and back: its centre reaches one
-    # radius from the cushion line (the baize's right side) and then moves left
-    right = max(c[0] for c in shot["baize"]["corners_px"])
-    r = balls["yellow"]["radius_px"]
+    # the yellow rolls down-right into the right cushion and back: its contact point on the
+    # baize reaches one radius from the cushion line (the baize's right side, x = the table's
+    # length in table mm: the geometry maps the bed plane, where the noses' feet are) and then
+    # moves left. 9 mm: 4 px at this camera's 0.45 px/mm.
+    length_mm = float(shot["baize"]["size_mm"][0])
+    r_mm = 61.5 / 2.0
     k = int(np.argmax(yellow[:, 0]))
-    assert 14 <= k <= 20 and abs(right - r - yellow[k, 0]) < 4.0
+    x_mm = float(balls["yellow"]["track"][k]["x_mm"])
+    assert 14 <= k <= 20 and abs(length_mm - r_mm - x_mm) < 9.0, (k, x_mm)
     assert np.all(np.diff(yellow[:k + 1, 0]) > 0) and np.all(np.diff(yellow[k:, 0]) < 0)
     assert np.all(np.diff(yellow[:, 1]) > 0)
     # the red never moves
