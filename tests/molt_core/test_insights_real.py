@@ -213,6 +213,12 @@ NOT_FLAGGED = {
     "simulation_vs_reality_1_0008_0011": (
         "the bridge hand, read as a pink on the median still, rests on the cloth through the clip's last "
         "frame: its track never moves, so nothing in the motion shows it is not a ball"),
+    "null_grad_stoss_1_0003_0009": (
+        "since the baize is the noses' feet on the bed plane (h-baize; 7-13 px inside the seen noses on this rig) "
+        "the hand's pink track is held at its first place (1154, 372) px for the whole clip instead of following "
+        "the hand, and the top-right pocket's hole is read as a black ball (1853, 34) mm: the rig's pocket "
+        "setbacks (tests/data/realrig-snooker.toml) were measured through the seen noses' quadrilateral and "
+        "want measuring again in bed-plane mm"),
 }
 
 
