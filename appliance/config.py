@@ -11,14 +11,15 @@ naming the file and the key. Runtime state never lives here. Sections:
 import os
 import sys
 from pathlib import Path
-from typing import Dict, List, Optional, Tuple
+from typing import Any, List, Optional, Tuple, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from appliance.errors import MoltError
+from appliance.config_game import (BallConfig, CameraConfig, GameConfig, HsvRangeConfig, TableConfig,  # noqa: F401
+                                   build_modality, did_you_mean, game_for_modality)
 from molt_core.geometry import LensModel
-from molt_core.table import (MODALITIES, BallSpec, CameraSpec, ColourSpec, HsvRange, Modality, TableSpec,
-                             DISPLAY_RGB, modality_preset)
+from molt_core.table import Modality
 
 if sys.version_info >= (3, 11):
     import tomllib as _toml
@@ -31,47 +32,6 @@ CONFIG_ENV = "MOLT_CONFIG"
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class HsvRangeConfig(_Model):
-    h: Tuple[int, int] = (0, 179)
-    s: Tuple[int, int] = (0, 255)
-    v: Tuple[int, int] = (0, 255)
-
-
-class BallConfig(_Model):
-    id: str = Field(min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")
-    colour: str = Field(min_length=1, max_length=32)
-    diameter_mm: float = Field(gt=10.0, le=120.0)
-
-
-class TableConfig(_Model):
-    length_mm: Optional[float] = Field(default=None, ge=100.0, le=5000.0)
-    width_mm: Optional[float] = Field(default=None, ge=100.0, le=5000.0)
-    corner_pocket_diameter_mm: Optional[float] = Field(default=None, ge=0.0, le=400.0)
-    side_pocket_diameter_mm: Optional[float] = Field(default=None, ge=0.0, le=400.0)
-    # Pocket centre beyond the cushion line(s), outwards (negative: onto the cloth); also bounded
-    # by the pocket's size in build_modality (|corner| <= radius / sqrt 2, |side| < radius).
-    corner_pocket_setback_mm: Optional[float] = Field(default=None, ge=-200.0, le=200.0)
-    side_pocket_setback_mm: Optional[float] = Field(default=None, ge=-200.0, le=200.0)
-
-
-class CameraConfig(_Model):
-    height_mm: Optional[float] = Field(default=None, ge=300.0, le=10000.0)
-    focal_px: Optional[float] = Field(default=None, ge=50.0, le=20000.0)
-    reference_width_px: Optional[int] = Field(default=None, ge=16, le=8192)
-
-
-class GameConfig(_Model):
-    modality: str = "snooker"
-    table: TableConfig = TableConfig()
-    camera: CameraConfig = CameraConfig()
-    # A custom ball set replaces the preset's; colours must be preset names or defined below.
-    balls: Optional[List[BallConfig]] = None
-    # Colour ranges by colour name, replacing the preset's ranges for that colour.
-    colours: Dict[str, List[HsvRangeConfig]] = {}
-    display_rgb: Dict[str, Tuple[float, float, float]] = {}
-    min_balls: Optional[int] = Field(default=None, ge=1, le=64)
 
 
 class SourceConfig(_Model):
@@ -207,12 +167,40 @@ class MoltConfig(_Model):
     panel: PanelConfig = PanelConfig()
 
 
+def _model_at(loc) -> Optional[type]:
+    """The model class a validation error's location (less its last part) points into."""
+    model: Any = MoltConfig
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        fields = getattr(model, "model_fields", None)
+        if fields is None or part not in fields:
+            return None
+        model = _model_in(fields[part].annotation)
+        if model is None:
+            return None
+    return model
+
+
+def _model_in(annotation: Any) -> Optional[type]:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in get_args(annotation):  # Optional[...], List[...], Dict[str, ...]
+        found = _model_in(arg)
+        if found is not None:
+            return found
+    return None
+
+
 def _format_errors(path: str, exc: ValidationError) -> str:
     parts = []
     for err in exc.errors():
-        key = ".".join(str(p) for p in err.get("loc", ()))
+        loc = tuple(err.get("loc", ()))
+        key = ".".join(str(p) for p in loc)
         if err.get("type") == "extra_forbidden":
-            parts.append(f"unknown key {key!r}")
+            model = _model_at(loc[:-1])
+            hint = did_you_mean(loc[-1], model.model_fields) if model is not None else ""
+            parts.append(f"unknown key {key!r}{hint}")
         else:
             parts.append(f"{key}: {err.get('msg')} (got {err.get('input')!r})")
     return f"{path}: " + "; ".join(parts)
@@ -258,68 +246,15 @@ def config_and_modality(config_path: Optional[str], modality: Optional[str]) -> 
     file or the flag."""
     cfg = load_config(config_path) if config_path else MoltConfig()
     game = cfg.game
-    if modality is not None:
-        if modality not in MODALITIES and game.balls is None:
-            raise MoltError(f"--modality {modality!r}: unknown modality; allowed: {', '.join(MODALITIES)} "
-                            f"(or a config file with [game] balls for a custom game)")
-        game = game.model_copy(update={"modality": modality})
     try:
+        if modality is not None:
+            try:
+                game = game_for_modality(game, modality)
+            except ValueError as exc:
+                raise MoltError(f"--modality {modality!r}: {exc}") from None
         return cfg, build_modality(game)
     except ValueError as exc:
         raise MoltError(f"{config_path or 'config'}: {exc}") from None
-
-
-def build_modality(game: GameConfig) -> Modality:
-    """The Modality the game section describes: the preset with every override applied."""
-    if game.modality not in MODALITIES and game.balls is None:
-        raise ValueError(f"game.modality: unknown modality {game.modality!r}; allowed: {', '.join(MODALITIES)} "
-                         f"(or give game.balls for a custom game)")
-    base = modality_preset(game.modality if game.modality in MODALITIES else "carom")
-    t = game.table
-    rc = (t.corner_pocket_diameter_mm / 2.0) if t.corner_pocket_diameter_mm is not None else base.table.corner_pocket_radius_mm
-    rs = (t.side_pocket_diameter_mm / 2.0) if t.side_pocket_diameter_mm is not None else base.table.side_pocket_radius_mm
-    sc = t.corner_pocket_setback_mm if t.corner_pocket_setback_mm is not None else base.table.corner_pocket_setback_mm
-    ss = t.side_pocket_setback_mm if t.side_pocket_setback_mm is not None else base.table.side_pocket_setback_mm
-    for kind, sb, r, limit in (("corner", sc, rc, 0.5 ** 0.5), ("side", ss, rs, 1.0)):
-        if sb != 0.0 and not (abs(sb) <= limit * r if kind == "corner" else abs(sb) < r):
-            rule = "at most half the diameter / sqrt(2)" if kind == "corner" else "less than half the diameter"
-            raise ValueError(f"game.table.{kind}_pocket_setback_mm={sb}: its size must be {rule} "
-                             f"({kind}_pocket_diameter_mm={2.0 * r:g}: within +/-{limit * r:.4g} mm)")
-    table = TableSpec(
-        length_mm=t.length_mm if t.length_mm is not None else base.table.length_mm,
-        width_mm=t.width_mm if t.width_mm is not None else base.table.width_mm,
-        corner_pocket_radius_mm=rc,
-        side_pocket_radius_mm=rs,
-        corner_pocket_setback_mm=sc,
-        side_pocket_setback_mm=ss,
-        baize_rgb=base.table.baize_rgb,
-    )
-    c = game.camera
-    camera = CameraSpec(
-        height_mm=c.height_mm if c.height_mm is not None else base.camera.height_mm,
-        focal_px=c.focal_px if c.focal_px is not None else base.camera.focal_px,
-        reference_width_px=c.reference_width_px if c.reference_width_px is not None else base.camera.reference_width_px,
-    )
-    colours = dict(base.colours)
-    for name, ranges in game.colours.items():
-        try:
-            hsv = tuple(HsvRange(r.h, r.s, r.v) for r in ranges)
-        except ValueError as exc:
-            raise ValueError(f"game.colours.{name}: {exc}") from None
-        rgb = game.display_rgb.get(name, DISPLAY_RGB.get(name, (0.5, 0.5, 0.5)))
-        colours[name] = ColourSpec(name, hsv, rgb)
-    if game.balls is not None:
-        balls = tuple(BallSpec(b.id, b.colour, b.diameter_mm / 2.0) for b in game.balls)
-        for b in balls:
-            if b.colour not in colours:
-                raise ValueError(f"game.balls: ball {b.id!r} has colour {b.colour!r} with no range; "
-                                 f"known: {', '.join(sorted(colours))} (add [game.colours.{b.colour}])")
-        colours = {k: v for k, v in colours.items() if any(b.colour == k for b in balls)}
-        min_balls = game.min_balls or 1
-    else:
-        balls = base.balls
-        min_balls = game.min_balls or base.min_balls
-    return Modality(game.modality, table, balls, colours, camera, min_balls)
 
 
 def build_lens(lens: LensConfig) -> Optional[LensModel]:

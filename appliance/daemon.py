@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, Callable, Optional, Tuple
 
 from appliance.capture import END_OF_STREAM, CaptureThread, FrameRing
-from appliance.config import MoltConfig, build_lens, build_modality
+from appliance.config import MoltConfig, build_lens, build_modality, game_for_modality
 from appliance.errors import MoltError
 from appliance.frame_loop import FrameLoop, warm_motion_kernels
 from appliance.sdnotify import Notifier, watchdog_interval_s
@@ -411,8 +411,7 @@ class Daemon:
             name, self._pending_modality = self._pending_modality, None
             refind, self._refind = self._refind, False
         if name is not None and name != self.modality.name:
-            game = self.cfg.game.model_copy(update={"modality": name, "balls": None})
-            self.modality = build_modality(game)
+            self.modality = build_modality(game_for_modality(self.cfg.game, name))
             fps, size = self.loop.fps, self.loop.frame_size
             self.loop = FrameLoop(self.cfg, self.modality, fps, size, self.tracker, self.status, self.bus, self.url)
             self.loop.wait_for_tracker = self.lossless

@@ -92,8 +92,7 @@ else
     say "kept the existing $CONF_DIR/molt.toml (group molt, not world-readable)"
 fi
 # Refuse to install a unit that would not start: the config must validate.
-MOLT_CONFIG="$CONF_DIR/molt.toml" "$VENV/bin/python" -c \
-    'from appliance.config import load_config; load_config(None, required=True)' || die "$CONF_DIR/molt.toml is not valid"
+"$VENV/bin/molt" config check "$CONF_DIR/molt.toml" || die "$CONF_DIR/molt.toml is not valid (the line above names the key)"
 
 say "6/8 systemd unit and avahi service"
 install -d -o molt -g molt -m 0750 "$STATE_DIR" "$CACHE_DIR" "$CACHE_DIR/numba"
