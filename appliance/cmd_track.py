@@ -211,7 +211,9 @@ def run(args: argparse.Namespace) -> int:
     options = pipeline_options(cfg, args.paper_faithful, args.seed)
     shot, pipe = track_source(args.source, cfg, modality, options)
     from molt_core.shot import shot_to_dict
-    outputs = [(args.out, (json.dumps(shot_to_dict(shot), default=_json_default, indent=1) + "\n").encode("utf-8"))]
+    from appliance.shot_table import add_table_facts
+    record = add_table_facts(shot_to_dict(shot), modality)
+    outputs = [(args.out, (json.dumps(record, default=_json_default, indent=1) + "\n").encode("utf-8"))]
     if args.x3d:
         from molt_core.x3d import shot_to_x3d
         outputs.append((args.x3d, shot_to_x3d(pipe.smoothed or shot, modality).encode("utf-8")))

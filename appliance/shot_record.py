@@ -76,7 +76,9 @@ def shot_files(shot: ShotTrack, modality: Modality, meta: ShotMeta,
     from appliance.store_thumbnail import render_thumbnail
     from molt_core.x3d import shot_to_x3d
 
-    record = shot_record(shot, meta)
+    from appliance.shot_table import add_table_facts
+
+    record = add_table_facts(shot_record(shot, meta), modality)
     x3d = shot_to_x3d(replay if replay is not None else shot, modality)
     return record, x3d, render_thumbnail(record)
 

@@ -39,7 +39,9 @@ def _meta_or_404(store: Any, shot_id: str) -> Dict[str, Any]:
 def _with_links(meta: Dict[str, Any]) -> Dict[str, Any]:
     base = f"/api/shots/{meta['id']}"
     return dict(meta, links={"self": base, "shot_json": base + "/shot.json", "x3d": base + "/shot.x3d",
-                             "thumbnail": base + "/thumbnail.png", "viewer": f"/shots/{meta['id']}"})
+                             "thumbnail": base + "/thumbnail.png", "viewer": f"/shots/{meta['id']}",
+                             "tracks_csv": base + "/tracks.csv", "trajectory_png": base + "/trajectory.png",
+                             "trajectory_svg": base + "/trajectory.svg"})
 
 
 @router.get("/api/shots")

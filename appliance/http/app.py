@@ -22,6 +22,7 @@ from starlette.staticfiles import StaticFiles
 
 from appliance.http import admin as admin_routes
 from appliance.http import api as api_routes
+from appliance.http import exports as export_routes
 from appliance.http.errors import ApiError, check_shot_id, install_error_handlers
 from appliance.http.events import EventStreams
 from appliance.http.files import FileCache
@@ -124,6 +125,7 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
             raise ApiError(404, f"no shot with id {shot_id!r}") from None
         return _page_response()
 
+    app.include_router(export_routes.router)  # before api's /api/shots/{id}/{name}
     app.include_router(api_routes.router)
     app.include_router(admin_routes.router)
     # follow_symlink: a development checkout links vendor/ to the npm build (an install copies it);
