@@ -15,6 +15,7 @@ COMMANDS = {
     "evaluate": ("appliance.cmd_evaluate", "compare a predicted shot file with ground truth"),
     "calibrate": ("appliance.cmd_calibrate", "chessboard lens calibration into a config file"),
     "bench": ("appliance.cmd_bench", "accuracy and speed benchmarks"),
+    "export": ("appliance.cmd_export", "copy the stored shots (and their tracks.csv) into a folder, for backups"),
     "config": ("appliance.cmd_config", "check a config file: `molt config check FILE`"),
     "panel-test": ("appliance.cmd_panel_test", "drive a connected serial panel through every state"),
 }

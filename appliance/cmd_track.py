@@ -34,6 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", "-c", default=None, metavar="FILE", help="config file (TOML)")
     parser.add_argument("--out", "-o", required=True, metavar="shot.json", help="the shot file to write (molt-shot/1)")
     parser.add_argument("--x3d", default=None, metavar="shot.x3d", help="also write the X3D reconstruction")
+    parser.add_argument("--csv", default=None, metavar="tracks.csv", help="also write the tracks as CSV (a row per ball per frame)")
+    parser.add_argument("--picture", default=None, metavar="FILE.png|FILE.svg",
+                        help="also write the trajectory picture (PNG or SVG, by the name's suffix)")
+    parser.add_argument("--overlay", default=None, metavar="out.mp4",
+                        help="also write the source video with ids, paths and events drawn (MP4)")
     parser.add_argument("--paper-faithful", action="store_true", help="MOLT exactly as the paper describes it")
     parser.add_argument("--seed", type=int, default=None, help="tracker random seed (default: the config's)")
 
@@ -204,8 +209,11 @@ def track_source(url: str, cfg: MoltConfig, modality: Modality, options: Any, pr
 def run(args: argparse.Namespace) -> int:
     cfg, modality = _config(args)
     _check_out(args.out, "--out")
-    if args.x3d:
-        _check_out(args.x3d, "--x3d")
+    for flag in ("x3d", "csv", "picture", "overlay"):
+        if getattr(args, flag, None):
+            _check_out(getattr(args, flag), f"--{flag}")
+    if args.picture and Path(args.picture).suffix.lower() not in (".png", ".svg"):
+        raise MoltError(f"--picture {args.picture}: the name must end in .png or .svg")
     if args.seed is not None and not (0 <= args.seed <= 2 ** 31 - 1):
         raise MoltError(f"--seed={args.seed}: must be in [0, 2**31 - 1]")
     options = pipeline_options(cfg, args.paper_faithful, args.seed)
@@ -217,10 +225,44 @@ def run(args: argparse.Namespace) -> int:
     if args.x3d:
         from molt_core.x3d import shot_to_x3d
         outputs.append((args.x3d, shot_to_x3d(pipe.smoothed or shot, modality).encode("utf-8")))
+    if args.csv:
+        from appliance.export_csv import tracks_csv
+        outputs.append((args.csv, tracks_csv(record).encode("utf-8")))
+    if args.picture:
+        from appliance.export_picture import trajectory_png, trajectory_svg
+        svg = Path(args.picture).suffix.lower() == ".svg"
+        outputs.append((args.picture, trajectory_svg(record).encode("utf-8") if svg else trajectory_png(record)))
     write_atomically(outputs)
+    if args.overlay:
+        write_overlay_of(args.source, cfg, shot, args.overlay)
     q = shot.extra.get("quality", {})
     n_potted = sum(1 for b in shot.balls if b.potted.any())
     log.info("%s: %d frames, %d balls (%d potted), baize %s (confidence %.2f) -> %s%s", args.source, shot.n_frames,
              len(shot.balls), n_potted, q.get("baize_source", "?"), q.get("baize_confidence", 0.0), args.out,
              f", {args.x3d}" if args.x3d else "")
     return 0
+
+
+def write_overlay_of(url: str, cfg: MoltConfig, shot: Any, path: str) -> int:
+    """Read the source again from its start and write the overlay video (appliance.export_overlay)."""
+    from appliance.export_overlay import write_overlay
+    src = _open(url, cfg)
+    total = getattr(src, "announced_frames", None) or getattr(src, "n_frames", None)
+    bar = _Progress(total)
+
+    def frames():
+        while True:
+            f = src.read()
+            if f is None:
+                return
+            yield f.image
+
+    try:
+        n = write_overlay(frames(), shot, path, src.fps, progress=bar)
+    except OSError as exc:
+        raise MoltError(f"--overlay {path}: {exc}") from None
+    finally:
+        src.close()
+        bar.close()
+    log.info("%s: overlay of %d frames -> %s", url, n, path)
+    return n
