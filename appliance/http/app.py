@@ -11,6 +11,7 @@ Range requests and only the box's own host names (``appliance.http.guard``).
 import asyncio
 import contextlib
 import logging
+import mimetypes
 import threading
 import time
 from pathlib import Path
@@ -23,7 +24,7 @@ from starlette.staticfiles import StaticFiles
 from appliance.http import admin as admin_routes
 from appliance.http import api as api_routes
 from appliance.http import exports as export_routes
-from appliance.http.errors import ApiError, check_shot_id, install_error_handlers
+from appliance.http.errors import install_error_handlers
 from appliance.http.events import EventStreams
 from appliance.http.files import FileCache
 from appliance.http.guard import HostAllowList, StripRange, box_names
@@ -32,10 +33,12 @@ from appliance.http.middleware import (BodyLimitMiddleware, GzipExceptEvents, Re
 from appliance.state import Controller, EventBus
 
 log = logging.getLogger(__name__)
+mimetypes.add_type("application/manifest+json", ".webmanifest")  # Python 3.8's table lacks it
 
 STATIC_DIR = Path(__file__).resolve().parents[1] / "static"
 VENDOR_X_ITE = STATIC_DIR / "vendor" / "x_ite"
 PAGE = STATIC_DIR / "index.html"
+GONE_PAGE = STATIC_DIR / "gone.html"
 
 
 class CachedStaticFiles(StaticFiles):
@@ -118,11 +121,14 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
 
     @app.api_route("/shots/{shot_id}", methods=["GET", "HEAD"], include_in_schema=False)
     def shot_page(request: Request, shot_id: str) -> Response:
-        check_shot_id(shot_id)
+        from appliance.store import valid_shot_id
         try:
+            if not valid_shot_id(shot_id):
+                raise KeyError(shot_id)
             request.app.state.store.get(shot_id)
-        except KeyError:
-            raise ApiError(404, f"no shot with id {shot_id!r}") from None
+        except KeyError:  # a person followed a link: a page that says so, not JSON
+            return FileResponse(str(GONE_PAGE), status_code=404, media_type="text/html",
+                                headers={"Cache-Control": "no-cache"})
         return _page_response()
 
     app.include_router(export_routes.router)  # before api's /api/shots/{id}/{name}

@@ -1,6 +1,7 @@
 """Export routes: a shot's tracks as CSV, its trajectory picture (PNG, SVG), and the molt-shot/1
 JSON Schema. Built from the stored shot.json on a worker thread (plain ``def`` handlers); a
 stored shot never changes under its id, so each answer carries a strong ETag and long caching."""
+import io
 import json
 from pathlib import Path
 from typing import Any, Dict, Tuple
@@ -67,6 +68,34 @@ def shot_trajectory_svg(request: Request, shot_id: str) -> Response:
     record, etag = _shot(request, shot_id)
     return _answer(request, etag, "svg", lambda: trajectory_svg(record).encode("utf-8"), "image/svg+xml",
                    f"{shot_id}-trajectory.svg")
+
+
+@router.get("/api/shots/{shot_id}/qr.svg", response_class=Response,
+            responses={200: {"content": {"image/svg+xml": {}}, "description": "QR code of the shot's page"}})
+def shot_qr_svg(request: Request, shot_id: str) -> Response:
+    """A QR code (SVG) of the shot's viewer page at the address the phone reached the box by."""
+    check_shot_id(shot_id)
+    try:
+        request.app.state.store.get(shot_id)
+    except KeyError:
+        raise ApiError(404, f"no shot with id {shot_id!r}") from None
+    url = shot_page_url(request, shot_id)
+    return Response(qr_svg(url), media_type="image/svg+xml",
+                    headers={"Cache-Control": "no-cache", "X-Molt-Url": url})
+
+
+def shot_page_url(request: Request, shot_id: str) -> str:
+    """http://<the Host the request came to>/shots/<id>."""
+    return str(request.base_url).rstrip("/") + "/shots/" + shot_id
+
+
+def qr_svg(text: str) -> bytes:
+    """An SVG QR code of ``text`` (segno: pure Python; error correction M, 4-module quiet zone)."""
+    import segno
+    out = io.BytesIO()
+    segno.make(text, error="m", micro=False).save(out, kind="svg", scale=4, border=4, dark="#000", light="#fff",
+                                                 xmldecl=False, svgns=True, title="QR code of " + text)
+    return out.getvalue()
 
 
 @router.get(SCHEMA_URL, response_class=Response,

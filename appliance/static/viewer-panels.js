@@ -104,9 +104,23 @@
     }
   }
 
+  /** The smoothed figures of one ball from the insights summary (summary.balls[id]), or null. */
+  function ballFigures(shot, id) {
+    const s = shot.summary && shot.summary.balls;
+    return s && typeof s === "object" && s[id] && typeof s[id] === "object" ? s[id] : null;
+  }
+
   function fillBalls(tbody, shot, f0) {
     tbody.textContent = "";
-    const rows = shot.balls.map((b) => ({ ball: b, facts: ballFacts(b) }));
+    // Travelled: the smoothed distance where the summary has it (the raw track adds up jitter).
+    const rows = shot.balls.map((b) => {
+      const facts = ballFacts(b);
+      const fig = ballFigures(shot, b.id);
+      if (fig && typeof fig.distance_mm === "number") facts.distanceMm = fig.distance_mm;
+      facts.peak = fig && typeof fig.peak_speed_m_s === "number" ? fig.peak_speed_m_s : null;
+      facts.initial = fig && typeof fig.initial_speed_m_s === "number" ? fig.initial_speed_m_s : null;
+      return { ball: b, facts: facts };
+    });
     rows.sort((a, b) => b.facts.distanceMm - a.facts.distanceMm);
     for (const { ball, facts } of rows) {
       const tr = el("tr", { "data-ball": ball.id });
@@ -116,6 +130,8 @@
       name.appendChild(document.createTextNode(" " + ball.id.replace(/_/g, " ")));
       tr.appendChild(name);
       tr.appendChild(el("td", { class: "num" }, (facts.distanceMm / 1000).toFixed(2) + " m"));
+      tr.appendChild(el("td", { class: "num speed" }, facts.peak === null || facts.peak === 0 ? "\u2013"
+        : facts.peak.toFixed(2) + " m/s"));
       const potted = facts.pottedFrame === null ? "no"
         : "yes, at " + ((facts.pottedFrame - f0) / shot.fps).toFixed(1) + " s";
       tr.appendChild(el("td", { class: facts.pottedFrame === null ? "" : "potted" }, potted));
@@ -216,5 +232,5 @@
   }
 
   window.MoltPanels = { css, drawPaths, moveMarkers, fillBalls, fillEvents, historyItem, ballFacts,
-                        positionAt, localTime };
+                        ballFigures, positionAt, localTime, svgEl, el, describeEvent };
 })();

@@ -13,8 +13,16 @@
   const $ = (id) => document.getElementById(id);
   const viewer = (window.moltViewer = {
     ready: false, shotId: null, revision: 0, live: true, time: 0, duration: 0, playing: false, speed: 1,
-    loads: 0, errors: [], status: null,
+    loads: 0, errors: [], status: null, loop: false, shot: null, meta: null, firstFrame: 0,
+    // extensions (viewer-controls.js, viewer-insights.js, viewer-share.js) hook in here
+    hooks: { time: [], shot: [], status: [] },
+    reducedMotion: !!(window.matchMedia && window.matchMedia("(prefers-reduced-motion: reduce)").matches),
   });
+  function runHooks(kind, ...args) {
+    for (const f of viewer.hooks[kind]) {
+      try { f(...args); } catch (e) { fail("hook " + kind, e); }
+    }
+  }
 
   let browser = null;
   let scene = null;
@@ -86,6 +94,7 @@
   function applyStatus(st) {
     viewer.status = Object.assign(viewer.status || {}, st);
     updateBanner();
+    runHooks("status", viewer.status);
   }
 
   async function pollStatus() {
@@ -183,6 +192,7 @@
     if (!scrubbing) $("scrub").value = String(Math.round(f * 1000));
     $("clock").textContent = viewer.time.toFixed(1) + " / " + d.toFixed(1) + " s";
     if (shot) P.moveMarkers(markers, shot, firstFrame + viewer.time * shot.fps);
+    if (shot) runHooks("time", viewer.time, firstFrame + viewer.time * shot.fps);
   }
 
   function setPlaying(on) {
@@ -197,12 +207,18 @@
   function tick(now) {
     if (viewer.playing && lastTick !== null) {
       const t = viewer.time + ((now - lastTick) / 1000) * viewer.speed;
-      applyTime(t);
-      if (t >= viewer.duration) setPlaying(false);
+      if (t >= viewer.duration && viewer.loop && viewer.duration > 0) {
+        viewer.loops = (viewer.loops || 0) + 1;
+        applyTime(0);
+      } else applyTime(t);
+      if (t >= viewer.duration && !viewer.loop) setPlaying(false);
     }
     lastTick = viewer.playing ? now : null;
     requestAnimationFrame(tick);
   }
+
+  viewer.seek = (t) => applyTime(t);
+  viewer.setPlaying = (on) => setPlaying(on);
 
   /** Ball centres (X3D metres) read back from the scene: { id: [x, y, z] }. */
   viewer.positions = function () {
@@ -262,10 +278,12 @@
     $("play").disabled = false;
     $("scrub").disabled = false;
     applyTime(0);
+    Object.assign(viewer, { shot: shot, meta: meta, firstFrame: firstFrame });
+    runHooks("shot", shot, meta, firstFrame);
     viewer.ready = true;
     viewer.loads += 1;
     updateBanner();
-    if (opts && opts.autoplay) setPlaying(true);
+    if (opts && opts.autoplay && !viewer.reducedMotion) setPlaying(true);
   }
 
   function stageMessage(text) {

@@ -41,10 +41,11 @@ def test_viewer_pages(client, served):
     assert "default-src 'self'" in r.headers["content-security-policy"]
     assert client.get(f"/shots/{served.ids[0]}").status_code == 200
     assert client.head("/").status_code == 200
-    r = client.get("/shots/20991231-235959-999")
-    assert r.status_code == 404 and "no shot" in _is_json_error(r)
-    r = client.get("/shots/not-an-id")
-    assert r.status_code == 400 and "invalid shot id" in _is_json_error(r)
+    # a link to a shot that is no longer there (or never was) is a page saying so, not JSON
+    for gone in ("/shots/20991231-235959-999", "/shots/not-an-id"):
+        r = client.get(gone)
+        assert r.status_code == 404 and r.headers["content-type"].startswith("text/html")
+        assert "This shot is gone" in r.text and 'href="/"' in r.text
 
 
 def test_list_newest_first_and_paging(client, served):

@@ -8,7 +8,7 @@ import pytest
 
 from appliance.http.app import STATIC_DIR
 
-SCRIPTS = ("viewer.js", "viewer-panels.js")
+SCRIPTS = ("viewer.js", "viewer-panels.js", "viewer-controls.js", "viewer-insights.js", "viewer-share.js")
 
 
 @pytest.mark.parametrize("name", SCRIPTS)
@@ -39,6 +39,6 @@ def test_page_refers_only_to_the_box():
     for ref in parser.refs:
         if ref.startswith("/static/") and "/vendor/" not in ref:
             assert (STATIC_DIR / ref[len("/static/"):]).is_file(), ref
-    for name in SCRIPTS + ("viewer.css",):
+    for name in SCRIPTS + ("viewer.css", "viewer-more.css", "gone.html", "manifest.webmanifest"):
         text = (STATIC_DIR / name).read_text(encoding="utf-8")
         assert not re.search(r"(https?:)?//[a-z0-9.-]+\.[a-z]{2,}/", text.replace("http://www.w3.org/2000/svg", "")), name
