@@ -34,8 +34,8 @@ DEFAULT_OUT = "bench-results/bench.json"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
                    help="fewer seeds and frames; the slow OpenCV trackers (CSRT, MIL, Boosting, TLD) only if named in --methods")
-    p.add_argument("--json", action="store_true", help="print the speed figures as one JSON object on the last line")
-    p.add_argument("--out", default=DEFAULT_OUT, metavar="FILE", help=f"the JSON results file (default {DEFAULT_OUT})")
+    p.add_argument("--json", "-j", action="store_true", help="print only the speed figures, as one JSON object (the table goes to the .txt file beside --out)")
+    p.add_argument("--out", "-o", default=DEFAULT_OUT, metavar="FILE", help=f"the JSON results file (default {DEFAULT_OUT})")
     p.add_argument("--sections", default=",".join(SECTIONS), metavar="LIST",
                    help=f"comma-separated subset of {','.join(SECTIONS)} (default: all)")
     p.add_argument("--seeds", type=int, default=None, metavar="N",
@@ -182,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
                                          res.data.get("accuracy", {}).get("window_rows", []))
     res.data["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     res.save()
-    _print_table(report.render(res.data), res.path)
+    _print_table(report.render(res.data), res.path, quiet=args.json)
     if args.json:
         speed = res.data.get("speed")
         if speed is None:
@@ -235,13 +235,17 @@ def _merge(args: argparse.Namespace, report) -> int:
     return 0
 
 
-def _print_table(text: str, path: Path) -> None:
-    """Print the table and keep it beside the JSON file (``bench.json`` -> ``bench.txt``)."""
+def _print_table(text: str, path: Path, quiet: bool = False) -> None:
+    """Print the table and keep it beside the JSON file (``bench.json`` -> ``bench.txt``);
+    ``quiet`` (--json: stdout is JSON only) keeps it in the file and says where on stderr."""
     table = path.with_suffix(".txt")
     try:
         table.write_text(text + "\n", encoding="utf-8")
     except OSError as exc:
         raise MoltError(f"--out {path}: cannot write the table {table}: {exc.strerror or exc}") from None
+    if quiet:
+        log.info("results: %s (table: %s)", path, table)
+        return
     print(text)
     print(f"results: {path} (table: {table})")
 
@@ -253,7 +257,11 @@ def _accuracy(res: _Results, methods: List[str], modalities: List[str], tiers: L
     windows: List[Dict[str, Any]] = []
     res.data["accuracy"] = {"rows": rows, "summary": [], "window_rows": windows, "window_summary": [],
                             "slow_peer_frames": slow_frames}
-    for spec in accuracy.clip_plan(n_seeds, modalities, tiers):
+    from appliance.progress import Progress
+    plan = list(accuracy.clip_plan(n_seeds, modalities, tiers))
+    bar = Progress("bench accuracy", len(plan), "clips")
+    for done, spec in enumerate(plan):
+        bar(done)
         rank = accuracy.SEEDS[spec.modality].index(spec.seed)
         slow_ok = rank < slow_seeds and spec.modality in slow_modalities and spec.tier in slow_tiers
         these = [m for m in methods if slow_ok or m not in accuracy.SLOW_PEERS]
@@ -264,6 +272,8 @@ def _accuracy(res: _Results, methods: List[str], modalities: List[str], tiers: L
         res.data["accuracy"]["summary"] = report.summarise(rows)
         res.data["accuracy"]["window_summary"] = report.summarise(windows)
         res.save()
+    bar(len(plan))
+    bar.close()
 
 
 def _real(res: _Results, methods: List[str], args: argparse.Namespace, say) -> None:

@@ -36,7 +36,7 @@ _ANY_HEADER = re.compile(r"^\s*\[")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("images", nargs="+", metavar="IMAGES", help="photos of a flat chessboard (3 or more)")
-    parser.add_argument("--out", required=True, metavar="FILE", help="TOML config to write the [lens] table into")
+    parser.add_argument("--out", "-o", required=True, metavar="FILE", help="TOML config to write the [lens] table into")
     parser.add_argument("--board", default="9x6", help="inner corners, columns x rows (default 9x6)")
     parser.add_argument("--square-mm", type=float, default=25.0, help="side of one square in mm (default 25)")
 

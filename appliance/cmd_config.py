@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     check = sub.add_parser("check", help="validate a config file (exit 2 naming the key when it is wrong)",
                            epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     check.add_argument("file", metavar="FILE", help="the TOML config file (e.g. /etc/molt/molt.toml)")
-    check.add_argument("--json", action="store_true", help="print the game it describes as JSON only")
+    check.add_argument("--json", "-j", action="store_true", help="print the game it describes as JSON only")
 
 
 def run(args: argparse.Namespace) -> int:

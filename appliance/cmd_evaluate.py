@@ -14,7 +14,7 @@ from molt_core.shot import ShotFormatError, ShotTrack, shot_from_dict
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gt", metavar="GT", help="ground-truth shot file (molt-shot/1 JSON, e.g. truth.json)")
     parser.add_argument("pred", metavar="PRED", help="predicted shot file (molt-shot/1 JSON, e.g. from molt track)")
-    parser.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
+    parser.add_argument("--json", "-j", action="store_true", help="print the metrics as JSON instead of a table")
     parser.add_argument("--match-px", type=float, default=None, metavar="PX",
                         help="match threshold in pixels (default: each true ball's radius)")
 

@@ -32,11 +32,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = EXAMPLES
     parser.add_argument("dest", metavar="DEST", help="the backup folder (created if missing)")
-    parser.add_argument("--since", "-s", default=None, metavar="DATE",
+    parser.add_argument("--since", default=None, metavar="DATE",
                         help="only shots from this UTC date or time on (2026-12-01 or 2026-12-01T18:00:00Z)")
     parser.add_argument("--state-dir", default=None, metavar="DIR", help="the store (default: the config's store.state_dir)")
     parser.add_argument("--config", "-c", default=None, metavar="FILE", help="config file (TOML)")
-    parser.add_argument("--json", action="store_true", help="print what was exported as JSON only")
+    parser.add_argument("--json", "-j", action="store_true", help="print what was exported as JSON only")
 
 
 def parse_since(text: str) -> float:

@@ -14,9 +14,9 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", metavar="FILE", help=f"config file (default ${CONFIG_ENV} or {DEFAULT_CONFIG_PATH})")
+    p.add_argument("--config", "-c", metavar="FILE", help=f"config file (default ${CONFIG_ENV} or {DEFAULT_CONFIG_PATH})")
     p.add_argument("--source", metavar="URL", help="frame source: v4l2:/dev/video0, file:PATH, synth:snooker, ...")
-    p.add_argument("--modality", metavar="M", help="game: blackball, carom or snooker")
+    p.add_argument("--modality", "-m", metavar="M", help="game: blackball, carom or snooker")
     p.add_argument("--state-dir", metavar="DIR", help="where shots are stored (default /var/lib/molt)")
     p.add_argument("--listen", metavar="HOST:PORT", help="HTTP bind address (default 0.0.0.0:8080; port 0: any)")
     p.add_argument("--panel", metavar="URL", help="serial panel: a device path or a pyserial URL")

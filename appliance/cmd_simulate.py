@@ -36,7 +36,7 @@ MAX_MEAN_ABS_DIFF = 4.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--modality", default=None,
+    parser.add_argument("--modality", "-m", default=None,
                         help="blackball, carom or snooker (default: the config's game.modality; one of the two is needed)")
     parser.add_argument("--config", "-c", default=None, metavar="FILE",
                         help="config file (TOML) whose [game] (table and pocket sizes, camera, balls) is rendered")
@@ -46,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--look", default=None,
                         help="tier (the tier's own look), random (drawn from the seed), or a cloth: green, olive, blue, red, "
                              "grey, purple (default: the tier's; random for --tier looks)")
-    parser.add_argument("--out", required=True, metavar="DIR", help="output folder (created; must not exist or be empty)")
+    parser.add_argument("--out", "-o", required=True, metavar="DIR", help="output folder (created; must not exist or be empty)")
     parser.add_argument("--width", type=int, default=640, help="frame width in px (64-8192, default 640)")
     parser.add_argument("--height", type=int, default=480, help="frame height in px (48-8192, default 480)")
     parser.add_argument("--fps", type=float, default=20.0, help="frame rate (5-240, default 20)")
@@ -90,11 +90,15 @@ def write_avi(path: Path, frames: List[np.ndarray], fps: float) -> None:
     if not writer.isOpened():
         raise MoltError(f"{path}: OpenCV cannot open an MJPG AVI writer")
     writer.set(cv2.VIDEOWRITER_PROP_QUALITY, 100)
+    from appliance.progress import Progress
+    bar = Progress("writing", len(frames), "frames")
     try:
-        for f in frames:
+        for i, f in enumerate(frames):
             writer.write(f)
+            bar(i + 1)
     finally:
         writer.release()
+        bar.close()
     cap = cv2.VideoCapture(str(path))
     try:
         n = 0

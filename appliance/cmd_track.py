@@ -10,9 +10,7 @@ import argparse
 import json
 import logging
 import os
-import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any, List, Optional, Tuple
 
@@ -79,31 +77,9 @@ def tracker_overrides(cfg: MoltConfig) -> Optional[Tuple[Tuple[str, Any], ...]]:
     return tuple(out) or None
 
 
-class _Progress:
-    """A one-line progress bar on stderr, only when stderr is a terminal."""
-
-    def __init__(self, total: Optional[int]) -> None:
-        self.total = total
-        self.enabled = sys.stderr.isatty()
-        self._last = 0.0
-
-    def __call__(self, done: int) -> None:
-        now = time.monotonic()
-        if not self.enabled or (now - self._last < 0.2 and done != self.total):
-            return
-        self._last = now
-        if self.total:
-            frac = min(done / self.total, 1.0)
-            bar = "#" * int(frac * 30)
-            sys.stderr.write(f"\rtracking [{bar:<30}] {done}/{self.total} frames")
-        else:
-            sys.stderr.write(f"\rtracking {done} frames")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+def _Progress(total: Optional[int], label: str = "tracking"):
+    from appliance.progress import Progress
+    return Progress(label, total, "frames")
 
 
 def _open(url: str, cfg: MoltConfig) -> FrameSource:
@@ -248,7 +224,7 @@ def write_overlay_of(url: str, cfg: MoltConfig, shot: Any, path: str) -> int:
     from appliance.export_overlay import write_overlay
     src = _open(url, cfg)
     total = getattr(src, "announced_frames", None) or getattr(src, "n_frames", None)
-    bar = _Progress(total)
+    bar = _Progress(total, "overlay")
 
     def frames():
         while True:

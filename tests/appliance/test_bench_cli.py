@@ -21,8 +21,8 @@ def test_quick_speed_json_is_the_last_line(tmp_path):
     out = tmp_path / "res" / "bench.json"
     proc = molt("--json", "--sections", "speed", "--quick", "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    last = proc.stdout.strip().splitlines()[-1]
-    speed = json.loads(last)
+    assert proc.stdout.count("\n") == 1          # --json: JSON only on stdout
+    speed = json.loads(proc.stdout)
     for key in ("core_fps", "frame_fps", "paper_faithful_core_fps"):
         assert set(speed[key]) == {"blackball", "carom", "snooker"}, key
         assert all(isinstance(v, float) and v > 0 for v in speed[key].values()), key
@@ -36,7 +36,7 @@ def test_quick_speed_json_is_the_last_line(tmp_path):
     assert {"cold_s", "warm_s", "compile_s", "cache_load_s"} <= set(speed["jit"])  # None with --quick
     saved = json.loads(out.read_text())
     assert saved["speed"]["core_fps"] == speed["core_fps"] and saved["args"]["sections"] == ["speed"]
-    assert "core fps" in proc.stdout                    # the table came first
+    assert "core fps" in out.with_suffix(".txt").read_text()  # the table is kept beside the results
 
 
 @pytest.mark.parametrize("args, message", [
