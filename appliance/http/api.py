@@ -196,8 +196,12 @@ def healthz(request: Request) -> JSONResponse:
 @router.get("/metrics")
 def metrics(request: Request) -> PlainTextResponse:
     svc = _services(request)
-    text = render_metrics(svc.status.snapshot(), svc.status.frames_fresh(), svc.store.disk_usage(),
+    from appliance.http.health import system_metrics
+    snap = svc.status.snapshot()
+    text = render_metrics(snap, svc.status.frames_fresh(), svc.store.disk_usage(),
                           svc.request_counter.snapshot(), svc.events.clients)
+    extra = svc.shot_metrics.render() if getattr(svc, "shot_metrics", None) is not None else []
+    text += "\n".join(extra + system_metrics(snap)) + "\n"
     return PlainTextResponse(text, media_type=METRICS_CONTENT_TYPE, headers=NO_STORE)
 
 

@@ -24,6 +24,9 @@ from starlette.staticfiles import StaticFiles
 from appliance.http import admin as admin_routes
 from appliance.http import api as api_routes
 from appliance.http import exports as export_routes
+from appliance.http import health as health_routes
+from appliance.http.health import ShotMetrics
+from appliance.http.openapi import install_openapi
 from appliance.http.errors import install_error_handlers
 from appliance.http.events import EventStreams
 from appliance.http.files import FileCache
@@ -71,6 +74,9 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
         bus = getattr(status, "_bus", None) or EventBus()
     if getattr(store, "on_saved", "absent") is None:
         store.on_saved = lambda meta: bus.publish("shot", meta)
+    shot_metrics = ShotMetrics()
+    if hasattr(store, "on_saved"):
+        shot_metrics.attach(store)
     stopping = threading.Event()
 
     async def heartbeat() -> None:
@@ -105,7 +111,9 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
     app.state.path_cache = {}   # (shot id, file name) -> (store version, path): see api.shot_file
     app.state.latest_cache = None
     app.state.request_counter = ResponseCounts()
+    app.state.shot_metrics = shot_metrics
     install_error_handlers(app)
+    install_openapi(app)
 
     @app.api_route("/", methods=["GET", "HEAD"], include_in_schema=False)
     def index() -> Response:
@@ -131,6 +139,7 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
                                 headers={"Cache-Control": "no-cache"})
         return _page_response()
 
+    app.include_router(health_routes.router)
     app.include_router(export_routes.router)  # before api's /api/shots/{id}/{name}
     app.include_router(api_routes.router)
     app.include_router(admin_routes.router)

@@ -167,11 +167,13 @@ def test_metrics_prometheus_text(client, served):
     for line in lines:
         if line.startswith("# TYPE "):
             name, kind = line.split()[2:4]
-            assert kind in ("counter", "gauge") and name not in typed
+            assert kind in ("counter", "gauge", "histogram") and name not in typed
             typed.add(name)
         elif not line.startswith("# HELP "):
             assert _SAMPLE.match(line), line
-            assert line.split("{")[0].split(" ")[0] in typed, line
+            sample = line.split("{")[0].split(" ")[0]
+            # a histogram's samples are <name>_bucket, _sum and _count
+            assert sample in typed or re.sub(r"_(bucket|sum|count)$", "", sample) in typed, line
     assert "molt_frames_captured_total 1234" in lines and "molt_frames_dropped_total 7" in lines
     assert 'molt_state{state="idle"} 1' in lines and "molt_shots_stored 3" in lines
     assert any(l.startswith('molt_http_responses_total{code="200"} ') for l in lines)
