@@ -17,13 +17,17 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-# The phone viewer's X3D browser comes from the npm registry and is served by the box itself.
+# The phone viewer's X3D browser (X_ITE) and the API docs' Swagger UI come from the npm registry
+# and are served by the box itself (nothing loads from a CDN).
 viewer: $(VIEWER_STAMP)
 
 $(VIEWER_STAMP): viewer/package.json
 	cd viewer && npm install --no-audit --no-fund --loglevel=error
 	rm -rf appliance/static/vendor && mkdir -p appliance/static/vendor
 	cp -r viewer/node_modules/x_ite/dist appliance/static/vendor/x_ite
+	mkdir -p appliance/static/vendor/swagger-ui
+	cp viewer/node_modules/swagger-ui-dist/swagger-ui-bundle.js viewer/node_modules/swagger-ui-dist/swagger-ui.css \
+	   viewer/node_modules/swagger-ui-dist/LICENSE appliance/static/vendor/swagger-ui/
 	touch $(VIEWER_STAMP)
 
 # Debian's chromium for the viewer's browser tests (CI runs as root on a clean machine).

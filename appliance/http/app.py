@@ -4,7 +4,8 @@ Built by ``create_app(store, status, config, controller=None, bus=None)``; the s
 on ``app.state`` (``store``, ``status``, ``config``, ``controller``, ``bus``, ``events``,
 ``file_cache``, ``request_counter``, ``stopping``). Routes and their rules: docs/http-api.md.
 
-No CORS (no cross-origin headers are ever sent), no interactive docs (they load from a CDN),
+No CORS (no cross-origin headers are ever sent); the interactive docs at ``/docs`` are Swagger UI
+served by the box (``make viewer`` copies it from npm into static/vendor/swagger-ui);
 JSON errors without stack traces, request bodies capped at ``config.http.max_body_bytes``, no
 Range requests and only the box's own host names (``appliance.http.guard``).
 """
@@ -42,6 +43,8 @@ STATIC_DIR = Path(__file__).resolve().parents[1] / "static"
 VENDOR_X_ITE = STATIC_DIR / "vendor" / "x_ite"
 PAGE = STATIC_DIR / "index.html"
 GONE_PAGE = STATIC_DIR / "gone.html"
+DOCS_PAGE = STATIC_DIR / "docs.html"
+VENDOR_SWAGGER = STATIC_DIR / "vendor" / "swagger-ui"
 
 
 class CachedStaticFiles(StaticFiles):
@@ -118,6 +121,15 @@ def create_app(store: Any, status: Any, config: Any, controller: Optional[Any] =
     @app.api_route("/", methods=["GET", "HEAD"], include_in_schema=False)
     def index() -> Response:
         return _page_response()
+
+    @app.get("/docs", include_in_schema=False)
+    def docs() -> Response:
+        if not (VENDOR_SWAGGER / "swagger-ui-bundle.js").is_file():
+            return Response("<!DOCTYPE html><title>molt: API docs missing</title><h1>The API docs are not installed</h1>"
+                            "<p>Swagger UI comes with the viewer: run <code>make viewer</code> (or install a release "
+                            "tarball). The API itself is described at <a href=\"/api/openapi.json\">/api/openapi.json"
+                            "</a>.</p>", status_code=503, media_type="text/html")
+        return FileResponse(str(DOCS_PAGE), media_type="text/html", headers={"Cache-Control": "no-cache"})
 
     @app.get("/favicon.ico", include_in_schema=False)
     def favicon() -> Response:
