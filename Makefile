@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 VIEWER_STAMP := appliance/static/vendor/.installed
 LISTEN ?= 127.0.0.1:8080
 
-.PHONY: install viewer browser run test test-nano nano-venv bench bench-venv clean
+.PHONY: install viewer browser run test test-nano nano-venv bench bench-venv clean dist
 
 install: $(STAMP)
 
@@ -29,6 +29,18 @@ $(VIEWER_STAMP): viewer/package.json
 	cp viewer/node_modules/swagger-ui-dist/swagger-ui-bundle.js viewer/node_modules/swagger-ui-dist/swagger-ui.css \
 	   viewer/node_modules/swagger-ui-dist/LICENSE appliance/static/vendor/swagger-ui/
 	touch $(VIEWER_STAMP)
+
+# A release tarball with the viewer's JavaScript inside (a Nano has no npm): the committed tree
+# (git archive) plus static/vendor, as dist/molt-<version>.tar.gz. Install it on the Nano with
+# `tar xzf molt-<version>.tar.gz && sudo molt-<version>/deploy/install.sh`.
+VERSION := $(shell sed -n 's/^version = "\(.*\)"/\1/p' pyproject.toml | head -1)
+
+dist: viewer
+	rm -rf build/dist && mkdir -p build/dist/molt-$(VERSION) dist
+	git archive --format=tar HEAD | tar -x -C build/dist/molt-$(VERSION)
+	cp -rL appliance/static/vendor build/dist/molt-$(VERSION)/appliance/static/vendor
+	tar -C build/dist -czf dist/molt-$(VERSION).tar.gz molt-$(VERSION)
+	@echo "dist/molt-$(VERSION).tar.gz"
 
 # Debian's chromium for the viewer's browser tests (CI runs as root on a clean machine).
 browser:

@@ -14,7 +14,11 @@
 #   6. the systemd unit, the hardening drop-ins this systemd knows (molt.service.d/hardening-vNNN
 #      .conf where systemd >= NNN; JetPack 4.6 has 237), csi.conf for a csi: camera, avahi
 #   7. the Numba JIT cache warmed as the molt user, so the first real shot is not a compile
-#   8. systemctl enable --now molt
+#   8. systemctl enable --now molt, or restart it when it was already running (an upgrade)
+#
+# An upgrade keeps the release it replaces in /opt/molt/venv.previous; `sudo deploy/install.sh
+# --rollback` swaps the two back and restarts molt (run it again to return to the newer one).
+# From a release tarball (`make dist`: the viewer built in) nothing needs npm.
 set -euo pipefail
 
 SRC="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -31,6 +35,20 @@ say() { printf 'molt install: %s\n' "$*"; }
 die() { printf 'molt install: error: %s\n' "$*" >&2; exit 1; }
 
 [ "$(id -u)" -eq 0 ] || die "run as root (sudo $0)"
+
+if [ "${1:-}" = "--rollback" ]; then
+    [ -x "$PREFIX/venv.previous/bin/molt" ] || die "no previous release in $PREFIX/venv.previous to roll back to"
+    rm -rf "$PREFIX/venv.swap"
+    [ -d "$VENV" ] && mv "$VENV" "$PREFIX/venv.swap"
+    mv "$PREFIX/venv.previous" "$VENV"
+    [ -d "$PREFIX/venv.swap" ] && mv "$PREFIX/venv.swap" "$PREFIX/venv.previous"
+    say "rolled back to $("$VENV/bin/molt" --version 2>/dev/null || echo 'the previous release') (the other one is in $PREFIX/venv.previous)"
+    systemctl restart molt.service
+    say "molt restarted"
+    exit 0
+elif [ -n "${1:-}" ]; then
+    die "unknown option $1 (only --rollback)"
+fi
 [ "$(uname -m)" = aarch64 ] || say "warning: this is $(uname -m), not the Nano's aarch64; continuing"
 [ -f "$SRC/pyproject.toml" ] && [ -f "$SRC/deploy/requirements-nano.txt" ] || die "$SRC is not a molt checkout"
 
@@ -63,6 +81,12 @@ usermod -a -G video,dialout molt
 
 say "3/8 venv in $VENV with the pinned lock"
 mkdir -p "$PREFIX"
+if [ -x "$VENV/bin/molt" ]; then
+    # an upgrade: the release in use is kept whole for --rollback, the new one gets a fresh venv
+    rm -rf "$PREFIX/venv.previous"
+    mv "$VENV" "$PREFIX/venv.previous"
+    say "kept the previous release in $PREFIX/venv.previous (deploy/install.sh --rollback)"
+fi
 [ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
 "$VENV/bin/python" -m pip install --quiet --upgrade "pip<25"
 "$VENV/bin/python" -m pip install --quiet --only-binary=:all: -r "$SRC/deploy/requirements-nano.txt"
@@ -126,5 +150,11 @@ if [ "$SKIP_WARMUP" != 1 ]; then
 fi
 
 say "8/8 starting molt"
-systemctl enable --now molt.service
+if systemctl is-active --quiet molt.service; then
+    systemctl enable molt.service
+    systemctl restart molt.service   # an upgrade: the running daemon is the old code until restarted
+    say "molt restarted on $("$VENV/bin/molt" --version)"
+else
+    systemctl enable --now molt.service
+fi
 say "done: the viewer is at http://$(hostname).local:8080/ (journalctl -u molt -f for the log)"
