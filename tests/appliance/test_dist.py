@@ -145,3 +145,4 @@ def test_fresh_clone_dist_installs_in_python38_and_serves_the_viewer(tmp_path):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+        proc.stderr.close()

@@ -214,7 +214,9 @@ def test_unknown_routes_and_methods_are_json(client):
     assert r.status_code == 404 and "no such page" in _is_json_error(r)
     r = client.post("/api/shots")
     assert r.status_code == 405 and "not allowed" in _is_json_error(r)
-    assert client.get("/docs").status_code == 404  # the interactive docs would load from a CDN
+    # the interactive docs are the box's own Swagger UI (503 saying `make viewer` when absent)
+    docs = client.get("/docs")
+    assert docs.status_code in (200, 503) and docs.headers["content-type"].startswith("text/html")
 
 
 def test_internal_error_is_json_without_trace(tmp_path):
