@@ -76,7 +76,10 @@ def _errors(page, served):
     return [e for e in page.console_errors if served.x_ite or "x_ite" not in e and "404" not in e]
 
 
-def _shot_png(page, tmp_path, name):
+def _shot_png(page, tmp_path, name, show=None):
+    if show:  # the part the picture is about, in view
+        page.evaluate(f"document.getElementById({json.dumps(show)}).scrollIntoView({{block: 'center'}})")
+        page.pump(0.3)
     path = page.screenshot(tmp_path / name)
     KEEP.mkdir(parents=True, exist_ok=True)
     shutil.copy(str(path), str(KEEP / name))
@@ -180,7 +183,7 @@ def test_frame_step_loop_trails_fullscreen_and_valuetext(chromium, served, tmp_p
         page.evaluate("document.getElementById('trails').click(); moltViewer.seek(moltViewer.duration / 3)")
         assert page.evaluate("document.getElementById('trails').getAttribute('aria-pressed')") == "true"
         assert page.evaluate("document.querySelectorAll('#paths g.trails polyline').length") >= 1
-        _shot_png(page, tmp_path, "more-trails.png")
+        _shot_png(page, tmp_path, "more-trails.png", show="paths")
         page.evaluate("document.getElementById('trails').click()")
         assert page.evaluate("document.querySelectorAll('#paths g.trails').length") == 0
         # loop: past the end the replay starts again instead of stopping
@@ -256,7 +259,7 @@ def test_pin_and_delete_with_the_admin_token(chromium, served, tmp_path):
         page.wait_for("document.getElementById('admin-status').textContent.startsWith('Pinned')", 20)
         assert served.store.get(sid)["pinned"] is True
         assert page.evaluate("document.getElementById('shot-info').textContent").endswith("\u2605 pinned")
-        _shot_png(page, tmp_path, "more-admin.png")
+        _shot_png(page, tmp_path, "more-admin.png", show="share-panel")
         page.evaluate("document.getElementById('pin').click()")
         page.wait_for("document.getElementById('admin-status').textContent.startsWith('Unpinned')", 20)
         assert served.store.get(sid)["pinned"] is False
@@ -297,7 +300,7 @@ def test_gone_page_manifest_icons_and_carom_block(chromium, served, tmp_path):
                               " [dt.textContent, dt.nextElementSibling.textContent]))")
         assert facts["Point"] == ("made" if carom["point_made"] else "not made")
         assert facts["Cue ball cushions"] == str(carom["cue_cushions"])
-        _shot_png(page, tmp_path, "more-carom.png")
+        _shot_png(page, tmp_path, "more-carom.png", show="carom")
     finally:
         _close(page)
 
