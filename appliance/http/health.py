@@ -37,6 +37,10 @@ class ShotMetrics:
         self.latency_n = 0
 
     def observe(self, meta: Dict[str, Any], now: Optional[float] = None) -> None:
+        """One save; a shot completed in place (``revision`` above 1: ShotStore.update) is not a
+        new shot and is not counted again."""
+        if int(meta.get("revision") or 1) > 1:
+            return
         end = meta.get("wall_end")
         with self._lock:
             self.saved += 1

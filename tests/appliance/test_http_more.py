@@ -108,7 +108,8 @@ def test_shot_metrics_chain_the_existing_callback():
     assert seen == ["a"] and m.saved == 1 and m.latency_n == 1
     # the buckets, with the clock given: 0.3 s and 3 s after the end, and a shot without wall_end
     h = ShotMetrics()
-    for meta, now in (({"wall_end": 100.0}, 100.3), ({"wall_end": 100.0}, 103.0), ({}, 200.0)):
+    for meta, now in (({"wall_end": 100.0}, 100.3), ({"wall_end": 100.0}, 103.0), ({}, 200.0),
+                      ({"wall_end": 100.0, "revision": 2}, 150.0)):  # the last: a shot completed in place
         h.observe(meta, now=now)
     lines = h.render()
     assert "molt_shots_saved_total 3" in lines and "molt_shot_latency_seconds_count 2" in lines
