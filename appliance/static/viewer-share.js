@@ -118,7 +118,10 @@
       await admin("POST", "/api/admin/shots/" + encodeURIComponent(id) + (pinned ? "/unpin" : "/pin"));
       if (V.meta && V.shotId === id) V.meta.pinned = !pinned;
       const info = $("shot-info");
-      info.textContent = info.textContent.replace(/ \u00b7 \u2605 pinned$/, "") + (pinned ? "" : " \u00b7 \u2605 pinned");
+      const mark = " \u00b7 \u2605 pinned", busy = " \u00b7 analysing\u2026";
+      let text = info.textContent.replace(mark, "");
+      if (!pinned) text = text.endsWith(busy) ? text.slice(0, -busy.length) + mark + busy : text + mark;
+      info.textContent = text;
       adminSay(pinned ? "Unpinned: the box may let it go when the disk fills." : "Pinned: the box keeps it.");
     } catch (e) {
       adminSay("Not done: " + e.message);
