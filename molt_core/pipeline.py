@@ -338,21 +338,25 @@ class ShotPipeline:
                     return True
         return False
 
-    def motion_onset(self, min_radii: float = 0.5, hold: int = 3) -> Optional[int]:
-        """The first tracked frame from which some ball lies ``min_radii`` radii or more from
-        where it was at the reset (the strike, when the reset frame was still), seen there and
-        on the ``hold`` tracked frames after it (a cue tip brushing the ball, or a fit pulled
-        by it for a frame, is not the ball leaving); None when no ball has left its place."""
+    def motion_onset(self, min_radii: float = 0.5, hold: int = 3, depart_radii: float = 2.0) -> Optional[int]:
+        """The first tracked frame from which some ball leaves the place it had at the reset
+        (the strike, when the reset frame was still): ``min_radii`` radii or more from it, seen,
+        on that frame and the ``hold`` tracked frames after it, half a radius further away at the
+        last of them, and ``depart_radii`` away at some point of the shot. A fit pulled about by
+        a cue or an arm over a resting ball hovers near it and comes back; a struck ball goes.
+        None when no ball has left its place."""
         if self._tracker is None or self.state is None:
             raise RuntimeError("start() must be called before motion_onset()")
         onset: Optional[int] = None
         for tr in self._tracker.result().values():
-            if len(tr.frames) < 2:
+            if len(tr.frames) < hold + 2:
                 continue
-            d = np.hypot(*(tr.xy_px - tr.xy_px[0]).T)
-            away = (d >= min_radii * tr.radius_px) & ~tr.uncertain
-            for k in np.flatnonzero(away):
-                if away[k:k + hold + 1].all() or k + hold + 1 > len(away) and away[k:].all():
+            d = np.hypot(*(tr.xy_px - tr.xy_px[0]).T) / max(float(tr.radius_px), 0.5)
+            if not (np.nanmax(d[~tr.uncertain], initial=0.0) >= depart_radii):
+                continue
+            away = (d >= min_radii) & ~tr.uncertain
+            for k in np.flatnonzero(away[:len(away) - hold]):
+                if away[k:k + hold + 1].all() and d[k + hold] >= d[k] + 0.5:
                     f = int(tr.frames[k])
                     onset = f if onset is None else min(onset, f)
                     break

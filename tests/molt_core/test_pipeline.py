@@ -286,3 +286,62 @@ def test_the_balls_rolling_at_a_cut_and_their_speeds_are_told_apart_from_those_a
     assert pipe.rolling(frames[0]) == {}
     with pytest.raises(RuntimeError, match="prepare"):
         ShotPipeline(m, clip.fps, clip.frame_size).rolling(frames[1])
+
+
+@pytest.fixture(scope="module")
+def carom_realistic_streamed():
+    """A realistic carom shot streamed through the pipeline from a still frame before the strike
+    to well after the balls stop, as the daemon does."""
+    m = modality_preset("carom")
+    clip = sim.simulate_shot(m, 2, tier="realistic")
+    p = ShotPipeline(m, clip.fps, clip.frame_size, PipelineOptions(insights=False))
+    p.prepare(clip.frames[0])
+    p.start(clip.frames[0], 0)
+    motions = [None]
+    for i in range(1, len(clip.frames)):
+        p.feed(clip.frames[i], i)
+        motions.append(p.ball_motion(3))
+    return m, clip, p, motions
+
+
+def test_the_tracked_motion_tells_when_a_shot_starts_and_ends(carom_realistic_streamed):
+    _, clip, p, motions = carom_realistic_streamed
+    start, end = int(clip.truth.extra["start_frame"]), int(clip.truth.extra["end_frame"])
+    assert abs(p.motion_onset() - start) <= 2
+    assert p.rolled_freely()
+    rolling = [m for i, m in enumerate(motions) if start + 3 <= i < end - 10 and m is not None]
+    after = [m for i, m in enumerate(motions) if i >= end + 3]
+    assert min(rolling) > 0.04 and after and max(after) < 0.04      # DetectorParams.ball_still_radii
+    speed, xy, radius = p.ball_motions(3)
+    assert speed.shape == radius.shape == (3,) and xy.shape == (3, 2)
+
+
+def test_the_table_now_is_where_the_balls_stopped(carom_realistic_streamed):
+    _, clip, p, _ = carom_realistic_streamed
+    now = {b[0]: b for b in p.table_now().balls}
+    for ball in clip.truth.balls:
+        assert np.hypot(*(np.array(now[ball.id][2:4]) - ball.xy_px[-1])) < 1.5, ball.id
+
+
+def test_finish_cuts_the_shot_to_its_frames(carom_realistic_streamed):
+    _, clip, p, _ = carom_realistic_streamed
+    start, end = int(clip.truth.extra["start_frame"]), int(clip.truth.extra["end_frame"])
+    shot = p.finish(last_frame=end, first_frame=start - 1)
+    assert shot.n_frames == end - start + 2
+    for b in shot.balls:
+        assert b.frames[0] == start - 1 and b.frames[-1] == end
+    whole = p.finish()
+    assert whole.n_frames == len(clip.frames)
+    for a, b in zip(shot.balls, whole.balls):
+        k = int(np.flatnonzero(b.frames == start - 1)[0])
+        assert np.array_equal(a.xy_px, b.xy_px[k:k + len(a.frames)])
+
+
+def test_no_ball_rolling_is_no_shot(carom):
+    m, clip = carom
+    p = ShotPipeline(m, clip.fps, clip.frame_size, PipelineOptions(insights=False))
+    p.prepare(clip.frames[0])
+    p.start(clip.frames[0], 0)
+    for i in range(1, 6):                        # the still frames before the strike
+        p.feed(clip.frames[0], i)
+    assert not p.rolled_freely() and p.motion_onset() is None and p.ball_motion(3) == 0.0
