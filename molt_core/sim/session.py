@@ -13,6 +13,7 @@ from typing import Dict, List, Optional, Tuple, Union
 import numpy as np
 
 from molt_core.shot import ShotTrack
+from molt_core.sim.club import ClubOptions, ClubPlanner
 from molt_core.sim.looks import draw_look
 from molt_core.sim.render import SceneRenderer
 from molt_core.sim.tiers import TIERS, TierParams, tier_params
@@ -236,11 +237,35 @@ class SessionPlanner:
         self.planned += 1
 
 
+STYLES = ("calm", "club")
+
+
+def make_planner(world: World, fps: float, shots: Optional[int], style: str = "calm", club: Optional[ClubOptions] = None):
+    """The session planner of a style: ``calm`` (SessionPlanner) or ``club`` (ClubPlanner with
+    ``club`` options, default all seeded); ValueError naming a bad style or options."""
+    if style not in STYLES:
+        raise ValueError(f"style={style!r} is unknown; allowed: {', '.join(STYLES)}")
+    if style == "calm":
+        if club is not None:
+            raise ValueError("club options are for style='club' only")
+        return SessionPlanner(world, fps, shots)
+    if club is not None and not isinstance(club, ClubOptions):
+        raise ValueError(f"club={club!r} must be a molt_core.sim.club.ClubOptions")
+    return ClubPlanner(world, fps, shots, club or ClubOptions())
+
+
 def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, tier: str = "realistic",
-                     frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0, look: Optional[str] = None) -> SimSession:
-    """Render ``shots`` shots separated by 3-6 s still periods, the player coming in before each
-    strike, one period with the room lights switched and one with a player over the table
-    who does not strike. Each shot starts from where the previous one left the balls.
+                     frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0, look: Optional[str] = None,
+                     style: str = "calm", club: Optional[ClubOptions] = None) -> SimSession:
+    """Render ``shots`` shots, each starting from where the previous one left the balls.
+
+    style ``calm``: shots separated by 3-6 s still periods, the player coming in 1.6 s before
+    each strike, one period with the room lights switched and one with a player over the table
+    who does not strike. style ``club`` (molt_core.sim.club): the next player leaning in soon
+    after the balls stop, people walking past, balls put back by hand..., as ``club``
+    (ClubOptions) forces or the seed draws; ``extra["club"]`` says what happened and when the
+    strikers came and went. look: as simulate_shot.
+
 
     Returns a SimSession whose shots are ShotTracks over session frame indices (from up to
     2 s before the strike to up to 2 s after the balls stop, never into a neighbour shot).
@@ -249,7 +274,7 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
         raise ValueError(f"shots={shots!r} must be an integer in [1, 100]")
     m, tp, world, renderer = build_scene(modality, seed, tier, frame_size, fps, look=look)
     fps = float(fps)
-    planner = SessionPlanner(world, fps, int(shots))
+    planner = make_planner(world, fps, int(shots), style, club)
     while not planner.done():
         planner.plan_next()
     n = int(np.floor((world.horizon_s + 2.0) * fps)) + 1
@@ -262,7 +287,8 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
             occ[i] = o
     bounds = [shot_bounds(s, fps) for s in world.shots]
     # first frame governed by each shot's table (balls put back on the table appear there)
-    first = [int(np.ceil(s.t_from_s * fps - 1e-9)) if s.placed else 0 for s in world.shots]
+    first = [int(np.ceil(s.t_from_s * fps - 1e-9)) if k and s.t_from_s > world.shots[k - 1].t_end_s + 1e-9 or s.placed else 0
+             for k, s in enumerate(world.shots)]
     truths = []
     for k, s in enumerate(world.shots):
         start, end = bounds[k]
@@ -270,8 +296,20 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
         hi = min(n - 1, end + int(round(2 * fps)), bounds[k + 1][0] - 1 if k + 1 < len(bounds) else n - 1,
                  first[k + 1] - 1 if k + 1 < len(bounds) and first[k + 1] > 0 else n - 1)
         truths.append(build_truth(world, renderer, s, fps, lo, hi, dict(sim_extra(seed, tp, renderer), shot=k), occ))
-    return SimSession(frames, truths, disturbance_list(world, fps), fps, renderer.frame_size,
-                      dict(sim_extra(seed, tp, renderer), modality=m.name, n_frames=n))
+    extra = dict(sim_extra(seed, tp, renderer), modality=m.name, n_frames=n, style=style)
+    if isinstance(planner, ClubPlanner):
+        extra["club"] = club_summary(planner, fps)
+    return SimSession(frames, truths, disturbance_list(world, fps), fps, renderer.frame_size, extra)
+
+
+def club_summary(planner: ClubPlanner, fps: float) -> dict:
+    """What a club session did: the options, each behaviour's count, the strikers' frames."""
+    def fr(t: float) -> int:
+        return int(np.ceil(t * fps - 1e-9))
+    return {"options": planner.options.as_dict(), "happened": dict(planner.happened),
+            "players": [{"shot": p["shot"], "player": p["player"], "enter_frame": fr(p["t_enter_s"]),
+                         "address_frame": fr(p["t_address_s"]), "strike_frame": fr(p["t_strike_s"]),
+                         "leave_frame": fr(p["t_leave_s"]), "gone_frame": fr(p["t_gone_s"])} for p in planner.players]}
 
 
 def disturbance_list(world: World, fps: float) -> List[dict]:
@@ -283,6 +321,15 @@ def disturbance_list(world: World, fps: float) -> List[dict]:
         if d.kind == "lights":
             item["gain"] = d.gain
         out.append(item)
+    for h in world.hand_moves:
+        r = h.rig
+        out.append({"type": h.kind, "t0_s": round(r.t_enter_s, 4), "t1_s": round(r.t_gone_s, 4),
+                    "frame_start": int(np.ceil(r.t_enter_s * fps)), "frame_end": int(np.ceil(r.t_gone_s * fps)),
+                    "pick_frame": int(np.ceil(r.t_pick_s * fps)), "place_frame": int(np.ceil(r.t_place_s * fps)),
+                    "ball": world.ids[h.ball], "from_mm": [round(v, 1) for v in r.from_mm],
+                    "to_mm": [round(v, 1) for v in r.to_mm], "from_pocket": h.from_pocket,
+                    "detail": f"{world.ids[h.ball]} carried by hand {'from its pocket ' if h.from_pocket else ''}"
+                              f"{'onto its spot' if h.kind == 'respot' else 'and placed (ball in hand)'}"})
     for s in world.shots:
         for b, tp in s.placed:
             out.append({"type": "ball_placed", "t0_s": round(tp, 4), "t1_s": round(tp, 4), "frame_start": int(np.ceil(tp * fps)),

@@ -11,6 +11,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from molt_core.sim.arm import ArmRig
+from molt_core.sim.people import HandCarry
 from molt_core.sim.physics import PhysicsParams, PhysicsResult, simulate_motion
 from molt_core.sim.scenario import (SNOOKER_COLOUR_ORDER, Strike, choose_strike, initial_layout, rack_layout,
                                     respot_cue_ball, snooker_spots)
@@ -44,6 +45,32 @@ class ShotPlan:
         return float(self.t_strike_s + t) if np.isfinite(t) else float("nan")
 
 
+@dataclass(frozen=True)
+class RigTiming:
+    """When the striking player leans in and gets up, on the World clock: enter_s (the lean
+    starts), address_s (the cue is at the ball, feathering), stay_s (seconds down after the
+    strike, the arm over the table while the balls roll), withdraw_s (getting up)."""
+
+    enter_s: float
+    address_s: float
+    stay_s: float = 0.35
+    withdraw_s: float = 0.9
+
+
+@dataclass
+class HandMove:
+    """A ball carried by hand between shots (not a shot): ``respot`` (a ball put on its spot)
+    or ``ball_in_hand`` (the cue ball placed). ball: index in the modality's balls;
+    from_pocket: the ball was potted (unseen until picked up). The next shot starts with the
+    ball at rig.to_mm; until that shot's t_from_s (t_release_s) the World shows the carry."""
+
+    kind: str
+    ball: int
+    from_pocket: bool
+    rig: HandCarry
+    t_release_s: float = float("inf")
+
+
 @dataclass
 class Disturbance:
     """Something on the table that is not a shot: ``lights`` (whole-frame brightness step by
@@ -72,9 +99,21 @@ class World:
         self.init_pos, self.init_on, self.init_layout = pos, on, kind
         self.shots: List[ShotPlan] = []
         self.disturbances: List[Disturbance] = []
+        self.hand_moves: List[HandMove] = []
         self.horizon_s = 0.0
         self._player = (SLEEVES[int(rng.integers(len(SLEEVES)))], SKINS[int(rng.integers(len(SKINS)))],
                         HAIRS[int(rng.integers(len(HAIRS)))], float(rng.choice([-1.0, 1.0])))
+        self._players = [self._player]  # club sessions add the opponent (World.add_player)
+
+    def add_player(self) -> int:
+        """A second look (another sleeve, skin and hair, bridging on a seeded side); its index
+        for plan_shot's ``player``. Draws from rng only when called (calm sessions never do)."""
+        rng = self.rng
+        s0 = self._player[0]
+        sleeves = [c for c in SLEEVES if c != s0]
+        self._players.append((sleeves[int(rng.integers(len(sleeves)))], SKINS[int(rng.integers(len(SKINS)))],
+                              HAIRS[int(rng.integers(len(HAIRS)))], float(rng.choice([-1.0, 1.0]))))
+        return len(self._players) - 1
 
     # ----- planning -----
     def _state_after_last(self) -> Tuple[np.ndarray, np.ndarray]:
@@ -85,8 +124,9 @@ class World:
         on = s.physics.on_table[-1].copy() & s.start_on
         return pos, on
 
-    def _rig(self, cue_pos, direction, t_enter, t_address, t_strike, t_leave, t_gone, with_cue=True, reach=None) -> ArmRig:
-        sleeve, skin, hair, side = self._player
+    def _rig(self, cue_pos, direction, t_enter, t_address, t_strike, t_leave, t_gone, with_cue=True, reach=None,
+             player: int = 0) -> ArmRig:
+        sleeve, skin, hair, side = self._players[player]
         return ArmRig(tuple(map(float, cue_pos)), tuple(map(float, direction)), float(self.radius_mm.max()), side,
                       t_enter, t_address, t_strike, t_leave, t_gone, reach=self.tier.arm_reach if reach is None else reach,
                       with_cue=with_cue, sleeve_bgr=sleeve, skin_bgr=skin, hair_bgr=hair, shirt_bgr=sleeve,
@@ -127,17 +167,28 @@ class World:
                 return p
         return respot_cue_ball(self.modality, pos, on, self.rng)
 
-    def plan_shot(self, still_before_s: float, lead_s: Optional[float] = None, fps: float = 20.0) -> ShotPlan:
+    def frame_over(self, on: np.ndarray) -> bool:
+        """No object ball left (or, in blackball, the black potted): the next shot is a re-rack."""
+        cue = self.ids.index(CUE_BALL_ID) if CUE_BALL_ID in self.ids else 0
+        on_count = int(on.sum())
+        return on_count - (1 if on[cue] else 0) < 1 or (self.modality.name == "blackball" and not on[self.ids.index("black")])
+
+    def plan_shot(self, still_before_s: float, lead_s: Optional[float] = None, fps: float = 20.0,
+                  rig_timing: Optional[RigTiming] = None, player: int = 0) -> ShotPlan:
         """Append a shot after ``still_before_s`` seconds of still table from the horizon. The
-        player enters during the last part of that still time (tiers with an arm)."""
+        player enters during the last part of that still time (tiers with an arm), or as
+        rig_timing says. Balls carried by hand since the last shot (``hand_moves`` not yet
+        released) start where they were put; the shot's t_from_s is the last of those."""
         rng = self.rng
         pos, on = self._state_after_last()
+        pending = [h for h in self.hand_moves if not np.isfinite(h.t_release_s)]
+        for h in pending:
+            pos[h.ball] = h.rig.to_mm
+            on[h.ball] = True
         placed: List[Tuple[str, float]] = []
         t0 = self.horizon_s
         kind = self.init_layout if not self.shots else "midgame"
-        on_count = int(on.sum())
-        cue = self.ids.index(CUE_BALL_ID) if CUE_BALL_ID in self.ids else 0
-        if self.shots and (on_count - (1 if on[cue] else 0) < 1 or (self.modality.name == "blackball" and not on[self.ids.index("black")])):
+        if self.shots and self.frame_over(on):
             pos, on = rack_layout(self.modality, rng)  # frame over: re-rack
             kind = "rack"
             placed += [(self.ids[i], t0 + 0.2) for i in range(len(self.ids))]
@@ -153,14 +204,20 @@ class World:
         t_end = t_strike + max(phys.duration_s, float(pot.max()) + SINK_S if len(pot) else 0.0)
         rig = None
         if tier.arm:
-            t_enter = max(t_strike - (lead_s if lead_s is not None else 1.6) + 0.1, t0)
-            t_address = t_enter + 0.55
-            t_leave = t_strike + 0.35
-            rig = self._rig(pos[strike.ball], strike.direction, t_enter, t_address, t_strike, t_leave, t_leave + 0.9)
+            if rig_timing is None:
+                t_enter = max(t_strike - (lead_s if lead_s is not None else 1.6) + 0.1, t0)
+                rig_timing = RigTiming(t_enter, t_enter + 0.55)
+            t_leave = t_strike + rig_timing.stay_s
+            rig = self._rig(pos[strike.ball], strike.direction, rig_timing.enter_s, rig_timing.address_s, t_strike,
+                            t_leave, t_leave + rig_timing.withdraw_s, player=player)
             # the tip follows through less far than the cue ball runs away from it
             follow = float(np.clip(0.5 * strike.speed_mm_s * 0.18, 15.0, 110.0))
             rig = dataclasses.replace(rig, follow_mm=follow)
         t_from = min([t for _, t in placed], default=t0)
+        if pending:
+            t_from = max([t_from] + [h.rig.t_place_s for h in pending])
+            for h in pending:
+                h.t_release_s = t_from
         placed = [(b, t_from) for b, _ in placed]
         shot = ShotPlan(len(self.shots), t_from, t_strike, t_end, pos, on, strike, phys, rig, kind, placed)
         self.shots.append(shot)
@@ -185,6 +242,23 @@ class World:
         d = Disturbance("arm", t0, t0 + duration_s, rig=rig, detail="cue and arm over the table, no strike" if with_cue else "arm over the table")
         self.disturbances.append(d)
         return d
+
+    def add_hand_move(self, kind: str, ball: int, from_mm, to_mm, t_pick_s: float, from_pocket: bool,
+                      player: int = 0) -> HandMove:
+        """A hand carries ball ``ball`` from from_mm (a pocket when from_pocket) to to_mm, picking
+        it up at t_pick_s at CARRY_SPEED_MM_S (at least 0.6 s); the next planned shot starts with
+        it there. Returns the move (its rig's t_gone_s is when the hand has left)."""
+        from molt_core.sim.people import CARRY_SPEED_MM_S
+        a, b = np.asarray(from_mm, dtype=np.float64), np.asarray(to_mm, dtype=np.float64)
+        carry = max(0.6, float(np.hypot(*(b - a))) / CARRY_SPEED_MM_S)
+        sleeve, skin, _, _ = self._players[player]
+        t = self.modality.table
+        rig = HandCarry((float(a[0]), float(a[1])), (float(b[0]), float(b[1])), float(t_pick_s), float(t_pick_s + carry),
+                        float(self.radius_mm[ball]), (t.length_mm, t.width_mm), t.cushion_width_mm + t.rail_width_mm,
+                        sleeve_bgr=sleeve, skin_bgr=skin)
+        move = HandMove(kind, int(ball), bool(from_pocket), rig)
+        self.hand_moves.append(move)
+        return move
 
     def extend(self, dt_s: float) -> None:
         self.horizon_s += dt_s
@@ -247,12 +321,23 @@ class World:
                 bright[idx[sink], i] = 1.0 - 0.85 * ts[sink]
                 shrink[idx[sink], i] = 1.0 - 0.45 * ts[sink]
                 vis[idx[tau >= 1.0], i] = 0.0
+        for h in self.hand_moves:
+            # the carry: drawn in the hand from the pick-up; put down on to_mm until the next shot takes over
+            held = (times >= h.rig.t_pick_s) & (times < h.t_release_s)
+            for j in np.flatnonzero(held):
+                t = times[j]
+                if t <= h.rig.t_place_s:
+                    xy[j, h.ball], z[j, h.ball] = h.rig.ball_at(t)
+                else:
+                    xy[j, h.ball], z[j, h.ball] = h.rig.to_mm, 0.0
+                vis[j, h.ball] = bright[j, h.ball] = shrink[j, h.ball] = 1.0
         centres = np.concatenate([xy, (-(self.radius_mm[None, :] + z))[..., None]], axis=2)
         return centres, z, potted, vis, bright, shrink
 
     def rigs(self) -> List[ArmRig]:
         out = [s.rig for s in self.shots if s.rig is not None]
         out += [d.rig for d in self.disturbances if d.rig is not None]
+        out += [h.rig for h in self.hand_moves]
         return out
 
     def player_parts(self, t: float):
@@ -275,3 +360,4 @@ class World:
                 (self.shots[0].rig is None or self.shots[0].rig.t_gone_s < t):
             self.shots.pop(0)
         self.disturbances = [d for d in self.disturbances if d.t1_s >= t]
+        self.hand_moves = [h for h in self.hand_moves if h.rig.t_gone_s >= t or h.t_release_s >= t]
