@@ -1,9 +1,10 @@
-"""``molt bench [--quick] [--json] [--out FILE] [--sections accuracy,real,speed,system]``.
+"""``molt bench [--quick] [--json] [--out FILE] [--sections accuracy,real,speed,system,sessions]``.
 
 Accuracy of molt as shipped, the paper-faithful configuration and the peers (OpenCV trackers,
 per-frame circle detection with Hungarian association) on rendered shots of every modality and
 tier and on the real overhead clips; speed on one thread; the daemon's memory, latency and
-frames dropped under HTTP load. Prints a table and writes everything to a JSON file (rewritten
+frames dropped under HTTP load; whole club-like sessions (rendered, and the independent renderer's
+session clips) through the daemon, scored shot by shot (``appliance.bench.session_runner``). Prints a table and writes everything to a JSON file (rewritten
 after every clip, so a long run that is stopped keeps what it measured), the table beside it
 (``bench.txt``). The slow OpenCV trackers run on a window of ``--slow-peer-frames`` frames of
 each rendered clip (the first seed) and on the real clips whole (two or three balls each). With ``--json`` the
@@ -26,7 +27,7 @@ from appliance.errors import MoltError
 
 log = logging.getLogger(__name__)
 
-SECTIONS = ("accuracy", "real", "speed", "system")
+SECTIONS = ("accuracy", "real", "speed", "system", "sessions")
 SLOW_FRAMES = 30  # the slow OpenCV trackers' window (accuracy.SLOW_PEERS: 15-30 ms per ball and frame)
 DEFAULT_OUT = "bench-results/bench.json"
 
@@ -58,6 +59,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--merge", nargs="+", default=None, metavar="FILE",
                    help="measure nothing: merge earlier result files (rows add up; otherwise later files win), "
                         "recompute the targets, print the table and write the merged file to --out")
+    p.add_argument("--sessions", type=int, default=None, metavar="N",
+                   help="rendered club sessions per modality in the sessions section, 1-100 (default 20; 3 with --quick)")
     p.add_argument("--realdata", default=None, metavar="DIR", help="the real footage folder (default $MOLT_REALDATA or ../shared/realdata)")
     p.add_argument("--real-config", default=None, metavar="FILE", help="the real rig's config (default tests/data/realrig-snooker.toml)")
 
@@ -142,6 +145,12 @@ def run(args: argparse.Namespace) -> int:
     n_seeds = args.seeds if args.seeds is not None else (accuracy.QUICK_SEEDS if args.quick else accuracy.FULL_SEEDS)
     if not (1 <= n_seeds <= 4):
         raise MoltError(f"--seeds {n_seeds}: must be in 1..4")
+    n_sessions = getattr(args, "sessions", None)
+    if n_sessions is None:
+        from appliance.bench.session_runner import FULL_SESSIONS, QUICK_SESSIONS
+        n_sessions = QUICK_SESSIONS if args.quick else FULL_SESSIONS
+    if not (1 <= n_sessions <= 100):
+        raise MoltError(f"--sessions {n_sessions}: must be in 1..100")
     if not (1 <= args.slow_peer_seeds <= 4):
         raise MoltError(f"--slow-peer-seeds {args.slow_peer_seeds}: must be in 1..4")
     if not (args.slow_peer_frames == 0 or 2 <= args.slow_peer_frames <= 10000):
@@ -153,7 +162,8 @@ def run(args: argparse.Namespace) -> int:
     res = _Results(Path(args.out), {"quick": args.quick, "sections": sections, "methods": methods, "seeds": n_seeds,
                                     "slow_peer_seeds": args.slow_peer_seeds, "slow_peer_modalities": slow_mods,
                                     "slow_peer_frames": args.slow_peer_frames,
-                                    "slow_peer_tiers": slow_tiers, "modalities": modalities, "tiers": tiers})
+                                    "slow_peer_tiers": slow_tiers, "modalities": modalities, "tiers": tiers,
+                                    "sessions": n_sessions})
     say = log.info
     if "accuracy" in sections:
         _accuracy(res, methods, modalities, tiers, n_seeds, args.slow_peer_seeds, slow_mods, slow_tiers,
@@ -175,11 +185,14 @@ def run(args: argparse.Namespace) -> int:
         except (RuntimeError, ValueError, OSError) as exc:
             res.data["system"] = {"error": str(exc)}
         res.save()
+    if "sessions" in sections:
+        _sessions(res, modalities, n_sessions, say)
     res.data["targets"] = report.targets(res.data.get("accuracy", {}).get("rows", []),
                                          res.data.get("real", {}).get("rows", []),
                                          res.data.get("speed") if "error" not in res.data.get("speed", {}) else None,
                                          res.data.get("system") if "error" not in res.data.get("system", {}) else None,
-                                         res.data.get("accuracy", {}).get("window_rows", []))
+                                         res.data.get("accuracy", {}).get("window_rows", []),
+                                         res.data.get("sessions"))
     res.data["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     res.save()
     _print_table(report.render(res.data), res.path, quiet=args.json)
@@ -210,7 +223,7 @@ def _merge(args: argparse.Namespace, report) -> int:
             rows_old = (merged.get(key) or {}).get("rows")
             windows_old = list((merged.get(key) or {}).get("window_rows", []))
             rows_new = data[key].get("rows") if isinstance(data[key], dict) else None
-            if rows_old is not None and rows_new is not None:
+            if rows_old is not None and rows_new is not None and key != "sessions":
                 # row sections add up: one row per (clip, method), the later file's wins
                 keep = {(r["clip"], r["method"]): r for r in rows_old + rows_new}
                 merged[key] = dict(data[key], rows=list(keep.values()))
@@ -227,7 +240,8 @@ def _merge(args: argparse.Namespace, report) -> int:
     merged["targets"] = report.targets(merged.get("accuracy", {}).get("rows", []), merged.get("real", {}).get("rows", []),
                                        speed if speed and "error" not in speed else None,
                                        system if system and "error" not in system else None,
-                                       merged.get("accuracy", {}).get("window_rows", []))
+                                       merged.get("accuracy", {}).get("window_rows", []),
+                                       merged.get("sessions"))
     res = _Results(Path(args.out), {"merge": args.merge})
     res.data = merged
     res.save()
@@ -291,4 +305,18 @@ def _real(res: _Results, methods: List[str], args: argparse.Namespace, say) -> N
     except (ValueError, FileNotFoundError) as exc:
         raise MoltError(str(exc)) from None
     res.data["real"] = {"rows": rows, "folder": str(folder), "config": str(config)}
+    res.save()
+
+
+def _sessions(res: _Results, modalities: List[str], count: int, say) -> None:
+    """Club sessions per modality and the independent session clips through the daemon."""
+    from appliance.bench import session_runner
+
+    def saved(partial: Dict[str, Any]) -> None:
+        res.data["sessions"] = partial
+        res.save()
+    try:
+        res.data["sessions"] = session_runner.run_sessions(modalities, count, on_row=saved, log=say)
+    except (RuntimeError, ValueError, OSError) as exc:
+        res.data["sessions"] = {"error": str(exc)}
     res.save()

@@ -7,12 +7,18 @@ white balance, JPEG quality and defocus (molt_core.sim.looks); a cloth name (gre
 blue, red, grey, purple) draws the rest on that cloth; ``tier`` is the tier's own look. The
 truth's ``sim.look`` records what was drawn.
 
+Sessions are club-like by default (``--style club``, molt_core.sim.club: the next player leaning
+in soon after the balls stop, people walking past, balls put back by hand, ...; which of them a
+session shows is drawn from the seed, ``--force``/``--forbid`` name behaviours to force on or off);
+``--style calm`` gives the older schedule (3-6 s still periods, the lights switched, an idle arm).
+
 Writes, atomically (a temporary folder beside DIR renamed into place, nothing left on error):
 - ``DIR/clip.avi``: the frames as Motion-JPEG (cv2.VideoWriter, MJPG), checked by reading it
   back (same frame count, frames within a few levels of the rendered ones);
 - ``DIR/truth.json``: for one shot a molt-shot/1 shot with ``events``, ``start_frame``,
   ``end_frame`` and ``sim``; for a session ``{"schema": "molt-sim-session/1", "fps",
-  "frame_size", "n_frames", "shots": [molt-shot/1 ...], "disturbances": [...]}``.
+  "frame_size", "n_frames", "shots": [molt-shot/1 ...], "disturbances": [...], "sim": {..., "style", "club":
+  {"options", "happened", "players"}}}``.
 """
 import argparse
 import json
@@ -52,6 +58,40 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=20.0, help="frame rate (5-240, default 20)")
     parser.add_argument("--shots", type=int, default=None, metavar="K",
                         help="render a session of K shots (1-100) with still periods and disturbances")
+    parser.add_argument("--style", default="club", help="a session's schedule: club (default) or calm")
+    parser.add_argument("--force", default="", metavar="LIST",
+                        help="club behaviours to force on, comma-separated: " + ", ".join(_behaviours()))
+    parser.add_argument("--forbid", default="", metavar="LIST", help="club behaviours to force off (as --force)")
+
+
+def _behaviours():
+    from molt_core.sim.club import CLUB_BEHAVIOURS
+    return CLUB_BEHAVIOURS
+
+
+def _names(text: str):
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def club_options(args: argparse.Namespace):
+    """The ClubOptions of --force / --forbid (None for --style calm); MoltError naming the flag."""
+    from molt_core.sim.club import ClubOptions
+    from molt_core.sim.session import STYLES
+    if args.style not in STYLES:
+        raise MoltError(f"--style {args.style!r} is unknown; allowed: {', '.join(STYLES)}")
+    force, forbid = _names(args.force), _names(args.forbid)
+    if args.style != "club":
+        if force or forbid:
+            raise MoltError("--force / --forbid name club behaviours: they need --style club")
+        return None
+    for flag, names in (("--force", force), ("--forbid", forbid)):
+        bad = [n for n in names if n not in _behaviours()]
+        if bad:
+            raise MoltError(f"{flag} {bad[0]!r} is not a club behaviour; allowed: {', '.join(_behaviours())}")
+    try:
+        return ClubOptions.from_names(force, forbid)
+    except ValueError as exc:
+        raise MoltError(f"--force / --forbid: {exc}") from None
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -76,6 +116,9 @@ def _check(args: argparse.Namespace) -> None:
         raise MoltError(f"--fps {args.fps} must be in [5, 240]")
     if args.shots is not None and not (1 <= args.shots <= 100):
         raise MoltError(f"--shots {args.shots} must be in [1, 100]")
+    club_options(args)
+    if args.shots is None and (_names(args.force) or _names(args.forbid)):
+        raise MoltError("--force / --forbid shape a session: give --shots K too")
     out = Path(args.out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise MoltError(f"--out {out}: already exists and is not an empty folder")
@@ -147,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
             truth = shot_to_dict(clip.truth)
         else:
             ses = simulate_session(modality, args.seed, shots=args.shots, tier=args.tier, frame_size=size, fps=args.fps,
-                                   look=args.look)
+                                   look=args.look, style=args.style, club=club_options(args))
             frames = ses.frames
             truth = {"schema": SESSION_SCHEMA, "modality": name, "fps": float(args.fps),
                      "frame_size": [args.width, args.height], "n_frames": len(frames),

@@ -16,6 +16,7 @@ CORE_FPS_TARGET = 1000.0
 CORE_SPEEDUP_TARGET = 10.0
 FRAME_FPS_TARGET = 400.0
 REAL_PX_TARGET = 3.0
+SESSION_LATENCY_S = 1.0  # issue 13: a shot listed at most 1 s after its end is declared
 LOWER_IS_BETTER = ("motp_px", "id_switches")
 SUMMARY_KEYS = ("idf1", "mota", "motp_px", "jaccard")
 
@@ -77,9 +78,10 @@ def _ahead(rows: Sequence[Dict[str, Any]], peers_: Sequence[str], suffix: str, a
 
 def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[str, Any]],
             speed: Optional[Dict[str, Any]], system: Optional[Dict[str, Any]],
-            window_rows: Sequence[Dict[str, Any]] = ()) -> List[Dict[str, Any]]:
+            window_rows: Sequence[Dict[str, Any]] = (), sessions: Optional[Dict[str, Any]] = None) -> List[Dict[str, Any]]:
     """Each "Done when" criterion the run can judge: {"target", "value", "ok"}. window_rows:
-    the slow peers' window rows (``accuracy.run_methods``), where they are compared with molt."""
+    the slow peers' window rows (``accuracy.run_methods``), where they are compared with molt.
+    sessions: the sessions section (``session_runner.run_sessions``)."""
     res: List[Dict[str, Any]] = []
 
     def add(name: str, value: Any, ok: Optional[bool]) -> None:
@@ -144,6 +146,20 @@ def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[st
         if "frames_dropped_during" in load:
             add("frames dropped under 50-client HTTP load", load["frames_dropped_during"],
                 load["frames_dropped_during"] == 0 if load["frames_dropped_during"] is not None else None)
+    if sessions and "error" not in sessions:
+        groups = [(f"club {m}", e) for m, e in sorted((sessions.get("by_modality") or {}).items())]
+        ind = sessions.get("independent") or {}
+        if "skipped" not in ind and ind:
+            groups.append(("independent", ind))
+        for name, e in groups:
+            if not e.get("truth"):
+                continue
+            add(f"sessions {name}: every shot stored, start 3 / end 10 frames, none merged or invented",
+                f"{e['within']}/{e['truth']} ({e['merged']} merged, {e['split']} split, {e['missed']} missed, "
+                f"{e['invented']} invented)", e["within"] == e["truth"] and e["invented"] == 0)
+            lat = (e.get("latency_s") or {}).get("worst")
+            add(f"sessions {name}: listed <= {SESSION_LATENCY_S:g} s after the end is declared (worst)", lat,
+                None if lat is None else lat <= SESSION_LATENCY_S)
     return res
 
 
@@ -177,6 +193,66 @@ def _accuracy_table(summary: List[dict]) -> List[str]:
                      e["jaccard"], e["id_switches"], e["fps"], note])
     return _table(["tier", "modality", "method", "clips", "IDF1", "MOTA", "MOTP px", "Jaccard", "IDSW", "fps",
                    "note"], rows)
+
+
+def _sessions_row(name: str, e: Dict[str, Any]) -> List[Any]:
+    se, ee = e.get("start_error") or {}, e.get("end_error") or {}
+    lat, an = e.get("latency_s") or {}, e.get("analysis_s") or {}
+    return [name, e.get("sessions"), "", f"{e['found']}/{e['truth']}", e["within"], e["merged"], e["split"],
+            e["missed"], e["invented"], se.get("median"), se.get("worst"), ee.get("median"), ee.get("worst"),
+            lat.get("median"), lat.get("worst"), an.get("median"), an.get("worst")]
+
+
+def _sessions_table(ses: Dict[str, Any]) -> List[str]:
+    """The sessions section's lines: one row per modality of rendered club sessions, then the
+    independent renderer's session clips one by one and together."""
+    if ses.get("error"):
+        return [f"Sessions: failed ({ses['error']})"]
+    st = ses.get("settings") or {}
+    out = [f"Sessions through the daemon (file: source at 20 fps{'' if st.get('realtime', True) else ', lossless'}): "
+           f"shots found / true, within 3 start / 10 end frames, merged, split, missed (true shots), invented "
+           f"(stored); start/end errors in frames (stored - true: median, worst); listed: s from the end declared "
+           f"to the store listing; analysis: s of reconstruction on the finisher (median, worst)"]
+    head = ["sessions", "n", "", "found", "within", "merged", "split", "missed", "invented", "start med",
+            "start worst", "end med", "end worst", "listed med", "listed worst", "analysis med", "analysis worst"]
+    rows = [_sessions_row(f"club {m} ({st.get('tier', '')}, {st.get('shots', '')} shots)", e)
+            for m, e in sorted((ses.get("by_modality") or {}).items())]
+    ind = ses.get("independent") or {}
+    if ind.get("skipped"):
+        out += _table(head, rows)
+        out.append(f"Independent session clips: skipped ({ind['skipped']})")
+        return out
+    for r in ses.get("independent_rows") or []:
+        if "score" in r:
+            e = dict(r["score"], sessions=1, latency_s={"median": _median(r["latency_s"]), "worst": _worst(r["latency_s"])},
+                     analysis_s={"median": _median(r["analysis_s"]), "worst": _worst(r["analysis_s"])},
+                     start_error={"median": _median(r["score"]["start_errors"]), "worst": _worst(r["score"]["start_errors"], True)},
+                     end_error={"median": _median(r["score"]["end_errors"]), "worst": _worst(r["score"]["end_errors"], True)})
+            rows.append(_sessions_row(r["name"], e))
+        else:
+            rows.append([r["name"], 1, "", r.get("error", "")[:60]] + [""] * 13)
+    if ind:
+        rows.append(_sessions_row("independent, all", ind))
+    out += _table(head, rows)
+    for m, e in sorted((ses.get("by_modality") or {}).items()):
+        if e.get("errors"):
+            out.append(f"  club {m}: errors: {'; '.join(e['errors'])[:200]}")
+    return out
+
+
+def _median(values: Sequence[Optional[float]]) -> Optional[float]:
+    v = sorted(float(x) for x in values if x is not None)
+    if not v:
+        return None
+    n = len(v)
+    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
+
+
+def _worst(values: Sequence[Optional[float]], by_abs: bool = False) -> Optional[float]:
+    v = [float(x) for x in values if x is not None]
+    if not v:
+        return None
+    return max(v, key=abs) if by_abs else max(v)
 
 
 def render(result: Dict[str, Any]) -> str:
@@ -271,6 +347,10 @@ def render(result: Dict[str, Any]) -> str:
                               if "frames_dropped_during_capture" in load else ""))
             else:
                 out.append(f"  HTTP load: {load.get('skipped', '-')}")
+        out.append("")
+    ses = result.get("sessions")
+    if ses is not None:
+        out += _sessions_table(ses)
         out.append("")
     tg = result.get("targets") or []
     if tg:

@@ -34,7 +34,7 @@ def test_writes_clip_and_truth(tmp_path, capsys):
 def test_session_truth(tmp_path):
     out = tmp_path / "ses"
     rc = main(["simulate", "--modality", "carom", "--seed", "4", "--tier", "clean", "--out", str(out),
-               "--width", "160", "--height", "120", "--shots", "2"])
+               "--width", "160", "--height", "120", "--shots", "2", "--style", "calm"])
     assert rc == 0
     doc = json.loads((out / "truth.json").read_text())
     assert doc["schema"] == "molt-sim-session/1"
@@ -43,6 +43,38 @@ def test_session_truth(tmp_path):
     assert shots[0].extra["end_frame"] < shots[1].extra["start_frame"]
     kinds = {d["type"] for d in doc["disturbances"]}
     assert {"lights", "arm"} <= kinds
+    assert doc["sim"]["style"] == "calm" and "club" not in doc["sim"]
+
+
+def test_club_session_with_forced_behaviours(tmp_path):
+    out = tmp_path / "club"
+    rc = main(["simulate", "--modality", "carom", "--seed", "4", "--tier", "realistic", "--out", str(out),
+               "--width", "96", "--height", "72", "--fps", "10", "--shots", "2", "--force", "passer_by,ball_in_hand",
+               "--forbid", "quick_follow_up,in_view_at_start"])
+    assert rc == 0
+    doc = json.loads((out / "truth.json").read_text())
+    club = doc["sim"]["club"]
+    assert doc["sim"]["style"] == "club"
+    assert club["options"]["passer_by"] is True and club["options"]["quick_follow_up"] is False
+    assert club["happened"]["passer_by"] == 1 and club["happened"]["ball_in_hand"] == 1
+    assert club["happened"]["quick_follow_up"] == 0 and club["happened"]["in_view_at_start"] == 0
+    kinds = [d["type"] for d in doc["disturbances"]]
+    assert "passer_by" in kinds and "ball_in_hand" in kinds and "lights" not in kinds
+    assert len(club["players"]) == 2 and club["players"][0]["enter_frame"] > 0
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--shots", "2", "--style", "busy"], "--style 'busy'"),
+    (["--shots", "2", "--force", "dancing"], "--force 'dancing' is not a club behaviour; allowed: lean_in"),
+    (["--shots", "2", "--force", "passer_by", "--forbid", "passer_by"], "both forced on and off"),
+    (["--shots", "2", "--style", "calm", "--force", "passer_by"], "need --style club"),
+    (["--force", "passer_by"], "give --shots K"),
+])
+def test_rejects_bad_club_options(tmp_path, capsys, argv, needle):
+    rc = main(["simulate", "--modality", "carom", "--out", str(tmp_path / "o")] + argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and needle in err and "\n" not in err
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_look_is_drawn_and_recorded(tmp_path):

@@ -39,7 +39,8 @@ def _env(**extra):
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
     out = tmp_path_factory.mktemp("session") / "clip"
-    r = subprocess.run(MOLT + ["simulate", "--modality", "snooker", "--seed", "1", "--shots", "2", "--out", str(out)],
+    r = subprocess.run(MOLT + ["simulate", "--modality", "snooker", "--seed", "1", "--shots", "2", "--style", "calm",
+                               "--out", str(out)],
                        capture_output=True, text=True, timeout=400, env=_env(), cwd=str(ROOT))
     assert r.returncode == 0, r.stderr
     truth = json.loads((out / "truth.json").read_text())
