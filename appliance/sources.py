@@ -11,7 +11,8 @@ sources are context managers and iterable.
 ``bgrdat:PATH[?w=W&h=H&fps=F]``            raw BGR24 frames back to back (the paper's BGR.dat;
                                            640x480 at 20 fps by default)
 ``synth:MODALITY[?seed=N&shots=K&tier=T]`` a live simulated table (``molt_core.sim.live``;
-                                           also ``&w=&h=&fps=``); endless without ``shots``
+                                           also ``&w=&h=&fps=``, ``&style=club`` for
+                                           club-like sessions); endless without ``shots``
 ``v4l2:/dev/videoN`` or a by-id path       a USB camera (see ``appliance.sources_live``)
 ``csi:N`` or ``gst:PIPELINE``              the Nano's CSI camera through a gst-launch-1.0 pipe
 =========================================  =====================================================
@@ -385,13 +386,17 @@ def open_source(url: str, realtime: bool = False, config: Any = None,
         return BgrDatSource(rest, size=size, fps=q.get("fps", DEFAULT_FPS), realtime=realtime, url=url)
     if scheme == "synth":
         q = _query(query, url, {"seed": (int, 0, 2 ** 31 - 1), "shots": (int, 1, 100), "tier": (str, 0, 0),
-                                "w": (int, 64, 4096), "h": (int, 48, 4096), "fps": (float, 5.0, 240.0)})
+                                "w": (int, 64, 4096), "h": (int, 48, 4096), "fps": (float, 5.0, 240.0),
+                                "style": (str, 0, 0)})
         tier = q.get("tier", "realistic")
         if tier not in ("clean", "realistic", "hard", "looks"):
             raise MoltError(f"source {url!r}: tier {tier!r} not one of clean, realistic, hard, looks")
+        style = q.get("style", "calm")
+        if style not in ("calm", "club"):
+            raise MoltError(f"source {url!r}: style {style!r} not one of calm, club")
         size = (q.get("w", 640), q.get("h", 480))
         return SynthSource(rest or "snooker", seed=q.get("seed", 0), shots=q.get("shots"), tier=tier,
-                           realtime=realtime, url=url, frame_size=size, fps=q.get("fps", DEFAULT_FPS))
+                           realtime=realtime, url=url, frame_size=size, fps=q.get("fps", DEFAULT_FPS), style=style)
     from appliance import sources_live
     if scheme == "v4l2":
         return sources_live.open_v4l2(rest, query, url, config, capture_factory)

@@ -1,6 +1,7 @@
 """A simulated table rendered frame by frame on demand, for the daemon's synthetic camera.
 
     table = LiveTable("snooker", seed=3)            # endless: shots keep coming
+    table = LiveTable("snooker", seed=3, style="club")   # the next player leaning in at once, ...
     frame = table.next_frame()                      # (h, w, 3) uint8 BGR, or None at the end
 
 With a finite ``shots`` the frames are exactly those of ``simulate_session`` with the same
@@ -11,7 +12,8 @@ from typing import List, Optional, Tuple, Union
 
 import numpy as np
 
-from molt_core.sim.session import FrameMaker, SessionPlanner, build_scene
+from molt_core.sim.club import ClubOptions
+from molt_core.sim.session import FrameMaker, build_scene, make_planner
 from molt_core.sim.truth import shot_bounds
 from molt_core.table import Modality
 
@@ -23,13 +25,14 @@ class LiveTable:
     """Iterator of rendered frames of an (endless when shots is None) session."""
 
     def __init__(self, modality: Union[str, Modality], seed: int, shots: Optional[int] = None, tier: str = "realistic",
-                 frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0, look: Optional[str] = None):
+                 frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0, look: Optional[str] = None,
+                 style: str = "calm", club: Optional[ClubOptions] = None):
         if shots is not None and (isinstance(shots, bool) or not isinstance(shots, (int, np.integer)) or not (1 <= int(shots) <= 100)):
             raise ValueError(f"shots={shots!r} must be None (endless) or an integer in [1, 100]")
         self.modality, self.tier, self._world, self._renderer = build_scene(modality, seed, tier, frame_size, fps, look=look)
         self.fps = float(fps)
         self.frame_size = self._renderer.frame_size
-        self._planner = SessionPlanner(self._world, self.fps, None if shots is None else int(shots))
+        self._planner = make_planner(self._world, self.fps, None if shots is None else int(shots), style, club)
         self._maker = FrameMaker(self._world, self._renderer, seed)
         self.frame_index = 0
         self._bounds: List[Tuple[int, int]] = []

@@ -349,3 +349,13 @@ def test_synth_source_plays_a_live_table():
         open_source("synth:carom?tier=muddy")
     with pytest.raises(MoltError, match=r"shots=0 out of range"):
         open_source("synth:carom?shots=0")
+    with pytest.raises(MoltError, match="style 'busy' not one of calm, club"):
+        open_source("synth:carom?style=busy")
+
+
+def test_synth_source_club_style_is_the_club_session():
+    from molt_core.sim import simulate_session
+    ses = simulate_session("carom", 2, shots=1, tier="realistic", frame_size=(64, 48), fps=10.0, style="club")
+    with open_source("synth:carom?seed=2&shots=1&tier=realistic&w=64&h=48&fps=10&style=club") as src:
+        first = [src.read().image for _ in range(5)]
+    assert all(np.array_equal(a, b) for a, b in zip(first, ses.frames[:5]))
