@@ -199,8 +199,16 @@ def _sessions_row(name: str, e: Dict[str, Any]) -> List[Any]:
     se, ee = e.get("start_error") or {}, e.get("end_error") or {}
     lat, an = e.get("latency_s") or {}, e.get("analysis_s") or {}
     return [name, e.get("sessions"), "", f"{e['found']}/{e['truth']}", e["within"], e["merged"], e["split"],
-            e["missed"], e["invented"], se.get("median"), se.get("worst"), ee.get("median"), ee.get("worst"),
+            e["missed"], e["invented"], _frames(se.get("median")), _frames(se.get("worst")), _frames(ee.get("median")),
+            _frames(ee.get("worst")),
             lat.get("median"), lat.get("worst"), an.get("median"), an.get("worst")]
+
+
+def _frames(v: Optional[float]) -> str:
+    """A frame error: signed, whole frames when whole."""
+    if v is None:
+        return "-"
+    return f"{int(v):+d}" if float(v).is_integer() else f"{v:+.1f}"
 
 
 def _sessions_table(ses: Dict[str, Any]) -> List[str]:

@@ -7,9 +7,10 @@ source paced at the clip's frame rate (``realtime``: frames dropped, not queued,
 falls behind, as with a camera), with no HTTP. What the box stored is scored by
 ``appliance.bench.sessions.score_session``; per stored shot the seconds from its end being
 declared (``ShotMeta.declared_monotonic``) to its listing in the store (``ShotSaved.latency_s``,
-as ``TrackingWorker.latencies``) and the analysis time (the reconstruction and insights on the
-finisher thread: ``reconstructed_s - finish_started_s`` of ``ShotMeta.timings``; about 0 when the
-reconstruction begun as the balls stopped was used).
+as ``TrackingWorker.latencies``) and the analysis wait (``reconstructed_s - tracked_s`` of
+``ShotMeta.timings``: from the last frame tracked to the reconstruction with its insights ready,
+the finisher thread's queue included; when the reconstruction begun as the balls stopped is used,
+that is what remains of it).
 
 Nothing is cached: each rendered session is written to a temporary MJPG AVI and removed.
 """
@@ -87,7 +88,7 @@ def play_session(video: Path, modality: str, realtime: bool = True, insights: bo
             out["stored"].append([int(s.meta.start_frame), int(s.meta.end_frame)])
             out["latency_s"].append(None if s.latency_s is None else round(float(s.latency_s), 4))
             tm = s.meta.timings
-            a, b = tm.get("finish_started_s"), tm.get("reconstructed_s")
+            a, b = tm.get("tracked_s"), tm.get("reconstructed_s")
             out["analysis_s"].append(None if a is None or b is None else round(float(b) - float(a), 4))
         if timed_out:
             out["error"] = f"the daemon did not finish the session within {timeout_s:.0f} s"

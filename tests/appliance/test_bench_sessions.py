@@ -69,3 +69,71 @@ def test_summary_adds_up_and_gives_error_figures():
     assert out["latency_s"] == {"n": 4, "median": pytest.approx(0.7), "worst": 3.0}
     empty = summarise_sessions([])
     assert empty["truth"] == 0 and empty["start_error"]["median"] is None and empty["latency_s"]["worst"] is None
+
+
+def _row(name, modality, truth, stored, latency, analysis):
+    return {"name": name, "modality": modality, "truth": truth, "stored": stored, "latency_s": latency,
+            "analysis_s": analysis, "frames_dropped": 0, "score": score_session(truth, stored)}
+
+
+def test_sessions_section_table_and_targets():
+    from appliance.bench import report
+    from appliance.bench.session_runner import summary
+    rows = [_row("carom_realistic_club_s0", "carom", TRUTH, [(30, 100), (131, 240), (284, 390)], [0.2, 0.3, 0.4],
+                 [0.1, 0.0, 0.2]),
+            _row("carom_realistic_club_s1", "carom", TRUTH, [(134, 382)], [2.5], [1.5])]
+    ind = [_row("snooker_realistic_session01_s1", "snooker", [(26, 133), (173, 253), (309, 394)],
+                [(27, 135), (174, 250), (309, 400)], [0.5, 0.6, 0.7], [0.2, 0.2, 0.3])]
+    ses = {"rows": rows, "independent_rows": ind, "by_modality": {"carom": summary(rows)},
+           "independent": summary(ind), "settings": {"tier": "realistic", "shots": 3, "realtime": True}}
+    assert ses["by_modality"]["carom"]["analysis_s"] == {"n": 4, "median": 0.2, "worst": 1.5}
+    tg = {t["target"]: t for t in report.targets([], [], None, None, (), ses)}
+    club = tg["sessions club carom: every shot stored, start 3 / end 10 frames, none merged or invented"]
+    assert club["ok"] is False and club["value"].startswith("3/6 (2 merged, 0 split, 1 missed")
+    assert tg["sessions club carom: listed <= 1 s after the end is declared (worst)"] == \
+        {"target": "sessions club carom: listed <= 1 s after the end is declared (worst)", "value": 2.5, "ok": False}
+    assert tg["sessions independent: every shot stored, start 3 / end 10 frames, none merged or invented"]["ok"] is True
+    assert tg["sessions independent: listed <= 1 s after the end is declared (worst)"]["ok"] is True
+    text = report.render({"sessions": ses})
+    assert "club carom (realistic, 3 shots)" in text and "snooker_realistic_session01_s1" in text
+    assert "independent, all" in text and "analysis worst" in text
+    line = next(ln for ln in text.splitlines() if ln.startswith("snooker_realistic_session01_s1"))
+    assert "3/3" in line and "+6" in line.split()  # end error worst: 6 frames late
+    skipped = dict(ses, independent={"skipped": "no clips under /nowhere"})
+    assert "Independent session clips: skipped (no clips under /nowhere)" in report.render({"sessions": skipped})
+    assert "Sessions: failed (boom)" in report.render({"sessions": {"error": "boom"}})
+
+
+def test_independent_session_clips_are_listed(tmp_path):
+    import json
+    from appliance.bench.session_runner import independent_sessions
+    for name in ("snooker_hard_session02_s1", "carom_realistic_shot00_s1", "pool_x_session01_s1"):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "video.avi").write_bytes(b"")
+        (d / "gt_shots.json").write_text(json.dumps({"fps": 20.0, "n_frames": 300,
+                                                     "shots": [{"start_frame": 5, "end_frame": 40}]}))
+    got = independent_sessions(tmp_path)
+    assert [(g["name"], g["modality"], g["truth"]) for g in got] == [("snooker_hard_session02_s1", "snooker", [[5, 40]])]
+    (tmp_path / "snooker_hard_session02_s1" / "gt_shots.json").write_text("{}")
+    with pytest.raises(ValueError, match="snooker_hard_session02_s1.*gt_shots.json"):
+        independent_sessions(tmp_path)
+
+
+@pytest.mark.slow
+def test_a_rendered_shot_through_the_daemon_is_scored(tmp_path):
+    """play_session on a real daemon (file: source, lossless): the calm one-shot session's shot
+    is stored, found, with its latency and analysis time."""
+    from appliance.bench.session_runner import play_session
+    from appliance.bench.system import write_session_video
+    from molt_core.sim import simulate_session
+    ses = simulate_session("carom", 1, shots=1, tier="clean")
+    video = tmp_path / "s.avi"
+    write_session_video(ses.frames, ses.fps, video)
+    truth = [(s.extra["start_frame"], s.extra["end_frame"]) for s in ses.shots]
+    played = play_session(video, "carom", realtime=False, insights=False, timeout_s=600)
+    assert "error" not in played and played["frames_captured"] == len(ses.frames)
+    s = score_session(truth, played["stored"])
+    assert s["found"] == 1 and s["invented"] == 0, (truth, played)
+    assert len(played["latency_s"]) == 1 and played["latency_s"][0] is not None and played["latency_s"][0] >= 0
+    assert played["analysis_s"][0] is not None and played["analysis_s"][0] >= 0
