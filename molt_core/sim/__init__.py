@@ -39,10 +39,15 @@ Looks (``look=`` of simulate_shot / simulate_session / LiveTable, or the ``looks
 1-4 lamps and the camera's exposure, noise, white balance, JPEG quality and defocus; the truth's
 ``sim.look`` records them. Without a look a tier renders exactly as it always has.
 
-Sessions: ``session.shots`` are such truths in session frame indices (from up to 2 s before the
+Sessions (``style="calm"``, the default, or ``style="club"``: molt_core.sim.club, the next player
+leaning in soon after the stop, passers-by, balls put back by hand, quick follow-ups, with
+``ClubOptions`` forcing behaviours on or off): ``session.shots`` are such truths in session frame indices (from up to 2 s before the
 strike to up to 2 s after the stop, never reaching into a neighbour shot's table);
 ``session.disturbances`` lists ``lights`` (whole-frame brightness step, ``gain``), ``arm`` (a
-player over the table, no strike) and ``ball_placed``, each with frame_start / frame_end.
+player over the table, no strike) and ``ball_placed``, each with frame_start / frame_end; club
+sessions add ``respot`` and ``ball_in_hand`` (a ball carried by hand: ball, pick_frame,
+place_frame, from_mm, to_mm, from_pocket) and ``passer_by``, and ``session.extra["club"]`` (the
+options, what happened, each striker's enter/address/strike/leave/gone frames).
 """
 from molt_core.sim.session import SimClip, SimSession, simulate_session, simulate_shot
 from molt_core.sim.tiers import TIERS, TierParams, tier_params
