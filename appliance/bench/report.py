@@ -243,6 +243,9 @@ def _sessions_table(ses: Dict[str, Any]) -> List[str]:
         rows.append(_sessions_row("independent, all", ind))
     out += _table(head, rows)
     for m, e in sorted((ses.get("by_modality") or {}).items()):
+        if e.get("render_s_mean") is not None:
+            out.append(f"  club {m}: {_fmt(e.get('frames_mean'), 0)} frames a session on average, rendered in "
+                       f"{_fmt(e['render_s_mean'], 1)} s each; frames dropped {e.get('frames_dropped')}")
         if e.get("errors"):
             out.append(f"  club {m}: errors: {'; '.join(e['errors'])[:200]}")
     return out

@@ -56,11 +56,15 @@ class _RecordingResults(queue.Queue):
 
 
 def play_session(video: Path, modality: str, realtime: bool = True, insights: bool = True,
-                 timeout_s: float = 900.0) -> Dict[str, Any]:
-    """Play ``file:<video>`` through a Daemon (no HTTP) until the file ends and every shot is
-    stored. Returns ``stored`` ([start_frame, end_frame] per stored shot, in saving order),
-    ``latency_s`` and ``analysis_s`` (per stored shot, None when unknown), ``failed`` (reasons),
-    ``frames_captured``, ``frames_dropped`` (capture ring + tracking ring) and ``wall_s``."""
+                 timeout_s: float = 900.0, settle_s: float = 300.0) -> Dict[str, Any]:
+    """Play ``file:<video>`` through a Daemon (no HTTP) until the file has ended and the tracking
+    and finisher threads are idle (every shot stored or failed), for at most settle_s after the
+    end of the file (a live box would go on storing: the daemon's own end-of-file wait is
+    shorter) and timeout_s in all. Returns ``stored`` ([start_frame, end_frame] per stored
+    shot, by start), ``latency_s`` and ``analysis_s`` (per stored shot, None when unknown),
+    ``failed`` (reasons), ``frames_captured``, ``frames_dropped`` (capture ring + tracking
+    ring), ``wall_s``, ``after_end_s`` (from the end of the file to idle) and ``error`` when a
+    limit was reached."""
     from appliance.config import parse_config
     from appliance.daemon import Daemon
     from appliance.sdnotify import Notifier
@@ -69,29 +73,43 @@ def play_session(video: Path, modality: str, realtime: bool = True, insights: bo
                             "source": {"url": f"file:{video}", "realtime": bool(realtime)},
                             "shot": {"insights": bool(insights)},
                             "store": {"state_dir": state, "min_free_bytes": 0}}, "bench sessions")
-        d = Daemon(cfg, notifier=Notifier(""), exit_at_end=True, install_signals=False, serve_http=False)
+        d = Daemon(cfg, notifier=Notifier(""), exit_at_end=False, install_signals=False, serve_http=False)
         rec = _RecordingResults()
         d.tracker.results = rec
         t0 = time.monotonic()
         th = threading.Thread(target=d.run, name="molt-bench-session", daemon=True)
         th.start()
-        th.join(timeout_s)
-        timed_out = th.is_alive()
-        if timed_out:
-            d.request_stop("bench timeout")
-            th.join(60)
+        error, t_end, idle_seen = None, None, 0
+        while th.is_alive():
+            now = time.monotonic()
+            if d.ended and t_end is None:
+                t_end = now
+            if t_end is not None:
+                idle_seen = idle_seen + 1 if d.tracker.idle else 0
+                if idle_seen >= 5:
+                    break
+                if now - t_end > settle_s:
+                    error = f"shots still being tracked or analysed {settle_s:.0f} s after the end of the file"
+                    break
+            if now - t0 > timeout_s:
+                error = f"the daemon did not finish the session within {timeout_s:.0f} s"
+                break
+            time.sleep(0.1)
+        after_end = None if t_end is None else round(time.monotonic() - t_end, 2)
+        d.request_stop("bench: session played")
+        th.join(120)
         out: Dict[str, Any] = {"stored": [], "latency_s": [], "analysis_s": [], "failed": [f.reason for f in rec.failed],
                                "frames_captured": d.capture.frames_read,
                                "frames_dropped": d.ring.dropped + d.tracker.ring.dropped,
-                               "wall_s": round(time.monotonic() - t0, 2)}
+                               "wall_s": round(time.monotonic() - t0, 2), "after_end_s": after_end}
         for s in sorted(rec.saved, key=lambda r: r.meta.start_frame):
             out["stored"].append([int(s.meta.start_frame), int(s.meta.end_frame)])
             out["latency_s"].append(None if s.latency_s is None else round(float(s.latency_s), 4))
             tm = s.meta.timings
             a, b = tm.get("tracked_s"), tm.get("reconstructed_s")
             out["analysis_s"].append(None if a is None or b is None else round(float(b) - float(a), 4))
-        if timed_out:
-            out["error"] = f"the daemon did not finish the session within {timeout_s:.0f} s"
+        if error is not None:
+            out["error"] = error
         return out
 
 
@@ -157,6 +175,9 @@ def summary(rows: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
     an = sorted(x for r in ok for x in r["analysis_s"] if x is not None)
     out["analysis_s"] = {"n": len(an), "median": an[len(an) // 2] if an else None, "worst": an[-1] if an else None}
     out["frames_dropped"] = sum(int(r.get("frames_dropped") or 0) for r in ok)
+    rs = [float(r["render_s"]) for r in ok if r.get("render_s") is not None]
+    out["render_s_mean"] = sum(rs) / len(rs) if rs else None
+    out["frames_mean"] = sum(int(r.get("frames") or 0) for r in ok) / len(ok) if ok else None
     out["errors"] = sorted({r["error"] for r in rows if "error" in r})
     return out
 
