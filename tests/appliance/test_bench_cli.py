@@ -43,6 +43,7 @@ def test_quick_speed_json_is_the_last_line(tmp_path):
     (["--sections", "accuracy,nope"], "--sections 'accuracy,nope': unknown nope; allowed: accuracy,"),
     (["--methods", "SORT"], "--methods 'SORT': unknown SORT"),
     (["--seeds", "9"], "--seeds 9: must be in 1..4"),
+    (["--sessions", "0"], "--sessions 0: must be in 1..100"),
 ])
 def test_bad_flags_are_named(tmp_path, args, message):
     proc = molt(*args, "--out", str(tmp_path / "b.json"), cwd=tmp_path)
@@ -99,3 +100,23 @@ def test_merge_adds_up_the_slow_peers_window_rows(tmp_path):
     assert "30-frame window from 2 frames before the strike" in table and table in proc.stdout + "\n"
     # molt is compared with CSRT on c1 only, the clip both ran: behind on IDF1 there
     assert "hard carom molt ahead of CSRT (30-frame window)" in proc.stdout
+
+
+def test_merge_keeps_the_later_sessions_section(tmp_path):
+    from appliance.bench.session_runner import summary
+    from appliance.bench.sessions import score_session
+    row = {"name": "carom_realistic_club_s0", "modality": "carom", "truth": [[10, 50]], "stored": [[11, 52]],
+           "latency_s": [0.4], "analysis_s": [0.1], "score": score_session([[10, 50]], [[11, 52]])}
+    ses = {"rows": [row], "independent_rows": [], "by_modality": {"carom": summary([row])},
+           "independent": {"skipped": "absent"}, "settings": {"tier": "realistic", "shots": 1, "realtime": True}}
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps({"bench": "molt-bench/1", "sessions": {"error": "old"}}))
+    b.write_text(json.dumps({"bench": "molt-bench/1", "sessions": ses}))
+    out = tmp_path / "m.json"
+    proc = molt("--merge", str(a), str(b), "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    merged = json.loads(out.read_text())
+    assert merged["sessions"]["rows"][0]["stored"] == [[11, 52]]
+    tg = {t["target"]: t["ok"] for t in merged["targets"]}
+    assert tg["sessions club carom: every shot stored, start 3 / end 10 frames, none merged or invented"] is True
+    assert "club carom (realistic, 1 shots)" in proc.stdout
