@@ -211,10 +211,7 @@ def run_sessions(modalities: Sequence[str] = MODALITIES, count: int = FULL_SESSI
         if on_row is not None:
             on_row(res)
 
-    for m in modalities:
-        for item in rendered_sessions(m, count, tier, shots):
-            play(item, res["rows"])
-        res["by_modality"][m] = summary([r for r in res["rows"] if r["modality"] == m])
+    # the independent clips first: they are short and the done-when is judged on them
     folder = Path(independent) if independent is not None else default_independent()
     clips = independent_sessions(folder) if folder.is_dir() else []
     if not clips:
@@ -224,4 +221,8 @@ def run_sessions(modalities: Sequence[str] = MODALITIES, count: int = FULL_SESSI
             if item["modality"] in modalities:
                 play(item, res["independent_rows"])
         res["independent"] = summary(res["independent_rows"])
+    for m in modalities:
+        for item in rendered_sessions(m, count, tier, shots):
+            play(item, res["rows"])
+            res["by_modality"][m] = summary([r for r in res["rows"] if r["modality"] == m])
     return res
