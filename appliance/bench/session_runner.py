@@ -221,8 +221,10 @@ def run_sessions(modalities: Sequence[str] = MODALITIES, count: int = FULL_SESSI
             if item["modality"] in modalities:
                 play(item, res["independent_rows"])
         res["independent"] = summary(res["independent_rows"])
-    for m in modalities:
-        for item in rendered_sessions(m, count, tier, shots):
-            play(item, res["rows"])
+    # seed by seed, every modality in turn: a run stopped early has as many sessions of each
+    for k in range(count):
+        for m in modalities:
+            for item in rendered_sessions(m, 1, tier, shots, seed_base=SEED_BASE + k):
+                play(item, res["rows"])
             res["by_modality"][m] = summary([r for r in res["rows"] if r["modality"] == m])
     return res
