@@ -244,8 +244,10 @@ def _sessions_table(ses: Dict[str, Any]) -> List[str]:
     out += _table(head, rows)
     for m, e in sorted((ses.get("by_modality") or {}).items()):
         if e.get("render_s_mean") is not None:
+            why = ", ".join(f"{n} during {k}" for k, n in sorted((e.get("invented_during") or {}).items()))
             out.append(f"  club {m}: {_fmt(e.get('frames_mean'), 0)} frames a session on average, rendered in "
-                       f"{_fmt(e['render_s_mean'], 1)} s each; frames dropped {e.get('frames_dropped')}")
+                       f"{_fmt(e['render_s_mean'], 1)} s each; frames dropped {e.get('frames_dropped')}"
+                       + (f"; invented shots: {why}" if why else ""))
         if e.get("errors"):
             out.append(f"  club {m}: errors: {'; '.join(e['errors'])[:200]}")
     return out

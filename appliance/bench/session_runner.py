@@ -165,6 +165,14 @@ def _row(item: Dict[str, Any], played: Dict[str, Any]) -> Dict[str, Any]:
     row = {k: v for k, v in item.items() if k != "video"}
     row.update(played)
     row["score"] = score
+    # what each invented shot was, when the session says: the disturbances it overlaps (a hand
+    # putting a ball back, a passer-by...), else "nothing listed"
+    why = []
+    for (s0, s1), kind in zip(played["stored"], score["stored_outcome"]):
+        if kind == "invented":
+            hit = sorted({d[0] for d in item.get("disturbances", []) if d[1] < max(s1, s0 + 1) and d[2] > s0})
+            why.append("+".join(hit) or "nothing listed")
+    row["invented_during"] = why
     return row
 
 
@@ -175,6 +183,11 @@ def summary(rows: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
     an = sorted(x for r in ok for x in r["analysis_s"] if x is not None)
     out["analysis_s"] = {"n": len(an), "median": an[len(an) // 2] if an else None, "worst": an[-1] if an else None}
     out["frames_dropped"] = sum(int(r.get("frames_dropped") or 0) for r in ok)
+    during: Dict[str, int] = {}
+    for r in ok:
+        for w in r.get("invented_during", []):
+            during[w] = during.get(w, 0) + 1
+    out["invented_during"] = during
     rs = [float(r["render_s"]) for r in ok if r.get("render_s") is not None]
     out["render_s_mean"] = sum(rs) / len(rs) if rs else None
     out["frames_mean"] = sum(int(r.get("frames") or 0) for r in ok) / len(ok) if ok else None

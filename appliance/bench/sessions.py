@@ -44,8 +44,10 @@ def score_session(truth: Sequence[Sequence[int]], stored: Sequence[Sequence[int]
                   end_tol: int = END_TOL) -> Dict[str, Any]:
     """Score stored shots against true ones (module docstring). truth, stored: sequences of
     (start_frame, end_frame) in the same frame numbering. Returns the COUNTS, ``start_errors``
-    and ``end_errors`` (frames, one per found shot, in truth order) and ``outcome`` (per true
-    shot: found, merged, split or missed). ValueError naming a malformed shot."""
+    and ``end_errors`` (frames, one per found shot, in truth order), ``outcome`` (per true
+    shot: found, merged, split or missed) and ``stored_outcome`` (per stored shot: matched,
+    merge, split_part (one of several over a true shot) or invented). ValueError naming a
+    malformed shot."""
     t = [_span(x, "true", k) for k, x in enumerate(truth)]
     g = [_span(x, "stored", k) for k, x in enumerate(stored)]
     hits_g = [[i for i, ti in enumerate(t) if _overlap(gj, ti)] for gj in g]
@@ -53,7 +55,9 @@ def score_session(truth: Sequence[Sequence[int]], stored: Sequence[Sequence[int]
     merges = [j for j, h in enumerate(hits_g) if len(h) >= 2]
     out: Dict[str, Any] = {k: 0 for k in COUNTS}
     out.update(truth=len(t), stored=len(g), merges=len(merges), invented=sum(1 for h in hits_g if not h),
-               start_errors=[], end_errors=[], outcome=[])
+               start_errors=[], end_errors=[], outcome=[],
+               stored_outcome=["invented" if not h else "merge" if len(h) >= 2 else
+                               "split_part" if len(hits_t[h[0]]) >= 2 else "matched" for h in hits_g])
     for i, ti in enumerate(t):
         hs = hits_t[i]
         if not hs:

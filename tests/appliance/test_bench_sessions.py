@@ -26,6 +26,7 @@ def test_split_and_invented():
     s = score_session([(10, 50), (100, 140)], [(11, 25), (30, 52), (60, 80), (101, 139)])
     assert s["outcome"] == ["split", "found"]
     assert (s["split"], s["split_parts"], s["invented"], s["found"], s["within"]) == (1, 2, 1, 1, 1)
+    assert s["stored_outcome"] == ["split_part", "split_part", "invented", "matched"]
 
 
 def test_touching_is_not_overlapping():
@@ -40,6 +41,7 @@ def test_a_merge_wins_over_a_split():
     # the second true shot is touched by a merge and by a shot of its own: merged, not split
     s = score_session([(0, 10), (20, 30)], [(5, 22), (25, 31)])
     assert s["outcome"] == ["merged", "merged"] and s["merges"] == 1 and s["split"] == 0
+    assert s["stored_outcome"] == ["merge", "split_part"]  # a piece of a true shot that is counted merged
     assert s["invented"] == 0
 
 
@@ -137,3 +139,13 @@ def test_a_rendered_shot_through_the_daemon_is_scored(tmp_path):
     assert s["found"] == 1 and s["invented"] == 0, (truth, played)
     assert len(played["latency_s"]) == 1 and played["latency_s"][0] is not None and played["latency_s"][0] >= 0
     assert played["analysis_s"][0] is not None and played["analysis_s"][0] >= 0
+
+
+def test_invented_shots_are_told_by_the_disturbance_they_overlap():
+    from appliance.bench.session_runner import _row, summary
+    item = {"name": "x", "modality": "carom", "video": None, "truth": [[10, 50], [200, 260]],
+            "disturbances": [["respot", 80, 120], ["passer_by", 205, 240], ["ball_in_hand", 150, 170]]}
+    played = {"stored": [[11, 49], [90, 110], [130, 140], [201, 258]], "latency_s": [0.1] * 4, "analysis_s": [0.0] * 4}
+    row = _row(item, played)
+    assert row["invented_during"] == ["respot", "nothing listed"] and "video" not in row
+    assert summary([row])["invented_during"] == {"respot": 1, "nothing listed": 1}
