@@ -220,7 +220,7 @@ def _sessions_table(ses: Dict[str, Any]) -> List[str]:
     out = [f"Sessions through the daemon (file: source at 20 fps{'' if st.get('realtime', True) else ', lossless'}): "
            f"shots found / true, within 3 start / 10 end frames, merged, split, missed (true shots), invented "
            f"(stored); start/end errors in frames (stored - true: median, worst); listed: s from the end declared "
-           f"to the store listing; analysis: s of reconstruction on the finisher (median, worst)"]
+           f"to the store listing; analysis: s from the last frame tracked to the reconstruction ready (median, worst)"]
     head = ["sessions", "n", "", "found", "within", "merged", "split", "missed", "invented", "start med",
             "start worst", "end med", "end worst", "listed med", "listed worst", "analysis med", "analysis worst"]
     rows = [_sessions_row(f"club {m} ({st.get('tier', '')}, {st.get('shots', '')} shots)", e)
