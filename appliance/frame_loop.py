@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 CORNER_MOVE_PX = 8.0  # the baize found again further than this from the old one: the camera moved
 TABLE_HOLD_S = 3.0    # frames wait at most this long for a table detection in flight
 MOTION_WAIT_S = 2.0   # a shot frame waits at most this long for the tracker's ball motion
-START_MARGIN = 20     # frames tracked before the detected start (see _start_shot)
+START_MARGIN = 6      # frames tracked before the detected start (see _start_shot)
 WINDOW_CHANGED = 0.05  # a tracked ball counts as moving only if this share of its window changed
 # With no table state and no still table (power-on with a player at the table), the balls are
 # detected on the per-pixel median of this many frames, every MEDIAN_STEP-th of the last ones:
@@ -298,7 +298,7 @@ class FrameLoop:
         self._maybe_request_table(frame)
 
     def _start_shot(self, start: int, frame: Any) -> None:
-        # Tracking begins START_MARGIN frames (1 s) before the detected start: a cue lying over the
+        # Tracking begins START_MARGIN frames before the detected start: a cue lying over the
         # cue ball's spot after the strike hides that it left, and the tracker then tells when
         # the first ball moved (the shot's start is refined to that).
         frames = [f for f in self.preroll if f.index >= start - 1 - START_MARGIN]

@@ -301,13 +301,16 @@ class ShotPipeline:
         return float(m[0][ok].max()) if ok.any() else 0.0
 
     def table_now(self) -> TableState:
-        """The balls where the tracker last reported them (undistorted px), potted ones left
-        out: the table state the next shot starts from once every ball has stopped."""
+        """The balls where the tracker last reported them (undistorted px), potted ones (and
+        any reported off the frame, NaN included) left out: the table state the next shot
+        starts from once every ball has stopped."""
         if self._tracker is None or self.state is None:
             raise RuntimeError("start() must be called before table_now()")
         _, now = self._tracker.latest(0)
+        w, h = self.frame_size
         balls = tuple((bid, colour, float(now[i, 0]), float(now[i, 1]), float(r))
-                      for i, (bid, colour, _, _, r) in enumerate(self.state.balls) if now[i, 2] < 0.5)
+                      for i, (bid, colour, _, _, r) in enumerate(self.state.balls)
+                      if now[i, 2] < 0.5 and 0.0 <= now[i, 0] < w and 0.0 <= now[i, 1] < h)
         return TableState(self.state.geom, balls, self.state.baize_source)
 
     def without_vanished(self, state: TableState, frame: np.ndarray) -> TableState:
