@@ -18,16 +18,20 @@
    two detections are never closer than ``min_separation`` radii (the better one stays).
 6. Balls inside a cluster of their own colour (a rack of reds), which steps 2 and 5 miss,
    are looked for where touching balls leave room for them (``molt_core.detect_rack``).
+7. Balls found by their lit cap (``molt_core.detect_cap``): a detection of the cloth's colour
+   (a green on a green baize) without one ranks below those with one, and when the game's set
+   is short of a colour, caps voting it away from every ball are added.
 
 ``identify_balls`` turns detections into ball ids, checking counts against the modality.
 All pixel coordinates are in the frame as given ((0, 0) is the centre of the top-left pixel).
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
 
+from molt_core.detect_cap import CAP_MIN, cap_candidates, cap_strength, lightness_dog
 from molt_core.detect_colour import in_ranges, vote_colours
 from molt_core.detect_kernels import dominant_gradient, hough_votes
 from molt_core.detect_rack import surrounded_balls
@@ -36,6 +40,13 @@ from molt_core.geometry import BaizeGeometry
 from molt_core.table import PAPER_HSV, HsvRange, Modality
 
 __all__ = ["Detection", "DetectionParams", "TooFewBalls", "detect_balls", "identify_balls"]
+
+
+CAP_OTHER_SHARE = 0.4  # a cap added for a colour not the cloth's: its disc's least share in that colour
+# a detection of the cloth's colour scoring this (its circle all round: a drawn blue ball on a blue
+# cloth, 0.9 and up) is a ball with or without a cap; the independent renders' false greens on a
+# cushion's shadow and on the baulk line's D scored 0.56 and 0.49, their true green 0 (no edges)
+CLOTH_SURE = 0.7
 
 
 class TooFewBalls(ValueError):
@@ -97,6 +108,7 @@ class DetectionParams:
     refine: bool = True
     paper_hsv: bool = False
     surrounded: bool = True
+    caps: bool = True
 
     def __post_init__(self) -> None:
         checks = (("radius_tolerance", self.radius_tolerance, 0.0, 0.5), ("n_radii", self.n_radii, 1, 15),
@@ -123,7 +135,7 @@ class DetectionParams:
         """The paper-faithful variant: the paper's HSV ranges, integer Hough centres (no
         sub-pixel refinement), and colour voting as the only false-circle test besides the
         playing area (no same-colour ring test)."""
-        return cls(refine=False, paper_hsv=True, ring_max_same_colour=1.0, surrounded=False)
+        return cls(refine=False, paper_hsv=True, ring_max_same_colour=1.0, surrounded=False, caps=False)
 
 
 def _hsv_ranges(modality: Modality, params: DetectionParams) -> Dict[str, Tuple[HsvRange, ...]]:
@@ -272,7 +284,62 @@ def detect_balls(frame_bgr: np.ndarray, geom: BaizeGeometry, modality: Modality,
     if params.surrounded and params.refine:
         kept += _surrounded(roi, ranges, kept, (x0, y0), radius, params, edges, gx, gy, (sx, sy), rw, sup_tol,
                             playing > 0)
+    if params.caps:
+        kept = _by_caps(roi, kept, baize_like, modality, ranges, radius, (x0, y0), playing > 0, params)
     return kept
+
+
+def _by_caps(roi, kept: List[Detection], colours: Tuple[str, ...], modality: Modality, ranges,
+             radius: float, origin, playing: np.ndarray, params: DetectionParams) -> List[Detection]:
+    """Step 7 of the module docstring: detections of the cloth's colours (``colours``) without a
+    lit cap, unless they score CLOTH_SURE, at half their score; for each colour the set is short of (counting, of the cloth's
+    colours, those with a cap), the strongest caps voting that colour first with at least
+    min_colour_fraction (CAP_OTHER_SHARE for the colours not the cloth's, whose edges the circle
+    search does see), away from every other ball, added, scored by colour share times cap
+    strength (CAP_MIN twice over counts full)."""
+    x0, y0 = origin
+    ld = lightness_dog(roi, radius)
+    out: List[Detection] = []
+    capped: Dict[str, int] = {}
+    for d in kept:
+        if d.colour in colours:
+            if d.score >= CLOTH_SURE or \
+                    cap_strength(roi, np.array([d.x_px - x0]), np.array([d.y_px - y0]), radius, ld)[0] > 0.0:
+                capped[d.colour] = capped.get(d.colour, 0) + 1
+            else:
+                out.append(replace(d, score=0.5 * d.score))
+                continue
+        out.append(d)
+    want = modality.count_by_colour()
+    for d in out:
+        if d.colour not in colours:
+            capped[d.colour] = capped.get(d.colour, 0) + 1
+    short = {c: want[c] - capped.get(c, 0) for c in want if want[c] > capped.get(c, 0)}
+    if not short:
+        return out
+    allowed = playing.copy()
+    h, w = allowed.shape
+    yy, xx = np.ogrid[0:h, 0:w]
+    for d in kept:
+        allowed &= (xx - (d.x_px - x0)) ** 2 + (yy - (d.y_px - y0)) ** 2 >= (params.min_separation * radius) ** 2
+    cx, cy, s = cap_candidates(roi, radius, allowed, ld)
+    if not len(cx):
+        return out
+    names, fr, _ = vote_colours(roi, ranges, cx, cy, radius, params.disc_frac, (params.ring_inner, params.ring_outer))
+    rx, ry, _, ok = refine_centres(roi, cx, cy, radius) if params.refine else (cx, cy, None, np.zeros(len(cx), bool))
+    moved = np.hypot(rx - cx, ry - cy) <= 0.5 * radius
+    for c, n in short.items():
+        j = names.index(c)
+        least = params.min_colour_fraction if c in colours else max(params.min_colour_fraction, CAP_OTHER_SHARE)
+        good = [i for i in np.argsort(-(fr[:, j] * s), kind="stable") if fr[i, j] >= least
+                and int(np.argmax(fr[i])) == j][:n]
+        for i in good:
+            x, y = (rx[i], ry[i]) if ok[i] and moved[i] else (cx[i], cy[i])
+            votes = tuple(sorted(((names[q], round(float(fr[i, q]), 4)) for q in range(len(names)) if fr[i, q] > 0.0),
+                                 key=lambda t: -t[1]))
+            out.append(Detection(float(x + x0), float(y + y0), float(radius), c,
+                                 float(fr[i, j] * min(1.0, s[i] / (2.0 * CAP_MIN))), votes))
+    return out
 
 
 def _surrounded(roi, ranges, kept: List[Detection], origin, radius: float, params: DetectionParams,
