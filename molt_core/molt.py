@@ -351,6 +351,43 @@ class MoltTracker:
         expo = getattr(self._need(), "expo", None)
         return None if expo is None else float(expo.value)
 
+    def lost(self) -> List[str]:
+        """Ids of the balls the safety net may place (``recover``): on the table and unseen for a
+        few frames, not in a pocket's mouth or held at a lock, or of a unique colour and potted a
+        moment ago; [] for the paper-faithful tracker."""
+        core = self._need()
+        if self.params.paper_faithful:
+            return []
+        from molt_core.molt_net import lost_balls, potted_unique
+        return [core.ids[b] for b in np.flatnonzero(lost_balls(core) | potted_unique(core))]
+
+    def recover(self, frame_bgr: np.ndarray, detections: Sequence[Tuple[str, float, float, Tuple[Tuple[str, float], ...]]]
+                ) -> List[Tuple[str, float, float]]:
+        """The safety net (``molt_core.molt_net``): lost balls put on this frame's global
+        detections of their colour that no ball seen explains, nearest their last sighting first.
+
+        frame_bgr: the frame last passed to ``step`` (or ``reset``). detections: (colour, x_px,
+        y_px, ((colour, share), ...) votes) over the whole table, e.g. from ``detect_balls``.
+        Returns (ball id, x_px, y_px) of the balls placed; this frame's positions of them are
+        corrected to the sighting. The paper-faithful tracker places none."""
+        core = self._need()
+        frame = check_frame(frame_bgr, core.frame_size)
+        if self.params.paper_faithful:
+            return []
+        checked = []
+        for i, d in enumerate(detections):
+            try:
+                colour, x, y, votes = d
+                x, y = float(x), float(y)
+                votes = tuple((str(c), float(v)) for c, v in votes)
+            except (TypeError, ValueError):
+                raise ValueError(f"recover: detections[{i}]={d!r} must be (colour, x_px, y_px, votes)") from None
+            if not (np.isfinite(x) and np.isfinite(y)):
+                raise ValueError(f"recover: detections[{i}] centre ({x}, {y}) must be finite")
+            checked.append((str(colour), x, y, votes))
+        from molt_core.molt_net import recover
+        return recover(core, frame, checked)
+
     def result(self) -> Dict[str, TrackArrays]:
         """Every ball's track since the reset, keyed by ball id (see TrackArrays)."""
         return self._need().result()

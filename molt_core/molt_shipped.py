@@ -474,6 +474,12 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                 # off its lock and plainly moving (its strike began as a part-frame move): the cue's
                 # direction, seen before the strike, says nothing of where it goes next
                 ball_f[b, F_CUEN] = -1.0
+            if recover and ball_f[b, F_FF0] >= BARE_TESTABLE and ball_i[b, I_INPOCKET] == 0 \
+                    and site_zone(geo, ball_f[b, F_OX], ball_f[b, F_OY], 0.8 * ball_f[b, F_RMM]) == 0 \
+                    and foreground_fraction(frame, memo, int(round(ball_f[b, F_OX])), int(round(ball_f[b, F_OY])),
+                                            int(ball_i[b, I_HALF]), sv) < BARE_FF:
+                # matched, but the image is the empty table where it is reported: not seen there
+                uncertain = 1.0
         else:
             if touched[b]:
                 ball_i[b, I_SEEN] = 0  # lost after a touch: it may be anywhere it could have been sent

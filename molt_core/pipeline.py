@@ -50,6 +50,10 @@ CUT_REACH = 8.0
 # stays the same longer is a still noise-free scene, and is tracked
 LEADING_REPEATS = 3
 CUT_STILL = 0.1
+# The safety net (molt_core.molt_net): while a ball is lost, the whole table is detected every
+# NET_EVERY frames and lost balls are placed on what no seen ball explains. Not on noise-free
+# frames (clean renders: their tracks are left as they are) nor for the paper-faithful tracker.
+NET_EVERY = 4
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,7 @@ class PipelineOptions:
     tracker: MoltParams fields to override after scaling (e.g. ``{"alpha": 0.6}``), or None.
     still_frames: how many leading frames ``track_frames`` takes the median of for detection.
     insights: run ``molt_core.insights.analyse_shot`` in ``finish()`` when it is available.
+    safety_net: the global detection that finds lost balls again (NET_EVERY).
     """
 
     lens: Optional[LensModel] = None
@@ -73,6 +78,7 @@ class PipelineOptions:
     tracker: Optional[Tuple[Tuple[str, Any], ...]] = None
     still_frames: int = STILL_FRAMES
     insights: bool = True
+    safety_net: bool = True
 
     def __post_init__(self) -> None:
         if self.corners_px is not None and np.asarray(self.corners_px, dtype=np.float64).shape != (4, 2):
@@ -125,6 +131,9 @@ class ShotPipeline:
         self._picture_start = True
         self._previous: Optional[np.ndarray] = None    # the last frame fed (picture_sample), to tell repeats
         self._repeats: List[int] = []                   # frame indices that repeated the picture before
+        self._net_last = -NET_EVERY                     # the frame of the safety net's last detection
+        self.net_placed: List[Tuple[int, str, float, float]] = []   # (frame, ball id, x, y) it placed
+        self.net_checks = 0                             # global detections it ran
 
     # --- frames ----------------------------------------------------------------------------
 
@@ -238,6 +247,9 @@ class ShotPipeline:
         self._previous = picture_sample(frame)
         self._repeats = []
         self._picture_start = not median
+        self._net_last = -NET_EVERY
+        self.net_placed = []
+        self.net_checks = 0
 
     def feed(self, frame: np.ndarray, frame_index: int) -> None:
         """One frame after the start frame (indices increasing).
@@ -259,8 +271,10 @@ class ShotPipeline:
             self._repeats.append(int(frame_index))
             self._last = int(frame_index)
             return
-        self._tracker.step(self._work(frame), int(frame_index))
+        work = self._work(frame)
+        self._tracker.step(work, int(frame_index))
         self._last = int(frame_index)
+        self._safety_net(work, int(frame_index))
         if self._tracker.noise_free is False:
             self._previous = picture_sample(img)
         else:
@@ -397,6 +411,8 @@ class ShotPipeline:
             "paper_faithful": bool(self.options.paper_faithful),
             "seed": int(self.options.seed),
             "repeated_frames": list(repeats),
+            "net_placed": len(self.net_placed),
+            "net_checks": int(self.net_checks),
         })
         shot = ShotTrack(self.modality.name, self.fps, self.frame_size, last - first + 1, corners_src,
                          geom.size_mm, balls, {"quality": quality})
@@ -405,6 +421,19 @@ class ShotPipeline:
         return shot
 
     # --- helpers ---------------------------------------------------------------------------
+
+    def _safety_net(self, work: np.ndarray, frame_index: int) -> None:
+        """Every NET_EVERY frames while a ball is lost: detect the whole table, let the tracker
+        place its lost balls on what it sees (``MoltTracker.recover``)."""
+        tr = self._tracker
+        if not self.options.safety_net or self.options.paper_faithful or tr is None or self.state is None \
+                or tr.noise_free is not False or frame_index - self._net_last < NET_EVERY or not tr.lost():
+            return
+        self._net_last = frame_index
+        self.net_checks += 1
+        dets = detect_balls(work, self.state.geom, self.modality, params=self.options.detection or DetectionParams())
+        placed = tr.recover(work, [(d.colour, d.x_px, d.y_px, d.colour_votes) for d in dets])
+        self.net_placed += [(frame_index, bid, x, y) for bid, x, y in placed]
 
     def _contact_mm(self, geom: BaizeGeometry, xy_px: np.ndarray, ball_id: str) -> np.ndarray:
         """(N, 2) undistorted px of ball centres -> (N, 2) table mm of the contact points."""
@@ -426,6 +455,7 @@ class ShotPipeline:
             shot.extra["quality"]["insights"] = "unavailable"
             return
         smoothed, events, summary = analyse_shot(shot, self.modality)
+        mark_uncertain_events(events, shot.extra["quality"].get("uncertain_frames") or {})
         shot.extra["events"] = events
         shot.extra["summary"] = summary
         # the shot's own states agree with its pots (the smoothed track already does)
@@ -439,6 +469,25 @@ def _trimmed(tr: Any, first: int, last: int) -> Any:
     keep = (tr.frames >= first) & (tr.frames <= last)
     return replace(tr, frames=tr.frames[keep], xy_px=tr.xy_px[keep], z_mm=tr.z_mm[keep], potted=tr.potted[keep],
                    uncertain=tr.uncertain[keep])
+
+
+EVENT_DOUBT_FRAMES = 2  # an event within this many frames of a ball's unseen frame is made from a guess
+
+
+def mark_uncertain_events(events: List[Dict[str, Any]], uncertain_frames: Dict[str, List[int]]) -> None:
+    """In place: ``"uncertain": True`` on each event one of whose balls was not seen (marked
+    uncertain by the tracker) within EVENT_DOUBT_FRAMES frames of it, False on the others."""
+    doubt = {bid: np.asarray(sorted(fr), dtype=np.int64) for bid, fr in uncertain_frames.items() if fr}
+    for e in events:
+        f = int(e.get("frame", -1))
+        e["uncertain"] = False
+        for bid in e.get("balls") or ():
+            u = doubt.get(str(bid))
+            if u is not None and len(u):
+                k = int(np.searchsorted(u, f - EVENT_DOUBT_FRAMES))
+                if k < len(u) and u[k] <= f + EVENT_DOUBT_FRAMES:
+                    e["uncertain"] = True
+                    break
 
 
 def _image(frame: Any) -> np.ndarray:
