@@ -54,12 +54,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--modalities", default=None, metavar="LIST", help="comma-separated modalities (default: all)")
     p.add_argument("--tiers", default=None, metavar="LIST", help="comma-separated tiers (default: clean,realistic,hard,halfrate,looks)")
     p.add_argument("--write-baseline", action="store_true",
-                   help="run only the accuracy gate's pass and write tests/baselines/bench.json from it")
+                   help="run only the accuracy gates' passes and write tests/baselines/bench.json (and, with the "
+                        "independent renders present, tests/baselines/independent.json) from them")
     p.add_argument("--merge", nargs="+", default=None, metavar="FILE",
                    help="measure nothing: merge earlier result files (rows add up; otherwise later files win), "
                         "recompute the targets, print the table and write the merged file to --out")
     p.add_argument("--realdata", default=None, metavar="DIR", help="the real footage folder (default $MOLT_REALDATA or ../shared/realdata)")
     p.add_argument("--real-config", default=None, metavar="FILE", help="the real rig's config (default tests/data/realrig-snooker.toml)")
+    p.add_argument("--independent", default=None, metavar="DIR",
+                   help="the independent renders' folder, tracked in the accuracy section (default $MOLT_INDEPENDENT "
+                        "or ../shared/synthdata/independent-renders; 'none' to leave them out)")
+    p.add_argument("--independent-kinds", default="shot", metavar="LIST",
+                   help="which independent clips: shot, session or both (default shot)")
 
 
 def _list(text: Optional[str], allowed: tuple, flag: str) -> Optional[List[str]]:
@@ -134,6 +140,15 @@ def run(args: argparse.Namespace) -> int:
         for clip, figs in data["clips"].items():
             print(f"{clip}: " + ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in figs.items()))
         print(f"baseline: {BASELINE}")
+        from appliance.bench import independent
+        folder = Path(args.independent) if args.independent else independent.default_folder()
+        if all((folder / c / "video.avi").is_file() for c in independent.GATE_CLIPS):
+            ind = independent.write_gate_baseline(folder)
+            for clip, figs in ind["clips"].items():
+                print(f"{clip}: " + ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in figs.items()))
+            print(f"baseline: {independent.GATE_BASELINE}")
+        else:
+            print(f"independent renders absent ({folder}): {independent.GATE_BASELINE} not written")
         return 0
     sections = _list(args.sections, SECTIONS, "--sections") or list(SECTIONS)
     methods = _list(args.methods, accuracy.METHODS, "--methods")
@@ -158,6 +173,8 @@ def run(args: argparse.Namespace) -> int:
     if "accuracy" in sections:
         _accuracy(res, methods, modalities, tiers, n_seeds, args.slow_peer_seeds, slow_mods, slow_tiers,
                   args.slow_peer_frames, say)
+        if (methods is None or "molt" in methods) and (args.independent or "").lower() != "none":
+            _independent(res, args, modalities, tiers, say)
     if "real" in sections:
         _real(res, methods, args, say)
     if "speed" in sections:
@@ -179,7 +196,8 @@ def run(args: argparse.Namespace) -> int:
                                          res.data.get("real", {}).get("rows", []),
                                          res.data.get("speed") if "error" not in res.data.get("speed", {}) else None,
                                          res.data.get("system") if "error" not in res.data.get("system", {}) else None,
-                                         res.data.get("accuracy", {}).get("window_rows", []))
+                                         res.data.get("accuracy", {}).get("window_rows", []),
+                                         res.data.get("accuracy", {}).get("independent"))
     res.data["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     res.save()
     _print_table(report.render(res.data), res.path)
@@ -227,7 +245,8 @@ def _merge(args: argparse.Namespace, report) -> int:
     merged["targets"] = report.targets(merged.get("accuracy", {}).get("rows", []), merged.get("real", {}).get("rows", []),
                                        speed if speed and "error" not in speed else None,
                                        system if system and "error" not in system else None,
-                                       merged.get("accuracy", {}).get("window_rows", []))
+                                       merged.get("accuracy", {}).get("window_rows", []),
+                                       merged.get("accuracy", {}).get("independent"))
     res = _Results(Path(args.out), {"merge": args.merge})
     res.data = merged
     res.save()
@@ -264,6 +283,21 @@ def _accuracy(res: _Results, methods: List[str], modalities: List[str], tiers: L
         res.data["accuracy"]["summary"] = report.summarise(rows)
         res.data["accuracy"]["window_summary"] = report.summarise(windows)
         res.save()
+
+
+def _independent(res: _Results, args: argparse.Namespace, modalities: List[str], tiers: List[str], say) -> None:
+    """The independent renders (appliance.bench.independent) into ``accuracy.independent``."""
+    from appliance.bench import independent
+    kinds = _list(args.independent_kinds, independent.KINDS, "--independent-kinds") or ["shot"]
+    its = [t for t in tiers if t in independent.TIERS]
+    if args.quick:
+        its = its[:1]
+    folder = Path(args.independent) if args.independent else independent.default_folder()
+    if not its:
+        res.data["accuracy"]["independent"] = {"skipped": f"no tier of {', '.join(independent.TIERS)} in --tiers"}
+    else:
+        res.data["accuracy"]["independent"] = independent.run_independent(folder, kinds, its, modalities, log=say)
+    res.save()
 
 
 def _real(res: _Results, methods: List[str], args: argparse.Namespace, say) -> None:

@@ -12,6 +12,12 @@ TIER_TARGETS: Dict[str, Dict[str, float]] = {
     # issue 14: the project's own renders under randomised looks, at the realistic bars
     "looks": {"idf1": 0.98, "mota": 0.97, "motp_px": 0.5, "jaccard": 0.85},
 }
+# issue 14, "Done when": the independent renders (appliance.bench.independent), every modality together
+INDEPENDENT_TARGETS: Dict[str, Dict[str, float]] = {
+    "realistic": {"idf1": 0.98, "mota": 0.97, "motp_px": 0.5, "jaccard": 0.85},
+    "hard": {"idf1": 0.97, "mota": 0.95, "motp_px": 0.8, "jaccard": 0.80},
+}
+EVENTS_TARGET = 0.95
 CORE_FPS_TARGET = 1000.0
 CORE_SPEEDUP_TARGET = 10.0
 FRAME_FPS_TARGET = 400.0
@@ -77,9 +83,11 @@ def _ahead(rows: Sequence[Dict[str, Any]], peers_: Sequence[str], suffix: str, a
 
 def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[str, Any]],
             speed: Optional[Dict[str, Any]], system: Optional[Dict[str, Any]],
-            window_rows: Sequence[Dict[str, Any]] = ()) -> List[Dict[str, Any]]:
+            window_rows: Sequence[Dict[str, Any]] = (),
+            independent: Optional[Dict[str, Any]] = None) -> List[Dict[str, Any]]:
     """Each "Done when" criterion the run can judge: {"target", "value", "ok"}. window_rows:
-    the slow peers' window rows (``accuracy.run_methods``), where they are compared with molt."""
+    the slow peers' window rows (``accuracy.run_methods``), where they are compared with molt.
+    independent: the accuracy section's independent block (``appliance.bench.independent``)."""
     res: List[Dict[str, Any]] = []
 
     def add(name: str, value: Any, ok: Optional[bool]) -> None:
@@ -99,6 +107,17 @@ def targets(accuracy_rows: Sequence[Dict[str, Any]], real_rows: Sequence[Dict[st
             v = e.get(k)
             ok = None if v is None else (v <= goal if k in LOWER_IS_BETTER else v >= goal)
             add(f"{e['tier']} {e['modality']} molt {k} {'<=' if k in LOWER_IS_BETTER else '>='} {goal}", v, ok)
+    for e in (independent or {}).get("summary", []):
+        if e["modality"] != "all" or e["tier"] not in INDEPENDENT_TARGETS or not e["clips"]:
+            continue
+        for k, goal in INDEPENDENT_TARGETS[e["tier"]].items():
+            v = e.get(k)
+            ok = None if v is None else (v <= goal if k in LOWER_IS_BETTER else v >= goal)
+            add(f"independent {e['tier']} molt {k} {'<=' if k in LOWER_IS_BETTER else '>='} {goal}", v, ok)
+        for k in ("precision", "recall"):
+            v = e["events"][k]
+            add(f"independent {e['tier']} events {k} (not breaks) >= {EVENTS_TARGET}", v,
+                None if v is None else v >= EVENTS_TARGET)
     # ahead of every peer on every metric, on the clips both ran (the slow peers: on their window)
     _ahead(accuracy_rows, PEERS, "", add)
     if window_rows:
@@ -200,6 +219,17 @@ def render(result: Dict[str, Any]) -> str:
                        f"that window")
             out += _accuracy_table(acc["window_summary"])
             out.append("")
+        ind = acc.get("independent")
+        if ind is not None:
+            from appliance.bench.independent import TABLE_HEADERS, table_rows
+            if ind.get("skipped"):
+                out.append(f"Independent renders: skipped ({ind['skipped']})")
+            else:
+                out.append(f"Independent renders ({ind['folder']}): molt track with the modality only; events "
+                           f"(collision, cushion, pot within 2 frames) pooled, other shots and breaks apart; false "
+                           f"seen: positions reported seen over a radius off")
+                out += _table(TABLE_HEADERS, table_rows(ind["summary"]))
+            out.append("")
     real = result.get("real")
     if real is not None:
         if real.get("skipped"):
@@ -274,7 +304,7 @@ def render(result: Dict[str, Any]) -> str:
         out.append("")
     tg = result.get("targets") or []
     if tg:
-        out.append("Targets (issue 3, 4, 5)")
+        out.append("Targets (issues 3, 4, 5, 14)")
         out += _table(["target", "value", "ok"], [[t["target"], _fmt(t["value"]), {True: "PASS", False: "FAIL",
                                                                                      None: "?"}[t["ok"]]] for t in tg])
     return "\n".join(out)
