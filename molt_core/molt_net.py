@@ -14,7 +14,7 @@ and hands the detections here:
   nearest to where each ball was last seen first (continuity; ``match_lost``);
 - a matched ball is put there, seen, unlocked and at rest (``ShippedCore`` then tracks it on);
 - a ball of a colour no other ball has, potted in the last UNPOT_FRAMES frames and seen again so
-  on two checks in a row, was not potted (it rattled in the jaws): it is back on the table.
+  on two checks in a row near each other, was not potted (it rattled in the jaws): it is back on the table.
 
 Private to the tracker: ``MoltTracker.recover`` is the public door.
 """
@@ -32,6 +32,7 @@ EXPLAIN = 1.5       # radii: a detection this near a ball reported seen is that 
 NET_MIN_LOST = 2    # frames a ball has been lost before the net may place it (its own search first)
 VOTE_SHARE = 0.5    # a detection may be a ball of a colour it voted for with this share of its best
 UNPOT_FRAMES = 40   # frames after a pot in which a unique ball seen again is taken off the pocket
+UNPOT_REACH = 6.0   # radii: its two sightings (NET_EVERY frames apart) no further apart than this
 _BIG = 1e12
 
 # (colour, x_px, y_px, ((colour, share), ...)) as the caller passes detections
@@ -148,10 +149,12 @@ def recover(core, frame: np.ndarray, dets: Sequence[NetDetection]) -> List[Tuple
     seen = (bi[:, ml.I_STATE] == ml.ON_TABLE) & (o[:, ml.O_UNCERTAIN] < 0.5)
     pairs = match_lost(core.colours, f[:, [ml.F_SX, ml.F_SY]], lost | back, o[:, [ml.O_X, ml.O_Y]], seen,
                        f[:, ml.F_R], dets, usable, back)
-    # a potted ball comes back only when seen again, off the cloth's markings, on two checks in a row
+    # a potted ball comes back only when seen again, off the cloth's markings, on two checks in a
+    # row, the second within UNPOT_REACH radii of the first
     pending = getattr(core, "net_pending", {})
-    core.net_pending = {b: k for b, k in pairs if back[b]}
-    pairs = [(b, k) for b, k in pairs if not back[b] or b in pending]
+    core.net_pending = {b: (float(dxy[k, 0]), float(dxy[k, 1])) for b, k in pairs if back[b]}
+    pairs = [(b, k) for b, k in pairs if not back[b] or (b in pending and np.hypot(
+        dxy[k, 0] - pending[b][0], dxy[k, 1] - pending[b][1]) <= UNPOT_REACH * f[b, ml.F_R])]
     placed = []
     for b, k in pairs:
         x, y = float(dxy[k, 0]), float(dxy[k, 1])
