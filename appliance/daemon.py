@@ -69,7 +69,11 @@ def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
         opts = PipelineOptions(lens=build_lens(cfg.lens), paper_faithful=t.paper_faithful, seed=t.seed,
                                corners_px=tuple(map(tuple, corners_px)) if corners_px else None,
                                tracker=overrides if overrides and not t.paper_faithful else None,
-                               insights=False)  # the tracking worker analyses (appliance.shot_analysis)
+                               insights=False,  # the tracking worker analyses (appliance.shot_analysis)
+                               # the safety net (molt_core.molt_net) is off live for now: a lost ball put
+                               # back on a detection mid-shot ends the live shot early (independent
+                               # blackball hard session02: third shot at 289, truth 309); offline on
+                               safety_net=False)
         return ShotPipeline(modality, fps, frame_size, opts)
     return make
 

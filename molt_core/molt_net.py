@@ -12,7 +12,8 @@ and hands the detections here:
 - the others may be a lost ball of their colour (or of a colour they voted for with at least
   half their winning share): lost balls and such detections are matched by colour, one to one,
   nearest to where each ball was last seen first (continuity; ``match_lost``);
-- a matched ball is put there, seen, unlocked and at rest (``ShippedCore`` then tracks it on);
+- a matched ball is put there, seen, unlocked, moving at its mean velocity since it was last
+  seen (``ShippedCore`` then tracks it on);
 - a ball of a colour no other ball has, potted in the last UNPOT_FRAMES frames and seen again so
   on two checks in a row near each other, was not potted (it rattled in the jaws): it is back on the table.
 
@@ -71,16 +72,20 @@ def colour_ok(det: NetDetection, colour: str) -> bool:
 
 def match_lost(colours: Sequence[str], last_xy: np.ndarray, lost: np.ndarray, seen_xy: np.ndarray,
                seen: np.ndarray, radii: np.ndarray, dets: Sequence[NetDetection],
-               usable: np.ndarray, anywhere: Optional[np.ndarray] = None) -> List[Tuple[int, int]]:
+               usable: np.ndarray, anywhere: Optional[np.ndarray] = None,
+               on_table: Optional[np.ndarray] = None) -> List[Tuple[int, int]]:
     """(ball index, detection index) pairs: lost balls put on unexplained detections.
 
     colours (B,): each ball's colour; last_xy (B, 2): where each was last seen; lost (B,) bool:
     lost (and allowed to be placed); seen_xy (B, 2) and seen (B,) bool: this frame's reported
-    positions of the balls seen; radii (B,) px; dets: the detections; usable (D,) bool: not a
+    positions of the balls (seen or not); radii (B,) px; dets: the detections; usable (D,) bool: not a
     cloth marking; anywhere (B,) bool or None: balls that may be placed near their last sighting
     too (a ball taken for potted there). Each detection within EXPLAIN radii of a seen ball is explained; the rest are
     matched to the lost balls whose colour they may be and whose last sighting is over EXPLAIN
-    radii away, minimising the summed distance from the last sightings (a minimum-cost
+    radii away and that no other ball on the table (on_table (B,) bool; None: the seen and the
+    lost) is reported within EXPLAIN radii of, seen or not (a red unseen for a frame beside its
+    place is still that red: blackball hard session02, a lost red put on one ended a shot 20
+    frames early), minimising the summed distance from the last sightings (a minimum-cost
     assignment over all colours at once)."""
     nb, nd = len(colours), len(dets)
     if nb == 0 or nd == 0 or not np.any(lost):
@@ -94,9 +99,15 @@ def match_lost(colours: Sequence[str], last_xy: np.ndarray, lost: np.ndarray, se
     cand = np.flatnonzero(free)
     if len(cand) == 0:
         return []
+    on = np.asarray(on_table, bool) if on_table is not None else np.asarray(seen, bool) | np.asarray(lost, bool)
+    near_other = np.zeros((nb, nd), bool)   # detection k lies on ball o's reported place (seen or not)
+    for o in np.flatnonzero(on):
+        near_other[o] = np.hypot(dxy[:, 0] - seen_xy[o, 0], dxy[:, 1] - seen_xy[o, 1]) <= EXPLAIN * radii[o]
     cost = np.full((len(balls), len(cand)), _BIG)
     for i, b in enumerate(balls):
         for j, k in enumerate(cand):
+            if np.any(np.delete(near_other[:, k], b)):
+                continue   # another ball is reported there (unseen this frame): not this one's
             # a detection where the ball was last seen is that ball resting there: nothing to place
             far = np.hypot(dxy[k, 0] - last_xy[b, 0], dxy[k, 1] - last_xy[b, 1]) > EXPLAIN * radii[b]
             if colour_ok(dets[k], colours[b]) and (far or (anywhere is not None and anywhere[b])):
@@ -146,9 +157,10 @@ def recover(core, frame: np.ndarray, dets: Sequence[NetDetection]) -> List[Tuple
     dxy = np.array([(d[1], d[2]) for d in dets], np.float64).reshape(-1, 2)
     half = int(max(1, np.min(bi[:, ml.I_HALF])))
     usable = window_ff(frame, core.memo, core.cfg, f, bi, dxy, half) >= FOUND_FF
-    seen = (bi[:, ml.I_STATE] == ml.ON_TABLE) & (o[:, ml.O_UNCERTAIN] < 0.5)
+    on = bi[:, ml.I_STATE] == ml.ON_TABLE
+    seen = on & (o[:, ml.O_UNCERTAIN] < 0.5)
     pairs = match_lost(core.colours, f[:, [ml.F_SX, ml.F_SY]], lost | back, o[:, [ml.O_X, ml.O_Y]], seen,
-                       f[:, ml.F_R], dets, usable, back)
+                       f[:, ml.F_R], dets, usable, back, on & ~back)
     # a potted ball comes back only when seen again, off the cloth's markings, on two checks in a
     # row, the second within UNPOT_REACH radii of the first
     pending = getattr(core, "net_pending", {})
@@ -158,13 +170,18 @@ def recover(core, frame: np.ndarray, dets: Sequence[NetDetection]) -> List[Tuple
     placed = []
     for b, k in pairs:
         x, y = float(dxy[k, 0]), float(dxy[k, 1])
+        # its mean velocity since it was last seen: a ball found again while it rolls is followed
+        # on (placed at rest, the narrow search lost it again at once, and a shot whose last
+        # roller is unseen ends early: blackball hard session02's third shot 20 frames early)
+        n = max(int(bi[b, ml.I_LOST]), 1)
+        v = (0.0, 0.0) if back[b] else ((x - f[b, ml.F_SX]) / n, (y - f[b, ml.F_SY]) / n)
         if back[b]:
             unpot(f[b], bi[b])
             o[b, ml.O_POTTED] = o[b, ml.O_Z] = o[b, ml.O_INPOCKET] = 0.0
             if core._outs:
                 core._outs[-1][b, 2:4] = 0.0
                 core._outs[-1][b, 5] = 0.0
-        place(f[b], bi[b], x, y)
+        place(f[b], bi[b], x, y, v)
         o[b, ml.O_X], o[b, ml.O_Y] = x, y
         o[b, ml.O_UNCERTAIN] = 0.0
         o[b, ml.O_FOUND] = 1.0
@@ -184,15 +201,16 @@ def unpot(f: np.ndarray, bi: np.ndarray) -> None:
     f[ml.F_Z] = 0.0
 
 
-def place(f: np.ndarray, bi: np.ndarray, x: float, y: float) -> None:
+def place(f: np.ndarray, bi: np.ndarray, x: float, y: float, v: Tuple[float, float] = (0.0, 0.0)) -> None:
     """In place: one ball's state (a ball_f and a ball_i row) found afresh at (x, y) px: seen
-    there, at rest, not locked (it locks again if it stays), nothing struck it lately."""
+    there, moving at v (px/frame) for its motion prior, not locked (it locks again if it stays),
+    nothing struck it lately."""
     from molt_core import molt_layout as ml
     for a, b in ((ml.F_X, ml.F_Y), (ml.F_SX, ml.F_SY), (ml.F_OX, ml.F_OY), (ml.F_MX, ml.F_MY), (ml.F_LX, ml.F_LY)):
         f[a], f[b] = x, y
     for j in range(3):
         f[ml.F_B + 2 * j], f[ml.F_B + 2 * j + 1] = x, y
-    f[ml.F_VX] = f[ml.F_VY] = 0.0
+    f[ml.F_VX], f[ml.F_VY] = float(v[0]), float(v[1])
     f[ml.F_LN] = 0.0
     bi[ml.I_LOST] = 0
     bi[ml.I_SEEN] = 1
