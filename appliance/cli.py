@@ -20,6 +20,7 @@ from appliance.errors import MoltError
 # verb -> (module, one-line help). Modules are imported only when their verb runs.
 COMMANDS = {
     "run": ("appliance.cmd_run", "run the daemon: capture, shot detection, tracking, store, HTTP viewer"),
+    "warmup": ("appliance.cmd_warmup", "compile every kernel the daemon uses into the JIT cache (before it arms)"),
     "track": ("appliance.cmd_track", "track a recorded shot and write its shot file (and X3D)"),
     "simulate": ("appliance.cmd_simulate", "render a synthetic shot clip with exact ground truth"),
     "evaluate": ("appliance.cmd_evaluate", "compare a predicted shot file with ground truth"),

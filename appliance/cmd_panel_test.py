@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"opened {args.port} at {args.baud} baud; waiting {args.boot_wait_s:g} s for the panel to start",
               flush=True)
         _pause(panel, args.boot_wait_s, args.port)
-        for state in STATES:
+        for state in (s for s in STATES if s in REFERENCE_LED):  # "starting" has no colour of its own
             print(f"-- STATE {state}: the LED should be {REFERENCE_LED[state]}", flush=True)
             if status.snapshot()["state"] == state:
                 bus.publish("state", {"state": state})  # already current: say it again for the test

@@ -6,6 +6,9 @@ thread (``appliance.tracking_worker``: table detection, MOLT, save). uvicorn ser
 its own thread; the serial panel has its own. Signals land on the main thread: SIGTERM sends
 STOPPING=1, ends a shot in progress (stored if it was tracked), stops everything, exits 0.
 
+Start: before the camera is opened, every kernel is compiled or loaded (appliance.warmup); the
+status says "starting" until then, so the box arms only when no shot can wait for the JIT.
+
 Memory (appliance.daemon_memory): glibc is told to return freed frames at once, and the file
 pages the imports and kernel loading touched once are released at start, after table
 detections and after saves; the first table state is followed by a dry shot so that loading
@@ -106,12 +109,15 @@ class Daemon:
 
     cfg: the validated config (flags already applied). notifier: sd_notify sender (default from
     $NOTIFY_SOCKET). open_source(url, realtime) and make_pipeline: injectable for tests.
+    warm_up: what runs before the camera opens (default: ``appliance.warmup.warm_kernels`` for
+    this config; with an injected make_pipeline, the motion meter's kernels only).
     """
 
     def __init__(self, cfg: MoltConfig, notifier: Optional[Notifier] = None,
                  open_source: Optional[Callable[..., Any]] = None, make_pipeline: Optional[Callable[..., Any]] = None,
                  exit_at_end: bool = False, install_signals: bool = True, serve_http: bool = True,
-                 http_port: Optional[int] = None, analyse: Optional[Callable[..., Any]] = None) -> None:
+                 http_port: Optional[int] = None, analyse: Optional[Callable[..., Any]] = None,
+                 warm_up: Optional[Callable[[], Any]] = None) -> None:
         from appliance.store import ShotStore
         tune_malloc()
         self.memory_releases = 0
@@ -127,12 +133,16 @@ class Daemon:
         self.serve_http = serve_http
         self.http_port = cfg.http.port if http_port is None else int(http_port)
         self.bus = EventBus()
-        self.status = Status(self.bus, modality=self.modality.name, source=self.url, last_error=None)
+        self.status = Status(self.bus, state="starting", modality=self.modality.name, source=self.url,
+                             last_error=None)
         state_dir = Path(cfg.store.state_dir)
         self.store = ShotStore(state_dir, max_shots=cfg.store.max_shots, max_bytes=cfg.store.max_bytes,
                                min_free_bytes=cfg.store.min_free_bytes)
         self.controller = DaemonController(self)
         self._open_source = open_source
+        self._warm_up = warm_up
+        self._default_pipeline = make_pipeline is None
+        self.warmup_report: Any = None
         if analyse is None and make_pipeline is None and cfg.shot.insights:
             # the default pipelines reconstruct only; the shot analysis runs beside, on a budget
             from appliance.shot_analysis import analyse
@@ -221,7 +231,8 @@ class Daemon:
         try:
             if self.serve_http:
                 self._start_http()
-            warm_motion_kernels(self.cfg, self.modality)
+            if not self._warm_kernels():
+                return 0
             release_unused_pages()  # what the imports touched once (LLVM's initialisers)
             self.notifier.ready(f"serving {self.http_url or '(no HTTP)'}; waiting for the camera ({self.url})")
             self.notified_ready = True
@@ -234,6 +245,46 @@ class Daemon:
             self._shutdown()
             for sig, handler in old.items():
                 signal.signal(sig, handler)
+
+    def _warm_kernels(self) -> bool:
+        """Compile or load every kernel before the camera opens, on a thread the main thread
+        waits for (a SIGTERM meanwhile still stops the box: False); then "idle". A failed
+        warm-up is logged and the box starts anyway (those kernels compile in the first shot)."""
+        self.notifier.status(f"starting: preparing the tracker; serving {self.http_url or '(no HTTP)'}")
+        if self._warm_up is not None:
+            fn = self._warm_up
+        elif not self._default_pipeline:
+            fn = lambda: warm_motion_kernels(self.cfg, self.modality)  # noqa: E731
+        else:
+            from appliance.warmup import warm_kernels
+            modes = ("paper",) if self.cfg.tracker.paper_faithful else ("shipped",)
+            fn = lambda: warm_kernels(self.cfg, modes, simulator=self.url.startswith("synth:"))  # noqa: E731
+        done: list = []
+
+        def work() -> None:
+            try:
+                done.append(fn())
+            except Exception:  # the box must start all the same
+                log.exception("warm-up failed; kernels compile in the first shot")
+                done.append(None)
+
+        t0 = time.monotonic()
+        worker = threading.Thread(target=work, name="molt-warmup", daemon=True)
+        worker.start()
+        while worker.is_alive():
+            worker.join(0.2)
+            if self._stop.is_set():
+                log.info("stopped while warming up")
+                return False
+        self.warmup_report = done[0] if done else None
+        failures = getattr(self.warmup_report, "failures", None)
+        if hasattr(self.warmup_report, "summary"):
+            log.info("warm-up: %s", self.warmup_report.summary())
+            if not failures:
+                self.tracker.warmed = True  # no dry shot needed after the first table state
+        log.info("warm after %.1f s: shots are recorded from now on", time.monotonic() - t0)
+        self.status.update(state="idle")
+        return True
 
     def _loop(self) -> None:
         while not self._stop.is_set():

@@ -9,7 +9,8 @@ import threading
 import time
 from typing import Any, Dict, List, Optional
 
-STATES = ("idle", "armed", "shot", "processing")
+# "starting": the daemon is loading its kernels (appliance.warmup) and records no shot yet.
+STATES = ("idle", "armed", "shot", "processing", "starting")
 
 
 class EventBus:

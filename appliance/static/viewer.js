@@ -66,6 +66,9 @@
     if (connectionLost) {
       kind = "bad";
       words = "Lost contact with the table's box \u2014 retrying\u2026";
+    } else if (st && st.state === "starting") {
+      kind = "info";
+      words = "The box is starting up: shots played now are not recorded yet.";
     } else if (st && (!st.camera_connected || !st.frames_fresh)) {
       kind = "bad";
       words = "The camera is off: shots played now are not recorded.";

@@ -241,3 +241,24 @@ def test_reconnects_after_a_refused_stream_and_catches_up(chromium, tmp_path):
                 page.close()
     finally:
         s.server.stop()
+
+
+def test_says_starting_until_the_box_is_warm(chromium, tmp_path):
+    s = serve(tmp_path, n_shots=0)
+    try:
+        s.status.update(state="starting", camera_connected=False, last_frame_monotonic=None)
+        page = chromium.new_page()
+        try:
+            page.navigate(s.url + "/")
+            page.wait_for("document.getElementById('banner-text').textContent.includes('The box is starting up')",
+                          LOAD_S)
+            assert page.evaluate("document.getElementById('banner').className").endswith("info")
+            # Warm: the daemon says idle and the camera delivers; the page follows without a reload.
+            s.status.update(state="idle", camera_connected=True, last_frame_monotonic=time.monotonic() + 3600.0)
+            page.wait_for("document.getElementById('banner-text').textContent.includes('No shot has been played yet')",
+                          LOAD_S)
+            assert page.console_errors == []
+        finally:
+            page.close()
+    finally:
+        s.server.stop()
