@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 VIEWER_STAMP := appliance/static/vendor/.installed
 LISTEN ?= 127.0.0.1:8080
 
-.PHONY: install viewer browser run test test-nano nano-venv bench bench-venv clean dist
+.PHONY: install warmup viewer browser run test test-nano nano-venv bench bench-venv clean dist
 
 install: $(STAMP)
 
@@ -15,7 +15,14 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
+	$(MAKE) --no-print-directory warmup
 	touch $(STAMP)
+
+# Every Numba kernel the daemon uses (and the simulated table of `make run`) compiled into the
+# cache the daemon loads (NUMBA_CACHE_DIR if set, else beside the sources), so that it arms in
+# seconds and no shot waits for the JIT. The daemon warms up again at start (loading is quick).
+warmup:
+	$(MOLT) warmup --simulator || echo "molt warmup failed: the daemon compiles those kernels at start, before it arms"
 
 # The phone viewer's X3D browser (X_ITE) and the API docs' Swagger UI come from the npm registry
 # and are served by the box itself (nothing loads from a CDN).

@@ -13,7 +13,8 @@
 #      0640 root:molt: it may hold the admin token
 #   6. the systemd unit, the hardening drop-ins this systemd knows (molt.service.d/hardening-vNNN
 #      .conf where systemd >= NNN; JetPack 4.6 has 237), csi.conf for a csi: camera, avahi
-#   7. the Numba JIT cache warmed as the molt user, so the first real shot is not a compile
+#   7. `molt warmup` as the molt user into the unit's NUMBA_CACHE_DIR: every kernel compiled, so
+#      the service arms in seconds at boot and no shot waits for the JIT
 #   8. systemctl enable --now molt, or restart it when it was already running (an upgrade)
 #
 # An upgrade keeps the release it replaces in /opt/molt/venv.previous; `sudo deploy/install.sh
@@ -29,6 +30,8 @@ STATE_DIR=/var/lib/molt
 CACHE_DIR=/var/cache/molt
 PYTHON="${MOLT_PYTHON:-python3.8}"
 SKIP_WARMUP="${MOLT_SKIP_WARMUP:-0}"
+# The cache the service compiles into and loads from: read from the unit, so the two agree.
+NUMBA_DIR="$(sed -n 's/^Environment=NUMBA_CACHE_DIR=//p' "$SRC/systemd/molt.service")"
 BOX_NAME="${MOLT_HOSTNAME:-molt-table-1}"
 
 say() { printf 'molt install: %s\n' "$*"; }
@@ -51,6 +54,10 @@ elif [ -n "${1:-}" ]; then
 fi
 [ "$(uname -m)" = aarch64 ] || say "warning: this is $(uname -m), not the Nano's aarch64; continuing"
 [ -f "$SRC/pyproject.toml" ] && [ -f "$SRC/deploy/requirements-nano.txt" ] || die "$SRC is not a molt checkout"
+case "$NUMBA_DIR" in
+    "$CACHE_DIR"/*) ;;
+    *) die "systemd/molt.service: NUMBA_CACHE_DIR=$NUMBA_DIR is not under the unit's CacheDirectory $CACHE_DIR" ;;
+esac
 
 say "1/8 system packages"
 if command -v apt-get >/dev/null 2>&1; then
@@ -119,7 +126,7 @@ fi
 "$VENV/bin/molt" config check "$CONF_DIR/molt.toml" || die "$CONF_DIR/molt.toml is not valid (the line above names the key)"
 
 say "6/8 systemd unit and avahi service"
-install -d -o molt -g molt -m 0750 "$STATE_DIR" "$CACHE_DIR" "$CACHE_DIR/numba"
+install -d -o molt -g molt -m 0750 "$STATE_DIR" "$CACHE_DIR" "$NUMBA_DIR"
 install -m 0644 "$SRC/systemd/molt.service" /etc/systemd/system/molt.service
 DROPINS=/etc/systemd/system/molt.service.d
 SYSTEMD_VERSION="$(systemctl --version | awk 'NR == 1 { print $2 }')"
@@ -137,16 +144,13 @@ if [ -d /etc/avahi/services ]; then
 fi
 systemctl daemon-reload
 
-say "7/8 warming the JIT cache (a few minutes on the Nano)"
+say "7/8 compiling every kernel into $NUMBA_DIR (minutes on the Nano; seconds when already cached)"
 if [ "$SKIP_WARMUP" != 1 ]; then
-    WARM="$(mktemp -d)"
-    chown molt:molt "$WARM"
-    # One short synthetic session through the real daemon compiles every kernel the box uses
-    # into NUMBA_CACHE_DIR, as the user the service runs as.
-    runuser -u molt -- env NUMBA_CACHE_DIR="$CACHE_DIR/numba" MOLT_CONFIG=/dev/null \
-        "$VENV/bin/molt" run --source "synth:snooker?shots=1&seed=0" --state-dir "$WARM" \
-        --listen 127.0.0.1:0 --exit-at-end >/dev/null 2>&1 || say "warning: the warm-up run failed; the first shot will compile"
-    rm -rf "$WARM"
+    # As the user the service runs as, with its cache and its config: the service then loads
+    # these kernels at start (before it arms) instead of compiling them.
+    runuser -u molt -- env NUMBA_CACHE_DIR="$NUMBA_DIR" MOLT_CONFIG="$CONF_DIR/molt.toml" \
+        "$VENV/bin/molt" warmup --config "$CONF_DIR/molt.toml" \
+        || say "warning: molt warmup failed (see above); the service compiles those kernels at start, before it arms"
 fi
 
 say "8/8 starting molt"
