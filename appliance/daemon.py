@@ -247,40 +247,24 @@ class Daemon:
                 signal.signal(sig, handler)
 
     def _warm_kernels(self) -> bool:
-        """Compile or load every kernel before the camera opens, on a thread the main thread
-        waits for (a SIGTERM meanwhile still stops the box: False); then "idle". A failed
-        warm-up is logged and the box starts anyway (those kernels compile in the first shot)."""
+        """Compile or load every kernel before the camera opens (appliance.warmup), then say
+        "idle". False if stopped meanwhile. A failed warm-up is logged and the box starts."""
+        from appliance.warmup import daemon_warm_up, run_until_warm
         self.notifier.status(f"starting: preparing the tracker; serving {self.http_url or '(no HTTP)'}")
         if self._warm_up is not None:
             fn = self._warm_up
-        elif not self._default_pipeline:
-            fn = lambda: warm_motion_kernels(self.cfg, self.modality)  # noqa: E731
+        elif self._default_pipeline:
+            fn = daemon_warm_up(self.cfg, self.url)
         else:
-            from appliance.warmup import warm_kernels
-            modes = ("paper",) if self.cfg.tracker.paper_faithful else ("shipped",)
-            fn = lambda: warm_kernels(self.cfg, modes, simulator=self.url.startswith("synth:"))  # noqa: E731
-        done: list = []
-
-        def work() -> None:
-            try:
-                done.append(fn())
-            except Exception:  # the box must start all the same
-                log.exception("warm-up failed; kernels compile in the first shot")
-                done.append(None)
-
+            fn = lambda: warm_motion_kernels(self.cfg, self.modality)  # noqa: E731
         t0 = time.monotonic()
-        worker = threading.Thread(target=work, name="molt-warmup", daemon=True)
-        worker.start()
-        while worker.is_alive():
-            worker.join(0.2)
-            if self._stop.is_set():
-                log.info("stopped while warming up")
-                return False
-        self.warmup_report = done[0] if done else None
-        failures = getattr(self.warmup_report, "failures", None)
+        finished, self.warmup_report = run_until_warm(fn, self._stop)
+        if not finished:
+            log.info("stopped while warming up")
+            return False
         if hasattr(self.warmup_report, "summary"):
             log.info("warm-up: %s", self.warmup_report.summary())
-            if not failures:
+            if not self.warmup_report.failures:
                 self.tracker.warmed = True  # no dry shot needed after the first table state
         log.info("warm after %.1f s: shots are recorded from now on", time.monotonic() - t0)
         self.status.update(state="idle")

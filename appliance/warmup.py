@@ -18,9 +18,10 @@ NUMBA_CACHE_DIR) and by the daemon at start, before the camera is opened.
 """
 import logging
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Sequence, Tuple
 
 import numpy as np
 
@@ -53,6 +54,9 @@ class WarmupReport:
     compiled: int = 0
     loaded: int = 0
     failures: List[str] = field(default_factory=list)
+    # per kernel, the signatures loaded or compiled in this process when the warm-up ended: a
+    # kernel whose count grows later was first needed after the box armed
+    loads: Dict[str, int] = field(default_factory=dict)
 
     def summary(self) -> str:
         steps = ", ".join(f"{k} {v:.1f}" for k, v in self.steps.items())
@@ -200,5 +204,37 @@ def warm_kernels(cfg: Any = None, modes: Sequence[str] = TRACKER_MODES, simulato
     report.kernels = sum(1 for s in after.values() if s.signatures)
     report.compiled = sum(s.cache_misses for s in after.values()) - sum(s.cache_misses for s in before.values())
     report.loaded = sum(s.cache_hits for s in after.values()) - sum(s.cache_hits for s in before.values())
+    report.loads = {k: s.cache_hits + s.cache_misses for k, s in after.items()}
     report.seconds = round(time.monotonic() - t0, 3)
     return report
+
+
+def daemon_warm_up(cfg: Any, source_url: str) -> Callable[[], WarmupReport]:
+    """The daemon's warm-up for its config: the configured tracker only (the other one is never
+    used), and the simulated table's kernels too for a ``synth:`` source."""
+    modes = ("paper",) if cfg.tracker.paper_faithful else ("shipped",)
+    return lambda: warm_kernels(cfg, modes, simulator=source_url.startswith("synth:"))
+
+
+def run_until_warm(fn: Callable[[], Any], stop: threading.Event, poll_s: float = 0.2) -> Tuple[bool, Any]:
+    """Run ``fn`` on its own thread, waiting for it unless ``stop`` is set first.
+
+    Returns (True, what fn returned) once it ended, (True, None) if it raised (logged: the box
+    starts all the same and compiles what is missing in its first shot), (False, None) if
+    stopped first (the thread is a daemon thread: the process may exit under it)."""
+    done: List[Any] = []
+
+    def work() -> None:
+        try:
+            done.append(fn())
+        except Exception:
+            log.exception("warm-up failed; the kernels it did not reach compile in the first shot")
+            done.append(None)
+
+    worker = threading.Thread(target=work, name="molt-warmup", daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(poll_s)
+        if stop.is_set():
+            return False, None
+    return True, done[0] if done else None

@@ -108,7 +108,8 @@ def test_a_failing_warm_up_still_starts_the_box(tmp_path):
 # Run by the test in a second process, with the cache the first one filled: the real daemon on a
 # finite synthetic table, then every molt kernel's compilations in this process.
 SESSION = r"""
-import json, sys, tempfile
+import json, logging, sys, tempfile
+logging.basicConfig(level=logging.WARNING)
 from appliance.config import parse_config
 from appliance.daemon import Daemon
 from appliance.warmup import kernel_stats
@@ -116,12 +117,15 @@ out = {"sessions": []}
 for modality, paper in (("snooker", False), ("carom", True)):
     cfg = parse_config({"store": {"state_dir": tempfile.mkdtemp(), "min_free_bytes": 0},
                         "game": {"modality": modality}, "tracker": {"paper_faithful": paper},
+                        "shot": {"insights": not paper},  # insights are the tracker's either way: once is enough
                         "source": {"url": f"synth:{modality}?shots=1&seed=2"}}, "test")
     d = Daemon(cfg, exit_at_end=True, install_signals=False, serve_http=False)
     assert d.run() == 0
     r = d.warmup_report
+    now = {k: s.cache_hits + s.cache_misses for k, s in kernel_stats().items() if not k.startswith("molt_core.sim.")}
+    late = {k: n - r.loads.get(k, 0) for k, n in now.items() if n > r.loads.get(k, 0)}
     out["sessions"].append({"modality": modality, "paper": paper, "saved": d.tracker.shots_saved,
-                            "warm_failures": r.failures, "warmed": d.tracker.warmed})
+                            "warm_failures": r.failures, "warmed": d.tracker.warmed, "late": late})
 out["compiled"] = {k: s.cache_misses for k, s in kernel_stats().items()
                    if s.cache_misses and not k.startswith("molt_core.sim.")}
 out["loaded"] = sum(s.cache_hits for s in kernel_stats().values())
@@ -147,6 +151,7 @@ def test_after_molt_warmup_in_a_fresh_cache_a_shot_compiles_nothing(tmp_path):
     res = json.loads(next(ln for ln in run.stdout.splitlines() if ln.startswith("RESULT "))[7:])
     for s in res["sessions"]:
         assert s["saved"] == 1 and s["warm_failures"] == [] and s["warmed"], s
+        assert s["late"] == {}, s  # no kernel was first loaded (let alone compiled) after the box armed
     # The daemon's own warm-up loaded the kernels (cache hits), and neither it nor the shots
     # (shipped and paper tracker, insights, X3D) compiled a single one.
     assert res["loaded"] > 10 and res["compiled"] == {}, res
