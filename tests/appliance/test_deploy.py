@@ -88,6 +88,20 @@ def test_install_script_parses_and_installs_what_the_unit_expects():
         assert r.returncode == 0, r.stdout
 
 
+def test_install_warms_the_cache_the_unit_loads_as_the_service_user():
+    text = INSTALL.read_text()
+    unit = (ROOT / "systemd" / "molt.service").read_text()
+    env = dict(ln[len("Environment="):].split("=", 1) for ln in unit.splitlines() if ln.startswith("Environment="))
+    line = next(ln for ln in text.splitlines() if ln.startswith("NUMBA_DIR="))
+    got = subprocess.run(["bash", "-c", f'SRC="{ROOT}"; {line}; printf %s "$NUMBA_DIR"'], capture_output=True,
+                         text=True).stdout
+    assert got == env["NUMBA_CACHE_DIR"] and got.startswith("/var/cache/molt/")  # under CacheDirectory=molt
+    warm = text[text.index('say "7/8'):text.index('say "8/8')]
+    assert "runuser -u molt --" in warm and 'NUMBA_CACHE_DIR="$NUMBA_DIR"' in warm
+    assert '"$VENV/bin/molt" warmup --config "$CONF_DIR/molt.toml"' in warm and "ExecStart=/opt/molt/venv/bin/molt" in unit
+    assert text.index('say "7/8') < text.rindex("systemctl enable --now molt")  # warm before the service starts
+
+
 def _pins():
     pins = {}
     for line in LOCK.read_text().splitlines():
