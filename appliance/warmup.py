@@ -99,11 +99,15 @@ def _warm_scene(modality: Any, n_frames: int = 14) -> Tuple[List[np.ndarray], An
     """A drawn shot: three still frames, then the cue ball fast across the table into a pocket
     (or a cushion), a second ball hit, a third under an arm (a box over the table) for some
     frames. Returns (frames, the disc renderer)."""
-    from molt_core.molt_bench import DiscRenderer, _layout
+    from molt_core.molt_bench import DiscRenderer
     ren = DiscRenderer(modality, WARM_FRAME_SIZE)
     m = ren.m
     rng = np.random.default_rng(7)
-    pos = _layout(m, rng, ren.geom)
+    n = len(m.balls)  # a grid over the baize, one ball a cell
+    cols = int(np.ceil(np.sqrt(n * m.table.length_mm / m.table.width_mm)))
+    rows = int(np.ceil(n / cols))
+    pos = ren.geom.mm_to_px(np.asarray([((k % cols + 0.5) / cols * m.table.length_mm,
+                                         (k // cols + 0.5) / rows * m.table.width_mm) for k in range(n)]))
     ids = [b.id for b in m.balls]
     colours = [b.colour for b in m.balls]
     radii = np.array([ren.radius_px(b) for b in ids])
@@ -128,8 +132,8 @@ def _warm_scene(modality: Any, n_frames: int = 14) -> Tuple[List[np.ndarray], An
         boxes = []
         if 5 <= f <= 9:
             x, y = pos[hidden]
-            boxes.append((int(x - 3 * radii[hidden]), int(y - 3 * radii[hidden]), int(x + 40), int(y + 3 * radii[hidden]),
-                          (60, 90, 150)))
+            r = 3 * radii[hidden]
+            boxes.append((max(0, int(x - r)), max(0, int(y - r)), int(x + 40), int(y + r), (60, 90, 150)))
         frames.append(ren.frame(samples, rng, boxes=boxes))
     return frames, ren
 
