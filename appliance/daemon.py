@@ -14,7 +14,7 @@ pages the imports and kernel loading touched once are released at start, after t
 detections and after saves; the first table state is followed by a dry shot so that loading
 kernels (which runs LLVM) happens between shots.
 
-systemd: READY=1 once the HTTP socket is bound and the motion kernels are loaded (a box booted
+systemd: READY=1 once the HTTP socket is bound and the kernels are warm (a box booted
 without its camera serves its stored shots, and boot does not wait on it); the camera is in the
 STATUS= line ("waiting for the camera", then "camera ok"). WATCHDOG=1 from the frame loop while
 frames arrive (or the camera is being reopened), the tracking thread is not stuck and the HTTP

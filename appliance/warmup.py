@@ -5,8 +5,9 @@ the box arms, so that no shot waits for LLVM.
 renderer, no simulator): the motion meter; then, for the shipped and the paper-faithful tracker,
 a ShotPipeline through prepare (baize, detection, identification), start, a short shot in which
 balls roll fast (motion streaks, exposure), bounce off a cushion, meet, one drops into a pocket
-and one is hidden under an arm, and finish (repeats, fit, smoothing, insights); then the save
-path (shot record, X3D, thumbnail) without a store. Kernels compile for argument types, not
+and one is hidden under an arm, and finish (repeats, fit); then the save path (shot record, X3D,
+thumbnail) without a store; then the shot analysis (``appliance.shot_analysis.warm_up``: smoothing,
+events, figures) when the config has insights on. Kernels compile for argument types, not
 sizes, so the small shot compiles what a real one runs.
 
 ``kernel_stats()`` lists every loaded kernel of molt_core and appliance with its compiled
@@ -202,6 +203,9 @@ def warm_kernels(cfg: Any = None, modes: Sequence[str] = TRACKER_MODES, simulato
             tracker = cfg.tracker.model_copy(update={"paper_faithful": mode == "paper"})
             mcfg = cfg.model_copy(update={"tracker": tracker})
             step(mode, _warm_pipeline, default_pipeline_factory(mcfg), modality, frames)
+    if cfg.shot.insights:  # the shot analysis runs beside the pipeline (appliance.shot_analysis)
+        from appliance.shot_analysis import warm_up as warm_analysis
+        step("analysis", warm_analysis)
     if simulator:
         step("simulator", _warm_simulator, modality)
     after = kernel_stats()
