@@ -46,6 +46,10 @@ FRAME_ERROR_LOG_EVERY = 100  # after the first 5, one traceback per this many pe
 TRACKER_STUCK_S = 20.0   # one frame or one table detection taking longer: the tracker is stuck
 FINISH_STUCK_S = 180.0   # one reconstruction (with insights) taking longer: stuck
 RESIZE_ACCEPT_S = 2.0
+# While the kernels warm up (a cold JIT cache: minutes on the Nano), systemd's start timeout is
+# moved on by this much at a time (EXTEND_TIMEOUT_USEC), for at most WARMUP_EXTEND_MAX_S.
+WARMUP_EXTEND_S = 120.0
+WARMUP_EXTEND_MAX_S = 1800.0
 
 
 def source_plan(url: str, realtime: Optional[bool]) -> Tuple[bool, bool]:
@@ -258,7 +262,14 @@ class Daemon:
         else:
             fn = lambda: warm_motion_kernels(self.cfg, self.modality)  # noqa: E731
         t0 = time.monotonic()
-        finished, self.warmup_report = run_until_warm(fn, self._stop)
+        extended = [-WARMUP_EXTEND_S]
+
+        def extend(waited_s: float) -> None:
+            if waited_s - extended[0] >= WARMUP_EXTEND_S / 2 and waited_s < WARMUP_EXTEND_MAX_S:
+                extended[0] = waited_s
+                self.notifier.notify(f"EXTEND_TIMEOUT_USEC={int(WARMUP_EXTEND_S * 1e6)}")
+
+        finished, self.warmup_report = run_until_warm(fn, self._stop, on_wait=extend)
         if not finished:
             log.info("stopped while warming up")
             return False

@@ -22,7 +22,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -224,8 +224,11 @@ def daemon_warm_up(cfg: Any, source_url: str) -> Callable[[], WarmupReport]:
     return lambda: warm_kernels(cfg, modes, simulator=source_url.startswith("synth:"))
 
 
-def run_until_warm(fn: Callable[[], Any], stop: threading.Event, poll_s: float = 0.2) -> Tuple[bool, Any]:
-    """Run ``fn`` on its own thread, waiting for it unless ``stop`` is set first.
+def run_until_warm(fn: Callable[[], Any], stop: threading.Event, poll_s: float = 0.2,
+                   on_wait: Optional[Callable[[float], Any]] = None) -> Tuple[bool, Any]:
+    """Run ``fn`` on its own thread, waiting for it unless ``stop`` is set first; ``on_wait``
+    is called with the seconds waited so far at every poll (the daemon extends systemd's start
+    timeout from there).
 
     Returns (True, what fn returned) once it ended, (True, None) if it raised (logged: the box
     starts all the same and compiles what is missing in its first shot), (False, None) if
@@ -241,8 +244,11 @@ def run_until_warm(fn: Callable[[], Any], stop: threading.Event, poll_s: float =
 
     worker = threading.Thread(target=work, name="molt-warmup", daemon=True)
     worker.start()
+    t0 = time.monotonic()
     while worker.is_alive():
         worker.join(poll_s)
         if stop.is_set():
             return False, None
+        if on_wait is not None and worker.is_alive():
+            on_wait(time.monotonic() - t0)
     return True, done[0] if done else None

@@ -80,6 +80,25 @@ def test_the_box_says_starting_and_reads_no_frame_until_warm(tmp_path):
     assert d.tracker.shots_saved == len(truth)
 
 
+def test_a_long_warm_up_extends_the_start_timeout(tmp_path, monkeypatch):
+    import appliance.daemon as daemon_mod
+    monkeypatch.setattr(daemon_mod, "WARMUP_EXTEND_S", 0.4)
+    monkeypatch.setattr(daemon_mod, "WARMUP_EXTEND_MAX_S", 1.0)
+    notify = NotifySocket(tmp_path / "n.sock")
+    try:
+        d, opened, _ = _daemon(tmp_path, lambda: __import__("time").sleep(2.0), notify)
+        t, result = run_in_thread(d)
+        t.join(60)
+        lines = notify.lines()
+    finally:
+        notify.close()
+    assert result == [0]
+    extends = [ln for ln in lines if ln.startswith("EXTEND_TIMEOUT_USEC=")]
+    assert extends and set(extends) == {"EXTEND_TIMEOUT_USEC=400000"}
+    assert 2 <= len(extends) <= 6  # every 0.2 s for the first 1.0 s of the 2 s, then no more
+    assert lines.index(extends[-1]) < lines.index("READY=1")
+
+
 def test_a_stop_while_warming_up_exits_at_once_without_opening_the_camera(tmp_path):
     release = threading.Event()
     d, opened, _ = _daemon(tmp_path, lambda: release.wait(60))
