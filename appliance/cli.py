@@ -38,6 +38,7 @@ SHORT_FLAGS = {"-c": "--config", "-m": "--modality", "-o": "--out", "-j": "--jso
 EXAMPLES = {
     "run": ["molt run", "molt run -c /etc/molt/molt.toml",
             "molt run --source synth:snooker --state-dir ./var --listen 127.0.0.1:8080"],
+    "warmup": ["molt warmup", "molt warmup -c /etc/molt/molt.toml", "molt warmup --simulator --list"],
     "track": ["molt track clip.avi -m snooker -o shot.json --x3d shot.x3d",
               "molt track clip.avi -c molt.toml -o shot.json --csv tracks.csv --picture shot.svg --overlay overlay.mp4",
               "molt track 'synth:carom?seed=3' -o shot.json"],

@@ -18,9 +18,9 @@ class WarmupFailed(MoltError):
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", metavar="FILE", help="config file whose game, lens and tracker are warmed "
+    p.add_argument("-c", "--config", metavar="FILE", help="config file whose game, lens and tracker are warmed "
                                                     "(default $MOLT_CONFIG or /etc/molt/molt.toml, else the defaults)")
-    p.add_argument("--modality", metavar="M", help="game: blackball, carom or snooker (overrides the config)")
+    p.add_argument("-m", "--modality", metavar="M", help="game: blackball, carom or snooker (overrides the config)")
     p.add_argument("--simulator", action="store_true",
                    help="also the simulated table's kernels (the synth: source of `make run`)")
     p.add_argument("--list", action="store_true", help="print every kernel: signatures, cache hits, compilations")
