@@ -214,14 +214,16 @@ class FrameLoop:
         on frame ``index``, from the tracker's (speeds, centres, radii); None without a figure."""
         if motions is None:
             return None
-        speed, xy, radius = motions
+        speed, xy, radius, lost = motions
         speed = np.nan_to_num(np.asarray(speed, np.float64), nan=0.0)
-        cand = speed > self.dparams.ball_still_radii * self.dparams.still_hysteresis
+        lost = np.asarray(lost, bool)
+        cand = (speed > self.dparams.ball_still_radii * self.dparams.still_hysteresis) & ~lost
         if not cand.any():
             return float(speed.max()) if len(speed) else 0.0
         changed = np.zeros(len(speed))
         changed[cand] = self.meter.window_change(np.asarray(xy)[cand], np.asarray(radius)[cand], index)
-        moving = np.where(changed >= WINDOW_CHANGED, speed, np.minimum(speed, 0.0))
+        # a ball lost while rolling has no window to look at: its speed when last seen stands
+        moving = np.where((changed >= WINDOW_CHANGED) | lost, speed, np.minimum(speed, 0.0))
         return float(moving.max())
 
     def release_held(self) -> None:

@@ -135,7 +135,7 @@ class _Settling:
     end_frame: int = -1
 
 
-_NO_MOTION = (np.zeros(0), np.zeros((0, 2)), np.zeros(0))  # tracking, and no ball has moved yet
+_NO_MOTION = (np.zeros(0), np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool))  # tracking, and no ball has moved yet
 FREE_ROLL_FRAMES = 3  # a shot's picture shows a ball rolling clear of any arm on this many frames running
 MOTIONS_KEPT = 256  # per-frame ball motions kept for the frame loop (which may lag the tracker)
 

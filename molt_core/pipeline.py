@@ -50,6 +50,9 @@ CUT_REACH = 8.0
 # stays the same longer is a still noise-free scene, and is tracked
 LEADING_REPEATS = 3
 CUT_STILL = 0.1
+# A ball lost while rolling counts as rolling on for this many frames (ball_motions): the shot
+# does not end the moment the tracker loses a mover, nor wait for it forever
+LOST_MOVER_FRAMES = 20
 # The safety net (molt_core.molt_net): while a ball is lost, the whole table is detected every
 # NET_EVERY frames and lost balls are placed on what no seen ball explains. Not on noise-free
 # frames (clean renders: their tracks are left as they are) nor for the paper-faithful tracker.
@@ -282,13 +285,15 @@ class ShotPipeline:
 
     # --- while a shot is tracked ------------------------------------------------------------
 
-    def ball_motions(self, lag_frames: int) -> Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def ball_motions(self, lag_frames: int) -> Optional[Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """How fast each tracked ball moved over about the last ``lag_frames`` source frames:
         (speed (n,) float64 ball radii a frame, NaN for a ball that does not count; xy (n, 2)
-        float64 its centre now in source px; radius (n,) float64 px), in the reset's ball
-        order; None before the first step. Only balls on the table and seen at both ends count:
-        a ball hidden under an arm is held where it was, and a ball going down a pocket is done.
-        For deciding, frame by frame, that a shot is over."""
+        float64 its centre now in source px; radius (n,) float64 px; lost (n,) bool), in the
+        reset's ball order; None before the first step. Balls on the table and seen at both
+        ends count. A ball not seen now counts only when it was lost while rolling, on one of
+        the last LOST_MOVER_FRAMES frames: at the speed it had when last seen, ``lost`` True (a
+        ball hidden under an arm at rest, or gone down a pocket, does not count). For deciding,
+        frame by frame, that a shot is over."""
         if self._tracker is None or self._last is None or self._first is None or self.state is None \
                 or self._last == self._first:
             return None
@@ -303,7 +308,28 @@ class ShotPipeline:
         ok = (now[:, 2] < 0.5) & (then[:, 2] < 0.5) & (now[:, 3] < 0.5) & (then[:, 3] < 0.5)
         speed = np.hypot(now[:, 0] - then[:, 0], now[:, 1] - then[:, 1]) / np.maximum(radii, 0.5) / span
         speed[~ok] = np.nan
-        return speed, self._to_source(np.ascontiguousarray(now[:, :2])), radii
+        lost = np.zeros(len(speed), bool)
+        for i in np.flatnonzero((now[:, 3] >= 0.5) & (now[:, 2] < 0.5)):
+            v = self._speed_when_lost(i, now_frame, back, radii[i])
+            if v is not None:
+                speed[i], lost[i] = v, True
+        return speed, self._to_source(np.ascontiguousarray(now[:, :2])), radii, lost
+
+    def _speed_when_lost(self, i: int, now_frame: int, lag_back: int, radius: float) -> Optional[float]:
+        """Ball ``i``'s speed (radii a frame) over its last seen records, when it was seen within
+        LOST_MOVER_FRAMES of ``now_frame``; None otherwise."""
+        assert self._tracker is not None
+        b = 1
+        while True:
+            f, block = self._tracker.latest(b)
+            if now_frame - f > LOST_MOVER_FRAMES or (b > 1 and f <= self._first):
+                return None
+            if block[i, 3] < 0.5 and block[i, 2] < 0.5:
+                g, earlier = self._tracker.latest(b + lag_back)
+                if f == g or earlier[i, 3] >= 0.5:
+                    return None
+                return float(np.hypot(block[i, 0] - earlier[i, 0], block[i, 1] - earlier[i, 1])) / max(radius, 0.5) / (f - g)
+            b += 1
 
     def ball_motion(self, lag_frames: int) -> Optional[float]:
         """The fastest counted ball of ``ball_motions`` (radii a frame; 0 when none counts), or

@@ -145,7 +145,7 @@ class FakePipeline:
             a, b = track[max(0, len(track) - 1 - lag)], track[-1]
             speed.append(float(np.hypot(b[1] - a[1], b[2] - a[2])) / R / max(1, b[0] - a[0]))
             xy.append((b[1], b[2]))
-        return np.array(speed), np.array(xy, float).reshape(-1, 2), np.full(len(speed), R)
+        return np.array(speed), np.array(xy, float).reshape(-1, 2), np.full(len(speed), R), np.zeros(len(speed), bool)
 
     def table_now(self):
         balls = tuple((bid, "white", self._pos[bid][-1][1], self._pos[bid][-1][2], R) for bid in self._ids)
