@@ -34,6 +34,7 @@ log = logging.getLogger(__name__)
 
 CORNER_MOVE_PX = 8.0  # the baize found again further than this from the old one: the camera moved
 TABLE_HOLD_S = 3.0    # frames wait at most this long for a table detection in flight
+GAP_FRAMES = 10       # frames missing between two that reach the loop: the camera was away
 MOTION_WAIT_S = 2.0   # a shot frame waits at most this long for the tracker's ball motion
 START_MARGIN = 6      # frames tracked before the detected start (see _start_shot)
 WINDOW_CHANGED = 0.05  # a tracked ball counts as moving only if this share of its window changed
@@ -190,6 +191,11 @@ class FrameLoop:
 
     def on_frame(self, frame: Any) -> None:
         """One frame (appliance.sources.Frame of this loop's size, index increasing)."""
+        if self.last_index >= 0 and int(frame.index) - self.last_index > GAP_FRAMES and self.shot is None:
+            # the camera was away (unplugged, reopened): frames before the gap are no picture
+            # of the table now, for a median or a comparison
+            self.preroll.clear()
+            self.meter.reset_history()
         self.last_index = int(frame.index)
         self.frames_seen += 1
         if self._holding:
@@ -392,7 +398,7 @@ class FrameLoop:
         # been still since this request's frame (never for a median of moving frames)
         self._request_still_since = self.detector.still_since_frame if still else -1
         self._holding = True
-        self.tracker.request_table(frame, refind_baize=self.refind_requested)
+        self.tracker.request_table(frame, refind_baize=self.refind_requested, still=still)
         self.refind_requested = False
 
     @staticmethod

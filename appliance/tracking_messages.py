@@ -88,6 +88,7 @@ class _Configure:
 class _Table:
     frame: Any
     refind_baize: bool = False
+    still: bool = True  # taken on a still table (no player over it)
 
 
 @dataclass

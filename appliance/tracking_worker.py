@@ -107,8 +107,10 @@ class TrackingWorker(threading.Thread):
     def configure(self, modality: Modality, fps: float, frame_size: Tuple[int, int], corners_px: Any = None) -> None:
         self.ring.put(_Configure(modality, fps, tuple(frame_size), corners_px), droppable=False)
 
-    def request_table(self, frame: Any, refind_baize: bool = False) -> None:
-        self.ring.put(_Table(frame, refind_baize), droppable=False)
+    def request_table(self, frame: Any, refind_baize: bool = False, still: bool = True) -> None:
+        """Detect the table on ``frame`` (``still``: the table was still on it; otherwise it
+        is a median of frames with someone moving at the table)."""
+        self.ring.put(_Table(frame, refind_baize, still), droppable=False)
 
     def start_shot(self, frames: List[Any], start_frame: Optional[int] = None) -> None:
         """frames: the reset frame (a still one before the start) first, then any later frames
@@ -275,8 +277,12 @@ class TrackingWorker(threading.Thread):
             self._geom = getattr(prepared, "geom", self._geom)
             if before is not None and not item.refind_baize:
                 # confirming a carried state: the tracker's identities stay, the detection
-                # corrects the centres and adds balls put back on the table
-                prepared = self._merged(before, prepared, moves=False)
+                # corrects the centres and adds balls put back on the table; on a still table
+                # a lone ball found far from its place was moved there, and a place that is
+                # bare cloth has no ball
+                prepared = self._merged(before, prepared, moves=item.still)
+                if item.still and hasattr(self.pipeline, "without_vanished"):
+                    prepared = self.pipeline.without_vanished(prepared, item.frame.image)
             state = table_state_from(self.pipeline, prepared, item.frame, time.monotonic() - t0)
         except ValueError as exc:  # BaizeNotFound, TooFewBalls: the table is not ready (yet)
             if before is not None and not item.refind_baize:

@@ -50,7 +50,7 @@ class DelayedTracker:
     def configure(self, modality: Any, fps: float, frame_size: Tuple[int, int], corners_px: Any = None) -> None:
         self._pipeline = self._make(modality, fps, frame_size, corners_px)
 
-    def request_table(self, frame: Any, refind_baize: bool = False) -> None:
+    def request_table(self, frame: Any, refind_baize: bool = False, still: bool = True) -> None:
         t0 = time.monotonic()
         try:
             prepared = self._pipeline.prepare(frame.image)

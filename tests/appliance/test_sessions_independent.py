@@ -38,13 +38,8 @@ def run_session(clip: Path):
     return stored, truth
 
 
-KNOWN_MISS = pytest.mark.xfail(strict=True, reason=(
-    "the tracker loses the black rolling into the top cushion at frame 366 and no picture difference "
-    "sees its last sub-pixel crawl: the third shot ends at 379, 15 frames before the truth's 394"))
-
-
 @pytest.mark.parametrize("name", ["blackball_hard_session02_s1", "carom_realistic_session01_s1",
-                                  pytest.param("snooker_realistic_session01_s1", marks=KNOWN_MISS)])
+                                  "snooker_realistic_session01_s1"])
 def test_every_shot_of_a_club_session_is_stored_once(name):
     clip = RENDERS / name
     if not (clip / "video.avi").is_file():
