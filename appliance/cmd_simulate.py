@@ -183,20 +183,30 @@ def run(args: argparse.Namespace) -> int:
     # the preset by name, or the config's game (its table, pockets, camera and balls) as a Modality
     modality = args.modality if args.config is None else config_and_modality(args.config, args.modality)[1]
     name = modality if isinstance(modality, str) else modality.name
+    from appliance.progress import Progress
+    bar = Progress("rendering", None, "frames")
+
+    def rendered(done: int, total: int) -> None:
+        bar.total = total
+        bar(done)
+
     try:
         if args.shots is None:
-            clip = simulate_shot(modality, args.seed, tier=args.tier, frame_size=size, fps=args.fps, look=args.look)
+            clip = simulate_shot(modality, args.seed, tier=args.tier, frame_size=size, fps=args.fps, look=args.look,
+                                 progress=rendered)
             frames = clip.frames
             truth = shot_to_dict(clip.truth)
         else:
             ses = simulate_session(modality, args.seed, shots=args.shots, tier=args.tier, frame_size=size, fps=args.fps,
-                                   look=args.look, style=args.style, club=club_options(args))
+                                   look=args.look, style=args.style, club=club_options(args), progress=rendered)
             frames = ses.frames
             truth = {"schema": SESSION_SCHEMA, "modality": name, "fps": float(args.fps),
                      "frame_size": [args.width, args.height], "n_frames": len(frames),
                      "shots": [shot_to_dict(s) for s in ses.shots], "disturbances": ses.disturbances, "sim": ses.extra}
     except ValueError as exc:
         raise MoltError(str(exc)) from None
+    finally:
+        bar.close()
     out = Path(args.out)
     parent = out.parent if str(out.parent) else Path(".")
     try:

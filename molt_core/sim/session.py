@@ -8,7 +8,7 @@ seed, tier, frame_size, fps).
 """
 import numbers
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Tuple, Union
+from typing import Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -167,12 +167,14 @@ def build_scene(modality, seed, tier, frame_size, fps, layout=None, look=None):
 
 
 def simulate_shot(modality: Union[str, Modality], seed: int, tier: str = "realistic", frame_size: Tuple[int, int] = (640, 480),
-                  fps: float = 20.0, layout: Optional[str] = None, look: Optional[str] = None) -> SimClip:
+                  fps: float = 20.0, layout: Optional[str] = None, look: Optional[str] = None,
+                  progress: Optional[Callable[[int, int], None]] = None) -> SimClip:
     """Render one shot: ~1 s of still table (the player coming in, in tiers with an arm), the
     strike, every ball's motion until all are still, then ~1 s of still table.
 
     modality: name or Modality. layout: ``rack``, ``midgame`` or None (seeded choice).
     look: ``random``, a cloth name or ``tier`` (molt_core.sim.looks; None: the tier's).
+    progress: called with (frames rendered, frames in all) after each frame, or None.
     Raises ValueError naming a bad argument.
     """
     m, tp, world, renderer = build_scene(modality, seed, tier, frame_size, fps, layout, look)
@@ -187,6 +189,8 @@ def simulate_shot(modality: Union[str, Modality], seed: int, tier: str = "realis
         frames.append(img)
         if o is not None:
             occ[i] = o
+        if progress is not None:
+            progress(i + 1, n)
     truth = build_truth(world, renderer, shot, fps, 0, n - 1, sim_extra(seed, tp, renderer), occ)
     return SimClip(frames, truth, fps, renderer.frame_size)
 
@@ -256,7 +260,8 @@ def make_planner(world: World, fps: float, shots: Optional[int], style: str = "c
 
 def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, tier: str = "realistic",
                      frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0, look: Optional[str] = None,
-                     style: str = "calm", club: Optional[ClubOptions] = None) -> SimSession:
+                     style: str = "calm", club: Optional[ClubOptions] = None,
+                     progress: Optional[Callable[[int, int], None]] = None) -> SimSession:
     """Render ``shots`` shots, each starting from where the previous one left the balls.
 
     style ``calm``: shots separated by 3-6 s still periods, the player coming in 1.6 s before
@@ -264,7 +269,7 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
     who does not strike. style ``club`` (molt_core.sim.club): the next player leaning in soon
     after the balls stop, people walking past, balls put back by hand..., as ``club``
     (ClubOptions) forces or the seed draws; ``extra["club"]`` says what happened and when the
-    strikers came and went. look: as simulate_shot.
+    strikers came and went. look, progress: as simulate_shot.
 
 
     Returns a SimSession whose shots are ShotTracks over session frame indices (from up to
@@ -285,6 +290,8 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
         frames.append(img)
         if o is not None:
             occ[i] = o
+        if progress is not None:
+            progress(i + 1, n)
     bounds = [shot_bounds(s, fps) for s in world.shots]
     # first frame governed by each shot's table (balls put back on the table appear there)
     first = [int(np.ceil(s.t_from_s * fps - 1e-9)) if k and s.t_from_s > world.shots[k - 1].t_end_s + 1e-9 or s.placed else 0

@@ -191,3 +191,14 @@ def test_session_truths_run_past_the_stop(clean_session):
     for tr in clean_session.shots:
         assert tr.balls[0].frames[-1] >= tr.extra["end_frame"] + 5
         assert tr.balls[0].frames[0] <= tr.extra["start_frame"] - 5
+
+
+def test_rendering_reports_its_progress_frame_by_frame():
+    seen = []
+    clip = simulate_shot("carom", 4, tier="clean", frame_size=(160, 120), progress=lambda d, n: seen.append((d, n)))
+    n = len(clip.frames)
+    assert seen == [(k, n) for k in range(1, n + 1)]
+    seen.clear()
+    ses = simulate_session("carom", 1, shots=1, tier="clean", frame_size=(160, 120),
+                           progress=lambda d, n: seen.append((d, n)))
+    assert [d for d, _ in seen] == list(range(1, len(ses.frames) + 1)) and {n for _, n in seen} == {len(ses.frames)}
