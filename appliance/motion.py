@@ -233,8 +233,11 @@ class MotionMeter:
         xy = np.asarray(xy_px, np.float64).reshape(-1, 2)
         rad = np.broadcast_to(np.asarray(radius_px, np.float64), (len(xy),))
         out = np.zeros(len(xy))
-        recent = list(self._recent)
-        k = len(recent) - 1 if index is None else next((i for i, r in enumerate(recent) if r[0] == index), -1)
+        recent = self._recent
+        k = len(recent) - 1
+        if index is not None:  # the frame asked for is nearly always among the newest
+            while k >= 0 and recent[k][0] != index:
+                k -= 1
         if k < 1:
             return out
         _, old, old_mean = recent[max(0, k - self.p.lag_frames)]

@@ -92,7 +92,6 @@ class TrackingWorker(threading.Thread):
         self.finishing_since: Optional[float] = None
         self._detected_start: Optional[int] = None
         self.motion_lag_frames = 3   # the frame loop's comparison lag (ball_motion's span)
-        self.hand_moves = 0
         self._geom: Any = None       # the baize once found (undistorted px): the camera does not move
         # The frame loop decides on each shot frame once its ball motion is here (motion_at):
         # the index of the last shot frame handled and the motion figures by frame.
@@ -419,7 +418,6 @@ class TrackingWorker(threading.Thread):
         self.pipeline = self._make_pipeline(*self._pipeline_args)
         self._carry(shot_pipeline, frame)
         if not rolled:
-            self.hand_moves += 1
             self._spec_stale = self._spec_id
             self._spec = None
             self.results.put(HandMoved(meta))

@@ -236,6 +236,7 @@ class ShotPipeline(ShotBoundaries):
         self._tracker = MoltTracker(self._params, seed=self.options.seed)
         self._tracker.reset(self._work(frame), list(self.state.balls), self.state.geom, int(frame_index), moving)
         self._first = self._last = int(frame_index)
+        self._tracked_cache = None
         self.smoothed = None
         self._previous = picture_sample(frame)
         self._repeats = []

@@ -39,6 +39,16 @@ class ShotBoundaries:
     _last: Optional[int]
     frame_size: Tuple[int, int]
 
+    def _tracked(self) -> Any:
+        """The tracker's result() (every ball's TrackArrays), assembled once per tracked frame:
+        the end of a shot asks rolled_freely and motion_onset of the same frames."""
+        key = (self._first, self._last)
+        cached = getattr(self, "_tracked_cache", None)
+        if cached is None or cached[0] != key:
+            cached = (key, self._tracker.result())
+            self._tracked_cache = cached
+        return cached[1]
+
     def _work(self, frame: np.ndarray) -> np.ndarray:  # pragma: no cover - the pipeline's
         raise NotImplementedError
 
@@ -128,7 +138,7 @@ class ShotBoundaries:
         under a moving arm has no such run: neither is a shot."""
         if self._tracker is None or self.state is None:
             raise RuntimeError("start() must be called before rolled_freely()")
-        for tr in self._tracker.result().values():
+        for tr in self._tracked().values():
             if len(tr.frames) <= min_frames:
                 continue
             step = np.hypot(*np.diff(tr.xy_px, axis=0).T) / np.maximum(np.diff(tr.frames), 1)
@@ -151,7 +161,7 @@ class ShotBoundaries:
         if self._tracker is None or self.state is None:
             raise RuntimeError("start() must be called before motion_onset()")
         onset: Optional[int] = None
-        for tr in self._tracker.result().values():
+        for tr in self._tracked().values():
             if len(tr.frames) < hold + 2:
                 continue
             d = np.hypot(*(tr.xy_px - tr.xy_px[0]).T) / max(float(tr.radius_px), 0.5)
