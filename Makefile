@@ -59,8 +59,9 @@ run: install viewer
 	@echo "molt viewer: http://$(LISTEN)/"
 	$(MOLT) run --source synth:snooker --state-dir ./var --listen $(LISTEN)
 
+# Tests run on every core (pytest-xdist): a 2-core machine takes about half the time.
 test: install viewer browser
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
 	$(MAKE) --no-print-directory test-nano
 
 # The Nano's own stack: Python 3.8 with deploy/requirements-nano.txt (x86 wheels of the same
@@ -72,14 +73,14 @@ NANO_VENV   ?= .venv-nano
 NANO_PY     := $(NANO_VENV)/bin/python
 NANO_STAMP  := $(NANO_VENV)/.installed
 # Test tools for Python 3.8 (not in the lock: the box does not run tests).
-NANO_TEST_PINS := pytest==8.3.5 httpx==0.28.1
+NANO_TEST_PINS := pytest==8.3.5 pytest-xdist==3.6.1 httpx==0.28.1
 NANO_TESTS  := tests/appliance/test_http_hostile.py tests/appliance/test_http.py tests/appliance/test_http_events.py \
                tests/appliance/test_http_admin.py tests/appliance/test_store.py tests/appliance/test_store_faults.py \
                tests/appliance/test_sdnotify.py tests/appliance/test_daemon.py
 
 nano-venv: $(NANO_STAMP)
 
-$(NANO_STAMP): deploy/requirements-nano.txt
+$(NANO_STAMP): deploy/requirements-nano.txt Makefile
 	@test -n "$(NANO_PYTHON)" || { echo "make test-nano: no Python 3.8 (PATH or pyenv); set NANO_PYTHON=" >&2; exit 1; }
 	$(NANO_PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 8), sys.version'
 	test -x $(NANO_PY) || $(NANO_PYTHON) -m venv $(NANO_VENV)
@@ -88,7 +89,7 @@ $(NANO_STAMP): deploy/requirements-nano.txt
 	touch $(NANO_STAMP)
 
 test-nano: nano-venv
-	PYTHONPATH=$(CURDIR) $(NANO_PY) -m pytest -q -p no:cacheprovider $(NANO_TESTS)
+	PYTHONPATH=$(CURDIR) $(NANO_PY) -m pytest -q -n auto -p no:cacheprovider $(NANO_TESTS)
 
 # The bench runs in its own venv: the OpenCV trackers the paper compared (MOSSE, MedianFlow,
 # Boosting, TLD are in cv2.legacy of 4.10, not 5.x) need opencv-contrib-python-headless, whose cv2

@@ -134,7 +134,7 @@ def test_no_shot_waits_behind_another_shots_analysis(tmp_path):
 
 
 def test_a_failed_analysis_leaves_the_shot_stored_raw_and_marked(tmp_path):
-    w, store = _worker(tmp_path, SlowAnalysis(fail={0}), budget_s=1.0)
+    w, store = _worker(tmp_path, SlowAnalysis(fail={0}), budget_s=30.0)
     try:
         _shoot(w, 9)
         (_, saved), = _results(w, 1)
