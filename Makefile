@@ -59,9 +59,10 @@ run: install viewer
 	@echo "molt viewer: http://$(LISTEN)/"
 	$(MOLT) run --source synth:snooker --state-dir ./var --listen $(LISTEN)
 
-# Tests run on every core (pytest-xdist): a 2-core machine takes about half the time.
+# Tests run on every core (pytest-xdist), each file on one worker so that its module fixtures (rendered
+# clips, tracked stills) are made once.
 test: install viewer browser
-	$(PY) -m pytest -q -n auto
+	$(PY) -m pytest -q -n auto --dist loadfile
 	$(MAKE) --no-print-directory test-nano
 
 # The Nano's own stack: Python 3.8 with deploy/requirements-nano.txt (x86 wheels of the same
@@ -89,7 +90,7 @@ $(NANO_STAMP): deploy/requirements-nano.txt Makefile
 	touch $(NANO_STAMP)
 
 test-nano: nano-venv
-	PYTHONPATH=$(CURDIR) $(NANO_PY) -m pytest -q -n auto -p no:cacheprovider $(NANO_TESTS)
+	PYTHONPATH=$(CURDIR) $(NANO_PY) -m pytest -q -n auto --dist loadfile -p no:cacheprovider $(NANO_TESTS)
 
 # The bench runs in its own venv: the OpenCV trackers the paper compared (MOSSE, MedianFlow,
 # Boosting, TLD are in cv2.legacy of 4.10, not 5.x) need opencv-contrib-python-headless, whose cv2
