@@ -1,4 +1,5 @@
-"""``molt bench [--quick] [--json] [--out FILE] [--sections accuracy,real,speed,system,sessions]``.
+"""``molt bench [--quick] [--json] [--out FILE] [--sections accuracy,real,speed,system,sessions]``,
+``molt bench --fingerprint [--json]`` (the tracks' sha1 on a fixed clip set: ``appliance.bench.fingerprint``).
 
 Accuracy of molt as shipped, the paper-faithful configuration and the peers (OpenCV trackers,
 per-frame circle detection with Hungarian association) on rendered shots of every modality and
@@ -57,6 +58,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--write-baseline", action="store_true",
                    help="run only the accuracy gates' passes and write tests/baselines/bench.json (and, with the "
                         "independent renders present, tests/baselines/independent.json) from them")
+    p.add_argument("--fingerprint", action="store_true",
+                   help="measure nothing else: track the fixed clip set (appliance.bench.fingerprint) as molt track "
+                        "does and print the sha1 of every ball's xy per clip and one overall (with --json: one JSON "
+                        "object); a move that changes no behaviour leaves every line as it was")
     p.add_argument("--merge", nargs="+", default=None, metavar="FILE",
                    help="measure nothing: merge earlier result files (rows add up; otherwise later files win), "
                         "recompute the targets, print the table and write the merged file to --out")
@@ -137,6 +142,11 @@ def run(args: argparse.Namespace) -> int:
     from appliance.bench import accuracy, report
     if args.merge:
         return _merge(args, report)
+    if getattr(args, "fingerprint", False):
+        from appliance.bench import fingerprint
+        result = fingerprint.run_fingerprint(log=log.info)
+        print(json.dumps(result) if args.json else fingerprint.render(result))
+        return 0
     if args.write_baseline:
         from appliance.bench.baseline import BASELINE, write_baseline
         data = write_baseline()
