@@ -8,7 +8,7 @@ import pytest
 from appliance.cli import main
 from appliance.export_csv import tracks_csv
 from appliance.store import ShotStore
-from shotfactory import standard_shot
+from tests.helpers.shotfactory import standard_shot
 
 DAY = 86400.0
 T0 = 1_798_761_600.0  # 2027-01-01T00:00:00Z

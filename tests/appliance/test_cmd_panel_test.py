@@ -5,7 +5,7 @@ import pytest
 
 from appliance.cli import main
 from appliance.errors import MoltError
-from panelpty import PtyPanel
+from tests.helpers.panelpty import PtyPanel
 
 FAST = ["--boot-wait-s", "0.05", "--step-s", "0.05", "--open-timeout-s", "3"]
 

@@ -4,7 +4,7 @@ import pytest
 
 from appliance.daemon import Daemon, source_plan
 from appliance.sdnotify import Notifier
-from daemon_helpers import (FakePipeline, NotifySocket, ScriptSource, make_config, run_in_thread,
+from tests.helpers.daemon_helpers import (FakePipeline, NotifySocket, ScriptSource, make_config, run_in_thread,
                                             session_script, wait_for)
 
 

@@ -8,7 +8,7 @@ from appliance.shot_record import ShotMeta, save_shot, shot_record
 from appliance.store import ShotStore
 from molt_core.shot import shot_from_dict
 from molt_core.table import modality_preset
-from daemon_helpers import FakePipeline, draw, session_script
+from tests.helpers.daemon_helpers import FakePipeline, draw, session_script
 
 
 def _shot():

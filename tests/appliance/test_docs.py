@@ -10,7 +10,7 @@ from appliance.http import ServerThread, create_app
 from appliance.http.app import VENDOR_SWAGGER
 from appliance.state import EventBus, Status
 from appliance.store import ShotStore
-from browser import Chromium, chromium_missing_reason
+from tests.helpers.browser import Chromium, chromium_missing_reason
 
 
 @pytest.fixture(scope="module")

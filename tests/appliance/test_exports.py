@@ -23,7 +23,7 @@ from appliance.state import EventBus, Status
 from appliance.store import ShotStore
 from molt_core.shot import shot_from_dict
 from molt_core.table import DISPLAY_RGB, modality_preset
-from shotfactory import standard_shot
+from tests.helpers.shotfactory import standard_shot
 
 SVG = "{http://www.w3.org/2000/svg}"
 

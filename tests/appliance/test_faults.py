@@ -17,7 +17,7 @@ import pytest
 from appliance.daemon import Daemon
 from appliance.sdnotify import Notifier
 from appliance.store import ShotStore
-from daemon_helpers import (FakePipeline, NotifySocket, ScriptSource, draw, make_config, run_in_thread, session_script,
+from tests.helpers.daemon_helpers import (FakePipeline, NotifySocket, ScriptSource, draw, make_config, run_in_thread, session_script,
                             wait_for)
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -217,8 +217,7 @@ def test_sigterm_during_a_shot_stores_it_and_exits_0(tmp_path):
 
 WRITER = r"""
 import sys, time
-sys.path.insert(0, sys.argv[2])
-from daemon_helpers import FakePipeline, draw, session_script
+from tests.helpers.daemon_helpers import FakePipeline, draw, session_script
 from appliance.shot_record import ShotMeta, save_shot
 from appliance.store import ShotStore
 from molt_core.table import modality_preset
@@ -242,7 +241,7 @@ while True:
 def test_kill_9_during_writes_leaves_whole_shots_only(tmp_path):
     root = tmp_path / "state"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(root), str(Path(__file__).parent)],
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(root)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         assert proc.stdout.readline().strip() == "ready", proc.stderr.read()

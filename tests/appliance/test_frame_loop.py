@@ -1,5 +1,5 @@
 """The frame loop under load, offline: a rendered session played frame by frame with table
-detections that answer late and frames the loop never sees (tests/appliance/frameloop_harness).
+detections that answer late and frames the loop never sees (tests/helpers/frameloop_harness).
 
 The session is the bench's (snooker, seed 0, three shots; the lights switched and back on just
 before the second strike, an idle arm before the third). A busy box must find the same shots
@@ -7,7 +7,7 @@ as an idle one: late table detections and dropped frames may not invent or lose 
 """
 import pytest
 
-from frameloop_harness import play
+from tests.helpers.frameloop_harness import play
 
 from appliance.frame_loop import START_MARGIN
 

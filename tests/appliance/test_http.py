@@ -9,7 +9,7 @@ import pytest
 
 from appliance.http.app import VENDOR_X_ITE
 from appliance.http.loadtest import run_load
-from httpfixtures import raw_get, serve
+from tests.helpers.httpfixtures import raw_get, serve
 
 
 @pytest.fixture(scope="module")
@@ -268,7 +268,7 @@ def test_load_function_bounded_on_loopback(served):
 def test_polled_routes_follow_every_store_change(tmp_path):
     # /api/shots/latest and the stored files are answered from memory between store changes;
     # a save, a pin and a delete must each show at once.
-    from shotfactory import standard_shot
+    from tests.helpers.shotfactory import standard_shot
     s = serve(tmp_path / "store", n_shots=2)
     try:
         with httpx.Client(base_url=s.url, timeout=20) as c:

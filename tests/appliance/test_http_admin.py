@@ -5,7 +5,7 @@ import httpx
 import pytest
 
 import appliance.http.admin as admin_mod
-from httpfixtures import TOKEN, serve
+from tests.helpers.httpfixtures import TOKEN, serve
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 

@@ -6,7 +6,7 @@ import httpx
 import pytest
 
 import appliance.http.events as events_mod
-from httpfixtures import serve
+from tests.helpers.httpfixtures import serve
 
 
 def _events(lines):

@@ -16,8 +16,8 @@ import pytest
 
 from appliance.http.app import PAGE
 from appliance.http.guard import box_names, host_of
-from httpfixtures import serve
-from shotfactory import standard_shot
+from tests.helpers.httpfixtures import serve
+from tests.helpers.shotfactory import standard_shot
 
 
 @pytest.fixture()

@@ -11,7 +11,7 @@ from appliance.http import ServerThread, create_app
 from appliance.http.health import ShotMetrics, system_metrics, thermal_zones
 from appliance.state import EventBus, Status
 from appliance.store import ShotStore
-from shotfactory import standard_shot
+from tests.helpers.shotfactory import standard_shot
 
 TOKEN = "more-admin-token-0123456789"
 

@@ -9,7 +9,7 @@ import pytest
 from appliance import motion
 from appliance.motion import MotionMeter, MotionParams
 from appliance.shotdetect import MotionSample
-from test_motion import BALLS, GEOM, H, W, frame, settled
+from tests.appliance.test_motion import BALLS, GEOM, H, W, frame, settled
 
 
 class ReferenceMeter(MotionMeter):

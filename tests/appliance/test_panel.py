@@ -9,7 +9,7 @@ import pytest
 from appliance.config import PanelConfig
 from appliance.panel import Panel, panel_from_config
 from appliance.state import STATES, Controller, EventBus, Status
-from panelpty import PtyPanel, wait_for
+from tests.helpers.panelpty import PtyPanel, wait_for
 
 
 class MemoryStore:

@@ -5,8 +5,8 @@ import httpx
 
 from appliance.daemon import Daemon
 from appliance.sdnotify import Notifier
-from daemon_helpers import FakePipeline, ScriptSource, make_config, run_in_thread, session_script, wait_for
-from panelpty import PtyPanel
+from tests.helpers.daemon_helpers import FakePipeline, ScriptSource, make_config, run_in_thread, session_script, wait_for
+from tests.helpers.panelpty import PtyPanel
 
 
 def _status(d):

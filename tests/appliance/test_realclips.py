@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from known_misses import case  # noqa: E402  (tests/ is on sys.path through its conftest)
+from tests.helpers.known_misses import case
 
 pytest.importorskip("molt_core.detect")
 pytest.importorskip("molt_core.molt")

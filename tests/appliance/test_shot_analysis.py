@@ -8,7 +8,7 @@ import threading
 import time
 
 import pytest
-from daemon_helpers import FakePipeline, draw, wait_for
+from tests.helpers.daemon_helpers import FakePipeline, draw, wait_for
 
 from appliance.shot_analysis import AnalysisJob, mark_analysis
 from appliance.shot_record import ShotMeta, save_shot, update_shot
@@ -155,7 +155,7 @@ def test_budget_is_checked():
 
 def _stored(tmp_path):
     """A store holding one partial shot, and the (shot, meta) of its completed version."""
-    from daemon_helpers import FakePipeline as P
+    from tests.helpers.daemon_helpers import FakePipeline as P
     store = ShotStore(tmp_path / "state", min_free_bytes=0)
     p = P(MOD, 20.0, (640, 480))
     frames = _frames(0, 6)
@@ -231,7 +231,7 @@ def test_the_daemon_lists_a_slow_shot_at_once_and_its_analysed_version_after(tmp
     import httpx
     from appliance.daemon import Daemon
     from appliance.sdnotify import Notifier
-    from daemon_helpers import ScriptSource, make_config, run_in_thread, session_script
+    from tests.helpers.daemon_helpers import ScriptSource, make_config, run_in_thread, session_script
 
     script, _ = session_script(shots=1, still=120)
     gate = threading.Event()
@@ -283,10 +283,7 @@ def test_shots_left_partial_by_a_crash_are_completed_when_the_worker_starts(tmp_
 def test_an_unfinished_analysis_gives_the_events_of_the_balls_analysed_so_far():
     """The real analysis (molt_core.insights through shot_analysis.analyse) held after its first
     ball: the job's events so far are that ball's (the strike), the finished job has them all."""
-    import sys
-    from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "molt_core"))
-    from insights_synth import aim, make_shot
+    from tests.helpers.insights_synth import aim, make_shot
     from appliance.shot_analysis import analyse
     mod = modality_preset("blackball")
     placed = {"white": (500.0, 400.0), "red_1": (1300.0, 300.0), "yellow_1": (900.0, 800.0)}

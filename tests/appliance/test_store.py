@@ -9,7 +9,7 @@ import pytest
 
 from appliance.store import ShotStore, StoreFullError, valid_shot_id
 from appliance.store_thumbnail import render_thumbnail
-from shotfactory import standard_shot
+from tests.helpers.shotfactory import standard_shot
 
 T0 = 1_700_000_000.0  # 2023-11-14T22:13:20Z
 

@@ -13,7 +13,7 @@ import pytest
 
 import appliance.store as store_mod
 from appliance.store import ShotStore, StoreFullError
-from shotfactory import standard_shot
+from tests.helpers.shotfactory import standard_shot
 
 T0 = 1_700_000_000.0
 ROOT = Path(__file__).resolve().parents[2]

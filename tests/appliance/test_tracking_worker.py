@@ -2,7 +2,7 @@
 import json
 import time
 
-from daemon_helpers import FakePipeline, draw, wait_for
+from tests.helpers.daemon_helpers import FakePipeline, draw, wait_for
 
 from appliance.shot_record import ShotMeta
 from appliance.sources import Frame

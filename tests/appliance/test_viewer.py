@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from appliance.http.app import VENDOR_X_ITE
-from browser import Chromium, chromium_missing_reason
-from httpfixtures import serve
+from tests.helpers.browser import Chromium, chromium_missing_reason
+from tests.helpers.httpfixtures import serve
 
 pytestmark = pytest.mark.browser
 

@@ -22,9 +22,9 @@ from appliance.http import ServerThread, create_app
 from appliance.shot_table import add_table_facts
 from appliance.state import Controller, EventBus, Status
 from appliance.store import ShotStore
-from browser import Chromium, chromium_missing_reason
+from tests.helpers.browser import Chromium, chromium_missing_reason
 from molt_core.table import modality_preset
-from shotfactory import standard_shot
+from tests.helpers.shotfactory import standard_shot
 
 pytestmark = pytest.mark.browser
 

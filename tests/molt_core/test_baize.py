@@ -4,9 +4,9 @@ import json
 import cv2
 import numpy as np
 import pytest
-from known_misses import case  # noqa: E402  (tests/ is on sys.path through its conftest)
+from tests.helpers.known_misses import case
 
-from drawn_table import draw_table, sim_clip
+from tests.helpers.drawn_table import draw_table, sim_clip
 from molt_core.baize import BaizeNotFound, BaizeParams, find_baize
 from molt_core.baize_refine import refine_corners
 

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from drawn_table import draw_table
+from tests.helpers.drawn_table import draw_table
 from molt_core.baize import BaizeNotFound, BaizeParams, find_baize
 from molt_core.baize_bed import band_side, snap_to_falling_edges, to_bed_plane
 from molt_core.baize_refine import refine_corners

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from drawn_table import ball_colours_bgr, draw_table, sim_clip
+from tests.helpers.drawn_table import ball_colours_bgr, draw_table, sim_clip
 from molt_core.detect import Detection, DetectionParams, TooFewBalls, detect_balls, identify_balls
 from molt_core.detect_kernels import hough_votes, hough_votes_reference
 from molt_core.detect_refine import fit_circles
@@ -322,7 +322,7 @@ def _paint_balls(frame, centres_px, radius_px, bgr, limb=0.15):
 
 
 def _rack_frame(drop=None, cloth=(140, 70, 10)):
-    from drawn_table import table_homography
+    from tests.helpers.drawn_table import table_homography
     from molt_core.geometry import apply_homography
     hm = table_homography((1280, 720), (1854.0, 935.0), 0.6, 0.5, 0.01)
     mm = _rack((1300.0, 467.5), R)

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from drawn_table import draw_table, table_homography
+from tests.helpers.drawn_table import draw_table, table_homography
 from molt_core.detect import DetectionParams, detect_balls, identify_balls
 from molt_core.detect_cap import CAP_MIN, cap_candidates, cap_strength
 from molt_core.geometry import BaizeGeometry, apply_homography

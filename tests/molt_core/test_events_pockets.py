@@ -5,7 +5,7 @@ import dataclasses
 
 import numpy as np
 
-from insights_synth import make_shot
+from tests.helpers.insights_synth import make_shot
 from molt_core.events import TableFrame
 from molt_core.events_pockets import on_cloth
 from molt_core.geometry import BaizeGeometry

@@ -1,4 +1,4 @@
-"""Shot insights on synthetic shots with exact truth (tests/molt_core/insights_synth.py): events
+"""Shot insights on synthetic shots with exact truth (tests/helpers/insights_synth.py): events
 within two frames, nothing invented on still balls, speeds and distances, carom and pocket-game
 readings, smoothing that locks still balls and keeps px and mm consistent."""
 import json
@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from insights_synth import aim, make_shot, simulate
+from tests.helpers.insights_synth import aim, make_shot, simulate
 from molt_core.insights import analyse_shot, mark_pots
 from molt_core.table import modality_preset
 

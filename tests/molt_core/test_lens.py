@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from drawn_table import draw_table
+from tests.helpers.drawn_table import draw_table
 from molt_core.baize import find_baize
 from molt_core.geometry import LensModel
 from molt_core.lens import (ChessboardNotFound, calibrate_chessboard, estimate_k1_from_edges, find_chessboard,

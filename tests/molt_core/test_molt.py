@@ -6,7 +6,7 @@ import pytest
 from molt_core.molt import PAPER_PX_PER_MM, MoltParams, MoltTracker, TrackArrays
 from molt_core.molt_bench import DiscRenderer, disc_clip, run_tracker
 from molt_core.table import modality_preset
-from disc_scenes import reset_list, scene_frames
+from tests.helpers.disc_scenes import reset_list, scene_frames
 
 SNOOKER = modality_preset("snooker")
 

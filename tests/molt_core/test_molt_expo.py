@@ -7,7 +7,7 @@ from molt_core import molt_expo as me
 from molt_core import molt_layout as ml
 from molt_core.molt_search import M_BG, N_MEMO
 
-from test_molt_streak import CLOTH, _swept_image
+from tests.molt_core.test_molt_streak import CLOTH, _swept_image
 
 R = 9.0
 

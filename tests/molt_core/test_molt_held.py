@@ -7,8 +7,8 @@ from molt_core import molt_search as msr
 from molt_core.molt import MoltParams
 from molt_core.molt_bench import DiscRenderer, run_tracker
 from molt_core.molt_held import cloth_only, window_coefficient
-from disc_scenes import reset_list, scene_frames
-from test_molt_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
+from tests.helpers.disc_scenes import reset_list, scene_frames
+from tests.molt_core.test_molt_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
 
 
 def ref_table_scan(bins, tab, k, half, x0, y0, x1, y1, step, excl, blur_w=0.0):

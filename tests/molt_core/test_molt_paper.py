@@ -4,7 +4,7 @@ import pytest
 
 from molt_core import molt_kernels as mk
 from molt_core import molt_paper as mp
-from test_molt_kernels import ref_disc, ref_window_hist
+from tests.molt_core.test_molt_kernels import ref_disc, ref_window_hist
 
 
 def ref_paper_frame(bins, pop, ball_i, ball_f, model, pockets, params, state):

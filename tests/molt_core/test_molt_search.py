@@ -7,7 +7,7 @@ from molt_core import molt_kernels as mk
 from molt_core import molt_refine as mrf
 from molt_core import molt_search as msr
 from molt_core.geometry import nominal_geometry
-from test_molt_kernels import ref_disc, ref_rng
+from tests.molt_core.test_molt_kernels import ref_disc, ref_rng
 
 LUT = mk.bgr_bin_lut()
 

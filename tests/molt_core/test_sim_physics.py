@@ -298,10 +298,10 @@ def test_a_ball_in_a_set_back_corner_mouth_rolls_on_to_the_hole():
 
 @pytest.mark.parametrize("setback", [0.0, 25.0, 40.0])
 def test_the_insights_helper_pots_where_the_simulator_does(setback):
-    # tests/molt_core/insights_synth.py (the insights tests' own physics) and the simulator roll
+    # tests/helpers/insights_synth.py (the insights tests' own physics) and the simulator roll
     # the same ball into the top side hole; set back 25 mm (the real rig's) the helper used to
     # bounce it off the cushion line in the mouth (its cushion contact y = r comes before the hole)
-    from insights_synth import simulate as synth_simulate
+    from tests.helpers.insights_synth import simulate as synth_simulate
     m = replace(SNOOKER, table=replace(SNOOKER.table, side_pocket_setback_mm=setback))
     one = replace(m, balls=m.balls[:1], min_balls=1)
     start, v = np.array([[m.table.length_mm / 2 + 10.0, 400.0]]), np.array([[0.0, -1500.0]])

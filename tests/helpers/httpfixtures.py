@@ -8,7 +8,7 @@ from appliance.config import parse_config
 from appliance.http import ServerThread, create_app
 from appliance.state import Controller, EventBus, Status
 from appliance.store import ShotStore
-from shotfactory import standard_shot
+from tests.helpers.shotfactory import standard_shot
 
 TOKEN = "s3cret-admin-token-0123456789"
 
