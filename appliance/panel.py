@@ -463,17 +463,3 @@ class Panel:
             self._monitor(direction, line)
         except Exception:  # noqa: BLE001 - a broken monitor must not take the panel down
             self._throttle.warn("monitor", "panel: monitor callback failed")
-
-
-def panel_from_config(cfg: Any, controller: Controller, bus: EventBus, status: Optional[Status],
-                      port_override: Optional[str] = None) -> Optional[Panel]:
-    """The configured panel (not started), or None when no port is configured.
-
-    ``cfg`` is ``MoltConfig.panel`` (port, baud, reopen_backoff_max_s); ``port_override`` (the
-    daemon's ``--panel URL``) replaces ``cfg.port``. A bad URL scheme raises ValueError.
-    """
-    url = port_override if port_override is not None else cfg.port
-    if url is None or not str(url).strip():
-        return None
-    return Panel(str(url), cfg.baud, controller, bus, status,
-                 reopen_backoff_max_s=cfg.reopen_backoff_max_s)

@@ -18,9 +18,6 @@ log = logging.getLogger(__name__)
 # 2: the ``seq`` column (insertion order: listing and retention follow it, not the clock).
 SCHEMA_VERSION = 2
 
-_COLUMNS = ("id", "created_at", "modality", "n_balls", "n_potted", "pinned", "start_frame",
-            "end_frame", "duration_s", "bytes")
-
 _DDL = """
 CREATE TABLE IF NOT EXISTS shots (
     id TEXT PRIMARY KEY,
@@ -104,18 +101,6 @@ class ShotIndex:
     def remove(self, shot_id: str) -> None:
         self.version = next(_VERSIONS)
         self._db.execute("DELETE FROM shots WHERE id=?", (shot_id,))
-
-    def replace_all(self, metas: List[Dict[str, Any]]) -> None:
-        """Make the index hold exactly ``metas`` (one transaction)."""
-        self._db.execute("BEGIN IMMEDIATE")
-        try:
-            self._db.execute("DELETE FROM shots")
-            for m in metas:
-                self.upsert(m)
-            self._db.execute("COMMIT")
-        except BaseException:
-            self._db.execute("ROLLBACK")
-            raise
 
     # -- reads ----------------------------------------------------------------------------
     @staticmethod

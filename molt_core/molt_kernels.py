@@ -213,34 +213,3 @@ def disc_hist(bins: np.ndarray, cx: float, cy: float, radius: float) -> np.ndarr
     hist = np.zeros(N_BINS)
     _disc_hist(bins, float(cx), float(cy), float(radius), hist)
     return hist
-
-
-# --------------------------------------------------------------------------- selection
-
-@njit(cache=True, nogil=True)
-def top3(keys, lo, hi):
-    """Indices of the three largest keys[lo:hi] (ties to the lower index), -1 where fewer."""
-    i1 = -1
-    i2 = -1
-    i3 = -1
-    for i in range(lo, hi):
-        k = keys[i]
-        if i1 < 0 or k > keys[i1]:
-            i3 = i2
-            i2 = i1
-            i1 = i
-        elif i2 < 0 or k > keys[i2]:
-            i3 = i2
-            i2 = i
-        elif i3 < 0 or k > keys[i3]:
-            i3 = i
-    return i1, i2, i3
-
-
-@njit(cache=True, nogil=True)
-def _top3_all(keys, out):
-    """Test helper: top3 of the whole array into out (3,) int64."""
-    a, b, c = top3(keys, 0, keys.shape[0])
-    out[0] = a
-    out[1] = b
-    out[2] = c

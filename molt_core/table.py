@@ -118,10 +118,6 @@ class TableSpec:
     def has_pockets(self) -> bool:
         return self.corner_pocket_radius_mm > 0.0 or self.side_pocket_radius_mm > 0.0
 
-    @property
-    def diagonal_mm(self) -> float:
-        return float((self.length_mm ** 2 + self.width_mm ** 2) ** 0.5)
-
     def pockets(self) -> Tuple[PocketSpec, ...]:
         """The six pockets (none for a carom table), corners then sides, clockwise from top-left."""
         if not self.has_pockets:

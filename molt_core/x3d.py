@@ -185,15 +185,6 @@ def _axis_angle(m: np.ndarray) -> Tuple[float, float, float, float]:
     return (float(axis[0]), float(axis[1]), float(axis[2]), float(angle))
 
 
-def rotate(axis_angle: Sequence[float], v: Sequence[float]) -> np.ndarray:
-    """Rotate vector ``v`` by an X3D axis-angle rotation (Rodrigues' formula)."""
-    k = np.asarray(axis_angle[:3], float)
-    k = k / np.linalg.norm(k)
-    a = float(axis_angle[3])
-    v = np.asarray(v, float)
-    return v * math.cos(a) + np.cross(k, v) * math.sin(a) + k * np.dot(k, v) * (1.0 - math.cos(a))
-
-
 def _material(parent: ET.Element, rgb: Sequence[float], shininess: float = 0.2) -> None:
     app = ET.SubElement(parent, "Appearance")
     ET.SubElement(app, "Material", diffuseColor=_vec(rgb), specularColor="0.3 0.3 0.3", shininess=_f(shininess))

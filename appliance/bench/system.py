@@ -54,17 +54,6 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _rss_kb(pid: int) -> Optional[int]:
-    try:
-        with open(f"/proc/{pid}/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
-
-
 def _get_json(url: str, timeout_s: float = 2.0) -> Optional[Dict[str, Any]]:
     try:
         with urllib.request.urlopen(url, timeout=timeout_s) as resp:

@@ -99,19 +99,6 @@ class PhysicsResult:
     duration_s: float
     events: List[Event]
 
-    def position_at(self, t_s: float) -> np.ndarray:
-        """(n, 2) float64 centres at time ``t_s`` (linear between samples, clamped to the ends)."""
-        t = float(t_s)
-        if t <= self.t_s[0]:
-            return self.pos_mm[0].copy()
-        if t >= self.t_s[-1]:
-            return self.pos_mm[-1].copy()
-        dt = self.t_s[1] - self.t_s[0]
-        k = int((t - self.t_s[0]) / dt)
-        k = min(k, len(self.t_s) - 2)
-        w = (t - self.t_s[k]) / dt
-        return self.pos_mm[k] + (self.pos_mm[k + 1] - self.pos_mm[k]) * w  # exact for a ball at rest
-
     def positions_at(self, times_s: np.ndarray) -> np.ndarray:
         """(m,) times -> (m, n, 2) float64 centres, linear interpolation, clamped."""
         times = np.asarray(times_s, dtype=np.float64).ravel()

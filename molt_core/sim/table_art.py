@@ -104,7 +104,6 @@ class TableArt:
         alpha = np.where(inside | cut, f32(0.0), f32(1.0))
         self.top = np.clip(top, 0, 255).astype(np.uint8)
         self.top_alpha = alpha
-        self.tex_size = (tw, th)
 
     def _window(self, centre_mm, radius_mm: float):
         """Texture slices covering a disc (so per-pocket work stays local)."""

@@ -6,8 +6,7 @@ from typing import Any, Dict, List, Optional
 
 import pytest
 
-from appliance.config import PanelConfig
-from appliance.panel import Panel, panel_from_config
+from appliance.panel import Panel
 from appliance.state import STATES, Controller, EventBus, Status
 from tests.helpers.panelpty import PtyPanel, wait_for
 
@@ -329,16 +328,6 @@ def test_stop_closes_the_port_and_leaves_the_bus(box):
     panel.stop()
     assert not panel.running and not panel.connected
     assert box.bus._subs == []
-
-
-def test_no_port_configured_means_no_panel(box):
-    assert panel_from_config(PanelConfig(), box.ctl, box.bus, box.status) is None
-    assert panel_from_config(PanelConfig(port="  "), box.ctl, box.bus, box.status) is None
-    p = panel_from_config(PanelConfig(port="loop://", baud=9600, reopen_backoff_max_s=3.0),
-                          box.ctl, box.bus, box.status)
-    assert p is not None and p.baud == 9600 and p.reopen_backoff_max_s == 3.0 and not p.running
-    p2 = panel_from_config(PanelConfig(), box.ctl, box.bus, box.status, port_override="loop://")
-    assert p2 is not None
 
 
 @pytest.mark.parametrize("kwargs, match", [

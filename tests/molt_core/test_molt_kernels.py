@@ -129,13 +129,3 @@ def test_disc_hist_matches_reference():
     sel = (xx - 12.3) ** 2 + (yy - 9.8) ** 2 <= 4.5 ** 2
     want = np.bincount(bins[sel], minlength=mk.N_BINS) / sel.sum()
     np.testing.assert_allclose(got, want, atol=1e-12)
-
-
-def test_top3_matches_stable_sort():
-    rng = np.random.default_rng(5)
-    for n in (1, 2, 3, 10, 57):
-        keys = np.round(rng.random(n), 1)  # ties on purpose
-        out = np.zeros(3, np.int64)
-        mk._top3_all(keys, out)
-        want = list(np.argsort(-keys, kind="mergesort")[:3]) + [-1] * max(0, 3 - n)
-        assert list(out) == want

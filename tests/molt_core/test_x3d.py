@@ -1,5 +1,6 @@
 import math
 import xml.etree.ElementTree as ET
+from typing import Sequence
 
 import cv2
 import numpy as np
@@ -7,7 +8,16 @@ import pytest
 
 from molt_core.shot import BallTrack, ShotTrack
 from molt_core.table import modality_preset
-from molt_core.x3d import baize_outline_mm, rail_outlines_mm, rotate, shot_to_x3d
+from molt_core.x3d import baize_outline_mm, rail_outlines_mm, shot_to_x3d
+
+
+def rotate(axis_angle: Sequence[float], v: Sequence[float]) -> np.ndarray:
+    """Rotate vector ``v`` by an X3D axis-angle rotation (Rodrigues' formula)."""
+    k = np.asarray(axis_angle[:3], float)
+    k = k / np.linalg.norm(k)
+    a = float(axis_angle[3])
+    v = np.asarray(v, float)
+    return v * math.cos(a) + np.cross(k, v) * math.sin(a) + k * np.dot(k, v) * (1.0 - math.cos(a))
 
 
 def _area(poly):
