@@ -228,11 +228,6 @@ class ShotDetector:
     # -- read-only views for the caller -------------------------------------------------------
 
     @property
-    def still_for_frames(self) -> int:
-        """How many frames every ball has been still for (0 while something moves)."""
-        return self._still_for()
-
-    @property
     def table_still(self) -> bool:
         """Still for at least still_time_s (and not in a hold-off): a frame to detect the table on."""
         return self._still_for() >= self._still_frames and (self._last_frame or 0) > self._holdoff_until
