@@ -3,7 +3,7 @@
 Results, on ``TrackingWorker.results``: ``TableState`` after a table detection or at the end of
 a shot (the carried state), ``TableFailed``, ``WarmedUp``, ``ShotSaved``, ``ShotCompleted``,
 ``HandMoved`` and ``ShotFailed``. Messages, on the worker's ring: the private ``_Configure``,
-``_Table``, ``_Start``, ``_End``, ``_Abort`` and ``_Settling``.
+``_Table``, ``_Start``, ``_End`` and ``_Settling``.
 """
 from dataclasses import dataclass, field
 from typing import Any, List, Optional, Tuple
@@ -101,11 +101,6 @@ class _Start:
 class _End:
     meta: ShotMeta
     frame: Any = None  # the frame the balls stopped on: the next table state is checked on it
-
-
-@dataclass
-class _Abort:
-    reason: str
 
 
 @dataclass

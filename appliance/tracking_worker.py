@@ -1,7 +1,7 @@
 """The tracking thread: table detection between shots, MOLT during them, the save at the end.
 
 The frame loop talks to it through one bounded ``FrameRing``: control messages (configure,
-detect the table, start, end, abort) are never dropped; frames are, oldest first, when tracking
+detect the table, start, end, settling) are never dropped; frames are, oldest first, when tracking
 falls behind a live camera (counted per shot in the quality block). The heavy numeric work runs
 in Numba kernels compiled with ``nogil=True``, so capture, the frame loop and HTTP keep running.
 
@@ -27,7 +27,7 @@ from typing import Any, Callable, List, Optional, Tuple
 from appliance.capture import FrameRing
 # the results are re-exported: the daemon, the frame loop and the tests take them from here
 from appliance.tracking_messages import (_NO_MOTION, HandMoved, ShotCompleted, ShotFailed, ShotSaved,  # noqa: F401
-                                         TableFailed, TableState, WarmedUp, _Abort, _Configure, _End, _Settling,
+                                         TableFailed, TableState, WarmedUp, _Configure, _End, _Settling,
                                          _Start, _Table, table_state_from)
 from appliance.shot_analysis import Analyse, AnalysisJob, mark_analysis
 from appliance.shot_record import ShotMeta, save_shot, update_shot
@@ -171,9 +171,6 @@ class TrackingWorker(threading.Thread):
             self._progress.notify_all()
         self.ring.put(_End(meta, frame), droppable=False)
 
-    def abort_shot(self, reason: str) -> None:
-        self.ring.put(_Abort(reason), droppable=False)
-
     def stop(self) -> None:
         self.ring.close()
         self._finish_jobs.put(None)
@@ -253,13 +250,6 @@ class TrackingWorker(threading.Thread):
                 self._spec = (self._spec_id, item.end_frame, first)
                 self.speculations += 1
                 self._finish_jobs.put(("speculate", copy.deepcopy(self.pipeline), self._spec_id, item.end_frame, first))
-        elif isinstance(item, _Abort):
-            if self._active:
-                log.info("shot discarded: %s", item.reason)
-            self._active = False
-            self._spec_stale = self._spec_id
-            self._spec = None
-            self._table_ready = False
         else:
             self._feed(item)
 

@@ -94,9 +94,6 @@ class DelayedTracker:
             self.shots.append(shot)
         self._current = None
 
-    def abort_shot(self, reason: str) -> None:
-        self._current = None
-
 
 def session_config(modality: str = "snooker", **shot: Any) -> MoltConfig:
     return parse_config({"game": {"modality": modality}, "shot": dict({"insights": False}, **shot)}, "harness")
