@@ -4,7 +4,7 @@
 SOURCE is a video file, a folder of frames, a raw BGR.dat, or any source URL with an end
 (``file:``, ``frames:``, ``bgrdat:``, ``synth:...`` for one simulated shot). The outputs are
 written atomically (temporary file, fsync, rename) once everything succeeded, so an error
-never leaves a partial file behind.
+never leaves a partial file behind. The tracking itself is ``appliance.offline`` (shared with the bench).
 """
 import argparse
 import json
@@ -12,14 +12,14 @@ import logging
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, List, Optional, Tuple
+from typing import Any, List, Tuple
 
 import numpy as np
 
-from appliance.config import MoltConfig, build_lens, config_and_modality
+from appliance.config import MoltConfig, config_and_modality
 from appliance.errors import MoltError
 from appliance.file_modes import make_output_readable
-from appliance.sources import FrameSource, open_source, parse_url
+from appliance.offline import open_recording, pipeline_options, progress_bar, track_source
 from molt_core.table import Modality
 
 log = logging.getLogger(__name__)
@@ -43,54 +43,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _config(args: argparse.Namespace) -> Tuple[MoltConfig, Modality]:
     return config_and_modality(args.config, args.modality)
-
-
-def pipeline_options(cfg: MoltConfig, paper_faithful: bool = False, seed: Optional[int] = None):
-    """PipelineOptions from a config: lens, manual corners, tracker settings given in the file."""
-    from molt_core.pipeline import PipelineOptions
-    try:
-        lens = build_lens(cfg.lens)
-    except ValueError as exc:
-        raise MoltError(f"config: {exc}") from None
-    corners = tuple(tuple(c) for c in cfg.baize.corners_px) if cfg.baize.corners_px else None
-    return PipelineOptions(lens=lens, corners_px=corners, paper_faithful=paper_faithful or cfg.tracker.paper_faithful,
-                           seed=cfg.tracker.seed if seed is None else seed, tracker=tracker_overrides(cfg))
-
-
-def tracker_overrides(cfg: MoltConfig) -> Optional[Tuple[Tuple[str, Any], ...]]:
-    """The [tracker] numbers a config file sets explicitly, as MoltParams overrides (None if none).
-
-    Unset keys keep the parameters scaled to the table (the config's defaults are the paper's
-    figures at 640x480, which MoltParams already scales)."""
-    try:
-        from molt_core.molt import MoltParams
-        from dataclasses import fields
-        known = {f.name for f in fields(MoltParams)}
-    except (ImportError, TypeError):
-        return None
-    chosen = sorted(k for k in cfg.tracker.model_fields_set if k not in ("paper_faithful", "seed"))
-    out = []
-    for k in chosen:
-        if k not in known:
-            raise MoltError(f"[tracker] {k}: not a parameter of this tracker (it has: {', '.join(sorted(known))})")
-        out.append((k, getattr(cfg.tracker, k)))
-    return tuple(out) or None
-
-
-def _Progress(total: Optional[int], label: str = "tracking"):
-    from appliance.progress import Progress
-    return Progress(label, total, "frames")
-
-
-def _open(url: str, cfg: MoltConfig) -> FrameSource:
-    scheme, rest, query = parse_url(url)
-    if scheme == "synth" and "shots" not in query:
-        url = url + ("&" if "?" in url else "?") + "shots=1"
-    src = open_source(url, config=cfg.source)
-    if not src.finite:
-        src.close()
-        raise MoltError(f"{url}: a live source has no end; molt track needs a recording (molt run tracks live shots)")
-    return src
 
 
 def _json_default(o: Any) -> Any:
@@ -149,39 +101,6 @@ def _check_out(path: str, flag: str) -> None:
         raise MoltError(f"{flag} {path}: folder {folder} is not writable")
 
 
-def track_source(url: str, cfg: MoltConfig, modality: Modality, options: Any, progress: bool = True,
-                 max_frames: Optional[int] = None) -> Tuple[Any, Any]:
-    """Run the pipeline over a finite source (its first ``max_frames`` frames if given):
-    (ShotTrack, ShotPipeline). MoltError on bad input."""
-    from molt_core.pipeline import track_stream
-    src = _open(url, cfg)
-    total = getattr(src, "announced_frames", None) or getattr(src, "n_frames", None)
-    if max_frames is not None and total:
-        total = min(total, max_frames)
-    bar = _Progress(total) if progress else None
-
-    def frames():
-        n = 0
-        while max_frames is None or n < max_frames:
-            f = src.read()
-            if f is None:
-                return
-            n += 1
-            yield f.image
-
-    try:
-        try:
-            shot, pipe = track_stream(frames(), modality, src.fps, options, progress=bar)
-        except ValueError as exc:  # BaizeNotFound, TooFewBalls, inconsistent frames, no frames
-            raise MoltError(f"{url}: {exc}") from None
-    finally:
-        src.close()
-        if bar is not None:
-            bar.close()
-    shot.extra["source"] = url
-    return shot, pipe
-
-
 def run(args: argparse.Namespace) -> int:
     cfg, modality = _config(args)
     _check_out(args.out, "--out")
@@ -222,9 +141,9 @@ def run(args: argparse.Namespace) -> int:
 def write_overlay_of(url: str, cfg: MoltConfig, shot: Any, path: str) -> int:
     """Read the source again from its start and write the overlay video (appliance.export_overlay)."""
     from appliance.export_overlay import write_overlay
-    src = _open(url, cfg)
+    src = open_recording(url, cfg)
     total = getattr(src, "announced_frames", None) or getattr(src, "n_frames", None)
-    bar = _Progress(total, "overlay")
+    bar = progress_bar(total, "overlay")
 
     def frames():
         while True:

@@ -88,12 +88,12 @@ def _url(clip: FingerprintClip, folders: Dict[str, Path]) -> Optional[str]:
 
 def run_fingerprint(clips: Sequence[FingerprintClip] = CLIPS, folders: Optional[Dict[str, Path]] = None,
                     log: Optional[Callable[[str], None]] = None) -> Dict[str, Any]:
-    """Track every clip (``appliance.cmd_track.track_source`` with the options ``molt track``
+    """Track every clip (``appliance.offline.track_source`` with the options ``molt track``
     builds from the clip's config) and digest its tracks.
 
     Returns {"clips": [{"clip", "source", "balls": {id: digest}, "digest", "frames"} or
     {"clip", "skipped": reason}], "overall": digest over the tracked clips}."""
-    from appliance.cmd_track import pipeline_options, track_source
+    from appliance.offline import pipeline_options, track_source
     from appliance.config import config_and_modality
 
     folders = _folders() if folders is None else folders

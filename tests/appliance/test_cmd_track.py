@@ -146,7 +146,7 @@ def test_unknown_modality_config_key_and_output_folder(tmp_path, clip, capsys):
 
 
 def test_live_source_is_refused(tmp_path, capsys, monkeypatch):
-    import appliance.cmd_track as ct
+    import appliance.offline as offline
 
     class Live:
         finite = False
@@ -154,7 +154,7 @@ def test_live_source_is_refused(tmp_path, capsys, monkeypatch):
         def close(self):
             pass
 
-    monkeypatch.setattr(ct, "open_source", lambda url, config=None: Live())
+    monkeypatch.setattr(offline, "open_source", lambda url, config=None: Live())
     assert main(["track", "v4l2:/dev/video0", "--modality", "carom", "--out", str(tmp_path / "s.json")]) == 2
     _one_line_error(capsys, "live source")
 
@@ -180,7 +180,7 @@ def test_write_failure_leaves_nothing(tmp_path, monkeypatch):
 
 def test_progress_bar_only_on_a_terminal(monkeypatch):
     import io
-    from appliance.cmd_track import _Progress
+    from appliance.offline import progress_bar
 
     class Tty(io.StringIO):
         def isatty(self):
@@ -188,7 +188,7 @@ def test_progress_bar_only_on_a_terminal(monkeypatch):
 
     tty = Tty()
     monkeypatch.setattr("sys.stderr", tty)
-    bar = _Progress(10)
+    bar = progress_bar(10)
     for i in range(1, 11):
         bar(i)
     bar.close()
@@ -196,7 +196,7 @@ def test_progress_bar_only_on_a_terminal(monkeypatch):
     assert "\rtracking [" in text and "10/10 frames" in text and text.endswith("\n")
     pipe = io.StringIO()
     monkeypatch.setattr("sys.stderr", pipe)
-    quiet = _Progress(10)
+    quiet = progress_bar(10)
     quiet(5)
     quiet.close()
     assert pipe.getvalue() == ""

@@ -26,7 +26,7 @@ pytest.importorskip("molt_core.pipeline")
 pytest.importorskip("molt_core.detect")
 pytest.importorskip("molt_core.molt")
 
-from appliance.cmd_track import pipeline_options, track_source  # noqa: E402
+from appliance.offline import pipeline_options, track_source  # noqa: E402
 from appliance.config import build_modality, load_config  # noqa: E402
 from appliance.errors import MoltError  # noqa: E402
 from molt_core.geometry import BaizeGeometry  # noqa: E402
