@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Dict, List, Optional
 
 from appliance.errors import MoltError
-from appliance.store_files import FILES, META, fsync_dir, id_time, valid_shot_id
+from appliance.store.files import FILES, META, fsync_dir, id_time, valid_shot_id
 
 EXAMPLES = """examples:
   molt export /media/usb/molt-backup

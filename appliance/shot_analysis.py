@@ -184,7 +184,7 @@ def resume_partial(store: Any, fn: Analyse, modality_of: Callable[[str], Modalit
     came before its analysis ended), newest first; a shot that cannot be read or analysed stays
     as it is (logged). Returns how many were completed. modality_of: modality name -> Modality."""
     import json
-    from appliance.store_thumbnail import render_thumbnail
+    from appliance.store.thumbnail import render_thumbnail
     from molt_core.shot import ShotFormatError, shot_from_dict
     from molt_core.x3d import shot_to_x3d
     done = 0

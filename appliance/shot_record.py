@@ -73,7 +73,7 @@ def shot_files(shot: ShotTrack, modality: Modality, meta: ShotMeta,
                replay: Optional[ShotTrack] = None) -> Tuple[Dict[str, Any], str, bytes]:
     """(shot.json dict, shot.x3d text, thumbnail PNG bytes) of a shot; replay: the track the
     X3D animates (the smoothed track), default ``shot``."""
-    from appliance.store_thumbnail import render_thumbnail
+    from appliance.store.thumbnail import render_thumbnail
     from molt_core.x3d import shot_to_x3d
 
     from appliance.shot_table import add_table_facts

@@ -141,7 +141,7 @@ def _warm_scene(modality: Any, n_frames: int = 14) -> Tuple[List[np.ndarray], An
 
 def _warm_pipeline(make_pipeline: Any, modality: Any, frames: Sequence[np.ndarray]) -> Any:
     from appliance.shot_record import ShotMeta, shot_record
-    from appliance.store_thumbnail import render_thumbnail
+    from appliance.store.thumbnail import render_thumbnail
     from molt_core.x3d import shot_to_x3d
     pipe = make_pipeline(modality, WARM_FPS, WARM_FRAME_SIZE, None)
     pipe.prepare(frames[0])

@@ -161,7 +161,7 @@ def test_a_corrupt_config_is_a_one_line_error(tmp_path, text, needle):
 
 
 def test_disk_full_loses_that_shot_only(tmp_path, monkeypatch):
-    import appliance.store as store_mod
+    import appliance.store.shots as store_mod  # save() looks write_file_durably up there
     real = store_mod.write_file_durably
     calls = []
 

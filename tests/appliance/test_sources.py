@@ -7,7 +7,7 @@ import pytest
 
 from appliance.errors import MoltError
 from appliance.sources import classify_path, open_source, parse_url
-from appliance.sources_live import PipeCapture, ReopeningSource, fourcc_name, open_v4l2
+from appliance.sources.live import PipeCapture, ReopeningSource, fourcc_name, open_v4l2
 
 
 def _frames(n, size=(64, 48)):
@@ -260,7 +260,7 @@ def test_open_v4l2_sets_and_reads_back_the_settings(caplog):
         paths.append(path)
         return cam
 
-    with caplog.at_level("INFO", logger="appliance.sources_live"):
+    with caplog.at_level("INFO", logger="appliance.sources.live"):
         src = open_v4l2("/dev/video7", {"fourcc": "yuyv", "w": "64", "h": "48", "buffer": "2"}, "v4l2:/dev/video7",
                         capture_factory=factory)
         frame = src.read()

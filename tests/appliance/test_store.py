@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from appliance.store import ShotStore, StoreFullError, valid_shot_id
-from appliance.store_thumbnail import render_thumbnail
+from appliance.store.thumbnail import render_thumbnail
 from tests.helpers.shotfactory import standard_shot
 
 T0 = 1_700_000_000.0  # 2023-11-14T22:13:20Z

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-import appliance.store as store_mod
+import appliance.store.shots as store_mod  # save() looks write_file_durably up there
 from appliance.store import ShotStore, StoreFullError
 from tests.helpers.shotfactory import standard_shot
 
@@ -72,7 +72,7 @@ def test_other_io_error_is_a_store_error(tmp_path, shot, monkeypatch):
 _CHILD = r"""
 import json, os, sys, time
 from pathlib import Path
-import appliance.store as store_mod
+import appliance.store.shots as store_mod  # save() looks write_file_durably up there
 from appliance.store import ShotStore
 root, marker, src = sys.argv[1], sys.argv[2], Path(sys.argv[3])
 d = json.loads((src / "shot.json").read_text())

@@ -10,7 +10,7 @@ import functools
 import warnings
 from typing import Any, Dict, Tuple
 
-from appliance.store_thumbnail import render_thumbnail
+from appliance.store.thumbnail import render_thumbnail
 from molt_core.pipeline import PipelineOptions, track_frames
 from molt_core.shot import shot_to_dict
 from molt_core.sim import simulate_shot

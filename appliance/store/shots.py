@@ -1,40 +1,6 @@
-"""The shot store: one folder per shot under a state directory, listed through an SQLite index.
-
-Layout under ``root``::
-
-    shots/<id>/shot.json      molt-shot/1 (docs/shot-format.md)
-    shots/<id>/shot.x3d       the X3D reconstruction
-    shots/<id>/thumbnail.png  top-view picture
-    shots/<id>/meta.json      the listing metadata (below), including ``pinned``
-    index.sqlite              WAL-mode index of every meta.json (a cache: rebuilt from the folders)
-    tmp/                      shots being written or deleted (same file system, so rename is atomic)
-
-A save writes every file into a fresh folder under ``tmp/``, fsyncs the files and the folder,
-renames the folder into ``shots/`` and fsyncs ``shots/``: after a power cut a shot is there whole
-or not at all. Leftover temporary folders are removed when the store is opened.
-
-An update (``update``: a shot stored before its analysis finished, completed) writes the new
-version whole into ``tmp/<id>.next.<pid>.<token>`` first, then moves the old folder to
-``tmp/<id>.prev.<pid>.<token>`` and the new one into its place. A power cut leaves the old
-version or the new one: opening the store moves a complete ``.next`` folder whose shot is
-missing from ``shots/`` into place (and an orphaned ``.prev`` back), before removing leftovers.
-
-Ids name the time: ``YYYYmmdd-HHMMSS-fff`` in UTC, plus ``-N`` when two saves share a millisecond.
-Order is not the clock's: each save takes the next insertion number (``seq`` in meta.json), and
-"newest", listing and retention follow it, so a box that boots with its clock behind (no RTC
-battery, no NTP yet) still lists its newest shot first and drops its oldest. When the clock reads
-earlier than the newest stored shot, ``clock_warning()`` says so (in /api/status and the log).
-
-On open the index is reconciled with every folder's meta.json (the truth: it is fsynced, the
-index's last commits may be lost in a power cut), ``pinned`` and ``seq`` included.
-
-Metadata keys: ``id``, ``created_at`` (ISO 8601 UTC), ``modality``, ``n_balls``, ``n_potted``,
-``pinned``, ``seq`` (insertion number), ``start_frame``, ``end_frame`` (source frame indices),
-``duration_s`` (s), ``bytes`` (folder size), ``fps``, ``n_frames``, and ``summary`` (the insights
-summary, when small).
-
-Thread-safe: the daemon saves from its thread while the HTTP app reads. Files are written outside
-the lock, so readers never wait behind an fsync.
+"""``ShotStore``: saving, updating, reading, pinning and deleting shots, and the retention and
+free-space limits (the layout and its guarantees: ``appliance.store``). Opening and reconciling
+with the folders is ``appliance.store.consistency``'s mixin.
 """
 import errno
 import json
@@ -48,15 +14,12 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Set
 
 from appliance.errors import MoltError
-from appliance.store_files import (FILES, META, SHOT_ID_RE, finish_cut_updates, fsync_dir, id_base, id_time,
-                                   pid_alive, shot_blobs, shot_metadata, utc_iso, valid_shot_id, write_file_durably)
-from appliance.store_index import IndexUnusable, ShotIndex
-from molt_core.shot import SCHEMA
+from appliance.store.consistency import MAX_LIST_LIMIT, StoreConsistency
+from appliance.store.files import (FILES, META, SHOT_ID_RE, fsync_dir, id_base, shot_blobs, shot_metadata, utc_iso,
+                                   valid_shot_id, write_file_durably)
 
 log = logging.getLogger(__name__)
 
-INDEX_NAME = "index.sqlite"
-MAX_LIST_LIMIT = 500
 _FOLDER_OVERHEAD_BYTES = 4 * 4096  # directory entries and partial blocks, for the free-space check
 
 
@@ -68,7 +31,7 @@ class StoreFullError(StoreError):
     """Not enough disk: the shot was not stored, nothing stored before it was harmed."""
 
 
-class ShotStore:
+class ShotStore(StoreConsistency):
     """Shots on disk, newest first. See the module docstring for the layout and guarantees.
 
     root: the state directory (created if missing). max_shots, max_bytes: retention limits
@@ -116,46 +79,6 @@ class ShotStore:
             self._newest_created = self._index.newest_created_at()
         self.clock_warning()
 
-    def _refresh_partial(self) -> None:
-        """Index rows of shots stored partial whose folder holds a newer version (an update cut
-        between its rename and the index) take the folder's metadata."""
-        for row in self._index.list(MAX_LIST_LIMIT, None):
-            if row.get("analysis") != "partial":
-                continue
-            try:
-                meta = json.loads((self.shots_dir / row["id"] / META).read_text(encoding="utf-8"))
-            except (OSError, UnicodeDecodeError, ValueError):
-                continue
-            if isinstance(meta, dict) and meta.get("id") == row["id"] and meta != row:
-                self._index.upsert(meta)
-
-    # -- opening and consistency ------------------------------------------------------------
-    def _open_index(self) -> ShotIndex:
-        path = self.root / INDEX_NAME
-        try:
-            return ShotIndex(path)
-        except IndexUnusable as exc:
-            log.warning("shot index unusable, rebuilding from the folders: %s", exc)
-            for suffix in ("", "-wal", "-shm"):
-                p = Path(str(path) + suffix)
-                if p.exists():
-                    p.unlink()
-            return ShotIndex(path)
-
-    def _clean_tmp(self) -> None:
-        """Remove temporary folders left by a crash (those of live other processes are kept);
-        an update cut between its two renames is finished first (see the module docstring)."""
-        finish_cut_updates(self.tmp_dir, self.shots_dir)
-        for p in self.tmp_dir.iterdir():
-            pid = None
-            parts = p.name.split(".")
-            if len(parts) >= 3 and parts[-2].isdigit():
-                pid = int(parts[-2])
-            if pid is not None and pid != os.getpid() and pid_alive(pid):
-                continue
-            log.warning("removing unfinished shot folder %s (left by an interrupted save or delete)", p)
-            shutil.rmtree(str(p), ignore_errors=True)
-
     def close(self) -> None:
         with self._lock:
             self._index.close()
@@ -165,56 +88,6 @@ class ShotStore:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
-
-    def _folder_ids(self) -> Set[str]:
-        return {p.name for p in self.shots_dir.iterdir() if valid_shot_id(p.name) and p.is_dir()}
-
-    def sync(self, reconcile: bool = False) -> bool:
-        """Bring the index in line with the folders; returns True when anything changed.
-
-        reconcile: also compare every indexed row with its folder's meta.json and take the
-        folder's (on open: a power cut may have lost the index's last commits, a pin's included)."""
-        with self._lock:
-            folders = self._folder_ids()
-            try:
-                indexed = self._index.ids()
-            except Exception as exc:  # sqlite3.DatabaseError: the index file broke under us
-                log.warning("shot index unreadable (%s); rebuilding", exc)
-                self._index.close()
-                self._index = self._open_index()
-                indexed = set()
-            changed = False
-            for gone in indexed - folders:
-                self._index.remove(gone)
-                changed = True
-            for new in sorted(folders - indexed):
-                meta = self._load_folder(new)
-                if meta is not None:
-                    self._index.upsert(meta)
-                    changed = True
-            if reconcile:
-                rows = self._index.all_metas()
-                for shot_id in sorted(folders & set(rows)):
-                    meta = self._read_meta(shot_id)
-                    if meta is not None and meta != rows[shot_id]:
-                        log.warning("shot %s: the index disagreed with its meta.json (pinned %s -> %s); "
-                                    "took the folder's", shot_id, rows[shot_id].get("pinned"), meta.get("pinned"))
-                        self._index.upsert(meta)
-                        changed = True
-            if changed:
-                log.info("shot index synchronised with %d folders", len(folders))
-            return changed
-
-    def _read_meta(self, shot_id: str) -> Optional[Dict[str, Any]]:
-        """A folder's meta.json when it is readable and names the folder, else None."""
-        try:
-            meta = json.loads((self.shots_dir / shot_id / META).read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError):
-            return None
-        if not isinstance(meta, dict) or meta.get("id") != shot_id:
-            return None
-        meta["pinned"] = bool(meta.get("pinned"))
-        return meta
 
     def clock_warning(self, now: Optional[float] = None) -> Optional[str]:
         """A warning when the clock (``now``, default time.time()) reads earlier than the newest
@@ -230,60 +103,6 @@ class ShotStore:
             self._clock_warned = True
             log.warning("%s", text)
         return text
-
-    def _load_folder(self, shot_id: str) -> Optional[Dict[str, Any]]:
-        """The metadata of a stored folder, or None (logged) when it is incomplete or corrupt."""
-        folder = self.shots_dir / shot_id
-        try:
-            mtime = folder.stat().st_mtime
-        except OSError:
-            return None
-        if self._bad.get(shot_id) == mtime:
-            return None
-        missing = [n for n in FILES if not (folder / n).is_file()]
-        problem = None
-        shot_dict = None
-        if missing:
-            problem = "missing " + ", ".join(missing)
-        else:
-            try:
-                shot_dict = json.loads((folder / "shot.json").read_text(encoding="utf-8"))
-                if not isinstance(shot_dict, dict) or shot_dict.get("schema") != SCHEMA:
-                    problem = f"shot.json is not a {SCHEMA} object"
-            except (OSError, UnicodeDecodeError, ValueError) as exc:
-                problem = f"shot.json is unreadable ({exc})"
-        if problem is not None:
-            log.warning("skipping shot folder %s: %s", folder, problem)
-            self._bad[shot_id] = mtime
-            return None
-        meta = None
-        try:
-            meta = json.loads((folder / META).read_text(encoding="utf-8"))
-            if not isinstance(meta, dict) or meta.get("id") != shot_id:
-                meta = None
-        except (OSError, UnicodeDecodeError, ValueError):
-            meta = None
-        if meta is None:
-            log.warning("shot folder %s: meta.json missing or corrupt, rebuilt from shot.json", folder)
-            meta = dict(shot_metadata(shot_dict), id=shot_id, created_at=utc_iso(id_time(shot_id)),
-                        pinned=False)
-            meta["bytes"] = self._folder_bytes(folder, extra=len(json.dumps(meta)) + 32)
-            try:
-                self._replace_meta(folder, meta)
-            except OSError as exc:
-                log.warning("shot folder %s: cannot rewrite meta.json: %s", folder, exc)
-        self._bad.pop(shot_id, None)
-        return meta
-
-    @staticmethod
-    def _folder_bytes(folder: Path, extra: int = 0) -> int:
-        total = extra
-        for n in FILES + (META,):
-            try:
-                total += (folder / n).stat().st_size
-            except OSError:
-                pass
-        return int(total)
 
     # -- saving -----------------------------------------------------------------------------
     def _new_id(self, t: float) -> str:

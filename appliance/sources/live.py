@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from appliance.errors import MoltError
-from appliance.sources import Frame, FrameSource, _query
+from appliance.sources.base import Frame, FrameSource, query_options
 
 log = logging.getLogger(__name__)
 
@@ -170,7 +170,7 @@ _V4L2_OPTIONS = {"fourcc": (str, 0, 0), "w": (int, 16, 8192), "h": (int, 16, 819
 
 
 def _camera_settings(query: Dict[str, str], url: str, config: Any) -> Dict[str, Any]:
-    q = _query(query, url, _V4L2_OPTIONS)
+    q = query_options(query, url, _V4L2_OPTIONS)
     if config is None:  # the [source] section's own defaults, so a bare URL opens the camera as the box would
         from appliance.config import SourceConfig
         config = SourceConfig()
