@@ -13,8 +13,8 @@ Speed: the per-frame figures are three small Numba kernels (both frame differenc
 uint8 pass, the brightness median by a counting sort over a fixed sample, the settled discs)
 plus OpenCV labelling only inside the changed pixels' bounding box and only when enough
 pixels changed for a ball-sized region. They give the float32 NumPy meter's answers (see
-tests/appliance/test_motion_kernels.py); about 0.6 ms a 640x480 snooker frame on one core
-here, against 10.6 ms before (CPU time, best of 3, on a shared machine).
+tests/appliance/test_motion_kernels.py) many times faster (docs/tuning.md; ``molt bench``
+measures the frame path).
 """
 from collections import deque
 from dataclasses import dataclass

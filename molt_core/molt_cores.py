@@ -171,8 +171,7 @@ FIT_RESET_WEIGHT = -1.0  # the caller's centre of a ball locked at the reset, in
 FIT_SHARP_RMS = 0.02
 FIT_SHARP_NOISE = 0.5
 # On noise-free frames a fit is limited by its sampling, not by noise: twice the rays, every
-# 0.25 px along them (four times the work of a fit; clean bench MOTP carom 0.0486 -> 0.0474,
-# blackball 0.0582 -> 0.0570, snooker 0.1797 -> 0.1762 px).
+# 0.25 px along them (four times the work of a fit; the figures: docs/tuning.md).
 FIT_SHARP_RAYS = 64
 FIT_SHARP_STEP_PX = 0.25
 FIT_SHARP_TAPS = mf.silhouette_taps(FIT_SHARP_STEP_PX)
@@ -181,12 +180,8 @@ FIT_SHARP_TAPS = mf.silhouette_taps(FIT_SHARP_STEP_PX)
 # (molt_streak) on frames that are noisy (over FIT_SHARP_NOISE: a noise-free frame freezes or
 # fits it already) but not beyond STREAK_NOISE grey levels rms: that measure's edges are the
 # middles of ramps whose slope is the ball's colour contrast over the streak's length, and on
-# noisier frames (hard renders, 2.5-3.0; realistic 1.6-2.0) it scattered more than the tracker's
-# streak centre (hard carom seeds 1-2, balls at 12-20 px a frame: 0.53 px mean error against 0.35;
-# realistic carom seeds 0 and 3 at 8-20 px a frame: 0.15 against 0.43). Not the exposure's doing:
-# with it measured (molt_expo, 0.90-0.91 on hard renders, the shutter's 0.9) and the gate at 3.5,
-# hard carom seeds 0 and 3 and snooker seeds 1 and 2 lost Jaccard (carom 0: 0.9611 -> 0.9455) and
-# MOTP (snooker 2: 0.604 -> 0.614 px) against the gate at 2.25.
+# noisier frames (hard renders, 2.5-3.0; realistic 1.6-2.0) it scatters more than the tracker's
+# streak centre, with the exposure measured or not (the figures: docs/tuning.md).
 STREAK_NOISE = 2.25
 
 STREAK_COVERAGE = np.linspace(0.1, 1.0, 10)  # the ball's share of a blurred pixel's exposure
@@ -389,8 +384,7 @@ class ShippedCore(_Core):
                 self.fit_sampling = (FIT_SHARP_RAYS, FIT_SHARP_STEP_PX, FIT_SHARP_TAPS)
         self.cfg[ml.P_GAP] = float(gap)
         # the fits take the measured exposure; the motion prior's streak tests (cfg P_EXPOSURE) keep
-        # the assumption they were tuned at (hard snooker seed 1 with the measured 0.91 there: IDF1
-        # 0.9845 -> 0.9790, MOTA 0.9691 -> 0.9579; carom seeds 0 and 3 no better)
+        # the assumption they were tuned at (the measured one lost accuracy: docs/tuning.md)
         exposure = self.expo.value
         ms._shipped_frame(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.ctr,
                           self.sat, self.memo, self.out)

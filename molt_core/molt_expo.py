@@ -33,16 +33,15 @@ from molt_core.molt_layout import F_R, I_LOCKED, I_STATE, ON_TABLE, O_FOUND, O_X
 from molt_core.molt_search import M_BG
 
 EXPO_SPEED = 1.5        # radii a frame from which a mover's streak is measured: shorter streaks read long
-                        # (the ball's own shading is not quite isotropic; realistic carom seed 3, its samples
-                        # all at 1-1.5 radii a frame: 0.576 for the shutter's 0.5)
+                        # (the ball's own shading is not quite isotropic; docs/tuning.md)
 EXPO_MARGIN = 3.0       # px of window beyond the longest streak (the whole interval) and the disc
 EXPO_CORE = 0.5         # radii about the centre whose colour gives the ball's direction off the cloth
 EXPO_CONTRAST = 30.0    # grey levels of colour off the cloth the ball's core must show (black, green on green: not)
 EXPO_TURN = 0.15        # share of the speed the velocity may change by between the two frame pairs
 EXPO_SAMPLES = 6        # samples before the measurement may replace the assumption
-EXPO_AGREE = 0.1        # share of the assumption within which a measurement agrees with it and it stands
-                        # (realistic renders, shutter 0.5: 0.489-0.512 measured a clip; carom seed 0 with its
-                        # 0.489 in place lost MOTP 0.137 -> 0.141 px, the blur tests being thresholds)
+EXPO_AGREE = 0.1        # share of the assumption within which a measurement agrees with it and it stands:
+                        # the blur tests are thresholds tuned at the assumption, and a measurement this
+                        # close to it is noise (docs/tuning.md)
 EXPO_RANGE = (0.02, 1.0)
 
 
