@@ -62,6 +62,7 @@ run: install viewer
 # Tests run on every core (pytest-xdist), each file on one worker so that its module fixtures (rendered
 # clips, tracked stills) are made once.
 test: install viewer browser
+	$(PY) -m ruff check .
 	$(PY) -m pytest -q -n auto --dist loadfile
 	$(MAKE) --no-print-directory test-nano
 
