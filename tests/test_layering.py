@@ -30,3 +30,53 @@ def test_molt_core_sources_do_not_import_appliance():
     for path in root.rglob("*.py"):
         text = path.read_text()
         assert "import appliance" not in text and "from appliance" not in text, path
+
+
+def _imported_modules(path: Path):
+    """Every absolute module name a file imports (at any depth: lazy imports count)."""
+    import ast
+    tree = ast.parse(path.read_text(), str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            yield node.module
+            for alias in node.names:  # ``from appliance import cmd_track`` names a module too
+                yield f"{node.module}.{alias.name}"
+
+
+def _layer_violations(root: Path):
+    """(file, module) pairs where library code of ``appliance`` imports up: a CLI verb
+    (``appliance.cli``, ``appliance.cmd_*``) from outside the CLI, or the bench
+    (``appliance.bench``) from outside the bench and its verb."""
+    bad = []
+    for path in sorted((root / "appliance").rglob("*.py")):
+        rel = path.relative_to(root).as_posix()
+        is_cli = rel == "appliance/cli.py" or rel.startswith("appliance/cmd_") or rel == "appliance/__main__.py"
+        is_bench = rel.startswith("appliance/bench/") or rel == "appliance/cmd_bench.py"
+        for name in _imported_modules(path):
+            parts = name.split(".")
+            if parts[0] != "appliance" or len(parts) < 2:
+                continue
+            if not is_cli and (parts[1] == "cli" or parts[1].startswith("cmd_")):
+                bad.append((rel, name))
+            if not is_bench and parts[1] == "bench":
+                bad.append((rel, name))
+    return bad
+
+
+def test_appliance_library_code_never_imports_a_cli_verb_or_the_bench():
+    assert _layer_violations(ROOT) == []
+
+
+def test_the_layer_check_sees_a_lazy_import_of_a_verb(tmp_path):
+    (tmp_path / "appliance" / "bench").mkdir(parents=True)
+    (tmp_path / "appliance" / "bench" / "real.py").write_text(
+        "def run():\n    from appliance.cmd_track import track_source\n    return track_source\n")
+    (tmp_path / "appliance" / "daemon.py").write_text("from appliance import bench\nimport appliance.cli\n")
+    (tmp_path / "appliance" / "cmd_bench.py").write_text("from appliance.bench import real\n")  # allowed
+    assert sorted(_layer_violations(tmp_path)) == [("appliance/bench/real.py", "appliance.cmd_track"),
+                                                   ("appliance/bench/real.py", "appliance.cmd_track.track_source"),
+                                                   ("appliance/daemon.py", "appliance.bench"),
+                                                   ("appliance/daemon.py", "appliance.cli")]
