@@ -42,24 +42,24 @@ def _imported_modules(path: Path):
                 yield alias.name
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             yield node.module
-            for alias in node.names:  # ``from appliance import cmd_track`` names a module too
+            for alias in node.names:  # ``from appliance.cli import track`` names a module too
                 yield f"{node.module}.{alias.name}"
 
 
 def _layer_violations(root: Path):
     """(file, module) pairs where library code of ``appliance`` imports up: a CLI verb
-    (``appliance.cli``, ``appliance.cmd_*``) from outside the CLI, or the bench
+    (``appliance.cli`` and its verbs) from outside the CLI, or the bench
     (``appliance.bench``) from outside the bench and its verb."""
     bad = []
     for path in sorted((root / "appliance").rglob("*.py")):
         rel = path.relative_to(root).as_posix()
-        is_cli = rel == "appliance/cli.py" or rel.startswith("appliance/cmd_") or rel == "appliance/__main__.py"
-        is_bench = rel.startswith("appliance/bench/") or rel == "appliance/cmd_bench.py"
+        is_cli = rel.startswith("appliance/cli/") or rel == "appliance/__main__.py"
+        is_bench = rel.startswith("appliance/bench/") or rel == "appliance/cli/bench.py"
         for name in _imported_modules(path):
             parts = name.split(".")
             if parts[0] != "appliance" or len(parts) < 2:
                 continue
-            if not is_cli and (parts[1] == "cli" or parts[1].startswith("cmd_")):
+            if not is_cli and parts[1] == "cli":
                 bad.append((rel, name))
             if not is_bench and parts[1] == "bench":
                 bad.append((rel, name))
@@ -72,11 +72,12 @@ def test_appliance_library_code_never_imports_a_cli_verb_or_the_bench():
 
 def test_the_layer_check_sees_a_lazy_import_of_a_verb(tmp_path):
     (tmp_path / "appliance" / "bench").mkdir(parents=True)
+    (tmp_path / "appliance" / "cli").mkdir()
     (tmp_path / "appliance" / "bench" / "real.py").write_text(
-        "def run():\n    from appliance.cmd_track import track_source\n    return track_source\n")
+        "def run():\n    from appliance.cli.track import track_source\n    return track_source\n")
     (tmp_path / "appliance" / "daemon.py").write_text("from appliance import bench\nimport appliance.cli\n")
-    (tmp_path / "appliance" / "cmd_bench.py").write_text("from appliance.bench import real\n")  # allowed
-    assert sorted(_layer_violations(tmp_path)) == [("appliance/bench/real.py", "appliance.cmd_track"),
-                                                   ("appliance/bench/real.py", "appliance.cmd_track.track_source"),
+    (tmp_path / "appliance" / "cli" / "bench.py").write_text("from appliance.bench import real\n")  # allowed
+    assert sorted(_layer_violations(tmp_path)) == [("appliance/bench/real.py", "appliance.cli.track"),
+                                                   ("appliance/bench/real.py", "appliance.cli.track.track_source"),
                                                    ("appliance/daemon.py", "appliance.bench"),
                                                    ("appliance/daemon.py", "appliance.cli")]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from appliance.cli import main
-from appliance.cmd_calibrate import lens_table, replace_lens_table
+from appliance.cli.calibrate import lens_table, replace_lens_table
 from appliance.config import build_lens, load_config
 from appliance.errors import MoltError
 from molt_core.geometry import LensModel

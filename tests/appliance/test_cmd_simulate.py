@@ -127,7 +127,7 @@ def test_refuses_a_non_empty_out_folder(tmp_path, capsys):
 
 
 def test_no_partial_output_when_writing_fails(tmp_path, monkeypatch, capsys):
-    import appliance.cmd_simulate as cmd
+    import appliance.cli.simulate as cmd
 
     def broken(path, frames, fps):
         (path).write_bytes(b"partial")
@@ -142,7 +142,7 @@ def test_no_partial_output_when_writing_fails(tmp_path, monkeypatch, capsys):
 
 
 def test_write_avi_round_trip_and_empty_input(tmp_path):
-    from appliance.cmd_simulate import write_avi
+    from appliance.cli.simulate import write_avi
     from appliance.errors import MoltError
     frames = [np.full((48, 64, 3), 100, np.uint8)] * 3
     write_avi(tmp_path / "ok.avi", frames, 20.0)

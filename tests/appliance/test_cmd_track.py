@@ -44,7 +44,7 @@ def _one_line_error(capsys, *needles):
 
 
 def test_simulate_track_evaluate_end_to_end(tmp_path, capsys):
-    pytest.importorskip("appliance.cmd_simulate")
+    pytest.importorskip("appliance.cli.simulate")
     sdir = tmp_path / "sim"
     assert main(["simulate", "--modality", "carom", "--seed", "2", "--tier", "clean", "--out", str(sdir)]) == 0
     out, x3d = tmp_path / "shot.json", tmp_path / "shot.x3d"
@@ -160,7 +160,7 @@ def test_live_source_is_refused(tmp_path, capsys, monkeypatch):
 
 
 def test_write_failure_leaves_nothing(tmp_path, monkeypatch):
-    from appliance.cmd_track import write_atomically
+    from appliance.cli.track import write_atomically
     from appliance.errors import MoltError
     import os
     real_replace = os.replace

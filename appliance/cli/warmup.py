@@ -33,7 +33,7 @@ def cache_location() -> str:
 
 
 def run(args: Any) -> int:
-    from appliance.cmd_run import apply_overrides
+    from appliance.cli.run import apply_overrides
     from appliance.config import load_config
     from appliance.warmup import kernel_stats, warm_kernels
     cfg = load_config(args.config)

@@ -98,19 +98,19 @@ def test_unopenable_port_is_a_one_line_error(tmp_path, capsys):
     (["--listen-s", "-1"], r"--listen-s must be in"),
 ])
 def test_bad_arguments_name_the_option(argv, match):
-    from appliance import cmd_panel_test
+    from appliance.cli import panel_check
     import argparse
     parser = argparse.ArgumentParser()
-    cmd_panel_test.add_arguments(parser)
+    panel_check.add_arguments(parser)
     args = parser.parse_args(["loop://", *argv])
     with pytest.raises(MoltError, match=match):
-        cmd_panel_test.run(args)
+        panel_check.run(args)
 
 
 def test_bad_url_scheme_is_a_molt_error():
-    from appliance import cmd_panel_test
+    from appliance.cli import panel_check
     import argparse
     parser = argparse.ArgumentParser()
-    cmd_panel_test.add_arguments(parser)
+    panel_check.add_arguments(parser)
     with pytest.raises(MoltError, match="nosuch"):
-        cmd_panel_test.run(parser.parse_args(["nosuch://x"]))
+        panel_check.run(parser.parse_args(["nosuch://x"]))

@@ -1,4 +1,5 @@
-"""``molt``: the command line. Each verb lives in its own module with ``add_arguments`` and ``run``.
+"""``molt``: the command line. Each verb lives in its own module of this package (``appliance.cli.<verb>``;
+``panel-test`` is ``panel_check``) with ``add_arguments`` and ``run``.
 
 Global flags go anywhere on the line (``molt -v track ...`` or ``molt track ... -v``):
 ``-v/--verbose`` (debug messages), ``-q/--quiet`` (warnings and errors only), ``-V/--version``.
@@ -19,16 +20,16 @@ from appliance.errors import MoltError
 
 # verb -> (module, one-line help). Modules are imported only when their verb runs.
 COMMANDS = {
-    "run": ("appliance.cmd_run", "run the daemon: capture, shot detection, tracking, store, HTTP viewer"),
-    "warmup": ("appliance.cmd_warmup", "compile every kernel the daemon uses into the JIT cache (before it arms)"),
-    "track": ("appliance.cmd_track", "track a recorded shot and write its shot file (and X3D)"),
-    "simulate": ("appliance.cmd_simulate", "render a synthetic shot clip with exact ground truth"),
-    "evaluate": ("appliance.cmd_evaluate", "compare a predicted shot file with ground truth"),
-    "calibrate": ("appliance.cmd_calibrate", "chessboard lens calibration into a config file"),
-    "bench": ("appliance.cmd_bench", "accuracy and speed benchmarks"),
-    "export": ("appliance.cmd_export", "copy the stored shots (and their tracks.csv) into a folder, for backups"),
-    "config": ("appliance.cmd_config", "check a config file: `molt config check FILE`"),
-    "panel-test": ("appliance.cmd_panel_test", "drive a connected serial panel through every state"),
+    "run": ("appliance.cli.run", "run the daemon: capture, shot detection, tracking, store, HTTP viewer"),
+    "warmup": ("appliance.cli.warmup", "compile every kernel the daemon uses into the JIT cache (before it arms)"),
+    "track": ("appliance.cli.track", "track a recorded shot and write its shot file (and X3D)"),
+    "simulate": ("appliance.cli.simulate", "render a synthetic shot clip with exact ground truth"),
+    "evaluate": ("appliance.cli.evaluate", "compare a predicted shot file with ground truth"),
+    "calibrate": ("appliance.cli.calibrate", "chessboard lens calibration into a config file"),
+    "bench": ("appliance.cli.bench", "accuracy and speed benchmarks"),
+    "export": ("appliance.cli.export", "copy the stored shots (and their tracks.csv) into a folder, for backups"),
+    "config": ("appliance.cli.config", "check a config file: `molt config check FILE`"),
+    "panel-test": ("appliance.cli.panel_check", "drive a connected serial panel through every state"),
 }
 
 # The one short-flag scheme: a short flag always means the same long one.
