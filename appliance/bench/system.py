@@ -9,7 +9,7 @@ configured time, ``declared_at`` of its ``shot_end`` event) to its listing by th
 time of its ``shot`` event, published once the index lists it), the shots stored (start and end
 frames, from the ``shot`` events) against the session's truth, and the frames dropped per ring
 (capture, tracking; ``/api/status``). From just before the first shot's strike on, a 50-client
-loopback HTTP load (``appliance.http.loadtest.run_load``: polling ``/api/shots/latest`` and
+loopback HTTP load (``appliance.bench.http_load.run_load``: polling ``/api/shots/latest`` and
 fetching ``shot.x3d``) with its p50/p99 latency and the frames the daemon dropped meanwhile. The
 store is seeded with one shot so the clients have an X3D to fetch from the start.
 
@@ -69,7 +69,7 @@ def run_system(seed: int = 0, shots: int = 3, load_clients: int = 50, load_s: fl
     seed, shots: the session (``simulate_session("snooker", seed, shots)``, realistic tier).
     load_clients, load_s: the HTTP load (1..200 clients, 0.1..120 s). Returns a JSON-ready dict.
     """
-    from appliance.http.loadtest import run_load
+    from appliance.bench.http_load import run_load
     from molt_core.sim import simulate_session
 
     say = log or (lambda msg: None)

@@ -2,7 +2,7 @@
 pipeline, compared with the checked-in baseline tests/baselines/accuracy.json. A drop beyond
 the tolerance fails. After a deliberate change, regenerate the baseline with
 
-    .venv/bin/python -m appliance.accuracy --tier realistic --seeds 3 --json tests/baselines/accuracy.json
+    .venv/bin/python -m appliance.bench.pipeline_accuracy --tier realistic --seeds 3 --json tests/baselines/accuracy.json
 """
 import json
 from pathlib import Path
@@ -13,7 +13,7 @@ pytest.importorskip("molt_core.detect")
 pytest.importorskip("molt_core.molt")
 pytest.importorskip("molt_core.sim")
 
-from appliance.accuracy import format_table, meets_targets, run_accuracy, summarise  # noqa: E402
+from appliance.bench.pipeline_accuracy import format_table, meets_targets, run_tier, summarise  # noqa: E402
 
 BASELINE = Path(__file__).resolve().parents[1] / "baselines" / "accuracy.json"
 # One clip per modality, other seeds than the bench gate (tests/baselines/bench.json) uses.
@@ -42,7 +42,7 @@ def test_baseline_file_is_complete_and_consistent():
 def test_accuracy_does_not_regress(name, seed):
     rows, _ = _baseline()
     base = rows[(name, seed, "realistic")]
-    got = run_accuracy([name], [seed], "realistic")
+    got = run_tier([name], [seed], "realistic")
     row = got["clips"][0]
     print(format_table(got))
     assert row["n_frames"] == base["n_frames"], "the simulator renders another clip for this seed: regenerate the baseline"
@@ -59,6 +59,6 @@ def test_targets_are_checked_the_right_way_round():
     assert meets_targets({"idf1": 0.97, "mota": 0.98, "motp_px": 1.5, "jaccard": None}) == \
         {"idf1": False, "mota": True, "motp_px": False, "jaccard": False}
     with pytest.raises(ValueError, match="tier 'muddy'"):
-        run_accuracy(["carom"], [0], "muddy")
+        run_tier(["carom"], [0], "muddy")
     with pytest.raises(ValueError, match="modality 'pool'"):
-        run_accuracy(["pool"], [0])
+        run_tier(["pool"], [0])

@@ -4,7 +4,7 @@ the whole pipeline, compared with the checked-in baseline tests/baselines/accura
 A drop beyond the tolerance fails; so does a look that is no longer the one the baseline was
 measured on. After a deliberate change, regenerate the baseline with
 
-    .venv/bin/python -m appliance.accuracy --tier looks --seeds 4 --json tests/baselines/accuracy_looks.json
+    .venv/bin/python -m appliance.bench.pipeline_accuracy --tier looks --seeds 4 --json tests/baselines/accuracy_looks.json
 
 The baseline also holds the looks the tracker fails on today (carom seed 0: the yellow in the
 dim far corner of a one-lamp green table; carom seed 3: a dim white on red cloth; blackball
@@ -19,7 +19,7 @@ pytest.importorskip("molt_core.detect")
 pytest.importorskip("molt_core.molt")
 pytest.importorskip("molt_core.sim")
 
-from appliance.accuracy import format_table, run_accuracy, summarise  # noqa: E402
+from appliance.bench.pipeline_accuracy import format_table, run_tier, summarise  # noqa: E402
 
 BASELINE = Path(__file__).resolve().parents[1] / "baselines" / "accuracy_looks.json"
 # One clip per game, each on another cloth and lamp count: blackball seed 1 (red cloth, a red
@@ -49,7 +49,7 @@ def test_baseline_covers_every_cloth_and_is_consistent():
 def test_accuracy_over_randomised_looks_does_not_regress(name, seed, cloth):
     rows, _ = _baseline()
     base = rows[(name, seed)]
-    got = run_accuracy([name], [seed], "looks")
+    got = run_tier([name], [seed], "looks")
     row = got["clips"][0]
     print(format_table(got))
     assert row["look"] == base["look"], "the look drawn for this seed changed: regenerate the baseline"
@@ -64,4 +64,4 @@ def test_accuracy_over_randomised_looks_does_not_regress(name, seed, cloth):
 
 def test_a_look_is_asked_for_by_name():
     with pytest.raises(ValueError, match="unknown look 'shiny'"):
-        run_accuracy(["carom"], [0], "realistic", look="shiny")
+        run_tier(["carom"], [0], "realistic", look="shiny")

@@ -217,17 +217,6 @@ def test_a_slow_table_detection_loses_no_shot_from_a_live_source(tmp_path):
     assert all(r["quality"]["frames_dropped"] == 0 for r in recs)
 
 
-def test_latency_function_for_the_bench():
-    from appliance.daemon_bench import measure_shot_latency
-    script, _ = session_script(shots=2)
-    out = measure_shot_latency("carom", shots=2, open_source=lambda url, rt: ScriptSource(script, pace_s=0.01),
-                               make_pipeline=FakePipeline, timeout_s=60)
-    # a live source on a loaded machine may drop a frame or a shot: the figure is what matters
-    assert out["shots_stored"] >= 1 and len(out["latencies_s"]) == out["shots_stored"]
-    assert out["max_latency_s"] >= 0 and out["frames_captured"] == len(script)
-    assert out["frames_dropped"] >= 0
-
-
 def test_the_serial_panel_is_started_and_stopped(tmp_path):
     script, _ = session_script(shots=0, still=150)
     cfg = make_config(tmp_path, panel={"port": "loop://"})

@@ -8,7 +8,7 @@ import httpx
 import pytest
 
 from appliance.http.app import VENDOR_X_ITE
-from appliance.http.loadtest import run_load
+from appliance.bench.http_load import run_load
 from tests.helpers.httpfixtures import raw_get, serve
 
 

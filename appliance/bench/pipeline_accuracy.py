@@ -1,12 +1,12 @@
-"""The accuracy run of issue 2: rendered shots of every modality through the whole pipeline
+"""The pipeline's accuracy per tier: rendered shots of every modality through the whole pipeline
 (baize, detection and MOLT from the raw clip frames, nothing given but the modality), scored
 against the simulator's exact truth with the paper's metrics.
 
-    python -m appliance.accuracy --tier realistic --seeds 3 [--json FILE] [--paper-faithful] [--look random]
+    python -m appliance.bench.pipeline_accuracy --tier realistic --seeds 3 [--json FILE] [--paper-faithful] [--look random]
 
 prints one row per modality (the mean over its seeds) and the targets, and with ``--json`` the
-per-clip figures. ``molt bench --accuracy`` calls ``run_accuracy``; tests/appliance/
-test_accuracy.py holds a checked-in baseline of these figures (tests/baselines/accuracy.json).
+per-clip figures. The gates tests/appliance/test_accuracy.py and test_accuracy_looks.py hold
+checked-in baselines of these figures (tests/baselines/accuracy.json, accuracy_looks.json).
 """
 import argparse
 import json
@@ -94,7 +94,7 @@ def meets_targets(summary: Dict[str, Any]) -> Dict[str, bool]:
     return ok
 
 
-def run_accuracy(modalities: Sequence[str] = MODALITIES, seeds: Sequence[int] = (0, 1, 2), tier: str = "realistic",
+def run_tier(modalities: Sequence[str] = MODALITIES, seeds: Sequence[int] = (0, 1, 2), tier: str = "realistic",
                  paper_faithful: bool = False, progress: Optional[Callable[[Dict[str, Any]], None]] = None,
                  look: Optional[str] = None) -> Dict[str, Any]:
     """Every (modality, seed) clip through ``run_clip``; returns ``{"tier", "seeds", "paper_faithful",
@@ -160,7 +160,7 @@ def format_table(result: Dict[str, Any]) -> str:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m appliance.accuracy", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m appliance.bench.pipeline_accuracy", description=__doc__.split("\n\n")[0])
     p.add_argument("--tier", default="realistic", choices=TIERS)
     p.add_argument("--seeds", type=int, default=3, help="seeds per modality (default 3: seeds 0, 1, 2)")
     p.add_argument("--first-seed", type=int, default=0)
@@ -183,7 +183,7 @@ def main(argv: Optional[List[str]] = None) -> int:
               f"({row['n_frames']} frames, {row.get('track_s', 0.0):.1f} s){err}", file=sys.stderr, flush=True)
 
     try:
-        result = run_accuracy(names, seeds, args.tier, args.paper_faithful, progress=show, look=args.look)
+        result = run_tier(names, seeds, args.tier, args.paper_faithful, progress=show, look=args.look)
     except ValueError as exc:
         print(f"accuracy: error: {exc}", file=sys.stderr)
         return 2
