@@ -64,7 +64,7 @@ def _state_dir(args: argparse.Namespace) -> Path:
 def export_shots(state_dir: Path, dest: Path, since_s: Optional[float] = None) -> Dict[str, List[str]]:
     """Copy every shot folder (from ``since_s`` on) into ``dest``: {"exported", "skipped", "gone"}
     lists of ids. MoltError naming the folder when the store or the destination is unusable."""
-    from appliance.export_csv import tracks_csv
+    from appliance.exports.tracks_csv import tracks_csv
     shots = state_dir / "shots"
     if not shots.is_dir():
         raise MoltError(f"{state_dir}: no shot store here (no shots/ folder); give --state-dir")

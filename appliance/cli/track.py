@@ -121,10 +121,10 @@ def run(args: argparse.Namespace) -> int:
         from molt_core.x3d import shot_to_x3d
         outputs.append((args.x3d, shot_to_x3d(pipe.smoothed or shot, modality).encode("utf-8")))
     if args.csv:
-        from appliance.export_csv import tracks_csv
+        from appliance.exports.tracks_csv import tracks_csv
         outputs.append((args.csv, tracks_csv(record).encode("utf-8")))
     if args.picture:
-        from appliance.export_picture import trajectory_png, trajectory_svg
+        from appliance.exports.picture import trajectory_png, trajectory_svg
         svg = Path(args.picture).suffix.lower() == ".svg"
         outputs.append((args.picture, trajectory_svg(record).encode("utf-8") if svg else trajectory_png(record)))
     write_atomically(outputs)
@@ -139,8 +139,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def write_overlay_of(url: str, cfg: MoltConfig, shot: Any, path: str) -> int:
-    """Read the source again from its start and write the overlay video (appliance.export_overlay)."""
-    from appliance.export_overlay import write_overlay
+    """Read the source again from its start and write the overlay video (appliance.exports.overlay)."""
+    from appliance.exports.overlay import write_overlay
     src = open_recording(url, cfg)
     total = getattr(src, "announced_frames", None) or getattr(src, "n_frames", None)
     bar = progress_bar(total, "overlay")

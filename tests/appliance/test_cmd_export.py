@@ -6,7 +6,7 @@ import shutil
 import pytest
 
 from appliance.cli import main
-from appliance.export_csv import tracks_csv
+from appliance.exports.tracks_csv import tracks_csv
 from appliance.store import ShotStore
 from tests.helpers.shotfactory import standard_shot
 

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from appliance.config import parse_config
-from appliance.export_csv import COLUMNS, tracks_csv
-from appliance.export_picture import POCKET_RGB, trajectory_png, trajectory_svg
+from appliance.exports.tracks_csv import COLUMNS, tracks_csv
+from appliance.exports.picture import POCKET_RGB, trajectory_png, trajectory_svg
 from appliance.http import ServerThread, create_app
 from appliance.http.exports import SCHEMA_PATH
 from appliance.shot_record import ShotMeta, save_shot

@@ -1,8 +1,8 @@
 """The panel line protocol without I/O: splitting, parsing, formatting (docs/panel-protocol.md)."""
 import pytest
 
-from appliance import panel_protocol as proto
-from appliance.panel_protocol import Command, LineSplitter, ProtocolError, Received
+from appliance.panel import protocol as proto
+from appliance.panel.protocol import Command, LineSplitter, ProtocolError, Received
 
 
 def lines(items):

@@ -8,7 +8,7 @@ from typing import List, Tuple
 
 import pytest
 
-from appliance import panel_protocol as proto
+from appliance.panel import protocol as proto
 
 ROOT = Path(__file__).resolve().parents[2]
 SKETCH = ROOT / "deploy" / "panel" / "molt_panel" / "molt_panel.ino"

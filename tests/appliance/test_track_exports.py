@@ -11,7 +11,7 @@ import pytest
 sim = pytest.importorskip("molt_core.sim")
 
 from appliance.cli import main  # noqa: E402
-from appliance.export_csv import tracks_csv  # noqa: E402
+from appliance.exports.tracks_csv import tracks_csv  # noqa: E402
 from molt_core.table import modality_preset  # noqa: E402
 
 

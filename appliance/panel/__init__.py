@@ -17,7 +17,7 @@ from typing import Any, Callable, Deque, Dict, List, Optional, Tuple, Union
 
 import serial
 
-from appliance import panel_protocol as proto
+from appliance.panel import protocol as proto
 from appliance.state import Controller, EventBus, Status
 
 log = logging.getLogger(__name__)
