@@ -28,6 +28,9 @@ from molt_core.smooth_motion import JUMP, KINK, START, STOP, BallMotion, Boundar
 CUSHION_NAMES = ("top", "right", "bottom", "left")
 # Outward normals of the cushion lines in table mm (y grows downwards across the table).
 _NORMALS = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+# A striker's start may be seen this many frames after the start of the ball it hit (a fast ball
+# blurred out of its first frames of motion): an unseen hit still (``_unseen_hits``).
+UNSEEN_LATE_FRAMES = 1.5
 TYPE_ORDER = {"strike": 0, "collision": 1, "cushion": 2, "pot": 3, "rest": 4}
 
 
@@ -378,7 +381,7 @@ def _unseen_hits(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], fps
         if (b, tb) in used:
             continue
         for ta, a, bda in starts:
-            if a == b or (a, ta) in used or (a, ta) in out or not (tb - 2.5 <= ta <= tb + 0.5):
+            if a == b or (a, ta) in used or (a, ta) in out or not (tb - 2.5 <= ta <= tb + UNSEEN_LATE_FRAMES):
                 continue
             rsum = infos[a].radius_mm + infos[b].radius_mm
             vb = bdb.v_right
@@ -386,10 +389,13 @@ def _unseen_hits(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], fps
                 continue
             ghost = bdb.position - rsum * vb / np.linalg.norm(vb)
             run = ghost - bda.position
-            v_in = bda.v_right + vb
-            if np.linalg.norm(run) > 4.0 * np.linalg.norm(v_in) or np.linalg.norm(run) < 1e-6:
-                continue
-            if v_in @ run < 0.95 * np.linalg.norm(v_in) * np.linalg.norm(run):
+            # The velocity it came in with: the sum of the two after the contact; or, when the
+            # striker's start is seen after the other's (the tracker missed its first frames of
+            # motion, the fast ball blurred), what the track shows may be its way in.
+            cands = [bda.v_right + vb] + ([bda.v_right] if ta > tb + 0.5 else [])
+            v_in = next((v for v in cands if np.linalg.norm(run) <= 4.0 * np.linalg.norm(v)
+                         and v @ run >= 0.95 * np.linalg.norm(v) * np.linalg.norm(run)), None)
+            if v_in is None or np.linalg.norm(run) < 1e-6:
                 continue
             t_strike = tb - float(np.linalg.norm(run) / np.linalg.norm(v_in))
             used.add((b, tb))

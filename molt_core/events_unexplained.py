@@ -24,13 +24,22 @@ __all__ = ["unexplained_movers"]
 def unexplained_movers(motions: Dict[str, BallMotion], infos: Dict[str, Any], cue: Optional[str], used: set,
                        events: List[dict], reach: float) -> List[str]:
     """Ids (sorted) of the tracks, not the cue ball, whose first start has no cause (not in
-    ``used``, the starts the events explained; no collision of theirs before it) and no moving
-    ball within ``reach`` sums of the radii of where they started (other such tracks do not
-    count as movers). infos: per id, with ``radius_mm``."""
-    unexplained = {a: bd for a in motions if a != cue for bd in [_moved_by_nothing(motions[a], a, used, events)]
-                   if bd is not None}
-    return sorted(a for a, bd in unexplained.items()
-                  if _nearest_mover(motions, infos, a, bd, set(unexplained)) > reach)
+    ``used``, the starts the events explained; no collision of theirs before it), no moving
+    ball within ``reach`` sums of the radii of where they started, and no ball set off at about
+    the same time that was heading for them fast enough to get there (``_set_off_towards``: a
+    striker the tracker lost in its first frames). Such tracks do not count as movers for the
+    others until they are found explained themselves (a chain of hits is followed, one link at
+    a time). infos: per id, with ``radius_mm``."""
+    pending = {a: bd for a in motions if a != cue for bd in [_moved_by_nothing(motions[a], a, used, events)]
+               if bd is not None}
+    while True:
+        skip = set(pending)
+        cleared = [a for a, bd in pending.items()
+                   if _nearest_mover(motions, infos, a, bd, skip) <= reach or _set_off_towards(motions, infos, a, bd, skip)]
+        if not cleared:
+            return sorted(pending)
+        for a in cleared:
+            del pending[a]
 
 
 def _moved_by_nothing(m: BallMotion, bid: str, used: set, events: List[dict]) -> Optional[Boundary]:
@@ -62,3 +71,38 @@ def _nearest_mover(motions: Dict[str, BallMotion], infos: Dict[str, Any], bid: s
         d = np.linalg.norm(mo.motion.position(t[moving])[:, :2] - start.position, axis=1)
         best = min(best, float(d.min()) / (infos[o].radius_mm + infos[bid].radius_mm))
     return best
+
+
+# A ball set going by a striker the tracker lost: the striker's start is seen within these many
+# frames of the ball's own (either side), heading for it (cosine of its first velocity with the
+# direction of the ball at least SET_OFF_COS), at a speed that covers the gap in that time.
+SET_OFF_FRAMES = 2.0
+SET_OFF_COS = 0.8
+SET_OFF_LOOK_FRAMES = 4.0
+
+
+def _set_off_towards(motions: Dict[str, BallMotion], infos: Dict[str, Any], bid: str, start: Boundary,
+                     skip: set) -> bool:
+    """Another ball (not in ``skip``) left rest within SET_OFF_FRAMES of ``bid``'s start, heading
+    for where ``bid`` stood, and was fast enough (its top speed over its first SET_OFF_LOOK_FRAMES
+    frames of motion) to cover the gap between them, less the sum of the radii, by
+    ``bid``'s start plus SET_OFF_FRAMES. A hand lifted off the cloth as the cue ball leaves is
+    behind the cue ball, which heads away from it."""
+    for o, mo in motions.items():
+        if o == bid or o in skip:
+            continue
+        for bd in mo.boundaries:
+            if bd.label != START or abs(bd.tau - start.tau) > SET_OFF_FRAMES:
+                continue
+            gap = start.position - bd.position
+            dist = float(np.linalg.norm(gap))
+            rsum = infos[o].radius_mm + infos[bid].radius_mm
+            v = bd.v_right
+            if dist < 1e-6 or float(v @ gap) < SET_OFF_COS * float(np.linalg.norm(v)) * dist:
+                continue
+            ts = np.linspace(bd.tau, bd.tau + SET_OFF_LOOK_FRAMES, 17)
+            ts = ts[ts <= mo.t[-1]]
+            top = float(np.max(np.linalg.norm(mo.motion.velocity(ts)[:, :2], axis=1))) if len(ts) else 0.0
+            if dist - rsum <= top * max(start.tau + SET_OFF_FRAMES - bd.tau, 0.0):
+                return True
+    return False

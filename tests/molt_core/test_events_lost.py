@@ -1,0 +1,107 @@
+"""Events where the tracker lost a ball for a frame or two (what the independent renders show at
+20 fps: a ball struck hard blurred out of its first frames of motion). Synthetic shots with exact
+truth (tests/molt_core/insights_synth.py), the tracked samples then spoiled the way a tracker
+spoils them; each test names the event and its frame."""
+import dataclasses
+
+import numpy as np
+
+from insights_synth import aim, make_shot
+from molt_core.events_unexplained import unexplained_movers
+from molt_core.insights import analyse_shot
+from molt_core.table import modality_preset
+
+PLACED = {"white": (594.0, 770.0), "object": (1032.0, 528.0)}
+
+
+def _struck_far_and_fast(game: str, obj: str, third: str, third_at=(1500.0, 200.0), seen: float = 0.5):
+    """The white struck at 7 m/s at ``obj`` half a metre away (the contact 1.3 frames after the
+    strike at frame 6), ``obj`` then off two cushions; then the tracked white spoiled: held at
+    rest on frames 7 and 8 (it did not see it leave), seen on frame 9 the fraction ``seen`` of the
+    way from its rest to where it truly was. The start of the white's track then comes after ``obj``'s."""
+    mod = modality_preset(game)
+    placed = {"white": PLACED["white"], obj: PLACED["object"], third: third_at}
+    d = aim(placed["white"], placed[obj], (1854.0, 150.0), 28.5)
+    shot, truth = make_shot(mod, placed, "white", tuple(d * 7000.0), roll_ratio=0.2, noise_px=0.2, seed=3)
+    geom = truth["geom"]
+    balls = []
+    for b in shot.balls:
+        if b.id == "white":
+            xy = b.xy_mm.copy()
+            rest = xy[b.frames == 6][0]
+            xy[(b.frames == 7) | (b.frames == 8)] = rest
+            xy[b.frames == 9] = rest + seen * (xy[b.frames == 9] - rest)
+            b = dataclasses.replace(b, xy_mm=xy, xy_px=geom.mm_to_px(xy))
+        balls.append(b)
+    return mod, dataclasses.replace(shot, balls=balls), truth
+
+
+def _check_hit_and_cushions(events, truth, obj):
+    tev = truth["events"]
+    hit = next(e for e in tev if e["type"] == "collision")
+    assert set(hit["balls"]) == {"white", obj} and hit["frame"] == 7   # the construction
+    got = [e for e in events if e["type"] == "collision" and set(e["balls"]) == {"white", obj}]
+    assert len(got) == 1 and abs(got[0]["frame"] - hit["frame"]) <= 2, (got, hit)
+    cushions = [e for e in tev if e["type"] == "cushion" and e["balls"] == [obj]][:3]
+    assert len(cushions) == 3
+    for c in cushions:
+        assert any(e["type"] == "cushion" and e["balls"] == [obj] and abs(e["frame"] - c["frame"]) <= 2
+                   for e in events), (c, [e for e in events if obj in e["balls"]])
+
+
+def test_a_striker_seen_late_still_strikes_and_hits_the_ball_it_set_off():
+    """Carom (white and yellow may both be struck): the yellow's start comes first in the
+    track, but the white, seen leaving late at the speed that reaches the yellow, is the
+    striker; the hit is an event at its frame (before: the yellow was taken for the struck
+    ball and the white's motion for one nothing explained, no collision)."""
+    mod, shot, truth = _struck_far_and_fast("carom", "yellow", "red")
+    _, events, summary = analyse_shot(shot, mod)
+    assert summary["strike"]["ball"] == "white"
+    assert summary["unexplained_motion"] == []
+    _check_hit_and_cushions(events, truth, "yellow")
+
+
+def test_a_ball_hit_by_a_cue_ball_seen_late_keeps_its_events():
+    """Blackball: the red hit by the white the tracker saw leave late is no track that set off
+    by itself: its collision and its cushions are events at their frames (before: it was named
+    unexplained and made none)."""
+    mod, shot, truth = _struck_far_and_fast("blackball", "red_1", "yellow_1", (300.0, 200.0))
+    _, events, summary = analyse_shot(shot, mod)
+    assert summary["strike"]["ball"] == "white"
+    assert summary["unexplained_motion"] == []
+    _check_hit_and_cushions(events, truth, "red_1")
+
+
+def test_a_ball_a_moving_ball_was_heading_for_is_not_unexplained():
+    """unexplained_movers alone (no collision found for it: used and events empty). The tracked
+    white lags its ball by two frames (every position the true one of two frames before, from
+    the strike on), so its path reaches the red's rest position only after the red has left:
+    no moving ball is near the red as it starts. But the white left within two frames of the
+    red, heading for it fast enough to get there: the red is explained (before: named). With
+    the white's start two seconds later, or the red placed behind the white, nothing explains it."""
+    mod = modality_preset("blackball")
+    placed = {"white": PLACED["white"], "red_1": PLACED["object"], "yellow_1": (300.0, 200.0)}
+    d = aim(placed["white"], placed["red_1"], (1854.0, 150.0), 28.5)
+    shot, truth = make_shot(mod, placed, "white", tuple(d * 7000.0), roll_ratio=0.2, noise_px=0.2, seed=3)
+    balls = []
+    for b in shot.balls:
+        if b.id == "white":
+            xy = b.xy_mm.copy()
+            xy[8:] = b.xy_mm[6:-2]
+            xy[6:8] = b.xy_mm[5]
+            b = dataclasses.replace(b, xy_mm=xy, xy_px=truth["geom"].mm_to_px(xy))
+        balls.append(b)
+    motions, infos = {}, {}
+
+    def keep(b, m, i):
+        motions[b], infos[b] = m, i
+
+    analyse_shot(dataclasses.replace(shot, balls=balls), mod, progress=keep)
+    starts = {b: next(bd for bd in motions[b].boundaries if bd.label == "start") for b in ("white", "red_1")}
+    assert 0.0 < starts["white"].tau - starts["red_1"].tau <= 1.5      # the white is seen leaving after the red
+    assert unexplained_movers(motions, infos, "white", set(), [], 3.0) == []
+    white = motions["white"]
+    late = dataclasses.replace(white, boundaries=[dataclasses.replace(starts["white"], tau=starts["white"].tau + 40.0)])
+    assert unexplained_movers({**motions, "white": late}, infos, "white", set(), [], 3.0) == ["red_1"]
+    away = dataclasses.replace(white, boundaries=[dataclasses.replace(starts["white"], v_right=-starts["white"].v_right)])
+    assert unexplained_movers({**motions, "white": away}, infos, "white", set(), [], 3.0) == ["red_1"]
