@@ -21,6 +21,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.smooth import MOVING
+from molt_core.events_cushions import SLOW_TWIN_FRAMES, slow_cushions
 from molt_core.events_unexplained import unexplained_movers
 from molt_core.events_pockets import jaw_points as _jaw_points, last_inside, sunk_at
 from molt_core.smooth_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
@@ -70,7 +71,8 @@ class EventParams:
     boundaries must be. unexplained_reach: a track that starts with nothing to start it makes no
     events only when no moving ball came within this many sums of the radii of where it started
     (over the 4 frames before its start and the one after); nearer, it is a ball whose hit was
-    missed, and keeps its events."""
+    missed, and keeps its events. turn_min_mm_s: the speed towards and then away from a cushion
+    line that makes a slow ball's smooth turn there a contact (``molt_core.events_cushions``)."""
 
     contact_tol_ball: float = 0.35
     cushion_tol_ball: float = 0.6
@@ -79,10 +81,11 @@ class EventParams:
     pocket_reach_ball: float = 3.0
     cushion_far_ball: float = 1.5
     unexplained_reach: float = 3.0
+    turn_min_mm_s: float = 20.0
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("contact_tol_ball", 0.01, 2.0), ("cushion_tol_ball", 0.01, 5.0), ("sigmas", 0.0, 50.0),
-                             ("cushion_far_ball", 0.0, 10.0), ("unexplained_reach", 0.0, 50.0),
+                             ("cushion_far_ball", 0.0, 10.0), ("unexplained_reach", 0.0, 50.0), ("turn_min_mm_s", 1.0, 1000.0),
                              ("pair_frames", 0.1, 20.0), ("pocket_reach_ball", 0.0, 50.0)):
             value = getattr(self, name)
             if not (lo <= value <= hi):
@@ -221,6 +224,13 @@ def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: n
         if abs(dist - r) <= tol and dv @ rel > 0.5 * np.linalg.norm(dv) * dist:
             return [(int(k), False)]
     return []
+
+
+def _in_mouth(p: np.ndarray, r: float, table: TableFrame) -> bool:
+    """A centre over a pocket's mouth (within the hole's radius plus the ball's of its centre):
+    no cushion line there."""
+    c = table.pockets_mm
+    return bool(len(c)) and bool(np.any(np.linalg.norm(c[:, :2] - p, axis=1) <= c[:, 2] + r))
 
 
 def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tuple[str, str], tau: float,
@@ -453,7 +463,7 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
         m, info = motions[a], infos[a]
         if a in unexplained:
             continue
-        cushions: List[Tuple[float, int, bool, Boundary]] = []
+        cushions: List[Tuple[float, int, bool, np.ndarray]] = []
         sunk = sunk_at(m, table) if info.gone_frame is None else None
         for bd in m.boundaries:
             if not _on_table(info, bd.tau):
@@ -464,23 +474,33 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
                     # only when the ball clearly came in towards the cushion line and left it.
                     if (a, bd.tau) in used and not (line and bd.v_left @ _NORMALS[k] > 0.3 * np.linalg.norm(bd.v_left)):
                         continue
-                    cushions.append((bd.tau, k, line, bd))
+                    cushions.append((bd.tau, k, line, bd.position))
             elif bd.label == STOP:
                 if sunk is not None and bd.tau > sunk:
                     continue  # it stopped in the pocket, not on the cloth
                 rest = m.motion.position(np.array([bd.tau]), side="right")[0, :2]
                 events.append(_event("rest", bd.tau, fps, [a], rest))
+        # Slow balls' contacts, which no velocity jump shows (after the jump readings: a contact
+        # both see is the jump's).
+        tol = max(prm.cushion_tol_ball * info.radius_mm, prm.sigmas * m.sigma)
+        jumped = [(c[0], c[1]) for c in cushions]
+        for tau, k, p in slow_cushions(m, info.radius_mm, table.length_mm, table.width_mm, tol, prm.turn_min_mm_s / fps):
+            # the fitted turn a jump reading's bounce leaves behind is that bounce
+            if any(q == k and abs(tau - t) <= SLOW_TWIN_FRAMES for t, q in jumped):
+                continue
+            if _on_table(info, tau) and (sunk is None or tau < sunk) and not _in_mouth(p, info.radius_mm, table):
+                cushions.append((tau, k, True, p))
         # One cushion cannot be hit twice within a couple of frames: a corner the fit cut in two
         # (or a jaw next to the line) is one contact; the line reading wins over the jaw one.
-        keep: List[Tuple[float, int, bool, Boundary]] = []
+        keep: List[Tuple[float, int, bool, np.ndarray]] = []
         for c in cushions:
             twin = next((i for i, q in enumerate(keep) if q[1] == c[1] and abs(c[0] - q[0]) <= prm.pair_frames), None)
             if twin is None:
                 keep.append(c)
             elif c[2] and not keep[twin][2]:
                 keep[twin] = c
-        for tau, k, _, bd in keep:
-            events.append(_event("cushion", tau, fps, [a], bd.position, cushion=CUSHION_NAMES[k]))
+        for tau, k, _, p in sorted(keep, key=lambda c: c[0]):
+            events.append(_event("cushion", tau, fps, [a], p, cushion=CUSHION_NAMES[k]))
         pot = _pot_of(a, m, info, table, fps, prm)
         if pot is not None:
             events.append(pot)

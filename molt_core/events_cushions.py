@@ -1,0 +1,107 @@
+"""Cushion contacts of slow balls that show no velocity jump (for ``molt_core.events``).
+
+A fast ball's bounce is a jump in its fitted velocity, and ``events._cushion_of`` reads it. A slow
+ball's is not: at 20 fps a ball arriving at a few mm per frame turns round within a frame or two,
+the partition cuts that stretch into short pieces joined with continuous velocity (kinks), and
+the fit bends smoothly through the turn. Friction only slows a ball along its own motion; it
+never turns the motion towards a cushion line into motion away from it. So:
+
+- turn: the fitted normal velocity at a line goes from towards it (at least
+  ``EventParams.turn_min_mm_s``) to away from it (as much) within ``TURN_WINDOW_FRAMES`` while the
+  centre touches the line (the cushion tolerance), away from the boundaries the jump reading
+  handles: a cushion at the turn (the normal velocity crossing zero);
+- rest against a cushion: a ball that came to rest on a line (the median of its first
+  ``REST_SAMPLES`` or more samples at rest within ``REST_TOL_SIGMAS`` noise sigmas or
+  ``REST_TOL_BALL`` radii of it) after rolling into it (the normal velocity a frame before it
+  got there at least ``turn_min_mm_s``, mostly along the normal): a cushion when its path reached
+  the line (within ``ARRIVE_SIGMAS`` noise sigmas of where it rests; at most ``APPROACH_FRAMES``
+  before the stop).
+
+Neither reading is made on a track whose noise is over ``NOISY_BALL`` radii (a ball the tracker
+lost wanders by more than these turns). Everything in table mm and frames, as in
+``molt_core.events``.
+"""
+from typing import List, Tuple
+
+import numpy as np
+
+from molt_core.smooth import MOVING
+from molt_core.smooth_motion import JUMP, START, STOP, BallMotion
+
+# Outward normals of the cushion lines (top, right, bottom, left), as ``events._NORMALS``.
+NORMALS = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+TURN_WINDOW_FRAMES = 3.0   # the normal velocity is read this far either side of the turn
+SLOW_TWIN_FRAMES = TURN_WINDOW_FRAMES + 1.0  # a turn this near a bounce the jumps show on that line is that bounce
+CLEAR_OF_JUMPS_FRAMES = 1.0  # turns this near a start, jump or stop are that boundary's to explain
+GRID_FRAMES = 0.1
+REST_TOL_SIGMAS = 4.0
+REST_TOL_BALL = 0.15
+NOISY_BALL = 0.15          # a track noisier than this (sigma, radii) shows no turn smaller than a jump
+ARRIVE_SIGMAS = 2.0        # the path within this many sigmas of its rest has arrived
+REST_SAMPLES = 5           # samples of the rest that say where it is
+APPROACH_FRAMES = 10.0     # how far before a stop its arrival at the cushion is looked for
+
+
+def _gaps(p: np.ndarray, r: float, length_mm: float, width_mm: float) -> np.ndarray:
+    """(m, 4) distances of centres p (m, 2) from the four cushion lines."""
+    return np.column_stack([p[:, 1] - r, length_mm - r - p[:, 0], width_mm - r - p[:, 1], p[:, 0] - r])
+
+
+def slow_cushions(m: BallMotion, r: float, length_mm: float, width_mm: float, tol_mm: float,
+                  turn_min_mm_frame: float) -> List[Tuple[float, int, np.ndarray]]:
+    """Cushion contacts the velocity jumps do not show: [(time in frames, cushion index 0-3
+    (top, right, bottom, left), centre (2,) mm)], by time. m: the ball's motion; r: its radius
+    (mm); tol_mm: how far from a line a touching centre may be read; turn_min_mm_frame: the
+    normal speed (mm per frame) that counts as moving towards or away from a line."""
+    out: List[Tuple[float, int, np.ndarray]] = []
+    mot = m.motion
+    if not m.moved or len(m.t) < 2 or m.sigma > NOISY_BALL * r:
+        return out
+    ts = np.arange(float(m.t[0]), float(m.t[-1]) + 1e-9, GRID_FRAMES)
+    pos = mot.position(ts)[:, :2]
+    vel = mot.velocity(ts)[:, :2]
+    moving = mot.kinds[mot.piece_of(ts)] == MOVING
+    gaps = _gaps(pos, r, length_mm, width_mm)
+    vn = vel @ NORMALS.T                                          # (G, 4) towards each line > 0
+    marks = np.array([bd.tau for bd in m.boundaries if bd.label in (START, JUMP, STOP)])
+    w = int(round(TURN_WINDOW_FRAMES / GRID_FRAMES))
+    for k in range(4):
+        cross = np.flatnonzero((vn[:-1, k] > 0.0) & (vn[1:, k] <= 0.0) & moving[:-1] & moving[1:])
+        for i in cross:
+            if not -tol_mm <= min(gaps[i, k], gaps[i + 1, k]) <= tol_mm:
+                continue
+            if len(marks) and np.min(np.abs(marks - ts[i])) <= CLEAR_OF_JUMPS_FRAMES:
+                continue
+            before, after = vn[max(i - w, 0):i + 1, k], vn[i + 1:i + 1 + w, k]
+            if np.max(before) < turn_min_mm_frame or np.min(after) > -turn_min_mm_frame:
+                continue
+            # The contact is the turn: where the normal velocity crosses zero.
+            tau = float(ts[i] + GRID_FRAMES * vn[i, k] / max(vn[i, k] - vn[i + 1, k], 1e-12))
+            out.append((tau, k, mot.position(np.array([tau]))[0, :2]))
+    for bd in m.boundaries:
+        if bd.label != STOP:
+            continue
+        # Where it rests, from the samples (the fit's end of a creep to rest can overshoot them).
+        after = m.y[(m.t > bd.tau) & (m.t <= bd.tau + APPROACH_FRAMES)]
+        if len(after) < REST_SAMPLES:
+            continue
+        gap_rest = _gaps(np.median(after, axis=0)[None, :], r, length_mm, width_mm)[0]
+        k = int(np.argmin(gap_rest))
+        near = max(REST_TOL_SIGMAS * m.sigma, REST_TOL_BALL * r)
+        if abs(gap_rest[k]) > near:
+            continue
+        # When the path came within ARRIVE_SIGMAS of its rest along the normal: the contact
+        # (looking back at most APPROACH_FRAMES; it may have crept on along the cushion).
+        span = ts[(ts >= max(bd.tau - APPROACH_FRAMES, float(m.t[0]))) & (ts <= bd.tau)]
+        if not len(span):
+            continue
+        g = _gaps(mot.position(span, side="left")[:, :2], r, length_mm, width_mm)[:, k]
+        at = np.flatnonzero(g <= gap_rest[k] + ARRIVE_SIGMAS * m.sigma)
+        tau = float(span[at[0]]) if len(at) else float(bd.tau)
+        # It came in along the normal, at a speed the cushion stopped: read a frame before.
+        v_in = mot.velocity(np.array([max(tau - 1.0, float(m.t[0]))]), side="left")[0, :2]
+        if v_in @ NORMALS[k] < max(turn_min_mm_frame, 0.7 * float(np.linalg.norm(v_in))):
+            continue
+        out.append((tau, k, mot.position(np.array([tau]), side="left")[0, :2]))
+    out.sort(key=lambda c: c[0])
+    return out
