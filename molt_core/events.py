@@ -458,7 +458,7 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
         else:
             events.append(_event("strike", tau, fps, [cue], bd.position))
     jaws = _jaw_points(table) if len(table.pockets_mm) else np.zeros((0, 3))
-    unexplained = unexplained_movers(motions, infos, cue, used, events, prm.unexplained_reach)
+    unexplained = unexplained_movers(motions, infos, cue, used, events, prm.unexplained_reach, fps)
     for a in ids:
         m, info = motions[a], infos[a]
         if a in unexplained:

@@ -10,28 +10,37 @@ from a real ball whose hitter the analysis lost: on rendered shots such balls, t
 fraction of a pixel, set off as far from any mover and as fast as the real clips' hands do; so
 the track is kept as it is. A ball whose hit the events missed but whose hitter was beside it
 (within about one sum of the radii; the real clips' hands and sleeves start 8 or more away)
-keeps its events.
+keeps its events; so does one that moved as a ball does (``_rolled_to_rest``): for at least
+ROLL_MIN_S, never faster than at the start of each stretch (friction only slows it; a hit is
+a jump between stretches), to rest on the cloth for at least REST_MIN_S to the end of the shot.
+The real clips' hands and sleeves leave the table moving.
 """
 from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from molt_core.smooth_motion import START, BallMotion, Boundary
+from molt_core.smooth import MOVING, STILL
+from molt_core.smooth_motion import START, STOP, BallMotion, Boundary
 
 __all__ = ["unexplained_movers"]
 
+ROLL_MIN_S = 0.5
+REST_MIN_S = 0.25
+SPEED_UP_TOL = 1.1   # a stretch's fitted speed may end this much above its start (noise)
+
 
 def unexplained_movers(motions: Dict[str, BallMotion], infos: Dict[str, Any], cue: Optional[str], used: set,
-                       events: List[dict], reach: float) -> List[str]:
+                       events: List[dict], reach: float, fps: float = 20.0) -> List[str]:
     """Ids (sorted) of the tracks, not the cue ball, whose first start has no cause (not in
     ``used``, the starts the events explained; no collision of theirs before it), no moving
     ball within ``reach`` sums of the radii of where they started, and no ball set off at about
     the same time that was heading for them fast enough to get there (``_set_off_towards``: a
     striker the tracker lost in its first frames). Such tracks do not count as movers for the
     others until they are found explained themselves (a chain of hits is followed, one link at
-    a time). infos: per id, with ``radius_mm``."""
+    a time), nor those that rolled to rest like a ball (``_rolled_to_rest``). infos: per id,
+    ``molt_core.events.BallInfo`` (``radius_mm``, ``gone_frame``). fps: frames per second."""
     pending = {a: bd for a in motions if a != cue for bd in [_moved_by_nothing(motions[a], a, used, events)]
-               if bd is not None}
+               if bd is not None and not _rolled_to_rest(motions[a], infos[a], bd, fps)}
     while True:
         skip = set(pending)
         cleared = [a for a, bd in pending.items()
@@ -106,3 +115,28 @@ def _set_off_towards(motions: Dict[str, BallMotion], infos: Dict[str, Any], bid:
             if dist - rsum <= top * max(start.tau + SET_OFF_FRAMES - bd.tau, 0.0):
                 return True
     return False
+
+
+def _rolled_to_rest(m: BallMotion, info: Any, start: Boundary, fps: float) -> bool:
+    """From ``start`` on, the track moved for at least ROLL_MIN_S, each moving stretch ending no
+    faster than it began (SPEED_UP_TOL), stopped (a stop, not a vanishing) and rests on the cloth
+    (never left the table) for at least REST_MIN_S up to its last sample."""
+    mot = m.motion
+    if getattr(info, "gone_frame", None) is not None or mot.kinds[-1] != STILL or not len(mot.taus):
+        return False
+    last_stop = m.boundaries[-1] if m.boundaries else None
+    if last_stop is None or last_stop.label != STOP or m.t[-1] - last_stop.tau < REST_MIN_S * fps:
+        return False
+    if last_stop.tau - start.tau < ROLL_MIN_S * fps:
+        return False
+    lo = np.concatenate([[m.t[0]], mot.taus])
+    hi = np.concatenate([mot.taus, [m.t[-1]]])
+    for p in np.flatnonzero(mot.kinds == MOVING):
+        a, b = max(lo[p], start.tau), hi[p]
+        if b <= a:
+            continue
+        va = float(np.linalg.norm(mot.velocity(np.array([a]), side="right")[0, :2]))
+        vb = float(np.linalg.norm(mot.velocity(np.array([b]), side="left")[0, :2]))
+        if vb > SPEED_UP_TOL * va + 1e-6:
+            return False
+    return True

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from insights_synth import aim, make_shot
-from molt_core.events_unexplained import unexplained_movers
+from molt_core.events_unexplained import _set_off_towards, unexplained_movers
 from molt_core.insights import analyse_shot
 from molt_core.table import modality_preset
 
@@ -78,7 +78,8 @@ def test_a_ball_a_moving_ball_was_heading_for_is_not_unexplained():
     the strike on), so its path reaches the red's rest position only after the red has left:
     no moving ball is near the red as it starts. But the white left within two frames of the
     red, heading for it fast enough to get there: the red is explained (before: named). With
-    the white's start two seconds later, or the red placed behind the white, nothing explains it."""
+    the white's start two seconds later, or its first velocity reversed, _set_off_towards finds no
+    such ball (the red still rolls to rest, which explains it on its own: see the last test)."""
     mod = modality_preset("blackball")
     placed = {"white": PLACED["white"], "red_1": PLACED["object"], "yellow_1": (300.0, 200.0)}
     d = aim(placed["white"], placed["red_1"], (1854.0, 150.0), 28.5)
@@ -100,8 +101,35 @@ def test_a_ball_a_moving_ball_was_heading_for_is_not_unexplained():
     starts = {b: next(bd for bd in motions[b].boundaries if bd.label == "start") for b in ("white", "red_1")}
     assert 0.0 < starts["white"].tau - starts["red_1"].tau <= 1.5      # the white is seen leaving after the red
     assert unexplained_movers(motions, infos, "white", set(), [], 3.0) == []
+    red = starts["red_1"]
+    assert _set_off_towards(motions, infos, "red_1", red, set())
     white = motions["white"]
     late = dataclasses.replace(white, boundaries=[dataclasses.replace(starts["white"], tau=starts["white"].tau + 40.0)])
-    assert unexplained_movers({**motions, "white": late}, infos, "white", set(), [], 3.0) == ["red_1"]
+    assert not _set_off_towards({**motions, "white": late}, infos, "red_1", red, set())
     away = dataclasses.replace(white, boundaries=[dataclasses.replace(starts["white"], v_right=-starts["white"].v_right)])
-    assert unexplained_movers({**motions, "white": away}, infos, "white", set(), [], 3.0) == ["red_1"]
+    assert not _set_off_towards({**motions, "white": away}, infos, "red_1", red, set())
+
+
+def test_a_ball_that_rolled_to_rest_keeps_its_events_when_its_hitter_was_never_seen():
+    """The tracker never saw the white leave (held at rest for the whole shot): the red it hit
+    starts with nothing near to explain it, but it moves as a ball does (slowing down, off a
+    cushion, to rest on the cloth for the rest of the shot), so its cushions are events and it is
+    not named unexplained (before: named, no events). The arm of
+    test_insights.test_a_ball_nothing_set_moving_makes_no_events, which never stops, still is."""
+    mod = modality_preset("blackball")
+    placed = {"white": (500.0, 400.0), "red_1": (900.0, 600.0), "yellow_1": (1500.0, 200.0)}
+    d = aim(placed["white"], placed["red_1"], (1854.0, 935.0), 28.5)
+    shot, truth = make_shot(mod, placed, "white", tuple(d * 2500.0), roll_ratio=0.5, noise_px=0.3, seed=4)
+    balls = []
+    for b in shot.balls:
+        if b.id == "white":
+            xy = np.tile(b.xy_mm[0], (len(b.frames), 1))
+            b = dataclasses.replace(b, xy_mm=xy, xy_px=truth["geom"].mm_to_px(xy))
+        balls.append(b)
+    _, events, summary = analyse_shot(dataclasses.replace(shot, balls=balls), mod)
+    assert summary["unexplained_motion"] == []
+    cushions = [e for e in truth["events"] if e["type"] == "cushion" and e["balls"] == ["red_1"]]
+    assert cushions
+    for c in cushions:
+        assert any(e["type"] == "cushion" and e["balls"] == ["red_1"] and abs(e["frame"] - c["frame"]) <= 2
+                   for e in events), (c, [e for e in events if "red_1" in e["balls"]])
