@@ -9,7 +9,8 @@ not a ball). The predicted events are molt's ``collision`` (two balls), ``cushio
 
 Counting (the truth's README): the physics logs a ball squeezed between a cushion and a ball as
 several contacts milliseconds apart, so true contacts of the same class and the same balls
-within ``merge_frames`` frames of the previous one are one event. The two cushion types are one
+within ``merge_frames`` frames of the previous one are one event; the predicted events are
+counted the same way (molt reports a ball into a corner as a cushion on each line). The two cushion types are one
 class, ``cushion`` (molt does not tell a jaw from a rail).
 
 A predicted event matches a true one of its class when its balls are the true balls under the
@@ -71,8 +72,12 @@ def true_events(contacts: Sequence[Mapping[str, Any]], merge_frames: int = 2) ->
     return out
 
 
-def _pred_events(events: Sequence[Mapping[str, Any]]) -> List[Dict[str, Any]]:
-    out = []
+def _pred_events(events: Sequence[Mapping[str, Any]], merge_frames: int = 2) -> List[Dict[str, Any]]:
+    """The predicted events counted as ``true_events`` counts the truth's contacts: those of the
+    same class and balls within ``merge_frames`` of the previous one are one event (a ball into
+    a corner meets two cushion lines within a frame; the truth logs it as one event), at the
+    first one's frame, uncertain when any of them is."""
+    rows = []
     for e in events:
         cls = PRED_CLASS.get(str(e.get("type")))
         if cls is None:
@@ -80,8 +85,23 @@ def _pred_events(events: Sequence[Mapping[str, Any]]) -> List[Dict[str, Any]]:
         balls = [str(b) for b in (e.get("balls") or [])][:_n_balls(cls)]
         if len(balls) < _n_balls(cls):
             continue
-        out.append({"class": cls, "frame": int(e["frame"]), "balls": sorted(balls),
-                    "uncertain": bool(e.get("uncertain", False))})
+        rows.append({"class": cls, "frame": int(e["frame"]), "balls": sorted(balls),
+                     "uncertain": bool(e.get("uncertain", False))})
+    rows.sort(key=lambda r: r["frame"])
+    out: List[Dict[str, Any]] = []
+    last: Dict[Tuple[str, Tuple[str, ...]], Dict[str, Any]] = {}
+    for r in rows:
+        key = (r["class"], tuple(r["balls"]))
+        ev = last.get(key)
+        if ev is not None and r["frame"] - ev["_last"] <= merge_frames:
+            ev["_last"] = r["frame"]
+            ev["uncertain"] = ev["uncertain"] or r["uncertain"]
+            continue
+        r["_last"] = r["frame"]
+        last[key] = r
+        out.append(r)
+    for r in out:
+        del r["_last"]
     return out
 
 
@@ -99,7 +119,7 @@ def score_events(contacts: Sequence[Mapping[str, Any]], predicted: Sequence[Mapp
     if tol_frames < 0:
         raise ValueError(f"tol_frames={tol_frames} must be >= 0")
     truth = true_events(contacts, merge_frames)
-    pred = _pred_events(predicted)
+    pred = _pred_events(predicted, merge_frames)
     if frames is not None:
         lo, hi = int(frames[0]), int(frames[1])
         truth = [t for t in truth if lo <= t["frame"] <= hi]

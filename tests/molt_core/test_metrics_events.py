@@ -65,3 +65,17 @@ def test_bad_input_is_named():
         true_events([{"frame": 3, "type": "ball_ball", "agents": [1]}])
     with pytest.raises(ValueError, match="tol_frames"):
         score_events([], [], {}, tol_frames=-1)
+
+
+def test_predicted_events_are_counted_as_the_true_ones_are():
+    """A ball into a corner: the truth logs one cushion event (two contacts a frame apart, merged),
+    molt a cushion on each line. Counted the same way, the two predictions are one event, matched,
+    and uncertain when either is; one 3 frames later is another."""
+    log = [_c(20, "ball_linear_cushion", 1, "3"), _c(21, "ball_linear_cushion", 1, "9")]
+    pred = [{"type": "cushion", "frame": 21, "balls": ["red_1"], "cushion": "top"},
+            {"type": "cushion", "frame": 20, "balls": ["red_1"], "cushion": "right", "uncertain": True}]
+    s = score_events(log, pred, IDENTITY)
+    assert (s["true"], s["predicted"], s["matched"]) == (1, 1, 1)
+    assert s["offsets"] == [0] and s["uncertain_predicted"] == 1
+    later = score_events(log, pred + [{"type": "cushion", "frame": 24, "balls": ["red_1"]}], IDENTITY)
+    assert (later["true"], later["predicted"], later["matched"]) == (1, 2, 1)
