@@ -32,6 +32,9 @@ _NORMALS = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
 # A striker's start may be seen this many frames after the start of the ball it hit (a fast ball
 # blurred out of its first frames of motion): an unseen hit still (``_unseen_hits``).
 UNSEEN_LATE_FRAMES = 1.5
+# A ball pushed into a cushion farther than two radii away and seen only on its way back: the
+# reflected push must be this close to its way out (``_pushed_along``).
+FAR_BOUNCE_COS = 0.9
 TYPE_ORDER = {"strike": 0, "collision": 1, "cushion": 2, "pot": 3, "rest": 4}
 
 
@@ -248,20 +251,24 @@ def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tu
 
 
 def _pushed_along(v_out: np.ndarray, push: np.ndarray, rest: np.ndarray, r: float, table: TableFrame,
-                  tol: float) -> Tuple[bool, Optional[int]]:
+                  tol: float, travel: float = 0.0) -> Tuple[bool, Optional[int]]:
     """Does a ball leave along ``push`` (its rest position minus the hitting ball's centre)?
     A ball resting near a cushion may be pushed into it and leave reflected before the next
-    frame: then (True, that cushion's index)."""
+    frame: then (True, that cushion's index). travel (mm): how far it can have gone between the
+    contact and its first seen motion (its speed times that time); a cushion that far beyond
+    two radii of its rest counts too when the reflected push is close to its way out (cosine at
+    least FAR_BOUNCE_COS)."""
     cos = 0.3 * np.linalg.norm(v_out) * np.linalg.norm(push)
     if v_out @ push > cos:
         return True, None
     gaps = table.cushion_gaps(rest, r)
     for k in np.argsort(gaps):
         n = _NORMALS[k]
-        if gaps[k] > 2.0 * r + tol or push @ n <= 0.0:
+        near = gaps[k] <= 2.0 * r + tol
+        if not (near or gaps[k] <= 2.0 * r + tol + travel) or push @ n <= 0.0:
             continue
         mirrored = push - 2.0 * (push @ n) * n
-        if v_out @ mirrored > cos:
+        if v_out @ mirrored > (cos if near else FAR_BOUNCE_COS * np.linalg.norm(v_out) * np.linalg.norm(push)):
             return True, int(k)
     return False, None
 
@@ -276,6 +283,8 @@ def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], b
     ts = np.arange(bd.tau - prm.pair_frames - 1.0, bd.tau + 1.0 + 1e-9, 0.02)
     rb = infos[bid].radius_mm
     cushion_tol = max(prm.cushion_tol_ball * rb, prm.sigmas * motions[bid].sigma)
+    later = motions[bid].t[motions[bid].t > bd.tau]
+    t_seen = float(later[0]) if len(later) else bd.tau
     for a, ma in motions.items():
         if a == bid or not _on_table(infos[a], bd.tau):
             continue
@@ -308,7 +317,9 @@ def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], b
             if np.linalg.norm(v_in) < 1.0 or (d[j0] - d[k]) / max(ts[k] - ts[j0], 1e-9) < 1.0:
                 continue
             pa = path[k]
-            ok, bounce = _pushed_along(bd.v_right, rest - pa, rest, rb, table, cushion_tol)
+            # how far it can have gone from the contact to its first sample in motion
+            travel = float(np.linalg.norm(bd.v_right)) * max(t_seen - float(ts[k]), 0.0)
+            ok, bounce = _pushed_along(bd.v_right, rest - pa, rest, rb, table, cushion_tol, travel)
             if not ok:
                 continue
             score = (abs(float(np.min(d[k0:])) - rsum) if not len(cross) else 0.0) + \

@@ -25,6 +25,9 @@ STOP = "stop"      # moving -> still
 JUMP = "jump"      # moving -> moving with a velocity discontinuity
 KINK = "kink"      # moving -> moving, velocity continuous (slide -> roll)
 SHIFT = "shift"    # still -> still at another place (a tracker jump)
+UNSEEN_SIGMAS = 6.0       # a start whose join drags its rest this far off its samples is unseen
+UNSEEN_BALL = 0.25
+UNSEEN_GAP_FRAMES = 1.5
 
 
 @dataclass
@@ -41,6 +44,7 @@ class Boundary:
     smooth: bool = False     # a stop where the ball rolls to rest (velocity continuous, C1)
     short: bool = False      # next to a piece of one or two samples: placed by the whole fit
     bounce: bool = False     # a weak jump kept because it reverses the motion at a cushion line
+    unseen: bool = False     # a start the samples do not show (in a gap): no continuity across it
 
 
 @dataclass
@@ -246,7 +250,7 @@ def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None, memo
 def _conts(boundaries: List[Boundary]) -> np.ndarray:
     c = []
     for bd in boundaries:
-        if bd.label == SHIFT:
+        if bd.label == SHIFT or (bd.label == START and bd.unseen):
             c.append(FREE)
         elif bd.label == KINK or (bd.label == STOP and bd.smooth):
             c.append(C1)
@@ -330,6 +334,45 @@ def _merge_kinks(t, y, w, chain: _Chain, bds: List[Boundary], sigma: float, pena
         chain.merge(where)
         del bds[where]
         merged = True
+
+
+def _unseen_starts(t, y, w, m: PiecewiseMotion, bds: List[Boundary], sigma: float, radius_mm: float,
+                   ridge: float, params: SmoothParams) -> Tuple[PiecewiseMotion, np.ndarray]:
+    """A ball that left its rest in a gap of the samples (the tracker did not see it: a fast
+    start blurred, a hit into a cushion and back) cannot be joined to its rest by one moving
+    piece: the join drags the still piece off its samples. Where the still piece's value is more
+    than UNSEEN_SIGMAS sigmas (or UNSEEN_BALL radii) from the median of its last samples and at
+    least UNSEEN_GAP_FRAMES pass between its last sample and the first moving one, the start is
+    unseen: placed half way through the gap, with no continuity (the still piece keeps its
+    rest). Returns the refitted chain and robust weights (unchanged when there is none)."""
+    piece = m.piece_of(t)
+    taus = m.taus.copy()
+    changed = False
+    for b, bd in enumerate(bds):
+        if bd.label != START or b + 1 >= len(m.kinds) or m.kinds[b] != STILL:
+            continue
+        idx = np.flatnonzero(piece == b)
+        if len(idx) < 3 or idx[-1] + 1 >= len(t):
+            continue
+        far = max(UNSEEN_SIGMAS * sigma, UNSEEN_BALL * radius_mm)
+        rest = np.median(y[idx, :2], axis=0)
+        at_rest = idx[np.linalg.norm(y[idx, :2] - rest, axis=1) <= far]
+        if len(at_rest) < 3 or float(np.linalg.norm(m.coef[b, 0, :2] - rest)) <= far:
+            continue
+        last = int(at_rest[-1])                  # the last sample at rest; the next one moves
+        gap = float(t[last + 1] - t[last])
+        if gap < UNSEEN_GAP_FRAMES:
+            continue
+        bd.unseen = True
+        bd.tau = taus[b] = float(t[last] + 0.5 * gap)
+        changed = True
+    if not changed:
+        return m, w
+    w = np.ones(len(t))
+    for _ in range(params.irls_iterations):
+        m = fit_piecewise(t, y, w, m.kinds, taus, _conts(bds), ridge)
+        w = robust_weights(y[:, :2] - m.position(t)[:, :2], sigma, params.robust_c, t, m.taus)
+    return m, w
 
 
 def _refine_stops(t, y, w, m: PiecewiseMotion, bds: List[Boundary], ridge: float) -> PiecewiseMotion:
@@ -519,6 +562,7 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
             s_move, count = local_sigma(t[moving], ymm[moving])
             if count >= 8 and s_move > sigma:
                 sigma = s_move
+    m, w = _unseen_starts(t, y, w, m, bds, sigma, radius_mm, accel_ridge(sigma, fps, params), params)
     m = _refine_stops(t, y, w, m, bds, accel_ridge(sigma, fps, params))
     # The speed-up rule once more on the final velocities (the local profile sees less).
     again = False

@@ -75,8 +75,7 @@ def test_a_ball_hit_by_a_cue_ball_seen_late_keeps_its_events():
 def test_a_ball_a_moving_ball_was_heading_for_is_not_unexplained():
     """unexplained_movers alone (no collision found for it: used and events empty). The tracked
     white lags its ball by two frames (every position the true one of two frames before, from
-    the strike on), so its path reaches the red's rest position only after the red has left:
-    no moving ball is near the red as it starts. But the white left within two frames of the
+    the strike on), so its path reaches the red's rest position only after the red has left. But the white left within two frames of the
     red, heading for it fast enough to get there: the red is explained (before: named). With
     the white's start two seconds later, or its first velocity reversed, _set_off_towards finds no
     such ball (the red still rolls to rest, which explains it on its own: see the last test)."""
@@ -99,7 +98,7 @@ def test_a_ball_a_moving_ball_was_heading_for_is_not_unexplained():
 
     analyse_shot(dataclasses.replace(shot, balls=balls), mod, progress=keep)
     starts = {b: next(bd for bd in motions[b].boundaries if bd.label == "start") for b in ("white", "red_1")}
-    assert 0.0 < starts["white"].tau - starts["red_1"].tau <= 1.5      # the white is seen leaving after the red
+    assert abs(starts["white"].tau - starts["red_1"].tau) <= 2.0      # the two starts seen together
     assert unexplained_movers(motions, infos, "white", set(), [], 3.0) == []
     red = starts["red_1"]
     assert _set_off_towards(motions, infos, "red_1", red, set())
@@ -133,3 +132,27 @@ def test_a_ball_that_rolled_to_rest_keeps_its_events_when_its_hitter_was_never_s
     for c in cushions:
         assert any(e["type"] == "cushion" and e["balls"] == ["red_1"] and abs(e["frame"] - c["frame"]) <= 2
                    for e in events), (c, [e for e in events if "red_1" in e["balls"]])
+
+
+def test_a_ball_knocked_into_a_cushion_while_unseen_gets_its_hit_and_its_cushion():
+    """Snooker: the white at 6 m/s into a red 140 mm from the right cushion; the red is hit,
+    meets the cushion and comes back within the frame the tracker marked it uncertain. Its
+    first sample in motion is on its way back: the start is unseen (its rest kept, no join
+    dragging it: smooth_motion._unseen_starts), the hit is found with the red pushed into the
+    cushion, and the cushion is an event at its frame (before: no cushion)."""
+    mod = modality_preset("snooker")
+    placed = {"white": (1200.0, 500.0), "red_1": (1580.0, 430.0), "pink": (400.0, 300.0)}
+    d = aim(placed["white"], placed["red_1"], (1854.0, 350.0), 25.5)
+    shot, truth = make_shot(mod, placed, "white", tuple(d * 6000.0), roll_ratio=0.3, noise_px=0.2, seed=2)
+    tev = truth["events"]
+    hit = next(e for e in tev if e["type"] == "collision")
+    bounce = next(e for e in tev if e["type"] == "cushion")
+    assert set(hit["balls"]) == {"white", "red_1"} and bounce["balls"] == ["red_1"]   # the construction
+    assert bounce["t_s"] - hit["t_s"] < 1.0 / shot.fps
+    unseen = int(np.floor(hit["t_s"] * shot.fps)) + 1
+    spoiled = dataclasses.replace(shot, extra={"quality": {"uncertain_frames": {"red_1": [unseen]}}})
+    _, events, _ = analyse_shot(spoiled, mod)
+    got_hit = [e for e in events if e["type"] == "collision" and set(e["balls"]) == {"white", "red_1"}]
+    assert len(got_hit) == 1 and abs(got_hit[0]["frame"] - hit["t_s"] * shot.fps) <= 2.0, got_hit
+    got = [e for e in events if e["type"] == "cushion" and e["balls"] == ["red_1"]]
+    assert got and abs(got[0]["frame"] - bounce["t_s"] * shot.fps) <= 2.0 and got[0]["cushion"] == "right", got
