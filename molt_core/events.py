@@ -21,7 +21,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.smooth import MOVING
-from molt_core.events_cushions import SLOW_TWIN_FRAMES, slow_cushions
+from molt_core.events_cushions import SLOW_TWIN_FRAMES, in_mouth, pushed_along, slow_cushions
 from molt_core.events_unexplained import unexplained_movers
 from molt_core.events_pockets import jaw_points as _jaw_points, last_inside, sunk_at
 from molt_core.smooth_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
@@ -32,9 +32,6 @@ _NORMALS = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
 # A striker's start may be seen this many frames after the start of the ball it hit (a fast ball
 # blurred out of its first frames of motion): an unseen hit still (``_unseen_hits``).
 UNSEEN_LATE_FRAMES = 1.5
-# A ball pushed into a cushion farther than two radii away and seen only on its way back: the
-# reflected push must be this close to its way out (``_pushed_along``).
-FAR_BOUNCE_COS = 0.9
 TYPE_ORDER = {"strike": 0, "collision": 1, "cushion": 2, "pot": 3, "rest": 4}
 
 
@@ -229,13 +226,6 @@ def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: n
     return []
 
 
-def _in_mouth(p: np.ndarray, r: float, table: TableFrame) -> bool:
-    """A centre over a pocket's mouth (within the hole's radius plus the ball's of its centre):
-    no cushion line there."""
-    c = table.pockets_mm
-    return bool(len(c)) and bool(np.any(np.linalg.norm(c[:, :2] - p, axis=1) <= c[:, 2] + r))
-
-
 def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tuple[str, str], tau: float,
                    pos: Dict[str, np.ndarray], speed_in: Dict[str, float], infos: Dict[str, BallInfo],
                    fps: float, window: float) -> None:
@@ -248,29 +238,6 @@ def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tu
     rf = infos[first].radius_mm
     contact = pa + (pb - pa) * rf / (rf + infos[second].radius_mm)
     out.append(_event("collision", tau, fps, [first, second], contact))
-
-
-def _pushed_along(v_out: np.ndarray, push: np.ndarray, rest: np.ndarray, r: float, table: TableFrame,
-                  tol: float, travel: float = 0.0) -> Tuple[bool, Optional[int]]:
-    """Does a ball leave along ``push`` (its rest position minus the hitting ball's centre)?
-    A ball resting near a cushion may be pushed into it and leave reflected before the next
-    frame: then (True, that cushion's index). travel (mm): how far it can have gone between the
-    contact and its first seen motion (its speed times that time); a cushion that far beyond
-    two radii of its rest counts too when the reflected push is close to its way out (cosine at
-    least FAR_BOUNCE_COS)."""
-    cos = 0.3 * np.linalg.norm(v_out) * np.linalg.norm(push)
-    if v_out @ push > cos:
-        return True, None
-    gaps = table.cushion_gaps(rest, r)
-    for k in np.argsort(gaps):
-        n = _NORMALS[k]
-        near = gaps[k] <= 2.0 * r + tol
-        if not (near or gaps[k] <= 2.0 * r + tol + travel) or push @ n <= 0.0:
-            continue
-        mirrored = push - 2.0 * (push @ n) * n
-        if v_out @ mirrored > (cos if near else FAR_BOUNCE_COS * np.linalg.norm(v_out) * np.linalg.norm(push)):
-            return True, int(k)
-    return False, None
 
 
 def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], bid: str, bd: Boundary,
@@ -319,7 +286,7 @@ def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], b
             pa = path[k]
             # how far it can have gone from the contact to its first sample in motion
             travel = float(np.linalg.norm(bd.v_right)) * max(t_seen - float(ts[k]), 0.0)
-            ok, bounce = _pushed_along(bd.v_right, rest - pa, rest, rb, table, cushion_tol, travel)
+            ok, bounce = pushed_along(bd.v_right, rest - pa, rest, rb, table, cushion_tol, travel)
             if not ok:
                 continue
             score = (abs(float(np.min(d[k0:])) - rsum) if not len(cross) else 0.0) + \
@@ -499,7 +466,7 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
             # the fitted turn a jump reading's bounce leaves behind is that bounce
             if any(q == k and abs(tau - t) <= SLOW_TWIN_FRAMES for t, q in jumped):
                 continue
-            if _on_table(info, tau) and (sunk is None or tau < sunk) and not _in_mouth(p, info.radius_mm, table):
+            if _on_table(info, tau) and (sunk is None or tau < sunk) and not in_mouth(p, info.radius_mm, table):
                 cushions.append((tau, k, True, p))
         # One cushion cannot be hit twice within a couple of frames: a corner the fit cut in two
         # (or a jaw next to the line) is one contact; the line reading wins over the jaw one.

@@ -21,7 +21,7 @@ Neither reading is made on a track whose noise is over ``NOISY_BALL`` radii (a b
 lost wanders by more than these turns). Everything in table mm and frames, as in
 ``molt_core.events``.
 """
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
@@ -105,3 +105,38 @@ def slow_cushions(m: BallMotion, r: float, length_mm: float, width_mm: float, to
         out.append((tau, k, mot.position(np.array([tau]), side="left")[0, :2]))
     out.sort(key=lambda c: c[0])
     return out
+
+
+# A ball pushed into a cushion farther than two radii away and seen only on its way back: the
+# reflected push must be this close to its way out (``pushed_along``).
+FAR_BOUNCE_COS = 0.9
+
+
+def pushed_along(v_out: np.ndarray, push: np.ndarray, rest: np.ndarray, r: float, table,
+                  tol: float, travel: float = 0.0) -> Tuple[bool, Optional[int]]:
+    """Does a ball leave along ``push`` (its rest position minus the hitting ball's centre)?
+    A ball resting near a cushion may be pushed into it and leave reflected before the next
+    frame: then (True, that cushion's index). travel (mm): how far it can have gone between the
+    contact and its first seen motion (its speed times that time); a cushion that far beyond
+    two radii of its rest counts too when the reflected push is close to its way out (cosine at
+    least FAR_BOUNCE_COS)."""
+    cos = 0.3 * np.linalg.norm(v_out) * np.linalg.norm(push)
+    if v_out @ push > cos:
+        return True, None
+    gaps = table.cushion_gaps(rest, r)
+    for k in np.argsort(gaps):
+        n = NORMALS[k]
+        near = gaps[k] <= 2.0 * r + tol
+        if not (near or gaps[k] <= 2.0 * r + tol + travel) or push @ n <= 0.0:
+            continue
+        mirrored = push - 2.0 * (push @ n) * n
+        if v_out @ mirrored > (cos if near else FAR_BOUNCE_COS * np.linalg.norm(v_out) * np.linalg.norm(push)):
+            return True, int(k)
+    return False, None
+
+
+def in_mouth(p: np.ndarray, r: float, table) -> bool:
+    """A centre over a pocket's mouth (within the hole's radius plus the ball's of its centre):
+    no cushion line there."""
+    c = table.pockets_mm
+    return bool(len(c)) and bool(np.any(np.linalg.norm(c[:, :2] - p, axis=1) <= c[:, 2] + r))
