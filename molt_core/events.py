@@ -228,7 +228,7 @@ def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: n
 
 def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tuple[str, str], tau: float,
                    pos: Dict[str, np.ndarray], speed_in: Dict[str, float], infos: Dict[str, BallInfo],
-                   fps: float, window: float) -> None:
+                   fps: float, window: float, **extra) -> None:
     a, b = pair
     if any({a, b} == {x, y} and abs(tau - t) <= window for x, y, t in seen):
         return
@@ -237,7 +237,7 @@ def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tu
     pa, pb = pos[first], pos[second]
     rf = infos[first].radius_mm
     contact = pa + (pb - pa) * rf / (rf + infos[second].radius_mm)
-    out.append(_event("collision", tau, fps, [first, second], contact))
+    out.append(_event("collision", tau, fps, [first, second], contact, **extra))
 
 
 def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], bid: str, bd: Boundary,
@@ -319,13 +319,16 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], tabl
                 along = gap / max(float(u @ _NORMALS[bounce]), 0.2)
                 speed = max(float(np.linalg.norm(bd.v_right)), 1e-6)
                 t_c = min(tc + along / speed, max(bd.tau, tc))
-                out.append(_event("cushion", t_c, fps, [b], bd.position + u * along, cushion=CUSHION_NAMES[bounce]))
+                out.append(_event("cushion", t_c, fps, [b], bd.position + u * along, cushion=CUSHION_NAMES[bounce],
+                                  **({"inferred": True} if bd.unseen else {})))
             used.add((b, bd.tau))
             other = _near_boundary(motions[a], tc, prm.pair_frames)
             if other is not None and other.label != START:
                 used.add((a, other.tau))   # (the hitting ball's own start stays a strike)
             va = float(np.linalg.norm(motions[a].motion.velocity(np.array([tc]), side="left")[0, :2]))
-            _add_collision(out, seen, (a, b), tc, {a: pa, b: bd.position}, {a: va, b: 0.0}, infos, fps, prm.pair_frames)
+            # a start the samples do not show (smooth_motion._unseen_starts): the hit is inferred
+            _add_collision(out, seen, (a, b), tc, {a: pa, b: bd.position}, {a: va, b: 0.0}, infos, fps, prm.pair_frames,
+                           **({"inferred": True} if bd.unseen else {}))
     # Two moving balls: both change velocity within a couple of frames, their incoming paths meet.
     for a in ids:
         ma, ra = motions[a], infos[a].radius_mm

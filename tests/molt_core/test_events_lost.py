@@ -139,7 +139,8 @@ def test_a_ball_knocked_into_a_cushion_while_unseen_gets_its_hit_and_its_cushion
     meets the cushion and comes back within the frame the tracker marked it uncertain. Its
     first sample in motion is on its way back: the start is unseen (its rest kept, no join
     dragging it: smooth_motion._unseen_starts), the hit is found with the red pushed into the
-    cushion, and the cushion is an event at its frame (before: no cushion)."""
+    cushion, and the cushion is an event at its frame (before: no cushion); both are marked
+    inferred, which nothing is on the unspoiled shot."""
     mod = modality_preset("snooker")
     placed = {"white": (1200.0, 500.0), "red_1": (1580.0, 430.0), "pink": (400.0, 300.0)}
     d = aim(placed["white"], placed["red_1"], (1854.0, 350.0), 25.5)
@@ -156,3 +157,6 @@ def test_a_ball_knocked_into_a_cushion_while_unseen_gets_its_hit_and_its_cushion
     assert len(got_hit) == 1 and abs(got_hit[0]["frame"] - hit["t_s"] * shot.fps) <= 2.0, got_hit
     got = [e for e in events if e["type"] == "cushion" and e["balls"] == ["red_1"]]
     assert got and abs(got[0]["frame"] - bounce["t_s"] * shot.fps) <= 2.0 and got[0]["cushion"] == "right", got
+    # both made at a start no sample shows: they say so
+    assert got_hit[0].get("inferred") is True and got[0].get("inferred") is True
+    assert not any(e.get("inferred") for e in analyse_shot(shot, mod)[1] if e["type"] in ("collision", "cushion"))
