@@ -21,7 +21,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.smooth import MOVING
-from molt_core.events_cushions import SLOW_TWIN_FRAMES, in_mouth, pushed_along, slow_cushions
+from molt_core.events_cushions import SLOW_TWIN_FRAMES, in_mouth, pushed_along, sample_bounce, slow_cushions
 from molt_core.events_unexplained import unexplained_movers
 from molt_core.events_pockets import jaw_points as _jaw_points, last_inside, sunk_at
 from molt_core.smooth_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
@@ -450,12 +450,20 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
             if not _on_table(info, bd.tau):
                 continue
             if bd.label == JUMP:
-                for k, line in _cushion_of(bd, info.radius_mm, m.sigma, table, jaws, prm):
+                found = _cushion_of(bd, info.radius_mm, m.sigma, table, jaws, prm)
+                for k, line in found:
                     # When the same velocity change also explained a collision, a cushion as well
                     # only when the ball clearly came in towards the cushion line and left it.
                     if (a, bd.tau) in used and not (line and bd.v_left @ _NORMALS[k] > 0.3 * np.linalg.norm(bd.v_left)):
                         continue
                     cushions.append((bd.tau, k, line, bd.position))
+                if not found and bd.short:
+                    # a jump placed by short pieces may sit off the contact: the samples show it
+                    tol = max(prm.cushion_tol_ball * info.radius_mm, prm.sigmas * m.sigma)
+                    hit = sample_bounce(m, bd.tau, info.radius_mm, table.length_mm, table.width_mm, tol,
+                                        prm.turn_min_mm_s / fps, fps)
+                    if hit is not None and not in_mouth(hit[2], info.radius_mm, table):
+                        cushions.append((hit[0], hit[1], True, hit[2]))
             elif bd.label == STOP:
                 if sunk is not None and bd.tau > sunk:
                     continue  # it stopped in the pocket, not on the cloth

@@ -113,26 +113,31 @@ FAR_BOUNCE_COS = 0.9
 
 
 def pushed_along(v_out: np.ndarray, push: np.ndarray, rest: np.ndarray, r: float, table,
-                  tol: float, travel: float = 0.0) -> Tuple[bool, Optional[int]]:
+                 tol: float, travel: float = 0.0) -> Tuple[bool, Optional[int]]:
     """Does a ball leave along ``push`` (its rest position minus the hitting ball's centre)?
     A ball resting near a cushion may be pushed into it and leave reflected before the next
-    frame: then (True, that cushion's index). travel (mm): how far it can have gone between the
-    contact and its first seen motion (its speed times that time); a cushion that far beyond
-    two radii of its rest counts too when the reflected push is close to its way out (cosine at
-    least FAR_BOUNCE_COS)."""
-    cos = 0.3 * np.linalg.norm(v_out) * np.linalg.norm(push)
-    if v_out @ push > cos:
-        return True, None
+    frame: then (True, that cushion's index), when the reflected push is nearer its way out than
+    the push itself (a fit across the hidden bounce leaves a way out between the two). travel
+    (mm): how far it can have gone between the contact and its first seen motion (its speed
+    times that time); a cushion that far beyond two radii of its rest counts too when the
+    reflected push is close to its way out (cosine at least FAR_BOUNCE_COS)."""
+    scale = float(np.linalg.norm(v_out) * np.linalg.norm(push))
+    if scale <= 0.0:
+        return False, None
+    direct = float(v_out @ push) / scale
     gaps = table.cushion_gaps(rest, r)
+    best: Optional[Tuple[float, int]] = None
     for k in np.argsort(gaps):
         n = NORMALS[k]
         near = gaps[k] <= 2.0 * r + tol
         if not (near or gaps[k] <= 2.0 * r + tol + travel) or push @ n <= 0.0:
             continue
-        mirrored = push - 2.0 * (push @ n) * n
-        if v_out @ mirrored > (cos if near else FAR_BOUNCE_COS * np.linalg.norm(v_out) * np.linalg.norm(push)):
-            return True, int(k)
-    return False, None
+        mirrored = float(v_out @ (push - 2.0 * (push @ n) * n)) / scale
+        if mirrored > max(direct, 0.3 if near else FAR_BOUNCE_COS) and (best is None or mirrored > best[0]):
+            best = (mirrored, int(k))
+    if best is not None:
+        return True, best[1]
+    return direct > 0.3, None
 
 
 def in_mouth(p: np.ndarray, r: float, table) -> bool:
@@ -140,3 +145,36 @@ def in_mouth(p: np.ndarray, r: float, table) -> bool:
     no cushion line there."""
     c = table.pockets_mm
     return bool(len(c)) and bool(np.any(np.linalg.norm(c[:, :2] - p, axis=1) <= c[:, 2] + r))
+
+
+SAMPLE_BOUNCE_FRAMES = 1.5   # a short jump's samples this near it are read for the bounce
+MAX_BALL_M_S = 12.0          # faster than any struck ball
+
+
+def sample_bounce(m: BallMotion, tau: float, r: float, length_mm: float, width_mm: float, tol_mm: float,
+                  turn_min_mm_frame: float, fps: float) -> Optional[Tuple[float, int, np.ndarray]]:
+    """The cushion contact a velocity jump placed by short pieces (one or two samples: a ball
+    hit and off a cushion within a frame or two) may sit off: among the ball's samples within
+    SAMPLE_BOUNCE_FRAMES of ``tau``, the one nearest a line, when it is within ``tol_mm`` of it
+    and the samples either side show the motion towards the line (at least
+    ``turn_min_mm_frame`` per frame) and away from it, no faster than a ball goes
+    (MAX_BALL_M_S; a track flipping between two balls does). Returns (its time, cushion index,
+    its centre (2,) mm) or None."""
+    t, y = m.t, m.y
+    near = np.flatnonzero(np.abs(t - tau) <= SAMPLE_BOUNCE_FRAMES)
+    near = near[(near > 0) & (near < len(t) - 1)]
+    if not len(near):
+        return None
+    gaps = _gaps(y[near], r, length_mm, width_mm)
+    j, k = np.unravel_index(int(np.argmin(np.abs(gaps))), gaps.shape)
+    i = int(near[j])
+    if abs(gaps[j, k]) > tol_mm:
+        return None
+    v_in = (y[i] - y[i - 1]) @ NORMALS[k] / max(t[i] - t[i - 1], 1e-9)
+    v_out = (y[i + 1] - y[i]) @ NORMALS[k] / max(t[i + 1] - t[i], 1e-9)
+    if v_in < turn_min_mm_frame or v_out > -turn_min_mm_frame:
+        return None
+    top = MAX_BALL_M_S * 1000.0 / fps
+    if np.linalg.norm(y[i] - y[i - 1]) > top * (t[i] - t[i - 1]) or np.linalg.norm(y[i + 1] - y[i]) > top * (t[i + 1] - t[i]):
+        return None
+    return float(t[i]), int(k), y[i].copy()

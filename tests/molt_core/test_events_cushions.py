@@ -10,7 +10,7 @@ from typing import Tuple
 import numpy as np
 import pytest
 
-from molt_core.events_cushions import slow_cushions
+from molt_core.events_cushions import sample_bounce, slow_cushions
 from molt_core.geometry import nominal_geometry
 from molt_core.insights import analyse_shot
 from molt_core.shot import BallTrack, ShotTrack
@@ -119,3 +119,26 @@ def test_no_turn_is_read_on_a_noisy_track():
     import dataclasses
     assert slow_cushions(dataclasses.replace(m, sigma=0.2 * r), r, mod.table.length_mm, mod.table.width_mm,
                          0.6 * r, 1.0) == []
+
+
+def test_sample_bounce_reads_the_samples_round_a_short_jump():
+    """sample_bounce on samples alone (a ball hit and off the bottom cushion within a frame: the
+    jump the short pieces give sits off the contact): the sample at the line between one coming
+    in and one going out is the contact; none when it is 30 mm off the line, when the samples do
+    not turn, or when they move faster than a ball can (a track flipping between two balls)."""
+    import dataclasses
+    from molt_core.smooth_motion import BallMotion
+    r, L, W = 25.5, 1854.0, 935.0
+    line = W - r
+    t = np.arange(10.0, 16.0)
+    ys = np.array([line - 120.0, line - 80.0, line - 40.0, line - 2.0, line - 45.0, line - 90.0])
+    y = np.column_stack([np.linspace(900.0, 1000.0, len(t)), ys])
+    m = BallMotion(t, None, [], 0.5, np.ones(len(t)), y)
+    got = sample_bounce(m, 13.4, r, L, W, 15.3, 1.0, 20.0)
+    assert got is not None and got[0] == 13.0 and got[1] == 2
+    off = dataclasses.replace(m, y=y - [0.0, 30.0])
+    assert sample_bounce(off, 13.4, r, L, W, 15.3, 1.0, 20.0) is None
+    flat = dataclasses.replace(m, y=np.column_stack([y[:, 0], np.minimum(ys, line - 2.0) * 0 + line - 2.0]))
+    assert sample_bounce(flat, 13.4, r, L, W, 15.3, 1.0, 20.0) is None
+    fast = dataclasses.replace(m, y=np.column_stack([np.array([0.0, 700.0, 0.0, 700.0, 0.0, 700.0]) + 100.0, ys]))
+    assert sample_bounce(fast, 13.4, r, L, W, 15.3, 1.0, 20.0) is None

@@ -5,6 +5,7 @@ spoils them; each test names the event and its frame."""
 import dataclasses
 
 import numpy as np
+import pytest
 
 from insights_synth import aim, make_shot
 from molt_core.events_unexplained import _set_off_towards, unexplained_movers
@@ -160,3 +161,27 @@ def test_a_ball_knocked_into_a_cushion_while_unseen_gets_its_hit_and_its_cushion
     # both made at a start no sample shows: they say so
     assert got_hit[0].get("inferred") is True and got[0].get("inferred") is True
     assert not any(e.get("inferred") for e in analyse_shot(shot, mod)[1] if e["type"] in ("collision", "cushion"))
+
+
+@pytest.mark.parametrize("speed_mm_s, gap_mm", [(2500.0, 35.0), (2500.0, 45.0), (3500.0, 45.0)])
+def test_a_ball_hit_into_a_near_cushion_and_back_within_a_frame_gets_the_cushion(speed_mm_s, gap_mm):
+    """Carom: the yellow rests gap_mm from the bottom line; the white hits it down into the
+    cushion, and it is back off the cushion before the next frame. Its first seen velocity is
+    a fit across the hidden bounce, between the push and its reflection, and nearer the
+    reflection: the cushion is an event at its frame (before: the push was taken as its way
+    out and no cushion made)."""
+    mod = modality_preset("carom")
+    y = mod.table.width_mm - 28.5 - gap_mm
+    placed = {"white": (900.0, y - 250.0), "yellow": (700.0, y), "red": (1500.0, 200.0)}
+    d = aim(placed["white"], placed["yellow"], (600.0, 935.0), 28.5)
+    shot, truth = make_shot(mod, placed, "white", tuple(d * speed_mm_s), roll_ratio=0.3, noise_px=0.3, seed=1)
+    tev = truth["events"]
+    hit = next(e for e in tev if e["type"] == "collision")
+    bounce = next(e for e in tev if e["type"] == "cushion" and e["balls"] == ["yellow"])
+    assert set(hit["balls"]) == {"white", "yellow"} and bounce["cushion"] == "bottom"
+    assert bounce["t_s"] - hit["t_s"] < 1.0 / shot.fps                      # back within the frame
+    _, events, _ = analyse_shot(shot, mod)
+    assert any(e["type"] == "collision" and set(e["balls"]) == {"white", "yellow"}
+               and abs(e["frame"] - hit["t_s"] * shot.fps) <= 2.0 for e in events)
+    got = [e for e in events if e["type"] == "cushion" and e["balls"] == ["yellow"]]
+    assert got and got[0]["cushion"] == "bottom" and abs(got[0]["frame"] - bounce["t_s"] * shot.fps) <= 2.0, got
