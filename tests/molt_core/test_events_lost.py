@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from insights_synth import aim, make_shot
+from tests.helpers.insights_synth import aim, make_shot
 from molt_core.events_unexplained import _set_off_towards, unexplained_movers
 from molt_core.insights import analyse_shot
 from molt_core.table import modality_preset
