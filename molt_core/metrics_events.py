@@ -1,4 +1,4 @@
-"""Event metrics: a shot's predicted events (``molt_core.events``) against true contacts.
+"""Event metrics: a shot's predicted events (``molt_core.insights.events``) against true contacts.
 
 The truth is a list of contacts ``{"frame", "type", "agents"}`` as an independent physics logs
 them (``gt.json`` of ``../shared/synthdata/independent-renders``): ``type`` one of

@@ -9,7 +9,7 @@ exact ground truth (docs/CONTRACTS.md, "Simulator").
 The table is the modality's TableSpec (pass a Modality for a non-preset one): with the pocket
 set-back (``*_pocket_setback_mm``) a ball drops where its centre enters the moved hole, the
 cushions end (jaws, the drawn mouth) about each pocket's cushion point, as
-``molt_core.events_pockets.jaw_points`` reads them.
+``molt_core.insights.pockets.jaw_points`` reads them.
 
 Clock: frame i's exposure is centred on t = i / fps. A clip opens with ~1 s of still table (the
 player coming in, in tiers with an arm), then the strike, the motion, and ~1 s of stillness.

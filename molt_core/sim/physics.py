@@ -126,7 +126,7 @@ def cushion_segments(table: TableSpec) -> np.ndarray:
     first ``1.35 * corner radius`` of each side open and the side pockets ``side radius``
     either side of the middle of the long sides: the segment end points are the jaws. The
     jaws are measured from each pocket's point on the cushion lines (``PocketSpec.line_mm``,
-    as ``molt_core.events_pockets.jaw_points`` reads them), so a hole set back from the line
+    as ``molt_core.insights.pockets.jaw_points`` reads them), so a hole set back from the line
     (``TableSpec.*_pocket_setback_mm``) moves the hole, not the cushion ends.
     """
     L, W = table.length_mm, table.width_mm

@@ -1,4 +1,4 @@
-"""Cushion contacts of slow balls that show no velocity jump (molt_core.events_cushions).
+"""Cushion contacts of slow balls that show no velocity jump (molt_core.insights.cushions).
 
 A hand-made track (the white alone but for a still red): struck at frame 5, rolling into the
 bottom cushion; there its normal velocity turns from in to ``-e`` times it linearly over a few
@@ -10,7 +10,7 @@ from typing import Tuple
 import numpy as np
 import pytest
 
-from molt_core.events_cushions import sample_bounce, slow_cushions
+from molt_core.insights.cushions import sample_bounce, slow_cushions
 from molt_core.geometry import nominal_geometry
 from molt_core.insights import analyse_shot
 from molt_core.shot import BallTrack, ShotTrack
@@ -127,7 +127,7 @@ def test_sample_bounce_reads_the_samples_round_a_short_jump():
     in and one going out is the contact; none when it is 30 mm off the line, when the samples do
     not turn, or when they move faster than a ball can (a track flipping between two balls)."""
     import dataclasses
-    from molt_core.smooth_motion import BallMotion
+    from molt_core.insights.ball_motion import BallMotion
     r, L, W = 25.5, 1854.0, 935.0
     line = W - r
     t = np.arange(10.0, 16.0)

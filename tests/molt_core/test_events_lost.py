@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tests.helpers.insights_synth import aim, make_shot
-from molt_core.events_unexplained import _set_off_towards, unexplained_movers
+from molt_core.insights.unexplained import _set_off_towards, unexplained_movers
 from molt_core.insights import analyse_shot
 from molt_core.table import modality_preset
 
@@ -139,7 +139,7 @@ def test_a_ball_knocked_into_a_cushion_while_unseen_gets_its_hit_and_its_cushion
     """Snooker: the white at 6 m/s into a red 140 mm from the right cushion; the red is hit,
     meets the cushion and comes back within the frame the tracker marked it uncertain. Its
     first sample in motion is on its way back: the start is unseen (its rest kept, no join
-    dragging it: smooth_motion._unseen_starts), the hit is found with the red pushed into the
+    dragging it: ball_motion._unseen_starts), the hit is found with the red pushed into the
     cushion, and the cushion is an event at its frame (before: no cushion); both are marked
     inferred, which nothing is on the unspoiled shot."""
     mod = modality_preset("snooker")

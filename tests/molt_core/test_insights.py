@@ -307,8 +307,8 @@ def test_a_ball_held_in_the_pocket_by_the_tracker_is_potted():
 
 
 def test_lost_in_pocket_needs_the_pocket_and_an_impossible_return():
-    from molt_core.events import TableFrame
-    from molt_core.events_pockets import lost_in_pocket
+    from molt_core.insights.events import TableFrame
+    from molt_core.insights.pockets import lost_in_pocket
     table = TableFrame(1854.0, 935.0, np.array([[927.0, 935.0, 45.0]]))  # one side pocket, bottom middle
     fps = 30.0
     frames = np.arange(12)

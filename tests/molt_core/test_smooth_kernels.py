@@ -1,16 +1,26 @@
-"""The motion analysis kernels (molt_core.smooth_kernels, molt_core.partition_kernels) against their NumPy references: the
+"""The motion analysis kernels (molt_core.insights.smooth_kernels, molt_core.insights.partition_kernels) against their NumPy references: the
 chain fit against the dense null-space solve, the boundary profile scan, the segment costs of
 the partition, the still/moving test's quadratic gain and the boundary time search."""
 import numpy as np
 import pytest
 
-from molt_core import partition_kernels as PK
-from molt_core import smooth_kernels as K
-from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, _profile_scan, fit_piecewise, search_boundary_tau,
-                              segment_costs, weighted_rss)
-from molt_core.smooth_reference import fit_piecewise_reference
-from molt_core.smooth_reference import profile_scan_reference as _profile_scan_reference
-from molt_core.smooth_motion import _quad_chi, _quad_chis
+from molt_core.insights import partition_kernels as PK
+from molt_core.insights import smooth_kernels as K
+from molt_core.insights.segments import quad_chi, quad_chis
+from molt_core.insights.smooth import (
+    C0,
+    C1,
+    FREE,
+    MOVING,
+    STILL,
+    _profile_scan,
+    fit_piecewise,
+    search_boundary_tau,
+    segment_costs,
+    weighted_rss,
+)
+from molt_core.insights.smooth_reference import fit_piecewise_reference
+from molt_core.insights.smooth_reference import profile_scan_reference as _profile_scan_reference
 
 
 def _chain(rng, n, pieces):
@@ -115,7 +125,7 @@ def test_quadratic_gain_matches_reference():
         y = np.cumsum(rng.normal(size=(n, 2)), axis=0) * 3.0 + 900.0
         w = rng.uniform(0.0, 1.0, n)
         w[rng.uniform(size=n) < 0.2] = 0.0
-        assert _quad_chis(t, y, w, [0], [n], 0.7)[0] == pytest.approx(_quad_chi(t, y, w, 0.7), rel=1e-9, abs=1e-9)
+        assert quad_chis(t, y, w, [0], [n], 0.7)[0] == pytest.approx(quad_chi(t, y, w, 0.7), rel=1e-9, abs=1e-9)
 
 
 def test_boundary_time_search_finds_the_grid_minimum_of_reference_fits():

@@ -1,9 +1,9 @@
 """Numba kernels of the segmentation: every segment's quadratic-fit cost by running sums, the
 optimal partition's dynamic programme, and the still/moving test's quadratic gain per segment.
 
-Private to ``molt_core.smooth`` (``partition``) and ``molt_core.smooth_motion`` (the still/moving
+Private to ``molt_core.insights.smooth`` (``partition``) and ``molt_core.insights.ball_motion`` (the still/moving
 test); ``tests/molt_core/test_smooth_kernels.py`` compares them with their NumPy references
-(``molt_core.smooth.segment_costs``, ``molt_core.smooth_motion._quad_chi``).
+(``molt_core.insights.smooth.segment_costs``, ``molt_core.insights.segments.quad_chi``).
 """
 import numpy as np
 from numba import njit
@@ -12,7 +12,7 @@ from numba import njit
 @njit(cache=True, nogil=True)
 def _segment_costs(t: np.ndarray, y: np.ndarray, w: np.ndarray, max_len: int, ridge: float,
                    cost: np.ndarray) -> None:  # pragma: no cover
-    """cost (n, L): ``molt_core.smooth.segment_costs`` (its NumPy form is the reference), by
+    """cost (n, L): ``molt_core.insights.smooth.segment_costs`` (its NumPy form is the reference), by
     running sums over each segment end: O(n L d)."""
     n = t.shape[0]
     L = cost.shape[1]
@@ -106,7 +106,7 @@ def _partition(cost: np.ndarray, scale: float, penalty: float, back: np.ndarray)
 def _quad_gains(t: np.ndarray, y: np.ndarray, w: np.ndarray, starts: np.ndarray, ends: np.ndarray,
                 out: np.ndarray) -> None:  # pragma: no cover
     """out[s]: weighted RSS of a constant minus that of a quadratic over samples
-    starts[s]..ends[s] - 1 (``molt_core.smooth_motion._quad_chi`` times sigma^2, its reference);
+    starts[s]..ends[s] - 1 (``molt_core.insights.segments.quad_chi`` times sigma^2, its reference);
     0 with fewer than three samples or three positive weights, NaN where the quadratic's normal
     equations are singular (the caller then takes the reference)."""
     d = y.shape[1]

@@ -3,11 +3,11 @@
 ``analyse_shot(shot, modality)`` returns ``(smoothed, events, summary)``:
 
 - ``smoothed``: a copy of the shot whose on-table samples follow the fitted piecewise motion
-  (``molt_core.smooth``): still balls sit exactly on their sub-pixel rest position, moving
+  (``molt_core.insights.smooth``): still balls sit exactly on their sub-pixel rest position, moving
   balls follow constant-acceleration pieces that break at every collision and cushion (no lag,
   no rounding of corners). Pixels and millimetres are fitted separately with the same pieces
   and weights (lens distortion makes px -> mm non-linear); potted samples are left as tracked.
-- ``events``: strike, collision, cushion, pot and rest events (``molt_core.events``).
+- ``events``: strike, collision, cushion, pot and rest events (``molt_core.insights.events``).
 - ``summary``: per ball and per shot figures (docs/insights.md).
 
 Pure numerics: no files, no logging. Speeds are m/s, distances mm, angles degrees.
@@ -17,11 +17,11 @@ from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from molt_core.events import BallInfo, EventParams, TableFrame, detect_events
-from molt_core.events_pockets import lost_in_pocket
+from molt_core.insights.ball_motion import START, BallMotion, analyse_motion
+from molt_core.insights.events import BallInfo, EventParams, TableFrame, detect_events
+from molt_core.insights.pockets import lost_in_pocket
+from molt_core.insights.smooth import MOVING, SmoothParams, noise_sigma
 from molt_core.shot import BallTrack, ShotTrack
-from molt_core.smooth import MOVING, SmoothParams, noise_sigma
-from molt_core.smooth_motion import START, BallMotion, analyse_motion
 from molt_core.table import CUE_BALL_ID, Modality
 
 SUMMARY_SCHEMA = "molt-insights/1"

@@ -1,4 +1,4 @@
-"""Cushion contacts of slow balls that show no velocity jump (for ``molt_core.events``).
+"""Cushion contacts of slow balls that show no velocity jump (for ``molt_core.insights.events``).
 
 A fast ball's bounce is a jump in its fitted velocity, and ``events._cushion_of`` reads it. A slow
 ball's is not: at 20 fps a ball arriving at a few mm per frame turns round within a frame or two,
@@ -19,14 +19,14 @@ never turns the motion towards a cushion line into motion away from it. So:
 
 Neither reading is made on a track whose noise is over ``NOISY_BALL`` radii (a ball the tracker
 lost wanders by more than these turns). Everything in table mm and frames, as in
-``molt_core.events``.
+``molt_core.insights.events``.
 """
 from typing import List, Optional, Tuple
 
 import numpy as np
 
-from molt_core.smooth import MOVING
-from molt_core.smooth_motion import JUMP, START, STOP, BallMotion
+from molt_core.insights.ball_motion import JUMP, START, STOP, BallMotion
+from molt_core.insights.smooth import MOVING
 
 # Outward normals of the cushion lines (top, right, bottom, left), as ``events._NORMALS``.
 NORMALS = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])

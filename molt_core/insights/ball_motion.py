@@ -1,6 +1,6 @@
 """One ball's motion: a chain of still and moving pieces, its boundaries and their times.
 
-``analyse_motion`` turns a ball's on-table samples into a fitted ``molt_core.smooth``
+``analyse_motion`` turns a ball's on-table samples into a fitted ``molt_core.insights.smooth``
 chain: an optimal partition into quadratic segments, still/moving classification (with the
 physics a ball obeys: it does not start by itself, it only slows down after a start, it cannot
 go through a cushion line), boundaries placed in continuous time and labelled (start, stop,
@@ -13,11 +13,31 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from molt_core import partition_kernels as _partition_kernels
-from molt_core.smooth import (C0, C1, FREE, MOVING, STILL, BoundaryFit, PiecewiseMotion, SmoothParams,
-                              accel_ridge, fit_piecewise, local_sigma, partition, profile_time, robust_weights,
-                              weighted_rss)
-from molt_core.smooth_memo import FitMemo as _Memo
+from molt_core.insights.segments import (
+    Chain,
+    classify_segments,
+    median5,
+    merge_stills,
+    suppress_small_motion,
+)
+from molt_core.insights.smooth import (
+    C0,
+    C1,
+    FREE,
+    MOVING,
+    STILL,
+    BoundaryFit,
+    PiecewiseMotion,
+    SmoothParams,
+    accel_ridge,
+    fit_piecewise,
+    local_sigma,
+    partition,
+    profile_time,
+    robust_weights,
+    weighted_rss,
+)
+from molt_core.insights.smooth_memo import FitMemo as _Memo
 
 # Boundary labels (what the two sides are, before any cross-ball interpretation).
 START = "start"    # still -> moving
@@ -65,134 +85,6 @@ class BallMotion:
         return bool(np.any(self.motion.kinds == MOVING))
 
 
-def _median5(y: np.ndarray) -> np.ndarray:
-    if len(y) < 5:
-        return y.copy()
-    pad = np.concatenate([y[:1], y[:1], y, y[-1:], y[-1:]])
-    win = np.stack([pad[i: i + len(y)] for i in range(5)], axis=0)
-    return np.median(win, axis=0)
-
-
-def _quad_chi(t: np.ndarray, y: np.ndarray, w: np.ndarray, sigma: float) -> float:
-    """(RSS of a constant - RSS of a quadratic) / sigma^2 over one segment's samples."""
-    sw = np.sqrt(w)[:, None]
-    u = t - np.mean(t)
-    a = np.column_stack([np.ones_like(u), u, u * u])
-    if len(t) < 3 or np.sum(w > 0) < 3:
-        return 0.0
-    th, *_ = np.linalg.lstsq(sw * a, sw * y, rcond=None)
-    rq = np.sum(w[:, None] * (y - a @ th) ** 2)
-    mc = np.sum(w[:, None] * y, axis=0) / max(np.sum(w), 1e-12)
-    rc = np.sum(w[:, None] * (y - mc) ** 2)
-    return float((rc - rq) / (sigma * sigma))
-
-
-def _quad_chis(t: np.ndarray, y: np.ndarray, w: np.ndarray, starts, ends, sigma: float) -> np.ndarray:
-    """``_quad_chi`` of every segment [starts[s], ends[s]) at once (kernel; the reference where
-    a segment's quadratic is singular). Returns (S,) float64."""
-    st = np.ascontiguousarray(starts, dtype=np.int64)
-    en = np.ascontiguousarray(ends, dtype=np.int64)
-    out = np.empty(len(st))
-    _partition_kernels._quad_gains(np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64),
-                         np.ascontiguousarray(w, dtype=np.float64), st, en, out)
-    out /= sigma * sigma
-    for s in np.flatnonzero(~np.isfinite(out)):
-        a, b = int(st[s]), int(en[s])
-        out[s] = _quad_chi(t[a:b], y[a:b], w[a:b], sigma)
-    return out
-
-
-def _still_constant(y: np.ndarray, w: np.ndarray) -> np.ndarray:
-    if np.sum(w) <= 0:
-        return np.median(y, axis=0)
-    return np.sum(w[:, None] * y, axis=0) / np.sum(w)
-
-
-class _Chain:
-    """Pieces as sample index ranges during the analysis (internal)."""
-
-    def __init__(self, starts: List[int], kinds: List[int], n: int):
-        self.starts = list(starts)
-        self.kinds = list(kinds)
-        self.n = n
-
-    def ranges(self) -> List[Tuple[int, int]]:
-        ends = self.starts[1:] + [self.n]
-        return list(zip(self.starts, ends))
-
-    def merge(self, p: int) -> None:
-        """Merge piece p + 1 into piece p (kind of p kept)."""
-        del self.starts[p + 1]
-        del self.kinds[p + 1]
-
-
-def _classify_segments(t, y, w, starts, sigma, params, tol: float) -> _Chain:
-    n = len(t)
-    ends = list(starts[1:]) + [n]
-    chis = _quad_chis(t, y, w, starts, ends, sigma)
-    kinds = [STILL if c < params.still_chi2 else MOVING for c in chis]
-    # One or two samples cannot be tested: still only where they sit on a still neighbour.
-    for i, (s0, s1) in enumerate(zip(starts, ends)):
-        if s1 - s0 >= 3:
-            continue
-        here = np.mean(y[s0:s1], axis=0)
-        still_nb = [j for j in (i - 1, i + 1) if 0 <= j < len(kinds) and ends[j] - starts[j] >= 3 and kinds[j] == STILL]
-        near = [j for j in still_nb if np.linalg.norm(_still_constant(y[starts[j]:ends[j]], w[starts[j]:ends[j]]) - here) <= tol]
-        kinds[i] = STILL if near else MOVING
-    return _Chain([int(s) for s in starts], kinds, n)
-
-
-def _merge_stills(chain: _Chain, y, w, tol: float) -> None:
-    p = 0
-    while p < len(chain.kinds) - 1:
-        if chain.kinds[p] == STILL and chain.kinds[p + 1] == STILL:
-            (a0, a1), (b0, b1) = chain.ranges()[p], chain.ranges()[p + 1]
-            ca, cb = _still_constant(y[a0:a1], w[a0:a1]), _still_constant(y[b0:b1], w[b0:b1])
-            if np.linalg.norm(ca - cb) <= tol:
-                chain.merge(p)
-                continue
-        if chain.kinds[p] == MOVING and chain.kinds[p + 1] == MOVING:
-            pass
-        p += 1
-
-
-def _suppress_small_motion(chain: _Chain, y, w, reach: float) -> None:
-    """Moving runs that never leave their rest position by more than ``reach`` become still."""
-    changed = True
-    while changed:
-        changed = False
-        rng = chain.ranges()
-        p = 0
-        while p < len(chain.kinds):
-            if chain.kinds[p] != MOVING:
-                p += 1
-                continue
-            q = p
-            while q + 1 < len(chain.kinds) and chain.kinds[q + 1] == MOVING:
-                q += 1
-            s0, s1 = rng[p][0], rng[q][1]
-            if p > 0:
-                a0, a1 = rng[p - 1]
-                ref = _still_constant(y[a0:a1], w[a0:a1])
-            elif q + 1 < len(chain.kinds):
-                a0, a1 = rng[q + 1]
-                ref = _still_constant(y[a0:a1], w[a0:a1])
-            else:
-                ref = np.median(y[s0:s1], axis=0)
-            # Median of five including the neighbours' samples: one outlier is not a motion.
-            e0, e1 = max(0, s0 - 2), min(len(y), s1 + 2)
-            med = _median5(y[e0:e1])[s0 - e0: s0 - e0 + (s1 - s0)]
-            dev = np.max(np.linalg.norm(med - ref, axis=1)) if s1 > s0 else 0.0
-            if dev <= reach:
-                for k in range(p, q + 1):
-                    chain.kinds[k] = STILL
-                changed = True
-                break
-            p = q + 1
-        if changed:
-            _merge_stills(chain, y, w, np.inf)
-
-
 def _is_jump(v_left: np.ndarray, v_right: np.ndarray, chi2: float, fps: float, params: SmoothParams) -> bool:
     """A velocity change big and significant enough to be a contact. A ball only speeds up when
     hit from behind, so a change that raises the speed needs the stronger evidence."""
@@ -217,7 +109,7 @@ def _bounces(fit: BoundaryFit, box: Optional[Tuple[float, float, float, float]],
     return False
 
 
-def _place_boundaries(t, y, w, chain: _Chain, sigma, fps, params, box=None, memo: Optional[_Memo] = None) -> List[Boundary]:
+def _place_boundaries(t, y, w, chain: Chain, sigma, fps, params, box=None, memo: Optional[_Memo] = None) -> List[Boundary]:
     memo = memo if memo is not None else _Memo()
     out = []
     rng = chain.ranges()
@@ -259,7 +151,7 @@ def _conts(boundaries: List[Boundary]) -> np.ndarray:
     return np.asarray(c, dtype=np.int64)
 
 
-def _fit_chain(t, y, w, chain: _Chain, sigma, fps, params, box=None, memo: Optional[_Memo] = None):
+def _fit_chain(t, y, w, chain: Chain, sigma, fps, params, box=None, memo: Optional[_Memo] = None):
     """Place the chain's boundaries in time (merging pieces left empty) and fit it robustly."""
     n = len(t)
     ymm = y[:, :2]
@@ -314,7 +206,7 @@ def _quad_rss(t, y, w) -> float:
     return float(np.sum(w[:, None] * (y - a @ th) ** 2))
 
 
-def _merge_kinks(t, y, w, chain: _Chain, bds: List[Boundary], sigma: float, penalty: float) -> bool:
+def _merge_kinks(t, y, w, chain: Chain, bds: List[Boundary], sigma: float, penalty: float) -> bool:
     """Join moving pieces across kinks where one quadratic fits both (the partition's length limit
     and noise leave spurious kinks; fewer pieces give better velocities). Returns True if any."""
     merged = False
@@ -391,7 +283,7 @@ def _refine_stops(t, y, w, m: PiecewiseMotion, bds: List[Boundary], ridge: float
     return fit_piecewise(t, y, w, m.kinds, taus, m.conts, ridge)
 
 
-def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, box=None,
+def _drop_short(t, y, w, chain: Chain, m: PiecewiseMotion, sigma, fps, params, box=None,
                 memo: Optional[_Memo] = None) -> bool:
     """A moving piece of one or two samples between two moving pieces is often a corner the
     partition cut in two (one cushion or collision seen as two): join its samples to the left or
@@ -407,7 +299,7 @@ def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, 
         base = weighted_rss(t, y, w, m)
         best = None
         for join in (p - 1, p):
-            cand = _Chain(chain.starts, chain.kinds, chain.n)
+            cand = Chain(chain.starts, chain.kinds, chain.n)
             cand.merge(join)
             m2, _, _ = _fit_chain(t, y, w, cand, sigma, fps, params, box, memo)
             cost = (weighted_rss(t, y, w, m2) - base) / (sigma * sigma)
@@ -421,7 +313,7 @@ def _drop_short(t, y, w, chain: _Chain, m: PiecewiseMotion, sigma, fps, params, 
     return changed
 
 
-def _bridge_pauses(chain: _Chain, t: np.ndarray, max_frames: float) -> None:
+def _bridge_pauses(chain: Chain, t: np.ndarray, max_frames: float) -> None:
     """A ball that stopped only starts again when something hits it: a still piece of a few
     frames between two moving ones is the tracker holding a moving ball (or the pause of a
     follow shot), not a rest and a new start."""
@@ -433,7 +325,7 @@ def _bridge_pauses(chain: _Chain, t: np.ndarray, max_frames: float) -> None:
             chain.kinds[p] = MOVING
 
 
-def _split_at_cushion(t, m: PiecewiseMotion, chain: _Chain, box, tol: float) -> bool:
+def _split_at_cushion(t, m: PiecewiseMotion, chain: Chain, box, tol: float) -> bool:
     """A moving piece whose quadratic turns round at a cushion line (the normal velocity goes from
     towards it to away from it while the centre touches it) hides a slow bounce: split it there."""
     if box is None:
@@ -459,7 +351,7 @@ def _split_at_cushion(t, m: PiecewiseMotion, chain: _Chain, box, tol: float) -> 
     return False
 
 
-def _split_at_start(t, y, w, m: PiecewiseMotion, chain: _Chain, sigma: float, fps: float,
+def _split_at_start(t, y, w, m: PiecewiseMotion, chain: Chain, sigma: float, fps: float,
                     params: SmoothParams) -> bool:
     """Every ball is still before the strike: a first piece that moves yet starts at about zero
     speed is a still spell and a slow start the partition could not cut; split it where a
@@ -479,7 +371,7 @@ def _split_at_start(t, y, w, m: PiecewiseMotion, chain: _Chain, sigma: float, fp
     return True
 
 
-def _split_at_rest(t, m: PiecewiseMotion, chain: _Chain, v_small: float) -> bool:
+def _split_at_rest(t, m: PiecewiseMotion, chain: Chain, v_small: float) -> bool:
     """A moving piece whose fitted speed reaches ~0 inside it (a ball rolling to rest with too
     short a still tail for the partition to cut) is split there into moving + still."""
     rng = chain.ranges()
@@ -528,7 +420,7 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
     w = np.ones(n)
     still_r = max(params.still_radius_sigmas * sigma, params.still_radius_ball * radius_mm)
     reach = max(params.min_move_sigmas * sigma, params.min_move_ball * radius_mm)
-    spread = np.max(np.linalg.norm(_median5(ymm) - np.median(ymm, axis=0), axis=1))
+    spread = np.max(np.linalg.norm(median5(ymm) - np.median(ymm, axis=0), axis=1))
     if n < 4 or spread <= still_r:
         for _ in range(params.irls_iterations):
             m = fit_piecewise(t, y, w, np.array([STILL]), np.zeros(0), np.zeros(0, np.int64))
@@ -538,9 +430,9 @@ def analyse_motion(t: np.ndarray, y: np.ndarray, sigma: float, radius_mm: float,
     for _round in range(2):
         starts = partition(t, ymm, w, sigma, params.penalty, params.max_segment_samples, accel_ridge(sigma, fps, params))
         tol = max(6.0 * sigma, 0.25 * radius_mm)
-        chain = _classify_segments(t, ymm, w, starts, sigma, params, tol)
-        _merge_stills(chain, ymm, w, tol)
-        _suppress_small_motion(chain, ymm, w, reach)
+        chain = classify_segments(t, ymm, w, starts, sigma, params, tol)
+        merge_stills(chain, ymm, w, tol)
+        suppress_small_motion(chain, ymm, w, reach)
         _bridge_pauses(chain, t, max(3.0, params.max_pause_s * fps))
         m, bds, w = _fit_chain(t, y, w, chain, sigma, fps, params, box, memo)
         if _drop_short(t, y, w, chain, m, sigma, fps, params, box, memo):

@@ -1,4 +1,4 @@
-"""Where a ball leaves the playing area into a pocket, from its samples (for ``molt_core.events``).
+"""Where a ball leaves the playing area into a pocket, from its samples (for ``molt_core.insights.events``).
 
 ``table`` is an ``events.TableFrame``: ``length_mm``, ``width_mm`` and ``pockets_mm`` (P, 3) =
 centre x, y and mouth radius, in table mm.
@@ -11,8 +11,8 @@ from typing import Optional
 
 import numpy as np
 
-from molt_core.smooth import MOVING
-from molt_core.smooth_motion import BallMotion
+from molt_core.insights.ball_motion import BallMotion
+from molt_core.insights.smooth import MOVING
 
 __all__ = ["MAX_RETURN_SPEED_M_S", "jaw_points", "last_inside", "lost_in_pocket", "on_cloth", "sunk_at"]
 

@@ -1,9 +1,9 @@
-"""The NumPy references of the motion fits' kernels (``molt_core.smooth_kernels``): the chain
+"""The NumPy references of the motion fits' kernels (``molt_core.insights.smooth_kernels``): the chain
 fit as a dense least-squares problem on the constraints' null space (also the fallback where the
 banded system is singular) and the batched two-sided boundary profile scan."""
 import numpy as np
 
-from molt_core.smooth import C1, FREE, STILL, PiecewiseMotion, _piece_spans
+from molt_core.insights.smooth import C1, FREE, STILL, PiecewiseMotion, _piece_spans
 
 
 def fit_piecewise_reference(t: np.ndarray, y: np.ndarray, w: np.ndarray, kinds: np.ndarray, taus: np.ndarray,

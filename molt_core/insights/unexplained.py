@@ -1,4 +1,4 @@
-"""Tracks whose motion nothing explains (for ``molt_core.events``).
+"""Tracks whose motion nothing explains (for ``molt_core.insights.events``).
 
 Nothing sets a ball at rest moving but the cue (the cue ball's strike) or another ball. A track
 that sets off with no strike, no collision, no unseen hit and no moving ball anywhere near where
@@ -19,8 +19,8 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from molt_core.smooth import MOVING, STILL
-from molt_core.smooth_motion import START, STOP, BallMotion, Boundary
+from molt_core.insights.ball_motion import START, STOP, BallMotion, Boundary
+from molt_core.insights.smooth import MOVING, STILL
 
 __all__ = ["unexplained_movers"]
 
@@ -38,7 +38,7 @@ def unexplained_movers(motions: Dict[str, BallMotion], infos: Dict[str, Any], cu
     striker the tracker lost in its first frames). Such tracks do not count as movers for the
     others until they are found explained themselves (a chain of hits is followed, one link at
     a time), nor those that rolled to rest like a ball (``_rolled_to_rest``). infos: per id,
-    ``molt_core.events.BallInfo`` (``radius_mm``, ``gone_frame``). fps: frames per second."""
+    ``molt_core.insights.events.BallInfo`` (``radius_mm``, ``gone_frame``). fps: frames per second."""
     pending = {a: bd for a in motions if a != cue for bd in [_moved_by_nothing(motions[a], a, used, events)]
                if bd is not None and not _rolled_to_rest(motions[a], infos[a], bd, fps)}
     while True:

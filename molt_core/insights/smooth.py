@@ -21,8 +21,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from molt_core import partition_kernels as _partition_kernels
-from molt_core import smooth_kernels as _kernels
+from molt_core.insights import partition_kernels as _partition_kernels
+from molt_core.insights import smooth_kernels as _kernels
 
 STILL = 0
 MOVING = 1
@@ -252,7 +252,7 @@ class PiecewiseMotion:
 
 def _reference():
     """The NumPy references (imported late: they build on this module's types)."""
-    from molt_core import smooth_reference
+    from molt_core.insights import smooth_reference
     return smooth_reference
 
 
@@ -268,7 +268,7 @@ def fit_piecewise(t: np.ndarray, y: np.ndarray, w: np.ndarray, kinds: np.ndarray
     conts (P - 1,). Every piece has three parameters per coordinate; STILL pieces are
     constrained to v = q = 0, pieces of fewer than four samples to q = 0, and boundaries to
     C0 / C1 continuity. Solved from per-piece sums by a banded KKT system in O(n + P)
-    (``molt_core.smooth_kernels``); where that system is singular (a piece without samples left
+    (``molt_core.insights.smooth_kernels``); where that system is singular (a piece without samples left
     free by its constraints) by the dense reference, which takes the minimum-norm answer.
     """
     t = np.ascontiguousarray(t, dtype=np.float64).ravel()
@@ -302,7 +302,7 @@ class BoundaryFit:
 
 def _profile_scan(t, y, w, taus, left_moving, right_moving, ridge, zero_left_v):
     """Two-sided fits for each tau of a grid: (theta (G, 5, d), rss (G,), gram (G, 5, 5)), by the
-    kernel ``molt_core.smooth_kernels._profile_scan`` (reference: ``molt_core.smooth_reference.profile_scan_reference``)."""
+    kernel ``molt_core.insights.smooth_kernels._profile_scan`` (reference: ``molt_core.insights.smooth_reference.profile_scan_reference``)."""
     t = np.ascontiguousarray(t, dtype=np.float64)
     y = np.ascontiguousarray(np.asarray(y, dtype=np.float64).reshape(len(t), -1))
     taus = np.ascontiguousarray(taus, dtype=np.float64)

@@ -1,4 +1,4 @@
-"""A memo of one ball's boundary placements and boundary time searches (``molt_core.smooth_motion``).
+"""A memo of one ball's boundary placements and boundary time searches (``molt_core.insights.ball_motion``).
 
 The candidate chains of ``_drop_short`` and the refits after a merge or a split repeat most
 placements and searches unchanged; the memo answers those from the first computation. Every
@@ -8,7 +8,7 @@ changes no result. t and y are fixed for one memo (one ball's analysis).
 """
 import numpy as np
 
-from molt_core.smooth import BoundaryFit, SmoothParams, profile_boundary, search_boundary_tau
+from molt_core.insights.smooth import BoundaryFit, SmoothParams, profile_boundary, search_boundary_tau
 
 
 class FitMemo:

@@ -1,9 +1,9 @@
 """Numba kernels of the piecewise motion fits: one chain fit from per-piece sums, the boundary
 time search that repeats it over a grid, and the two-sided boundary profile scan.
 
-Private to ``molt_core.smooth``: ``fit_piecewise`` and ``search_boundary_time`` validate, allocate
+Private to ``molt_core.insights.smooth``: ``fit_piecewise`` and ``search_boundary_time`` validate, allocate
 and call these; ``tests/molt_core/test_smooth_kernels.py`` compares them with the NumPy references
-(``molt_core.smooth_reference``: the dense null-space least-squares solve, the batched scan).
+(``molt_core.insights.smooth_reference``: the dense null-space least-squares solve, the batched scan).
 
 The fit is the equality-constrained least squares of ``fit_piecewise``: every piece's normal
 equations come from its weighted moments (O(samples)), still pieces and pieces of fewer than four
@@ -259,7 +259,7 @@ def _solve5(g: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:  # pragma: no 
 @njit(cache=True, nogil=True)
 def _profile_scan(t: np.ndarray, y: np.ndarray, w: np.ndarray, taus: np.ndarray, flags: np.ndarray, ridge: float,
                   th: np.ndarray, rss: np.ndarray, gram: np.ndarray) -> None:  # pragma: no cover
-    """The two-sided boundary fits of ``molt_core.smooth_reference.profile_scan_reference`` for every tau
+    """The two-sided boundary fits of ``molt_core.insights.smooth_reference.profile_scan_reference`` for every tau
     of a grid. flags: (3,) int64 left_moving, right_moving, zero_left_v. Fills th (G, 5, d),
     rss (G,) (inf where not a candidate) and gram (G, 5, 5)."""
     left_moving = flags[0] != 0

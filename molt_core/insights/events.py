@@ -1,6 +1,6 @@
 """What happened in a shot: strike, collisions, cushions, pots and rests from the balls' motions.
 
-Each ball's analysed motion (``molt_core.smooth.BallMotion``) offers boundaries: a start from
+Each ball's analysed motion (``molt_core.insights.smooth.BallMotion``) offers boundaries: a start from
 rest, a velocity jump, a stop. A boundary becomes an event only when the table explains it:
 
 - collision: another ball's centre passes at about the sum of the radii and that ball has a
@@ -11,7 +11,7 @@ rest, a velocity jump, a stop. A boundary becomes an event only when the table e
 - rest: a stop followed by a still piece;
 - pot: the ball is reported potted (or vanishes) near a pocket; the time is when its centre
   crosses the pocket's circle on its fitted path, not before its last sample on the cloth
-  (inside the cushion lines, outside the pockets' circles: ``events_pockets.on_cloth``).
+  (inside the cushion lines, outside the pockets' circles: ``pockets.on_cloth``).
 
 Everything is in table millimetres and frames (frame ``i`` centred on ``i / fps``).
 """
@@ -20,11 +20,12 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from molt_core.smooth import MOVING
-from molt_core.events_cushions import SLOW_TWIN_FRAMES, in_mouth, pushed_along, sample_bounce, slow_cushions
-from molt_core.events_unexplained import unexplained_movers
-from molt_core.events_pockets import jaw_points as _jaw_points, last_inside, sunk_at
-from molt_core.smooth_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
+from molt_core.insights.ball_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
+from molt_core.insights.cushions import SLOW_TWIN_FRAMES, in_mouth, pushed_along, sample_bounce, slow_cushions
+from molt_core.insights.pockets import jaw_points as _jaw_points
+from molt_core.insights.pockets import last_inside, sunk_at
+from molt_core.insights.smooth import MOVING
+from molt_core.insights.unexplained import unexplained_movers
 
 CUSHION_NAMES = ("top", "right", "bottom", "left")
 # Outward normals of the cushion lines in table mm (y grows downwards across the table).
@@ -72,7 +73,7 @@ class EventParams:
     events only when no moving ball came within this many sums of the radii of where it started
     (over the 4 frames before its start and the one after); nearer, it is a ball whose hit was
     missed, and keeps its events. turn_min_mm_s: the speed towards and then away from a cushion
-    line that makes a slow ball's smooth turn there a contact (``molt_core.events_cushions``)."""
+    line that makes a slow ball's smooth turn there a contact (``molt_core.insights.cushions``)."""
 
     contact_tol_ball: float = 0.35
     cushion_tol_ball: float = 0.6
@@ -145,7 +146,7 @@ def _near_boundary(m: BallMotion, tau: float, frames: float) -> Optional[Boundar
 
 
 def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: float, prm: EventParams) -> Optional[dict]:
-    """The pot event of a ball that left the table (or sank: ``events_pockets.sunk_at``), or
+    """The pot event of a ball that left the table (or sank: ``pockets.sunk_at``), or
     None when it vanished away from the pockets."""
     if info.gone_frame is None:
         t_sunk = sunk_at(m, table)
@@ -326,7 +327,7 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], tabl
             if other is not None and other.label != START:
                 used.add((a, other.tau))   # (the hitting ball's own start stays a strike)
             va = float(np.linalg.norm(motions[a].motion.velocity(np.array([tc]), side="left")[0, :2]))
-            # a start the samples do not show (smooth_motion._unseen_starts): the hit is inferred
+            # a start the samples do not show (ball_motion._unseen_starts): the hit is inferred
             _add_collision(out, seen, (a, b), tc, {a: pa, b: bd.position}, {a: va, b: 0.0}, infos, fps, prm.pair_frames,
                            **({"inferred": True} if bd.unseen else {}))
     # Two moving balls: both change velocity within a couple of frames, their incoming paths meet.
@@ -401,7 +402,7 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
                   prm: EventParams = EventParams(), cue_balls: Optional[Sequence[str]] = None
                   ) -> Tuple[List[dict], Optional[str], List[str]]:
     """All events of a shot, in time order, the cue ball's id (None when nothing moved), and the
-    ids (sorted) of the tracks whose motion nothing explains (``molt_core.events_unexplained``):
+    ids (sorted) of the tracks whose motion nothing explains (``molt_core.insights.unexplained``):
     they set off with no cause and no moving ball near, and make no events (an arm, a hand or
     the cue taken for a ball does that; so does a tracker glitch on a real ball).
 
