@@ -28,6 +28,9 @@ CAP_PROBE = 0.45          # radii from the cap where its surround is probed (a t
                           # three radii, a projector's halo, bends off a probe 0.6 radii along it)
 CAP_DROP = 0.5            # each probe at least this share of the excess darker than the cap
 CAP_REACH = 0.5           # radii: a detection's cap lies within this of its centre
+CAP_APART = 1.5           # radii: least distance of two caps (two balls touching in a rack have their
+                          # caps two radii apart, less a fit's noise; one ball's highlights of several
+                          # lamps lie within a radius of each other)
 
 
 def lightness_dog(bgr: np.ndarray, radius: float) -> Tuple[np.ndarray, np.ndarray]:
@@ -72,7 +75,7 @@ def cap_strength(bgr: np.ndarray, cx: np.ndarray, cy: np.ndarray, radius: float,
 def cap_candidates(bgr: np.ndarray, radius: float, allowed: np.ndarray,
                    light_dog: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Compact caps of ball size on the image: x, y (K,) float64 px and strength (K,), strongest
-    first, none within two radii of a stronger one. allowed: (h, w) bool, where to look."""
+    first, none within CAP_APART radii of a stronger one. allowed: (h, w) bool, where to look."""
     light, dog = light_dog if light_dog is not None else lightness_dog(bgr, radius)
     k = max(3, int(2 * round(0.5 * radius) + 1))
     peaks = (dog >= cv2.dilate(dog, np.ones((k, k), np.uint8))) & (dog >= CAP_MIN) & allowed
@@ -87,7 +90,7 @@ def cap_candidates(bgr: np.ndarray, radius: float, allowed: np.ndarray,
     ky: list = []
     ks: list = []
     for j in order:
-        if all((xs[j] - a) ** 2 + (ys[j] - b) ** 2 >= (2.0 * radius) ** 2 for a, b in zip(kx, ky)):
+        if all((xs[j] - a) ** 2 + (ys[j] - b) ** 2 >= (CAP_APART * radius) ** 2 for a, b in zip(kx, ky)):
             kx.append(float(xs[j]))
             ky.append(float(ys[j]))
             ks.append(float(s[j]))

@@ -70,3 +70,17 @@ def test_a_green_ball_on_green_cloth_is_found_by_its_cap_only():
     ids = dict(identify_balls(detect_balls(frame, geom, snooker), snooker))
     assert np.hypot(ids["green"].x_px - gx, ids["green"].y_px - gy) < 1.5
     assert np.hypot(ids["red_1"].x_px - px["red"][0], ids["red_1"].y_px - px["red"][1]) < 1.0
+
+
+def test_the_caps_of_touching_balls_are_each_found():
+    """A rack: touching reds have their caps two radii apart (less the fits' noise); every one is a
+    candidate (they were suppressed within two radii of a stronger one: 3 of the 15 reds of the
+    independent renders' snooker hard break were never detected)."""
+    frame, geom, r, px, _ = _scene()
+    x0, y0 = px["red"][0] + 80.0, px["red"][1] - 30.0
+    centres = [(x0 + row * np.sqrt(3.0) * r, y0 + (k - row / 2.0) * 2.0 * r) for row in range(4) for k in range(row + 1)]
+    for cx, cy in centres:
+        frame = _ball(frame, cx, cy, r, (30, 30, 170))
+    xs, ys, _ = cap_candidates(frame, r, np.ones(frame.shape[:2], bool))
+    for cx, cy in centres:
+        assert np.min(np.hypot(xs - cx, ys - cy)) < 1.0, (cx, cy)
