@@ -353,13 +353,13 @@ class MoltTracker:
 
     def lost(self) -> List[str]:
         """Ids of the balls the safety net may place (``recover``): on the table and unseen for a
-        few frames, not in a pocket's mouth or held at a lock, or of a unique colour and potted a
-        moment ago; [] for the paper-faithful tracker."""
+        few frames, not in a pocket's mouth or held at a lock, or potted a moment ago; [] for the
+        paper-faithful tracker."""
         core = self._need()
         if self.params.paper_faithful:
             return []
-        from molt_core.molt_net import lost_balls, potted_unique
-        return [core.ids[b] for b in np.flatnonzero(lost_balls(core) | potted_unique(core))]
+        from molt_core.molt_net import lost_balls, potted_recent
+        return [core.ids[b] for b in np.flatnonzero(lost_balls(core) | potted_recent(core))]
 
     def recover(self, frame_bgr: np.ndarray, detections: Sequence[Tuple[str, float, float, Tuple[Tuple[str, float], ...]]]
                 ) -> List[Tuple[str, float, float]]:

@@ -14,12 +14,15 @@ and hands the detections here:
   nearest to where each ball was last seen first (continuity; ``match_lost``);
 - a matched ball is put there, seen, unlocked, moving at its mean velocity since it was last
   seen (``ShippedCore`` then tracks it on);
-- a ball of a colour no other ball has, potted in the last UNPOT_FRAMES frames and seen again so
-  on two checks in a row near each other, was not potted (it rattled in the jaws): it is back on the table.
+- a ball potted in the last UNPOT_FRAMES frames and seen again so on two checks in a row near
+  each other was not potted (it rattled in the jaws, or came back off the cushion in front of the
+  mouth): it is back on the table. A ball of a colour others have too is taken back only when the
+  first sighting lies within UNPOT_NEAR radii of where it was last seen (any ball of its colour
+  would do as well for the identity; one seen far away may be an arm or a hand).
 
 Private to the tracker: ``MoltTracker.recover`` is the public door.
 """
-from typing import List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from numba import njit
@@ -34,6 +37,7 @@ NET_MIN_LOST = 2    # frames a ball has been lost before the net may place it (i
 VOTE_SHARE = 0.5    # a detection may be a ball of a colour it voted for with this share of its best
 UNPOT_FRAMES = 40   # frames after a pot in which a unique ball seen again is taken off the pocket
 UNPOT_REACH = 6.0   # radii: its two sightings (NET_EVERY frames apart) no further apart than this
+UNPOT_NEAR = 12.0   # radii: a potted ball of a shared colour first seen again this near its last sighting
 _BIG = 1e12
 
 # (colour, x_px, y_px, ((colour, share), ...)) as the caller passes detections
@@ -132,6 +136,18 @@ def potted_unique(core) -> np.ndarray:
     return pot & unique & recent.any(axis=0)
 
 
+def potted_recent(core) -> np.ndarray:
+    """(B,) bool: balls potted within the last UNPOT_FRAMES recorded frames, whatever their colour
+    (``recover`` asks more of one whose colour others share: see the module docstring)."""
+    from molt_core import molt_layout as ml
+    bi = core.ball_i
+    pot = (bi[:, ml.I_STATE] == ml.POTTED) | (bi[:, ml.I_STATE] == ml.SINKING)
+    if not pot.any() or not core._outs:
+        return np.zeros(len(bi), bool)
+    recent = np.stack(core._outs[-UNPOT_FRAMES:], axis=0)[:, :, 3] < 0.5     # on the table then
+    return pot & recent.any(axis=0)
+
+
 def lost_balls(core) -> np.ndarray:
     """(B,) bool: the shipped core's balls the net may place: on the table, unseen this frame for
     at least NET_MIN_LOST frames, not in a pocket's mouth (a pot is decided from the path), not
@@ -144,13 +160,31 @@ def lost_balls(core) -> np.ndarray:
             & (bi[:, ml.I_INPOCKET] == 0) & (bi[:, ml.I_LOCKED] == 0))
 
 
+def take_back(pairs: List[Tuple[int, int]], back: np.ndarray, unique: np.ndarray, dxy: np.ndarray,
+              last_xy: np.ndarray, radii: np.ndarray, pending: Dict[int, Tuple[float, float]]
+              ) -> Tuple[List[Tuple[int, int]], Dict[int, Tuple[float, float]]]:
+    """(pairs kept, sightings pending): of the (ball, detection) pairs ``match_lost`` made, those
+    of potted balls (back (B,) bool) are kept only when seen again so on two checks in a row, the
+    second within UNPOT_REACH radii of the first (``pending``, {ball: (x, y)} from the check
+    before); a potted ball whose colour others share (unique (B,) bool false) starts pending only
+    when the first sighting lies within UNPOT_NEAR radii of where it was last seen (last_xy (B, 2)).
+    dxy (D, 2): the detections' centres; radii (B,) px."""
+    new = {b: (float(dxy[k, 0]), float(dxy[k, 1])) for b, k in pairs if back[b] and (
+        unique[b] or b in pending
+        or np.hypot(dxy[k, 0] - last_xy[b, 0], dxy[k, 1] - last_xy[b, 1]) <= UNPOT_NEAR * radii[b])}
+    kept = [(b, k) for b, k in pairs if not back[b] or (b in pending and np.hypot(
+        dxy[k, 0] - pending[b][0], dxy[k, 1] - pending[b][1]) <= UNPOT_REACH * radii[b])]
+    return kept, new
+
+
 def recover(core, frame: np.ndarray, dets: Sequence[NetDetection]) -> List[Tuple[str, float, float]]:
     """Place the shipped core's lost balls on the detections of this frame (the frame the core
     has just stepped and recorded) that they match (``match_lost``); the recorded row of this
     frame is corrected to the sighting. Returns (ball id, x_px, y_px) of every ball placed."""
     from molt_core import molt_layout as ml
     lost = lost_balls(core)
-    back = potted_unique(core)
+    back = potted_recent(core)
+    unique = potted_unique(core)
     if not (lost.any() or back.any()) or not dets:
         return []
     f, bi, o = core.ball_f, core.ball_i, core.out
@@ -161,12 +195,8 @@ def recover(core, frame: np.ndarray, dets: Sequence[NetDetection]) -> List[Tuple
     seen = on & (o[:, ml.O_UNCERTAIN] < 0.5)
     pairs = match_lost(core.colours, f[:, [ml.F_SX, ml.F_SY]], lost | back, o[:, [ml.O_X, ml.O_Y]], seen,
                        f[:, ml.F_R], dets, usable, back, on & ~back)
-    # a potted ball comes back only when seen again, off the cloth's markings, on two checks in a
-    # row, the second within UNPOT_REACH radii of the first
-    pending = getattr(core, "net_pending", {})
-    core.net_pending = {b: (float(dxy[k, 0]), float(dxy[k, 1])) for b, k in pairs if back[b]}
-    pairs = [(b, k) for b, k in pairs if not back[b] or (b in pending and np.hypot(
-        dxy[k, 0] - pending[b][0], dxy[k, 1] - pending[b][1]) <= UNPOT_REACH * f[b, ml.F_R])]
+    pairs, core.net_pending = take_back(pairs, back, unique, dxy, f[:, [ml.F_SX, ml.F_SY]], f[:, ml.F_R],
+                                        getattr(core, "net_pending", {}))
     placed = []
     for b, k in pairs:
         x, y = float(dxy[k, 0]), float(dxy[k, 1])

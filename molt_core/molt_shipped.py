@@ -271,7 +271,11 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                         ball_f[b, F_SHX] = hitvel[b, 0] / sp
                         ball_f[b, F_SHY] = hitvel[b, 1] / sp
                         ball_f[b, F_SHS] = sp
-            if not (touched[b] or ball_i[b, I_LOST] >= int(params[P_LOSTWIDE])):
+            if not (touched[b] or (ball_i[b, I_LOST] >= int(params[P_LOSTWIDE])
+                                   and not (lock and ball_i[b, I_LOCKED] == 1))):
+                # a still ball nothing touched, unseen where it rests, is under something (an arm,
+                # the cue, a shadow): it stays held there; once its place is bare cloth its lock
+                # goes (step 5) and it is searched for as lost
                 continue
             if (flags & POTPATH) != 0 and ball_i[b, I_INPOCKET] > 0:
                 # gone from a pocket's mouth that its path led into: sunk there (a pot), not

@@ -295,3 +295,21 @@ def test_paper_mode_sinks_a_ball_over_a_pocket():
     assert z[0] == 0.0 and np.all(np.diff(z) <= 0) and z[-1] <= -57.0
     assert res["black"].potted[-1] and not res["black"].potted[0]
     assert not res["white"].potted.any()
+
+
+def test_a_still_ball_under_an_arm_for_long_stays_held_and_is_not_put_on_something_red():
+    """Blackball hard shot02: an arm lay over a still red for 40 frames and the tracker, searching
+    wide for it after a few lost frames, put it on the arm and dragged it 75 px; nothing touched it,
+    so it is held where it rests (uncertain) until it is seen there again."""
+    ren = DiscRenderer("blackball")
+    n = 24
+    tracks = {"white": ("white", np.tile([[200.0, 200.0]], (n, 1))),
+              "red_1": ("red", np.tile([[400.0, 300.0]], (n, 1)))}
+    arm = (385, 280, 430, 320, (90, 120, 170))        # a skin-coloured box over red_1
+    sleeve = (436, 318, 452, 334, (40, 40, 175))      # a red patch beside it, about a ball's size
+    boxes = {f: [arm, sleeve] for f in range(4, 20)}
+    frames = scene_frames(ren, tracks, n, np.random.default_rng(1), boxes)
+    tr = run_tracker(MoltParams.shipped("blackball", ren.ppm), frames, reset_list(ren, tracks), ren.geom)
+    res = tr.result()
+    assert list(np.flatnonzero(res["red_1"].uncertain)) == list(range(4, 20))
+    assert np.abs(res["red_1"].xy_px - [400.0, 300.0]).max() < 0.3

@@ -70,11 +70,11 @@ def test_a_ball_taken_for_potted_may_be_placed_where_it_was_last_seen():
     assert match_lost(*args, anywhere=np.array([True])) == [(0, 0)]
 
 
-def test_only_a_unique_ball_potted_lately_may_come_back():
+def test_a_ball_potted_lately_may_come_back_whatever_its_colour():
     from types import SimpleNamespace
 
     from molt_core import molt_layout as ml
-    from molt_core.molt_net import UNPOT_FRAMES, potted_unique
+    from molt_core.molt_net import UNPOT_FRAMES, potted_recent, potted_unique
     colours = ["white", "red", "red", "black"]
     bi = np.zeros((4, ml.NI), np.int64)
     bi[:, ml.I_STATE] = (ml.POTTED, ml.POTTED, ml.ON_TABLE, ml.SINKING)
@@ -86,5 +86,30 @@ def test_only_a_unique_ball_potted_lately_may_come_back():
     lately = [rows([0, 0, 0, 0])] + [rows([1, 1, 0, 1])] * 5
     core = SimpleNamespace(ball_i=bi, colours=colours, _outs=lately)
     assert potted_unique(core).tolist() == [True, False, False, True]   # a red is one of several
+    assert potted_recent(core).tolist() == [True, True, False, True]    # ... and may come back too
     core._outs = [rows([0, 0, 0, 0])] + [rows([1, 1, 0, 1])] * UNPOT_FRAMES
     assert potted_unique(core).tolist() == [False, False, False, False]  # potted too long ago
+    assert potted_recent(core).tolist() == [False, False, False, False]
+
+
+def test_a_potted_ball_comes_back_on_two_sightings_and_a_shared_colour_only_near_its_pot():
+    """Blackball hard shot02: a yellow bouncing off the cushion in front of a middle pocket was taken
+    for potted and lost for 100 frames; a red seen far from where it was potted may be an arm."""
+    from molt_core.molt_net import UNPOT_NEAR, UNPOT_REACH, take_back
+    back = np.array([True, True, False])       # the white and a red potted lately; a red lost
+    unique = np.array([True, False, False])
+    last = np.array([[100.0, 100.0], [300.0, 100.0], [500.0, 100.0]])
+    radii = np.full(3, R)
+    near = 300.0 + 0.5 * UNPOT_NEAR * R
+    dxy = np.array([[400.0, 300.0], [near, 100.0], [520.0, 100.0], [300.0 + 2.0 * UNPOT_NEAR * R, 100.0]])
+    pairs = [(0, 0), (1, 1), (2, 2)]
+    kept, pending = take_back(pairs, back, unique, dxy, last, radii, {})
+    assert kept == [(2, 2)] and sorted(pending) == [0, 1]    # the lost red is placed; the potted wait
+    moved = dxy + [[0.5 * UNPOT_REACH * R, 0.0], [0.5 * UNPOT_REACH * R, 0.0], [0.0, 0.0], [0.0, 0.0]]
+    kept, _ = take_back(pairs, back, unique, moved, last, radii, pending)
+    assert kept == [(0, 0), (1, 1), (2, 2)]                  # seen again near the first sighting
+    far = dxy + [[2.0 * UNPOT_REACH * R, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]
+    assert take_back(pairs, back, unique, far, last, radii, pending)[0] == [(1, 1), (2, 2)]
+    # the red first seen far from its pot never starts pending; the white does, anywhere
+    kept, pending = take_back([(0, 0), (1, 3)], back, unique, dxy, last, radii, {})
+    assert kept == [] and sorted(pending) == [0]
