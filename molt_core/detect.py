@@ -31,7 +31,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
-from molt_core.detect_cap import CAP_MIN, cap_candidates, cap_strength, lightness_dog
+from molt_core.detect_cap import CAP_MIN, between_caps, cap_candidates, cap_strength, lightness_dog
 from molt_core.detect_colour import in_ranges, vote_colours
 from molt_core.detect_kernels import dominant_gradient, hough_votes
 from molt_core.detect_rack import surrounded_balls
@@ -299,6 +299,7 @@ def _by_caps(roi, kept: List[Detection], colours: Tuple[str, ...], modality: Mod
     strength (CAP_MIN twice over counts full)."""
     x0, y0 = origin
     ld = lightness_dog(roi, radius)
+    kept = _off_seams(roi, kept, ranges, radius, origin, playing, ld)
     out: List[Detection] = []
     capped: Dict[str, int] = {}
     for d in kept:
@@ -340,6 +341,25 @@ def _by_caps(roi, kept: List[Detection], colours: Tuple[str, ...], modality: Mod
             out.append(Detection(float(x + x0), float(y + y0), float(radius), c,
                                  float(fr[i, j] * min(1.0, s[i] / (2.0 * CAP_MIN))), votes))
     return out
+
+
+def _off_seams(roi, kept: List[Detection], ranges, radius: float, origin, playing: np.ndarray, ld) -> List[Detection]:
+    """``kept`` without the circles found in the seams between balls (``detect_cap.between_caps``),
+    the caps of each detection's colour (their central disc's winning vote) counted."""
+    cx, cy, _ = cap_candidates(roi, radius, playing, ld)
+    if len(cx) < 2 or not kept:
+        return kept
+    x0, y0 = origin
+    names, fr, _ = vote_colours(roi, ranges, cx, cy, radius, 0.7, (1.2, 1.45))
+    cap_colour = np.array([names[int(np.argmax(v))] for v in fr])
+    dxy = np.array([(d.x_px - x0, d.y_px - y0) for d in kept])
+    capped = cap_strength(roi, dxy[:, 0], dxy[:, 1], radius, ld) > 0.0
+    drop = np.zeros(len(kept), bool)
+    for c in {d.colour for d in kept}:
+        mine = np.array([d.colour == c for d in kept])
+        sel = cap_colour == c
+        drop[mine] = between_caps(dxy[mine], capped[mine], np.column_stack([cx[sel], cy[sel]]), radius)
+    return [d for d, gone in zip(kept, drop) if not gone]
 
 
 def _surrounded(roi, ranges, kept: List[Detection], origin, radius: float, params: DetectionParams,

@@ -20,7 +20,7 @@ from typing import Optional, Tuple
 import cv2
 import numpy as np
 
-__all__ = ["lightness_dog", "cap_strength", "cap_candidates"]
+__all__ = ["lightness_dog", "cap_strength", "cap_candidates", "between_caps"]
 
 CAP_SIGMA = (0.25, 0.9)   # radii: the cap's scale and the surround's
 CAP_MIN = 12.0            # least excess (L units, 0-255) of a cap over its surround
@@ -28,6 +28,7 @@ CAP_PROBE = 0.45          # radii from the cap where its surround is probed (a t
                           # three radii, a projector's halo, bends off a probe 0.6 radii along it)
 CAP_DROP = 0.5            # each probe at least this share of the excess darker than the cap
 CAP_REACH = 0.5           # radii: a detection's cap lies within this of its centre
+SEAM_REACH = 1.6          # radii: caps this near a capless detection make it a circle in the seam between them
 CAP_APART = 1.5           # radii: least distance of two caps (two balls touching in a rack have their
                           # caps two radii apart, less a fit's noise; one ball's highlights of several
                           # lamps lie within a radius of each other)
@@ -95,3 +96,22 @@ def cap_candidates(bgr: np.ndarray, radius: float, allowed: np.ndarray,
             ky.append(float(ys[j]))
             ks.append(float(s[j]))
     return np.array(kx), np.array(ky), np.array(ks)
+
+
+def between_caps(det_xy: np.ndarray, det_capped: np.ndarray, cap_xy: np.ndarray, radius: float) -> np.ndarray:
+    """(N,) bool: detections that are circles found in the seam between two balls, not a ball. In
+    a rack the gradient circle search also peaks where three touching balls meet (snooker
+    realistic shot00 of the independent renders: a red found between two reds, 5 and 10 px from
+    their centres, kept their caps out and both were never detected). Such a detection has no cap
+    of its own (det_capped (N,) false) and two or more caps within SEAM_REACH radii that no
+    detection owns (none within CAP_REACH radii of a detection's centre). det_xy (N, 2) and
+    cap_xy (K, 2) px: the caps of the detection's colour."""
+    det_xy = np.asarray(det_xy, np.float64).reshape(-1, 2)
+    cap_xy = np.asarray(cap_xy, np.float64).reshape(-1, 2)
+    out = np.zeros(len(det_xy), bool)
+    if len(det_xy) == 0 or len(cap_xy) < 2:
+        return out
+    d = np.hypot(det_xy[:, None, 0] - cap_xy[None, :, 0], det_xy[:, None, 1] - cap_xy[None, :, 1])  # (N, K)
+    free = ~np.any(d <= CAP_REACH * radius, axis=0)
+    near = (d <= SEAM_REACH * radius) & free[None, :]
+    return ~np.asarray(det_capped, bool) & (near.sum(axis=1) >= 2)

@@ -271,11 +271,14 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                         ball_f[b, F_SHX] = hitvel[b, 0] / sp
                         ball_f[b, F_SHY] = hitvel[b, 1] / sp
                         ball_f[b, F_SHS] = sp
-            if not (touched[b] or (ball_i[b, I_LOST] >= int(params[P_LOSTWIDE])
-                                   and not (lock and ball_i[b, I_LOCKED] == 1))):
-                # a still ball nothing touched, unseen where it rests, is under something (an arm,
-                # the cue, a shadow): it stays held there; once its place is bare cloth its lock
-                # goes (step 5) and it is searched for as lost
+            if not (touched[b] or (ball_i[b, I_LOST] >= int(params[P_LOSTWIDE]) and not (
+                    lock and ball_i[b, I_LOCKED] == 1 and foreground_fraction(
+                        frame, memo, int(round(ball_f[b, F_LX])), int(round(ball_f[b, F_LY])), int(ball_i[b, I_HALF]),
+                        sv) >= BARE_FF))):
+                # a still ball nothing touched, unseen where it rests while something covers its
+                # place (an arm, the cue: not the empty table there), stays held under it (blackball
+                # hard shot02: searched for wide, a red under an arm was put on the arm and dragged
+                # 75 px); once its place shows the empty table it is searched for as lost
                 continue
             if (flags & POTPATH) != 0 and ball_i[b, I_INPOCKET] > 0:
                 # gone from a pocket's mouth that its path led into: sunk there (a pot), not

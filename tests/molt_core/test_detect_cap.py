@@ -84,3 +84,21 @@ def test_the_caps_of_touching_balls_are_each_found():
     xs, ys, _ = cap_candidates(frame, r, np.ones(frame.shape[:2], bool))
     for cx, cy in centres:
         assert np.min(np.hypot(xs - cx, ys - cy)) < 1.0, (cx, cy)
+
+
+def test_a_circle_in_the_seam_between_capped_balls_is_no_ball():
+    from molt_core.detect_cap import CAP_REACH, SEAM_REACH, between_caps
+    r = 7.0
+    caps = np.array([[100.0, 100.0], [114.0, 100.0], [200.0, 100.0]])
+    dets = np.array([[100.2, 100.1],            # a ball on its own cap
+                     [107.0, 104.0],            # between the first two caps: a seam
+                     [300.0, 100.0],            # a capless ball far from any cap (a white, a shadowed ball)
+                     [200.0 + 1.2 * r, 100.0]])  # capless, one free cap near: not a seam
+    capped = np.array([True, False, False, False])
+    seams = between_caps(dets, capped, caps, r)
+    # the first cap is owned by the first ball: the seam sees one free cap only
+    assert seams.tolist() == [False, False, False, False]
+    caps2 = np.vstack([caps, [[107.0, 100.0 + 1.7 * r]]])   # a third ball below the seam
+    assert between_caps(dets, capped, caps2, r).tolist() == [False, True, False, False]
+    assert between_caps(dets[1:2], np.array([True]), caps2, r).tolist() == [False]   # it has a cap: a ball
+    assert CAP_REACH < SEAM_REACH

@@ -209,7 +209,12 @@ ON_TABLE = {"video_1_0233_0240": ("red", "white"), "video_12_0205_0208": ("red",
             "simulation_vs_reality_1_0008_0011": ("red", "white"),
             "simulation_vs_reality_1_0049_0053": ("red", "white"),
             "gleitreibungskoeffizient_0000_0005": ("white",), "null_grad_stoss_1_0003_0009": ("red", "white")}
+_HELD = ("since a still ball nothing touched is held while something covers its place (h-detect; independent "
+         "blackball hard shot02: a red under an arm was put on the arm and dragged 75 px), the phantom made of "
+         "the arm or hand on the median still is held at its first place, uncertain, and never sets off: it "
+         "makes no events, but nothing in its motion shows it is not a ball")
 NOT_FLAGGED = {
+    "video_1_0233_0240": _HELD, "video_12_0205_0208": _HELD, "gleitreibungskoeffizient_0000_0005": _HELD,
     "simulation_vs_reality_1_0008_0011": (
         "the bridge hand, read as a pink on the median still, rests on the cloth through the clip's last "
         "frame: its track never moves, so nothing in the motion shows it is not a ball"),
