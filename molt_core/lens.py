@@ -19,7 +19,7 @@ from typing import Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
-from molt_core.baize_refine import colour_gradients, fit_line, side_edge_points
+from molt_core.baize.refine import colour_gradients, fit_line, side_edge_points
 from molt_core.geometry import LensModel
 
 __all__ = ["ChessboardNotFound", "CalibrationResult", "LensEstimate", "find_chessboard", "calibrate_chessboard",

@@ -6,7 +6,7 @@ colours are not spread evenly over its disc: towards a dark ball's shadow, away 
 highlight, towards the baize-coloured part of a green ball. The silhouette is not: along rays
 from the centre, the ball's edge is where the image changes fastest in any channel, and a
 circle fitted to those edge points is the disc (the detector's sub-pixel centring,
-``molt_core.detect_refine.refine_centres``, here as one compiled pass per ball).
+``molt_core.detect.refine.refine_centres``, here as one compiled pass per ball).
 
 Per frame (``report_fits``), every ball seen this frame is fitted, starting from the tracker's
 centre (two passes of narrowing windows) or, when it was fitted last frame, from that fit moved

@@ -1,6 +1,6 @@
 """The silhouette kernels of shipped MOLT's circle fit (``molt_fit``): along rays from a centre
 the ball's edge is where the image changes fastest in any channel, and a circle fitted to those
-edge points is the disc (the detector's sub-pixel centring, ``molt_core.detect_refine``, here
+edge points is the disc (the detector's sub-pixel centring, ``molt_core.detect.refine``, here
 compiled, one ball at a time, other balls' discs kept out).
 
 Private to the tracker; ``molt_fit`` re-exports these names.

@@ -107,7 +107,7 @@ KEYFRAMES_PER_CLIP = {"video_1_0233_0240": 6, "video_12_0205_0208": 6, "simulati
 
 # Keyframes missed today, each checked by eye on the frame (8x crops with both positions and the
 # 31 px ball outline drawn) and, for the still ones, against a silhouette fit
-# (molt_core.detect_refine.refine_centres) on that frame. A miss that starts passing fails the run
+# (molt_core.detect.refine.refine_centres) on that frame. A miss that starts passing fails the run
 # (strict xfail): take it off this list.
 GT_OFF_BALL = ("ground truth: the keyframe lies off the ball on the frame (white at rest: video_1 @93 6.9 px "
                "above the 31 px white disc, gleitreibung @104 9.6 px above it, over the ball's shadow); the "

@@ -8,7 +8,7 @@ from tests.helpers.known_misses import case
 
 from tests.helpers.drawn_table import draw_table, sim_clip
 from molt_core.baize import BaizeNotFound, BaizeParams, find_baize
-from molt_core.baize_refine import refine_corners
+from molt_core.baize.refine import refine_corners
 
 SIZE = (1854.0, 935.0)
 

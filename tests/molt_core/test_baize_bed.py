@@ -1,4 +1,4 @@
-"""The baize plane under the seen cushion noses (molt_core.baize_bed), the weak-edge second
+"""The baize plane under the seen cushion noses (molt_core.baize.bed), the weak-edge second
 search and the arm-tolerant side comparison of molt_core.baize, on synthetic arrays; and the
 segmentation over clips of the independent renderer against its exact truth."""
 import json
@@ -10,8 +10,8 @@ import pytest
 
 from tests.helpers.drawn_table import draw_table
 from molt_core.baize import BaizeNotFound, BaizeParams, find_baize
-from molt_core.baize_bed import band_side, snap_to_falling_edges, to_bed_plane
-from molt_core.baize_refine import refine_corners
+from molt_core.baize.bed import band_side, snap_to_falling_edges, to_bed_plane
+from molt_core.baize.refine import refine_corners
 
 SIZE = (1854.0, 935.0)
 RISE = 37.0 / 1853.0

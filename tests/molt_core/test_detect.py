@@ -9,8 +9,8 @@ import pytest
 
 from tests.helpers.drawn_table import ball_colours_bgr, draw_table, sim_clip
 from molt_core.detect import Detection, DetectionParams, TooFewBalls, detect_balls, identify_balls
-from molt_core.detect_kernels import hough_votes, hough_votes_reference
-from molt_core.detect_refine import fit_circles
+from molt_core.detect.kernels import hough_votes, hough_votes_reference
+from molt_core.detect.refine import fit_circles
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import modality_preset
 
@@ -253,7 +253,7 @@ def test_real_stills_precision_and_recall(realdata, rig, folder, step):
 
 
 def test_dominant_gradient_kernel_matches_numpy_reference():
-    from molt_core.detect_kernels import dominant_gradient, dominant_gradient_reference
+    from molt_core.detect.kernels import dominant_gradient, dominant_gradient_reference
     rng = np.random.default_rng(5)
     gx3 = rng.normal(0, 10, (23, 31, 3)).astype(np.float32)
     gy3 = rng.normal(0, 10, (23, 31, 3)).astype(np.float32)
@@ -268,7 +268,7 @@ def test_dominant_gradient_kernel_matches_numpy_reference():
 # --- balls inside a rack --------------------------------------------------------------------
 
 def test_third_corners_are_equilateral_and_only_for_touching_pairs():
-    from molt_core.detect_rack import third_corners
+    from molt_core.detect.rack import third_corners
     r = 10.0
     xy = np.array([[0.0, 0.0], [20.0, 0.0], [100.0, 0.0]])  # one touching pair, one far ball
     got = third_corners(xy, r)
@@ -279,7 +279,7 @@ def test_third_corners_are_equilateral_and_only_for_touching_pairs():
 
 
 def test_ring_covered_matches_a_brute_force_count():
-    from molt_core.detect_rack import ring_covered
+    from molt_core.detect.rack import ring_covered
     r = 10.0
     hexagon = np.array([[2 * r * np.cos(a), 2 * r * np.sin(a)] for a in np.arange(6) * np.pi / 3])
     got = ring_covered(np.array([0.0, 0.0]), np.array([0.0, 50.0]), hexagon, r)
@@ -369,7 +369,7 @@ def test_no_ball_is_invented_in_a_gap_of_the_rack(cloth):
 
 
 def test_widest_gap_of_a_pack_and_of_a_ball_on_its_edge():
-    from molt_core.detect_rack import widest_gap
+    from molt_core.detect.rack import widest_gap
     r = 10.0
     hexagon = np.array([[2 * r * np.cos(a), 2 * r * np.sin(a)] for a in np.arange(6) * np.pi / 3])
     assert widest_gap(0.0, 0.0, hexagon, r) == pytest.approx(60.0)
@@ -394,7 +394,7 @@ def test_hard_tier_rack_every_red_found(seed, monkeypatch):
     narrow refit and the all-round neighbour test (``detect_rack``) two or three inside reds
     are missed."""
     pytest.importorskip("molt_core.sim")
-    from molt_core import detect_rack
+    from molt_core.detect import rack as detect_rack
     from molt_core.pipeline import PipelineOptions, ShotPipeline, still_image
     m = modality_preset("snooker")
     clip = sim_clip("snooker", seed, tier="hard")

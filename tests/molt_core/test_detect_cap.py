@@ -1,4 +1,4 @@
-"""Balls told by their lit cap (molt_core.detect_cap): a green ball on a green cloth, whose
+"""Balls told by their lit cap (molt_core.detect.cap): a green ball on a green cloth, whose
 silhouette hardly differs from the cloth, is found; a cloth line is no cap."""
 import cv2
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 from tests.helpers.drawn_table import draw_table, table_homography
 from molt_core.detect import DetectionParams, detect_balls, identify_balls
-from molt_core.detect_cap import CAP_MIN, cap_candidates, cap_strength
+from molt_core.detect.cap import CAP_MIN, cap_candidates, cap_strength
 from molt_core.geometry import BaizeGeometry, apply_homography
 from molt_core.table import modality_preset
 
@@ -87,7 +87,7 @@ def test_the_caps_of_touching_balls_are_each_found():
 
 
 def test_a_circle_in_the_seam_between_capped_balls_is_no_ball():
-    from molt_core.detect_cap import CAP_REACH, SEAM_REACH, between_caps
+    from molt_core.detect.cap import CAP_REACH, SEAM_REACH, between_caps
     r = 7.0
     caps = np.array([[100.0, 100.0], [114.0, 100.0], [200.0, 100.0]])
     dets = np.array([[100.2, 100.1],            # a ball on its own cap

@@ -19,8 +19,8 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-from molt_core.detect_colour import vote_colours
-from molt_core.detect_refine import refine_centres
+from molt_core.detect.colour import vote_colours
+from molt_core.detect.refine import refine_centres
 from molt_core.table import HsvRange
 
 __all__ = ["third_corners", "ring_covered", "widest_gap", "surrounded_balls"]

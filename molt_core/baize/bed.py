@@ -18,7 +18,7 @@ from typing import Tuple
 import cv2
 import numpy as np
 
-from molt_core.baize_refine import colour_gradients, fit_line
+from molt_core.baize.refine import colour_gradients, fit_line
 
 __all__ = ["band_side", "snap_to_falling_edges", "to_bed_plane"]
 

@@ -6,7 +6,7 @@
    channel, so a green ball on a green cloth still has edges).
 2. Circle detection: a fixed-radius gradient Hough transform at the radius the table scale
    implies (``geom.px_per_mm() * radius_mm``, within ``radius_tolerance``): every edge pixel
-   votes along its gradient, both ways, at that distance (``molt_core.detect_kernels``).
+   votes along its gradient, both ways, at that distance (``molt_core.detect.kernels``).
    Peaks are kept when enough of the circle (``min_circle_support``) has radial edges.
 3. Sub-pixel centres: the ball's silhouette is located along rays from the peak (the
    gradient maximum across the edge, to a quarter pixel and a parabola) and a circle is
@@ -17,8 +17,8 @@
    the circle of the same colour (the inside of a pocket, a shadow, a patch of a rail);
    two detections are never closer than ``min_separation`` radii (the better one stays).
 6. Balls inside a cluster of their own colour (a rack of reds), which steps 2 and 5 miss,
-   are looked for where touching balls leave room for them (``molt_core.detect_rack``).
-7. Balls found by their lit cap (``molt_core.detect_cap``): a detection of the cloth's colour
+   are looked for where touching balls leave room for them (``molt_core.detect.rack``).
+7. Balls found by their lit cap (``molt_core.detect.cap``): a detection of the cloth's colour
    (a green on a green baize) without one ranks below those with one, and when the game's set
    is short of a colour, caps voting it away from every ball are added.
 
@@ -26,16 +26,16 @@
 All pixel coordinates are in the frame as given ((0, 0) is the centre of the top-left pixel).
 """
 from dataclasses import dataclass, replace
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Sequence, Tuple
 
 import cv2
 import numpy as np
 
-from molt_core.detect_cap import CAP_MIN, between_caps, cap_candidates, cap_strength, lightness_dog
-from molt_core.detect_colour import in_ranges, vote_colours
-from molt_core.detect_kernels import dominant_gradient, hough_votes
-from molt_core.detect_rack import surrounded_balls
-from molt_core.detect_refine import refine_centres
+from molt_core.detect.cap import CAP_MIN, between_caps, cap_candidates, cap_strength, lightness_dog
+from molt_core.detect.colour import in_ranges, vote_colours
+from molt_core.detect.kernels import dominant_gradient, hough_votes
+from molt_core.detect.rack import surrounded_balls
+from molt_core.detect.refine import refine_centres
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import PAPER_HSV, HsvRange, Modality
 
@@ -83,7 +83,7 @@ class DetectionParams:
     (radii) a centre may lie outside the baize polygon (balls in the pocket jaws).
     work_radius_px: circles are searched on a copy shrunk so that a ball's radius is about
     this (never enlarged). refine: sub-pixel circle fit. surrounded: also look for balls
-    touched all round by balls of their colour (inside a rack; ``molt_core.detect_rack``).
+    touched all round by balls of their colour (inside a rack; ``molt_core.detect.rack``).
     paper_hsv: use the paper's HSV ranges (PAPER_HSV) for the colours it defines instead of
     the modality's.
     """
@@ -364,7 +364,7 @@ def _off_seams(roi, kept: List[Detection], ranges, radius: float, origin, playin
 
 def _surrounded(roi, ranges, kept: List[Detection], origin, radius: float, params: DetectionParams,
                 edges, gx, gy, work_scale, rw: float, sup_tol: float, playing: np.ndarray) -> List[Detection]:
-    """Balls inside clusters of their own colour (``molt_core.detect_rack``), as Detections
+    """Balls inside clusters of their own colour (``molt_core.detect.rack``), as Detections
     scored like the others (circle support on the work copy times colour share)."""
     x0, y0 = origin
     sx, sy = work_scale

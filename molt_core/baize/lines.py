@@ -35,7 +35,7 @@ def edge_map(frame_bgr: np.ndarray, low: float, high: float) -> Tuple[np.ndarray
     return edges, angle
 
 
-def _oriented(edges: np.ndarray, angle: np.ndarray, theta: float, tol_deg: float = 15.0,
+def oriented(edges: np.ndarray, angle: np.ndarray, theta: float, tol_deg: float = 15.0,
               dilate: bool = True) -> np.ndarray:
     """(h, w) uint8 map (dilated 3x3 unless told not to) of the edges whose gradient lies
     within tol_deg of the normal direction theta (either sign)."""
@@ -44,7 +44,7 @@ def _oriented(edges: np.ndarray, angle: np.ndarray, theta: float, tol_deg: float
     return cv2.dilate(m, np.ones((3, 3), np.uint8)) if dilate else m
 
 
-def _refit_lines(lines: np.ndarray, edges_oriented: np.ndarray, band_px: float = 3.5) -> np.ndarray:
+def refit_lines(lines: np.ndarray, edges_oriented: np.ndarray, band_px: float = 3.5) -> np.ndarray:
     """Least-squares refits of (rho, theta, support) lines on thin oriented edge pixels.
 
     A Hough peak on dilated edges may stand for two parallel edges a pixel or two apart (the
@@ -113,7 +113,7 @@ def _runs_along(q: np.ndarray, n: np.ndarray, chunk_px: float = 60.0, max_deg: f
     return bool(dev) and float(np.median(dev)) <= np.sin(np.deg2rad(max_deg))
 
 
-def _line_support(oriented: np.ndarray, lines: np.ndarray) -> np.ndarray:
+def line_support(oriented: np.ndarray, lines: np.ndarray) -> np.ndarray:
     """(N,) number of 1 px steps along each line, inside the image, that lie on an oriented edge."""
     h, w = oriented.shape
     out = np.zeros(len(lines))
@@ -129,7 +129,7 @@ def _line_support(oriented: np.ndarray, lines: np.ndarray) -> np.ndarray:
     return out
 
 
-def _strong_lines(edges_dilated: np.ndarray, max_lines: int) -> np.ndarray:
+def strong_lines(edges_dilated: np.ndarray, max_lines: int) -> np.ndarray:
     """(N, 3) float64 rows (rho, theta, votes) of distinct straight lines, strongest first.
 
     Near-duplicates (the dilated edge of one border gives a bundle of Hough peaks) are
@@ -160,7 +160,7 @@ def _strong_lines(edges_dilated: np.ndarray, max_lines: int) -> np.ndarray:
     return lines[kept]
 
 
-def _families(lines: np.ndarray, tol_deg: float) -> Tuple[np.ndarray, np.ndarray]:
+def families(lines: np.ndarray, tol_deg: float) -> Tuple[np.ndarray, np.ndarray]:
     """Split lines into two roughly perpendicular families around the dominant direction."""
     ang = np.mod(lines[:, 1], np.pi / 2.0)
     bins = np.linspace(0.0, np.pi / 2.0, 91)
@@ -176,7 +176,7 @@ def _families(lines: np.ndarray, tol_deg: float) -> Tuple[np.ndarray, np.ndarray
     return near(theta0), near(theta0 + np.pi / 2.0)
 
 
-def _intersections(la: np.ndarray, lb: np.ndarray) -> np.ndarray:
+def intersections(la: np.ndarray, lb: np.ndarray) -> np.ndarray:
     """(len(la), len(lb), 2) intersection points of (rho, theta) lines; NaN where parallel."""
     ca, sa = np.cos(la[:, 1])[:, None], np.sin(la[:, 1])[:, None]
     cb, sb = np.cos(lb[:, 1])[None, :], np.sin(lb[:, 1])[None, :]
@@ -200,7 +200,7 @@ def side_support(oriented: np.ndarray, p0: np.ndarray, p1: np.ndarray, step_px: 
     return float(np.mean(oriented[yi, xi] > 0))
 
 
-def _offsets(lines: np.ndarray, centre: np.ndarray) -> np.ndarray:
+def offsets(lines: np.ndarray, centre: np.ndarray) -> np.ndarray:
     """Signed distance (px) from ``centre`` to each (rho, theta) line, along a common normal.
 
     Lines of one family have normals within a few degrees of each other; the sign is made
@@ -214,7 +214,7 @@ def _offsets(lines: np.ndarray, centre: np.ndarray) -> np.ndarray:
     return rho - n @ centre
 
 
-def _symmetric_pairs(lines: np.ndarray, centre: np.ndarray, min_gap_px: float,
+def symmetric_pairs(lines: np.ndarray, centre: np.ndarray, min_gap_px: float,
                      tol_px: float) -> Tuple[np.ndarray, np.ndarray]:
     """Index pairs (K, 2) of lines placed symmetrically about a midline, and their deviation.
 
@@ -228,7 +228,7 @@ def _symmetric_pairs(lines: np.ndarray, centre: np.ndarray, min_gap_px: float,
     empty = (np.zeros((0, 2), int), np.zeros(0))
     if len(lines) < 2:
         return empty
-    off = _offsets(lines, centre)
+    off = offsets(lines, centre)
     i, j = np.triu_indices(len(lines), 1)
     keep = np.abs(off[i] - off[j]) >= min_gap_px
     i, j = i[keep], j[keep]

@@ -22,10 +22,10 @@ from typing import List, Optional, Tuple
 import cv2
 import numpy as np
 
-from molt_core.baize_bed import snap_to_falling_edges, to_bed_plane
-from molt_core.baize_lines import (_families, _intersections, _line_support, _offsets, _oriented, _refit_lines,
-                                  _strong_lines, _symmetric_pairs, edge_map, side_support)
-from molt_core.baize_refine import colour_gradients, expand_over_shadow, refine_corners
+from molt_core.baize import lines as baize_lines
+from molt_core.baize.bed import snap_to_falling_edges, to_bed_plane
+from molt_core.baize.lines import edge_map, side_support
+from molt_core.baize.refine import colour_gradients, expand_over_shadow, refine_corners
 from molt_core.geometry import BaizeGeometry, order_corners
 
 __all__ = ["BaizeNotFound", "BaizeParams", "find_baize", "find_baize_candidates", "side_support"]
@@ -145,11 +145,11 @@ def _quad_candidates(lines: np.ndarray, fam_a: np.ndarray, fam_b: np.ndarray, sh
     centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
     min_gap = params.min_short_side_frac * min(h, w)
     tol = max(0.75, 0.0012 * max(h, w))
-    pa, dev_a = _symmetric_pairs(la, centre, min_gap, tol)
-    pb, dev_b = _symmetric_pairs(lb, centre, min_gap, tol)
+    pa, dev_a = baize_lines.symmetric_pairs(la, centre, min_gap, tol)
+    pb, dev_b = baize_lines.symmetric_pairs(lb, centre, min_gap, tol)
     if len(pa) == 0 or len(pb) == 0:
         return np.zeros((0, 4, 2)), np.zeros(0), np.zeros(0)
-    pts = _intersections(la, lb)
+    pts = baize_lines.intersections(la, lb)
     ka, kb = np.meshgrid(np.arange(len(pa)), np.arange(len(pb)), indexing="ij")
     ka, kb = ka.ravel(), kb.ravel()
     A1, A2, B1, B2 = pa[ka, 0], pa[ka, 1], pb[kb, 0], pb[kb, 1]
@@ -215,11 +215,11 @@ def find_baize_candidates(frame_bgr: np.ndarray, size_mm: Tuple[float, float],
                                                      interpolation=cv2.INTER_AREA)
     edges, angle = edge_map(work, params.canny_low, params.canny_high)
     dilated = cv2.dilate(edges, np.ones((3, 3), np.uint8))
-    lines = _strong_lines(dilated, 4 * params.max_lines)
+    lines = baize_lines.strong_lines(dilated, 4 * params.max_lines)
     info = {"lines": int(len(lines)), "quads": 0, "scale": scale}
     if len(lines) < 4:
         return [], scale, info
-    fam_a, fam_b = _families(lines, params.family_tolerance_deg)
+    fam_a, fam_b = baize_lines.families(lines, params.family_tolerance_deg)
     # Keep the lines that really run along edges of their own direction: a Hough peak that
     # only cuts across a band of parallel edges (rails, diamonds, markers) has little support.
     maps = []
@@ -227,24 +227,24 @@ def find_baize_candidates(frame_bgr: np.ndarray, size_mm: Tuple[float, float],
     centre = np.array([(work.shape[1] - 1) / 2.0, (work.shape[0] - 1) / 2.0])
     for fam in (fam_a, fam_b):
         theta = float(np.angle(np.mean(np.exp(2j * lines[fam, 1]))) / 2.0) if len(fam) else 0.0
-        oriented = _oriented(edges, angle, theta)
+        oriented = baize_lines.oriented(edges, angle, theta)
         maps.append(oriented)
         if not len(fam):
             kept_families.append(fam)
             continue
-        refit = _refit_lines(lines[fam], _oriented(edges, angle, theta, dilate=False))
+        refit = baize_lines.refit_lines(lines[fam], baize_lines.oriented(edges, angle, theta, dilate=False))
         fam = np.arange(len(lines), len(lines) + len(refit))
         lines = np.vstack([lines, refit])
         if not len(fam):
             kept_families.append(fam)
             continue
-        support = _line_support(oriented, lines[fam])
+        support = baize_lines.line_support(oriented, lines[fam])
         lines[fam, 2] = support  # from here on the third column is the oriented support
         keep = support >= max(params.min_short_side_frac * min(work.shape[:2]) * params.min_support,
                               params.line_support_ratio * support.max())
         rank = np.argsort(-support, kind="stable")
         # Refitted lines may have converged onto the same edge: keep the best-supported.
-        off = _offsets(lines[fam], centre)
+        off = baize_lines.offsets(lines[fam], centre)
         for a in rank:
             if keep[a]:
                 same = (np.abs(off - off[a]) < 1.0) & (np.abs(np.sin(lines[fam, 1] - lines[fam[a], 1])) < np.sin(np.deg2rad(1.0)))
@@ -377,7 +377,7 @@ def find_baize(frame_bgr: np.ndarray, size_mm: Tuple[float, float], expected_px_
     if known; candidates more than ``params.scale_tolerance`` off it are rejected.
     camera_height_mm, cushion_height_mm: the camera's height above the bed and the cushion
     noses' (both or neither): given, the corners are the noses' feet on the bed plane
-    (``molt_core.baize_bed``), the plane the geometry maps; without them, the seen noses.
+    (``molt_core.baize.bed``), the plane the geometry maps; without them, the seen noses.
     Returns a BaizeGeometry with corners in frame pixels, clockwise from the top-left with
     corners[0] -> corners[1] along a long side, and a confidence in [0, 1].
     Raises BaizeNotFound when no quadrilateral fits.
