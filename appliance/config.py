@@ -96,6 +96,8 @@ class ShotConfig(_Model):
     # Most balls "leaving" at once (with at least bump_min_balls on the table): the camera moved.
     bump_share: float = Field(default=0.6, ge=0.0, le=1.0)
     bump_min_balls: int = Field(default=3, ge=1, le=100)
+    # ... or the whole picture (rails, pockets, cloth) moved this far (source px): the camera moved.
+    bump_shift_px: float = Field(default=2.0, ge=0.1, le=1000.0)
     # Bounded ring from the frame loop to the tracking thread; when full, frames are dropped.
     tracking_ring_frames: int = Field(default=64, ge=2, le=10000)
     # Seconds between retries of a failed table detection (baize or balls not found).

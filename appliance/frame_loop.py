@@ -25,7 +25,8 @@ from appliance.config import MoltConfig
 from appliance.motion import MotionMeter, MotionParams, SettledBall
 from appliance.shot_record import ShotMeta
 from appliance.shotdetect import ARMED, IDLE, SETTLING, SHOT, DetectorParams, ShotDetector
-from appliance.tracking_worker import HandMoved, ShotFailed, ShotSaved, TableFailed, TableState, TrackingWorker
+from appliance.tracking_worker import (HandMoved, OverrunEnded, ShotFailed, ShotSaved, TableFailed, TableState,
+                                       TrackingWorker)
 from molt_core.pipeline import still_image
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import CUE_BALL_ID, Modality
@@ -55,7 +56,7 @@ def detector_params(cfg: MoltConfig, fps: float) -> DetectorParams:
     return DetectorParams(fps=fps, still_time_s=s.still_time_s, max_shot_s=s.max_shot_s,
                           motion_threshold=s.motion_threshold, motion_lag_frames=s.motion_lag_frames,
                           ball_moved_threshold=s.ball_moved_threshold, start_frames=s.start_frames,
-                          bump_share=s.bump_share, bump_min_balls=s.bump_min_balls, arm_threshold=s.arm_threshold,
+                          bump_share=s.bump_share, bump_min_balls=s.bump_min_balls, bump_shift_px=s.bump_shift_px, arm_threshold=s.arm_threshold,
                           arm_hold_s=s.arm_hold_s, lights_step=s.lights_step, lights_holdoff_s=s.lights_holdoff_s)
 
 
@@ -283,9 +284,9 @@ class FrameLoop:
         self.preroll.append(frame)
         for ev in events:
             if ev.kind == "shot_start":
-                self._start_shot(ev.frame, frame)
+                self._start_shot(ev.frame, frame, continued=bool(ev.data.get("continued")))
             elif ev.kind == "shot_end":
-                self._end_shot(ev.frame, ev.data.get("reason", "still"), frame)
+                self._end_shot(ev.frame, ev.data.get("reason", "still"), frame, overrun=bool(ev.data.get("overrun")))
             elif ev.kind in ("lights", "bumped"):
                 log.info("%s at frame %d: the table state will be taken again", ev.kind, idx)
                 self.invalidate_table(refind=ev.kind == "bumped", keep_reference=ev.kind == "lights")
@@ -305,11 +306,12 @@ class FrameLoop:
                 self._settle_sent = False
         self._maybe_request_table(frame)
 
-    def _start_shot(self, start: int, frame: Any) -> None:
+    def _start_shot(self, start: int, frame: Any, continued: bool = False) -> None:
         # Tracking begins START_MARGIN frames before the detected start: a cue lying over the
         # cue ball's spot after the strike hides that it left, and the tracker then tells when
-        # the first ball moved (the shot's start is refined to that).
-        frames = [f for f in self.preroll if f.index >= start - 1 - START_MARGIN]
+        # the first ball moved (the shot's start is refined to that). The overrun of a shot
+        # cut at the limit goes on from the state carried on the frame of the cut.
+        frames = [frame] if continued else [f for f in self.preroll if f.index >= start - 1 - START_MARGIN]
         if not frames:
             frames = [frame]
         at_start = next((f for f in frames if f.index >= start), frames[-1])
@@ -320,10 +322,14 @@ class FrameLoop:
         self._settle_sent = False
         self.tracker.start_shot(frames, start)
         self._set_state("shot")
+        if continued:
+            log.info("frame %d: the balls still move at the limit; followed on to where they stop, not stored", start)
+            return
         self._publish("shot_start", {"start_frame": start})
         log.info("shot started at frame %d (confirmed at %d)", start, frame.index)
 
-    def _end_shot(self, end: int, reason: str, frame: Any, declared: Optional[float] = None) -> None:
+    def _end_shot(self, end: int, reason: str, frame: Any, declared: Optional[float] = None,
+                  overrun: bool = False) -> None:
         shot = self.shot
         if shot is None:
             return
@@ -334,7 +340,8 @@ class FrameLoop:
             # however long it then waited in the rings.
             declared = float(getattr(frame, "t_monotonic", None) or time.monotonic())
         meta = ShotMeta(shot.start_frame, end, shot.wall_start, wall_time(end_t), reason, self.source_url,
-                        declared_monotonic=declared, free_roll_frames=shot.free_frames)
+                        declared_monotonic=declared, free_roll_frames=shot.free_frames,
+                        max_shot_s=float(self.cfg.shot.max_shot_s), overrun=overrun)
         # The next shot starts from where the balls are now: the tracker carries its state over,
         # checked on this frame (a ball crawling on after the end moved on since), and the frames
         # wait for it (as for a detection).
@@ -346,6 +353,10 @@ class FrameLoop:
         self.tracker.end_shot(meta, frame)
         self.shot = None
         self._set_state("processing")
+        if overrun:
+            log.info("frames %d-%d, after a shot cut at the limit: the balls came to rest (%s); not stored",
+                     shot.start_frame, end, reason)
+            return
         self._publish("shot_end", {"start_frame": shot.start_frame, "end_frame": end, "reason": reason,
                                    "declared_at": round(wall_time(declared), 4)})
         log.info("shot ended at frame %d (%s), declared at %d; a ball rolled clear on %d frames running", end, reason,
@@ -364,8 +375,9 @@ class FrameLoop:
         since = self.detector.still_since_frame
         if self.detector.state == SETTLING and since is not None:
             last = max(self.shot.start_frame, since)
+        overrun = self.detector.overrun
         self.detector.abort()
-        self._end_shot(last, reason, self.preroll[-1] if self.preroll else None)
+        self._end_shot(last, reason, self.preroll[-1] if self.preroll else None, overrun=overrun)
         self.invalidate_table()
         return True
 
@@ -387,8 +399,11 @@ class FrameLoop:
             else:
                 return
         elif not still:
-            if self.refind_requested or self.detector.in_holdoff(int(frame.index)):
-                return  # after a bump or switched lights: a still table first
+            if self.detector.in_holdoff(int(frame.index)):
+                return  # the picture is settling after a bump or switched lights
+            # with someone at the table soon after (the next player leaning in), the median of
+            # frames taken after the hold-off only (none of a shaking camera or of the old light)
+            frames = [f for f in frames if f.index > self.detector.holdoff_until]
             if len(frames) < MEDIAN_FRAMES and self.frames_seen > 1:
                 return
             self._confirm_due = True
@@ -436,6 +451,9 @@ class FrameLoop:
             if self.status is not None:
                 self.status.update(last_shot_id=result.shot_id, last_shot_time=result.meta.wall_end,
                                    last_error=None)
+            if self.shot is None:
+                self._set_state("idle" if self.detector.state == IDLE else "armed")
+        elif isinstance(result, OverrunEnded):
             if self.shot is None:
                 self._set_state("idle" if self.detector.state == IDLE else "armed")
         elif isinstance(result, HandMoved):

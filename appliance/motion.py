@@ -29,6 +29,7 @@ from molt_core.geometry import BaizeGeometry
 
 
 RECENT_FRAMES = 64  # frames window_change can look back on (the tracker may run this far behind)
+SHIFT_MIN_RESPONSE = 0.05  # a phase-correlation peak weaker than this is no shift of the picture
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,8 @@ class MotionMeter:
         self._recent: Deque[Tuple[Optional[int], np.ndarray, float]] = deque(maxlen=RECENT_FRAMES)
         self._prev_mean: Optional[float] = None
         self._ref = None  # set by set_reference
+        self._shift_ref: Optional[np.ndarray] = None
+        self._hann: Optional[np.ndarray] = None
         self._baize_model: Optional[Tuple[np.ndarray, float]] = None
         self._cue_zone: Optional[np.ndarray] = None
         self._cue_zone_u8 = np.zeros_like(self._mask_u8)
@@ -203,7 +206,26 @@ class MotionMeter:
         self._ref_n = len(discs)
         self._ref_counts = np.bincount(self._ref[2], minlength=self._ref_n).astype(np.float64)
         self._ref_mean = self._level(small_ref)
+        self._shift_ref = self._gray(small_ref)
         return self._ref_n
+
+    def _gray(self, small: np.ndarray) -> np.ndarray:
+        g = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.float32)
+        return g - float(g.mean())
+
+    def picture_shift(self, frame_bgr: np.ndarray) -> Tuple[float, float]:
+        """(shift, response): how far (source px) the whole picture moved against the settled
+        state's frame, by phase correlation of the downscaled frames (the table's rails,
+        cushions, pockets and cloth dominate it: balls or a player moving over them do not
+        move its peak, a knocked camera moves all of it), and the peak's strength (0-1).
+        (0, 0) without a settled state."""
+        if getattr(self, "_shift_ref", None) is None:
+            return 0.0, 0.0
+        small = cv2.resize(self._check(frame_bgr), self._small_size, interpolation=cv2.INTER_AREA)
+        if self._hann is None:
+            self._hann = cv2.createHanningWindow(self._small_size, cv2.CV_32F)
+        (dx, dy), response = cv2.phaseCorrelate(self._shift_ref, self._gray(small), self._hann)
+        return float(np.hypot(dx, dy)) / self._scale, float(response)
 
     def clear_reference(self) -> None:
         """Forget the settled state (a shot started, the lights changed): ``ball_moved`` is None."""
@@ -326,10 +348,15 @@ class MotionMeter:
             ball_moved = float(gone.max())
             n = self._ref_n
             share = float((gone > self.p.moved_threshold).mean())
+        shift = 0.0
+        if self._ref is not None and (ball_moved > self.p.moved_threshold or ball_blob > 0.0):
+            # what looks like a start could be the camera knocked: the whole picture moved
+            moved_px, response = self.picture_shift(img)
+            shift = moved_px if response >= SHIFT_MIN_RESPONSE else 0.0
         return MotionSample(motion=motion, ball_moved=ball_moved, balls_moved_share=share, cue_motion=cue_motion,
                             brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob,
                             ball_shares=None if self._ref is None else tuple(float(g) for g in gone),
-                            roller_blob=roller_blob)
+                            roller_blob=roller_blob, picture_shift_px=shift)
 
     def _ball_blob(self, step: np.ndarray, small: np.ndarray, mean: float, n_changed: int) -> float:
         """The largest changed region that looks like a moving ball, in ball areas (0: none).

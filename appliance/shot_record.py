@@ -3,7 +3,9 @@
 ``shot.json`` is molt-shot/1 (``molt_core.shot.shot_to_dict``) plus what the box knows about the
 shot: ``start_frame`` and ``end_frame`` (source frame indices of the first frame with a ball
 moving and the first with every ball still again), wall-clock start and end, why it ended, the
-source, and a ``quality`` block (the tracker's own plus the frames the box dropped).
+source, and a ``quality`` block (the tracker's own plus the frames the box dropped). A shot cut
+at the store's limit (``end_reason`` "max_duration") also has ``cut``: ``limit_s`` (the
+``[shot] max_shot_s`` it was cut at), ``at_frame`` and a ``reason`` a person can read.
 """
 import datetime as _dt
 import time
@@ -31,6 +33,8 @@ class ShotMeta:
     declared_monotonic: Optional[float] = None  # when the end was decided (for latency)
     first_tracked_frame: Optional[int] = None   # the still frame the saved track starts on (None: the first tracked)
     free_roll_frames: Optional[int] = None      # frames running the picture showed a ball rolling clear of any arm (None: not measured)
+    max_shot_s: Optional[float] = None          # the limit a shot ended "max_duration" was cut at
+    overrun: bool = False                       # the motion after a cut at the limit: followed to where the balls stop, never stored
     extra: Dict[str, Any] = field(default_factory=dict)
     # seconds from the end decision to each step (tracked, finish_started, reconstructed), for the log
     timings: Dict[str, Optional[float]] = field(default_factory=dict)
@@ -62,6 +66,12 @@ def shot_record(shot: ShotTrack, meta: ShotMeta) -> Dict[str, Any]:
         "end_reason": meta.end_reason,
         "quality": quality,
     })
+    if meta.end_reason == "max_duration":
+        # the balls were still moving when the shot reached the store's limit: what is stored
+        # stops there (the viewer and the listing say so)
+        d["cut"] = {"limit_s": None if meta.max_shot_s is None else round(float(meta.max_shot_s), 3),
+                    "at_frame": int(meta.end_frame), "reason": "the balls were still moving at the store's limit "
+                                                              "([shot] max_shot_s)"}
     if meta.source:
         d["source"] = meta.source
     for k, v in meta.extra.items():

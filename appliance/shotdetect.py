@@ -11,6 +11,14 @@ States::
       └──────(a ball left its settled spot for start_frames frames)──> shot
     shot ──(motion below the low threshold)──> settling ──(motion above the high threshold)──> shot
     settling ──(still for still_time_s)──> idle   (event shot_end; then settled once still)
+    shot ──(max_shot_s after the start)──> shot   (shot_end "max_duration", then a shot_start
+                                                   "continued": the overrun)
+
+A shot that lasts ``max_shot_s`` is ended there (``max_duration``: the store keeps it cut at the
+limit). The balls have not stopped, so what follows is no new shot: the machine stays in the
+shot as its overrun (``overrun`` True, event data ``continued`` / ``overrun``), which ends as a
+shot does (and is cut again at the limit) but is never stored: its end only says where the balls
+came to rest, the next table state.
 
 What is not a shot:
 
@@ -64,6 +72,9 @@ class MotionSample:
         whichever ball's disc a player's shadow or cue happens to touch.
     roller_blob: as ball_blob, in the difference with the frame ``motion`` compares with (a ball
         rolling a few pixels a frame shows there); measured during shots only, else 0.
+    picture_shift_px: how far the whole picture moved against the settled state's frame
+        (source px; ``MotionMeter.picture_shift``), measured when a ball seems to have left its
+        place, else 0: a knocked camera moves the rails and pockets too, a shot does not.
     """
 
     motion: float
@@ -76,6 +87,7 @@ class MotionSample:
     ball_motion: Optional[float] = None
     ball_shares: Optional[Tuple[float, ...]] = None
     roller_blob: float = 0.0
+    picture_shift_px: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -96,6 +108,7 @@ class DetectorParams:
     start_lookback_frames: int = 8
     bump_share: float = 0.6
     bump_min_balls: int = 3
+    bump_shift_px: float = 2.0
     arm_threshold: float = 0.01
     arm_hold_s: float = 3.0
     lights_step: float = 0.06
@@ -112,6 +125,7 @@ class DetectorParams:
             ("start_frames", self.start_frames, 1, 30), ("blob_threshold", self.blob_threshold, 0.01, 100.0),
             ("start_window", self.start_window, 1, 60), ("start_lookback_frames", self.start_lookback_frames, 0, 100),
             ("bump_share", self.bump_share, 0.0, 1.0), ("bump_min_balls", self.bump_min_balls, 1, 100),
+            ("bump_shift_px", self.bump_shift_px, 0.1, 1000.0),
             ("arm_threshold", self.arm_threshold, 1e-6, 1.0), ("arm_hold_s", self.arm_hold_s, 0.0, 60.0),
             ("lights_step", self.lights_step, 1e-3, 10.0), ("lights_holdoff_s", self.lights_holdoff_s, 0.0, 60.0),
             ("ball_still_radii", self.ball_still_radii, 1e-4, 1.0), ("resume_frames", self.resume_frames, 1, 100),
@@ -164,6 +178,7 @@ class ShotDetector:
         """Back to idle with no knowledge of the table (as at boot)."""
         self.state = IDLE
         self.start_frame: Optional[int] = None
+        self.overrun = False  # the shot in progress is the motion after a cut at max_shot_s
         self.needs_table_state = True
         self._starts_blocked = True  # no start until the table settled (boot, after a shot or a bump)
         self._last_frame: Optional[int] = None
@@ -178,6 +193,7 @@ class ShotDetector:
         self._history: Deque[Tuple[int, float, Optional[Tuple[float, ...]]]] = deque(maxlen=max(self.p.start_lookback_frames, self.p.start_window) + 1)
         # (frame, evidence of a ball gone, share of the settled balls gone)
         self._evidence: Deque[Tuple[int, bool, float]] = deque(maxlen=self.p.start_window)
+        self._shifts: Deque[float] = deque(maxlen=self.p.start_window)  # picture_shift_px of those frames
         self._above = 0
 
     # -- helpers -------------------------------------------------------------------------------
@@ -242,6 +258,11 @@ class ShotDetector:
     def in_holdoff(self, frame: int) -> bool:
         return frame <= self._holdoff_until
 
+    @property
+    def holdoff_until(self) -> int:
+        """The last frame of the current (or last) hold-off after switched lights or a bump."""
+        return self._holdoff_until
+
     def accept_table(self) -> None:
         """The caller has a table state for the next start (carried from the shot that just
         ended, or detected at power-on on the still parts of a few frames): starts are possible
@@ -277,6 +298,7 @@ class ShotDetector:
             self.needs_table_state = True
             self._history.clear()
             self._evidence.clear()
+            self._shifts.clear()
             self._above = 0
         # Stillness (for the settled event) counts only outside the hold-off.
         self._track_still(frame, (not in_holdoff) and self._classify_still(s.motion))
@@ -292,12 +314,14 @@ class ShotDetector:
         if s.ball_moved is None or in_holdoff or self._starts_blocked:
             self._history.clear()
             self._evidence.clear()
+            self._shifts.clear()
             self._above = 0
         else:
             blob = s.ball_blob >= self.p.blob_threshold
             evidence = s.ball_moved > self.p.ball_moved_threshold or blob
             self._history.append((frame, float(s.ball_moved) if not blob else 1.0, s.ball_shares))
             self._evidence.append((frame, evidence, float(s.balls_moved_share)))
+            self._shifts.append(float(s.picture_shift_px))
             # start_frames frames with a ball gone (or rolling) among the last start_window:
             # a cue following the ball through hides it now and then.
             self._above = sum(1 for _, e, _ in self._evidence if e) if evidence else 0
@@ -305,14 +329,16 @@ class ShotDetector:
                 # A bumped camera moves every ball at once, from the first frame of evidence on;
                 # a break scatters a rack as many balls, but the cue ball left its place first.
                 first_share = next(sh for _, e, sh in self._evidence if e)
-                if (s.balls_moved_share >= self.p.bump_share and s.n_balls >= self.p.bump_min_balls
-                        and s.ball_moved > self.p.ball_moved_threshold and first_share >= 0.5 * self.p.bump_share):
+                if ((s.balls_moved_share >= self.p.bump_share and s.n_balls >= self.p.bump_min_balls
+                        and s.ball_moved > self.p.ball_moved_threshold and first_share >= 0.5 * self.p.bump_share)
+                        or max(self._shifts) >= self.p.bump_shift_px):
                     events.append(DetectorEvent("bumped", frame, {"balls_moved_share": float(s.balls_moved_share)}))
                     self.needs_table_state = True
                     self._starts_blocked = True
                     self._holdoff_until = frame + self._holdoff_frames
                     self._history.clear()
                     self._evidence.clear()
+                    self._shifts.clear()
                     self._above = 0
                     self._track_still(frame, False)
                     return events
@@ -326,6 +352,7 @@ class ShotDetector:
                 self._track_still(frame, False)
                 self._history.clear()
                 self._evidence.clear()
+                self._shifts.clear()
                 self._above = 0
                 events.append(DetectorEvent("shot_start", start, {"confirmed_frame": frame}))
                 return events
@@ -358,7 +385,9 @@ class ShotDetector:
         assert self.start_frame is not None
         if not in_holdoff:
             picture_still = self._classify_still(s.motion)
-            if s.ball_motion is not None:
+            fresh = self.overrun and frame - self.start_frame <= self.p.motion_lag_frames + 1
+            if s.ball_motion is not None and not fresh:
+                # (the overrun's tracker has no motion figures over its first lag frames)
                 # The balls, not the picture: a player leaning in over still balls, a cue
                 # addressing the next ball or someone walking past do not keep the shot going;
                 # a ball rolling on its own (a ball-like region of change) does, even one the
@@ -385,22 +414,29 @@ class ShotDetector:
         if self._still_since is not None and self._still_for() >= self._still_frames:
             end = max(self.start_frame + 1, self._still_since - self.p.motion_lag_frames)
             events.append(DetectorEvent("shot_end", end, {"reason": "still", "start_frame": self.start_frame,
-                                                          "declared_frame": frame}))
+                                                          "declared_frame": frame, "overrun": self.overrun}))
             self._to_idle()
         elif frame - self.start_frame >= self._max_frames:
             events.append(DetectorEvent("shot_end", frame, {"reason": "max_duration", "start_frame": self.start_frame,
-                                                            "declared_frame": frame}))
-            self._to_idle()
+                                                            "declared_frame": frame, "overrun": self.overrun}))
+            # the balls have not stopped: the same motion goes on, followed to where they come
+            # to rest (the next table state), never a shot of its own
+            self.start_frame = frame
+            self.overrun = True
+            self._track_still(frame, False)  # the still run starts afresh with the tracker's
+            events.append(DetectorEvent("shot_start", frame, {"confirmed_frame": frame, "continued": True}))
         return events
 
     def _to_idle(self) -> None:
         self.state = IDLE
         self.start_frame = None
+        self.overrun = False
         self.needs_table_state = True
         self._starts_blocked = True
         self._history.clear()
         self._above = 0
         self._evidence.clear()
+        self._shifts.clear()
         self._last_cue_motion = -10 ** 9
 
     def abort(self) -> Optional[int]:

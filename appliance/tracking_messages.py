@@ -70,6 +70,14 @@ class HandMoved:
 
 
 @dataclass
+class OverrunEnded:
+    """The motion after a shot cut at ``[shot] max_shot_s`` came to rest (or was cut again):
+    followed only to carry the table state over, nothing is stored."""
+
+    meta: ShotMeta
+
+
+@dataclass
 class ShotFailed:
     meta: Optional[ShotMeta]
     reason: str

@@ -26,8 +26,8 @@ from typing import Any, Callable, List, Optional, Tuple
 
 from appliance.capture import FrameRing
 # the results are re-exported: the daemon, the frame loop and the tests take them from here
-from appliance.tracking_messages import (_NO_MOTION, HandMoved, ShotCompleted, ShotFailed, ShotSaved,  # noqa: F401
-                                         TableFailed, TableState, WarmedUp, _Configure, _End, _Settling,
+from appliance.tracking_messages import (_NO_MOTION, HandMoved, OverrunEnded, ShotCompleted, ShotFailed,  # noqa: F401
+                                         ShotSaved, TableFailed, TableState, WarmedUp, _Configure, _End, _Settling,
                                          _Start, _Table, table_state_from)
 from appliance.shot_analysis import Analyse, AnalysisJob, mark_analysis
 from appliance.shot_record import ShotMeta, save_shot, update_shot
@@ -394,6 +394,13 @@ class TrackingWorker(threading.Thread):
         meta.frames_dropped = max(self._gaps, self.ring.dropped - self._dropped_at_start)
         meta.timings["tracked_s"] = self._since_declared(meta)
         shot_pipeline = self.pipeline
+        if meta.overrun:  # the motion after a cut: only where the balls are now matters
+            self.pipeline = self._make_pipeline(*self._pipeline_args)
+            self._carry(shot_pipeline, frame)
+            self._spec_stale = self._spec_id
+            self._spec = None
+            self.results.put(OverrunEnded(meta))
+            return
         rolled = True
         if meta.end_reason == "still":  # a shot cut short (stop, camera lost) is kept as it is
             rolled = shot_pipeline.rolled_freely() if hasattr(shot_pipeline, "rolled_freely") else True

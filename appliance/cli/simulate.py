@@ -9,7 +9,8 @@ truth's ``sim.look`` records what was drawn.
 
 Sessions are club-like by default (``--style club``, molt_core.sim.club: the next player leaning
 in soon after the balls stop, people walking past, balls put back by hand, ...; which of them a
-session shows is drawn from the seed, ``--force``/``--forbid`` name behaviours to force on or off);
+session shows is drawn from the seed, ``--force``/``--forbid`` name behaviours to force on or off;
+the room's faults, ``stand_over``, ``lights``, ``lamp_off`` and ``bump``, happen only when forced);
 ``--style calm`` gives the older schedule (3-6 s still periods, the lights switched, an idle arm).
 
 Writes, atomically (a temporary folder beside DIR renamed into place, nothing left on error):
@@ -65,8 +66,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _behaviours():
-    from molt_core.sim.club import CLUB_BEHAVIOURS
-    return CLUB_BEHAVIOURS
+    from molt_core.sim.club import CLUB_BEHAVIOURS, CLUB_FAULTS
+    return CLUB_BEHAVIOURS + CLUB_FAULTS
 
 
 def _names(text: str):

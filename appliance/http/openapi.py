@@ -42,6 +42,10 @@ class ShotMeta(_Open):
     bytes: int
     fps: float
     n_frames: int
+    end_reason: Optional[str] = Field(default=None, description="why the shot ended: still, max_duration (cut at "
+                                      "the limit), camera_lost, end_of_stream or stopped")
+    cut_at_s: Optional[float] = Field(default=None, description="a shot stored cut at the box's limit "
+                                      "([shot] max_shot_s): the limit, s")
     summary: Optional[Dict[str, Any]] = None
     links: Optional[ShotLinks] = None
 

@@ -219,6 +219,7 @@
     text.appendChild(el("strong", {}, localTime(meta.created_at)));
     const bits = [meta.modality, meta.n_potted + " potted"];
     if (meta.duration_s) bits.push(meta.duration_s.toFixed(1) + " s");
+    if (meta.end_reason === "max_duration") bits.push(cutText(meta));
     text.appendChild(el("span", { class: "muted" }, bits.join(" \u00b7 ")));
     a.appendChild(text);
     if (meta.pinned) a.appendChild(el("span", { class: "pin", title: "pinned: kept" }, "\u2605 pinned"));
@@ -231,6 +232,11 @@
     return li;
   }
 
+  /** What a player reads for a shot stored cut at the box's limit ([shot] max_shot_s). */
+  function cutText(meta) {
+    return typeof meta.cut_at_s === "number" ? "cut at the " + meta.cut_at_s + " s limit" : "cut at the time limit";
+  }
+
   window.MoltPanels = { css, drawPaths, moveMarkers, fillBalls, fillEvents, historyItem, ballFacts,
-                        ballFigures, positionAt, localTime, svgEl, el, describeEvent };
+                        ballFigures, positionAt, localTime, svgEl, el, describeEvent, cutText };
 })();

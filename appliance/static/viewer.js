@@ -267,7 +267,9 @@
     $("shot-title").textContent = "Shot of " + P.localTime(meta.created_at);
     const potted = meta.n_potted === 1 ? "1 ball potted" : meta.n_potted + " balls potted";
     $("shot-info").textContent = meta.modality + " \u00b7 " + meta.n_balls + " balls \u00b7 " + potted +
-      (meta.pinned ? " \u00b7 \u2605 pinned" : "") + (meta.analysis === "partial" ? " \u00b7 analysing\u2026" : "");
+      (meta.pinned ? " \u00b7 \u2605 pinned" : "") + (meta.analysis === "partial" ? " \u00b7 analysing\u2026" : "") +
+      // stored cut at the store's limit: the balls were still moving, the replay stops there
+      (meta.end_reason === "max_duration" ? " \u00b7 " + P.cutText(meta) : "");
     markers = P.drawPaths($("paths"), shot);
     P.fillBalls(document.querySelector("#balls tbody"), shot, firstFrame);
     P.fillEvents($("events-panel"), $("events"), $("summary"), shot, firstFrame, (t) => applyTime(t));

@@ -30,8 +30,9 @@ index's last commits may be lost in a power cut), ``pinned`` and ``seq`` include
 
 Metadata keys: ``id``, ``created_at`` (ISO 8601 UTC), ``modality``, ``n_balls``, ``n_potted``,
 ``pinned``, ``seq`` (insertion number), ``start_frame``, ``end_frame`` (source frame indices),
-``duration_s`` (s), ``bytes`` (folder size), ``fps``, ``n_frames``, and ``summary`` (the insights
-summary, when small).
+``duration_s`` (s), ``bytes`` (folder size), ``fps``, ``n_frames``, ``end_reason`` (why the shot
+ended: shot.json's), ``cut_at_s`` (only for a shot cut at the store's limit: the limit, s), and
+``summary`` (the insights summary, when small).
 
 Thread-safe: the daemon saves from its thread while the HTTP app reads. Files are written outside
 the lock, so readers never wait behind an fsync.

@@ -86,6 +86,12 @@ def shot_metadata(shot_dict: Dict[str, Any]) -> Dict[str, Any]:
         # "partial": stored before the analysis finished (raw tracks), "complete" once it did
         meta["analysis"] = analysis["state"]
         meta["revision"] = int(analysis.get("revision") or 1)
+    reason = shot_dict.get("end_reason")
+    if isinstance(reason, str):
+        meta["end_reason"] = reason
+    cut = shot_dict.get("cut")
+    if reason == "max_duration" and isinstance(cut, dict) and isinstance(cut.get("limit_s"), (int, float)):
+        meta["cut_at_s"] = float(cut["limit_s"])  # stored cut at the store's limit: the listing says so
     for key in ("wall_start", "wall_end", "started_at", "ended_at"):
         if key in shot_dict and isinstance(shot_dict[key], (str, int, float)):
             meta[key] = shot_dict[key]

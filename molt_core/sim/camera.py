@@ -5,7 +5,7 @@ World frame: table millimetres (x along the long side, y across, origin at the b
 that appears top-left), z pointing *down* into the table (so the baize is z = 0 and a ball
 centre on the baize is at z = -radius). Pixels: (0, 0) is the centre of the top-left pixel.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Tuple
 
 import numpy as np
@@ -56,6 +56,15 @@ class SimCamera:
 
     def k(self) -> np.ndarray:
         return np.array([[self.focal_px, 0.0, self.cx], [0.0, self.focal_px, self.cy], [0.0, 0.0, 1.0]])
+
+    def moved(self, dx_mm: float, dy_mm: float, yaw_deg: float) -> "SimCamera":
+        """This camera knocked on its mount: its centre moved by (dx_mm, dy_mm) over the table and
+        turned by yaw_deg about the vertical (the lens and the sensor unchanged)."""
+        a = np.deg2rad(float(yaw_deg))
+        rz = np.array([[np.cos(a), np.sin(a), 0.0], [-np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+        r = self.r() @ rz
+        c = (self.centre_mm[0] + float(dx_mm), self.centre_mm[1] + float(dy_mm), self.centre_mm[2])
+        return replace(self, rot=tuple(map(tuple, r.tolist())), centre_mm=c)
 
     def lens(self) -> LensModel:
         """The lens as molt_core.geometry sees it (K and OpenCV distortion k1, k2, p1, p2, k3)."""

@@ -21,19 +21,34 @@ Behaviours (``CLUB_BEHAVIOURS``):
   baulk, anywhere in carom). Off: a potted cue ball reappears without a hand.
 - ``follow_through``: the striker stays down 1-2.5 s after the strike, the arm and cue over
   the table while the balls still roll (never past 0.2 s before they stop).
+
+Faults of the room (``CLUB_FAULTS``), never drawn by the seed: only forced on, each once, in the
+gap before shot 1, 2, ... in turn (before shot 0 in a one-shot session), after any hand moves
+and before the next player comes to the table; their timing comes from a stream of their own,
+so a session that forces none renders as before:
+- ``stand_over``: someone over the table for 2-2.5 minutes (``stand_over_s``) without
+  striking: leaning in over one ball after another, the cue feathering or an arm on the cloth,
+  shifting from pose to pose without leaving the table;
+- ``lights``: the lamps over the table switched off for 1.5-3 s (the room's light left) and on;
+- ``lamp_off``: one lamp of the table's lamps switched off for the rest of the session;
+- ``bump``: the camera knocked: it shakes for 0.4 s and rests moved 15-40 mm and turned
+  0.3-1 degree.
 """
 from dataclasses import dataclass, fields
-from typing import Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from molt_core.sim.people import HAND_REACH_S, Walker
+from molt_core.sim.people import HAND_REACH_S, PoseChain, Walker
 from molt_core.sim.scenario import SNOOKER_COLOUR_ORDER, respot_cue_ball, snooker_spots
 from molt_core.sim.timeline import HAIRS, SKINS, SLEEVES, Disturbance, RigTiming, World
 from molt_core.table import CUE_BALL_ID
 
 CLUB_BEHAVIOURS = ("lean_in", "in_view_at_start", "passer_by", "quick_follow_up", "respot_by_hand", "ball_in_hand",
                    "follow_through")
+CLUB_FAULTS = ("stand_over", "lights", "lamp_off", "bump")
+STAND_OVER_S = (120.0, 150.0)
+POSE_S = (6.0, 20.0)      # one pose of someone standing over the table
 # seeded chances when a behaviour is not forced: per gap (lean_in), per shot (follow_through),
 # per session (the others; a potted ball is always put back by hand unless forced off)
 CHANCE = {"lean_in": 0.85, "in_view_at_start": 0.5, "passer_by": 0.4, "quick_follow_up": 0.4, "respot_by_hand": 0.3,
@@ -53,21 +68,36 @@ class ClubOptions:
     respot_by_hand: Optional[bool] = None
     ball_in_hand: Optional[bool] = None
     follow_through: Optional[bool] = None
+    # faults (CLUB_FAULTS): True forces one on; None and False both mean none
+    stand_over: Optional[bool] = None
+    lights: Optional[bool] = None
+    lamp_off: Optional[bool] = None
+    bump: Optional[bool] = None
+    stand_over_s: Optional[float] = None   # how long someone stands over the table (None: 120-150 s)
+
+    def __post_init__(self) -> None:
+        if self.stand_over_s is not None and not (5.0 <= float(self.stand_over_s) <= 3600.0):
+            raise ValueError(f"ClubOptions.stand_over_s={self.stand_over_s!r} must be in [5, 3600] s")
 
     @classmethod
     def from_names(cls, force: Sequence[str] = (), forbid: Sequence[str] = ()) -> "ClubOptions":
         """Options forcing the behaviours named in force on and those in forbid off; ValueError
         naming an unknown behaviour (and the allowed ones) or one named in both."""
         for name in list(force) + list(forbid):
-            if name not in CLUB_BEHAVIOURS:
-                raise ValueError(f"unknown club behaviour {name!r}; allowed: {', '.join(CLUB_BEHAVIOURS)}")
+            if name not in CLUB_BEHAVIOURS + CLUB_FAULTS:
+                raise ValueError(f"unknown club behaviour {name!r}; allowed: {', '.join(CLUB_BEHAVIOURS + CLUB_FAULTS)}")
         both = sorted(set(force) & set(forbid))
         if both:
             raise ValueError(f"club behaviour {both[0]!r} is both forced on and off")
         return cls(**{n: True for n in force}, **{n: False for n in forbid})
 
-    def as_dict(self) -> Dict[str, Optional[bool]]:
+    def as_dict(self) -> Dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _seed_seq(rng: np.random.Generator) -> np.random.SeedSequence:
+    bg = rng.bit_generator
+    return getattr(bg, "seed_seq", None) or bg._seed_seq
 
 
 class ClubPlanner:
@@ -98,6 +128,13 @@ class ClubPlanner:
         self.happened: Dict[str, int] = {name: 0 for name in CLUB_BEHAVIOURS}
         self.players: List[dict] = []
         self._shot_player: Dict[int, int] = {}
+        # the faults: forced ones only, in turn over the gaps, timed from a stream of their own
+        # (spawned from the World's seed, so the World's own draws are untouched)
+        forced = [f for f in CLUB_FAULTS if getattr(options, f)]
+        gaps = list(range(1, n)) or [0]
+        self._fault_gap = {f: gaps[j % len(gaps)] for j, f in enumerate(forced)}
+        self._fault_rng = np.random.default_rng(_seed_seq(rng).spawn(1)[0])
+        self.happened.update({f: 0 for f in forced})
 
     def _decide(self, name: str) -> bool:
         v = getattr(self.options, name)
@@ -210,6 +247,8 @@ class ClubPlanner:
                 self._striker = self.opponent if self._striker == 0 else 0
         in_view = prev is None and self._chosen["in_view_at_start"]
         t_hands = t if in_view else self._hand_moves(k, t)
+        if not in_view:
+            t_hands = self._faults(k, t_hands)
         lean = self._maybe("lean_in")
         quick = t_hands == t and prev is not None and self._once_here("quick_follow_up", k, self._quick_gap)
         if in_view:
@@ -249,6 +288,72 @@ class ClubPlanner:
         if self._once_here("passer_by", k, self._passer_shot):
             self._add_walker(shot)
         self.planned += 1
+
+    # ----- faults of the room -----
+    def _faults(self, k: int, t: float) -> float:
+        """The forced faults due in the gap before shot k, from time t (the balls at rest);
+        returns when the last is over."""
+        w = self.world
+        rng = self._fault_rng
+        for name in CLUB_FAULTS:
+            if self._fault_gap.get(name) != k or self.happened.get(name, 0):
+                continue
+            t0 = t + float(rng.uniform(0.5, 1.5))
+            if name == "lights":
+                dur = float(rng.uniform(1.5, 3.0))
+                w.add_lights(t0, dur, float(rng.uniform(0.1, 0.2)))
+                w.disturbances[-1].detail = "the lamps over the table switched off, the room's light left, and on again"
+                t = t0 + dur + 0.5
+            elif name == "lamp_off":
+                lamp = int(rng.integers(4))  # of the renderer's canopy (modulo its lamps)
+                w.disturbances.append(Disturbance("lamp_off", t0, float("inf"), lamp=lamp,
+                                                  detail=f"lamp {lamp} of the table's lamps switched off for good"))
+                t = t0 + 0.5
+            elif name == "bump":
+                ang = float(rng.uniform(0.0, 2.0 * np.pi))
+                d = float(rng.uniform(15.0, 40.0))
+                yaw = float(rng.uniform(0.3, 1.0) * rng.choice([-1.0, 1.0]))
+                shift = (d * float(np.cos(ang)), d * float(np.sin(ang)), yaw)
+                w.disturbances.append(Disturbance("bump", t0, t0 + 0.4, shift=shift,
+                                                  detail=f"the camera knocked: moved {d:.0f} mm and turned {yaw:+.2f} deg"))
+                t = t0 + 0.4 + 0.5
+            else:
+                t = self._stand_over(t0)
+            self.happened[name] += 1
+        return t
+
+    def _stand_over(self, t0: float) -> float:
+        """Someone over the table from t0 for stand_over_s without striking, pose after pose
+        over the balls at rest; returns when they have gone."""
+        w = self.world
+        rng = self._fault_rng
+        lo, hi = STAND_OVER_S
+        total = float(self.options.stand_over_s) if self.options.stand_over_s is not None else float(rng.uniform(lo, hi))
+        pos, on = w._state_after_last()
+        for h in w.hand_moves:
+            if not np.isfinite(h.t_release_s):
+                pos[h.ball], on[h.ball] = h.rig.to_mm, True
+        balls = np.flatnonzero(on)
+        who = self.opponent if self._striker == 0 else 0
+        poses = []
+        t = t0
+        end = t0 + total
+        while t < end - 1.0:
+            length = min(float(rng.uniform(*POSE_S)), end - t)
+            length = max(length, 2.0)
+            target = pos[int(balls[int(rng.integers(len(balls)))])] if len(balls) else \
+                np.array([w.modality.table.length_mm / 2, w.modality.table.width_mm / 2])
+            ang = float(rng.uniform(0.0, 2.0 * np.pi))
+            with_cue = bool(rng.uniform() < 0.7)
+            rig = w._rig(target, (np.cos(ang), np.sin(ang)), t, t + 0.6, None, t + length - 0.9, t + length,
+                         with_cue=with_cue, reach=float(rng.uniform(1.0, 1.6)), player=who)
+            poses.append(rig)
+            t += length - 0.9 + float(rng.uniform(0.1, 0.4))  # the next pose comes in as this one gets up
+        chain = PoseChain(tuple(poses))
+        w.disturbances.append(Disturbance("stand_over", chain.t_enter_s, chain.t_gone_s, rig=chain,
+                                          detail=f"someone over the table for {chain.t_gone_s - chain.t_enter_s:.0f} s "
+                                                 f"without striking ({len(poses)} poses)"))
+        return chain.t_gone_s
 
     def _rig_player(self, shot) -> int:
         return self._shot_player.get(shot.index, 0)

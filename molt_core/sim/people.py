@@ -1,11 +1,12 @@
 """People at the table who are not striking: a hand that carries a ball (a colour re-spotted, the
-cue ball in hand) and a second person walking past along a long rail.
+cue ball in hand), a second person walking past along a long rail, and someone standing over
+the table for minutes without striking (``PoseChain``).
 
-Both answer the renderer as ``molt_core.sim.arm.ArmRig`` does: ``active(t)``, ``parts(t)`` (body
+All answer the renderer as ``molt_core.sim.arm.ArmRig`` does: ``active(t)``, ``parts(t)`` (body
 parts in table millimetres, heights above the baize) and ``t_enter_s`` / ``t_gone_s``.
 """
 from dataclasses import dataclass
-from typing import List, Tuple
+from typing import Any, List, Tuple
 
 import numpy as np
 
@@ -178,3 +179,31 @@ class Walker:
             ("capsule", np.array([_p(inner_sh, 540.0), _p(outer_sh, 540.0)]), np.array([220.0, 220.0]), self.shirt_bgr),
             ("ellipse", np.array([_p(head, 640.0), _p(head + fwd * 105.0, 640.0)]), np.array([155.0, 0.0]), self.hair_bgr),
         ]
+
+
+@dataclass(frozen=True)
+class PoseChain:
+    """Someone over the table for a long while without striking: one pose after another (each
+    an ``ArmRig`` with no strike: leaning in over a ball, the cue feathering or an arm resting
+    on the cloth), each coming in as the one before gets up, so the person never leaves the
+    table between them. Answers the renderer as an ArmRig does."""
+
+    poses: Tuple[Any, ...]
+
+    @property
+    def t_enter_s(self) -> float:
+        return float(self.poses[0].t_enter_s)
+
+    @property
+    def t_gone_s(self) -> float:
+        return float(self.poses[-1].t_gone_s)
+
+    def active(self, t: float) -> bool:
+        return self.t_enter_s <= t <= self.t_gone_s
+
+    def parts(self, t: float) -> List[Part]:
+        out: List[Part] = []
+        for p in self.poses:
+            if p.active(t):
+                out += p.parts(t)
+        return out

@@ -6,6 +6,7 @@ light, 50 Hz flicker on a rolling shutter, noise) and the MJPEG round trip.
 times, so the blur is the true path; ``ball_pixels`` gives the exact projected centres (the
 truth uses the same function).
 """
+import copy
 from typing import Optional, Tuple
 
 import cv2
@@ -22,6 +23,8 @@ from molt_core.table import Modality
 LAMP_HEIGHT_MM = 1000.0
 ROLLING_READOUT_S = 0.028
 SHADOW_SUBSAMPLES = 6
+ROOM_LIGHT = 0.15   # the room's light on the bed, as a share of the lamps' mean (with lamps off)
+CANOPY_LAMPS = 4    # hoods over a tier's table (lamps switched off one by one)
 
 
 def choose_camera(modality: Modality, frame_size: Tuple[int, int], tier: TierParams, rng: np.random.Generator) -> SimCamera:
@@ -93,6 +96,57 @@ class SceneRenderer:
             self.shadow_strength = look.shadow_strength
             wb = np.asarray(look.wb_gains, dtype=np.float64)
         self.colour = np.array([wb[0], wb[1], wb[2], tier.saturation], dtype=np.float32)
+        self._lamp_maps: dict = {}
+
+    def moved(self, shift: Tuple[float, float, float]) -> "SceneRenderer":
+        """This renderer with its camera knocked by shift = (dx mm, dy mm, yaw degrees)
+        (``SimCamera.moved``): the same table, balls, lamps, sensor and noise, seen from there."""
+        r = copy.copy(self)
+        r.camera = self.camera.moved(*shift)
+        r.static = render_static(self.art, r.camera)
+        if self.look is not None:
+            r.gain = r._lamp_gain_map(self.look)
+        r._lamp_maps = {}
+        return r
+
+    def canopy_mm(self) -> np.ndarray:
+        """(k, 3) the lamps over the table (x, y, z down, mm) that can be switched one by one:
+        a look's own; the tiers' (whose two ``lamps`` give the balls their highlights and
+        shadows) hang CANOPY_LAMPS hoods along the table, 1 m up."""
+        if self.look is not None:
+            return self.lamps
+        t = self.modality.table
+        xs = (np.arange(CANOPY_LAMPS) + 0.5) / CANOPY_LAMPS * t.length_mm
+        return np.array([[x, 0.5 * t.width_mm, -LAMP_HEIGHT_MM] for x in xs])
+
+    def _lamps_off_map(self, off: Tuple[int, ...]) -> np.ndarray:
+        """(h, w) float32 gain of the frame with lamps ``off`` (of ``canopy_mm``, modulo their
+        number) switched off: each lamp lights the
+        bed as cos^beam(angle off vertical) * cos(incidence) / distance^2 (a bar of bulbs along
+        the table), the room adds ROOM_LIGHT of the mean; the frame's light scales by the share
+        the lamps still on give."""
+        key = off
+        if key in self._lamp_maps:
+            return self._lamp_maps[key]
+        off = tuple(k % len(self.canopy_mm()) for k in off)
+        w, h = self.frame_size
+        y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+        bx, by = self.camera.rays_to_plane(x, y, 0.0)
+        beam = 1.0 if self.look is None else float(self.look.beam)
+        bar = 600.0 if self.look is None else float(self.look.lamp_length_mm)
+        each = []
+        for lx, ly, lz in self.canopy_mm():
+            e = np.zeros((h, w))
+            for dx in np.linspace(-0.5, 0.5, 5) * bar:
+                d2 = (bx - lx - dx) ** 2 + (by - ly) ** 2 + lz * lz
+                e += (abs(lz) / np.sqrt(d2)) ** (beam + 1.0) * (lz * lz) / d2
+            each.append(e)
+        total = sum(each)
+        room = ROOM_LIGHT * float(total.mean())
+        on = sum(e for k, e in enumerate(each) if k not in off) if len(set(off)) < len(each) else 0.0
+        g = (self.gain * ((on + room) / (total + room))).astype(np.float32)
+        self._lamp_maps[key] = np.ascontiguousarray(g)
+        return self._lamp_maps[key]
 
     @staticmethod
     def _noise_banks(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
@@ -229,16 +283,19 @@ class SceneRenderer:
     # ----- frames -----
     def render(self, centres_mm: np.ndarray, vis: np.ndarray, bright: np.ndarray, shrink: np.ndarray,
                t_mid_s: float, player_parts=None, light_gain: float = 1.0, rng: Optional[np.random.Generator] = None,
-               mask: Optional[np.ndarray] = None) -> np.ndarray:
+               mask: Optional[np.ndarray] = None, lamps_off: Tuple[int, ...] = ()) -> np.ndarray:
         """One frame, (h, w, 3) uint8 BGR, exactly as an MJPEG decoder returns it (for tiers with
         compression). centres_mm: (n, S, 3) at S sub-sample times spread over the exposure;
         vis, bright, shrink: (n, S). player_parts: ArmRig.parts(t) or None. mask: (h, w) uint8
-        filled with 255 where the player covers the table."""
+        filled with 255 where the player covers the table. lamps_off: indices of ``lamps``
+        switched off (their light and the balls' shadows from them gone)."""
         img = self.static.copy()
         balls, shadows, shade = self.ball_layers(centres_mm, vis, bright, shrink)
         S = shadows.shape[1]
         sub = np.unique(np.linspace(0, S - 1, min(S, SHADOW_SUBSAMPLES)).round().astype(int))  # shadows are soft
-        kernels.draw_shadows(img, np.ascontiguousarray(shadows[:, sub]), np.ascontiguousarray((vis * bright)[:, sub], dtype=np.float64),
+        # a look's lamps cast the shadows; the tiers' two shadow lamps stand for the whole canopy
+        lit = [k for k in range(shadows.shape[2]) if self.look is None or k not in lamps_off]
+        kernels.draw_shadows(img, np.ascontiguousarray(shadows[:, sub][:, :, lit]), np.ascontiguousarray((vis * bright)[:, sub], dtype=np.float64),
                              self.shadow_strength)
         kernels.draw_balls(img, balls, shade, self.albedo)
         if player_parts:
@@ -253,7 +310,8 @@ class SceneRenderer:
             offs = rng.integers(0, p, 4).astype(np.int64)
         else:
             offs = np.zeros(4, np.int64)
-        kernels.sensor(img, self.gain, self.row_gain(t_mid_s, light_gain), self.noise, offs, float(self.tier.noise_sigma),
+        gain = self._lamps_off_map(tuple(sorted(lamps_off))) if lamps_off else self.gain
+        kernels.sensor(img, gain, self.row_gain(t_mid_s, light_gain), self.noise, offs, float(self.tier.noise_sigma),
                        self.colour, out)
         if self.tier.jpeg_quality > 0:
             ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(self.tier.jpeg_quality)])

@@ -92,13 +92,26 @@ class FrameMaker:
         self.fps = renderer.fps
         self.picture_every = int(renderer.tier.picture_every)
         self._last = None          # (frame, image, occlusion) of the last picture taken
+        self._moved: Dict[Tuple[float, float, float], SceneRenderer] = {}
+
+    def renderer_at(self, t: float) -> SceneRenderer:
+        """The renderer of the camera where it is at time t (moved by the bumps before t)."""
+        shift = self.world.camera_shift(t)
+        if shift == (0.0, 0.0, 0.0):
+            return self.renderer
+        key = tuple(round(v, 4) for v in shift)
+        if key not in self._moved:
+            if len(self._moved) > 64:  # a shake's frames each have their own; the resting pose stays
+                self._moved = {k: v for k, v in list(self._moved.items())[-8:]}
+            self._moved[key] = self.renderer.moved(key)
+        return self._moved[key]
 
     def subsample_times(self, i: int) -> np.ndarray:
         t = i / self.fps
         e = self.renderer.exposure_s
         ends = np.array([t - e / 2, t + e / 2])
         centres = self.world.states_at(ends)[0]
-        px = self.renderer.ball_pixels(centres)
+        px = self.renderer_at(t).ball_pixels(centres)
         d = float(np.max(np.hypot(*(px[1] - px[0]).T))) if px.shape[1] else 0.0
         s = int(np.clip(np.ceil(d / 0.75) + 1, 1, MAX_SUBSAMPLES))
         if s == 1:
@@ -128,16 +141,18 @@ class FrameMaker:
             w, h = self.renderer.frame_size
             mask = np.zeros((h, w), np.uint8)
         rng = np.random.default_rng([self.seed, 13, i])
-        img = self.renderer.render(centres.transpose(1, 0, 2), vis.T.copy(), bright.T.copy(), shrink.T.copy(), t,
-                                   parts, self.world.light_gain(t), rng, mask)
+        renderer = self.renderer_at(t)
+        img = renderer.render(centres.transpose(1, 0, 2), vis.T.copy(), bright.T.copy(), shrink.T.copy(), t,
+                              parts, self.world.light_gain(t), rng, mask, self.world.lamps_off(t))
         occ = None
         if mask is not None:
-            occ = self._occlusion(mask, centres[len(times) // 2], vis[len(times) // 2])
+            occ = self._occlusion(renderer, mask, centres[len(times) // 2], vis[len(times) // 2])
         return img, occ
 
-    def _occlusion(self, mask: np.ndarray, centres: np.ndarray, vis: np.ndarray) -> np.ndarray:
-        px = self.renderer.ball_pixels(centres)
-        rad = np.array([self.renderer.camera.sphere_radius_px(c, r) for c, r in zip(centres, self.renderer.radius_mm)])
+    @staticmethod
+    def _occlusion(renderer: SceneRenderer, mask: np.ndarray, centres: np.ndarray, vis: np.ndarray) -> np.ndarray:
+        px = renderer.ball_pixels(centres)
+        rad = np.array([renderer.camera.sphere_radius_px(c, r) for c, r in zip(centres, renderer.radius_mm)])
         h, w = mask.shape
         offs = np.array([[0, 0], [0.6, 0], [-0.6, 0], [0, 0.6], [0, -0.6], [0.42, 0.42], [-0.42, 0.42], [0.42, -0.42], [-0.42, -0.42]])
         out = np.zeros(len(px))
@@ -261,7 +276,8 @@ def make_planner(world: World, fps: float, shots: Optional[int], style: str = "c
 def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, tier: str = "realistic",
                      frame_size: Tuple[int, int] = (640, 480), fps: float = 20.0, look: Optional[str] = None,
                      style: str = "calm", club: Optional[ClubOptions] = None,
-                     progress: Optional[Callable[[int, int], None]] = None) -> SimSession:
+                     progress: Optional[Callable[[int, int], None]] = None,
+                     on_frame: Optional[Callable[[int, np.ndarray], None]] = None) -> SimSession:
     """Render ``shots`` shots, each starting from where the previous one left the balls.
 
     style ``calm``: shots separated by 3-6 s still periods, the player coming in 1.6 s before
@@ -274,6 +290,8 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
 
     Returns a SimSession whose shots are ShotTracks over session frame indices (from up to
     2 s before the strike to up to 2 s after the balls stop, never into a neighbour shot).
+    on_frame: called with (index, frame) for each frame as it is rendered, instead of keeping
+    the frames (``frames`` is then empty: a session of minutes need not sit in memory).
     """
     if isinstance(shots, bool) or not isinstance(shots, (int, np.integer)) or not (1 <= int(shots) <= 100):
         raise ValueError(f"shots={shots!r} must be an integer in [1, 100]")
@@ -287,7 +305,10 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
     frames, occ = [], {}
     for i in range(n):
         img, o = maker.frame(i, want_occlusion=tp.arm)
-        frames.append(img)
+        if on_frame is None:
+            frames.append(img)
+        else:
+            on_frame(i, img)
         if o is not None:
             occ[i] = o
         if progress is not None:
@@ -302,11 +323,12 @@ def simulate_session(modality: Union[str, Modality], seed: int, shots: int = 3, 
         lo = max(0, start - int(round(2 * fps)), bounds[k - 1][1] if k else 0, first[k])
         hi = min(n - 1, end + int(round(2 * fps)), bounds[k + 1][0] - 1 if k + 1 < len(bounds) else n - 1,
                  first[k + 1] - 1 if k + 1 < len(bounds) and first[k + 1] > 0 else n - 1)
-        truths.append(build_truth(world, renderer, s, fps, lo, hi, dict(sim_extra(seed, tp, renderer), shot=k), occ))
+        truths.append(build_truth(world, maker.renderer_at(s.t_strike_s), s, fps, lo, hi,
+                                  dict(sim_extra(seed, tp, renderer), shot=k), occ, maker.renderer_at))
     extra = dict(sim_extra(seed, tp, renderer), modality=m.name, n_frames=n, style=style)
     if isinstance(planner, ClubPlanner):
         extra["club"] = club_summary(planner, fps)
-    return SimSession(frames, truths, disturbance_list(world, fps), fps, renderer.frame_size, extra)
+    return SimSession(frames, truths, disturbance_list(world, fps, n), fps, renderer.frame_size, extra)
 
 
 def club_summary(planner: ClubPlanner, fps: float) -> dict:
@@ -319,14 +341,22 @@ def club_summary(planner: ClubPlanner, fps: float) -> dict:
                          "leave_frame": fr(p["t_leave_s"]), "gone_frame": fr(p["t_gone_s"])} for p in planner.players]}
 
 
-def disturbance_list(world: World, fps: float) -> List[dict]:
-    """Non-shot events with their frames: lights switched, idle arm, balls put back."""
+def disturbance_list(world: World, fps: float, n_frames: Optional[int] = None) -> List[dict]:
+    """Non-shot events with their frames: lights switched, a lamp off, the camera bumped, idle
+    arm, someone standing over the table, balls put back. A lamp left off to the end of the
+    session ends at its last frame (n_frames - 1) when n_frames is given."""
     out = []
+    last_s = float("inf") if n_frames is None else (n_frames - 1) / fps
     for d in world.disturbances:
-        item = {"type": d.kind, "t0_s": round(d.t0_s, 4), "t1_s": round(d.t1_s, 4),
-                "frame_start": int(np.ceil(d.t0_s * fps)), "frame_end": int(np.ceil(d.t1_s * fps)), "detail": d.detail}
+        t1 = min(d.t1_s, last_s)
+        item = {"type": d.kind, "t0_s": round(d.t0_s, 4), "t1_s": round(t1, 4),
+                "frame_start": int(np.ceil(d.t0_s * fps)), "frame_end": int(np.ceil(t1 * fps)), "detail": d.detail}
         if d.kind == "lights":
             item["gain"] = d.gain
+        elif d.kind == "lamp_off":
+            item["lamp"] = d.lamp
+        elif d.kind == "bump":
+            item["shift"] = {"dx_mm": round(d.shift[0], 2), "dy_mm": round(d.shift[1], 2), "yaw_deg": round(d.shift[2], 3)}
         out.append(item)
     for h in world.hand_moves:
         r = h.rig

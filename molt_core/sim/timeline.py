@@ -6,7 +6,7 @@ the room lights, laid out on one clock (seconds, frame i's exposure centred on i
 """
 import dataclasses
 from dataclasses import dataclass, field
-from typing import List, Optional, Tuple
+from typing import Any, List, Optional, Tuple
 
 import numpy as np
 
@@ -74,14 +74,19 @@ class HandMove:
 @dataclass
 class Disturbance:
     """Something on the table that is not a shot: ``lights`` (whole-frame brightness step by
-    ``gain`` between t0 and t1) or ``arm`` (a player over the table without a strike)."""
+    ``gain`` between t0 and t1), ``arm`` (a player over the table without a strike),
+    ``stand_over`` (someone over the table for minutes: rig a PoseChain), ``lamp_off`` (lamp
+    ``lamp`` of the renderer's lamps off from t0 to t1) or ``bump`` (the camera knocked: it shakes
+    from t0 and rests from t1 at ``shift`` = (dx mm, dy mm, yaw degrees) from where it was)."""
 
     kind: str
     t0_s: float
     t1_s: float
     gain: float = 1.0
-    rig: Optional[ArmRig] = None
+    rig: Optional[Any] = None
     detail: str = ""
+    lamp: int = -1
+    shift: Tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 class World:
@@ -353,6 +358,23 @@ class World:
             if d.kind == "lights" and d.t0_s <= t < d.t1_s:
                 g *= d.gain
         return g
+
+    def lamps_off(self, t: float) -> Tuple[int, ...]:
+        """Indices of the lamps switched off at t (``lamp_off`` disturbances)."""
+        return tuple(sorted({d.lamp for d in self.disturbances if d.kind == "lamp_off" and d.t0_s <= t < d.t1_s}))
+
+    def camera_shift(self, t: float) -> Tuple[float, float, float]:
+        """(dx mm, dy mm, yaw degrees) of the camera at t from where it was mounted: the sum of
+        the bumps before t, each a damped shake between its t0 and t1, then at rest."""
+        out = np.zeros(3)
+        for d in self.disturbances:
+            if d.kind != "bump" or t < d.t0_s:
+                continue
+            u = (t - d.t0_s) / max(d.t1_s - d.t0_s, 1e-6)
+            # the mount swings past the new pose and back, twice, dying away
+            k = 1.0 if u >= 1.0 else 1.0 - np.exp(-3.0 * u) * np.cos(2.0 * np.pi * 2.0 * u)
+            out += k * np.asarray(d.shift, dtype=np.float64)
+        return float(out[0]), float(out[1]), float(out[2])
 
     def forget_before(self, t: float) -> None:
         """Drop shots and disturbances wholly before t (keeps the live table's memory bounded)."""

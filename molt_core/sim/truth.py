@@ -1,5 +1,5 @@
 """Ground truth of simulated shots in the molt-shot/1 form (``molt_core.shot.ShotTrack``)."""
-from typing import Dict, List, Optional
+from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
@@ -52,7 +52,8 @@ def _path_length_mm(shot: ShotPlan) -> np.ndarray:
 
 
 def build_truth(world: World, renderer: SceneRenderer, shot: ShotPlan, fps: float, frame_lo: int, frame_hi: int,
-                extra_sim: Optional[dict] = None, occlusion: Optional[Dict[int, np.ndarray]] = None) -> ShotTrack:
+                extra_sim: Optional[dict] = None, occlusion: Optional[Dict[int, np.ndarray]] = None,
+                renderer_at: Optional[Callable[[float], SceneRenderer]] = None) -> ShotTrack:
     """ShotTrack of ``shot`` over frames frame_lo..frame_hi (inclusive), every ball that was on
     the table at the strike. xy_px is the centre at mid-exposure through the rendering camera
     (distortion included); xy_mm the table position; z_mm 0 on the baize, negative sinking.
@@ -60,11 +61,18 @@ def build_truth(world: World, renderer: SceneRenderer, shot: ShotPlan, fps: floa
     extra carries events, start_frame, end_frame and sim (seed, tier, strike, camera, per-ball
     speeds in m/s per frame, distance travelled in mm, frames with the player over a ball).
     occlusion: frame -> (n,) fraction of each ball covered by the player, when known.
+    renderer_at: the renderer of each frame's time when the camera moves during the session
+    (a bump), else ``renderer`` throughout (``renderer`` is the shot's own, at its strike).
     """
     frames = np.arange(frame_lo, frame_hi + 1)
     times = frames / fps
     centres, z, potted, _, _, _ = world.states_at(times)
     px = renderer.ball_pixels(centres)
+    if renderer_at is not None:
+        for j, t_s in enumerate(times):
+            r = renderer_at(float(t_s))
+            if r is not renderer:
+                px[j] = r.ball_pixels(centres[j])
     t = world.modality.table
     cam = renderer.camera
     balls = []
