@@ -104,9 +104,9 @@ class ShotConfig(_Model):
     table_retry_s: float = Field(default=2.0, ge=0.1, le=600.0)
     # Shot insights (events, smoothed replay) at the end of each shot; off lists shots sooner.
     insights: bool = True
-    # Seconds from the end decision the shot's analysis may take before the shot is stored
-    # partial (raw tracks, completed in place when the analysis ends), so that it is listed
-    # within about a second; 0 stores every shot first, then completes it.
+    # Seconds from the end decision to the shot's listing: the analysis gets what the save (as
+    # long as the last few took) leaves of it, else the shot is stored partial (raw tracks,
+    # completed in place when the analysis ends); 0 stores every shot first, then completes it.
     analysis_budget_s: float = Field(default=0.8, ge=0.0, le=600.0)
 
 

@@ -10,8 +10,8 @@ the save), and a fresh pipeline takes the next table detection, so a slow recons
 makes the box miss the next strike. With an ``analyse`` function (the daemon's: insights on) the
 pipelines reconstruct only, and the analysis runs on a thread of its own per shot
 (``appliance.shot_analysis``): the finisher waits for it until ``analysis_budget_s`` after the
-end was declared, then
-stores the shot partial (raw tracks, ``analysis.state`` "partial" in the shot file) and the
+end was declared less the time a save takes (the longest of the last few), then stores the
+shot partial (raw tracks, ``analysis.state`` "partial" in the shot file) and the
 analysis completes it in place when done (``ShotCompleted``). Results come back on ``results`` (a queue the frame loop polls): ``TableState`` after a table
 detection, ``TableFailed``, ``ShotSaved``, ``ShotCompleted`` or ``ShotFailed``.
 """
@@ -37,6 +37,8 @@ log = logging.getLogger(__name__)
 
 FREE_ROLL_FRAMES = 3  # a shot's picture shows a ball rolling clear of any arm on this many frames running
 MOTIONS_KEPT = 256  # per-frame ball motions kept for the frame loop (which may lag the tracker)
+SAVES_KEPT = 8      # saves the save-time estimate is taken over
+SAVE_GUESS_S = 0.25  # a save's time before one was measured (a 22-ball shot here, loaded machine)
 
 
 class TrackingWorker(threading.Thread):
@@ -80,6 +82,7 @@ class TrackingWorker(threading.Thread):
         self.tracking_fps = 0.0
         self.shots_saved = 0
         self.latencies: List[float] = []
+        self._save_s: "collections.deque[float]" = collections.deque(maxlen=SAVES_KEPT)
         self._pipeline_args: Tuple[Any, ...] = ()
         self._finish_jobs: "queue.Queue[Any]" = queue.Queue()
         self._spec: Optional[Tuple[int, int]] = None  # (speculation id, frames tracked when it was taken)
@@ -525,9 +528,11 @@ class TrackingWorker(threading.Thread):
         if self._analyse is not None:
             if job is None:
                 job = AnalysisJob(self._analyse, shot, modality)
-            # the budget runs from the end decision: the shot is listed within it (plus the save)
+            # the budget runs from the end decision and holds the save too: the analysis gets
+            # what is left of it once the save (as long as the recent ones took) is set aside, so
+            # the shot is listed within the budget on a loaded box as well
             spent = 0.0 if meta.declared_monotonic is None else time.monotonic() - meta.declared_monotonic
-            if job.wait(max(0.0, self.analysis_budget_s - spent)):
+            if job.wait(max(0.0, self.analysis_budget_s - spent - self.save_estimate_s)):
                 shot, smoothed = self._analysed(job, shot, 1)
             else:
                 # over budget: the shot is stored now as tracked, with the events among the balls
@@ -562,10 +567,19 @@ class TrackingWorker(threading.Thread):
         shot, smoothed = job.result
         return mark_analysis(shot, "complete", revision, job.seconds), smoothed
 
+    @property
+    def save_estimate_s(self) -> float:
+        """How long a save takes here now: the longest of the last SAVES_KEPT (X3D, thumbnail,
+        shot.json, fsyncs; SAVE_GUESS_S before the first)."""
+        return max(self._save_s) if self._save_s else SAVE_GUESS_S
+
     def _save(self, shot: Any, modality: Modality, meta: ShotMeta, smoothed: Any) -> Optional[str]:
         from appliance.store import StoreError, StoreFullError
         try:
-            return save_shot(self.store, shot, modality, meta, smoothed)
+            t0 = time.monotonic()
+            shot_id = save_shot(self.store, shot, modality, meta, smoothed)
+            self._save_s.append(time.monotonic() - t0)
+            return shot_id
         except StoreFullError as exc:
             log.error("shot not stored: %s", exc)
             self.results.put(ShotFailed(meta, str(exc), disk_full=True))

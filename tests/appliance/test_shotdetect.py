@@ -371,3 +371,32 @@ def test_a_tracker_pulled_by_an_arm_after_the_stop_does_not_resume_the_shot():
     balls = [0.3] * 20 + [0.0] * 2 + [0.3] * 10 + [0.0] * 28
     _, ev = _shot_with_tracked_motion(picture, balls)
     assert [e.frame for e in ev if e.kind == "shot_end"] == [69]
+
+
+def test_a_camera_knocked_while_few_balls_left_their_spots_is_told_by_the_whole_picture_moving():
+    # a shake: on the first frames only some of the balls' discs look bare yet (share 0.1-0.5),
+    # but the rails and pockets moved with them
+    def rows(shift):
+        return still(25) + [MotionSample(0.07, 0.4, 0.1, 0.0, 0.0, 20, ball_blob=4.0, picture_shift_px=shift)] + \
+            [MotionSample(0.1, 1.0, 0.5, 0.0, 0.0, 20, ball_blob=3.0, picture_shift_px=shift)] * 2
+    for shift, kind in ((6.0, "bumped"), (0.3, "shot_start")):
+        det = ShotDetector(P)
+        ev = []
+        for i, r in enumerate(rows(shift)):
+            ev += det.update(i, r if isinstance(r, MotionSample) else MotionSample(*r))
+        got = [e.kind for e in ev]
+        assert kind in got and ({"bumped", "shot_start"} - {kind}).isdisjoint(got), (shift, got)
+
+
+def test_a_shot_over_the_limit_is_cut_there_and_its_overrun_is_followed_to_the_stop():
+    det = ShotDetector(DetectorParams(fps=FPS, max_shot_s=2.0, motion_threshold=0.001))
+    rows = still(25) + [(0.05, 0.9, 0.1, 0.0, 0.0)] * 100 + [(0.0, None, 0.0, 0.0, 0.0)] * 40
+    ev, states = feed(det, rows)
+    got = [(e.kind, e.frame, e.data.get("reason"), bool(e.data.get("overrun")), bool(e.data.get("continued")))
+           for e in ev if e.kind in ("shot_start", "shot_end")]
+    assert got == [("shot_start", 25, None, False, False),
+                   ("shot_end", 65, "max_duration", False, False), ("shot_start", 65, None, False, True),
+                   ("shot_end", 105, "max_duration", True, False), ("shot_start", 105, None, False, True),
+                   # the balls stop at 125 (the first still comparison at 128, lag 3)
+                   ("shot_end", 122, "still", True, False)]
+    assert states[-1] == IDLE and not det.overrun

@@ -262,3 +262,26 @@ def test_says_starting_until_the_box_is_warm(chromium, tmp_path):
             page.close()
     finally:
         s.server.stop()
+
+
+def test_a_shot_cut_at_the_limit_says_so_in_the_viewer_and_the_history(chromium, served, tmp_path):
+    """A shot stored cut at ``[shot] max_shot_s`` (end_reason max_duration, a ``cut`` block in
+    shot.json): the shot's line under the title and its history entry say it was cut there."""
+    _keep_fresh(served)
+    d, x, p, _ = served.shots[0]
+    cut = dict(d, end_reason="max_duration", cut={"limit_s": 60.0, "at_frame": d.get("end_frame", 0), "reason": "x"})
+    page = chromium.new_page()
+    try:
+        page.navigate(served.url + "/")
+        page.wait_for("window.moltViewer && window.moltViewer.ready", LOAD_S)
+        sid = served.store.save(cut, x, p)
+        page.wait_for(f"moltViewer.shotId === {json.dumps(sid)} && moltViewer.ready", LOAD_S)
+        assert "cut at the 60 s limit" in page.evaluate("document.getElementById('shot-info').textContent")
+        item = f"document.querySelector('#history li[data-id={json.dumps(sid)}]')"
+        page.wait_for(f"{item} !== null", LOAD_S)
+        assert "cut at the 60 s limit" in page.evaluate(f"{item}.textContent")
+        others = page.evaluate("Array.from(document.querySelectorAll('#history li')).map(l => l.textContent)")
+        assert sum("cut at" in t for t in others) == 1   # only the cut shot says so
+        assert page.console_errors == []
+    finally:
+        page.close()
