@@ -56,7 +56,8 @@ def detector_params(cfg: MoltConfig, fps: float) -> DetectorParams:
     return DetectorParams(fps=fps, still_time_s=s.still_time_s, max_shot_s=s.max_shot_s,
                           motion_threshold=s.motion_threshold, motion_lag_frames=s.motion_lag_frames,
                           ball_moved_threshold=s.ball_moved_threshold, start_frames=s.start_frames,
-                          bump_share=s.bump_share, bump_min_balls=s.bump_min_balls, bump_shift_px=s.bump_shift_px, arm_threshold=s.arm_threshold,
+                          bump_share=s.bump_share, bump_min_balls=s.bump_min_balls, bump_shift_px=s.bump_shift_px,
+                          arm_threshold=s.arm_threshold,
                           arm_hold_s=s.arm_hold_s, lights_step=s.lights_step, lights_holdoff_s=s.lights_holdoff_s)
 
 

@@ -34,7 +34,7 @@ class ShotMeta:
     first_tracked_frame: Optional[int] = None   # the still frame the saved track starts on (None: the first tracked)
     free_roll_frames: Optional[int] = None      # frames running the picture showed a ball rolling clear of any arm (None: not measured)
     max_shot_s: Optional[float] = None          # the limit a shot ended "max_duration" was cut at
-    overrun: bool = False                       # the motion after a cut at the limit: followed to where the balls stop, never stored
+    overrun: bool = False                       # the motion after a cut at the limit: followed to the stop, never stored
     extra: Dict[str, Any] = field(default_factory=dict)
     # seconds from the end decision to each step (tracked, finish_started, reconstructed), for the log
     timings: Dict[str, Optional[float]] = field(default_factory=dict)

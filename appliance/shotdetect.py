@@ -193,7 +193,9 @@ class ShotDetector:
         self._history: Deque[Tuple[int, float, Optional[Tuple[float, ...]]]] = deque(maxlen=max(self.p.start_lookback_frames, self.p.start_window) + 1)
         # (frame, evidence of a ball gone, share of the settled balls gone)
         self._evidence: Deque[Tuple[int, bool, float]] = deque(maxlen=self.p.start_window)
-        self._shifts: Deque[float] = deque(maxlen=self.p.start_window)  # picture_shift_px of those frames
+        # picture_shift_px of those frames: a knocked camera stays moved on every frame of
+        # evidence, a player moving over the table pulls the correlation about for a frame
+        self._shifts: Deque[float] = deque(maxlen=self.p.start_window)
         self._above = 0
 
     # -- helpers -------------------------------------------------------------------------------
@@ -331,7 +333,7 @@ class ShotDetector:
                 first_share = next(sh for _, e, sh in self._evidence if e)
                 if ((s.balls_moved_share >= self.p.bump_share and s.n_balls >= self.p.bump_min_balls
                         and s.ball_moved > self.p.ball_moved_threshold and first_share >= 0.5 * self.p.bump_share)
-                        or max(self._shifts) >= self.p.bump_shift_px):
+                        or min(sh for sh, (_, e, _) in zip(self._shifts, self._evidence) if e) >= self.p.bump_shift_px):
                     events.append(DetectorEvent("bumped", frame, {"balls_moved_share": float(s.balls_moved_share)}))
                     self.needs_table_state = True
                     self._starts_blocked = True

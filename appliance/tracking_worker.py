@@ -38,7 +38,7 @@ log = logging.getLogger(__name__)
 FREE_ROLL_FRAMES = 3  # a shot's picture shows a ball rolling clear of any arm on this many frames running
 MOTIONS_KEPT = 256  # per-frame ball motions kept for the frame loop (which may lag the tracker)
 SAVES_KEPT = 8      # saves the save-time estimate is taken over
-SAVE_GUESS_S = 0.25  # a save's time before one was measured (a 22-ball shot here, loaded machine)
+SAVE_GUESS_S = 0.4   # a save's time before one was measured (0.35 s seen here on a loaded machine)
 
 
 class TrackingWorker(threading.Thread):

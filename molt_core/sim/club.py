@@ -85,7 +85,8 @@ class ClubOptions:
         naming an unknown behaviour (and the allowed ones) or one named in both."""
         for name in list(force) + list(forbid):
             if name not in CLUB_BEHAVIOURS + CLUB_FAULTS:
-                raise ValueError(f"unknown club behaviour {name!r}; allowed: {', '.join(CLUB_BEHAVIOURS + CLUB_FAULTS)}")
+                allowed = ", ".join(CLUB_BEHAVIOURS + CLUB_FAULTS)
+                raise ValueError(f"unknown club behaviour {name!r}; allowed: {allowed}")
         both = sorted(set(force) & set(forbid))
         if both:
             raise ValueError(f"club behaviour {both[0]!r} is both forced on and off")
@@ -314,8 +315,8 @@ class ClubPlanner:
                 d = float(rng.uniform(15.0, 40.0))
                 yaw = float(rng.uniform(0.3, 1.0) * rng.choice([-1.0, 1.0]))
                 shift = (d * float(np.cos(ang)), d * float(np.sin(ang)), yaw)
-                w.disturbances.append(Disturbance("bump", t0, t0 + 0.4, shift=shift,
-                                                  detail=f"the camera knocked: moved {d:.0f} mm and turned {yaw:+.2f} deg"))
+                what = f"the camera knocked: moved {d:.0f} mm and turned {yaw:+.2f} deg"
+                w.disturbances.append(Disturbance("bump", t0, t0 + 0.4, shift=shift, detail=what))
                 t = t0 + 0.4 + 0.5
             else:
                 t = self._stand_over(t0)
@@ -328,7 +329,8 @@ class ClubPlanner:
         w = self.world
         rng = self._fault_rng
         lo, hi = STAND_OVER_S
-        total = float(self.options.stand_over_s) if self.options.stand_over_s is not None else float(rng.uniform(lo, hi))
+        given = self.options.stand_over_s
+        total = float(given) if given is not None else float(rng.uniform(lo, hi))
         pos, on = w._state_after_last()
         for h in w.hand_moves:
             if not np.isfinite(h.t_release_s):

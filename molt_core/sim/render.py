@@ -295,7 +295,8 @@ class SceneRenderer:
         sub = np.unique(np.linspace(0, S - 1, min(S, SHADOW_SUBSAMPLES)).round().astype(int))  # shadows are soft
         # a look's lamps cast the shadows; the tiers' two shadow lamps stand for the whole canopy
         lit = [k for k in range(shadows.shape[2]) if self.look is None or k not in lamps_off]
-        kernels.draw_shadows(img, np.ascontiguousarray(shadows[:, sub][:, :, lit]), np.ascontiguousarray((vis * bright)[:, sub], dtype=np.float64),
+        kernels.draw_shadows(img, np.ascontiguousarray(shadows[:, sub][:, :, lit]),
+                             np.ascontiguousarray((vis * bright)[:, sub], dtype=np.float64),
                              self.shadow_strength)
         kernels.draw_balls(img, balls, shade, self.albedo)
         if player_parts:

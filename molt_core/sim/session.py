@@ -356,7 +356,8 @@ def disturbance_list(world: World, fps: float, n_frames: Optional[int] = None) -
         elif d.kind == "lamp_off":
             item["lamp"] = d.lamp
         elif d.kind == "bump":
-            item["shift"] = {"dx_mm": round(d.shift[0], 2), "dy_mm": round(d.shift[1], 2), "yaw_deg": round(d.shift[2], 3)}
+            item["shift"] = {"dx_mm": round(d.shift[0], 2), "dy_mm": round(d.shift[1], 2),
+                             "yaw_deg": round(d.shift[2], 3)}
         out.append(item)
     for h in world.hand_moves:
         r = h.rig
