@@ -37,7 +37,7 @@ CORNER_MOVE_PX = 8.0  # the baize found again further than this from the old one
 TABLE_HOLD_S = 3.0    # frames wait at most this long for a table detection in flight
 GAP_FRAMES = 10       # frames missing between two that reach the loop: the camera was away
 MOTION_WAIT_S = 2.0   # a shot frame waits at most this long for the tracker's ball motion
-START_MARGIN = 6      # frames tracked before the detected start (see _start_shot)
+START_MARGIN = 20     # frames tracked before the detected start, at most (see _start_shot)
 WINDOW_CHANGED = 0.05  # a tracked ball counts as moving only if this share of its window changed
 # With no table state and no still table (power-on with a player at the table), the balls are
 # detected on the per-pixel median of this many frames, every MEDIAN_STEP-th of the last ones:
@@ -145,6 +145,7 @@ class FrameLoop:
         self.shots_started = 0
         self.table_failures = 0
         self.last_table: Optional[TableState] = None
+        self._table_frame = -1  # the frame the meter's settled state was taken on
         # Frames that arrive while a table detection is in flight wait here, so that the shot
         # detector sees them with the state taken on the still frame before them, however long
         # the detection took (a busy box): its decisions never depend on the tracker's timing.
@@ -312,7 +313,10 @@ class FrameLoop:
         # cue ball's spot after the strike hides that it left, and the tracker then tells when
         # the first ball moved (the shot's start is refined to that). The overrun of a shot
         # cut at the limit goes on from the state carried on the frame of the cut.
-        frames = [frame] if continued else [f for f in self.preroll if f.index >= start - 1 - START_MARGIN]
+        # (a follow-through arm can lie over the cue ball's spot for most of a second; never from
+        # before the frame the table state was taken on: the balls were elsewhere then)
+        lo = max(start - 1 - START_MARGIN, self._table_frame)
+        frames = [frame] if continued else [f for f in self.preroll if f.index >= lo]
         if not frames:
             frames = [frame]
         at_start = next((f for f in frames if f.index >= start), frames[-1])
@@ -495,6 +499,7 @@ class FrameLoop:
         cues = cue_ids(self.modality)
         balls = [SettledBall(x, y, r, bid in cues) for bid, _, x, y, r in state.balls]
         n = self.meter.set_reference(state.image, balls)
+        self._table_frame = int(state.frame_index)
         self.table_known = True
         self.detector.accept_table()
         log.info("table state at frame %d: %d balls (%d comparable), detected in %.0f ms", state.frame_index,

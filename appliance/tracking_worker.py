@@ -31,7 +31,7 @@ from appliance.tracking_messages import (_NO_MOTION, HandMoved, OverrunEnded, Sh
                                          _Start, _Table, table_state_from)
 from appliance.shot_analysis import Analyse, AnalysisJob, mark_analysis
 from appliance.shot_record import ShotMeta, save_shot, update_shot
-from molt_core.table import Modality
+from molt_core.table import CUE_BALL_ID, Modality
 
 log = logging.getLogger(__name__)
 
@@ -436,7 +436,11 @@ class TrackingWorker(threading.Thread):
         (``ShotPipeline.motion_onset``) or as the shot detector did, whichever came first (a ball
         the tracker loses at the strike is found leaving late; a cue over the cue ball's spot
         hides from the detector that it left); None when the pipeline cannot tell."""
-        onset = self.pipeline.motion_onset() if hasattr(self.pipeline, "motion_onset") else None
+        if not hasattr(self.pipeline, "motion_onset"):
+            return None
+        # the stroke sends a cue ball off first (carom: either player's)
+        carom = self.modality is not None and self.modality.name == "carom"
+        onset = self.pipeline.motion_onset(movers=("white", "yellow") if carom else (CUE_BALL_ID,))
         if onset is None:
             return None
         if self._detected_start is not None:

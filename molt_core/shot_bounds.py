@@ -151,17 +151,33 @@ class ShotBoundaries:
                     return True
         return False
 
-    def motion_onset(self, min_radii: float = 0.5, hold: int = 3, depart_radii: float = 2.0) -> Optional[int]:
+    def motion_onset(self, min_radii: float = 0.5, hold: int = 3, depart_radii: float = 2.0,
+                     movers: Optional[Tuple[str, ...]] = None) -> Optional[int]:
         """The first tracked frame from which some ball leaves the place it had at the reset
         (the strike, when the reset frame was still): ``min_radii`` radii or more from it, seen,
         on that frame and the ``hold`` tracked frames after it, half a radius further away at the
         last of them, and ``depart_radii`` away at some point of the shot. A fit pulled about by
         a cue or an arm over a resting ball hovers near it and comes back; a struck ball goes.
-        None when no ball has left its place."""
+        movers: the ids of the balls a stroke sends off (the cue balls): when given, the onset
+        is the first of theirs, and the other balls' only when no mover was seen leaving (a fit
+        an arm drags off a resting red does not say when the stroke was). None when no ball has
+        left its place."""
         if self._tracker is None or self.state is None:
             raise RuntimeError("start() must be called before motion_onset()")
+        tracked = self._tracked()
+        if movers:
+            # a stroke sends a cue ball off first: the others' fits a player's arm drags about
+            # do not say when the shot began (unless no cue ball was seen leaving)
+            cue = {k: v for k, v in tracked.items() if k in movers}
+            onset = self._onset_of(cue, min_radii, hold, depart_radii)
+            if onset is not None:
+                return onset
+        return self._onset_of(tracked, min_radii, hold, depart_radii)
+
+    @staticmethod
+    def _onset_of(tracked: Any, min_radii: float, hold: int, depart_radii: float) -> Optional[int]:
         onset: Optional[int] = None
-        for tr in self._tracked().values():
+        for tr in tracked.values():
             if len(tr.frames) < hold + 2:
                 continue
             d = np.hypot(*(tr.xy_px - tr.xy_px[0]).T) / max(float(tr.radius_px), 0.5)
