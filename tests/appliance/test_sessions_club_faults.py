@@ -7,9 +7,9 @@ standing over the table for minutes: test_sessions_club_standing.py, a file of i
 its long render runs beside these.)
 """
 import pytest
-from club_helpers import END_TOL, START_TOL, play, render, right_balls, truth_bounds
 
 from molt_core.sim.club import ClubOptions
+from tests.helpers.club_sessions import END_TOL, START_TOL, play, render, right_balls, truth_bounds
 
 pytestmark = pytest.mark.slow
 

@@ -5,9 +5,9 @@ no shot is stored for it, and the shots either side are stored within 3/10 frame
 balls. The render (about 2,800 frames) is most of this test's time: the file plays in seconds.
 """
 import pytest
-from club_helpers import END_TOL, START_TOL, play, render, right_balls, truth_bounds
 
 from molt_core.sim.club import ClubOptions
+from tests.helpers.club_sessions import END_TOL, START_TOL, play, render, right_balls, truth_bounds
 
 pytestmark = pytest.mark.slow
 
