@@ -9,7 +9,7 @@ import threading
 import time
 from typing import Any, Dict, List, Optional
 
-# "starting": the daemon is loading its kernels (appliance.warmup) and records no shot yet.
+# "starting": the daemon is loading its kernels (appliance.daemon.warmup) and records no shot yet.
 STATES = ("idle", "armed", "shot", "processing", "starting")
 
 

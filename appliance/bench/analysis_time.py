@@ -25,8 +25,8 @@ BREAK_NOISE_PX = 0.3
 
 
 def break_shot(seed: int = 0, seconds: float = BREAK_SECONDS, fps: float = 20.0, noise_px: float = BREAK_NOISE_PX):
-    """The bench's break case (``appliance.shot_analysis.sample_break``)."""
-    from appliance.shot_analysis import sample_break
+    """The bench's break case (``appliance.daemon.analysis.sample_break``)."""
+    from appliance.daemon.analysis import sample_break
     return sample_break(seed, seconds, fps, noise_px)
 
 

@@ -47,7 +47,7 @@ class _RecordingResults(queue.Queue):
         self.failed: List[Any] = []
 
     def put(self, item: Any, block: bool = True, timeout: Optional[float] = None) -> None:
-        from appliance.tracking_worker import ShotFailed, ShotSaved
+        from appliance.daemon.tracking import ShotFailed, ShotSaved
         if isinstance(item, ShotSaved):
             self.saved.append(item)
         elif isinstance(item, ShotFailed):
@@ -67,7 +67,7 @@ def play_session(video: Path, modality: str, realtime: bool = True, insights: bo
     limit was reached."""
     from appliance.config import parse_config
     from appliance.daemon import Daemon
-    from appliance.sdnotify import Notifier
+    from appliance.daemon.sdnotify import Notifier
     with tempfile.TemporaryDirectory(prefix="molt-bench-session-") as state:
         cfg = parse_config({"game": {"modality": modality},
                             "source": {"url": f"file:{video}", "realtime": bool(realtime)},

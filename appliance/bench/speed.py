@@ -11,7 +11,7 @@ prints on its last line:
 - ``frame_fps`` (keyed by modality): the box's whole per-frame path in the default camera
   format (``frame_fps_format``, ``[source] fourcc``), from CPU time: turning what the camera
   sends into BGR (MJPG: JPEG decode; YUYV: one colour conversion; colour quantisation happens
-  inside the tracker), the motion figure (``appliance.motion.MotionMeter`` with the daemon's
+  inside the tracker), the motion figure (``appliance.daemon.differencing.MotionMeter`` with the daemon's
   settings) and one ``ShotPipeline.feed``; ``frame_fps_by_format`` has both formats,
   ``frame_path_ms`` / ``frame_path_ms_by_format`` the milliseconds of each stage;
 - ``analysis``: the shot analysis' CPU time (``appliance.bench.analysis_time``): per clip (each
@@ -88,8 +88,8 @@ def _frame_path(m, frames, balls, geom, fps: float, still, repeats: int, fourcc:
     CPU milliseconds of each stage in that pass and the wall-clock frames/s beside."""
     import cv2
     from appliance.config import MoltConfig
-    from appliance.frame_loop import motion_params
-    from appliance.motion import MotionMeter, SettledBall
+    from appliance.daemon.frame_loop import motion_params
+    from appliance.daemon.differencing import MotionMeter, SettledBall
     from molt_core.pipeline import PipelineOptions, ShotPipeline
     from molt_core.table import CUE_BALL_ID
 

@@ -129,7 +129,7 @@ def match_shots(got: List[Tuple[int, int]], truth: List[Tuple[int, int]], start_
 
 
 def _seed_store(state_dir: Path, shot: Any) -> None:
-    from appliance.shot_record import ShotMeta, save_shot
+    from appliance.store.record import ShotMeta, save_shot
     from appliance.store import ShotStore
     from molt_core.table import modality_preset
     store = ShotStore(state_dir)
@@ -199,7 +199,7 @@ def _drive(cmd: List[str], base: str, fps: float, load_at_s: float, load_clients
             lines.append((time.time(), line.rstrip("\n")))
 
     def sample() -> None:
-        from appliance.daemon_memory import resident_kb
+        from appliance.daemon.memory import resident_kb
         while not stop.is_set():
             kb = resident_kb(str(proc.pid))
             if kb.get("VmRSS"):

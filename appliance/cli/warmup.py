@@ -1,5 +1,5 @@
 """``molt warmup``: compile (or load from the cache) every Numba kernel the daemon uses, so the box
-never compiles in a shot (``appliance.warmup``). ``make install`` and ``deploy/install.sh`` run it
+never compiles in a shot (``appliance.daemon.warmup``). ``make install`` and ``deploy/install.sh`` run it
 with the cache the daemon uses (``NUMBA_CACHE_DIR``; without it Numba caches beside the sources).
 
 Prints one line of figures (and, with ``--list``, every kernel with its signatures and this
@@ -35,7 +35,7 @@ def cache_location() -> str:
 def run(args: Any) -> int:
     from appliance.cli.run import apply_overrides
     from appliance.config import load_config
-    from appliance.warmup import kernel_stats, warm_kernels
+    from appliance.daemon.warmup import kernel_stats, warm_kernels
     cfg = load_config(args.config)
     if args.modality:
         ns = argparse.Namespace(source=None, modality=args.modality, state_dir=None, listen=None, panel=None)

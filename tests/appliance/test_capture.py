@@ -6,7 +6,7 @@ from collections import namedtuple
 import numpy as np
 import pytest
 
-from appliance.capture import END_OF_STREAM, CaptureThread, FrameRing, check_frame_image
+from appliance.daemon.capture import END_OF_STREAM, CaptureThread, FrameRing, check_frame_image
 from appliance.state import Status
 
 Frame = namedtuple("Frame", "index t_monotonic image")

@@ -3,7 +3,7 @@ import httpx
 import pytest
 
 from appliance.daemon import Daemon, source_plan
-from appliance.sdnotify import Notifier
+from appliance.daemon.sdnotify import Notifier
 from tests.helpers.daemon_helpers import (FakePipeline, NotifySocket, ScriptSource, make_config, run_in_thread,
                                             session_script, wait_for)
 

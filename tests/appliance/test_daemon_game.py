@@ -2,7 +2,7 @@
 for the configured game: away to another game and back gives the configured Modality again."""
 from appliance.config import build_modality
 from appliance.daemon import Daemon
-from appliance.sdnotify import Notifier
+from appliance.daemon.sdnotify import Notifier
 from tests.helpers.daemon_helpers import FakePipeline, ScriptSource, make_config, run_in_thread, session_script, wait_for
 
 

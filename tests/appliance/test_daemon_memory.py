@@ -1,11 +1,11 @@
-"""appliance.daemon_memory: which mappings are released, and that nothing breaks after it."""
+"""appliance.daemon.memory: which mappings are released, and that nothing breaks after it."""
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from appliance import daemon_memory as dm
+from appliance.daemon import memory as dm
 
 SMAPS = """\
 55d0c0000000-55d0c0100000 r--p 00000000 08:01 100 /usr/bin/python3.11
@@ -80,7 +80,7 @@ def test_tune_malloc_returns_freed_frames_at_once():
     import subprocess
     code = """
 import sys, numpy as np
-from appliance import daemon_memory as dm
+from appliance.daemon import memory as dm
 if sys.argv[1] == "tuned":
     assert dm.tune_malloc()
 np.ones((480, 640, 3), np.uint8)

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from appliance.shot_record import ShotMeta, save_shot, shot_record
+from appliance.store.record import ShotMeta, save_shot, shot_record
 from appliance.store import ShotStore
 from molt_core.shot import shot_from_dict
 from molt_core.table import modality_preset

@@ -18,7 +18,7 @@ from appliance.exports.tracks_csv import COLUMNS, tracks_csv
 from appliance.exports.picture import POCKET_RGB, trajectory_png, trajectory_svg
 from appliance.http import ServerThread, create_app
 from appliance.http.exports import SCHEMA_PATH
-from appliance.shot_record import ShotMeta, save_shot
+from appliance.store.record import ShotMeta, save_shot
 from appliance.state import EventBus, Status
 from appliance.store import ShotStore
 from molt_core.shot import shot_from_dict

@@ -15,7 +15,7 @@ import httpx
 import pytest
 
 from appliance.daemon import Daemon
-from appliance.sdnotify import Notifier
+from appliance.daemon.sdnotify import Notifier
 from appliance.store import ShotStore
 from tests.helpers.daemon_helpers import (FakePipeline, NotifySocket, ScriptSource, draw, make_config, run_in_thread, session_script,
                             wait_for)
@@ -72,7 +72,7 @@ def test_camera_missing_at_boot_keeps_serving(tmp_path):
 
 
 def test_an_exception_on_one_frame_is_counted_and_the_shot_still_stored(tmp_path, monkeypatch):
-    from appliance.frame_loop import FrameLoop
+    from appliance.daemon.frame_loop import FrameLoop
     from appliance.http.metrics import render_metrics
     script, truth = session_script(shots=2, still=40, roll=20)
     mid_shot = truth[0][0] + 8
@@ -218,7 +218,7 @@ def test_sigterm_during_a_shot_stores_it_and_exits_0(tmp_path):
 WRITER = r"""
 import sys, time
 from tests.helpers.daemon_helpers import FakePipeline, draw, session_script
-from appliance.shot_record import ShotMeta, save_shot
+from appliance.store.record import ShotMeta, save_shot
 from appliance.store import ShotStore
 from molt_core.table import modality_preset
 store = ShotStore(sys.argv[1], min_free_bytes=0)

@@ -9,7 +9,7 @@ import pytest
 
 from tests.helpers.frameloop_harness import play
 
-from appliance.frame_loop import START_MARGIN
+from appliance.daemon.frame_loop import START_MARGIN
 
 pytestmark = pytest.mark.slow
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import cv2
 
-from appliance.motion import MotionMeter, MotionParams, SettledBall
+from appliance.daemon.differencing import MotionMeter, MotionParams, SettledBall
 from molt_core.geometry import BaizeGeometry
 
 W, H = 640, 480

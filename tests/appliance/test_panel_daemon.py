@@ -4,7 +4,7 @@ state change reaches the panel, and an unplug followed by a replug reconnects.""
 import httpx
 
 from appliance.daemon import Daemon
-from appliance.sdnotify import Notifier
+from appliance.daemon.sdnotify import Notifier
 from tests.helpers.daemon_helpers import FakePipeline, ScriptSource, make_config, run_in_thread, session_script, wait_for
 from tests.helpers.panelpty import PtyPanel
 

@@ -4,7 +4,7 @@ import uuid
 
 import pytest
 
-from appliance.sdnotify import Notifier, watchdog_interval_s
+from appliance.daemon.sdnotify import Notifier, watchdog_interval_s
 
 
 def _bind(tmp_path, abstract):

@@ -11,7 +11,7 @@ import pytest
 from appliance.bench.system import write_session_video
 from appliance.config import parse_config
 from appliance.daemon import Daemon
-from appliance.sdnotify import Notifier
+from appliance.daemon.sdnotify import Notifier
 from appliance.store import ShotStore
 from molt_core.sim import simulate_session
 from molt_core.sim.club import ClubOptions

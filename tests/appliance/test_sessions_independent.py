@@ -13,7 +13,7 @@ import pytest
 
 from appliance.config import parse_config
 from appliance.daemon import Daemon
-from appliance.sdnotify import Notifier
+from appliance.daemon.sdnotify import Notifier
 from appliance.store import ShotStore
 
 pytestmark = pytest.mark.slow

@@ -1,4 +1,4 @@
-"""The shot analysis on a budget (appliance.shot_analysis, the tracking worker's finisher side,
+"""The shot analysis on a budget (appliance.daemon.analysis, the tracking worker's finisher side,
 ShotStore.update): a shot whose analysis runs over is stored at once, raw and marked partial,
 and completed in place; no shot waits behind another's analysis; a crash mid-update loses
 nothing. Real tracking worker and store, a slow analysis injected."""
@@ -10,11 +10,11 @@ import time
 import pytest
 from tests.helpers.daemon_helpers import FakePipeline, draw, wait_for
 
-from appliance.shot_analysis import AnalysisJob, mark_analysis
-from appliance.shot_record import ShotMeta, save_shot, update_shot
+from appliance.daemon.analysis import AnalysisJob, mark_analysis
+from appliance.store.record import ShotMeta, save_shot, update_shot
 from appliance.sources import Frame
 from appliance.store import ShotStore
-from appliance.tracking_worker import ShotCompleted, ShotSaved, TableState, TrackingWorker, WarmedUp
+from appliance.daemon.tracking import ShotCompleted, ShotSaved, TableFound, TrackingWorker, WarmedUp
 from molt_core.table import modality_preset
 
 MOD = modality_preset("carom")
@@ -59,7 +59,7 @@ def _results(w, n, timeout=20.0):
     out = []
     while len(out) < n:
         res = wait_for(lambda: None if w.results.empty() else w.results.get(), timeout)
-        if not isinstance(res, (TableState, WarmedUp)):
+        if not isinstance(res, (TableFound, WarmedUp)):
             out.append((time.monotonic(), res))
     return out
 
@@ -230,7 +230,7 @@ def test_the_daemon_lists_a_slow_shot_at_once_and_its_analysed_version_after(tmp
     file, waits for that analysis before it exits."""
     import httpx
     from appliance.daemon import Daemon
-    from appliance.sdnotify import Notifier
+    from appliance.daemon.sdnotify import Notifier
     from tests.helpers.daemon_helpers import ScriptSource, make_config, run_in_thread, session_script
 
     script, _ = session_script(shots=1, still=120)
@@ -284,7 +284,7 @@ def test_an_unfinished_analysis_gives_the_events_of_the_balls_analysed_so_far():
     """The real analysis (molt_core.insights through shot_analysis.analyse) held after its first
     ball: the job's events so far are that ball's (the strike), the finished job has them all."""
     from tests.helpers.insights_synth import aim, make_shot
-    from appliance.shot_analysis import analyse
+    from appliance.daemon.analysis import analyse
     mod = modality_preset("blackball")
     placed = {"white": (500.0, 400.0), "red_1": (1300.0, 300.0), "yellow_1": (900.0, 800.0)}
     d = aim(placed["white"], placed["red_1"], (1854.0, 0.0), 28.5)

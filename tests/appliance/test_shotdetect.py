@@ -1,10 +1,10 @@
 """The shot detector's state machine, driven by lists of numbers."""
 import pytest
 
-from appliance.shotdetect import (ARMED, IDLE, SETTLING, SHOT, DetectorParams, MotionSample, ShotDetector)
+from appliance.daemon.shots import (ARMED, IDLE, SETTLING, SHOT, ShotParams, MotionSample, ShotDetector)
 
 FPS = 20.0
-P = DetectorParams(fps=FPS, still_time_s=1.0, motion_threshold=0.001, motion_lag_frames=3, lights_holdoff_s=1.0,
+P = ShotParams(fps=FPS, still_time_s=1.0, motion_threshold=0.001, motion_lag_frames=3, lights_holdoff_s=1.0,
                    arm_hold_s=2.0)
 
 
@@ -219,7 +219,7 @@ def test_lights_during_a_shot_do_not_end_or_extend_it():
 
 
 def test_max_duration_ends_a_shot():
-    det = ShotDetector(DetectorParams(fps=FPS, max_shot_s=2.0))
+    det = ShotDetector(ShotParams(fps=FPS, max_shot_s=2.0))
     rows = still(25) + [(0.05, 0.9, 0.1, 0.0, 0.0)] * 60
     ev, _ = feed(det, rows)
     ends = [e for e in ev if e.kind == "shot_end"]
@@ -287,7 +287,7 @@ def test_bad_params_name_the_field(kwargs, name):
     args = {"fps": FPS}
     args.update(kwargs)
     with pytest.raises(ValueError, match=name):
-        DetectorParams(**args)
+        ShotParams(**args)
 
 
 def _shot_with_tracked_motion(picture, balls, blob=None):
@@ -389,7 +389,7 @@ def test_a_camera_knocked_while_few_balls_left_their_spots_is_told_by_the_whole_
 
 
 def test_a_shot_over_the_limit_is_cut_there_and_its_overrun_is_followed_to_the_stop():
-    det = ShotDetector(DetectorParams(fps=FPS, max_shot_s=2.0, motion_threshold=0.001))
+    det = ShotDetector(ShotParams(fps=FPS, max_shot_s=2.0, motion_threshold=0.001))
     rows = still(25) + [(0.05, 0.9, 0.1, 0.0, 0.0)] * 100 + [(0.0, None, 0.0, 0.0, 0.0)] * 40
     ev, states = feed(det, rows)
     got = [(e.kind, e.frame, e.data.get("reason"), bool(e.data.get("overrun")), bool(e.data.get("continued")))

@@ -4,10 +4,10 @@ import time
 
 from tests.helpers.daemon_helpers import FakePipeline, draw, wait_for
 
-from appliance.shot_record import ShotMeta
+from appliance.store.record import ShotMeta
 from appliance.sources import Frame
 from appliance.store import ShotStore
-from appliance.tracking_worker import ShotSaved, TableState, TrackingWorker, WarmedUp
+from appliance.daemon.tracking import ShotSaved, TableFound, TrackingWorker, WarmedUp
 from molt_core.table import modality_preset
 
 MOD = modality_preset("carom")
@@ -24,7 +24,7 @@ def _worker(tmp_path, pipeline=FakePipeline):
     w.configure(MOD, 20.0, (640, 480))
     still = _frames(0, 1, dx=0.0)[0]
     w.request_table(still)
-    assert isinstance(wait_for(lambda: None if w.results.empty() else w.results.get(), 10.0), TableState)
+    assert isinstance(wait_for(lambda: None if w.results.empty() else w.results.get(), 10.0), TableFound)
     assert isinstance(_result_any(w), WarmedUp)   # the first table state is followed by a dry shot
     return w, store
 

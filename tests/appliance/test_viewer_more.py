@@ -19,7 +19,7 @@ import pytest
 
 from appliance.config import parse_config
 from appliance.http import ServerThread, create_app
-from appliance.shot_table import add_table_facts
+from appliance.store.table_facts import add_table_facts
 from appliance.state import Controller, EventBus, Status
 from appliance.store import ShotStore
 from tests.helpers.browser import Chromium, chromium_missing_reason

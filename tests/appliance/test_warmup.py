@@ -11,7 +11,7 @@ import httpx
 import pytest
 
 from appliance.daemon import Daemon
-from appliance.sdnotify import Notifier
+from appliance.daemon.sdnotify import Notifier
 from tests.helpers.daemon_helpers import FakePipeline, NotifySocket, ScriptSource, make_config, run_in_thread, session_script, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -81,7 +81,7 @@ def test_the_box_says_starting_and_reads_no_frame_until_warm(tmp_path):
 
 
 def test_a_long_warm_up_extends_the_start_timeout(tmp_path, monkeypatch):
-    import appliance.daemon as daemon_mod
+    import appliance.daemon.service as daemon_mod
     monkeypatch.setattr(daemon_mod, "WARMUP_EXTEND_S", 0.4)
     monkeypatch.setattr(daemon_mod, "WARMUP_EXTEND_MAX_S", 1.0)
     notify = NotifySocket(tmp_path / "n.sock")
@@ -131,7 +131,7 @@ import json, logging, sys, tempfile
 logging.basicConfig(level=logging.WARNING)
 from appliance.config import parse_config
 from appliance.daemon import Daemon
-from appliance.warmup import kernel_stats
+from appliance.daemon.warmup import kernel_stats
 out = {"sessions": []}
 for modality, paper in (("snooker", False), ("carom", True)):
     cfg = parse_config({"store": {"state_dir": tempfile.mkdtemp(), "min_free_bytes": 0},

@@ -8,7 +8,7 @@ import numpy as np
 
 from appliance.config import parse_config
 from appliance.daemon import Daemon
-from appliance.sdnotify import Notifier
+from appliance.daemon.sdnotify import Notifier
 from appliance.store import ShotStore
 from molt_core.sim import simulate_session
 

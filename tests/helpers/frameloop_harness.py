@@ -14,9 +14,9 @@ from typing import Any, Callable, Dict, Iterable, List, Optional, Set, Tuple
 
 from appliance.config import MoltConfig, parse_config
 from appliance.daemon import default_pipeline_factory
-from appliance.frame_loop import FrameLoop
+from appliance.daemon.frame_loop import FrameLoop
 from appliance.sources import open_source
-from appliance.tracking_worker import TableFailed, table_state_from
+from appliance.daemon.tracking import TableFailed, table_found_from
 from molt_core.table import modality_preset
 
 
@@ -54,7 +54,7 @@ class DelayedTracker:
         t0 = time.monotonic()
         try:
             prepared = self._pipeline.prepare(frame.image)
-            result: Any = table_state_from(self._pipeline, prepared, frame, time.monotonic() - t0)
+            result: Any = table_found_from(self._pipeline, prepared, frame, time.monotonic() - t0)
         except ValueError as exc:
             result = TableFailed(int(frame.index), str(exc))
         delay = self.delay_for(int(frame.index)) if self.delay_for is not None else self.delay_frames

@@ -311,7 +311,7 @@ def test_the_tracked_motion_tells_when_a_shot_starts_and_ends(carom_realistic_st
     assert p.rolled_freely()
     rolling = [m for i, m in enumerate(motions) if start + 3 <= i < end - 10 and m is not None]
     after = [m for i, m in enumerate(motions) if i >= end + 3]
-    assert min(rolling) > 0.04 and after and max(after) < 0.04      # DetectorParams.ball_still_radii
+    assert min(rolling) > 0.04 and after and max(after) < 0.04      # ShotParams.ball_still_radii
     speed, xy, radius, lost = p.ball_motions(3)
     assert speed.shape == radius.shape == lost.shape == (3,) and xy.shape == (3, 2) and not lost.any()
 

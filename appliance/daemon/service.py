@@ -1,15 +1,15 @@
 """The box's daemon: capture, shot detection, online tracking, the store, HTTP and the panel.
 
-Threads: capture (``appliance.capture``) -> bounded ring -> the frame loop on the main thread
-(``appliance.frame_loop``: motion, shot detector, pre-roll) -> bounded ring -> the tracking
-thread (``appliance.tracking_worker``: table detection, MOLT, save). uvicorn serves the API on
+Threads: capture (``appliance.daemon.capture``) -> bounded ring -> the frame loop on the main thread
+(``appliance.daemon.frame_loop``: motion, shot detector, pre-roll) -> bounded ring -> the tracking
+thread (``appliance.daemon.tracking``: table detection, MOLT, save). uvicorn serves the API on
 its own thread; the serial panel has its own. Signals land on the main thread: SIGTERM sends
 STOPPING=1, ends a shot in progress (stored if it was tracked), stops everything, exits 0.
 
-Start: before the camera is opened, every kernel is compiled or loaded (appliance.warmup); the
+Start: before the camera is opened, every kernel is compiled or loaded (appliance.daemon.warmup); the
 status says "starting" until then, so the box arms only when no shot can wait for the JIT.
 
-Memory (appliance.daemon_memory): glibc is told to return freed frames at once, and the file
+Memory (appliance.daemon.memory): glibc is told to return freed frames at once, and the file
 pages the imports and kernel loading touched once are released at start, after table
 detections and after saves; the first table state is followed by a dry shot so that loading
 kernels (which runs LLVM) happens between shots.
@@ -28,14 +28,14 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Optional, Tuple
 
-from appliance.capture import END_OF_STREAM, CaptureThread, FrameRing
+from appliance.daemon.capture import END_OF_STREAM, CaptureThread, FrameRing
 from appliance.config import MoltConfig, build_lens, build_modality, game_for_modality
 from appliance.errors import MoltError
-from appliance.frame_loop import FrameLoop, warm_motion_kernels
-from appliance.sdnotify import Notifier, watchdog_interval_s
+from appliance.daemon.frame_loop import FrameLoop, warm_motion_kernels
+from appliance.daemon.sdnotify import Notifier, watchdog_interval_s
 from appliance.state import Controller, EventBus, Status
-from appliance.daemon_memory import release_unused_pages, resident_kb, tune_malloc
-from appliance.tracking_worker import ShotSaved, TableState, TrackingWorker, WarmedUp
+from appliance.daemon.memory import release_unused_pages, resident_kb, tune_malloc
+from appliance.daemon.tracking import ShotSaved, TableFound, TrackingWorker, WarmedUp
 from molt_core.table import MODALITIES
 
 log = logging.getLogger(__name__)
@@ -76,7 +76,7 @@ def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
         opts = PipelineOptions(lens=build_lens(cfg.lens), paper_faithful=t.paper_faithful, seed=t.seed,
                                corners_px=tuple(map(tuple, corners_px)) if corners_px else None,
                                tracker=overrides if overrides and not t.paper_faithful else None,
-                               insights=False,  # the tracking worker analyses (appliance.shot_analysis)
+                               insights=False,  # the tracking worker analyses (appliance.daemon.analysis)
                                # the safety net (molt_core.molt_net) is off live for now: a lost ball put
                                # back on a detection mid-shot ends the live shot early (independent
                                # blackball hard session02: third shot at 289, truth 309); offline on
@@ -113,7 +113,7 @@ class Daemon:
 
     cfg: the validated config (flags already applied). notifier: sd_notify sender (default from
     $NOTIFY_SOCKET). open_source(url, realtime) and make_pipeline: injectable for tests.
-    warm_up: what runs before the camera opens (default: ``appliance.warmup.warm_kernels`` for
+    warm_up: what runs before the camera opens (default: ``appliance.daemon.warmup.warm_kernels`` for
     this config; with an injected make_pipeline, the motion meter's kernels only).
     """
 
@@ -149,7 +149,7 @@ class Daemon:
         self.warmup_report: Any = None
         if analyse is None and make_pipeline is None and cfg.shot.insights:
             # the default pipelines reconstruct only; the shot analysis runs beside, on a budget
-            from appliance.shot_analysis import analyse
+            from appliance.daemon.analysis import analyse
         self.tracker = TrackingWorker(make_pipeline or default_pipeline_factory(cfg), self.store,
                                       cfg.shot.tracking_ring_frames, self.lossless, self.status,
                                       analyse=analyse, analysis_budget_s=cfg.shot.analysis_budget_s)
@@ -251,9 +251,9 @@ class Daemon:
                 signal.signal(sig, handler)
 
     def _warm_kernels(self) -> bool:
-        """Compile or load every kernel before the camera opens (appliance.warmup), then say
+        """Compile or load every kernel before the camera opens (appliance.daemon.warmup), then say
         "idle". False if stopped meanwhile. A failed warm-up is logged and the box starts."""
-        from appliance.warmup import daemon_warm_up, run_until_warm
+        from appliance.daemon.warmup import daemon_warm_up, run_until_warm
         self.notifier.status(f"starting: preparing the tracker; serving {self.http_url or '(no HTTP)'}")
         if self._warm_up is not None:
             fn = self._warm_up
@@ -441,12 +441,12 @@ class Daemon:
                 return
             if self.loop is not None:
                 self.loop.on_result(result)
-            if isinstance(result, (TableState, ShotSaved, WarmedUp)):
+            if isinstance(result, (TableFound, ShotSaved, WarmedUp)):
                 self._release_memory()
 
     def _release_memory(self) -> None:
         """After a table detection or a save (the kernels they need are loaded by then): give
-        the kernel back what the box holds but does not use (appliance.daemon_memory)."""
+        the kernel back what the box holds but does not use (appliance.daemon.memory)."""
         freed = release_unused_pages()
         self.memory_releases += 1
         if self.memory_releases <= 2:

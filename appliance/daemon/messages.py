@@ -1,6 +1,6 @@
-"""What the frame loop and the tracking thread send each other (appliance.tracking_worker).
+"""What the frame loop and the tracking thread send each other (appliance.daemon.tracking).
 
-Results, on ``TrackingWorker.results``: ``TableState`` after a table detection or at the end of
+Results, on ``TrackingWorker.results``: ``TableFound`` after a table detection or at the end of
 a shot (the carried state), ``TableFailed``, ``WarmedUp``, ``ShotSaved``, ``ShotCompleted``,
 ``HandMoved`` and ``ShotFailed``. Messages, on the worker's ring: the private ``_Configure``,
 ``_Table``, ``_Start``, ``_End`` and ``_Settling``.
@@ -10,12 +10,12 @@ from typing import Any, List, Optional, Tuple
 
 import numpy as np
 
-from appliance.shot_record import ShotMeta
+from appliance.store.record import ShotMeta
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import Modality
 
 @dataclass
-class TableState:
+class TableFound:
     """The settled table found on one still frame: the baize and every ball (source pixels).
 
     carried: the state the last shot ended in (the tracker's balls, checked against a detection
@@ -121,7 +121,7 @@ class _Settling:
 _NO_MOTION = (np.zeros(0), np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool))  # tracking, and no ball has moved yet
 
 
-def table_state_from(pipeline: Any, prepared: Any, frame: Any, seconds: float, carried: bool = False) -> TableState:
+def table_found_from(pipeline: Any, prepared: Any, frame: Any, seconds: float, carried: bool = False) -> TableFound:
     """Read the baize and balls a ``ShotPipeline.prepare`` found (its return value or attributes)."""
     src = prepared if prepared is not None else pipeline
     geom = None
@@ -150,4 +150,4 @@ def table_state_from(pipeline: Any, prepared: Any, frame: Any, seconds: float, c
         if lens is not None:
             x, y = lens.distort_points(np.array([[x, y]], np.float64))[0]
         out.append((str(bid), str(colour), float(x), float(y), float(r)))
-    return TableState(int(frame.index), frame.image, geom, out, seconds, carried)
+    return TableFound(int(frame.index), frame.image, geom, out, seconds, carried)

@@ -86,7 +86,7 @@ def shot_files(shot: ShotTrack, modality: Modality, meta: ShotMeta,
     from appliance.store.thumbnail import render_thumbnail
     from molt_core.x3d import shot_to_x3d
 
-    from appliance.shot_table import add_table_facts
+    from appliance.store.table_facts import add_table_facts
 
     record = add_table_facts(shot_record(shot, meta), modality)
     x3d = shot_to_x3d(replay if replay is not None else shot, modality)

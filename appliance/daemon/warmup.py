@@ -6,7 +6,7 @@ renderer, no simulator): the motion meter; then, for the shipped and the paper-f
 a ShotPipeline through prepare (baize, detection, identification), start, a short shot in which
 balls roll fast (motion streaks, exposure), bounce off a cushion, meet, one drops into a pocket
 and one is hidden under an arm, and finish (repeats, fit); then the save path (shot record, X3D,
-thumbnail) without a store; then the shot analysis (``appliance.shot_analysis.warm_up``: smoothing,
+thumbnail) without a store; then the shot analysis (``appliance.daemon.analysis.warm_up``: smoothing,
 events, figures) when the config has insights on. Kernels compile for argument types, not
 sizes, so the small shot compiles what a real one runs.
 
@@ -140,7 +140,7 @@ def _warm_scene(modality: Any, n_frames: int = 14) -> Tuple[List[np.ndarray], An
 
 
 def _warm_pipeline(make_pipeline: Any, modality: Any, frames: Sequence[np.ndarray]) -> Any:
-    from appliance.shot_record import ShotMeta, shot_record
+    from appliance.store.record import ShotMeta, shot_record
     from appliance.store.thumbnail import render_thumbnail
     from molt_core.x3d import shot_to_x3d
     pipe = make_pipeline(modality, WARM_FPS, WARM_FRAME_SIZE, None)
@@ -174,7 +174,7 @@ def warm_kernels(cfg: Any = None, modes: Sequence[str] = TRACKER_MODES, simulato
     """
     from appliance.config import build_modality, parse_config
     from appliance.daemon import default_pipeline_factory
-    from appliance.frame_loop import warm_motion_kernels
+    from appliance.daemon.frame_loop import warm_motion_kernels
     for mode in modes:
         if mode not in TRACKER_MODES:
             raise ValueError(f"warm-up mode {mode!r} not one of {', '.join(TRACKER_MODES)}")
@@ -203,8 +203,8 @@ def warm_kernels(cfg: Any = None, modes: Sequence[str] = TRACKER_MODES, simulato
             tracker = cfg.tracker.model_copy(update={"paper_faithful": mode == "paper"})
             mcfg = cfg.model_copy(update={"tracker": tracker})
             step(mode, _warm_pipeline, default_pipeline_factory(mcfg), modality, frames)
-    if cfg.shot.insights:  # the shot analysis runs beside the pipeline (appliance.shot_analysis)
-        from appliance.shot_analysis import warm_up as warm_analysis
+    if cfg.shot.insights:  # the shot analysis runs beside the pipeline (appliance.daemon.analysis)
+        from appliance.daemon.analysis import warm_up as warm_analysis
         step("analysis", warm_analysis)
     if simulator:
         step("simulator", _warm_simulator, modality)

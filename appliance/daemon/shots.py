@@ -1,7 +1,7 @@
 """The shot detector: a pure state machine fed one small motion sample per frame.
 
 No images, no clocks, no threads: ``ShotDetector.update(frame_index, sample)`` takes the numbers
-``appliance.motion.MotionMeter`` measures on a frame and returns the events that frame caused.
+``appliance.daemon.differencing.MotionMeter`` measures on a frame and returns the events that frame caused.
 Its tests are lists of numbers.
 
 States::
@@ -91,7 +91,7 @@ class MotionSample:
 
 
 @dataclass(frozen=True)
-class DetectorParams:
+class ShotParams:
     """Thresholds (fractions) and durations (seconds, turned into frames with ``fps``)."""
 
     fps: float
@@ -132,11 +132,11 @@ class DetectorParams:
         )
         for name, value, lo, hi in checks:
             if not (lo <= value <= hi):
-                raise ValueError(f"DetectorParams.{name}={value!r} must be in [{lo}, {hi}]")
+                raise ValueError(f"ShotParams.{name}={value!r} must be in [{lo}, {hi}]")
         if self.start_window < self.start_frames:
-            raise ValueError(f"DetectorParams.start_window={self.start_window} must be >= start_frames={self.start_frames}")
+            raise ValueError(f"ShotParams.start_window={self.start_window} must be >= start_frames={self.start_frames}")
         if self.ball_moved_low > self.ball_moved_threshold:
-            raise ValueError(f"DetectorParams.ball_moved_low={self.ball_moved_low} must not exceed "
+            raise ValueError(f"ShotParams.ball_moved_low={self.ball_moved_low} must not exceed "
                              f"ball_moved_threshold={self.ball_moved_threshold}")
 
     def frames(self, seconds: float) -> int:
@@ -166,7 +166,7 @@ class ShotDetector:
     next ``settled`` event; after a lights change only the hold-off blocks starts.
     """
 
-    def __init__(self, params: DetectorParams) -> None:
+    def __init__(self, params: ShotParams) -> None:
         self.p = params
         self._still_frames = params.frames(params.still_time_s)
         self._max_frames = params.frames(params.max_shot_s)

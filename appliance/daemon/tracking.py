@@ -9,10 +9,10 @@ At the end of a shot its pipeline goes to a second, finisher thread (reconstruct
 the save), and a fresh pipeline takes the next table detection, so a slow reconstruction never
 makes the box miss the next strike. With an ``analyse`` function (the daemon's: insights on) the
 pipelines reconstruct only, and the analysis runs on a thread of its own per shot
-(``appliance.shot_analysis``): the finisher waits for it until ``analysis_budget_s`` after the
+(``appliance.daemon.analysis``): the finisher waits for it until ``analysis_budget_s`` after the
 end was declared less the time a save takes (the longest of the last few), then stores the
 shot partial (raw tracks, ``analysis.state`` "partial" in the shot file) and the
-analysis completes it in place when done (``ShotCompleted``). Results come back on ``results`` (a queue the frame loop polls): ``TableState`` after a table
+analysis completes it in place when done (``ShotCompleted``). Results come back on ``results`` (a queue the frame loop polls): ``TableFound`` after a table
 detection, ``TableFailed``, ``ShotSaved``, ``ShotCompleted`` or ``ShotFailed``.
 """
 import collections
@@ -24,13 +24,13 @@ import time
 from typing import Any, Callable, List, Optional, Tuple
 
 
-from appliance.capture import FrameRing
+from appliance.daemon.capture import FrameRing
 # the results are re-exported: the daemon, the frame loop and the tests take them from here
-from appliance.tracking_messages import (_NO_MOTION, HandMoved, OverrunEnded, ShotCompleted, ShotFailed,  # noqa: F401
-                                         ShotSaved, TableFailed, TableState, WarmedUp, _Configure, _End, _Settling,
-                                         _Start, _Table, table_state_from)
-from appliance.shot_analysis import Analyse, AnalysisJob, mark_analysis
-from appliance.shot_record import ShotMeta, save_shot, update_shot
+from appliance.daemon.messages import (_NO_MOTION, HandMoved, OverrunEnded, ShotCompleted, ShotFailed,  # noqa: F401
+                                         ShotSaved, TableFailed, TableFound, WarmedUp, _Configure, _End, _Settling,
+                                         _Start, _Table, table_found_from)
+from appliance.daemon.analysis import Analyse, AnalysisJob, mark_analysis
+from appliance.store.record import ShotMeta, save_shot, update_shot
 from molt_core.table import CUE_BALL_ID, Modality
 
 log = logging.getLogger(__name__)
@@ -167,7 +167,7 @@ class TrackingWorker(threading.Thread):
 
     def end_shot(self, meta: ShotMeta, frame: Any = None) -> None:
         """The shot ended at ``meta.end_frame``; frame: the frame of that moment (the next table
-        state is checked on it), or None. Results: the carried ``TableState`` (or
+        state is checked on it), or None. Results: the carried ``TableFound`` (or
         ``TableFailed``) first, then ``ShotSaved``, ``ShotFailed`` or ``HandMoved``."""
         with self._progress:
             self._open = False
@@ -275,7 +275,7 @@ class TrackingWorker(threading.Thread):
                 prepared = self._merged(before, prepared, moves=item.still)
                 if item.still and hasattr(self.pipeline, "without_vanished"):
                     prepared = self.pipeline.without_vanished(prepared, item.frame.image)
-            state = table_state_from(self.pipeline, prepared, item.frame, time.monotonic() - t0)
+            state = table_found_from(self.pipeline, prepared, item.frame, time.monotonic() - t0)
         except ValueError as exc:  # BaizeNotFound, TooFewBalls: the table is not ready (yet)
             if before is not None and not item.refind_baize:
                 self.pipeline.state = before  # the carried state stands
@@ -450,7 +450,7 @@ class TrackingWorker(threading.Thread):
     def _carry(self, shot_pipeline: Any, frame: Any) -> None:
         """The next shot's table state: where the tracker left the balls, checked against a
         detection on ``frame`` (the balls had stopped on it); given to the fresh pipeline and
-        sent to the frame loop (``TableState`` with carried=True)."""
+        sent to the frame loop (``TableFound`` with carried=True)."""
         if frame is None or not hasattr(shot_pipeline, "table_now"):
             self._table_ready = False
             if frame is not None:
@@ -467,7 +467,7 @@ class TrackingWorker(threading.Thread):
             carried = self.pipeline.without_vanished(carried, frame.image)
         self.pipeline.state = carried
         self._table_ready = True
-        self.results.put(table_state_from(self.pipeline, carried, frame, time.monotonic() - t0, carried=True))
+        self.results.put(table_found_from(self.pipeline, carried, frame, time.monotonic() - t0, carried=True))
 
     def _finisher(self) -> None:
         while True:
@@ -479,7 +479,7 @@ class TrackingWorker(threading.Thread):
                 if job[0] == "speculate":
                     self._speculate(job[1], job[2], job[3], job[4])
                 elif job[0] == "warm":
-                    from appliance.shot_analysis import resume_partial, warm_up
+                    from appliance.daemon.analysis import resume_partial, warm_up
                     warm_up()
                     # shots a crash or a stop left partial are completed beside, on their own thread
                     self._resuming = threading.Thread(target=self._resume, args=(resume_partial,),

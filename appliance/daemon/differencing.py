@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from appliance.shotdetect import MotionSample
+from appliance.daemon.shots import MotionSample
 from molt_core.geometry import BaizeGeometry
 
 

@@ -22,10 +22,10 @@ from dataclasses import dataclass, replace
 from typing import Any, Deque, List, Optional, Tuple
 
 from appliance.config import MoltConfig
-from appliance.motion import MotionMeter, MotionParams, SettledBall
-from appliance.shot_record import ShotMeta
-from appliance.shotdetect import ARMED, IDLE, SETTLING, SHOT, DetectorParams, ShotDetector
-from appliance.tracking_worker import (HandMoved, OverrunEnded, ShotFailed, ShotSaved, TableFailed, TableState,
+from appliance.daemon.differencing import MotionMeter, MotionParams, SettledBall
+from appliance.store.record import ShotMeta
+from appliance.daemon.shots import ARMED, IDLE, SETTLING, SHOT, ShotParams, ShotDetector
+from appliance.daemon.tracking import (HandMoved, OverrunEnded, ShotFailed, ShotSaved, TableFailed, TableFound,
                                        TrackingWorker)
 from molt_core.pipeline import still_image
 from molt_core.geometry import BaizeGeometry
@@ -51,9 +51,9 @@ def wall_time(t_monotonic: float) -> float:
     return time.time() - (time.monotonic() - t_monotonic)
 
 
-def detector_params(cfg: MoltConfig, fps: float) -> DetectorParams:
+def detector_params(cfg: MoltConfig, fps: float) -> ShotParams:
     s = cfg.shot
-    return DetectorParams(fps=fps, still_time_s=s.still_time_s, max_shot_s=s.max_shot_s,
+    return ShotParams(fps=fps, still_time_s=s.still_time_s, max_shot_s=s.max_shot_s,
                           motion_threshold=s.motion_threshold, motion_lag_frames=s.motion_lag_frames,
                           ball_moved_threshold=s.ball_moved_threshold, start_frames=s.start_frames,
                           bump_share=s.bump_share, bump_min_balls=s.bump_min_balls, bump_shift_px=s.bump_shift_px,
@@ -144,7 +144,7 @@ class FrameLoop:
         self.frames_seen = 0
         self.shots_started = 0
         self.table_failures = 0
-        self.last_table: Optional[TableState] = None
+        self.last_table: Optional[TableFound] = None
         self._table_frame = -1  # the frame the meter's settled state was taken on
         # Frames that arrive while a table detection is in flight wait here, so that the shot
         # detector sees them with the state taken on the still frame before them, however long
@@ -432,7 +432,7 @@ class FrameLoop:
     # -- results from the tracking thread ----------------------------------------------------------
 
     def on_result(self, result: Any) -> None:
-        if isinstance(result, TableState):
+        if isinstance(result, TableFound):
             self._awaiting_carry = False
             self._on_table(result)
             self.release_held()
@@ -476,7 +476,7 @@ class FrameLoop:
             if self.shot is None:
                 self._set_state("idle")
 
-    def _on_table(self, state: TableState) -> None:
+    def _on_table(self, state: TableFound) -> None:
         generation, self.table_pending = self.table_pending, None
         self.table_failures = 0
         self.last_table = state
