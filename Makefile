@@ -76,9 +76,9 @@ NANO_PY     := $(NANO_VENV)/bin/python
 NANO_STAMP  := $(NANO_VENV)/.installed
 # Test tools for Python 3.8 (not in the lock: the box does not run tests).
 NANO_TEST_PINS := pytest==8.3.5 pytest-xdist==3.6.1 httpx==0.28.1
-NANO_TESTS  := tests/appliance/test_http_hostile.py tests/appliance/test_http.py tests/appliance/test_http_events.py \
-               tests/appliance/test_http_admin.py tests/appliance/test_store.py tests/appliance/test_store_faults.py \
-               tests/appliance/test_sdnotify.py tests/appliance/test_daemon.py
+NANO_TESTS  := tests/appliance/http/test_hostile.py tests/appliance/http/test_api.py tests/appliance/http/test_events.py \
+               tests/appliance/http/test_admin.py tests/appliance/store/test_store.py tests/appliance/store/test_store_faults.py \
+               tests/appliance/daemon/test_sdnotify.py tests/appliance/daemon/test_service.py
 
 nano-venv: $(NANO_STAMP)
 

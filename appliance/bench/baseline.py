@@ -77,7 +77,7 @@ def regressions(baseline: Dict[str, Any], current: Dict[str, Dict[str, Any]],
 def write_baseline(path: Path = BASELINE) -> Dict[str, Any]:
     """Run the pass and write it as the new baseline file; returns what was written."""
     data = {"about": "molt's accuracy on the gate's rendered shots (appliance/bench/baseline.py); "
-                     "tests/appliance/test_bench_baseline.py fails when molt falls below it beyond the tolerance",
+                     "tests/appliance/bench/test_baseline.py fails when molt falls below it beyond the tolerance",
             "written": time.strftime("%Y-%m-%d"), "tolerance": TOLERANCE, "clips": baseline_pass()}
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")

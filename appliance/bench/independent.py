@@ -148,7 +148,7 @@ def run_clip(folder: Path, name: str, seed: int = 0, insights: bool = True) -> D
     return row
 
 
-# The regression gate (tests/appliance/test_independent.py): a few short clips, one per modality,
+# The regression gate (tests/appliance/bench/test_independent.py): a few short clips, one per modality,
 # tracked without the insights, against tests/baselines/independent.json
 GATE_CLIPS = ("carom_realistic_shot02_s1", "snooker_realistic_shot01_s1", "blackball_realistic_shot01_s1")
 GATE_BASELINE = Path(__file__).resolve().parents[2] / "tests" / "baselines" / "independent.json"
@@ -171,7 +171,7 @@ def gate_pass(folder: Optional[Path] = None) -> Dict[str, Dict[str, Any]]:
 def write_gate_baseline(folder: Optional[Path] = None, path: Path = GATE_BASELINE) -> Dict[str, Any]:
     """Run the gate's pass and write it as tests/baselines/independent.json; returns what was written."""
     data = {"about": "molt's accuracy on a few independent renders (appliance/bench/independent.py GATE_CLIPS); "
-                     "tests/appliance/test_independent.py fails when molt falls below it beyond the tolerance",
+                     "tests/appliance/bench/test_independent.py fails when molt falls below it beyond the tolerance",
             "written": time.strftime("%Y-%m-%d"), "tolerance": GATE_TOLERANCE, "clips": gate_pass(folder)}
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")

@@ -5,7 +5,7 @@ against the simulator's exact truth with the paper's metrics.
     python -m appliance.bench.pipeline_accuracy --tier realistic --seeds 3 [--json FILE] [--paper-faithful] [--look random]
 
 prints one row per modality (the mean over its seeds) and the targets, and with ``--json`` the
-per-clip figures. The gates tests/appliance/test_accuracy.py and test_accuracy_looks.py hold
+per-clip figures. The gates tests/appliance/bench/test_pipeline_accuracy.py and test_accuracy_looks.py hold
 checked-in baselines of these figures (tests/baselines/accuracy.json, accuracy_looks.json).
 """
 import argparse

@@ -7,7 +7,7 @@ one track through the clip); the keyframe error is the distance from the keyfram
 track's centre at the frame, in source px, or ``None`` when the track has no position there.
 Keyframes past the clip's last frame are counted as ``outside_clip`` and not scored. Keyframe
 frame numbers are corrected per clip by ``tests/data/realclip-frame-offsets.json`` (one clip's
-were measured on a longer cut of its recording; tests/appliance/test_realclips.py checks the
+were measured on a longer cut of its recording; tests/appliance/bench/test_realclips.py checks the
 correction from the footage), as the real-clip tests do.
 """
 import dataclasses

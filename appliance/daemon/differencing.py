@@ -13,7 +13,7 @@ Speed: the per-frame figures are three small Numba kernels (both frame differenc
 uint8 pass, the brightness median by a counting sort over a fixed sample, the settled discs)
 plus OpenCV labelling only inside the changed pixels' bounding box and only when enough
 pixels changed for a ball-sized region. They give the float32 NumPy meter's answers (see
-tests/appliance/test_motion_kernels.py) many times faster (docs/tuning.md; ``molt bench``
+tests/appliance/daemon/test_differencing_kernels.py) many times faster (docs/tuning.md; ``molt bench``
 measures the frame path).
 """
 from collections import deque
@@ -435,7 +435,7 @@ class MotionMeter:
         return out
 
 
-# -- kernels (NumPy references in tests/appliance/test_motion_kernels.py) ----------------------------
+# -- kernels (NumPy references in tests/appliance/daemon/test_differencing_kernels.py) ----------------------------
 
 @njit(cache=True, nogil=True)
 def _level_kernel(small, ys, xs):  # pragma: no cover - compiled

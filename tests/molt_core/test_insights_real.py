@@ -2,7 +2,7 @@
 marked "at collision", "at pocket" or "in pocket" (../shared/realdata/overhead-snooker-clips/
 keyframes.json) must be found within 2 frames by an event of the right kind and balls.
 
-Keyframe frame numbers are corrected per clip exactly as tests/appliance/test_realclips.py does
+Keyframe frame numbers are corrected per clip exactly as tests/appliance/bench/test_realclips.py does
 (tests/data/realclip-frame-offsets.json: one clip's keyframes were measured on a longer cut of its
 recording). "The right balls": for each colour, the tracked ball of that colour nearest to the
 first keyframe of that colour (the choice test_realclips makes). Every such keyframe is checked,
@@ -38,8 +38,8 @@ KINDS = {"at collision": "collision", "at pocket": "pot", "in pocket": "pot"}
 
 
 def _realclip_helpers():
-    """tests/appliance/test_realclips.py's keyframe helpers (one frame correction for all tests)."""
-    spec = importlib.util.spec_from_file_location("_realclip_helpers", TESTS / "appliance" / "test_realclips.py")
+    """tests/appliance/bench/test_realclips.py's keyframe helpers (one frame correction for all tests)."""
+    spec = importlib.util.spec_from_file_location("_realclip_helpers", TESTS / "appliance" / "bench" / "test_realclips.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

@@ -1,5 +1,5 @@
 """The offline pipeline on rendered clips: shapes, geometry, the lens path, the streaming API,
-and bad input. Tracking accuracy proper is gated by tests/appliance/test_accuracy.py."""
+and bad input. Tracking accuracy proper is gated by tests/appliance/bench/test_pipeline_accuracy.py."""
 import numpy as np
 import pytest
 

@@ -25,8 +25,8 @@ from appliance.offline import pipeline_options, track_source  # noqa: E402
 from appliance.config import build_modality, load_config  # noqa: E402
 from appliance.errors import MoltError  # noqa: E402
 
-CONFIG = Path(__file__).resolve().parents[1] / "data" / "realrig-snooker.toml"
-OFFSETS = Path(__file__).resolve().parents[1] / "data" / "realclip-frame-offsets.json"
+CONFIG = Path(__file__).resolve().parents[2] / "data" / "realrig-snooker.toml"
+OFFSETS = Path(__file__).resolve().parents[2] / "data" / "realclip-frame-offsets.json"
 TOLERANCE_PX = 4.0
 
 

@@ -21,7 +21,7 @@ pytest.importorskip("molt_core.sim")
 
 from appliance.bench.pipeline_accuracy import format_table, run_tier, summarise  # noqa: E402
 
-BASELINE = Path(__file__).resolve().parents[1] / "baselines" / "accuracy_looks.json"
+BASELINE = Path(__file__).resolve().parents[2] / "baselines" / "accuracy_looks.json"
 # One clip per game, each on another cloth and lamp count: blackball seed 1 (red cloth, a red
 # ball lost today: the gate keeps the rest), carom seed 2 (blue, 2 lamps), snooker seed 0
 # (grey, one lamp, MOTP 1 px).

@@ -351,7 +351,7 @@ def test_constructor_rejects_bad_arguments(box, kwargs, match):
 
 def test_panel_module_is_python38_syntax():
     import ast
-    root = Path(__file__).resolve().parents[2] / "appliance"
+    root = Path(__file__).resolve().parents[3] / "appliance"
     for name in ("panel/__init__.py", "panel/protocol.py"):
         ast.parse((root / name).read_text(), feature_version=(3, 8))
 

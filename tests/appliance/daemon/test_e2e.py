@@ -23,7 +23,7 @@ from molt_core.shot import shot_from_dict
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 MOLT = [sys.executable, "-m", "appliance"]
 START_TOL, END_TOL = 3, 10
 

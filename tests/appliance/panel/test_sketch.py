@@ -10,7 +10,7 @@ import pytest
 
 from appliance.panel import protocol as proto
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SKETCH = ROOT / "deploy" / "panel" / "molt_panel" / "molt_panel.ino"
 HOST = Path(__file__).resolve().parent / "panel_sketch"
 LED_PINS = ("9", "10", "6")          # R, G, B on a Nano / Pro Micro

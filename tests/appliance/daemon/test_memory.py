@@ -95,7 +95,7 @@ print(held - dm.resident_kb()["RssAnon"])
     freed = {}
     for mode in ("untuned", "tuned"):
         r = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True, timeout=60,
-                           cwd=str(Path(__file__).resolve().parents[2]))
+                           cwd=str(Path(__file__).resolve().parents[3]))
         assert r.returncode == 0, r.stderr
         freed[mode] = int(r.stdout.strip())
     assert freed["tuned"] > 30 * 1024 > freed["untuned"], freed   # 40 frames are 36 MB

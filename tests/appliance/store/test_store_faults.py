@@ -16,7 +16,7 @@ from appliance.store import ShotStore, StoreFullError
 from tests.helpers.shotfactory import standard_shot
 
 T0 = 1_700_000_000.0
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture(scope="module")

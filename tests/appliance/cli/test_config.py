@@ -4,8 +4,8 @@ from pathlib import Path
 
 from appliance.cli import main
 
-DATA = Path(__file__).resolve().parents[1] / "data"
-ROOT = Path(__file__).resolve().parents[2]
+DATA = Path(__file__).resolve().parents[2] / "data"
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def test_check_prints_the_game_the_file_describes(capsys):

@@ -14,7 +14,7 @@ import pytest
 
 from appliance.cli import main
 
-CONFIG = Path(__file__).resolve().parents[1] / "data" / "carom-match.toml"
+CONFIG = Path(__file__).resolve().parents[2] / "data" / "carom-match.toml"
 FIRST = 5  # the yellow's first frames, checked against detection alone
 
 

@@ -20,7 +20,7 @@ from appliance.store import ShotStore
 from tests.helpers.daemon_helpers import (FakePipeline, NotifySocket, ScriptSource, draw, make_config, run_in_thread, session_script,
                             wait_for)
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _daemon(tmp_path, opener, notify=None, exit_at_end=True, **sections):

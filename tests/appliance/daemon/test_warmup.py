@@ -14,7 +14,7 @@ from appliance.daemon import Daemon
 from appliance.daemon.sdnotify import Notifier
 from tests.helpers.daemon_helpers import FakePipeline, NotifySocket, ScriptSource, make_config, run_in_thread, session_script, wait_for
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 class WatchedSource(ScriptSource):

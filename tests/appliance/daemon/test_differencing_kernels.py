@@ -9,7 +9,7 @@ import pytest
 from appliance.daemon import differencing as motion
 from appliance.daemon.differencing import MotionMeter, MotionParams
 from appliance.daemon.shots import MotionSample
-from tests.appliance.test_motion import BALLS, GEOM, H, W, frame, settled
+from tests.appliance.daemon.test_differencing import BALLS, GEOM, H, W, frame, settled
 
 
 class ReferenceMeter(MotionMeter):

@@ -30,7 +30,7 @@ pytestmark = pytest.mark.browser
 
 LOAD_S = 120.0
 TOKEN = "viewer-admin-token-0123456789"
-KEEP = Path(__file__).resolve().parents[2] / "bench-results" / "viewer-screenshots"
+KEEP = Path(__file__).resolve().parents[3] / "bench-results" / "viewer-screenshots"
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from appliance.store import ShotStore
 
 pytestmark = pytest.mark.slow
 
-RENDERS = Path(__file__).resolve().parents[3] / "shared" / "synthdata" / "independent-renders"
+RENDERS = Path(__file__).resolve().parents[4] / "shared" / "synthdata" / "independent-renders"
 START_TOL, END_TOL = 3, 10
 
 

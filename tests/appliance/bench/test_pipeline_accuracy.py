@@ -15,7 +15,7 @@ pytest.importorskip("molt_core.sim")
 
 from appliance.bench.pipeline_accuracy import format_table, meets_targets, run_tier, summarise  # noqa: E402
 
-BASELINE = Path(__file__).resolve().parents[1] / "baselines" / "accuracy.json"
+BASELINE = Path(__file__).resolve().parents[2] / "baselines" / "accuracy.json"
 # One clip per modality, other seeds than the bench gate (tests/baselines/bench.json) uses.
 GATE = (("carom", 2), ("blackball", 2), ("snooker", 0))
 # How far a figure may fall below its baseline (float differences across platforms, not more).
