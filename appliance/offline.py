@@ -32,8 +32,9 @@ def tracker_overrides(cfg: MoltConfig) -> Optional[Tuple[Tuple[str, Any], ...]]:
     Unset keys keep the parameters scaled to the table (the config's defaults are the paper's
     figures at 640x480, which MoltParams already scales)."""
     try:
-        from molt_core.molt import MoltParams
         from dataclasses import fields
+
+        from molt_core.tracker import MoltParams
         known = {f.name for f in fields(MoltParams)}
     except (ImportError, TypeError):
         return None

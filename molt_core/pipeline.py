@@ -32,11 +32,11 @@ import numpy as np
 from molt_core.baize import BaizeNotFound, find_baize
 from molt_core.detect import DetectionParams, TooFewBalls, detect_balls, identify_balls
 from molt_core.geometry import BaizeGeometry, LensModel, lens_or_none, order_corners
-from molt_core.molt import MoltParams, MoltTracker
 from molt_core.repeats import REPEAT_ROWS, fill_repeats, frame_repeats, picture_sample
 from molt_core.shot import BallTrack, ShotTrack
 from molt_core.shot_bounds import ShotBoundaries, TableState
 from molt_core.table import Modality
+from molt_core.tracker import MoltParams, MoltTracker
 
 STILL_FRAMES = 5
 BAIZE_LOOKAHEAD_S = 2.0      # how far into a clip to look for a baize hidden on the first frames
@@ -51,7 +51,7 @@ CUT_REACH = 8.0
 # stays the same longer is a still noise-free scene, and is tracked
 LEADING_REPEATS = 3
 CUT_STILL = 0.1
-# The safety net (molt_core.molt_net): while a ball is lost, the whole table is detected every
+# The safety net (molt_core.tracker.net): while a ball is lost, the whole table is detected every
 # NET_EVERY frames and lost balls are placed on what no seen ball explains. Not on noise-free
 # frames (clean renders: their tracks are left as they are) nor for the paper-faithful tracker.
 NET_EVERY = 4

@@ -30,7 +30,7 @@ OPENCV_TRACKERS: Dict[str, Tuple[str, ...]] = {
 # Side of each tracker's initial square, in ball diameters (plus 2 px). Correlation filters need
 # background around the target: on the bare ball's square MOSSE reports failure on every frame
 # and TLD wanders off. Chosen per tracker as the best of 1, 2, 2.5 and 3 on a moving-disc clip
-# (molt_core.molt_bench.disc_clip, carom, seed 4), never on the bench's own clips.
+# (molt_core.tracker.bench.disc_clip, carom, seed 4), never on the bench's own clips.
 INIT_CONTEXT: Dict[str, float] = {"CSRT": 1.0, "KCF": 2.0, "MOSSE": 3.0, "MedianFlow": 1.0, "MIL": 2.0,
                                   "Boosting": 2.5, "TLD": 2.0}
 

@@ -5,7 +5,7 @@
 prints on its last line:
 
 - ``core_fps`` / ``paper_faithful_core_fps`` (keyed by modality): ``MoltTracker.step`` frames/s
-  as shipped and paper-faithful (``molt_core.molt_bench.benchmark_core``, JIT warmed first, CPU
+  as shipped and paper-faithful (``molt_core.tracker.bench.benchmark_core``, JIT warmed first, CPU
   time, best of 3 runs each),
   from the reset frame just before the strike through the shot;
 - ``frame_fps`` (keyed by modality): the box's whole per-frame path in the default camera
@@ -22,7 +22,7 @@ prints on its last line:
   in the same process (``steady_s``) so that first minus steady is what the JIT costs.
 
 Full runs use a rendered realistic shot of each modality (the first bench seed); ``--quick`` a
-cheap moving-disc clip (``molt_bench.disc_clip``), fewer frames and no JIT figures.
+cheap moving-disc clip (``tracker.bench.disc_clip``), fewer frames and no JIT figures.
 """
 import argparse
 import json
@@ -46,7 +46,7 @@ def _clip(name: str, quick: bool):
     from molt_core.table import modality_preset
     m = modality_preset(name)
     if quick:
-        from molt_core.molt_bench import disc_clip
+        from molt_core.tracker.bench import disc_clip
         c = disc_clip(m, n_frames=24, seed=1, n_moving=3)
         return m, c.frames, list(c.balls), c.geom, 20.0, 0, len(c.frames) - 1, c.frames[0], "disc_clip(24 frames, 3 moving)"
     from appliance.bench.accuracy import SEEDS
@@ -87,6 +87,7 @@ def _frame_path(m, frames, balls, geom, fps: float, still, repeats: int, fourcc:
     shares the machine), best of ``repeats`` after a short warm-up pass (the JIT); with the mean
     CPU milliseconds of each stage in that pass and the wall-clock frames/s beside."""
     import cv2
+
     from appliance.config import MoltConfig
     from appliance.daemon.frame_loop import motion_params
     from appliance.daemon.differencing import MotionMeter, SettledBall
@@ -132,8 +133,9 @@ def _frame_path(m, frames, balls, geom, fps: float, still, repeats: int, fourcc:
 def measure(quick: bool, modalities: Sequence[str] = MODALITY_NAMES) -> Dict[str, Any]:
     """The speed figures in this process (call it in a one-thread child: see ``run_speed``)."""
     import cv2
-    from molt_core.molt_bench import benchmark_core
+
     from appliance.config import SourceConfig
+    from molt_core.tracker.bench import benchmark_core
     cv2.setNumThreads(1)
     default = SourceConfig().fourcc  # the box's default camera format
     out: Dict[str, Any] = {"core_fps": {}, "paper_faithful_core_fps": {}, "speedup": {}, "frame_fps": {},
@@ -175,15 +177,15 @@ def measure(quick: bool, modalities: Sequence[str] = MODALITY_NAMES) -> Dict[str
 def _jit_child() -> Dict[str, Any]:
     """Seconds for the first tracker run + detection in a fresh process (JIT from the cache
     in NUMBA_CACHE_DIR, or compiled), and for the same work again."""
-    from molt_core.molt_bench import disc_clip  # no numba kernels behind it
     from molt_core.table import modality_preset
+    from molt_core.tracker.bench import disc_clip  # no numba kernels behind it
     m = modality_preset("snooker")
     c = disc_clip(m, n_frames=4, seed=2, n_moving=2)
 
     def work() -> None:
         from molt_core.detect import detect_balls
-        from molt_core.molt import MoltParams
-        from molt_core.molt_bench import run_tracker
+        from molt_core.tracker import MoltParams
+        from molt_core.tracker.bench import run_tracker
         for make in (MoltParams.shipped, MoltParams.paper):
             run_tracker(make(m, c.px_per_mm), c.frames, c.balls, c.geom)
         detect_balls(c.frames[0], c.geom, m)

@@ -77,7 +77,7 @@ def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
                                corners_px=tuple(map(tuple, corners_px)) if corners_px else None,
                                tracker=overrides if overrides and not t.paper_faithful else None,
                                insights=False,  # the tracking worker analyses (appliance.daemon.analysis)
-                               # the safety net (molt_core.molt_net) is off live for now: a lost ball put
+                               # the safety net (molt_core.tracker.net) is off live for now: a lost ball put
                                # back on a detection mid-shot ends the live shot early (independent
                                # blackball hard session02: third shot at 289, truth 309); offline on
                                safety_net=False)

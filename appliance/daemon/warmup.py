@@ -1,7 +1,7 @@
 """The JIT warm-up: every Numba kernel the daemon uses, compiled (or loaded from the cache) before
 the box arms, so that no shot waits for LLVM.
 
-``warm_kernels(cfg)`` drives the daemon's own code on a small drawn table (``molt_bench``'s disc
+``warm_kernels(cfg)`` drives the daemon's own code on a small drawn table (``tracker.bench``'s disc
 renderer, no simulator): the motion meter; then, for the shipped and the paper-faithful tracker,
 a ShotPipeline through prepare (baize, detection, identification), start, a short shot in which
 balls roll fast (motion streaks, exposure), bounce off a cushion, meet, one drops into a pocket
@@ -100,7 +100,7 @@ def _warm_scene(modality: Any, n_frames: int = 14) -> Tuple[List[np.ndarray], An
     """A drawn shot: three still frames, then the cue ball fast across the table into a pocket
     (or a cushion), a second ball hit, a third under an arm (a box over the table) for some
     frames. Returns (frames, the disc renderer)."""
-    from molt_core.molt_bench import DiscRenderer
+    from molt_core.tracker.bench import DiscRenderer
     ren = DiscRenderer(modality, WARM_FRAME_SIZE)
     m = ren.m
     rng = np.random.default_rng(7)

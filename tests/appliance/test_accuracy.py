@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("molt_core.detect")
-pytest.importorskip("molt_core.molt")
+pytest.importorskip("molt_core.tracker")
 pytest.importorskip("molt_core.sim")
 
 from appliance.bench.pipeline_accuracy import format_table, meets_targets, run_tier, summarise  # noqa: E402

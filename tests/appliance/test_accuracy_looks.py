@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("molt_core.detect")
-pytest.importorskip("molt_core.molt")
+pytest.importorskip("molt_core.tracker")
 pytest.importorskip("molt_core.sim")
 
 from appliance.bench.pipeline_accuracy import format_table, run_tier, summarise  # noqa: E402

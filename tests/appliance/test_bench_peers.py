@@ -8,9 +8,9 @@ import pytest
 from appliance.bench import peers
 from molt_core.detect import detect_balls
 from molt_core.metrics import evaluate_tracks
-from molt_core.molt_bench import disc_clip
 from molt_core.shot import BallTrack, ShotTrack
 from molt_core.table import modality_preset
+from molt_core.tracker.bench import disc_clip
 
 
 @pytest.fixture(scope="module")

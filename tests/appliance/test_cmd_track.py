@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("molt_core.detect")
-pytest.importorskip("molt_core.molt")
+pytest.importorskip("molt_core.tracker")
 sim = pytest.importorskip("molt_core.sim")
 
 from appliance.cli import main  # noqa: E402
@@ -160,9 +160,10 @@ def test_live_source_is_refused(tmp_path, capsys, monkeypatch):
 
 
 def test_write_failure_leaves_nothing(tmp_path, monkeypatch):
+    import os
+
     from appliance.cli.track import write_atomically
     from appliance.errors import MoltError
-    import os
     real_replace = os.replace
     calls = []
 
@@ -180,6 +181,7 @@ def test_write_failure_leaves_nothing(tmp_path, monkeypatch):
 
 def test_progress_bar_only_on_a_terminal(monkeypatch):
     import io
+
     from appliance.offline import progress_bar
 
     class Tty(io.StringIO):

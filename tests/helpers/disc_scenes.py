@@ -4,7 +4,7 @@ import numpy as np
 
 
 def scene_frames(ren, tracks, n, rng, boxes=None):
-    """n frames of ``ren`` (a molt_core.molt_bench.DiscRenderer). tracks: {id: (colour, (n, 2)
+    """n frames of ``ren`` (a molt_core.tracker.bench.DiscRenderer). tracks: {id: (colour, (n, 2)
     centres px)}; boxes: {frame: [occluding box, ...]}; rng: a numpy Generator (the noise)."""
     frames = []
     for f in range(n):

@@ -20,15 +20,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from tests.helpers.known_misses import case
 
 pytest.importorskip("molt_core.pipeline")
 pytest.importorskip("molt_core.detect")
-pytest.importorskip("molt_core.molt")
+pytest.importorskip("molt_core.tracker")
 
-from appliance.offline import pipeline_options, track_source  # noqa: E402
 from appliance.config import build_modality, load_config  # noqa: E402
 from appliance.errors import MoltError  # noqa: E402
+from appliance.offline import pipeline_options, track_source  # noqa: E402
 from molt_core.geometry import BaizeGeometry  # noqa: E402
 
 TESTS = Path(__file__).resolve().parents[1]

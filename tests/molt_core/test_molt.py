@@ -1,11 +1,11 @@
 """MoltTracker and MoltParams: the API contract, checked arguments, and tracking behaviour on
-small rendered scenes (molt_core.molt_bench.DiscRenderer)."""
+small rendered scenes (molt_core.tracker.bench.DiscRenderer)."""
 import numpy as np
 import pytest
 
-from molt_core.molt import PAPER_PX_PER_MM, MoltParams, MoltTracker, TrackArrays
-from molt_core.molt_bench import DiscRenderer, disc_clip, run_tracker
 from molt_core.table import modality_preset
+from molt_core.tracker import PAPER_PX_PER_MM, MoltParams, MoltTracker, TrackArrays
+from molt_core.tracker.bench import DiscRenderer, disc_clip, run_tracker
 from tests.helpers.disc_scenes import reset_list, scene_frames
 
 SNOOKER = modality_preset("snooker")

@@ -7,8 +7,8 @@ clips are a heavy snooker shot (22 balls) and a fast hard-tier carom shot.
 import numpy as np
 import pytest
 
-from molt_core.molt_bench import evaluate_sim
 from molt_core.sim import simulate_shot
+from molt_core.tracker.bench import evaluate_sim
 
 # Figures of molt as shipped on these clips when the baseline was taken, and the floor (or
 # ceiling, for MOTP) a run must keep: the targets, and no more than a small slack below
@@ -71,8 +71,8 @@ def test_truth_initialised_tracks_cover_every_frame(clips):
     key = ("carom", 3, "hard")
     clip = clips[key]
     from molt_core.geometry import BaizeGeometry
-    from molt_core.molt import MoltParams
-    from molt_core.molt_bench import track_truth_start
+    from molt_core.tracker import MoltParams
+    from molt_core.tracker.bench import track_truth_start
 
     geom = BaizeGeometry(tuple(map(tuple, np.asarray(clip.truth.corners_px).tolist())), tuple(clip.truth.size_mm))
     tr, _ = track_truth_start(clip.truth, clip.frames, MoltParams.shipped("carom", geom.px_per_mm()))

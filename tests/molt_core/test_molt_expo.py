@@ -1,12 +1,11 @@
-"""molt_core.molt_expo (the exposure measured from movers' streaks): the kernel against a NumPy
+"""molt_core.tracker.exposure (the exposure measured from movers' streaks): the kernel against a NumPy
 reference, what it measures on swept balls with a shadow, and the pooling of ExposureEstimate."""
 import numpy as np
 import pytest
 
-from molt_core import molt_expo as me
-from molt_core import molt_layout as ml
-from molt_core.molt_search import M_BG, N_MEMO
-
+from molt_core.tracker import exposure as me
+from molt_core.tracker import layout as ml
+from molt_core.tracker.search import M_BG, N_MEMO
 from tests.molt_core.test_molt_streak import CLOTH, _swept_image
 
 R = 9.0
@@ -152,11 +151,11 @@ def test_estimate_ignores_turns_and_counts_gaps():
 
 @pytest.mark.parametrize("exposure,expect", [(0.9, 0.9), (0.5, 0.5), (0.3, 0.3)])
 def test_the_tracker_measures_the_shutter(exposure, expect):
-    # molt_bench's disc clip, three balls swept over ``exposure`` of the interval at 12-18 px a
+    # tracker.bench's disc clip, three balls swept over ``exposure`` of the interval at 12-18 px a
     # frame (noise 2, JPEG 85): the tracker, assuming 0.5, measures a long or short shutter (0.890, 0.296) and keeps
     # its assumption when the shutter is what it assumed
-    from molt_core import molt_bench as mb
-    from molt_core.molt import MoltParams
+    from molt_core.tracker import MoltParams
+    from molt_core.tracker import bench as mb
     clip = mb.disc_clip("carom", n_frames=24, seed=2, speed_px=(12.0, 18.0), exposure=exposure)
     tr = mb.run_tracker(MoltParams.shipped("carom", clip.px_per_mm), clip.frames[:1], clip.balls, clip.geom)
     assert tr.exposure_fraction == 0.5

@@ -1,12 +1,12 @@
-"""molt_core.molt_fit (the circle_fit improvement): the silhouette kernels against NumPy
+"""molt_core.tracker.fit (the circle_fit improvement): the silhouette kernels against NumPy
 references, and what the reports do in the tracker on small rendered scenes."""
 import cv2
 import numpy as np
 import pytest
 
-from molt_core import molt_fit as mf
-from molt_core.molt import MoltParams
-from molt_core.molt_bench import DiscRenderer, run_tracker
+from molt_core.tracker import MoltParams
+from molt_core.tracker import fit as mf
+from molt_core.tracker.bench import DiscRenderer, run_tracker
 
 HALVES = np.array([0.5, 0.3])
 RAYS = 32
@@ -271,7 +271,7 @@ def test_edge_rms_matches_the_numpy_reference_and_tells_a_sharp_ball_from_a_stre
 
 
 def test_frame_noise_is_the_change_from_the_still_less_the_light():
-    from molt_core.molt_cores import frame_noise
+    from molt_core.tracker.cores import frame_noise
     rng = np.random.default_rng(3)
     still = _ball_image([(40.0, 30.0)], noise=0.0, seed=2)
     xy = np.column_stack([rng.integers(0, 96, 400), rng.integers(0, 72, 400)]).astype(np.int64)
@@ -310,8 +310,8 @@ def _fast_pass(n_sub, seed=5):
 
 
 def _white_errors(ren, frames, balls, white, monkeypatch, sharp):
-    from molt_core import molt_cores
-    monkeypatch.setattr(molt_cores, "FIT_SHARP_RMS", molt_cores.FIT_SHARP_RMS if sharp else 0.0)
+    from molt_core.tracker import cores
+    monkeypatch.setattr(cores, "FIT_SHARP_RMS", cores.FIT_SHARP_RMS if sharp else 0.0)
     tr = run_tracker(MoltParams.shipped("snooker", ren.ppm), frames, balls, ren.geom)
     got = tr.result()["white"]
     return np.linalg.norm(got.xy_px - white, axis=1), got.xy_px
@@ -357,7 +357,7 @@ def test_on_noise_free_frames_a_lock_reports_its_latest_fit_and_fits_finer():
 
 
 def test_the_fits_sample_finer_on_noise_free_frames_only():
-    from molt_core import molt_cores
+    from molt_core.tracker import cores
     ren = DiscRenderer("snooker")
     mid = ren.geom.corners().mean(axis=0)
     r = ren.radius_px("red_1")
@@ -367,7 +367,7 @@ def test_the_fits_sample_finer_on_noise_free_frames_only():
         frames = [ren.frame([[(mid[0], mid[1], r, "red")]], rng, noise_sigma=sigma, jpeg_quality=0) for _ in range(3)]
         frames[0] = ren.frame([[(mid[0], mid[1], r, "red")]], np.random.default_rng(1), noise_sigma=0.0, jpeg_quality=0)
         core = run_tracker(MoltParams.shipped("snooker", ren.ppm), frames, balls, ren.geom)._core
-        assert isinstance(core, molt_cores.ShippedCore)
+        assert isinstance(core, cores.ShippedCore)
         assert core.fit_sampling[:2] == want
         assert (core.sharp_rms > 0.0) == (sigma == 0.0)
 

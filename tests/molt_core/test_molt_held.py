@@ -2,11 +2,11 @@
 against a NumPy reference, and the tracker on small rendered scenes (DiscRenderer)."""
 import numpy as np
 
-from molt_core import molt_layout as ml
-from molt_core import molt_search as msr
-from molt_core.molt import MoltParams
-from molt_core.molt_bench import DiscRenderer, run_tracker
-from molt_core.molt_held import cloth_only, window_coefficient
+from molt_core.tracker import MoltParams
+from molt_core.tracker import layout as ml
+from molt_core.tracker import search as msr
+from molt_core.tracker.bench import DiscRenderer, run_tracker
+from molt_core.tracker.held import cloth_only, window_coefficient
 from tests.helpers.disc_scenes import reset_list, scene_frames
 from tests.molt_core.test_molt_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
 

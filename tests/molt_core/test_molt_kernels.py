@@ -3,7 +3,7 @@ import cv2
 import numpy as np
 import pytest
 
-from molt_core import molt_kernels as mk
+from molt_core.tracker import kernels as mk
 
 M32 = 0xFFFFFFFF
 

@@ -1,8 +1,8 @@
-"""The safety net's matching (molt_core.molt_net) and the events it leaves marked (pipeline)."""
+"""The safety net's matching (molt_core.tracker.net) and the events it leaves marked (pipeline)."""
 import numpy as np
 
-from molt_core.molt_net import EXPLAIN, colour_ok, match_lost
 from molt_core.pipeline import mark_uncertain_events
+from molt_core.tracker.net import EXPLAIN, colour_ok, match_lost
 
 R = 7.0
 
@@ -73,8 +73,8 @@ def test_a_ball_taken_for_potted_may_be_placed_where_it_was_last_seen():
 def test_a_ball_potted_lately_may_come_back_whatever_its_colour():
     from types import SimpleNamespace
 
-    from molt_core import molt_layout as ml
-    from molt_core.molt_net import UNPOT_FRAMES, potted_recent, potted_unique
+    from molt_core.tracker import layout as ml
+    from molt_core.tracker.net import UNPOT_FRAMES, potted_recent, potted_unique
     colours = ["white", "red", "red", "black"]
     bi = np.zeros((4, ml.NI), np.int64)
     bi[:, ml.I_STATE] = (ml.POTTED, ml.POTTED, ml.ON_TABLE, ml.SINKING)
@@ -95,7 +95,7 @@ def test_a_ball_potted_lately_may_come_back_whatever_its_colour():
 def test_a_potted_ball_comes_back_on_two_sightings_and_a_shared_colour_only_near_its_pot():
     """Blackball hard shot02: a yellow bouncing off the cushion in front of a middle pocket was taken
     for potted and lost for 100 frames; a red seen far from where it was potted may be an arm."""
-    from molt_core.molt_net import UNPOT_NEAR, UNPOT_REACH, take_back
+    from molt_core.tracker.net import UNPOT_NEAR, UNPOT_REACH, take_back
     back = np.array([True, True, False])       # the white and a red potted lately; a red lost
     unique = np.array([True, False, False])
     last = np.array([[100.0, 100.0], [300.0, 100.0], [500.0, 100.0]])

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from molt_core import molt_kernels as mk
-from molt_core import molt_paper as mp
+from molt_core.tracker import kernels as mk
+from molt_core.tracker import paper as mp
 from tests.molt_core.test_molt_kernels import ref_disc, ref_window_hist
 
 

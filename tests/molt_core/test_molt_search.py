@@ -3,10 +3,10 @@ slow NumPy references that count pixels directly."""
 import numpy as np
 import pytest
 
-from molt_core import molt_kernels as mk
-from molt_core import molt_refine as mrf
-from molt_core import molt_search as msr
 from molt_core.geometry import nominal_geometry
+from molt_core.tracker import kernels as mk
+from molt_core.tracker import refine as mrf
+from molt_core.tracker import search as msr
 from tests.molt_core.test_molt_kernels import ref_disc, ref_rng
 
 LUT = mk.bgr_bin_lut()
@@ -358,8 +358,8 @@ def test_a_hit_goes_along_the_line_of_centres_where_the_incoming_path_touches(en
     the red; the line of centres from where it ended the frame sends the red 9 degrees off its
     true line (it was followed 10-22 px off for three frames). Wherever the hitter ends, the
     velocity is the one from the incoming path, as the NumPy reference marches it."""
-    from molt_core import molt_layout as ml
-    from molt_core.molt_priors import _contact
+    from molt_core.tracker import layout as ml
+    from molt_core.tracker.priors import _contact
 
     ball_f = np.zeros((2, ml.NF))
     ball_i = np.zeros((2, ml.NI), np.int64)
@@ -384,8 +384,8 @@ def test_a_hit_goes_along_the_line_of_centres_where_the_incoming_path_touches(en
 def test_no_incoming_touch_keeps_the_closest_approach():
     """A hitter whose incoming path never comes within two radii (a glancing pass inside the
     contact margin) keeps the closest-approach line; one already touching at its start too."""
-    from molt_core import molt_layout as ml
-    from molt_core.molt_priors import _contact
+    from molt_core.tracker import layout as ml
+    from molt_core.tracker.priors import _contact
 
     ball_f = np.zeros((2, ml.NF))
     ball_i = np.zeros((2, ml.NI), np.int64)

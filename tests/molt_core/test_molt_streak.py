@@ -1,13 +1,13 @@
-"""molt_core.molt_streak (a streaked mover's centre at mid-exposure): the kernels against a NumPy
+"""molt_core.tracker.streak (a streaked mover's centre at mid-exposure): the kernels against a NumPy
 reference, and what the measure does on swept balls with a shadow."""
 import numpy as np
 import pytest
 
-from molt_core import molt_fit as mf
-from molt_core import molt_layout as ml
-from molt_core import molt_streak as mk
-from molt_core.molt_cores import STREAK_NOISE
-from molt_core.molt_search import M_BG, N_MEMO
+from molt_core.tracker import fit as mf
+from molt_core.tracker import layout as ml
+from molt_core.tracker import streak as mk
+from molt_core.tracker.cores import STREAK_NOISE
+from molt_core.tracker.search import M_BG, N_MEMO
 from tests.molt_core.test_molt_fit import _bilinear_ref  # one bilinear sampler for both kernels' references
 
 CLOTH = np.array([40.0, 120.0, 30.0])   # BGR
@@ -108,7 +108,7 @@ def test_chroma_edges_match_the_numpy_reference(cx, cy, length, others):
 def test_a_swept_ball_is_centred_at_mid_exposure_from_a_start_near_it(length, start):
     """Streaks of 0.55 to 1.45 radii, a shadow leading the ball (down-right), noise: the streak fit
     is within 0.2 px of the exposure's middle (0.4 px for the longest from starts 1.8 px off;
-    measured 0.05-0.15 and 0.2-0.37); one narrow circle fit (the silhouette, as molt_fit chains
+    measured 0.05-0.15 and 0.2-0.37); one narrow circle fit (the silhouette, as tracker.fit chains
     it) from those starts stays 0.7-1.8 px off, leaning to them."""
     x0, y0 = 44.2, 35.4
     img = _swept_image(x0, y0, length, seed=7)
@@ -179,10 +179,10 @@ def test_report_streaks_moves_only_the_reports_of_streaked_movers():
 
 
 def _disc_pass(speed_px, seed, noise_sigma):
-    """Carom disc scene (molt_bench.DiscRenderer, JPEG 85 when noisy): the white still for 4
+    """Carom disc scene (tracker.bench.DiscRenderer, JPEG 85 when noisy): the white still for 4
     frames, then ``speed_px`` a frame, swept over half the interval (16 sub-samples), the red
     still. Returns the renderer, frames, reset list and the white's mid-exposure centres."""
-    from molt_core.molt_bench import DiscRenderer
+    from molt_core.tracker.bench import DiscRenderer
     ren = DiscRenderer("carom")
     rng = np.random.default_rng(seed)
     mid = ren.geom.corners().mean(axis=0)
@@ -204,11 +204,10 @@ def _disc_pass(speed_px, seed, noise_sigma):
 
 
 def _white_track(scene, monkeypatch, streak_fit):
-    from molt_core import molt_cores
-    from molt_core.molt import MoltParams
-    from molt_core.molt_bench import run_tracker
+    from molt_core.tracker import MoltParams, cores
+    from molt_core.tracker.bench import run_tracker
     ren, frames, balls, white = scene
-    monkeypatch.setattr(molt_cores, "STREAK_NOISE", STREAK_NOISE if streak_fit else 0.0)
+    monkeypatch.setattr(cores, "STREAK_NOISE", STREAK_NOISE if streak_fit else 0.0)
     tr = run_tracker(MoltParams.shipped("carom", ren.ppm), frames, balls, ren.geom)
     return tr.result()["white"].xy_px
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("molt_core.detect")
-pytest.importorskip("molt_core.molt")
+pytest.importorskip("molt_core.tracker")
 sim = pytest.importorskip("molt_core.sim")
 
 import cv2  # noqa: E402
@@ -194,6 +194,7 @@ def _cut_in(seed, after_strike, tier="realistic"):
     """Carom seed ``seed`` (``tier``) cut in ``after_strike`` frames after the strike, 40 frames:
     (the truth over them, from frame 0, and the first 5 frames of it; the tracked shot)."""
     import dataclasses
+
     from molt_core.shot import BallTrack
     m = modality_preset("carom")
     clip = sim.simulate_shot(m, seed, tier=tier)

@@ -1,9 +1,9 @@
-"""The shipped tracker's pot back-dating (molt_core.molt_cores._back_date_pots): a ball potted
+"""The shipped tracker's pot back-dating (molt_core.tracker.cores._back_date_pots): a ball potted
 from the frame its path entered the pocket mouth, sinking, and reported where it was last seen
 in the mouth over the frames it was unseen."""
 import numpy as np
 
-from molt_core.molt_cores import _back_date_pots
+from molt_core.tracker.cores import _back_date_pots
 
 
 def _column(rows):

@@ -9,7 +9,7 @@ lens blur or the JPEG smoothing (those spread both ways alike):
     L^2 = 12 (var_along - var_across)
 
 No threshold or edge is involved. The weight of a pixel is the ball's colour off the cloth's
-shade there, as in ``molt_streak``: the pixel's component orthogonal to the empty table's
+shade there, as in ``streak.py``: the pixel's component orthogonal to the empty table's
 colour at that pixel (so a shadow, the vignetting and the flicker, which only darken the cloth,
 weigh nothing), projected on the ball's own direction of that component (so the sensor noise
 weighs zero on average rather than its magnitude). The window is a disc about the reported
@@ -20,8 +20,8 @@ spread both ways alike and drop out of the difference.
 mover's speed over the frames either side (the reports' central difference) and keeps the
 median of L / v over every sample so far, the caller's assumption until there are enough.
 
-Private to the tracker: ``molt_cores.ShippedCore`` feeds it after each frame's report and
-hands the estimate to the blur model (the motion prior's streak tests, molt_fit, molt_streak).
+Private to the tracker: ``cores.ShippedCore`` feeds it after each frame's report and
+hands the estimate to the blur model (the motion prior's streak tests, fit.py, streak.py).
 """
 import math
 from typing import List, Optional
@@ -29,8 +29,8 @@ from typing import List, Optional
 import numpy as np
 from numba import njit
 
-from molt_core.molt_layout import F_R, I_LOCKED, I_STATE, ON_TABLE, O_FOUND, O_X, O_Y
-from molt_core.molt_search import M_BG
+from molt_core.tracker.layout import F_R, I_LOCKED, I_STATE, O_FOUND, O_X, O_Y, ON_TABLE
+from molt_core.tracker.search import M_BG
 
 EXPO_SPEED = 1.5        # radii a frame from which a mover's streak is measured: shorter streaks read long
                         # (the ball's own shading is not quite isotropic; docs/tuning.md)

@@ -1,14 +1,14 @@
 """Shipped MOLT pixel measures: sub-pixel centres, the middle of a streak, where the cue is.
 
-Private to the tracker (molt_shipped). Each reads the frame about one ball and returns a
+Private to the tracker (shipped.py). Each reads the frame about one ball and returns a
 centre or a direction; none keeps state.
 """
 import math
 
 from numba import njit
 
-from molt_core.molt_kernels import lut_bin
-from molt_core.molt_search import is_foreground, site_zone
+from molt_core.tracker.kernels import lut_bin
+from molt_core.tracker.search import is_foreground, site_zone
 
 
 @njit(cache=True, nogil=True)

@@ -28,9 +28,9 @@ import numpy as np
 from numba import njit
 
 from molt_core.metrics import linear_assignment
-from molt_core.molt_layout import FOUND_FF
-from molt_core.molt_priors import _frame_light
-from molt_core.molt_search import N_SV, foreground_fraction
+from molt_core.tracker.layout import FOUND_FF
+from molt_core.tracker.priors import _frame_light
+from molt_core.tracker.search import N_SV, foreground_fraction
 
 EXPLAIN = 1.5       # radii: a detection this near a ball reported seen is that ball
 NET_MIN_LOST = 2    # frames a ball has been lost before the net may place it (its own search first)
@@ -126,7 +126,7 @@ def potted_unique(core) -> np.ndarray:
     """(B,) bool: balls potted within the last UNPOT_FRAMES recorded frames whose colour no other
     ball of the set has (a white, a colour): such a ball seen again on the table was not potted
     (it rattled in the jaws and came back out); one of many reds cannot be told from the others."""
-    from molt_core import molt_layout as ml
+    from molt_core.tracker import layout as ml
     bi = core.ball_i
     pot = (bi[:, ml.I_STATE] == ml.POTTED) | (bi[:, ml.I_STATE] == ml.SINKING)
     if not pot.any() or not core._outs:
@@ -139,7 +139,7 @@ def potted_unique(core) -> np.ndarray:
 def potted_recent(core) -> np.ndarray:
     """(B,) bool: balls potted within the last UNPOT_FRAMES recorded frames, whatever their colour
     (``recover`` asks more of one whose colour others share: see the module docstring)."""
-    from molt_core import molt_layout as ml
+    from molt_core.tracker import layout as ml
     bi = core.ball_i
     pot = (bi[:, ml.I_STATE] == ml.POTTED) | (bi[:, ml.I_STATE] == ml.SINKING)
     if not pot.any() or not core._outs:
@@ -154,7 +154,7 @@ def lost_balls(core) -> np.ndarray:
     held at a lock (a still ball unseen where it rests, a green on green baize, is not lost: the
     lock is a better centre than a detection, measured on realistic snooker seed 0, where placing
     the held green on detections moved its mean error from 1.67 to 3.24 px)."""
-    from molt_core import molt_layout as ml
+    from molt_core.tracker import layout as ml
     bi, o = core.ball_i, core.out
     return ((bi[:, ml.I_STATE] == ml.ON_TABLE) & (o[:, ml.O_UNCERTAIN] > 0.5) & (bi[:, ml.I_LOST] >= NET_MIN_LOST)
             & (bi[:, ml.I_INPOCKET] == 0) & (bi[:, ml.I_LOCKED] == 0))
@@ -181,7 +181,7 @@ def recover(core, frame: np.ndarray, dets: Sequence[NetDetection]) -> List[Tuple
     """Place the shipped core's lost balls on the detections of this frame (the frame the core
     has just stepped and recorded) that they match (``match_lost``); the recorded row of this
     frame is corrected to the sighting. Returns (ball id, x_px, y_px) of every ball placed."""
-    from molt_core import molt_layout as ml
+    from molt_core.tracker import layout as ml
     lost = lost_balls(core)
     back = potted_recent(core)
     unique = potted_unique(core)
@@ -224,7 +224,7 @@ def recover(core, frame: np.ndarray, dets: Sequence[NetDetection]) -> List[Tuple
 
 def unpot(f: np.ndarray, bi: np.ndarray) -> None:
     """In place: a ball taken for potted is on the table again (``place`` puts it somewhere)."""
-    from molt_core import molt_layout as ml
+    from molt_core.tracker import layout as ml
     bi[ml.I_STATE] = ml.ON_TABLE
     bi[ml.I_POCKET] = -1
     bi[ml.I_INPOCKET] = 0
@@ -235,7 +235,7 @@ def place(f: np.ndarray, bi: np.ndarray, x: float, y: float, v: Tuple[float, flo
     """In place: one ball's state (a ball_f and a ball_i row) found afresh at (x, y) px: seen
     there, moving at v (px/frame) for its motion prior, not locked (it locks again if it stays),
     nothing struck it lately."""
-    from molt_core import molt_layout as ml
+    from molt_core.tracker import layout as ml
     for a, b in ((ml.F_X, ml.F_Y), (ml.F_SX, ml.F_SY), (ml.F_OX, ml.F_OY), (ml.F_MX, ml.F_MY), (ml.F_LX, ml.F_LY)):
         f[a], f[b] = x, y
     for j in range(3):

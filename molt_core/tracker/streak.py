@@ -3,7 +3,7 @@
 Over the exposure a moving ball sweeps its disc along a segment; the image is the disc swept
 along it, and the segment's middle is where the ball was at mid-exposure. Across the motion
 the swept disc's edge is sharp, but at its two ends it is a ramp as long as the streak: there
-the edge of a circle fit (the largest change along a ray, ``molt_silhouette``) is wherever the
+the edge of a circle fit (the largest change along a ray, ``silhouette.py``) is wherever the
 noise puts its peak within the ramp, and a fit started off the middle stays off it (it leans to
 its start). The swept disc is point-symmetric about the segment's middle, though, and so is any
 level of its coverage: along every ray this measures the edge as the middle of the ramp (the
@@ -19,17 +19,17 @@ channel) does not pull its ends (realistic carom renders: the red's streak ends 
 A ball whose colour is close to the cloth's shade (a black, or a green on a green baize) shows
 too little of it (``STREAK_CONTRAST``) and is left to the other measures.
 
-Private to the tracker: ``molt_cores.ShippedCore`` calls ``report_streaks`` after the circle
-fits (``molt_fit.report_fits``) on noisy frames; only the reported centres change.
+Private to the tracker: ``cores.ShippedCore`` calls ``report_streaks`` after the circle
+fits (``fit.report_fits``) on noisy frames; only the reported centres change.
 """
 import math
 
 import numpy as np
 from numba import njit
 
-from molt_core.molt_layout import F_OX, F_OY, F_R, F_VX, F_VY, I_LOCKED, I_STATE, ON_TABLE, O_FOUND, O_X, O_Y
-from molt_core.molt_search import M_BG
-from molt_core.molt_silhouette import _median_of, fit_circle, keep_edges, ray_samples
+from molt_core.tracker.layout import F_OX, F_OY, F_R, F_VX, F_VY, I_LOCKED, I_STATE, O_FOUND, O_X, O_Y, ON_TABLE
+from molt_core.tracker.search import M_BG
+from molt_core.tracker.silhouette import _median_of, fit_circle, keep_edges, ray_samples
 
 STREAK_MIN = 0.5       # radii of streak over the exposure from which a moving ball reports the streak fit
 STREAK_LO = 0.5        # rays sampled from this many radii out ...

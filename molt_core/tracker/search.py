@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit
 
-from molt_core.molt_kernels import N_BINS, disc_table, lut_bin, rng_next, rng_uniform
+from molt_core.tracker.kernels import N_BINS, disc_table, lut_bin, rng_next, rng_uniform
 
 K_MAX = 6          # model bins counted per ball
 C_MAX = K_MAX + 1  # plus the "not baize" channel
@@ -232,7 +232,7 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     """Score one ball's population about a predicted centre; returns (x, y, h, total).
 
     ball: (22,) float64 [k, half, -, n, cx, cy, rs, sigma, alpha, vx, vy, blur_w, margin_mm,
-    use_fg, ax, ay, then the three previous best sites x, y in ball[16:22]] (``molt_shipped``
+    use_fg, ax, ay, then the three previous best sites x, y in ball[16:22]] (``shipped.py``
     fills it): the search box is the square of half-size rs about (cx, cy); the ball was at
     (ax, ay) and its velocity is (vx, vy) px per frame gap. A tracker's window sits at its
     rounded centre, clamped into the search box. When the population is DENSE_RATIO times the

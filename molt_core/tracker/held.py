@@ -1,5 +1,5 @@
 """Shipped MOLT: which balls can be told from bare cloth and which are unique, and the frame box of
-the table, for the bare-cloth test and the table scan of ``molt_shipped`` (issue #3).
+the table, for the bare-cloth test and the table scan of ``shipped.py`` (issue #3).
 
 Private to the tracker. At the reset every ball's window is measured against the empty table
 (``foreground_fraction``: a green ball on green baize differs over little of it, and is then never
@@ -15,10 +15,10 @@ import math
 import numpy as np
 from numba import njit
 
-from molt_core.molt_kernels import lut_bin
-from molt_core.molt_layout import F_FF0, F_X, F_Y, FOUND_FF, I_HALF, I_K, I_UNIQUE, P_HFOUND
-from molt_core.molt_priors import _frame_light
-from molt_core.molt_search import B0_SLOT, G_MM2PX, N_SV, T_SLOT, T_SQRTP, foreground_fraction, to_px
+from molt_core.tracker.kernels import lut_bin
+from molt_core.tracker.layout import F_FF0, F_X, F_Y, FOUND_FF, I_HALF, I_K, I_UNIQUE, P_HFOUND
+from molt_core.tracker.priors import _frame_light
+from molt_core.tracker.search import B0_SLOT, G_MM2PX, N_SV, T_SLOT, T_SQRTP, foreground_fraction, to_px
 
 
 @njit(cache=True, nogil=True)

@@ -1,18 +1,57 @@
 """Shipped MOLT per-ball bookkeeping after a frame's searches: velocity, locks, pots, output.
 
-Private to the tracker (molt_shipped calls these once per ball per frame).
+Private to the tracker (shipped.py calls these once per ball per frame).
 """
 import math
 
 from numba import njit
 
-from molt_core.molt_layout import (F_DIAM, F_DX, F_DY, F_H, F_LN, F_LX, F_LY, F_MX, F_MY, F_OX, F_OY, F_R,
-                                   F_RMM, F_SX, F_SY, F_VX, F_VY, F_X, F_Y, F_Z, I_INPOCKET, I_LOCKED,
-                                   I_LOST, I_POCKET, I_SEEN, I_STATE, LOCK, LOCK_FREEZE, MOTION, O_FOUND,
-                                   O_H, O_LOCKED, O_POTTED, O_UNCERTAIN, O_X, O_Y, O_Z, POTPATH, POTTED,
-                                   P_LOCKTOL, P_POTN, SINKING)
-from molt_core.molt_priors import _nearest_pocket, _predict
-from molt_core.molt_search import G_PX2MM, to_mm
+from molt_core.tracker.layout import (
+    F_DIAM,
+    F_DX,
+    F_DY,
+    F_H,
+    F_LN,
+    F_LX,
+    F_LY,
+    F_MX,
+    F_MY,
+    F_OX,
+    F_OY,
+    F_R,
+    F_RMM,
+    F_SX,
+    F_SY,
+    F_VX,
+    F_VY,
+    F_X,
+    F_Y,
+    F_Z,
+    I_INPOCKET,
+    I_LOCKED,
+    I_LOST,
+    I_POCKET,
+    I_SEEN,
+    I_STATE,
+    LOCK,
+    LOCK_FREEZE,
+    MOTION,
+    O_FOUND,
+    O_H,
+    O_LOCKED,
+    O_POTTED,
+    O_UNCERTAIN,
+    O_X,
+    O_Y,
+    O_Z,
+    P_LOCKTOL,
+    P_POTN,
+    POTPATH,
+    POTTED,
+    SINKING,
+)
+from molt_core.tracker.priors import _nearest_pocket, _predict
+from molt_core.tracker.search import G_PX2MM, to_mm
 
 
 @njit(cache=True, nogil=True)

@@ -1,7 +1,7 @@
 """The two tracker cores behind ``MoltTracker``: array set-up, per-frame calls, track assembly.
 
-Private to ``molt_core.molt``. ``PaperCore`` drives ``molt_paper`` (the paper as written);
-``ShippedCore`` drives ``molt_shipped``. Both record one (n_balls, NO) row block per frame and
+Private to ``molt_core.tracker``. ``PaperCore`` drives ``paper.py`` (the paper as written);
+``ShippedCore`` drives ``shipped.py``. Both record one (n_balls, NO) row block per frame and
 turn it into ``TrackArrays`` on demand.
 """
 from typing import Dict, List, Optional, Tuple
@@ -9,16 +9,29 @@ from typing import Dict, List, Optional, Tuple
 import cv2
 import numpy as np
 
-from molt_core import molt_paper as mp
-from molt_core import molt_fit as mf
-from molt_core import molt_expo as me
-from molt_core import molt_layout as ml
-from molt_core import molt_shipped as ms
-from molt_core import molt_streak as mk
 from molt_core.geometry import BaizeGeometry
-from molt_core.molt_kernels import N_BINS, bgr_bin_lut, bins_via_lut, disc_hist, hsv_to_bins, rng_state, window_hist
-from molt_core.molt_search import (B0_SLOT, C_MAX, K_MAX, M_BG, N_MEMO, N_TAB, T_BAIZE, T_LIKE, T_SLOT, T_SQRTP,
-                                   T_STREAK, make_geo)
+from molt_core.tracker import exposure as me
+from molt_core.tracker import fit as mf
+from molt_core.tracker import layout as ml
+from molt_core.tracker import paper as mp
+from molt_core.tracker import shipped as ms
+from molt_core.tracker import streak as mk
+from molt_core.tracker.kernels import N_BINS, bgr_bin_lut, bins_via_lut, disc_hist, hsv_to_bins, rng_state, window_hist
+from molt_core.tracker.params import TrackArrays
+from molt_core.tracker.search import (
+    B0_SLOT,
+    C_MAX,
+    K_MAX,
+    M_BG,
+    N_MEMO,
+    N_TAB,
+    T_BAIZE,
+    T_LIKE,
+    T_SLOT,
+    T_SQRTP,
+    T_STREAK,
+    make_geo,
+)
 
 _LUT = None
 
@@ -74,8 +87,6 @@ class _Core:
         return np.stack(self._outs, axis=0)
 
     def result(self):
-        from molt_core.molt import TrackArrays
-
         data = self._stack()
         frames = np.asarray(self.frames, dtype=np.int64)
         out = {}
@@ -142,7 +153,7 @@ class PaperCore(_Core):
 
 
 def geo_block(params, geom: BaizeGeometry) -> np.ndarray:
-    """The kernels' geo block (molt_search.make_geo) of this table and baize."""
+    """The kernels' geo block (search.make_geo) of this table and baize."""
     L, W = params.table_size_mm
     return make_geo(L, W, geom.h_px_to_mm(), params.pockets_mm)
 
@@ -176,8 +187,8 @@ FIT_SHARP_RAYS = 64
 FIT_SHARP_STEP_PX = 0.25
 FIT_SHARP_TAPS = mf.silhouette_taps(FIT_SHARP_STEP_PX)
 
-# A streaked mover (over molt_streak.STREAK_MIN radii of streak) reports the middle of its streak
-# (molt_streak) on frames that are noisy (over FIT_SHARP_NOISE: a noise-free frame freezes or
+# A streaked mover (over streak.STREAK_MIN radii of streak) reports the middle of its streak
+# (streak.py) on frames that are noisy (over FIT_SHARP_NOISE: a noise-free frame freezes or
 # fits it already) but not beyond STREAK_NOISE grey levels rms: that measure's edges are the
 # middles of ramps whose slope is the ball's colour contrast over the streak's length, and on
 # noisier frames (hard renders, 2.5-3.0; realistic 1.6-2.0) it scatters more than the tracker's
@@ -280,7 +291,7 @@ def frame_noise(frame: np.ndarray, xy: np.ndarray, ref: np.ndarray) -> float:
 
 
 class ShippedCore(_Core):
-    """MOLT as shipped (molt_shipped): one kernel call a frame for every ball."""
+    """MOLT as shipped (shipped.py): one kernel call a frame for every ball."""
 
     mode = "shipped"
 
@@ -350,7 +361,7 @@ class ShippedCore(_Core):
         self._light_ref = frame[self._light_xy[:, 1], self._light_xy[:, 0]].astype(np.float64)
         self.sharp_rms: Optional[float] = None   # set on the first step (frame_noise), with the fits' sampling
         self.fit_sampling = (FIT_RAYS, FIT_STEP_PX, FIT_TAPS)
-        self.streak_fit = False   # set on the first step (frame_noise): streaked movers from molt_streak
+        self.streak_fit = False   # set on the first step (frame_noise): streaked movers from streak.py
         # the shutter's share of the frame interval: assumed, and with the blur model measured as movers streak
         self.expo = me.ExposureEstimate(params.exposure_fraction, nb)
         self.expo_vel = np.zeros((nb, 2))
@@ -370,7 +381,7 @@ class ShippedCore(_Core):
         self.out[:, ml.O_Y] = self.ball_f[:, ml.F_Y]
         self.out[:, ml.O_H] = 1.0
         self.out[:, ml.O_FOUND] = 1.0
-        # the silhouette fits (circle_fit, molt_fit): last frame's per ball, the sums of each lock
+        # the silhouette fits (circle_fit, fit.py): last frame's per ball, the sums of each lock
         f = self.ball_f
         self.fit_state = mf.new_state(f[:, [ml.F_LX, ml.F_LY]], f[:, ml.F_R], f[:, ml.F_DIAM], f[:, ml.F_LN],
                                       FIT_RESET_WEIGHT, FIT_LOCK_FRAMES)
@@ -395,7 +406,7 @@ class ShippedCore(_Core):
                            exposure if self.params.blur_model else 0.0, self.params.still_lock,
                            self.sharp_rms)
             if self.params.blur_model and self.streak_fit:
-                # noisy frames: a streaked mover's centre is its streak's middle (molt_streak)
+                # noisy frames: a streaked mover's centre is its streak's middle (streak.py)
                 mk.report_streaks(frame, self.ball_f, self.ball_i, self.out, self.memo, exposure,
                                   FIT_RAYS, FIT_STEP_PX, FIT_TAPS)
         if self.params.blur_model and self.params.exposure_measured:

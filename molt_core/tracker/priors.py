@@ -1,4 +1,4 @@
-"""Search strategies and physical priors of the shipped MOLT kernel (molt_shipped).
+"""Search strategies and physical priors of the shipped MOLT kernel (shipped.py).
 
 Private to the tracker: where a ball can be (a prediction reflected off cushions, the velocity
 a hitter gives a struck ball, the direction a cue sends the cue ball), how the frame's light
@@ -9,14 +9,72 @@ import math
 import numpy as np
 from numba import njit
 
-from molt_core.molt_kernels import N_BINS
-from molt_core.molt_layout import (BLUR, CUE_MIN_PX, CUE_REACH, F_B, F_CUEN, F_CUEX, F_CUEY, F_LX, F_LY,
-                                   F_OX, F_OY, F_R, F_RE, F_RMM, F_SHS, F_SHX, F_SHY, F_SX, F_SY, F_VX, F_VY, I_CUE,
-                                   I_HALF, I_K, I_LOCKED, I_LOST, I_N, I_OFF, I_STATE, I_STRUCK, MOTION,
-                                   ON_TABLE, P_ALPHA, P_BLURW, P_FGTHR, P_FLAGS, P_GAP, P_GEO, P_GROW,
-                                   P_HLOST, P_RSMIN, P_SAMPLES, P_SIGMIN, P_SIGWIDE, STRUCK_FRAMES)
-from molt_core.molt_search import (PATH_LAMBDA, S_LAMBDA, G_MM2PX, G_NPK, G_PK, G_PX2MM, M_BG, N_BANDS, S_FGTHR, S_GAIN, S_GATE,
-                                   T_LIKE, T_STREAK, search_population, to_mm, to_px)
+from molt_core.tracker.kernels import N_BINS
+from molt_core.tracker.layout import (
+    BLUR,
+    CUE_MIN_PX,
+    CUE_REACH,
+    F_B,
+    F_CUEN,
+    F_CUEX,
+    F_CUEY,
+    F_LX,
+    F_LY,
+    F_OX,
+    F_OY,
+    F_R,
+    F_RE,
+    F_RMM,
+    F_SHS,
+    F_SHX,
+    F_SHY,
+    F_SX,
+    F_SY,
+    F_VX,
+    F_VY,
+    I_CUE,
+    I_HALF,
+    I_K,
+    I_LOCKED,
+    I_LOST,
+    I_N,
+    I_OFF,
+    I_STATE,
+    I_STRUCK,
+    MOTION,
+    ON_TABLE,
+    P_ALPHA,
+    P_BLURW,
+    P_FGTHR,
+    P_FLAGS,
+    P_GAP,
+    P_GEO,
+    P_GROW,
+    P_HLOST,
+    P_RSMIN,
+    P_SAMPLES,
+    P_SIGMIN,
+    P_SIGWIDE,
+    STRUCK_FRAMES,
+)
+from molt_core.tracker.search import (
+    G_MM2PX,
+    G_NPK,
+    G_PK,
+    G_PX2MM,
+    M_BG,
+    N_BANDS,
+    PATH_LAMBDA,
+    S_FGTHR,
+    S_GAIN,
+    S_GATE,
+    S_LAMBDA,
+    T_LIKE,
+    T_STREAK,
+    search_population,
+    to_mm,
+    to_px,
+)
 
 
 @njit(cache=True, nogil=True)

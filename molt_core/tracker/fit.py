@@ -1,7 +1,7 @@
 """Shipped MOLT's reported centres from the ball's silhouette (the ``circle_fit`` improvement).
 
 The tracker's centres come from colour: the best window, then a centroid of the ball's colour
-likelihood (``molt_refine.refine_centre``). A colour centroid is biased wherever the ball's
+likelihood (``refine.refine_centre``). A colour centroid is biased wherever the ball's
 colours are not spread evenly over its disc: towards a dark ball's shadow, away from its
 highlight, towards the baize-coloured part of a green ball. The silhouette is not: along rays
 from the centre, the ball's edge is where the image changes fastest in any channel, and a
@@ -31,21 +31,47 @@ A lock made at the reset keeps the caller's centre (the detector's fit on a medi
 frames, better than one frame's fit where balls touch).
 Where a fit fails the tracker's own centre stands. Only the reports change: the searches keep
 the tracker's centres. On noisy frames a mover streaked over half a radius is then measured
-again, as the middle of its streak (``molt_streak.report_streaks``, after these fits); its
+again, as the middle of its streak (``streak.report_streaks``, after these fits); its
 chained fit here (the start of next frame's) is left as it was.
 
-Private to the tracker (``molt_cores.ShippedCore`` calls ``report_fits``); the silhouette kernels
-live in ``molt_silhouette`` (re-exported here).
+Private to the tracker (``cores.ShippedCore`` calls ``report_fits``); the silhouette kernels
+live in ``silhouette.py`` (re-exported here).
 """
 import math
 
 import numpy as np
 from numba import njit
 
-from molt_core.molt_layout import (F_DX, F_DY, F_LN, F_LX, F_LY, F_MX, F_MY, F_OX, F_OY, F_VX, F_VY, I_LOCKED, I_STATE,
-                                   ON_TABLE, O_FOUND, O_X, O_Y)
-from molt_core.molt_silhouette import (EDGE_MIN, SIL_SIGMA_PX, SIL_STEP_PX, edge_points, edge_rms,  # noqa: F401
-                                       fit_circle, fit_silhouettes, silhouette_pass, silhouette_taps)
+from molt_core.tracker.layout import (
+    F_DX,
+    F_DY,
+    F_LN,
+    F_LX,
+    F_LY,
+    F_MX,
+    F_MY,
+    F_OX,
+    F_OY,
+    F_VX,
+    F_VY,
+    I_LOCKED,
+    I_STATE,
+    O_FOUND,
+    O_X,
+    O_Y,
+    ON_TABLE,
+)
+from molt_core.tracker.silhouette import (  # noqa: F401
+    EDGE_MIN,
+    SIL_SIGMA_PX,
+    SIL_STEP_PX,
+    edge_points,
+    edge_rms,
+    fit_circle,
+    fit_silhouettes,
+    silhouette_pass,
+    silhouette_taps,
+)
 
 STREAK_MAX = 1.0       # radii of streak over the exposure beyond which a moving ball is not fitted
 
@@ -99,7 +125,7 @@ def report_fits(frame, ball_f, ball_i, out, st, halves, rays, step, taps, lock_f
                 sharp_rms):
     """One frame's reports from the silhouettes (see the module doc), after the frame kernel.
 
-    ball_f, ball_i, out: the shipped kernel's arrays (molt_layout); the reported centre
+    ball_f, ball_i, out: the shipped kernel's arrays (layout.py); the reported centre
     (out O_X/O_Y, ball_f F_OX/F_OY) and a lock's reported centre (F_LX/F_LY, F_DX/F_DY) are
     rewritten. st (n_balls, NS) the fit state (``new_state``); halves, rays, step, taps as
     ``fit_silhouettes``; lock_frames: fits a lock's report averages before it stays put;

@@ -1,7 +1,7 @@
 """The shipped MOLT frame kernel: the paper's populations plus hard bodies, a motion prior,
 sub-pixel centres, still-ball locks, pots from the path, and recovery of lost balls.
 
-Private to the tracker (``molt_core.molt`` builds the arrays and reads the results). One call
+Private to the tracker (``molt_core.tracker`` builds the arrays and reads the results). One call
 per frame does every ball, so the per-frame Python cost is one dispatch.
 
 Per frame:
@@ -9,20 +9,20 @@ Per frame:
 1. Narrow pass. Each ball on the table searches along where it is heading (its velocity times
    the frame gap, reflected off a cushion it would cross), in a box that grows with its speed;
    a locked still ball searches a pixel about its lock. Populations are the paper's (three best
-   carried, then 50/30/20 % about the best; see ``molt_search.search_population``).
+   carried, then 50/30/20 % about the best; see ``search.search_population``).
 2. Acceptance, best histogram weight first. A ball whose window matches (h >= h_found) and does
    not sit on a ball already accepted is placed; a population that converged on a neighbour is
    refused (counted as a swap corrected) and searches again in step 3. A still ball seen here
    is checked with one centroid step, so a ball pushed this frame counts as moving for step 3.
-3. Wide searches for the rest (``molt_priors._wide_search``), movers first, accepted bodies
+3. Wide searches for the rest (``priors._wide_search``), movers first, accepted bodies
    excluded: the cue ball always; another ball when it is moving, when a moving ball's path
    this frame came close enough to touch it (a ball at rest does not move by itself, so one
    under an arm stays where it was), or when lost for ``P_LOSTWIDE`` frames. A struck cue
    ball is looked for away from the cue (seen behind it while it was still), a hit ball along
    the line of centres, a moving one further along its line; first on its colours, then, if
    still not found, on anything that differs from the empty table along those lines.
-4. Refinement to sub-pixel centres (``molt_refine``), locks on still balls, velocities and
-   pots (``molt_update``). A lock reports a fixed centre while the measured centre stays within
+4. Refinement to sub-pixel centres (``refine.py``), locks on still balls, velocities and
+   pots (``update.py``). A lock reports a fixed centre while the measured centre stays within
    ``lock_tol`` of the lock's mean measurement (a lock made at the reset reports the reset
    centre, whatever the measurement's bias, e.g. a green ball's pull towards its shadow). A ball
    whose measured path enters a pocket mouth and vanishes (or stays in it) is potted, the caller
@@ -32,35 +32,115 @@ Per frame:
    empty table for ``BARE_FRAMES`` frames is not there: a lock is dropped, so it is searched for
    as lost (a ball under an arm or the cue is not bare cloth and stays held; one whose colours
    hardly differ from the baize at the reset, green on green, is never tested). A unique ball
-   (``molt_held``) lost so, or lost while moving and not found about its path, is looked for
-   over the whole table every ``SCAN_EVERY`` frames (``molt_search.table_scan``). A window the
-   wide searches or the scan find that is bare cloth (``molt_held.cloth_only``) is not taken.
+   (``held.py``) lost so, or lost while moving and not found about its path, is looked for
+   over the whole table every ``SCAN_EVERY`` frames (``search.table_scan``). A window the
+   wide searches or the scan find that is bare cloth (``held.cloth_only``) is not taken.
 
 Development note: numba's on-disk cache keys each function on its own file, so after editing
 a kernel module other than the one holding a cached caller, delete
-``molt_core/__pycache__/molt_*.nb*`` (a fresh install compiles from scratch).
+``molt_core/tracker/__pycache__/*.nb*`` (a fresh install compiles from scratch).
 """
 import math
 
 import numpy as np
 from numba import njit
 
-from molt_core.molt_kernels import N_BINS
-from molt_core.molt_layout import (BARE_FF, BARE_FRAMES, BARE_TESTABLE, CUE_MIN_PX, BLUR, BODY, F_FF0, I_BARE,
-                                   I_HALF, I_UNIQUE, SCAN, SCAN_EVERY, CUE_IN, CUE_OUT, F_B, F_CUEN, F_CUEX,
-                                   F_CUEY, F_DIAM, F_DX, F_DY, F_H, F_LN, F_LX, F_LY, F_MX, F_MY, F_OX, F_OY, F_R, F_RE, F_RMM,
-                                   F_SHS, F_SHX, F_SHY, F_SX, F_SY, F_VX, F_VY, F_X, F_Y, F_Z, HARD, I_CUE,
-                                   I_INPOCKET, I_LOCKED, I_LOST, I_SEEN, I_STATE, I_STRUCK, I_SWAP, LOCK,
-                                   LOCK_FREEZE, LOCK_KEEP, MOTION, ON_TABLE, O_INPOCKET, POTPATH, POTTED, P_BLURW,
-                                   P_CONTACT, P_EXPOSURE, P_FLAGS, P_GAP, P_GEO, P_HFOUND, P_HLOST,
-                                   P_LOCKTOL, P_LOSTWIDE, P_RSLOCK, P_RSMIN, P_RSSPEED, P_SIGMIN, P_SIGWIDE,
-                                   P_SINK, RECOVER, SINKING, STRUCK_FRAMES, SUBPX)
-from molt_core.molt_priors import (_conflicts, _contact, _fill_search, _frame_light, _neighbours, _predict,
-                                   _weights, _wide_search)
-from molt_core.molt_held import _bare_and_unique, _table_box, cloth_only
-from molt_core.molt_refine import fg_centroid, foreign_centroid, refine_centre
-from molt_core.molt_search import N_SV, T_BAIZE, foreground_fraction, search_population, site_zone, table_scan
-from molt_core.molt_update import _update_found, _update_lost, _write_out
+from molt_core.tracker.held import _bare_and_unique, _table_box, cloth_only
+from molt_core.tracker.kernels import N_BINS
+from molt_core.tracker.layout import (
+    BARE_FF,
+    BARE_FRAMES,
+    BARE_TESTABLE,
+    BLUR,
+    BODY,
+    CUE_IN,
+    CUE_MIN_PX,
+    CUE_OUT,
+    F_B,
+    F_CUEN,
+    F_CUEX,
+    F_CUEY,
+    F_DIAM,
+    F_DX,
+    F_DY,
+    F_FF0,
+    F_H,
+    F_LN,
+    F_LX,
+    F_LY,
+    F_MX,
+    F_MY,
+    F_OX,
+    F_OY,
+    F_R,
+    F_RE,
+    F_RMM,
+    F_SHS,
+    F_SHX,
+    F_SHY,
+    F_SX,
+    F_SY,
+    F_VX,
+    F_VY,
+    F_X,
+    F_Y,
+    F_Z,
+    HARD,
+    I_BARE,
+    I_CUE,
+    I_HALF,
+    I_INPOCKET,
+    I_LOCKED,
+    I_LOST,
+    I_SEEN,
+    I_STATE,
+    I_STRUCK,
+    I_SWAP,
+    I_UNIQUE,
+    LOCK,
+    LOCK_FREEZE,
+    LOCK_KEEP,
+    MOTION,
+    O_INPOCKET,
+    ON_TABLE,
+    P_BLURW,
+    P_CONTACT,
+    P_EXPOSURE,
+    P_FLAGS,
+    P_GAP,
+    P_GEO,
+    P_HFOUND,
+    P_HLOST,
+    P_LOCKTOL,
+    P_LOSTWIDE,
+    P_RSLOCK,
+    P_RSMIN,
+    P_RSSPEED,
+    P_SIGMIN,
+    P_SIGWIDE,
+    P_SINK,
+    POTPATH,
+    POTTED,
+    RECOVER,
+    SCAN,
+    SCAN_EVERY,
+    SINKING,
+    STRUCK_FRAMES,
+    SUBPX,
+)
+from molt_core.tracker.priors import (
+    _conflicts,
+    _contact,
+    _fill_search,
+    _frame_light,
+    _neighbours,
+    _predict,
+    _weights,
+    _wide_search,
+)
+from molt_core.tracker.refine import fg_centroid, foreign_centroid, refine_centre
+from molt_core.tracker.search import N_SV, T_BAIZE, foreground_fraction, search_population, site_zone, table_scan
+from molt_core.tracker.update import _update_found, _update_lost, _write_out
 
 
 def anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
@@ -103,7 +183,7 @@ def _anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
 
 @njit(cache=True, nogil=True)
 def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out):
-    """One frame for every ball; arrays as built by ``molt_core.molt_cores.ShippedCore``."""
+    """One frame for every ball; arrays as built by ``molt_core.tracker.cores.ShippedCore``."""
     nb = ball_f.shape[0]
     flags = int(params[P_FLAGS])
     gap = params[P_GAP]

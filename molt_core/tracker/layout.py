@@ -1,7 +1,7 @@
-"""Array layouts and fixed constants of the shipped MOLT kernels (molt_shipped, molt_priors).
+"""Array layouts and fixed constants of the shipped MOLT kernels (shipped.py, priors.py).
 
 ball_f (n_balls, NF) float64 and ball_i (n_balls, NI) int64 hold each ball's state; params is
-the tunables (P_*) followed by the geo block (molt_search.make_geo) and the light samples;
+the tunables (P_*) followed by the geo block (search.make_geo) and the light samples;
 out (n_balls, NO) float64 is what one frame reports.
 """
 # ball_f columns
@@ -25,7 +25,7 @@ ON_TABLE, POTTED, SINKING = 0, 1, 2
 P_ALPHA, P_HFOUND, P_HLOST, P_RSMIN, P_RSSPEED, P_SIGMIN, P_EXPOSURE, P_LOCKTOL = range(8)
 P_FLAGS, P_GAP, P_BLURW, P_POTN, P_CONTACT, P_GROW, P_SINK, P_SIGWIDE = range(8, 16)
 P_LOSTWIDE, P_RSLOCK, P_SAMPLES, P_FGTHR = 16, 17, 18, 19
-P_GEO = 20  # geo block as in molt_search.site_zone
+P_GEO = 20  # geo block as in search.site_zone
 # flags
 HARD, MOTION, BLUR, SUBPX, LOCK, POTPATH, RECOVER = 1, 2, 4, 8, 16, 32, 64
 LOCK_FREEZE = 8.0  # frames after which a lock's reported centre no longer moves

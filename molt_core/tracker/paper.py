@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-from molt_core.molt_kernels import N_BINS, bhattacharyya, rng_disc, window_hist
+from molt_core.tracker.kernels import N_BINS, bhattacharyya, rng_disc, window_hist
 
 P_X, P_Y, P_HIST, P_TOTAL = 0, 1, 2, 3
 B_OFF, B_N, B_HALF, B_STATE = 0, 1, 2, 3

@@ -1,16 +1,16 @@
-"""The silhouette kernels of shipped MOLT's circle fit (``molt_fit``): along rays from a centre
+"""The silhouette kernels of shipped MOLT's circle fit (``fit.py``): along rays from a centre
 the ball's edge is where the image changes fastest in any channel, and a circle fitted to those
 edge points is the disc (the detector's sub-pixel centring, ``molt_core.detect.refine``, here
 compiled, one ball at a time, other balls' discs kept out).
 
-Private to the tracker; ``molt_fit`` re-exports these names.
+Private to the tracker; ``fit.py`` re-exports these names.
 """
 import math
 
 import numpy as np
 from numba import njit
 
-from molt_core.molt_layout import BODY
+from molt_core.tracker.layout import BODY
 
 SIL_STEP_PX = 0.25     # sampling step along a ray
 SIL_SIGMA_PX = 0.8     # Gaussian smoothing along a ray before differentiating
@@ -169,7 +169,7 @@ def ray_samples(frame, cx, cy, ex, ey, lo, step, ns, kh, samp):
     """samp (ns + 2 kh, 3) <- the frame's bilinear samples along the ray from (cx, cy) in
     direction (ex, ey), every ``step`` px from ``lo`` px (ns of them, at rows kh..kh + ns - 1),
     with kh reflected about each end (OpenCV's BORDER_REFLECT_101) for a smoothing kernel.
-    Shared by ``edge_points`` and ``molt_streak``."""
+    Shared by ``edge_points`` and ``streak.py``."""
     for j in range(ns):
         s = lo + j * step
         _bilinear3(frame, cx + s * ex, cy + s * ey, samp, kh + j)
@@ -186,7 +186,7 @@ def keep_edges(strength, inner, pxs, pys, others, tmp, valid):
     """valid[a] <- the edge point (pxs[a], pys[a]) of ray a counts: not at its window's ends
     (``inner``), at least 0.3 of the median ``strength`` and EDGE_MIN, and not inside another
     ball (others (K, 3) x, y, radius px: a touching ball's far edge is not this ball's). tmp is
-    a scratch array as long as strength. Shared by ``edge_points`` and ``molt_streak``."""
+    a scratch array as long as strength. Shared by ``edge_points`` and ``streak.py``."""
     rays = strength.shape[0]
     smed = _median_of(strength, np.ones(rays, np.bool_), tmp)
     for a in range(rays):

@@ -1,6 +1,6 @@
 """Numba kernels shared by both MOLT modes: colour bins, random numbers, histograms, selection.
 
-Private to the tracker (``molt_core.molt`` is the public API). Every kernel here takes plain
+Private to the tracker (``molt_core.tracker`` is the public API). Every kernel here takes plain
 arrays and scalars, never Python objects; randomness comes from an explicit ``rng`` state array
 so a run is reproducible for a seed. tests/molt_core/test_molt_kernels.py holds a slow NumPy
 reference for each kernel and compares the two.

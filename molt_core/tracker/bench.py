@@ -15,6 +15,8 @@ import numpy as np
 
 from molt_core.geometry import BaizeGeometry, nominal_geometry
 from molt_core.table import Modality, modality_preset
+from molt_core.tracker.params import MoltParams
+from molt_core.tracker.tracker import MoltTracker
 
 
 @dataclass
@@ -164,7 +166,6 @@ def disc_clip(modality="snooker", n_frames: int = 30, seed: int = 0, frame_size:
 def run_tracker(params, clip_frames: Sequence[np.ndarray], balls, geom: BaizeGeometry, seed: int = 0,
                 first_index: int = 0):
     """Track a list of frames from a reset on the first; returns the MoltTracker."""
-    from molt_core.molt import MoltTracker
 
     tr = MoltTracker(params, seed=seed)
     tr.reset(clip_frames[0], balls, geom, first_index)
@@ -177,7 +178,6 @@ def _time_core(params, frames, balls, geom, repeats: int) -> Tuple[float, float]
     """(CPU, wall) frames per second of step() over ``frames`` (best of ``repeats``; reset
     excluded). CPU time is the process's: with one thread it is the work done, whatever else
     shares the machine; wall time is what a caller waits."""
-    from molt_core.molt import MoltTracker
 
     best_cpu = 0.0
     best_wall = 0.0
@@ -207,7 +207,6 @@ def benchmark_core(modality="snooker", n_frames: int = 60, frames: Optional[Sequ
     thread's work, whatever else shares the machine), the same from wall time
     ("shipped_wall_fps", "paper_wall_fps"), and "n_frames", "n_balls", "n_trackers".
     """
-    from molt_core.molt import MoltParams
 
     m = modality if isinstance(modality, Modality) else modality_preset(modality)
     if frames is None:
@@ -265,7 +264,6 @@ def evaluate_sim(modality="snooker", seed: int = 0, tier: str = "realistic", mod
     """Metrics (molt_core.metrics.evaluate_tracks) of MOLT on one simulated shot, initialised from
     the truth at frame 0. mode: ``shipped`` or ``paper``; changes: MoltParams overrides."""
     from molt_core.metrics import evaluate_tracks
-    from molt_core.molt import MoltParams
     from molt_core.sim import simulate_shot
 
     m = modality if isinstance(modality, Modality) else modality_preset(modality)
