@@ -397,7 +397,7 @@ class ShippedCore(_Core):
         # the fits take the measured exposure; the motion prior's streak tests (cfg P_EXPOSURE) keep
         # the assumption they were tuned at (the measured one lost accuracy: docs/tuning.md)
         exposure = self.expo.value
-        ms._shipped_frame(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.ctr,
+        ms.shipped_frame(frame, self.lut, self.tabs, self.ball_f, self.ball_i, self.cfg, self.ctr,
                           self.sat, self.memo, self.out)
         if self.params.circle_fit:
             rays, step, taps = self.fit_sampling
@@ -424,7 +424,7 @@ class ShippedCore(_Core):
 
     def _stack(self) -> np.ndarray:
         data = super()._stack().copy()
-        _back_date_pots(data)
+        back_date_pots(data)
         if self.params.recovery:
             _fill_gaps(data)
         return data[:, :, :5]
@@ -440,7 +440,7 @@ def _start_rolling(f: np.ndarray, bi: np.ndarray, v: Tuple[float, float]) -> Non
         f[ml.F_CUEN] = -1.0
 
 
-def _back_date_pots(data: np.ndarray) -> None:
+def back_date_pots(data: np.ndarray) -> None:
     """In place: a potted ball is potted from the frame its path entered the pocket mouth (the
     run of in-mouth and unseen frames just before the pot was decided), z sinking over it. The
     unseen frames of that run report where the ball was last seen, in the mouth, as the pot

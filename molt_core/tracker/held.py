@@ -17,7 +17,7 @@ from numba import njit
 
 from molt_core.tracker.kernels import lut_bin
 from molt_core.tracker.layout import F_FF0, F_X, F_Y, FOUND_FF, I_HALF, I_K, I_UNIQUE, P_HFOUND
-from molt_core.tracker.priors import _frame_light
+from molt_core.tracker.priors import frame_light
 from molt_core.tracker.search import B0_SLOT, G_MM2PX, N_SV, T_SLOT, T_SQRTP, foreground_fraction, to_px
 
 
@@ -43,12 +43,12 @@ def window_coefficient(frame, lut, tab, k, x, y, half):
 
 
 @njit(cache=True, nogil=True)
-def _bare_and_unique(frame, lut, tabs, ball_f, ball_i, params, memo):
+def bare_and_unique(frame, lut, tabs, ball_f, ball_i, params, memo):
     """At the reset: how much of each ball's window differs from the empty table (F_FF0), and
     whether no other ball's window matches its colours as well as a found ball (I_UNIQUE)."""
     nb = ball_f.shape[0]
     sv = np.zeros(N_SV)
-    _frame_light(frame, memo, params, ball_f, ball_i, sv)
+    frame_light(frame, memo, params, ball_f, ball_i, sv)
     for b in range(nb):
         x = int(round(ball_f[b, F_X]))
         y = int(round(ball_f[b, F_Y]))
@@ -62,7 +62,7 @@ def _bare_and_unique(frame, lut, tabs, ball_f, ball_i, params, memo):
 
 
 @njit(cache=True, nogil=True)
-def _table_box(geo):
+def table_box(geo):
     """The frame box (x0, y0, x1, y1) holding the table's corners."""
     x0 = 1e9
     y0 = 1e9

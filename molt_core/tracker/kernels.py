@@ -130,12 +130,12 @@ def disc_table(n: int) -> np.ndarray:
     """(n, 2) float64 points uniform in the unit disc, the same for every run (a fixed-seed
     xorshift32 stream through ``rng_disc``)."""
     out = np.zeros((n, 2))
-    _fill_disc(rng_state(20240601), 1.0, out)
+    fill_disc(rng_state(20240601), 1.0, out)
     return out
 
 
 @njit(cache=True, nogil=True)
-def _fill_disc(rng, radius, out):
+def fill_disc(rng, radius, out):
     """Test helper: fill out (N, 2) with successive rng_disc draws."""
     for i in range(out.shape[0]):
         dx, dy = rng_disc(rng, radius)

@@ -29,7 +29,7 @@ from numba import njit
 
 from molt_core.metrics import linear_assignment
 from molt_core.tracker.layout import FOUND_FF
-from molt_core.tracker.priors import _frame_light
+from molt_core.tracker.priors import frame_light
 from molt_core.tracker.search import N_SV, foreground_fraction
 
 EXPLAIN = 1.5       # radii: a detection this near a ball reported seen is that ball
@@ -48,7 +48,7 @@ NetDetection = Tuple[str, float, float, Tuple[Tuple[str, float], ...]]
 def _window_ff(frame, memo, params, ball_f, ball_i, xy, half, out):
     """out[k]: the share of the window (half-size half) about xy[k] differing from the empty table."""
     sv = np.zeros(N_SV)
-    _frame_light(frame, memo, params, ball_f, ball_i, sv)
+    frame_light(frame, memo, params, ball_f, ball_i, sv)
     for k in range(xy.shape[0]):
         out[k] = foreground_fraction(frame, memo, int(round(xy[k, 0])), int(round(xy[k, 1])), half, sv)
 

@@ -92,7 +92,7 @@ def _seg_dist2(px, py, ax, ay, bx, by):
 
 
 @njit(cache=True, nogil=True)
-def _frame_light(frame, memo, params, ball_f, ball_i, sv):
+def frame_light(frame, memo, params, ball_f, ball_i, sv):
     """The frame's light against the empty-table background, per row band, from the sample
     pixels of the baize (params[P_SAMPLES] points at [n, x0, y0, x1, y1, ...]) that no ball is
     near: into sv[S_GAIN:], with the foreground threshold into sv[S_FGTHR]."""
@@ -123,7 +123,7 @@ def _frame_light(frame, memo, params, ball_f, ball_i, sv):
 
 
 @njit(cache=True, nogil=True)
-def _contact(b, ball_f, ball_i, endx, endy, margin, gap, vel):
+def contact(b, ball_f, ball_i, endx, endy, margin, gap, vel):
     """The moving ball whose path this frame came closest to touching b (index, or -1), and in
     vel the velocity it would give b: along the line of centres at contact, the hitter's
     velocity component along it (equal masses, px per frame). A ball's path runs from its last
@@ -204,7 +204,7 @@ def _incoming_contact(b, o, ball_f, vel):
 
 
 @njit(cache=True, nogil=True)
-def _fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg, lam=PATH_LAMBDA):
+def fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg, lam=PATH_LAMBDA):
     """The search vector of ball b: from (ax, ay) along (vx, vy), the box of half-size rs
     about the middle of that path; use_fg 0, 1 (streak colours) or 2 (foreground)."""
     sv[0] = ball_i[b, I_K]
@@ -232,11 +232,11 @@ def _fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_f
 
 
 @njit(cache=True, nogil=True)
-def _predict(geo, ax, ay, vx, vy, r_mm):
+def predict(geo, ax, ay, vx, vy, r_mm):
     """Where a ball at pixel (ax, ay) moving (vx, vy) px this frame gap will be: straight on,
     reflected off a cushion it would cross (not where it heads into a pocket mouth)."""
     mx, my = to_mm(geo[G_PX2MM:G_PX2MM + 9], ax + vx, ay + vy)
-    if _nearest_pocket(geo, mx, my, 0.0) >= 0:
+    if nearest_pocket(geo, mx, my, 0.0) >= 0:
         return ax + vx, ay + vy
     lo = r_mm
     hx = geo[0] - r_mm
@@ -260,7 +260,7 @@ def _predict(geo, ax, ay, vx, vy, r_mm):
 
 
 @njit(cache=True, nogil=True)
-def _conflicts(x, y, b, ball_f, acc, accx, accy, nb):
+def conflicts(x, y, b, ball_f, acc, accx, accy, nb):
     for o in range(nb):
         if o != b and acc[o]:
             lim = 0.8 * (ball_f[b, F_R] + ball_f[o, F_R])  # loose: pass-one centres are whole pixels
@@ -270,7 +270,7 @@ def _conflicts(x, y, b, ball_f, acc, accx, accy, nb):
 
 
 @njit(cache=True, nogil=True)
-def _nearest_pocket(geo, xmm, ymm, slack_mm):
+def nearest_pocket(geo, xmm, ymm, slack_mm):
     npk = int(geo[G_NPK])
     best = -1
     bd = 1e30
@@ -283,7 +283,7 @@ def _nearest_pocket(geo, xmm, ymm, slack_mm):
 
 
 @njit(cache=True, nogil=True)
-def _weights(tabs, b, streak, blur_w, wts):
+def refine_weights(tabs, b, streak, blur_w, wts):
     """Refinement weights of ball b: its colour likelihood, plus not-baize for a streak."""
     for q in range(N_BINS):
         wts[q] = tabs[b, T_LIKE, q]
@@ -292,7 +292,7 @@ def _weights(tabs, b, streak, blur_w, wts):
 
 
 @njit(cache=True, nogil=True)
-def _neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others):
+def neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others):
     """Fill others with the centres of balls near (x, y); returns how many."""
     m = 0
     for o in range(ball_f.shape[0]):
@@ -308,7 +308,7 @@ def _neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others):
 
 
 @njit(cache=True, nogil=True)
-def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, excl, b, phase, was_hit, tmp):
+def wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, excl, b, phase, was_hit, tmp):
     """The searches of step 3 for ball b, in order until one matches; returns (x, y, h, how).
 
     phase 1 scores the ball's colours (its streak colours when blurred), phase 2 anything on the
@@ -346,7 +346,7 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
         reach = CUE_REACH * ball_f[b, F_RE] * gap * (1.0 + lost)   # gap: frames a step spans
         vx = -ball_f[b, F_CUEX] / nn * reach
         vy = -ball_f[b, F_CUEY] / nn * reach
-        _fill_search(sv, b, ball_f, ball_i, params, ball_f[b, F_LX], ball_f[b, F_LY], vx, vy,
+        fill_search(sv, b, ball_f, ball_i, params, ball_f[b, F_LX], ball_f[b, F_LY], vx, vy,
                      min(reach + params[P_RSMIN], 2.0 * ball_f[b, F_RE]), 0.35 * reach, mode, 0.0)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, params[P_GEO:], ctr, sat, memo, excl)
         # from the lock: refine along the line (what moved from the lock); already off it (the
@@ -360,7 +360,7 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
         reach = min(reach, 2.0 * ball_f[b, F_RE])
         vx = ball_f[b, F_SHX] * reach
         vy = ball_f[b, F_SHY] * reach
-        _fill_search(sv, b, ball_f, ball_i, params, ball_f[b, F_SX], ball_f[b, F_SY], vx, vy,
+        fill_search(sv, b, ball_f, ball_i, params, ball_f[b, F_SX], ball_f[b, F_SY], vx, vy,
                      min(reach + params[P_RSMIN], 2.0 * ball_f[b, F_RE]), max(params[P_SIGMIN], 0.35 * reach), mode,
                      0.0)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, params[P_GEO:], ctr, sat, memo, excl)
@@ -384,7 +384,7 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
             reach = max(2.0 * sp, CUE_REACH * ball_f[b, F_RE])
             vx = ux * reach
             vy = uy * reach
-            _fill_search(sv, b, ball_f, ball_i, params, tmp[b, 0] - tmp[b, 2], tmp[b, 1] - tmp[b, 3], vx, vy,
+            fill_search(sv, b, ball_f, ball_i, params, tmp[b, 0] - tmp[b, 2], tmp[b, 1] - tmp[b, 3], vx, vy,
                          min(reach + params[P_RSMIN], 2.0 * ball_f[b, F_RE]), 0.35 * reach, mode)
             x, y, h, tot = search_population(frame, lut, tabs[b], sv, params[P_GEO:], ctr, sat, memo, excl)
             how = 1
@@ -392,7 +392,7 @@ def _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, e
         how = 1
         grow = 1.0 + params[P_GROW] * lost
         rs = min(ball_f[b, F_RE] * grow, 2.0 * ball_f[b, F_RE])
-        _fill_search(sv, b, ball_f, ball_i, params, tmp[b, 0] - tmp[b, 2], tmp[b, 1] - tmp[b, 3], tmp[b, 2], tmp[b, 3],
+        fill_search(sv, b, ball_f, ball_i, params, tmp[b, 0] - tmp[b, 2], tmp[b, 1] - tmp[b, 3], tmp[b, 2], tmp[b, 3],
                      rs, params[P_SIGWIDE], mode)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, params[P_GEO:], ctr, sat, memo, excl)
     return x, y, h, how

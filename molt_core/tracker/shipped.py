@@ -14,7 +14,7 @@ Per frame:
    not sit on a ball already accepted is placed; a population that converged on a neighbour is
    refused (counted as a swap corrected) and searches again in step 3. A still ball seen here
    is checked with one centroid step, so a ball pushed this frame counts as moving for step 3.
-3. Wide searches for the rest (``priors._wide_search``), movers first, accepted bodies
+3. Wide searches for the rest (``priors.wide_search``), movers first, accepted bodies
    excluded: the cue ball always; another ball when it is moving, when a moving ball's path
    this frame came close enough to touch it (a ball at rest does not move by itself, so one
    under an arm stays where it was), or when lost for ``P_LOSTWIDE`` frames. A struck cue
@@ -45,7 +45,7 @@ import math
 import numpy as np
 from numba import njit
 
-from molt_core.tracker.held import _bare_and_unique, _table_box, cloth_only
+from molt_core.tracker.held import bare_and_unique, cloth_only, table_box
 from molt_core.tracker.kernels import N_BINS
 from molt_core.tracker.layout import (
     BARE_FF,
@@ -129,18 +129,18 @@ from molt_core.tracker.layout import (
     SUBPX,
 )
 from molt_core.tracker.priors import (
-    _conflicts,
-    _contact,
-    _fill_search,
-    _frame_light,
-    _neighbours,
-    _predict,
-    _weights,
-    _wide_search,
+    conflicts,
+    contact,
+    fill_search,
+    frame_light,
+    neighbours,
+    predict,
+    refine_weights,
+    wide_search,
 )
 from molt_core.tracker.refine import fg_centroid, foreign_centroid, refine_centre
 from molt_core.tracker.search import N_SV, T_BAIZE, foreground_fraction, search_population, site_zone, table_scan
-from molt_core.tracker.update import _update_found, _update_lost, _write_out
+from molt_core.tracker.update import update_found, update_lost, write_out
 
 
 def anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
@@ -153,7 +153,7 @@ def anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
 def _anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
     nb = ball_f.shape[0]
     geo = params[P_GEO:]
-    _bare_and_unique(frame, lut, tabs, ball_f, ball_i, params, memo)
+    bare_and_unique(frame, lut, tabs, ball_f, ball_i, params, memo)
     others = np.zeros((nb, 2))
     wts = np.zeros(N_BINS)
     acc = np.ones(nb, np.bool_)
@@ -165,8 +165,8 @@ def _anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
         mx = x
         my = y
         if (int(params[P_FLAGS]) & SUBPX) != 0:
-            m = _neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others)
-            _weights(tabs, b, False, params[P_BLURW], wts)
+            m = neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others)
+            refine_weights(tabs, b, False, params[P_BLURW], wts)
             rx, ry, mass = refine_centre(frame, lut, wts, geo, x, y, ball_f[b, F_R], 0.0, 0.0, others[:m], 6)
             if mass > 0.0:
                 mx = rx
@@ -182,7 +182,7 @@ def _anchor_locks(frame, lut, tabs, ball_f, ball_i, params, memo):
 
 
 @njit(cache=True, nogil=True)
-def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out):
+def shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out):
     """One frame for every ball; arrays as built by ``molt_core.tracker.cores.ShippedCore``."""
     nb = ball_f.shape[0]
     flags = int(params[P_FLAGS])
@@ -194,7 +194,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
     recover = (flags & RECOVER) != 0
     lock = (flags & LOCK) != 0
     sv = np.zeros(N_SV)
-    _frame_light(frame, memo, params, ball_f, ball_i, sv)
+    frame_light(frame, memo, params, ball_f, ball_i, sv)
     predx = np.zeros(nb)
     predy = np.zeros(nb)
     pvx = np.zeros(nb)
@@ -220,7 +220,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             ax = ball_f[b, F_X]
             ay = ball_f[b, F_Y]
         if motion and (vx != 0.0 or vy != 0.0):
-            ex, ey = _predict(geo, ax, ay, vx, vy, ball_f[b, F_RMM])
+            ex, ey = predict(geo, ax, ay, vx, vy, ball_f[b, F_RMM])
             vx = ex - ax
             vy = ey - ay
         predx[b] = ax + vx
@@ -240,7 +240,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         if not recover and ball_i[b, I_LOST] > 0:
             rs = ball_f[b, F_RE]
         use_fg = 1 if (blur and speed * params[P_EXPOSURE] > 0.5 * ball_f[b, F_R]) else 0
-        _fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg)
+        fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, geo, ctr, sat, memo, no_excl)
         for j in range(6):
             ball_f[b, F_B + j] = sv[16 + j]
@@ -260,7 +260,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             # the still cue ball matching much worse than it has been: the cue's tip is where it
             # was, so it has been struck, not simply still there
             continue
-        if hard and _conflicts(cx1[b], cy1[b], b, ball_f, acc, accx, accy, nb):
+        if hard and conflicts(cx1[b], cy1[b], b, ball_f, acc, accx, accy, nb):
             ball_i[b, I_SWAP] = 1
             continue
         acc[b] = True
@@ -277,8 +277,8 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         if acc[b] and lock and ball_i[b, I_LOCKED] == 1 and (flags & SUBPX) != 0:
             mx = ball_f[b, F_MX]
             my = ball_f[b, F_MY]
-            m = _neighbours(b, mx, my, ball_f, ball_i, acc, accx, accy, others)
-            _weights(tabs, b, False, params[P_BLURW], wts)
+            m = neighbours(b, mx, my, ball_f, ball_i, acc, accx, accy, others)
+            refine_weights(tabs, b, False, params[P_BLURW], wts)
             rx, ry, mass = refine_centre(frame, lut, wts, geo, mx, my, ball_f[b, F_R], 0.0, 0.0, others[:m], 1)
             quick[b, 0] = rx
             quick[b, 1] = ry
@@ -302,7 +302,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
     for b in range(nb):
         if ball_i[b, I_STATE] == ON_TABLE:
             if hard and ball_i[b, I_CUE] == 0 and ball_i[b, I_LOCKED] == 1:
-                hitter[b] = _contact(b, ball_f, ball_i, endx, endy, params[P_CONTACT], gap, hitvel[b])
+                hitter[b] = contact(b, ball_f, ball_i, endx, endy, params[P_CONTACT], gap, hitvel[b])
                 sp = math.hypot(hitvel[b, 0], hitvel[b, 1])
                 if hitter[b] >= 0 and sp > 0.5 and not acc[b]:
                     # hit and gone from its place: remember the line it was sent along
@@ -340,7 +340,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                     if acc[o] and ball_i[o, I_LOCKED] == 0:
                         endx[o] = accx[o]
                         endy[o] = accy[o]
-                hitter[b] = _contact(b, ball_f, ball_i, endx, endy, params[P_CONTACT], gap, hitvel[b])
+                hitter[b] = contact(b, ball_f, ball_i, endx, endy, params[P_CONTACT], gap, hitvel[b])
                 if hitter[b] >= 0:
                     touched[b] = True
                     tmp[b, 4] = hitvel[b, 0]
@@ -372,7 +372,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                         excl[ne, 1] = accy[o]
                         excl[ne, 2] = BODY * (ball_f[b, F_R] + ball_f[o, F_R])
                         ne += 1
-            x, y, h, hw = _wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, excl[:ne],
+            x, y, h, hw = wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, excl[:ne],
                                        b, phase, hitter[b] >= 0, tmp)
             for j in range(6):
                 ball_f[b, F_B + j] = sv[16 + j]
@@ -384,8 +384,8 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                 # lost, and where it was is bare cloth, or lost while moving and not found about
                 # its path: a ball no other looks like is somewhere on the table, so look over all
                 # of it, on its colours and its streak's (as well as a found ball must match)
-                _fill_search(sv, b, ball_f, ball_i, params, x, y, 0.0, 0.0, 1.0, 1.0, 1 if blur else 0)
-                tx0, ty0, tx1, ty1 = _table_box(geo)
+                fill_search(sv, b, ball_f, ball_i, params, x, y, 0.0, 0.0, 1.0, 1.0, 1 if blur else 0)
+                tx0, ty0, tx1, ty1 = table_box(geo)
                 sx_, sy_, sh = table_scan(frame, lut, tabs[b], sv, geo, sat, memo, excl[:ne], tx0, ty0, tx1, ty1,
                                           max(1, int(ball_i[b, I_HALF])))
                 if sh >= params[P_HFOUND] and not cloth_only(frame, memo, sv, int(ball_i[b, I_HALF]), sx_, sy_):
@@ -425,7 +425,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
         y = accy[b]
         locked = ball_i[b, I_LOCKED] == 1 and lock
         if (flags & SUBPX) != 0:
-            m = _neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others)
+            m = neighbours(b, x, y, ball_f, ball_i, acc, accx, accy, others)
             if ball_i[b, I_CUE] == 1 and ball_f[b, F_CUEN] < 0.0 and 1 <= ball_i[b, I_STRUCK] <= STRUCK_FRAMES \
                     and m < nb:
                 # just struck: the cue may still be on it (a push), so what lies beyond the ball's
@@ -439,7 +439,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             dvx = (x - ball_f[b, F_SX]) / span
             dvy = (y - ball_f[b, F_SY]) / span
             streak = blur and math.hypot(dvx, dvy) * params[P_EXPOSURE] > 0.5 * ball_f[b, F_R]
-            _weights(tabs, b, streak, params[P_BLURW], wts)
+            refine_weights(tabs, b, streak, params[P_BLURW], wts)
             done = False
             if how[b] == 2 and blur:
                 # struck from rest along a known line: the middle of what moved along it, from
@@ -521,7 +521,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                 if ball_f[b, F_Z] <= -ball_f[b, F_DIAM]:
                     ball_f[b, F_Z] = -ball_f[b, F_DIAM]
                     ball_i[b, I_STATE] = POTTED
-            _write_out(out, b, ball_f[b, F_OX], ball_f[b, F_OY], ball_f[b, F_Z], 1.0, 0.0, 0.0, 0.0, 0.0)
+            write_out(out, b, ball_f[b, F_OX], ball_f[b, F_OY], ball_f[b, F_Z], 1.0, 0.0, 0.0, 0.0, 0.0)
             out[b, O_INPOCKET] = 0.0
             continue
         if (how[b] == 2 or how[b] == 3) and acc[b]:
@@ -544,7 +544,7 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
             was_locked = ball_i[b, I_LOCKED] == 1
             lx0 = ball_f[b, F_LX]
             ly0 = ball_f[b, F_LY]
-            _update_found(b, accx[b], accy[b], h1[b], still[b], ball_f, ball_i, params, gap, flags, geo, predx[b], predy[b])
+            update_found(b, accx[b], accy[b], h1[b], still[b], ball_f, ball_i, params, gap, flags, geo, predx[b], predy[b])
             uncertain = 0.0
             if ball_i[b, I_CUE] == 1 and was_locked and ball_i[b, I_LOCKED] == 0 and ball_f[b, F_CUEN] >= 0.0 \
                     and math.hypot(accx[b] - lx0, accy[b] - ly0) > 0.5 * ball_f[b, F_R]:
@@ -583,9 +583,9 @@ def _shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out
                     ball_i[b, I_SEEN] = 0
                     ball_f[b, F_VX] = 0.0
                     ball_f[b, F_VY] = 0.0
-            _update_lost(b, ball_f, ball_i, params, gap, flags, geo)
+            update_lost(b, ball_f, ball_i, params, gap, flags, geo)
             uncertain = 0.0 if ball_i[b, I_STATE] != ON_TABLE else 1.0
         potted = 1.0 if ball_i[b, I_STATE] != ON_TABLE else 0.0
-        _write_out(out, b, ball_f[b, F_OX], ball_f[b, F_OY], ball_f[b, F_Z], potted, uncertain,
+        write_out(out, b, ball_f[b, F_OX], ball_f[b, F_OY], ball_f[b, F_Z], potted, uncertain,
                    h1[b] if acc[b] else 0.0, float(ball_i[b, I_LOCKED]), 1.0 if acc[b] else 0.0)
         out[b, O_INPOCKET] = 1.0 if ball_i[b, I_INPOCKET] > 0 else 0.0

@@ -66,7 +66,7 @@ def _bilinear3(frame, x, y, dst, j):
 
 
 @njit(cache=True, nogil=True)
-def _median_of(vals, mask, tmp):
+def median_of(vals, mask, tmp):
     """Median of vals[mask] (0 when none), tmp a scratch array as long as vals."""
     n = 0
     for i in range(vals.shape[0]):
@@ -94,10 +94,10 @@ def fit_circle(px, py, valid, cx0, cy0, r0, min_points, res):
     keep = np.empty(a_n, np.bool_)
     for i in range(a_n):
         res0[i] = math.hypot(px[i] - cx0, py[i] - cy0) - r0
-    med = _median_of(res0, valid, tmp)
+    med = median_of(res0, valid, tmp)
     for i in range(a_n):
         dev[i] = abs(res0[i] - med)
-    lim0 = max(1.0, 3.0 * 1.4826 * _median_of(dev, valid, tmp))
+    lim0 = max(1.0, 3.0 * 1.4826 * median_of(dev, valid, tmp))
     for i in range(a_n):
         keep[i] = valid[i] and dev[i] <= lim0
     cx = 0.0
@@ -151,7 +151,7 @@ def fit_circle(px, py, valid, cx0, cy0, r0, min_points, res):
         r = math.sqrt(max(r2, 0.0))
         for i in range(a_n):
             absr[i] = abs(math.hypot(px[i] - cx, py[i] - cy) - r)
-        lim = max(0.5, 2.5 * 1.4826 * _median_of(absr, keep, tmp))
+        lim = max(0.5, 2.5 * 1.4826 * median_of(absr, keep, tmp))
         for i in range(a_n):
             keep[i] = valid[i] and absr[i] <= lim and dev[i] <= lim0
     n = 0
@@ -188,7 +188,7 @@ def keep_edges(strength, inner, pxs, pys, others, tmp, valid):
     ball (others (K, 3) x, y, radius px: a touching ball's far edge is not this ball's). tmp is
     a scratch array as long as strength. Shared by ``edge_points`` and ``streak.py``."""
     rays = strength.shape[0]
-    smed = _median_of(strength, np.ones(rays, np.bool_), tmp)
+    smed = median_of(strength, np.ones(rays, np.bool_), tmp)
     for a in range(rays):
         ok = inner[a] and strength[a] >= max(0.3 * smed, EDGE_MIN)
         for o in range(others.shape[0]):

@@ -29,7 +29,7 @@ from numba import njit
 
 from molt_core.tracker.layout import F_OX, F_OY, F_R, F_VX, F_VY, I_LOCKED, I_STATE, O_FOUND, O_X, O_Y, ON_TABLE
 from molt_core.tracker.search import M_BG
-from molt_core.tracker.silhouette import _median_of, fit_circle, keep_edges, ray_samples
+from molt_core.tracker.silhouette import fit_circle, keep_edges, median_of, ray_samples
 
 STREAK_MIN = 0.5       # radii of streak over the exposure from which a moving ball reports the streak fit
 STREAK_LO = 0.5        # rays sampled from this many radii out ...
@@ -115,7 +115,7 @@ def chroma_edges(frame, cx, cy, radius, length, rays, step, taps, cloth, others,
         pxs[a] = cx + dist * ex
         pys[a] = cy + dist * ey
     keep_edges(strength, edge, pxs, pys, others, tmp, valid)
-    return _median_of(span, np.ones(rays, np.bool_), tmp)
+    return median_of(span, np.ones(rays, np.bool_), tmp)
 
 
 @njit(cache=True, nogil=True)

@@ -50,12 +50,12 @@ from molt_core.tracker.layout import (
     POTTED,
     SINKING,
 )
-from molt_core.tracker.priors import _nearest_pocket, _predict
+from molt_core.tracker.priors import nearest_pocket, predict
 from molt_core.tracker.search import G_PX2MM, to_mm
 
 
 @njit(cache=True, nogil=True)
-def _write_out(out, b, x, y, z, potted, uncertain, h, locked, found):
+def write_out(out, b, x, y, z, potted, uncertain, h, locked, found):
     out[b, O_X] = x
     out[b, O_Y] = y
     out[b, O_Z] = z
@@ -67,7 +67,7 @@ def _write_out(out, b, x, y, z, potted, uncertain, h, locked, found):
 
 
 @njit(cache=True, nogil=True)
-def _update_found(b, x, y, h, still, ball_f, ball_i, params, gap, flags, geo, px, py):
+def update_found(b, x, y, h, still, ball_f, ball_i, params, gap, flags, geo, px, py):
     """State of a ball seen this frame at (x, y): velocity, lock, pot by path."""
     motion = (flags & MOTION) != 0
     lost = ball_i[b, I_LOST]
@@ -122,7 +122,7 @@ def _update_found(b, x, y, h, still, ball_f, ball_i, params, gap, flags, geo, px
     ball_f[b, F_OX] = rep_x
     ball_f[b, F_OY] = rep_y
     mx, my = to_mm(geo[G_PX2MM:G_PX2MM + 9], rep_x, rep_y)
-    pk = _nearest_pocket(geo, mx, my, 0.0)
+    pk = nearest_pocket(geo, mx, my, 0.0)
     if pk < 0:
         ball_i[b, I_INPOCKET] = 0
         return
@@ -144,7 +144,7 @@ def _update_found(b, x, y, h, still, ball_f, ball_i, params, gap, flags, geo, px
 
 
 @njit(cache=True, nogil=True)
-def _update_lost(b, ball_f, ball_i, params, gap, flags, geo):
+def update_lost(b, ball_f, ball_i, params, gap, flags, geo):
     """State of a ball not seen this frame: held (locked) or coasting; potted near a pocket."""
     ball_i[b, I_LOST] += 1
     locked = ball_i[b, I_LOCKED] == 1 and (flags & LOCK) != 0
@@ -154,7 +154,7 @@ def _update_lost(b, ball_f, ball_i, params, gap, flags, geo):
     else:
         ox = ball_f[b, F_X]
         oy = ball_f[b, F_Y]
-        nx, ny = _predict(geo, ox, oy, ball_f[b, F_VX] * gap, ball_f[b, F_VY] * gap, ball_f[b, F_RMM])
+        nx, ny = predict(geo, ox, oy, ball_f[b, F_VX] * gap, ball_f[b, F_VY] * gap, ball_f[b, F_RMM])
         ball_f[b, F_X] = nx
         ball_f[b, F_Y] = ny
         ball_f[b, F_VX] = 0.8 * (nx - ox) / gap
@@ -172,9 +172,9 @@ def _update_lost(b, ball_f, ball_i, params, gap, flags, geo):
     ex, ey = to_mm(geo[G_PX2MM:G_PX2MM + 9], ball_f[b, F_SX] + ball_f[b, F_VX] * reach,
                    ball_f[b, F_SY] + ball_f[b, F_VY] * reach)
     slack = 2.0 * ball_f[b, F_RMM]
-    p = ball_i[b, I_POCKET] if ball_i[b, I_INPOCKET] > 0 else _nearest_pocket(geo, sx, sy, slack)
+    p = ball_i[b, I_POCKET] if ball_i[b, I_INPOCKET] > 0 else nearest_pocket(geo, sx, sy, slack)
     if p < 0:
-        p = _nearest_pocket(geo, ex, ey, slack)
+        p = nearest_pocket(geo, ex, ey, slack)
     ball_i[b, I_POCKET] = p
     if p >= 0 and ball_i[b, I_LOST] >= int(params[P_POTN]):
         ball_i[b, I_STATE] = POTTED

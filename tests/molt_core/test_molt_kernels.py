@@ -83,7 +83,7 @@ def test_rng_sequence_and_disc_match_reference():
     out = np.zeros((500, 2))
     s1 = mk.rng_state(7)
     s2 = [int(s1[0])]
-    mk._fill_disc(s1, 10.0, out)
+    mk.fill_disc(s1, 10.0, out)
     want = np.array([ref_disc(s2, 10.0) for _ in range(500)])
     np.testing.assert_allclose(out, want, rtol=0, atol=1e-12)
     assert np.all(np.hypot(out[:, 0], out[:, 1]) <= 10.0)

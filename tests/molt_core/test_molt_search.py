@@ -359,7 +359,7 @@ def test_a_hit_goes_along_the_line_of_centres_where_the_incoming_path_touches(en
     true line (it was followed 10-22 px off for three frames). Wherever the hitter ends, the
     velocity is the one from the incoming path, as the NumPy reference marches it."""
     from molt_core.tracker import layout as ml
-    from molt_core.tracker.priors import _contact
+    from molt_core.tracker.priors import contact
 
     ball_f = np.zeros((2, ml.NF))
     ball_i = np.zeros((2, ml.NI), np.int64)
@@ -373,7 +373,7 @@ def test_a_hit_goes_along_the_line_of_centres_where_the_incoming_path_touches(en
     endx = np.array([end[0], red[0]])
     endy = np.array([end[1], red[1]])
     vel = np.zeros(2)
-    assert _contact(1, ball_f, ball_i, endx, endy, 3.0, 1.0, vel) == 0
+    assert contact(1, ball_f, ball_i, endx, endy, 3.0, 1.0, vel) == 0
     ref = ref_incoming_hit(white, v, red, 14.6)
     assert ref is not None
     np.testing.assert_allclose(vel, ref, atol=0.02)
@@ -385,7 +385,7 @@ def test_no_incoming_touch_keeps_the_closest_approach():
     """A hitter whose incoming path never comes within two radii (a glancing pass inside the
     contact margin) keeps the closest-approach line; one already touching at its start too."""
     from molt_core.tracker import layout as ml
-    from molt_core.tracker.priors import _contact
+    from molt_core.tracker.priors import contact
 
     ball_f = np.zeros((2, ml.NF))
     ball_i = np.zeros((2, ml.NI), np.int64)
@@ -397,5 +397,5 @@ def test_no_incoming_touch_keeps_the_closest_approach():
     ball_f[0, ml.F_VX] = 40.0
     vel = np.zeros(2)
     endx, endy = np.array([140.0, 120.0]), np.array([100.0, 116.0])
-    assert _contact(1, ball_f, ball_i, endx, endy, 3.0, 1.0, vel) == 0
+    assert contact(1, ball_f, ball_i, endx, endy, 3.0, 1.0, vel) == 0
     assert vel[0] == pytest.approx(0.0) and vel[1] == pytest.approx(0.0)  # closest approach straight below: no push along

@@ -1,9 +1,9 @@
-"""The shipped tracker's pot back-dating (molt_core.tracker.cores._back_date_pots): a ball potted
+"""The shipped tracker's pot back-dating (molt_core.tracker.cores.back_date_pots): a ball potted
 from the frame its path entered the pocket mouth, sinking, and reported where it was last seen
 in the mouth over the frames it was unseen."""
 import numpy as np
 
-from molt_core.tracker.cores import _back_date_pots
+from molt_core.tracker.cores import back_date_pots
 
 
 def _column(rows):
@@ -21,7 +21,7 @@ def test_unseen_frames_before_the_pot_report_the_mouth_not_the_coasted_guess():
                     [630, 540, 0, 0, 1, 1],
                     [631, 650, -52, 1, 0, 1],
                     [631, 650, -52, 1, 0, 1]])
-    _back_date_pots(data)
+    back_date_pots(data)
     ball = data[:, 0]
     np.testing.assert_array_equal(ball[:, 3], [0, 0, 0, 1, 1, 1, 1])     # potted from the mouth on
     np.testing.assert_array_equal(ball[4, :2], [631, 650])               # not the coasted y 540
@@ -33,5 +33,5 @@ def test_unseen_frames_before_the_pot_report_the_mouth_not_the_coasted_guess():
 def test_a_ball_never_potted_is_left_alone():
     data = _column([[100, 100, 0, 0, 0, 0], [110, 100, 0, 0, 1, 0], [120, 100, 0, 0, 0, 1]])
     before = data.copy()
-    _back_date_pots(data)
+    back_date_pots(data)
     np.testing.assert_array_equal(data, before)
