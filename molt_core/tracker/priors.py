@@ -65,10 +65,27 @@ from molt_core.tracker.search import (
     M_BG,
     N_BANDS,
     PATH_LAMBDA,
+    S_ALPHA,
+    S_AX,
+    S_AY,
+    S_BEST,
+    S_BLURW,
+    S_CX,
+    S_CY,
     S_FGTHR,
     S_GAIN,
     S_GATE,
+    S_HALF,
+    S_K,
     S_LAMBDA,
+    S_MARGIN,
+    S_N,
+    S_OFF,
+    S_RS,
+    S_SIGMA,
+    S_USEFG,
+    S_VX,
+    S_VY,
     T_LIKE,
     T_STREAK,
     search_population,
@@ -207,28 +224,28 @@ def _incoming_contact(b, o, ball_f, vel):
 def fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg, lam=PATH_LAMBDA):
     """The search vector of ball b: from (ax, ay) along (vx, vy), the box of half-size rs
     about the middle of that path; use_fg 0, 1 (streak colours) or 2 (foreground)."""
-    sv[0] = ball_i[b, I_K]
-    sv[1] = ball_i[b, I_HALF]
-    sv[2] = ball_i[b, I_OFF]
-    sv[3] = ball_i[b, I_N]
-    sv[4] = ax + 0.5 * vx
-    sv[5] = ay + 0.5 * vy
-    sv[14] = ax
-    sv[15] = ay
-    sv[6] = rs
-    sv[7] = sigma
-    sv[8] = params[P_ALPHA]
-    sv[9] = vx
-    sv[10] = vy
-    sv[11] = params[P_BLURW]
-    sv[12] = 0.8 * ball_f[b, F_RMM]
-    sv[13] = float(use_fg)
+    sv[S_K] = ball_i[b, I_K]
+    sv[S_HALF] = ball_i[b, I_HALF]
+    sv[S_OFF] = ball_i[b, I_OFF]
+    sv[S_N] = ball_i[b, I_N]
+    sv[S_CX] = ax + 0.5 * vx
+    sv[S_CY] = ay + 0.5 * vy
+    sv[S_AX] = ax
+    sv[S_AY] = ay
+    sv[S_RS] = rs
+    sv[S_SIGMA] = sigma
+    sv[S_ALPHA] = params[P_ALPHA]
+    sv[S_VX] = vx
+    sv[S_VY] = vy
+    sv[S_BLURW] = params[P_BLURW]
+    sv[S_MARGIN] = 0.8 * ball_f[b, F_RMM]
+    sv[S_USEFG] = float(use_fg)
     sv[S_LAMBDA] = lam
     # narrow searches rank by the paper's total weight alone; wider ones only credit nearness
     # to windows that would be accepted
     sv[S_GATE] = 0.0 if rs <= params[P_RSMIN] + 1.5 * math.hypot(vx, vy) else params[P_HLOST]
     for j in range(6):
-        sv[16 + j] = ball_f[b, F_B + j]
+        sv[S_BEST + j] = ball_f[b, F_B + j]
 
 
 @njit(cache=True, nogil=True)

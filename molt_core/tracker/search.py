@@ -43,8 +43,24 @@ N_TAB = 5
 # empty-table background colour there (BGR, 0-255)
 M_H, M_STAMP, M_BG = 0, 1, 2
 N_MEMO = 5
-# search vector ball[]: layout in ``search_population``; these slots carry the frame's light
-S_FGTHR = 22     # foreground threshold, levels
+# the search vector ball[] (``priors.fill_search`` fills it, ``search_population`` reads it): one
+# ball's search this frame
+S_K = 0          # how many model bins the ball's table holds (channel S_K counts the extra colours)
+S_HALF = 1       # window half-size, px
+S_OFF = 2        # the ball's first tracker in the population arrays
+S_N = 3          # trackers
+S_CX, S_CY = 4, 5    # middle of the search box, px
+S_RS = 6         # half-size of the search box, px
+S_SIGMA = 7      # distance weight's spread, px
+S_ALPHA = 8      # the share of the histogram weight in a tracker's total weight
+S_VX, S_VY = 9, 10   # velocity over the frame gap, px
+S_BLURW = 11     # weight of the extra channel's share (streak colours or foreground)
+S_MARGIN = 12    # how far off the baize a site may lie, mm
+S_USEFG = 13     # the extra channel: 0 none, 1 the streak colours, 2 any foreground
+S_AX, S_AY = 14, 15  # where the ball was, px (the path runs from here along the velocity)
+S_BEST = 16      # the three best sites so far, x, y each (6 slots), carried from frame to frame
+# and the frame's light
+S_FGTHR = S_BEST + 6  # foreground threshold, levels
 S_GATE = 23      # histogram weight below which a window earns no distance weight
 S_GAIN = 24      # N_BANDS row-band gains of the frame against the background
 N_BANDS = 8
@@ -75,14 +91,14 @@ def is_foreground(frame, memo, y, x, ball):
 
 @njit(cache=True, nogil=True)
 def build_sat(frame, lut, tab, ball, x0, y0, x1, y1, sat, memo):
-    """Fill sat over the box [x0, x1) x [y0, y1) with counts of the k = ball[0] model channels,
-    and in channel k the ball's streak colours (ball[13] == 1) or the foreground pixels
-    (``is_foreground``, ball[13] == 2).
+    """Fill sat over the box [x0, x1) x [y0, y1) with counts of the k = ball[S_K] model channels,
+    and in channel k the ball's streak colours (ball[S_USEFG] == 1) or the foreground pixels
+    (``is_foreground``, ball[S_USEFG] == 2).
 
     tab: (N_TAB, N_BINS) float64 tables of one ball.
     """
-    k = int(ball[0])
-    fg_mode = ball[13] > 1.5
+    k = int(ball[S_K])
+    fg_mode = ball[S_USEFG] > 1.5
     bw = x1 - x0
     bh = y1 - y0
     for c in range(k + 1):
@@ -231,10 +247,10 @@ def path_distance(x, y, ax, ay, vx, vy, seg2, seg, lam):
 def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     """Score one ball's population about a predicted centre; returns (x, y, h, total).
 
-    ball: (22,) float64 [k, half, -, n, cx, cy, rs, sigma, alpha, vx, vy, blur_w, margin_mm,
-    use_fg, ax, ay, then the three previous best sites x, y in ball[16:22]] (``shipped.py``
-    fills it): the search box is the square of half-size rs about (cx, cy); the ball was at
-    (ax, ay) and its velocity is (vx, vy) px per frame gap. A tracker's window sits at its
+    ball: (N_SV,) float64, the search vector (the S_* slots: k, half, -, n, cx, cy, rs, sigma,
+    alpha, vx, vy, blur_w, margin_mm, use_fg, ax, ay, the three previous best sites x, y from
+    S_BEST, then the frame's light; ``priors.fill_search`` fills it): the search box is the
+    square of half-size rs about (cx, cy); the ball was at (ax, ay) and its velocity is (vx, vy) px per frame gap. A tracker's window sits at its
     rounded centre, clamped into the search box. When the population is DENSE_RATIO times the
     box's sites or more (a still ball's few pixels), the sites are scored in raster order
     instead: the population would have visited every one of them.
@@ -247,24 +263,24 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     wide search a poor match next door must not beat a good one further off), d the path
     distance below. h is the window's
     Bhattacharyya coefficient, or blur_w * the channel-k fraction when that is larger and
-    use_fg (ball[13]: 1 streak colours, 2 foreground, 0 neither).
+    use_fg (ball[S_USEFG]: 1 streak colours, 2 foreground, 0 neither).
     excl: (M, 3) float64 [x, y, min_dist] discs no site may fall in (other balls' bodies).
     The distance d in the total weight is ``path_distance`` from the path (ax, ay) -> + (vx, vy).
-    The three best distinct sites are written back to ball[16:22].
+    The three best distinct sites are written back to ball[S_BEST:S_BEST + 6].
     """
-    k = int(ball[0])
-    half = int(ball[1])
-    n = int(ball[3])
-    cx = ball[4]
-    cy = ball[5]
-    rs = ball[6]
-    sigma = ball[7]
-    alpha = ball[8]
-    vx = ball[9]
-    vy = ball[10]
-    blur_w = ball[11]
-    margin = ball[12]
-    use_fg = ball[13] > 0.5
+    k = int(ball[S_K])
+    half = int(ball[S_HALF])
+    n = int(ball[S_N])
+    cx = ball[S_CX]
+    cy = ball[S_CY]
+    rs = ball[S_RS]
+    sigma = ball[S_SIGMA]
+    alpha = ball[S_ALPHA]
+    vx = ball[S_VX]
+    vy = ball[S_VY]
+    blur_w = ball[S_BLURW]
+    margin = ball[S_MARGIN]
+    use_fg = ball[S_USEFG] > 0.5
     h = frame.shape[0]
     w = frame.shape[1]
     sx0 = max(int(math.floor(cx - rs)), 0)
@@ -284,15 +300,15 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
     gate = ball[S_GATE]  # a window matching worse than this gets no credit for being close
     lam = ball[S_LAMBDA]
     # the expected path: from where the ball was (ax, ay) to where its velocity takes it
-    ax = ball[14]
-    ay = ball[15]
+    ax = ball[S_AX]
+    ay = ball[S_AY]
     seg2 = vx * vx + vy * vy
     seg = math.sqrt(seg2)
     bx = np.empty(3)
     by = np.empty(3)
     for j in range(3):
-        bx[j] = ball[16 + 2 * j] + vx
-        by[j] = ball[17 + 2 * j] + vy
+        bx[j] = ball[S_BEST + 2 * j] + vx
+        by[j] = ball[S_BEST + 1 + 2 * j] + vy
     top_t = np.full(3, -1.0)
     top_x = np.zeros(3, np.int64)
     top_y = np.zeros(3, np.int64)
@@ -382,8 +398,8 @@ def search_population(frame, lut, tab, ball, geo, ctr, sat, memo, excl):
             top_h[j] = hv
     for j in range(3):
         jj = j if top_t[j] >= 0.0 else 0
-        ball[16 + 2 * j] = float(top_x[jj])
-        ball[17 + 2 * j] = float(top_y[jj])
+        ball[S_BEST + 2 * j] = float(top_x[jj])
+        ball[S_BEST + 1 + 2 * j] = float(top_y[jj])
     return float(top_x[0]), float(top_y[0]), top_h[0], top_t[0]
 
 
@@ -392,17 +408,17 @@ def table_scan(frame, lut, tab, ball, geo, sat, memo, excl, x0, y0, x1, y1, step
     """The best window of one ball's colours over the box [x0, x1) x [y0, y1) (clipped to the
     frame): the rescaled Bhattacharyya coefficient (``window_score``) at sites on a grid of
     ``step`` px from (x0 + half, y0 + half), then at every site within a step of the best one.
-    A site off the baize (``site_zone`` < 0, margin ball[12]) or in an excl disc [x, y, d] is
+    A site off the baize (``site_zone`` < 0, margin ball[S_MARGIN]) or in an excl disc [x, y, d] is
     not scored; one over a pocket hole counts only what differs from the empty pocket, as in
     ``search_population``. Returns (x, y, h), h = -1.0 when no site could be scored.
 
-    ball: a search vector (k ball[0], half ball[1], blur weight ball[11], margin ball[12]); with
-    ball[13] == 1 a window scores the larger of that and ball[11] * its share of streak colours.
+    ball: a search vector (k ball[S_K], half ball[S_HALF], blur weight ball[S_BLURW], margin ball[S_MARGIN]); with
+    ball[S_USEFG] == 1 a window scores the larger of that and ball[S_BLURW] * its share of streak colours.
     For a ball lost a while whose place is bare cloth: a unique ball is on the table somewhere.
     """
-    k = int(ball[0])
-    half = int(ball[1])
-    margin = ball[12]
+    k = int(ball[S_K])
+    half = int(ball[S_HALF])
+    margin = ball[S_MARGIN]
     x0 = max(x0, 0)
     y0 = max(y0, 0)
     x1 = min(x1, frame.shape[1])
@@ -437,8 +453,8 @@ def table_scan(frame, lut, tab, ball, geo, sat, memo, excl, x0, y0, x1, y1, step
                 if zone < 0:
                     continue
                 hv, fg = window_score(sat, tab, k, x0, y0, x1 - x0, y1 - y0, ix, iy, half)
-                if ball[13] > 0.5 and ball[11] * fg > hv:
-                    hv = ball[11] * fg   # a blurred ball: its streak colours (ball[11] their weight)
+                if ball[S_USEFG] > 0.5 and ball[S_BLURW] * fg > hv:
+                    hv = ball[S_BLURW] * fg   # a blurred ball: its streak colours (ball[S_BLURW] their weight)
                 if zone == 1:
                     hv *= foreground_fraction(frame, memo, ix, iy, half, ball)
                 if hv > best:

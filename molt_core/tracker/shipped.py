@@ -139,7 +139,15 @@ from molt_core.tracker.priors import (
     wide_search,
 )
 from molt_core.tracker.refine import fg_centroid, foreign_centroid, refine_centre
-from molt_core.tracker.search import N_SV, T_BAIZE, foreground_fraction, search_population, site_zone, table_scan
+from molt_core.tracker.search import (
+    N_SV,
+    S_BEST,
+    T_BAIZE,
+    foreground_fraction,
+    search_population,
+    site_zone,
+    table_scan,
+)
 from molt_core.tracker.update import update_found, update_lost, write_out
 
 
@@ -243,7 +251,7 @@ def shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out)
         fill_search(sv, b, ball_f, ball_i, params, ax, ay, vx, vy, rs, sigma, use_fg)
         x, y, h, tot = search_population(frame, lut, tabs[b], sv, geo, ctr, sat, memo, no_excl)
         for j in range(6):
-            ball_f[b, F_B + j] = sv[16 + j]
+            ball_f[b, F_B + j] = sv[S_BEST + j]
         h1[b] = h
         cx1[b] = x
         cy1[b] = y
@@ -375,7 +383,7 @@ def shipped_frame(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, out)
             x, y, h, hw = wide_search(frame, lut, tabs, ball_f, ball_i, params, ctr, sat, memo, sv, excl[:ne],
                                        b, phase, hitter[b] >= 0, tmp)
             for j in range(6):
-                ball_f[b, F_B + j] = sv[16 + j]
+                ball_f[b, F_B + j] = sv[S_BEST + j]
             # a ball searched only because it has been lost a while must match as well as a found one
             need = params[P_HLOST] if touched[b] else params[P_HFOUND]
             if recover and phase == 1 and h < need and ball_i[b, I_UNIQUE] == 1 \

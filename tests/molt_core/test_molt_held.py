@@ -46,7 +46,7 @@ def test_table_scan_matches_direct_counts():
     bins = ref_bins(frame)
     geo = msr.make_geo(64.0, 48.0, np.eye(3), np.zeros((0, 3)))   # pixels are mm: every site on the baize
     ball = np.zeros(msr.N_SV)
-    ball[0], ball[1] = 2, 3
+    ball[msr.S_K], ball[msr.S_HALF] = 2, 3
     sat = np.zeros((49, 65, msr.C_MAX), np.int32)
     memo = np.zeros((48, 64, msr.N_MEMO))
     for excl, step in [(np.zeros((0, 3)), 3), (np.array([[44.0, 24.0, 5.0]]), 2), (np.zeros((0, 3)), 1)]:
@@ -60,12 +60,12 @@ def test_table_scan_matches_direct_counts():
     # a blurred ball: its streak colours count too (a patch of them outscores the model's patch)
     frame[5:14, 8:17] = frame[bins == present[3]][0]
     bins = ref_bins(frame)
-    ball[13], ball[11] = 1.0, 0.9
+    ball[msr.S_USEFG], ball[msr.S_BLURW] = 1.0, 0.9
     got = msr.table_scan(frame, LUT, tab, ball, geo, sat, memo, np.zeros((0, 3)), 2, 1, 62, 47, 2)
     want = ref_table_scan(bins, tab, 2, 3, 2, 1, 62, 47, 2, [], blur_w=0.9)
     np.testing.assert_allclose(got, want, atol=1e-12)
     assert 8 <= got[0] <= 16 and 5 <= got[1] <= 13 and abs(got[2] - 0.9) < 1e-9
-    ball[13] = 0.0
+    ball[msr.S_USEFG] = 0.0
     assert msr.table_scan(frame, LUT, tab, ball, geo, sat, memo, np.zeros((0, 3)), 2, 1, 62, 47, 2)[0] >= 40
 
 

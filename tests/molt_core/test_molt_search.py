@@ -60,8 +60,8 @@ def test_sat_window_scores_match_direct_counts():
     sat = np.zeros((49, 65, msr.C_MAX), np.int32)
     x0, y0, x1, y1 = 5, 4, 50, 40
     ball = np.zeros(msr.N_SV)
-    ball[0] = k
-    ball[13] = 1.0   # channel k counts the streak colours
+    ball[msr.S_K] = k
+    ball[msr.S_USEFG] = 1.0   # channel k counts the streak colours
     msr.build_sat(frame, LUT, tab, ball, x0, y0, x1, y1, sat, np.zeros((48, 64, msr.N_MEMO)))
     for sx, sy, half in [(10, 10, 3), (27, 20, 5), (6, 5, 2), (48, 38, 4), (30, 30, 0)]:
         got = msr.window_score(sat, tab, k, x0, y0, x1 - x0, y1 - y0, sx, sy, half)
@@ -115,14 +115,14 @@ def test_path_distance_matches_brute_force():
 def ref_search(frame, tab, ball, geo, state, excl, fg_ref):
     """The population search written out: no SAT, no memo, windows counted directly."""
     k, half, off, n = (int(v) for v in ball[:4])
-    cx, cy, rs, sigma, alpha, vx, vy, blur_w, margin, use_fg = ball[4:14]
+    cx, cy, rs, sigma, alpha, vx, vy, blur_w, margin, use_fg = ball[msr.S_CX:msr.S_USEFG + 1]
     h, w = frame.shape[:2]
     bins = ref_bins(frame)
     sx0, sx1 = max(int(np.floor(cx - rs)), 0), min(int(np.ceil(cx + rs)) + 1, w)
     sy0, sy1 = max(int(np.floor(cy - rs)), 0), min(int(np.ceil(cy + rs)) + 1, h)
     x0, x1 = max(sx0 - half, 0), min(sx1 + half, w)
     y0, y1 = max(sy0 - half, 0), min(sy1 + half, h)
-    bests = [(ball[16 + 2 * j] + vx, ball[17 + 2 * j] + vy) for j in range(3)]
+    bests = [(ball[msr.S_BEST + 2 * j] + vx, ball[msr.S_BEST + 1 + 2 * j] + vy) for j in range(3)]
     scored = []
     bw, bh = sx1 - sx0, sy1 - sy0
     n_sites = bw * bh
@@ -171,7 +171,7 @@ def ref_search(frame, tab, ball, geo, state, excl, fg_ref):
                     hv *= float(np.mean(fgm))
         tot = alpha * hv
         if hv >= ball[msr.S_GATE]:
-            d = ref_path_distance(ix, iy, ball[14], ball[15], vx, vy, lam=ball[msr.S_LAMBDA])
+            d = ref_path_distance(ix, iy, ball[msr.S_AX], ball[msr.S_AY], vx, vy, lam=ball[msr.S_LAMBDA])
             tot += (1 - alpha) * np.exp(-d ** 2 / (2 * sigma ** 2))
         scored.append((tot, t, ix, iy, hv))
     # best distinct sites, first occurrence of a site wins ties, earlier trackers first
@@ -194,8 +194,8 @@ def test_search_population_matches_reference(use_fg, excl, n, rs, gate):
     red_bin = int(bins[22, 30])
     tab = make_tab([red_bin, int(bins[0, 0])], [np.sqrt(0.9), np.sqrt(0.1)], fg_bins=[red_bin])
     ball = np.zeros(msr.N_SV)
-    ball[:16] = (2, 3, 0, n, 28.3, 21.6, rs, 3.0, 0.5, 0.4, -0.2, 0.8, 1.0, use_fg, 28.1, 21.7)
-    ball[16:22] = (29.0, 22.0, 27.0, 21.0, 31.0, 23.0)
+    ball[:msr.S_BEST] = (2, 3, 0, n, 28.3, 21.6, rs, 3.0, 0.5, 0.4, -0.2, 0.8, 1.0, use_fg, 28.1, 21.7)  # S_K..S_AY
+    ball[msr.S_BEST:msr.S_BEST + 6] = (29.0, 22.0, 27.0, 21.0, 31.0, 23.0)
     ball[msr.S_GATE] = gate
     ball[msr.S_LAMBDA] = msr.PATH_LAMBDA
     ctr = np.zeros(4, np.int64)
@@ -209,7 +209,7 @@ def test_search_population_matches_reference(use_fg, excl, n, rs, gate):
     (wx, wy), (wtot, _t, wh) = want[0]
     assert (x, y) == (wx, wy)
     assert h == pytest.approx(wh, abs=1e-12) and tot == pytest.approx(wtot, abs=1e-12)
-    assert [tuple(ball[16 + 2 * j:18 + 2 * j]) for j in range(3)] == [site for site, _ in want[:3]]
+    assert [tuple(ball[msr.S_BEST + 2 * j:msr.S_BEST + 2 + 2 * j]) for j in range(3)] == [site for site, _ in want[:3]]
     assert int(ctr[0]) == state[0]
     if excl:
         assert (x - 30.0) ** 2 + (y - 22.0) ** 2 >= 16.0
@@ -313,8 +313,8 @@ def test_foreground_channel_and_fg_centroid_match_reference():
     memo = np.zeros((48, 64, msr.N_MEMO))
     memo[:, :, msr.M_BG:msr.M_BG + 3] = bg
     ball = np.zeros(msr.N_SV)
-    ball[0] = 1
-    ball[13] = 2.0                                               # channel k counts foreground
+    ball[msr.S_K] = 1
+    ball[msr.S_USEFG] = 2.0                                      # channel k counts foreground
     ball[msr.S_FGTHR] = 20.0
     ball[msr.S_GAIN:msr.S_GAIN + msr.N_BANDS] = 1.05
     want = ref_foreground(frame, bg, ball[msr.S_GAIN:], 20.0)
