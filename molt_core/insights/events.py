@@ -33,6 +33,8 @@ _NORMALS = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
 # A striker's start may be seen this many frames after the start of the ball it hit (a fast ball
 # blurred out of its first frames of motion): an unseen hit still (``_unseen_hits``).
 UNSEEN_LATE_FRAMES = 1.5
+CORNER_COS = 0.7071        # a corner bounce's velocity change is within 45 degrees of its diagonal
+WAY_OUT_FRAMES = 2.0      # a start's piece this short may hide a bounce (``_way_out``)
 TYPE_ORDER = {"strike": 0, "collision": 1, "cushion": 2, "pot": 3, "rest": 4}
 
 
@@ -118,12 +120,14 @@ def _incoming(m: BallMotion, bd: Boundary, ts: np.ndarray) -> np.ndarray:
 
 
 def _contact_time(ma: BallMotion, ba: Boundary, mb: BallMotion, bb: Boundary, rsum: float, tol: float,
-                  span: float) -> Optional[float]:
+                  span: float, b_fitted: bool = False) -> Optional[float]:
     """First time the two balls' incoming paths come within rsum, if they come within rsum + tol
-    around the boundaries, else None."""
+    around the boundaries, else None. b_fitted: the second ball's fitted path instead of its
+    incoming piece (its change of course came first, and the contact is on its way out)."""
     lo, hi = min(ba.tau, bb.tau) - span, max(ba.tau, bb.tau) + 0.5
     ts = np.arange(lo, hi + 1e-9, 0.02)
-    d = np.linalg.norm(_incoming(ma, ba, ts) - _incoming(mb, bb, ts), axis=1)
+    pb = mb.motion.position(ts)[:, :2] if b_fitted else _incoming(mb, bb, ts)
+    d = np.linalg.norm(_incoming(ma, ba, ts) - pb, axis=1)
     if d[0] < rsum - tol or np.min(d) > rsum + tol:
         return None
     k = np.flatnonzero(d <= rsum)
@@ -189,6 +193,23 @@ def _turned(bd: Boundary, n: np.ndarray) -> bool:
     return vn_in > 0.0 and (vn_out < 0.0 or (vn_out < 0.25 * vn_in and abs(dv @ n) > 0.7 * np.linalg.norm(dv)))
 
 
+def _corner_reversal(bd: Boundary, gaps: np.ndarray, tol: float, far: float) -> List[int]:
+    """The two lines of a corner a velocity jump reversed the motion off (their indices, the
+    nearer first), or []: both gaps within [-tol, far], the normal velocity towards each line
+    reversed, and the change within 45 degrees of the corner's inward diagonal."""
+    dv = bd.v_right - bd.v_left
+    for k in range(4):
+        k2 = (k + 1) % 4
+        if not (-tol <= gaps[k] <= far and -tol <= gaps[k2] <= far):
+            continue
+        n1, n2 = _NORMALS[k], _NORMALS[k2]
+        if min(bd.v_left @ n1, bd.v_left @ n2) <= 0.0 or max(bd.v_right @ n1, bd.v_right @ n2) >= 0.0:
+            continue
+        if -(dv @ (n1 + n2)) / np.sqrt(2.0) > CORNER_COS * np.linalg.norm(dv):
+            return [k, k2] if gaps[k] <= gaps[k2] else [k2, k]
+    return []
+
+
 def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: np.ndarray,
                 prm: EventParams) -> List[Tuple[int, bool]]:
     """The cushions a velocity jump bounced off: [(cushion index, True for the cushion line /
@@ -219,6 +240,11 @@ def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: n
     if -tol <= gaps[k] <= prm.cushion_far_ball * r and vn_in > 0.3 * np.linalg.norm(bd.v_left) \
             and _turned(bd, n) and abs(dv @ n) > 0.7 * np.linalg.norm(dv):
         return [(k, True)]
+    # The same in a corner or a corner pocket's jaws: both normal components reversed, the change
+    # mostly along the corner's diagonal (it splits between the two lines), both lines near.
+    corner = _corner_reversal(bd, gaps, tol, prm.cushion_far_ball * r)
+    if corner:
+        return [(k, True) for k in corner]
     for x, y, k in jaws:
         rel = bd.position - (x, y)
         dist = float(np.linalg.norm(rel))
@@ -241,13 +267,30 @@ def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tu
     out.append(_event("collision", tau, fps, [first, second], contact, **extra))
 
 
+def _way_out(m: BallMotion, bd: Boundary) -> Optional[Boundary]:
+    """The jump that ends a start's piece when that piece is short (within WAY_OUT_FRAMES): a
+    ball struck and off a cushion between two frames shows one blurred sample in between, and
+    the piece through it has neither the push's velocity nor the rebound's; the piece after the
+    jump is the way the ball left. None otherwise."""
+    b = next(i for i, x in enumerate(m.boundaries) if x is bd)
+    if b + 1 >= len(m.boundaries):
+        return None
+    nxt = m.boundaries[b + 1]
+    if nxt.label != JUMP or nxt.tau - bd.tau > WAY_OUT_FRAMES or not (bd.short or nxt.short):
+        return None
+    return nxt
+
+
 def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], bid: str, bd: Boundary,
-                   table: TableFrame, prm: EventParams) -> Optional[Tuple[str, float, np.ndarray, Optional[int]]]:
+                   table: TableFrame, prm: EventParams
+                   ) -> Optional[Tuple[str, float, np.ndarray, Optional[int], np.ndarray, float]]:
     """The moving ball that set a still ball going: its fitted path reaches the still ball's
     rest position at about the sum of the radii around the start. (id, contact time, its centre,
-    the cushion the ball was pushed straight into or None)."""
+    the cushion the ball was pushed straight into or None, the velocity it left that cushion
+    with (mm/frame) and the latest time the cushion contact can be)."""
     rest = bd.position
     best = None
+    out_jump = _way_out(motions[bid], bd)
     ts = np.arange(bd.tau - prm.pair_frames - 1.0, bd.tau + 1.0 + 1e-9, 0.02)
     rb = infos[bid].radius_mm
     cushion_tol = max(prm.cushion_tol_ball * rb, prm.sigmas * motions[bid].sigma)
@@ -288,12 +331,19 @@ def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], b
             # how far it can have gone from the contact to its first sample in motion
             travel = float(np.linalg.norm(bd.v_right)) * max(t_seen - float(ts[k]), 0.0)
             ok, bounce = pushed_along(bd.v_right, rest - pa, rest, rb, table, cushion_tol, travel)
+            v_off, t_off = bd.v_right, max(bd.tau, float(ts[k]))
+            if bounce is None and out_jump is not None:
+                # the short piece hides the bounce: the way out is the piece after its jump
+                far = float(np.linalg.norm(out_jump.v_right)) * max(out_jump.tau - float(ts[k]), 0.0)
+                ok2, bounce2 = pushed_along(out_jump.v_right, rest - pa, rest, rb, table, cushion_tol, far)
+                if ok2 and bounce2 is not None:
+                    ok, bounce, v_off, t_off = True, bounce2, out_jump.v_right, out_jump.tau
             if not ok:
                 continue
             score = (abs(float(np.min(d[k0:])) - rsum) if not len(cross) else 0.0) + \
                 (abs(ts[k] - t_turn) if t_turn is not None else 0.5)
             if best is None or score < best[0]:
-                best = (score, a, float(ts[k]), pa, bounce)
+                best = (score, a, float(ts[k]), pa, bounce, v_off, t_off)
     return None if best is None else best[1:]
 
 
@@ -310,7 +360,7 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], tabl
             hit = _start_partner(motions, infos, b, bd, table, prm)
             if hit is None:
                 continue
-            a, tc, pa, bounce = hit
+            a, tc, pa, bounce, v_off, t_off = hit
             if bounce is not None:
                 # Pushed into a cushion and back before a frame showed it: the cushion contact
                 # lies between the collision and the start seen, where the push meets the line.
@@ -318,8 +368,8 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], tabl
                 u = (bd.position - pa) / max(np.linalg.norm(bd.position - pa), 1e-9)
                 gap = float(table.cushion_gaps(bd.position, rb)[bounce])
                 along = gap / max(float(u @ _NORMALS[bounce]), 0.2)
-                speed = max(float(np.linalg.norm(bd.v_right)), 1e-6)
-                t_c = min(tc + along / speed, max(bd.tau, tc))
+                speed = max(float(np.linalg.norm(v_off)), 1e-6)
+                t_c = min(tc + along / speed, t_off)
                 out.append(_event("cushion", t_c, fps, [b], bd.position + u * along, cushion=CUSHION_NAMES[bounce],
                                   **({"inferred": True} if bd.unseen else {})))
             used.add((b, bd.tau))
@@ -346,15 +396,27 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], tabl
                     continue
                 tol = max(prm.contact_tol_ball * (ra + rb), prm.sigmas * max(ma.sigma, mb.sigma))
                 tau = _contact_time(ma, bd, mb, other, ra + rb, tol, prm.pair_frames)
+                fitted = False
+                if tau is None and other.tau < bd.tau and not (bd.short or other.short):
+                    # b changed course first (off a cushion, say) and met a on its way out: the
+                    # contact is on b's path after its change, which a hit barely moved (not
+                    # read across short pieces: their paths are too loose to time a contact)
+                    tau = _contact_time(ma, bd, mb, other, ra + rb, tol, prm.pair_frames, b_fitted=True)
+                    fitted = tau is not None and tau > other.tau
+                    if not fitted:
+                        tau = None
                 if tau is None:
                     continue
-                pa, pb = _incoming(ma, bd, np.array([tau]))[0], _incoming(mb, other, np.array([tau]))[0]
+                pa = _incoming(ma, bd, np.array([tau]))[0]
+                pb = mb.motion.position(np.array([tau]))[0, :2] if fitted else _incoming(mb, other, np.array([tau]))[0]
                 rel = pa - pb
                 if dv @ rel <= 0.3 * np.linalg.norm(dv) * np.linalg.norm(rel):
                     continue
                 used.add((a, bd.tau))
-                used.add((b, other.tau))
-                speed = {a: float(np.linalg.norm(bd.v_left)), b: float(np.linalg.norm(other.v_left))}
+                if not fitted:
+                    used.add((b, other.tau))
+                vb = other.v_right if fitted else other.v_left
+                speed = {a: float(np.linalg.norm(bd.v_left)), b: float(np.linalg.norm(vb))}
                 _add_collision(out, seen, (a, b), tau, {a: pa, b: pb}, speed, infos, fps, prm.pair_frames)
     return out, seen
 
@@ -489,6 +551,10 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
                 keep.append(c)
             elif c[2] and not keep[twin][2]:
                 keep[twin] = c
+        # A push into a cushion the collisions inferred (``_start_partner``) that the ball's own
+        # jump also shows is that jump's reading.
+        events[:] = [e for e in events if not (e["type"] == "cushion" and e["balls"] == [a] and any(
+            CUSHION_NAMES[k] == e["cushion"] and abs(e["t_s"] * fps - tau) <= prm.pair_frames for tau, k, _, _ in keep))]
         for tau, k, _, p in sorted(keep, key=lambda c: c[0]):
             events.append(_event("cushion", tau, fps, [a], p, cushion=CUSHION_NAMES[k]))
         pot = _pot_of(a, m, info, table, fps, prm)

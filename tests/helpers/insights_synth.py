@@ -200,11 +200,13 @@ def aim(cue: Sequence[float], obj: Sequence[float], target: Sequence[float], r: 
 def make_shot(mod: Modality, placed: Dict[str, Tuple[float, float]], cue_id: str, cue_vel: Tuple[float, float],
               roll_ratio: float = 0.0, fps: float = 20.0, pre_frames: int = 6, post_frames: int = 10,
               noise_px: float = 0.0, outlier_rate: float = 0.0, seed: int = 0,
-              frame_size: Tuple[int, int] = (640, 480)) -> Tuple[ShotTrack, dict]:
+              frame_size: Tuple[int, int] = (640, 480), exposure_s: float = 0.0) -> Tuple[ShotTrack, dict]:
     """A shot: the balls named in ``placed`` (others absent), ``cue_id`` struck at frame pre_frames.
 
     roll_ratio: rolling velocity as a fraction of the cue velocity (0 stun, 1 natural roll,
-    negative screw). Returns (ShotTrack with noise, truth) where truth has events (frame, t_s,
+    negative screw). exposure_s: each sample is the ball's centre averaged over an exposure this
+    long centred on its frame time (the centroid of a blurred streak, as the independent renders'
+    truth), 0: the centre at the frame time. Returns (ShotTrack with noise, truth) where truth has events (frame, t_s,
     type, balls, x_mm, y_mm, pocket/cushion), per-ball initial/peak speed (m/s), distance (mm)
     and speed at every frame (m/s).
     """
@@ -226,16 +228,19 @@ def make_shot(mod: Modality, placed: Dict[str, Tuple[float, float]], cue_id: str
     rng = np.random.default_rng(seed)
     frames = np.arange(n_frames)
     ts = frames / fps - t0
-    k = np.clip(np.searchsorted(sim["t"], ts) , 0, len(sim["t"]) - 1)
-    # Linear interpolation inside the 0.5 ms samples.
-    k0 = np.clip(np.searchsorted(sim["t"], ts, side="right") - 1, 0, len(sim["t"]) - 1)
-    k1 = np.minimum(k0 + 1, len(sim["t"]) - 1)
-    span = np.maximum(sim["t"][k1] - sim["t"][k0], 1e-12)
-    f = np.clip((ts - sim["t"][k0]) / span, 0.0, 1.0)[:, None, None]
-    pos = sim["pos"][k0] * (1 - f) + sim["pos"][k1] * f
-    speed = sim["speed"][k0] * (1 - f[:, :, 0]) + sim["speed"][k1] * f[:, :, 0]
+
+    def at(tq):
+        # Linear interpolation inside the 0.5 ms samples.
+        k0 = np.clip(np.searchsorted(sim["t"], tq, side="right") - 1, 0, len(sim["t"]) - 1)
+        k1 = np.minimum(k0 + 1, len(sim["t"]) - 1)
+        span = np.maximum(sim["t"][k1] - sim["t"][k0], 1e-12)
+        f = np.clip((tq - sim["t"][k0]) / span, 0.0, 1.0)[:, None, None]
+        return sim["pos"][k0] * (1 - f) + sim["pos"][k1] * f, sim["speed"][k0] * (1 - f[:, :, 0]) + sim["speed"][k1] * f[:, :, 0], k0
+
+    pos, speed, k0 = at(ts)
+    if exposure_s > 0.0:
+        pos = np.mean([at(ts + u)[0] for u in np.linspace(-0.5, 0.5, 15) * exposure_s], axis=0)
     on = sim["on"][k0]
-    del k
     tracks = []
     truth_balls = {}
     for i, bid in enumerate(ids):
