@@ -178,3 +178,100 @@ def sample_bounce(m: BallMotion, tau: float, r: float, length_mm: float, width_m
     if np.linalg.norm(y[i] - y[i - 1]) > top * (t[i] - t[i - 1]) or np.linalg.norm(y[i + 1] - y[i]) > top * (t[i + 1] - t[i]):
         return None
     return float(t[i]), int(k), y[i].copy()
+
+
+BLUR_SPAN_FRAMES = 2.5     # short pieces this long round a jump are a blurred bounce's, not motion
+BLUR_REACH_FRAMES = 2.0    # how far the paths either side are carried to the line
+BLUR_MEET_FRAMES = 0.5     # the way in and the way out reach the line this close in time
+
+
+def _line_time(c: np.ndarray, mid: float, k: int, r: float, length_mm: float, width_mm: float,
+               lo: float, hi: float) -> Optional[float]:
+    """First time in [lo, hi] a piece's polynomial c (3, >=2) with origin mid touches cushion
+    line k (its gap reaches 0), or None."""
+    ts = np.arange(lo, hi + 1e-9, 0.02)
+    u = (ts - mid)[:, None]
+    p = c[0, :2] + c[1, :2] * u + c[2, :2] * u * u
+    g = _gaps(p, r, length_mm, width_mm)[:, k]
+    hit = np.flatnonzero(g <= 0.0)
+    return float(ts[hit[0]]) if len(hit) else None
+
+
+def blurred_bounce(m: BallMotion, b: int, r: float, length_mm: float, width_mm: float,
+                   tol_mm: float) -> List[Tuple[float, int, np.ndarray]]:
+    """The cushion contacts of a fast ball whose bounce the exposure blurred: the sample over
+    the bounce is the average of the way in and the way out, off the line, and the pieces
+    through it are short and point neither way. The long pieces either side of boundary b, each
+    carried to a cushion line, must meet there: the way in reaches line k when the way out
+    leaves it (within BLUR_MEET_FRAMES, within tol_mm plus a radius of the same point), moving
+    towards it and away. In a corner, the way in reflected off the first line must reach the
+    second where the way out leaves that. [(time in frames, cushion index, centre (2,) mm)]."""
+    mot = m.motion
+    # the pieces either side, or the next ones out when those are a short piece's (one or two
+    # samples over the blur): the meeting at the line decides
+    for pin in (b, b - 1):
+        for pout in (b + 1, b + 2):
+            if 0 <= pin < pout < len(mot.kinds) and mot.kinds[pin] == MOVING and mot.kinds[pout] == MOVING \
+                    and all(mot.kinds[q] == MOVING for q in range(pin, pout + 1)):
+                got = _meet(m, pin, pout, r, length_mm, width_mm, tol_mm)
+                if got:
+                    return got
+    return []
+
+
+def _meet(m: BallMotion, pin: int, pout: int, r: float, length_mm: float, width_mm: float,
+          tol_mm: float) -> List[Tuple[float, int, np.ndarray]]:
+    """``blurred_bounce`` for the way in on piece pin and the way out on piece pout."""
+    mot = m.motion
+    edges = np.concatenate([[float(m.t[0])], mot.taus, [float(m.t[-1])]])
+    t_end, t_start = edges[pin + 1], edges[pout]
+    cin, cout = mot.coef[pin], mot.coef[pout]
+    lo, hi = t_end - 0.5, t_start + 0.5
+    if hi - lo > BLUR_SPAN_FRAMES + 1.0:
+        return []
+
+    def pos(c, mid, t):
+        u = t - mid
+        return c[0, :2] + c[1, :2] * u + c[2, :2] * u * u
+
+    def vel(c, mid, t):
+        return c[1, :2] + 2.0 * c[2, :2] * (t - mid)
+
+    out: List[Tuple[float, int, np.ndarray]] = []
+    for k in range(4):
+        n = NORMALS[k]
+        t_in = _line_time(cin, mot.mids[pin], k, r, length_mm, width_mm, t_end - 0.5, t_end + BLUR_REACH_FRAMES)
+        if t_in is None or vel(cin, mot.mids[pin], t_in) @ n <= 0.0:
+            continue
+        p_in = pos(cin, mot.mids[pin], t_in)
+        # the way out, carried back to the line it left
+        for k2 in ((k + 1) % 4, (k + 3) % 4, k):   # a corner first: its first line alone fits too
+            ts = np.arange(t_start + 0.5, t_start - BLUR_REACH_FRAMES - 1e-9, -0.02)
+            u = (ts - mot.mids[pout])[:, None]
+            pb = cout[0, :2] + cout[1, :2] * u + cout[2, :2] * u * u
+            g = _gaps(pb, r, length_mm, width_mm)[:, k2]
+            hit = np.flatnonzero(g <= 0.0)
+            if not len(hit):
+                continue
+            t_out = float(ts[hit[0]])
+            p_out = pb[hit[0]]
+            if vel(cout, mot.mids[pout], t_out) @ NORMALS[k2] >= 0.0:
+                continue
+            if k2 == k:
+                if abs(t_out - t_in) <= BLUR_MEET_FRAMES and np.linalg.norm(p_out - p_in) <= tol_mm + r:
+                    out.append((0.5 * (t_in + t_out), k, 0.5 * (p_in + p_out)))
+                    return out
+                continue
+            # corner: the way in reflected off line k, on to line k2
+            v1 = vel(cin, mot.mids[pin], t_in)
+            v1 = v1 - 2.0 * (v1 @ n) * n
+            vn2 = v1 @ NORMALS[k2]
+            if vn2 <= 0.0:
+                continue
+            gap2 = _gaps(p_in[None], r, length_mm, width_mm)[0, k2]
+            t2 = t_in + max(gap2, 0.0) / vn2
+            p2 = p_in + v1 * (t2 - t_in)
+            if t2 - t_in <= BLUR_SPAN_FRAMES and abs(t_out - t2) <= BLUR_MEET_FRAMES \
+                    and np.linalg.norm(p_out - p2) <= tol_mm + r:
+                return [(t_in, k, p_in), (t2, k2, p2)]
+    return out

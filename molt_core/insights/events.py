@@ -21,7 +21,14 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.insights.ball_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
-from molt_core.insights.cushions import SLOW_TWIN_FRAMES, in_mouth, pushed_along, sample_bounce, slow_cushions
+from molt_core.insights.cushions import (
+    SLOW_TWIN_FRAMES,
+    blurred_bounce,
+    in_mouth,
+    pushed_along,
+    sample_bounce,
+    slow_cushions,
+)
 from molt_core.insights.pockets import jaw_points as _jaw_points
 from molt_core.insights.pockets import last_inside, sunk_at
 from molt_core.insights.smooth import MOVING
@@ -520,6 +527,16 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
                     if (a, bd.tau) in used and not (line and bd.v_left @ _NORMALS[k] > 0.3 * np.linalg.norm(bd.v_left)):
                         continue
                     cushions.append((bd.tau, k, line, bd.position))
+                if not found and (a, bd.tau) not in used and not any(
+                        e["type"] == "collision" and a in e["balls"] and abs(e["t_s"] * fps - bd.tau) <= prm.pair_frames
+                        for e in events):
+                    # (a jump at a collision is that collision's, however its paths meet)
+                    tol = max(prm.cushion_tol_ball * info.radius_mm, prm.sigmas * m.sigma)
+                    b_ix = next(i for i, x in enumerate(m.boundaries) if x is bd)
+                    for tau, k, p in blurred_bounce(m, b_ix, info.radius_mm, table.length_mm, table.width_mm, tol):
+                        if not in_mouth(p, info.radius_mm, table):
+                            cushions.append((tau, k, True, p))
+                            found = [(k, True)]
                 if not found and bd.short:
                     # a jump placed by short pieces may sit off the contact: the samples show it
                     tol = max(prm.cushion_tol_ball * info.radius_mm, prm.sigmas * m.sigma)
