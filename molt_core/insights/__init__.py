@@ -5,8 +5,9 @@
 - ``ball_motion``: each ball's track as constant-acceleration pieces between contacts
   (``analyse_motion``), over ``smooth`` (the piecewise fit, its kernels, memo and NumPy
   reference) and ``partition_kernels``;
-- ``events``: strike, collision, cushion, pot and rest events, with ``cushions`` (slow and
-  pushed contacts), ``pockets`` (pocket mouths) and ``unexplained`` (tracks no ball explains).
+- ``events``: strike, collision, cushion, pot and rest events, with ``bounces`` (what a velocity
+  jump bounced off), ``cushions`` (slow, pushed and blurred contacts), ``pockets`` (pocket
+  mouths) and ``unexplained`` (tracks no ball explains).
 
 The package's face is ``analyse_shot``, ``events_so_far``, ``mark_pots`` and ``SUMMARY_SCHEMA``.
 """

@@ -1,6 +1,6 @@
 """Cushion contacts of slow balls that show no velocity jump (for ``molt_core.insights.events``).
 
-A fast ball's bounce is a jump in its fitted velocity, and ``events._cushion_of`` reads it. A slow
+A fast ball's bounce is a jump in its fitted velocity, and ``bounces.jump_cushions`` reads it. A slow
 ball's is not: at 20 fps a ball arriving at a few mm per frame turns round within a frame or two,
 the partition cuts that stretch into short pieces joined with continuous velocity (kinks), and
 the fit bends smoothly through the turn. Friction only slows a ball along its own motion; it

@@ -21,6 +21,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.insights.ball_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
+from molt_core.insights.bounces import jump_cushions, way_out
 from molt_core.insights.cushions import (
     SLOW_TWIN_FRAMES,
     blurred_bounce,
@@ -40,8 +41,6 @@ _NORMALS = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
 # A striker's start may be seen this many frames after the start of the ball it hit (a fast ball
 # blurred out of its first frames of motion): an unseen hit still (``_unseen_hits``).
 UNSEEN_LATE_FRAMES = 1.5
-CORNER_COS = 0.7071        # a corner bounce's velocity change is within 45 degrees of its diagonal
-WAY_OUT_FRAMES = 2.0      # a start's piece this short may hide a bounce (``_way_out``)
 TYPE_ORDER = {"strike": 0, "collision": 1, "cushion": 2, "pot": 3, "rest": 4}
 
 
@@ -191,75 +190,6 @@ def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: flo
     return None
 
 
-def _turned(bd: Boundary, n: np.ndarray) -> bool:
-    """The motion towards a line (outward normal n) was reversed, or mostly stopped (a tracker
-    that lags at the rail shows the ball leaving late), by the velocity jump, and the jump is
-    mostly along the normal."""
-    vn_in, vn_out = float(bd.v_left @ n), float(bd.v_right @ n)
-    dv = bd.v_right - bd.v_left
-    return vn_in > 0.0 and (vn_out < 0.0 or (vn_out < 0.25 * vn_in and abs(dv @ n) > 0.7 * np.linalg.norm(dv)))
-
-
-def _corner_reversal(bd: Boundary, gaps: np.ndarray, tol: float, far: float) -> List[int]:
-    """The two lines of a corner a velocity jump reversed the motion off (their indices, the
-    nearer first), or []: both gaps within [-tol, far], the normal velocity towards each line
-    reversed, and the change within 45 degrees of the corner's inward diagonal."""
-    dv = bd.v_right - bd.v_left
-    for k in range(4):
-        k2 = (k + 1) % 4
-        if not (-tol <= gaps[k] <= far and -tol <= gaps[k2] <= far):
-            continue
-        n1, n2 = _NORMALS[k], _NORMALS[k2]
-        if min(bd.v_left @ n1, bd.v_left @ n2) <= 0.0 or max(bd.v_right @ n1, bd.v_right @ n2) >= 0.0:
-            continue
-        if -(dv @ (n1 + n2)) / np.sqrt(2.0) > CORNER_COS * np.linalg.norm(dv):
-            return [k, k2] if gaps[k] <= gaps[k2] else [k2, k]
-    return []
-
-
-def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: np.ndarray,
-                prm: EventParams) -> List[Tuple[int, bool]]:
-    """The cushions a velocity jump bounced off: [(cushion index, True for the cushion line /
-    False for a pocket jaw)]. Two in a corner (both normal components reversed; they come less
-    than a frame apart), in the order the incoming path reaches their lines."""
-    gaps = table.cushion_gaps(bd.position, r)
-    tol = max(prm.cushion_tol_ball * r, prm.sigmas * sigma)
-    dv = bd.v_right - bd.v_left
-    lines = []
-    for corner in (False, True):
-        for k in range(4):
-            n = _NORMALS[k]
-            vn = bd.v_left @ n
-            # Within tolerance of the line; in a corner (one line already hit) the other line
-            # also when the incoming path would reach it within a frame.
-            reach = tol + (min(vn, r) if corner else 0.0)
-            if _turned(bd, n) and -tol <= gaps[k] <= reach and k not in [q for _, q in lines]:
-                lines.append((max(gaps[k], 0.0) / vn, k))
-        if not lines:
-            break
-    if lines:
-        return [(k, True) for _, k in sorted(lines)]
-    # A clean, strong reversal of the motion towards the nearest line is a cushion even when
-    # the tracked centre stops short of the line (trackers lag and mis-place balls at the rail).
-    k = int(np.argmin(gaps))
-    n = _NORMALS[k]
-    vn_in = bd.v_left @ n
-    if -tol <= gaps[k] <= prm.cushion_far_ball * r and vn_in > 0.3 * np.linalg.norm(bd.v_left) \
-            and _turned(bd, n) and abs(dv @ n) > 0.7 * np.linalg.norm(dv):
-        return [(k, True)]
-    # The same in a corner or a corner pocket's jaws: both normal components reversed, the change
-    # mostly along the corner's diagonal (it splits between the two lines), both lines near.
-    corner = _corner_reversal(bd, gaps, tol, prm.cushion_far_ball * r)
-    if corner:
-        return [(k, True) for k in corner]
-    for x, y, k in jaws:
-        rel = bd.position - (x, y)
-        dist = float(np.linalg.norm(rel))
-        if abs(dist - r) <= tol and dv @ rel > 0.5 * np.linalg.norm(dv) * dist:
-            return [(int(k), False)]
-    return []
-
-
 def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tuple[str, str], tau: float,
                    pos: Dict[str, np.ndarray], speed_in: Dict[str, float], infos: Dict[str, BallInfo],
                    fps: float, window: float, **extra) -> None:
@@ -274,20 +204,6 @@ def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tu
     out.append(_event("collision", tau, fps, [first, second], contact, **extra))
 
 
-def _way_out(m: BallMotion, bd: Boundary) -> Optional[Boundary]:
-    """The jump that ends a start's piece when that piece is short (within WAY_OUT_FRAMES): a
-    ball struck and off a cushion between two frames shows one blurred sample in between, and
-    the piece through it has neither the push's velocity nor the rebound's; the piece after the
-    jump is the way the ball left. None otherwise."""
-    b = next(i for i, x in enumerate(m.boundaries) if x is bd)
-    if b + 1 >= len(m.boundaries):
-        return None
-    nxt = m.boundaries[b + 1]
-    if nxt.label != JUMP or nxt.tau - bd.tau > WAY_OUT_FRAMES or not (bd.short or nxt.short):
-        return None
-    return nxt
-
-
 def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], bid: str, bd: Boundary,
                    table: TableFrame, prm: EventParams
                    ) -> Optional[Tuple[str, float, np.ndarray, Optional[int], np.ndarray, float]]:
@@ -297,7 +213,7 @@ def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], b
     with (mm/frame) and the latest time the cushion contact can be)."""
     rest = bd.position
     best = None
-    out_jump = _way_out(motions[bid], bd)
+    out_jump = way_out(motions[bid], bd)
     ts = np.arange(bd.tau - prm.pair_frames - 1.0, bd.tau + 1.0 + 1e-9, 0.02)
     rb = infos[bid].radius_mm
     cushion_tol = max(prm.cushion_tol_ball * rb, prm.sigmas * motions[bid].sigma)
@@ -520,7 +436,7 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
             if not _on_table(info, bd.tau):
                 continue
             if bd.label == JUMP:
-                found = _cushion_of(bd, info.radius_mm, m.sigma, table, jaws, prm)
+                found = jump_cushions(bd, info.radius_mm, m.sigma, table, jaws, prm)
                 for k, line in found:
                     # When the same velocity change also explained a collision, a cushion as well
                     # only when the ball clearly came in towards the cushion line and left it.
