@@ -19,7 +19,7 @@ from molt_core.insights.ball_motion import JUMP, BallMotion, Boundary
 # Outward normals of the cushion lines (top, right, bottom, left), as ``events._NORMALS``.
 NORMALS = np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
 CORNER_COS = 0.7071        # a corner bounce's velocity change is within 45 degrees of its diagonal
-WAY_OUT_FRAMES = 2.0       # a start's piece this short may hide a bounce (``way_out``)
+WAY_OUT_FRAMES = 2.5       # a start's piece this short may hide a bounce (``way_out``)
 
 
 def turned(bd: Boundary, n: np.ndarray) -> bool:

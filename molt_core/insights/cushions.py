@@ -120,7 +120,8 @@ def pushed_along(v_out: np.ndarray, push: np.ndarray, rest: np.ndarray, r: float
     the push itself (a fit across the hidden bounce leaves a way out between the two). travel
     (mm): how far it can have gone between the contact and its first seen motion (its speed
     times that time); a cushion that far beyond two radii of its rest counts too when the
-    reflected push is close to its way out (cosine at least FAR_BOUNCE_COS)."""
+    reflected push is close to its way out (cosine at least FAR_BOUNCE_COS). Pushed into a
+    corner, it leaves along the push reversed (off both lines): the line reached first."""
     scale = float(np.linalg.norm(v_out) * np.linalg.norm(push))
     if scale <= 0.0:
         return False, None
@@ -137,6 +138,17 @@ def pushed_along(v_out: np.ndarray, push: np.ndarray, rest: np.ndarray, r: float
             best = (mirrored, int(k))
     if best is not None:
         return True, best[1]
+    # Into a corner (or a corner pocket's jaws) and off both lines within the frame: the way out
+    # is the push reversed. The cushion reported is the line the push reaches first.
+    for k in range(4):
+        k2 = (k + 1) % 4
+        n1, n2 = NORMALS[k], NORMALS[k2]
+        reach = 2.0 * r + tol + travel
+        if push @ n1 <= 0.0 or push @ n2 <= 0.0 or gaps[k] > reach or gaps[k2] > reach:
+            continue
+        if -float(v_out @ push) / scale > max(direct, FAR_BOUNCE_COS):
+            first = k if max(gaps[k], 0.0) / (push @ n1) <= max(gaps[k2], 0.0) / (push @ n2) else k2
+            return True, int(first)
     return direct > 0.3, None
 
 

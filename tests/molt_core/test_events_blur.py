@@ -104,3 +104,24 @@ def test_a_ball_pushed_far_into_a_cushion_and_back_within_a_frame_gets_its_hit_a
     assert any(e["type"] == "collision" and set(e["balls"]) == {"white", "yellow"}
                and abs(e["frame"] - hit["t_s"] * shot.fps) <= 2.0 for e in events), events
     assert _cushions_found(events, [bounce], "yellow") == [], [e for e in events if "yellow" in e["balls"]]
+
+
+def test_a_ball_pushed_into_a_corner_leaves_along_the_push_reversed():
+    """cushions.pushed_along: a ball resting 60 and 100 mm from the lines of the bottom-right
+    corner, pushed into it, comes off both lines within the frame: its way out is the push
+    reversed. That is the push's bounce, on the line the push reaches first (before: (False,
+    None), the way out taken for no push at all: blackball_hard_shot01's yellow off the corner
+    pocket's jaws went without its cushion on the tracker's track). Pushed the same way out in
+    the open (no line within reach), or leaving along the push, no bounce."""
+    from molt_core.insights.cushions import pushed_along
+    from molt_core.insights.events import TableFrame
+
+    table = TableFrame(1854.0, 935.0, np.zeros((0, 3)))
+    rest = np.array([1854.0 - R - 60.0, 935.0 - R - 100.0])     # 60 mm from the right line, 100 from the bottom
+    push = np.array([0.78, 0.62])
+    assert pushed_along(-push * 150.0, push, rest, R, table, 17.0, travel=60.0) == (True, 1)   # right first
+    rest_b = np.array([1854.0 - R - 100.0, 935.0 - R - 60.0])
+    push_b = np.array([0.62, 0.78])
+    assert pushed_along(-push_b * 150.0, push_b, rest_b, R, table, 17.0, travel=60.0) == (True, 2)  # bottom first
+    assert pushed_along(-push * 150.0, push, np.array([900.0, 450.0]), R, table, 17.0, travel=60.0) == (False, None)
+    assert pushed_along(push * 150.0, push, rest, R, table, 17.0, travel=60.0) == (True, None)
