@@ -21,7 +21,15 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from molt_core.insights.ball_motion import JUMP, KINK, START, STOP, BallMotion, Boundary
-from molt_core.insights.cushions import SLOW_TWIN_FRAMES, in_mouth, pushed_along, sample_bounce, slow_cushions
+from molt_core.insights.bounces import jump_cushions, way_out
+from molt_core.insights.cushions import (
+    SLOW_TWIN_FRAMES,
+    blurred_bounce,
+    in_mouth,
+    pushed_along,
+    sample_bounce,
+    slow_cushions,
+)
 from molt_core.insights.pockets import jaw_points as _jaw_points
 from molt_core.insights.pockets import last_inside, sunk_at
 from molt_core.insights.smooth import MOVING
@@ -118,12 +126,14 @@ def _incoming(m: BallMotion, bd: Boundary, ts: np.ndarray) -> np.ndarray:
 
 
 def _contact_time(ma: BallMotion, ba: Boundary, mb: BallMotion, bb: Boundary, rsum: float, tol: float,
-                  span: float) -> Optional[float]:
+                  span: float, b_fitted: bool = False) -> Optional[float]:
     """First time the two balls' incoming paths come within rsum, if they come within rsum + tol
-    around the boundaries, else None."""
+    around the boundaries, else None. b_fitted: the second ball's fitted path instead of its
+    incoming piece (its change of course came first, and the contact is on its way out)."""
     lo, hi = min(ba.tau, bb.tau) - span, max(ba.tau, bb.tau) + 0.5
     ts = np.arange(lo, hi + 1e-9, 0.02)
-    d = np.linalg.norm(_incoming(ma, ba, ts) - _incoming(mb, bb, ts), axis=1)
+    pb = mb.motion.position(ts)[:, :2] if b_fitted else _incoming(mb, bb, ts)
+    d = np.linalg.norm(_incoming(ma, ba, ts) - pb, axis=1)
     if d[0] < rsum - tol or np.min(d) > rsum + tol:
         return None
     k = np.flatnonzero(d <= rsum)
@@ -180,53 +190,6 @@ def _pot_of(bid: str, m: BallMotion, info: BallInfo, table: TableFrame, fps: flo
     return None
 
 
-def _turned(bd: Boundary, n: np.ndarray) -> bool:
-    """The motion towards a line (outward normal n) was reversed, or mostly stopped (a tracker
-    that lags at the rail shows the ball leaving late), by the velocity jump, and the jump is
-    mostly along the normal."""
-    vn_in, vn_out = float(bd.v_left @ n), float(bd.v_right @ n)
-    dv = bd.v_right - bd.v_left
-    return vn_in > 0.0 and (vn_out < 0.0 or (vn_out < 0.25 * vn_in and abs(dv @ n) > 0.7 * np.linalg.norm(dv)))
-
-
-def _cushion_of(bd: Boundary, r: float, sigma: float, table: TableFrame, jaws: np.ndarray,
-                prm: EventParams) -> List[Tuple[int, bool]]:
-    """The cushions a velocity jump bounced off: [(cushion index, True for the cushion line /
-    False for a pocket jaw)]. Two in a corner (both normal components reversed; they come less
-    than a frame apart), in the order the incoming path reaches their lines."""
-    gaps = table.cushion_gaps(bd.position, r)
-    tol = max(prm.cushion_tol_ball * r, prm.sigmas * sigma)
-    dv = bd.v_right - bd.v_left
-    lines = []
-    for corner in (False, True):
-        for k in range(4):
-            n = _NORMALS[k]
-            vn = bd.v_left @ n
-            # Within tolerance of the line; in a corner (one line already hit) the other line
-            # also when the incoming path would reach it within a frame.
-            reach = tol + (min(vn, r) if corner else 0.0)
-            if _turned(bd, n) and -tol <= gaps[k] <= reach and k not in [q for _, q in lines]:
-                lines.append((max(gaps[k], 0.0) / vn, k))
-        if not lines:
-            break
-    if lines:
-        return [(k, True) for _, k in sorted(lines)]
-    # A clean, strong reversal of the motion towards the nearest line is a cushion even when
-    # the tracked centre stops short of the line (trackers lag and mis-place balls at the rail).
-    k = int(np.argmin(gaps))
-    n = _NORMALS[k]
-    vn_in = bd.v_left @ n
-    if -tol <= gaps[k] <= prm.cushion_far_ball * r and vn_in > 0.3 * np.linalg.norm(bd.v_left) \
-            and _turned(bd, n) and abs(dv @ n) > 0.7 * np.linalg.norm(dv):
-        return [(k, True)]
-    for x, y, k in jaws:
-        rel = bd.position - (x, y)
-        dist = float(np.linalg.norm(rel))
-        if abs(dist - r) <= tol and dv @ rel > 0.5 * np.linalg.norm(dv) * dist:
-            return [(int(k), False)]
-    return []
-
-
 def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tuple[str, str], tau: float,
                    pos: Dict[str, np.ndarray], speed_in: Dict[str, float], infos: Dict[str, BallInfo],
                    fps: float, window: float, **extra) -> None:
@@ -242,12 +205,15 @@ def _add_collision(out: List[dict], seen: List[Tuple[str, str, float]], pair: Tu
 
 
 def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], bid: str, bd: Boundary,
-                   table: TableFrame, prm: EventParams) -> Optional[Tuple[str, float, np.ndarray, Optional[int]]]:
+                   table: TableFrame, prm: EventParams
+                   ) -> Optional[Tuple[str, float, np.ndarray, Optional[int], np.ndarray, float]]:
     """The moving ball that set a still ball going: its fitted path reaches the still ball's
     rest position at about the sum of the radii around the start. (id, contact time, its centre,
-    the cushion the ball was pushed straight into or None)."""
+    the cushion the ball was pushed straight into or None, the velocity it left that cushion
+    with (mm/frame) and the latest time the cushion contact can be)."""
     rest = bd.position
     best = None
+    out_jump = way_out(motions[bid], bd)
     ts = np.arange(bd.tau - prm.pair_frames - 1.0, bd.tau + 1.0 + 1e-9, 0.02)
     rb = infos[bid].radius_mm
     cushion_tol = max(prm.cushion_tol_ball * rb, prm.sigmas * motions[bid].sigma)
@@ -288,12 +254,19 @@ def _start_partner(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], b
             # how far it can have gone from the contact to its first sample in motion
             travel = float(np.linalg.norm(bd.v_right)) * max(t_seen - float(ts[k]), 0.0)
             ok, bounce = pushed_along(bd.v_right, rest - pa, rest, rb, table, cushion_tol, travel)
+            v_off, t_off = bd.v_right, max(bd.tau, float(ts[k]))
+            if bounce is None and out_jump is not None:
+                # the short piece hides the bounce: the way out is the piece after its jump
+                far = float(np.linalg.norm(out_jump.v_right)) * max(out_jump.tau - float(ts[k]), 0.0)
+                ok2, bounce2 = pushed_along(out_jump.v_right, rest - pa, rest, rb, table, cushion_tol, far)
+                if ok2 and bounce2 is not None:
+                    ok, bounce, v_off, t_off = True, bounce2, out_jump.v_right, out_jump.tau
             if not ok:
                 continue
             score = (abs(float(np.min(d[k0:])) - rsum) if not len(cross) else 0.0) + \
                 (abs(ts[k] - t_turn) if t_turn is not None else 0.5)
             if best is None or score < best[0]:
-                best = (score, a, float(ts[k]), pa, bounce)
+                best = (score, a, float(ts[k]), pa, bounce, v_off, t_off)
     return None if best is None else best[1:]
 
 
@@ -310,7 +283,7 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], tabl
             hit = _start_partner(motions, infos, b, bd, table, prm)
             if hit is None:
                 continue
-            a, tc, pa, bounce = hit
+            a, tc, pa, bounce, v_off, t_off = hit
             if bounce is not None:
                 # Pushed into a cushion and back before a frame showed it: the cushion contact
                 # lies between the collision and the start seen, where the push meets the line.
@@ -318,8 +291,8 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], tabl
                 u = (bd.position - pa) / max(np.linalg.norm(bd.position - pa), 1e-9)
                 gap = float(table.cushion_gaps(bd.position, rb)[bounce])
                 along = gap / max(float(u @ _NORMALS[bounce]), 0.2)
-                speed = max(float(np.linalg.norm(bd.v_right)), 1e-6)
-                t_c = min(tc + along / speed, max(bd.tau, tc))
+                speed = max(float(np.linalg.norm(v_off)), 1e-6)
+                t_c = min(tc + along / speed, t_off)
                 out.append(_event("cushion", t_c, fps, [b], bd.position + u * along, cushion=CUSHION_NAMES[bounce],
                                   **({"inferred": True} if bd.unseen else {})))
             used.add((b, bd.tau))
@@ -346,15 +319,27 @@ def _collisions(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], tabl
                     continue
                 tol = max(prm.contact_tol_ball * (ra + rb), prm.sigmas * max(ma.sigma, mb.sigma))
                 tau = _contact_time(ma, bd, mb, other, ra + rb, tol, prm.pair_frames)
+                fitted = False
+                if tau is None and other.tau < bd.tau and not (bd.short or other.short):
+                    # b changed course first (off a cushion, say) and met a on its way out: the
+                    # contact is on b's path after its change, which a hit barely moved (not
+                    # read across short pieces: their paths are too loose to time a contact)
+                    tau = _contact_time(ma, bd, mb, other, ra + rb, tol, prm.pair_frames, b_fitted=True)
+                    fitted = tau is not None and tau > other.tau
+                    if not fitted:
+                        tau = None
                 if tau is None:
                     continue
-                pa, pb = _incoming(ma, bd, np.array([tau]))[0], _incoming(mb, other, np.array([tau]))[0]
+                pa = _incoming(ma, bd, np.array([tau]))[0]
+                pb = mb.motion.position(np.array([tau]))[0, :2] if fitted else _incoming(mb, other, np.array([tau]))[0]
                 rel = pa - pb
                 if dv @ rel <= 0.3 * np.linalg.norm(dv) * np.linalg.norm(rel):
                     continue
                 used.add((a, bd.tau))
-                used.add((b, other.tau))
-                speed = {a: float(np.linalg.norm(bd.v_left)), b: float(np.linalg.norm(other.v_left))}
+                if not fitted:
+                    used.add((b, other.tau))
+                vb = other.v_right if fitted else other.v_left
+                speed = {a: float(np.linalg.norm(bd.v_left)), b: float(np.linalg.norm(vb))}
                 _add_collision(out, seen, (a, b), tau, {a: pa, b: pb}, speed, infos, fps, prm.pair_frames)
     return out, seen
 
@@ -451,13 +436,23 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
             if not _on_table(info, bd.tau):
                 continue
             if bd.label == JUMP:
-                found = _cushion_of(bd, info.radius_mm, m.sigma, table, jaws, prm)
+                found = jump_cushions(bd, info.radius_mm, m.sigma, table, jaws, prm)
                 for k, line in found:
                     # When the same velocity change also explained a collision, a cushion as well
                     # only when the ball clearly came in towards the cushion line and left it.
                     if (a, bd.tau) in used and not (line and bd.v_left @ _NORMALS[k] > 0.3 * np.linalg.norm(bd.v_left)):
                         continue
                     cushions.append((bd.tau, k, line, bd.position))
+                if not found and (a, bd.tau) not in used and not any(
+                        e["type"] == "collision" and a in e["balls"] and abs(e["t_s"] * fps - bd.tau) <= prm.pair_frames
+                        for e in events):
+                    # (a jump at a collision is that collision's, however its paths meet)
+                    tol = max(prm.cushion_tol_ball * info.radius_mm, prm.sigmas * m.sigma)
+                    b_ix = next(i for i, x in enumerate(m.boundaries) if x is bd)
+                    for tau, k, p in blurred_bounce(m, b_ix, info.radius_mm, table.length_mm, table.width_mm, tol):
+                        if not in_mouth(p, info.radius_mm, table):
+                            cushions.append((tau, k, True, p))
+                            found = [(k, True)]
                 if not found and bd.short:
                     # a jump placed by short pieces may sit off the contact: the samples show it
                     tol = max(prm.cushion_tol_ball * info.radius_mm, prm.sigmas * m.sigma)
@@ -489,6 +484,10 @@ def detect_events(motions: Dict[str, BallMotion], infos: Dict[str, BallInfo], ta
                 keep.append(c)
             elif c[2] and not keep[twin][2]:
                 keep[twin] = c
+        # A push into a cushion the collisions inferred (``_start_partner``) that the ball's own
+        # jump also shows is that jump's reading.
+        events[:] = [e for e in events if not (e["type"] == "cushion" and e["balls"] == [a] and any(
+            CUSHION_NAMES[k] == e["cushion"] and abs(e["t_s"] * fps - tau) <= prm.pair_frames for tau, k, _, _ in keep))]
         for tau, k, _, p in sorted(keep, key=lambda c: c[0]):
             events.append(_event("cushion", tau, fps, [a], p, cushion=CUSHION_NAMES[k]))
         pot = _pot_of(a, m, info, table, fps, prm)
