@@ -15,9 +15,17 @@ from typing import Any, List, Optional, Tuple, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from appliance.config_game import (  # noqa: F401
+    BallConfig,
+    CameraConfig,
+    GameConfig,
+    HsvRangeConfig,
+    TableConfig,
+    build_modality,
+    did_you_mean,
+    game_for_modality,
+)
 from appliance.errors import MoltError
-from appliance.config_game import (BallConfig, CameraConfig, GameConfig, HsvRangeConfig, TableConfig,  # noqa: F401
-                                   build_modality, did_you_mean, game_for_modality)
 from molt_core.geometry import LensModel
 from molt_core.table import Modality
 

@@ -19,8 +19,17 @@ from typing import Dict, Iterable, List, Optional, Tuple
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from molt_core.table import (MODALITIES, BallSpec, CameraSpec, ColourSpec, DISPLAY_RGB, HsvRange, Modality,
-                             TableSpec, modality_preset)
+from molt_core.table import (
+    DISPLAY_RGB,
+    MODALITIES,
+    BallSpec,
+    CameraSpec,
+    ColourSpec,
+    HsvRange,
+    Modality,
+    TableSpec,
+    modality_preset,
+)
 from molt_core.table_presets import TABLE_PRESETS
 
 BALL_ID_RE = r"^[a-z][a-z0-9_]*$"

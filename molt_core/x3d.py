@@ -69,7 +69,6 @@ def _pocket_arc(table: TableSpec, kind: str, lx: float, ly: float, a0_deg: float
     sb = table.corner_pocket_setback_mm if kind == "corner" else table.side_pocket_setback_mm
     if sb == 0.0 or r <= 0.0:
         return _arc(lx, ly, r, a0_deg, a1_deg)
-    L, W = table.length_mm, table.width_mm
     ox = 0.0 if kind == "side" else (-1.0 if lx == 0.0 else 1.0)
     oy = -1.0 if ly == 0.0 else 1.0
     cx, cy = lx + sb * ox, ly + sb * oy

@@ -1,6 +1,6 @@
 import pytest
 
-from molt_core.table import HsvRange, modality_preset, MODALITIES
+from molt_core.table import MODALITIES, HsvRange, modality_preset
 
 
 @pytest.mark.parametrize("name,n,radius", [("blackball", 16, 28.5), ("carom", 3, 28.5), ("snooker", 22, 25.5)])

@@ -143,8 +143,8 @@ def run_methods(frames: Sequence[np.ndarray], truth: ShotTrack, modality: Modali
         raise ValueError("window_only needs window_frames")
     window = strike_window(truth, len(frames), window_frames) if window_frames is not None else None
     preds: List[Tuple[Dict[str, Any], ShotTrack]] = []
-    from molt_core.pipeline import PipelineOptions, ShotPipeline, still_image, track_frames
     from molt_core.detect import detect_balls
+    from molt_core.pipeline import PipelineOptions, ShotPipeline, still_image, track_frames
 
     rows: List[Dict[str, Any]] = []
     template: ShotTrack = truth

@@ -93,8 +93,8 @@ def run_fingerprint(clips: Sequence[FingerprintClip] = CLIPS, folders: Optional[
 
     Returns {"clips": [{"clip", "source", "balls": {id: digest}, "digest", "frames"} or
     {"clip", "skipped": reason}], "overall": digest over the tracked clips}."""
-    from appliance.offline import pipeline_options, track_source
     from appliance.config import config_and_modality
+    from appliance.offline import pipeline_options, track_source
 
     folders = _folders() if folders is None else folders
     rows: List[Dict[str, Any]] = []

@@ -163,9 +163,9 @@ def run_real(realdata: Path, methods: Sequence[str] = METHODS, config_path: Path
 
     config_path: the rig's config (table, camera, balls); ValueError naming it when unusable.
     """
-    from appliance.offline import pipeline_options, track_source
     from appliance.config import build_modality, load_config
     from appliance.errors import MoltError
+    from appliance.offline import pipeline_options, track_source
     from molt_core.detect import detect_balls
     from molt_core.pipeline import still_image
 

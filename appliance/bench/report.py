@@ -2,7 +2,7 @@
 from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 from appliance.bench import peers
-from appliance.bench.accuracy import CIRCLE, METHODS, MOLT, MOLT_PAPER, SLOW_PEERS
+from appliance.bench.accuracy import CIRCLE, METHODS, MOLT, SLOW_PEERS
 
 PEERS: Tuple[str, ...] = tuple(peers.OPENCV_TRACKERS) + (CIRCLE,)
 # issue 3, "Done when"

@@ -19,7 +19,7 @@ The rule: a stored shot **matches** a true shot when the two share at least one 
 
 Every true shot is exactly one of found, merged, split or missed.
 """
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 START_TOL = 3
 END_TOL = 10

@@ -86,11 +86,10 @@ def _frame_path(m, frames, balls, geom, fps: float, still, repeats: int, fourcc:
     pipeline feed. From the process's CPU time (one thread: that thread's work, whatever else
     shares the machine), best of ``repeats`` after a short warm-up pass (the JIT); with the mean
     CPU milliseconds of each stage in that pass and the wall-clock frames/s beside."""
-    import cv2
 
     from appliance.config import MoltConfig
-    from appliance.daemon.frame_loop import motion_params
     from appliance.daemon.differencing import MotionMeter, SettledBall
+    from appliance.daemon.frame_loop import motion_params
     from molt_core.pipeline import PipelineOptions, ShotPipeline
     from molt_core.table import CUE_BALL_ID
 

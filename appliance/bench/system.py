@@ -129,8 +129,8 @@ def match_shots(got: List[Tuple[int, int]], truth: List[Tuple[int, int]], start_
 
 
 def _seed_store(state_dir: Path, shot: Any) -> None:
-    from appliance.store.record import ShotMeta, save_shot
     from appliance.store import ShotStore
+    from appliance.store.record import ShotMeta, save_shot
     from molt_core.table import modality_preset
     store = ShotStore(state_dir)
     try:

@@ -123,8 +123,10 @@ def _json_default(o: Any) -> Any:
 
 def _environment() -> Dict[str, Any]:
     import platform
+
     import cv2
     import numpy as np
+
     from appliance.bench.peers import available_opencv_trackers
     return {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
             "numpy": np.__version__, "opencv": cv2.__version__, "opencv_trackers": available_opencv_trackers(),

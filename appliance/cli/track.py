@@ -113,8 +113,8 @@ def run(args: argparse.Namespace) -> int:
         raise MoltError(f"--seed={args.seed}: must be in [0, 2**31 - 1]")
     options = pipeline_options(cfg, args.paper_faithful, args.seed)
     shot, pipe = track_source(args.source, cfg, modality, options)
-    from molt_core.shot import shot_to_dict
     from appliance.store.table_facts import add_table_facts
+    from molt_core.shot import shot_to_dict
     record = add_table_facts(shot_to_dict(shot), modality)
     outputs = [(args.out, (json.dumps(record, default=_json_default, indent=1) + "\n").encode("utf-8"))]
     if args.x3d:

@@ -146,7 +146,9 @@ def sample_break(seed: int = 0, seconds: float = 30.0, fps: float = 20.0, noise_
     Gaussian noise of ``noise_px`` px per coordinate (and the same displacement in mm).
     Returns a ShotTrack as the tracker makes it (no events, no truth)."""
     from dataclasses import replace
+
     import numpy as np
+
     from molt_core.shot import BallTrack
     from molt_core.sim.session import build_scene
     from molt_core.sim.truth import build_truth
@@ -184,6 +186,7 @@ def resume_partial(store: Any, fn: Analyse, modality_of: Callable[[str], Modalit
     came before its analysis ended), newest first; a shot that cannot be read or analysed stays
     as it is (logged). Returns how many were completed. modality_of: modality name -> Modality."""
     import json
+
     from appliance.store.thumbnail import render_thumbnail
     from molt_core.shot import ShotFormatError, shot_from_dict
     from molt_core.x3d import shot_to_x3d

@@ -27,7 +27,6 @@ from numba import njit
 from appliance.daemon.shots import MotionSample
 from molt_core.geometry import BaizeGeometry
 
-
 RECENT_FRAMES = 64  # frames window_change can look back on (the tracker may run this far behind)
 SHIFT_MIN_RESPONSE = 0.05  # a phase-correlation peak weaker than this is no shift of the picture
 

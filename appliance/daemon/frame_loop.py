@@ -15,20 +15,27 @@ still since its frame. Switched lights keep the reference (the balls did not mov
 """
 import logging
 import time
-
-import numpy as np
 from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any, Deque, List, Optional, Tuple
 
+import numpy as np
+
 from appliance.config import MoltConfig
 from appliance.daemon.differencing import MotionMeter, MotionParams, SettledBall
+from appliance.daemon.shots import ARMED, IDLE, SETTLING, SHOT, ShotDetector, ShotParams
+from appliance.daemon.tracking import (
+    HandMoved,
+    OverrunEnded,
+    ShotFailed,
+    ShotSaved,
+    TableFailed,
+    TableFound,
+    TrackingWorker,
+)
 from appliance.store.record import ShotMeta
-from appliance.daemon.shots import ARMED, IDLE, SETTLING, SHOT, ShotParams, ShotDetector
-from appliance.daemon.tracking import (HandMoved, OverrunEnded, ShotFailed, ShotSaved, TableFailed, TableFound,
-                                       TrackingWorker)
-from molt_core.pipeline import still_image
 from molt_core.geometry import BaizeGeometry
+from molt_core.pipeline import still_image
 from molt_core.table import CUE_BALL_ID, Modality
 
 log = logging.getLogger(__name__)

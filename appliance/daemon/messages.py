@@ -14,6 +14,7 @@ from appliance.store.record import ShotMeta
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import Modality
 
+
 @dataclass
 class TableFound:
     """The settled table found on one still frame: the baize and every ball (source pixels).

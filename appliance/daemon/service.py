@@ -28,14 +28,14 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Optional, Tuple
 
-from appliance.daemon.capture import END_OF_STREAM, CaptureThread, FrameRing
 from appliance.config import MoltConfig, build_lens, build_modality, game_for_modality
-from appliance.errors import MoltError
+from appliance.daemon.capture import END_OF_STREAM, CaptureThread, FrameRing
 from appliance.daemon.frame_loop import FrameLoop, warm_motion_kernels
-from appliance.daemon.sdnotify import Notifier, watchdog_interval_s
-from appliance.state import Controller, EventBus, Status
 from appliance.daemon.memory import release_unused_pages, resident_kb, tune_malloc
+from appliance.daemon.sdnotify import Notifier, watchdog_interval_s
 from appliance.daemon.tracking import ShotSaved, TableFound, TrackingWorker, WarmedUp
+from appliance.errors import MoltError
+from appliance.state import Controller, EventBus, Status
 from molt_core.table import MODALITIES
 
 log = logging.getLogger(__name__)
@@ -63,8 +63,8 @@ def source_plan(url: str, realtime: Optional[bool]) -> Tuple[bool, bool]:
 
 def default_pipeline_factory(cfg: MoltConfig) -> Callable[..., Any]:
     def make(modality: Any, fps: float, frame_size: Tuple[int, int], corners_px: Any = None) -> Any:
-        from molt_core.pipeline import PipelineOptions, ShotPipeline
         from appliance.config import TrackerConfig
+        from molt_core.pipeline import PipelineOptions, ShotPipeline
         t = cfg.tracker
         defaults = TrackerConfig()
         # Counts and radii set in the file override the modality's scaled values; the defaults

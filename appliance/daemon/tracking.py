@@ -23,13 +23,27 @@ import threading
 import time
 from typing import Any, Callable, List, Optional, Tuple
 
-
-from appliance.daemon.capture import FrameRing
-# the results are re-exported: the daemon, the frame loop and the tests take them from here
-from appliance.daemon.messages import (_NO_MOTION, HandMoved, OverrunEnded, ShotCompleted, ShotFailed,  # noqa: F401
-                                         ShotSaved, TableFailed, TableFound, WarmedUp, _Configure, _End, _Settling,
-                                         _Start, _Table, table_found_from)
 from appliance.daemon.analysis import Analyse, AnalysisJob, mark_analysis
+from appliance.daemon.capture import FrameRing
+
+# the results are re-exported: the daemon, the frame loop and the tests take them from here
+from appliance.daemon.messages import (  # noqa: F401
+    _NO_MOTION,
+    HandMoved,
+    OverrunEnded,
+    ShotCompleted,
+    ShotFailed,
+    ShotSaved,
+    TableFailed,
+    TableFound,
+    WarmedUp,
+    _Configure,
+    _End,
+    _Settling,
+    _Start,
+    _Table,
+    table_found_from,
+)
 from appliance.store.record import ShotMeta, save_shot, update_shot
 from molt_core.table import CUE_BALL_ID, Modality
 

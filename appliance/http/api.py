@@ -15,7 +15,8 @@ from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse,
 
 from appliance.http.errors import ApiError, check_shot_id
 from appliance.http.files import CONTENT_TYPES, cached_file_response, stored_file_response
-from appliance.http.metrics import CONTENT_TYPE as METRICS_CONTENT_TYPE, render_metrics
+from appliance.http.metrics import CONTENT_TYPE as METRICS_CONTENT_TYPE
+from appliance.http.metrics import render_metrics
 from appliance.store import MAX_LIST_LIMIT, valid_shot_id
 
 router = APIRouter()

@@ -26,14 +26,19 @@ from appliance.http import admin as admin_routes
 from appliance.http import api as api_routes
 from appliance.http import exports as export_routes
 from appliance.http import health as health_routes
-from appliance.http.health import ShotMetrics
-from appliance.http.openapi import install_openapi
 from appliance.http.errors import install_error_handlers
 from appliance.http.events import EventStreams
 from appliance.http.files import FileCache
 from appliance.http.guard import HostAllowList, StripRange, box_names
-from appliance.http.middleware import (BodyLimitMiddleware, GzipExceptEvents, RequestCounter, ResponseCounts,
-                                       SecurityHeaders)
+from appliance.http.health import ShotMetrics
+from appliance.http.middleware import (
+    BodyLimitMiddleware,
+    GzipExceptEvents,
+    RequestCounter,
+    ResponseCounts,
+    SecurityHeaders,
+)
+from appliance.http.openapi import install_openapi
 from appliance.state import Controller, EventBus
 
 log = logging.getLogger(__name__)

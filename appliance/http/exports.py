@@ -9,8 +9,8 @@ from typing import Any, Dict, Tuple
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 
-from appliance.exports.tracks_csv import tracks_csv
 from appliance.exports.picture import trajectory_png, trajectory_svg
+from appliance.exports.tracks_csv import tracks_csv
 from appliance.http.errors import ApiError, check_shot_id
 from appliance.http.files import CACHE_CONTROL, etag_for
 

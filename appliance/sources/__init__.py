@@ -24,8 +24,19 @@ file and the problem; a finite source checks at its end that it delivered what i
 from typing import Any, Callable, Optional
 
 from appliance.errors import MoltError
-from appliance.sources.base import (BGRDAT_SIZE, DEFAULT_FPS, FPS_OPTION, IMAGE_SUFFIXES, SCHEMES, SIZE_OPTION, Frame,
-                                    FrameSource, classify_path, parse_url, query_options)
+from appliance.sources.base import (
+    BGRDAT_SIZE,
+    DEFAULT_FPS,
+    FPS_OPTION,
+    IMAGE_SUFFIXES,
+    SCHEMES,
+    SIZE_OPTION,
+    Frame,
+    FrameSource,
+    classify_path,
+    parse_url,
+    query_options,
+)
 from appliance.sources.files import BgrDatSource, FramesDirSource, SynthSource, VideoFileSource
 
 __all__ = ["BGRDAT_SIZE", "DEFAULT_FPS", "IMAGE_SUFFIXES", "SCHEMES", "BgrDatSource", "Frame", "FrameSource",

@@ -14,8 +14,16 @@ import threading
 from pathlib import Path
 from typing import Any, Dict, Optional, Set
 
-from appliance.store.files import (FILES, META, finish_cut_updates, id_time, pid_alive, shot_metadata, utc_iso,
-                                   valid_shot_id)
+from appliance.store.files import (
+    FILES,
+    META,
+    finish_cut_updates,
+    id_time,
+    pid_alive,
+    shot_metadata,
+    utc_iso,
+    valid_shot_id,
+)
 from appliance.store.index import IndexUnusable, ShotIndex
 from molt_core.shot import SCHEMA
 

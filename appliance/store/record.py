@@ -83,10 +83,9 @@ def shot_files(shot: ShotTrack, modality: Modality, meta: ShotMeta,
                replay: Optional[ShotTrack] = None) -> Tuple[Dict[str, Any], str, bytes]:
     """(shot.json dict, shot.x3d text, thumbnail PNG bytes) of a shot; replay: the track the
     X3D animates (the smoothed track), default ``shot``."""
+    from appliance.store.table_facts import add_table_facts
     from appliance.store.thumbnail import render_thumbnail
     from molt_core.x3d import shot_to_x3d
-
-    from appliance.store.table_facts import add_table_facts
 
     record = add_table_facts(shot_record(shot, meta), modality)
     x3d = shot_to_x3d(replay if replay is not None else shot, modality)

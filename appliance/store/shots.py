@@ -15,8 +15,18 @@ from typing import Any, Callable, Dict, List, Optional, Set
 
 from appliance.errors import MoltError
 from appliance.store.consistency import MAX_LIST_LIMIT, StoreConsistency
-from appliance.store.files import (FILES, META, SHOT_ID_RE, fsync_dir, id_base, shot_blobs, shot_metadata, utc_iso,
-                                   valid_shot_id, write_file_durably)
+from appliance.store.files import (
+    FILES,
+    META,
+    SHOT_ID_RE,
+    fsync_dir,
+    id_base,
+    shot_blobs,
+    shot_metadata,
+    utc_iso,
+    valid_shot_id,
+    write_file_durably,
+)
 
 log = logging.getLogger(__name__)
 

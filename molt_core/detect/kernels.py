@@ -1,7 +1,7 @@
 """Numba kernels of ball detection: fixed-radius gradient Hough voting, dominant-channel gradients.
 
 Private to ``molt_core.detect``: the public wrapper checks shapes and dtypes and allocates the
-output; the kernels see only contiguous arrays. ``tests/molt_core/test_detect.py`` compares
+output; the kernels see only contiguous arrays. ``tests/molt_core/detect/test_balls.py`` compares
 them with the NumPy references below.
 """
 import numpy as np

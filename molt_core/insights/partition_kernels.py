@@ -2,7 +2,7 @@
 optimal partition's dynamic programme, and the still/moving test's quadratic gain per segment.
 
 Private to ``molt_core.insights.smooth`` (``partition``) and ``molt_core.insights.ball_motion`` (the still/moving
-test); ``tests/molt_core/test_smooth_kernels.py`` compares them with their NumPy references
+test); ``tests/molt_core/insights/test_smooth_kernels.py`` compares them with their NumPy references
 (``molt_core.insights.smooth.segment_costs``, ``molt_core.insights.segments.quad_chi``).
 """
 import numpy as np

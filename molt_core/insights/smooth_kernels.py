@@ -2,7 +2,7 @@
 time search that repeats it over a grid, and the two-sided boundary profile scan.
 
 Private to ``molt_core.insights.smooth``: ``fit_piecewise`` and ``search_boundary_time`` validate, allocate
-and call these; ``tests/molt_core/test_smooth_kernels.py`` compares them with the NumPy references
+and call these; ``tests/molt_core/insights/test_smooth_kernels.py`` compares them with the NumPy references
 (``molt_core.insights.smooth_reference``: the dense null-space least-squares solve, the batched scan).
 
 The fit is the equality-constrained least squares of ``fit_piecewise``: every piece's normal

@@ -13,8 +13,15 @@ import numpy as np
 from molt_core.sim.arm import ArmRig
 from molt_core.sim.people import HandCarry
 from molt_core.sim.physics import PhysicsParams, PhysicsResult, simulate_motion
-from molt_core.sim.scenario import (SNOOKER_COLOUR_ORDER, Strike, choose_strike, initial_layout, rack_layout,
-                                    respot_cue_ball, snooker_spots)
+from molt_core.sim.scenario import (
+    SNOOKER_COLOUR_ORDER,
+    Strike,
+    choose_strike,
+    initial_layout,
+    rack_layout,
+    respot_cue_ball,
+    snooker_spots,
+)
 from molt_core.sim.tiers import TierParams
 from molt_core.table import CUE_BALL_ID, Modality
 

@@ -2,7 +2,7 @@
 
 Private to the tracker (``molt_core.tracker`` is the public API). Every kernel here takes plain
 arrays and scalars, never Python objects; randomness comes from an explicit ``rng`` state array
-so a run is reproducible for a seed. tests/molt_core/test_molt_kernels.py holds a slow NumPy
+so a run is reproducible for a seed. tests/molt_core/tracker/test_kernels.py holds a slow NumPy
 reference for each kernel and compares the two.
 
 Colour bins: a pixel's OpenCV HSV (H 0-179, S and V 0-255) falls into one of ``N_BINS = 128``

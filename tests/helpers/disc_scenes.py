@@ -1,6 +1,5 @@
 """Small rendered scenes for tracker tests: frames of DiscRenderer balls along given paths, and
 the reset list the tracker starts from (used by test_molt and test_molt_held)."""
-import numpy as np
 
 
 def scene_frames(ren, tracks, n, rng, boxes=None):

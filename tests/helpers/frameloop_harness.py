@@ -15,8 +15,8 @@ from typing import Any, Callable, Dict, Iterable, List, Optional, Set, Tuple
 from appliance.config import MoltConfig, parse_config
 from appliance.daemon import default_pipeline_factory
 from appliance.daemon.frame_loop import FrameLoop
-from appliance.sources import open_source
 from appliance.daemon.tracking import TableFailed, table_found_from
+from appliance.sources import open_source
 from molt_core.table import modality_preset
 
 

@@ -1,7 +1,6 @@
 """The table state carried over between shots, checked against a detection (molt_core.carry)."""
-import pytest
-
 import numpy as np
+import pytest
 
 from molt_core.carry import bare_cloth_share, carry_over, drop_vanished
 from molt_core.table import modality_preset

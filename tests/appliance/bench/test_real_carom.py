@@ -70,6 +70,7 @@ def test_a_ball_rolling_at_the_cut_is_followed_from_its_first_frames(shot, reald
     which is always searched for widely) for still: held at frame 1, 13 px behind, frames 2-4
     filled in a line, 6-9 px behind. Now the yellow is 0.04-0.23 px off, the white 0.02-0.19."""
     import cv2
+
     from appliance.config import build_modality, load_config
     from molt_core.baize import find_baize
     from molt_core.detect import detect_balls

@@ -108,6 +108,7 @@ def test_sessions_section_table_and_targets():
 
 def test_independent_session_clips_are_listed(tmp_path):
     import json
+
     from appliance.bench.session_runner import independent_sessions
     for name in ("snooker_hard_session02_s1", "carom_realistic_shot00_s1", "pool_x_session01_s1"):
         d = tmp_path / name

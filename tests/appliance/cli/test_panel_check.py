@@ -98,8 +98,9 @@ def test_unopenable_port_is_a_one_line_error(tmp_path, capsys):
     (["--listen-s", "-1"], r"--listen-s must be in"),
 ])
 def test_bad_arguments_name_the_option(argv, match):
-    from appliance.cli import panel_check
     import argparse
+
+    from appliance.cli import panel_check
     parser = argparse.ArgumentParser()
     panel_check.add_arguments(parser)
     args = parser.parse_args(["loop://", *argv])
@@ -108,8 +109,9 @@ def test_bad_arguments_name_the_option(argv, match):
 
 
 def test_bad_url_scheme_is_a_molt_error():
-    from appliance.cli import panel_check
     import argparse
+
+    from appliance.cli import panel_check
     parser = argparse.ArgumentParser()
     panel_check.add_arguments(parser)
     with pytest.raises(MoltError, match="nosuch"):

@@ -8,14 +8,14 @@ import threading
 import time
 
 import pytest
-from tests.helpers.daemon_helpers import FakePipeline, draw, wait_for
 
 from appliance.daemon.analysis import AnalysisJob, mark_analysis
-from appliance.store.record import ShotMeta, save_shot, update_shot
+from appliance.daemon.tracking import ShotCompleted, ShotSaved, TableFound, TrackingWorker, WarmedUp
 from appliance.sources import Frame
 from appliance.store import ShotStore
-from appliance.daemon.tracking import ShotCompleted, ShotSaved, TableFound, TrackingWorker, WarmedUp
+from appliance.store.record import ShotMeta, save_shot, update_shot
 from molt_core.table import modality_preset
+from tests.helpers.daemon_helpers import FakePipeline, draw, wait_for
 
 MOD = modality_preset("carom")
 
@@ -229,6 +229,7 @@ def test_the_daemon_lists_a_slow_shot_at_once_and_its_analysed_version_after(tmp
     id turns complete with its events once the analysis is let go; the daemon, at the end of its
     file, waits for that analysis before it exits."""
     import httpx
+
     from appliance.daemon import Daemon
     from appliance.daemon.sdnotify import Notifier
     from tests.helpers.daemon_helpers import ScriptSource, make_config, run_in_thread, session_script
@@ -283,8 +284,8 @@ def test_shots_left_partial_by_a_crash_are_completed_when_the_worker_starts(tmp_
 def test_an_unfinished_analysis_gives_the_events_of_the_balls_analysed_so_far():
     """The real analysis (molt_core.insights through shot_analysis.analyse) held after its first
     ball: the job's events so far are that ball's (the strike), the finished job has them all."""
-    from tests.helpers.insights_synth import aim, make_shot
     from appliance.daemon.analysis import analyse
+    from tests.helpers.insights_synth import aim, make_shot
     mod = modality_preset("blackball")
     placed = {"white": (500.0, 400.0), "red_1": (1300.0, 300.0), "yellow_1": (900.0, 800.0)}
     d = aim(placed["white"], placed["red_1"], (1854.0, 0.0), 28.5)

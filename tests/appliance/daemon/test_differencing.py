@@ -1,7 +1,7 @@
 """The motion meter on synthetic frames: a baize, balls as discs, arms as polygons."""
+import cv2
 import numpy as np
 import pytest
-import cv2
 
 from appliance.daemon.differencing import MotionMeter, MotionParams, SettledBall
 from molt_core.geometry import BaizeGeometry

@@ -17,8 +17,16 @@ import pytest
 from appliance.daemon import Daemon
 from appliance.daemon.sdnotify import Notifier
 from appliance.store import ShotStore
-from tests.helpers.daemon_helpers import (FakePipeline, NotifySocket, ScriptSource, draw, make_config, run_in_thread, session_script,
-                            wait_for)
+from tests.helpers.daemon_helpers import (
+    FakePipeline,
+    NotifySocket,
+    ScriptSource,
+    draw,
+    make_config,
+    run_in_thread,
+    session_script,
+    wait_for,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -278,6 +286,7 @@ def test_a_bumped_camera_is_not_a_shot_and_the_baize_is_found_again(tmp_path):
 
 def test_a_busy_http_port_is_exit_1_so_systemd_retries(tmp_path):
     import socket as _socket
+
     from appliance.daemon import ListenError
     s = _socket.socket()
     s.bind(("127.0.0.1", 0))

@@ -7,9 +7,8 @@ as an idle one: late table detections and dropped frames may not invent or lose 
 """
 import pytest
 
-from tests.helpers.frameloop_harness import play
-
 from appliance.daemon.frame_loop import START_MARGIN
+from tests.helpers.frameloop_harness import play
 
 pytestmark = pytest.mark.slow
 

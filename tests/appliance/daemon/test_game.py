@@ -3,7 +3,14 @@ for the configured game: away to another game and back gives the configured Moda
 from appliance.config import build_modality
 from appliance.daemon import Daemon
 from appliance.daemon.sdnotify import Notifier
-from tests.helpers.daemon_helpers import FakePipeline, ScriptSource, make_config, run_in_thread, session_script, wait_for
+from tests.helpers.daemon_helpers import (
+    FakePipeline,
+    ScriptSource,
+    make_config,
+    run_in_thread,
+    session_script,
+    wait_for,
+)
 
 
 def test_away_and_back_restores_the_custom_set(tmp_path):

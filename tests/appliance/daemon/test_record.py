@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from appliance.store.record import ShotMeta, save_shot, shot_record
 from appliance.store import ShotStore
+from appliance.store.record import ShotMeta, save_shot, shot_record
 from molt_core.shot import shot_from_dict
 from molt_core.table import modality_preset
 from tests.helpers.daemon_helpers import FakePipeline, draw, session_script

@@ -4,8 +4,15 @@ import pytest
 
 from appliance.daemon import Daemon, source_plan
 from appliance.daemon.sdnotify import Notifier
-from tests.helpers.daemon_helpers import (FakePipeline, NotifySocket, ScriptSource, make_config, run_in_thread,
-                                            session_script, wait_for)
+from tests.helpers.daemon_helpers import (
+    FakePipeline,
+    NotifySocket,
+    ScriptSource,
+    make_config,
+    run_in_thread,
+    session_script,
+    wait_for,
+)
 
 
 def stored(d):

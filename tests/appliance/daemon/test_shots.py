@@ -1,7 +1,7 @@
 """The shot detector's state machine, driven by lists of numbers."""
 import pytest
 
-from appliance.daemon.shots import (ARMED, IDLE, SETTLING, SHOT, ShotParams, MotionSample, ShotDetector)
+from appliance.daemon.shots import ARMED, IDLE, SETTLING, SHOT, MotionSample, ShotDetector, ShotParams
 
 FPS = 20.0
 P = ShotParams(fps=FPS, still_time_s=1.0, motion_threshold=0.001, motion_lag_frames=3, lights_holdoff_s=1.0,

@@ -2,13 +2,12 @@
 import json
 import time
 
-from tests.helpers.daemon_helpers import FakePipeline, draw, wait_for
-
-from appliance.store.record import ShotMeta
+from appliance.daemon.tracking import ShotSaved, TableFound, TrackingWorker, WarmedUp
 from appliance.sources import Frame
 from appliance.store import ShotStore
-from appliance.daemon.tracking import ShotSaved, TableFound, TrackingWorker, WarmedUp
+from appliance.store.record import ShotMeta
 from molt_core.table import modality_preset
+from tests.helpers.daemon_helpers import FakePipeline, draw, wait_for
 
 MOD = modality_preset("carom")
 

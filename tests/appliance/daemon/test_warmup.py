@@ -12,7 +12,15 @@ import pytest
 
 from appliance.daemon import Daemon
 from appliance.daemon.sdnotify import Notifier
-from tests.helpers.daemon_helpers import FakePipeline, NotifySocket, ScriptSource, make_config, run_in_thread, session_script, wait_for
+from tests.helpers.daemon_helpers import (
+    FakePipeline,
+    NotifySocket,
+    ScriptSource,
+    make_config,
+    run_in_thread,
+    session_script,
+    wait_for,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 

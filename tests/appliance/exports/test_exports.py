@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 from appliance.config import parse_config
-from appliance.exports.tracks_csv import COLUMNS, tracks_csv
 from appliance.exports.picture import POCKET_RGB, trajectory_png, trajectory_svg
+from appliance.exports.tracks_csv import COLUMNS, tracks_csv
 from appliance.http import ServerThread, create_app
 from appliance.http.exports import SCHEMA_PATH
-from appliance.store.record import ShotMeta, save_shot
 from appliance.state import EventBus, Status
 from appliance.store import ShotStore
+from appliance.store.record import ShotMeta, save_shot
 from molt_core.shot import shot_from_dict
 from molt_core.table import DISPLAY_RGB, modality_preset
 from tests.helpers.shotfactory import standard_shot

@@ -7,8 +7,8 @@ import time
 import httpx
 import pytest
 
-from appliance.http.app import VENDOR_X_ITE
 from appliance.bench.http_load import run_load
+from appliance.http.app import VENDOR_X_ITE
 from tests.helpers.httpfixtures import raw_get, serve
 
 

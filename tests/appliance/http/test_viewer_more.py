@@ -19,11 +19,11 @@ import pytest
 
 from appliance.config import parse_config
 from appliance.http import ServerThread, create_app
-from appliance.store.table_facts import add_table_facts
 from appliance.state import Controller, EventBus, Status
 from appliance.store import ShotStore
-from tests.helpers.browser import Chromium, chromium_missing_reason
+from appliance.store.table_facts import add_table_facts
 from molt_core.table import modality_preset
+from tests.helpers.browser import Chromium, chromium_missing_reason
 from tests.helpers.shotfactory import standard_shot
 
 pytestmark = pytest.mark.browser

@@ -5,7 +5,14 @@ import httpx
 
 from appliance.daemon import Daemon
 from appliance.daemon.sdnotify import Notifier
-from tests.helpers.daemon_helpers import FakePipeline, ScriptSource, make_config, run_in_thread, session_script, wait_for
+from tests.helpers.daemon_helpers import (
+    FakePipeline,
+    ScriptSource,
+    make_config,
+    run_in_thread,
+    session_script,
+    wait_for,
+)
 from tests.helpers.panelpty import PtyPanel
 
 

@@ -5,12 +5,12 @@ import dataclasses
 
 import numpy as np
 
-from tests.helpers.insights_synth import make_shot
-from molt_core.insights.events import TableFrame
-from molt_core.insights.pockets import on_cloth
 from molt_core.geometry import BaizeGeometry
 from molt_core.insights import analyse_shot
+from molt_core.insights.events import TableFrame
+from molt_core.insights.pockets import on_cloth
 from molt_core.table import TableSpec, modality_preset
+from tests.helpers.insights_synth import make_shot
 
 
 def _with_table(**table):

@@ -8,7 +8,7 @@ from molt_core.tracker import search as msr
 from molt_core.tracker.bench import DiscRenderer, run_tracker
 from molt_core.tracker.held import cloth_only, window_coefficient
 from tests.helpers.disc_scenes import reset_list, scene_frames
-from tests.molt_core.test_molt_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
+from tests.molt_core.tracker.test_search import LUT, make_tab, random_frame, ref_bins, ref_window_score
 
 
 def ref_table_scan(bins, tab, k, half, x0, y0, x1, y1, step, excl, blur_w=0.0):

@@ -32,7 +32,7 @@ from appliance.errors import MoltError  # noqa: E402
 from appliance.offline import pipeline_options, track_source  # noqa: E402
 from molt_core.geometry import BaizeGeometry  # noqa: E402
 
-TESTS = Path(__file__).resolve().parents[1]
+TESTS = Path(__file__).resolve().parents[2]
 CONFIG = TESTS / "data" / "realrig-snooker.toml"
 WITHIN_FRAMES = 2
 KINDS = {"at collision": "collision", "at pocket": "pot", "in pocket": "pot"}

@@ -3,9 +3,21 @@ boundary placement, and whole-ball analysis on synthetic tracks with known truth
 import numpy as np
 import pytest
 
-from molt_core.insights.smooth import (C0, C1, FREE, MOVING, STILL, SmoothParams, fit_piecewise, noise_sigma, partition,
-                              profile_boundary, robust_weights, segment_costs)
 from molt_core.insights.ball_motion import JUMP, KINK, START, STOP, analyse_motion
+from molt_core.insights.smooth import (
+    C0,
+    C1,
+    FREE,
+    MOVING,
+    STILL,
+    SmoothParams,
+    fit_piecewise,
+    noise_sigma,
+    partition,
+    profile_boundary,
+    robust_weights,
+    segment_costs,
+)
 
 
 def _reference_costs(t, y, w, max_len, ridge):

@@ -4,7 +4,7 @@ import pytest
 
 from molt_core.tracker import kernels as mk
 from molt_core.tracker import paper as mp
-from tests.molt_core.test_molt_kernels import ref_disc, ref_window_hist
+from tests.molt_core.tracker.test_kernels import ref_disc, ref_window_hist
 
 
 def ref_paper_frame(bins, pop, ball_i, ball_f, model, pockets, params, state):

@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from tests.helpers.insights_synth import aim, make_shot, simulate
 from molt_core.insights import analyse_shot, mark_pots
 from molt_core.table import modality_preset
+from tests.helpers.insights_synth import aim, make_shot, simulate
 
 SCORED = ("collision", "cushion", "pot")
 
@@ -264,6 +264,7 @@ def _held_in_the_pocket(shot, bid: str, hole_mm):
     ``hole_mm`` (past the cushion lines, inside the pocket's mouth), as a real tracker does when
     it follows a ball into the dark hole."""
     import dataclasses
+
     from molt_core.geometry import BaizeGeometry
     geom = BaizeGeometry(tuple(map(tuple, np.asarray(shot.corners_px))), shot.size_mm)
     balls = []
@@ -333,6 +334,7 @@ def test_a_track_that_leaves_the_ball_in_the_pocket_still_pots_it():
     """After the pot the tracker follows something else: it jumps from the pocket to the middle
     of the table and stays there. The pot is found; the phantom after it makes no events."""
     import dataclasses
+
     from molt_core.geometry import BaizeGeometry
     mod, _, shot, truth = _pot_shot()
     true_pot = next(e for e in truth["events"] if e["type"] == "pot")
@@ -359,6 +361,7 @@ def test_a_ball_nothing_set_moving_makes_no_events():
     """A player's arm detected as a ball: it starts moving with nothing hitting it (no strike,
     no collision) and bounces off a cushion. No event is its; the shot's own events stay."""
     import dataclasses
+
     from molt_core.geometry import BaizeGeometry
     mod, _, shot, truth = _pot_shot()
     _, before, _ = analyse_shot(shot, mod)
@@ -387,6 +390,7 @@ def test_a_ball_set_off_beside_a_moving_ball_keeps_its_events():
     away (a hit the events missed: too far for a contact, too near for an arm): it is not named
     as moving unexplained, and its cushion is an event. Far from every moving ball (the test above) it is named and makes none."""
     import dataclasses
+
     from molt_core.geometry import BaizeGeometry
     mod, _, shot, _ = _pot_shot(noise_px=0.0)
     geom = BaizeGeometry(tuple(map(tuple, np.asarray(shot.corners_px))), shot.size_mm)

@@ -10,9 +10,9 @@ from typing import Tuple
 import numpy as np
 import pytest
 
-from molt_core.insights.cushions import sample_bounce, slow_cushions
 from molt_core.geometry import nominal_geometry
 from molt_core.insights import analyse_shot
+from molt_core.insights.cushions import sample_bounce, slow_cushions
 from molt_core.shot import BallTrack, ShotTrack
 from molt_core.table import modality_preset
 
@@ -127,6 +127,7 @@ def test_sample_bounce_reads_the_samples_round_a_short_jump():
     in and one going out is the contact; none when it is 30 mm off the line, when the samples do
     not turn, or when they move faster than a ball can (a track flipping between two balls)."""
     import dataclasses
+
     from molt_core.insights.ball_motion import BallMotion
     r, L, W = 25.5, 1854.0, 935.0
     line = W - r

@@ -8,14 +8,14 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.helpers.drawn_table import draw_table
 from molt_core.baize import BaizeNotFound, BaizeParams, find_baize
 from molt_core.baize.bed import band_side, snap_to_falling_edges, to_bed_plane
 from molt_core.baize.refine import refine_corners
+from tests.helpers.drawn_table import draw_table
 
 SIZE = (1854.0, 935.0)
 RISE = 37.0 / 1853.0
-INDEPENDENT = Path(__file__).resolve().parents[2].parent / "shared" / "synthdata" / "independent-renders"
+INDEPENDENT = Path(__file__).resolve().parents[3].parent / "shared" / "synthdata" / "independent-renders"
 
 
 def _raised_table(foot: np.ndarray, rise: float, cloth=(150.0, 110.0, 40.0), band_gain: float = 0.55,

@@ -2,13 +2,12 @@
 silhouette hardly differs from the cloth, is found; a cloth line is no cap."""
 import cv2
 import numpy as np
-import pytest
 
-from tests.helpers.drawn_table import draw_table, table_homography
 from molt_core.detect import DetectionParams, detect_balls, identify_balls
 from molt_core.detect.cap import CAP_MIN, cap_candidates, cap_strength
 from molt_core.geometry import BaizeGeometry, apply_homography
 from molt_core.table import modality_preset
+from tests.helpers.drawn_table import draw_table, table_homography
 
 PPM = 0.2833
 CLOTH = (31, 73, 20)   # a dark green baize (BGR)

@@ -21,7 +21,7 @@ from molt_core.metrics_events import score_events
 from molt_core.shot import BallTrack, shot_from_dict
 from molt_core.table import modality_preset
 
-INDEPENDENT = Path(__file__).resolve().parents[2].parent / "shared" / "synthdata" / "independent-renders"
+INDEPENDENT = Path(__file__).resolve().parents[3].parent / "shared" / "synthdata" / "independent-renders"
 NOISE_PX = 0.3
 MIN_PRECISION = 0.97
 MIN_RECALL = {"realistic": 0.955, "hard": 0.94}

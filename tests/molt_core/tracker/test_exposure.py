@@ -6,7 +6,7 @@ import pytest
 from molt_core.tracker import exposure as me
 from molt_core.tracker import layout as ml
 from molt_core.tracker.search import M_BG, N_MEMO
-from tests.molt_core.test_molt_streak import CLOTH, _swept_image
+from tests.molt_core.tracker.test_streak import CLOTH, _swept_image
 
 R = 9.0
 

@@ -5,8 +5,18 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from molt_core.sim.physics import (EV_COLLISION, EV_CUSHION, EV_POT, EV_REST, G_MM_S2, PhysicsParams,
-                                   cushion_segments, pocket_array, pocket_line_array, simulate_motion)
+from molt_core.sim.physics import (
+    EV_COLLISION,
+    EV_CUSHION,
+    EV_POT,
+    EV_REST,
+    G_MM_S2,
+    PhysicsParams,
+    cushion_segments,
+    pocket_array,
+    pocket_line_array,
+    simulate_motion,
+)
 from molt_core.sim.scenario import choose_strike, initial_layout
 from molt_core.table import modality_preset
 

@@ -8,7 +8,7 @@ from molt_core.tracker import layout as ml
 from molt_core.tracker import streak as mk
 from molt_core.tracker.cores import STREAK_NOISE
 from molt_core.tracker.search import M_BG, N_MEMO
-from tests.molt_core.test_molt_fit import _bilinear_ref  # one bilinear sampler for both kernels' references
+from tests.molt_core.tracker.test_fit import _bilinear_ref  # one bilinear sampler for both kernels' references
 
 CLOTH = np.array([40.0, 120.0, 30.0])   # BGR
 RAYS = 32

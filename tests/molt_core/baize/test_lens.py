@@ -6,11 +6,16 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.helpers.drawn_table import draw_table
 from molt_core.baize import find_baize
 from molt_core.geometry import LensModel
-from molt_core.lens import (ChessboardNotFound, calibrate_chessboard, estimate_k1_from_edges, find_chessboard,
-                            lens_estimate)
+from molt_core.lens import (
+    ChessboardNotFound,
+    calibrate_chessboard,
+    estimate_k1_from_edges,
+    find_chessboard,
+    lens_estimate,
+)
+from tests.helpers.drawn_table import draw_table
 
 W, H = 640, 480
 K = np.array([[600.0, 0.0, 322.0], [0.0, 600.0, 236.0], [0.0, 0.0, 1.0]])

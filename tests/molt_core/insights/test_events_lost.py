@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tests.helpers.insights_synth import aim, make_shot
-from molt_core.insights.unexplained import _set_off_towards, unexplained_movers
 from molt_core.insights import analyse_shot
+from molt_core.insights.unexplained import _set_off_towards, unexplained_movers
 from molt_core.table import modality_preset
+from tests.helpers.insights_synth import aim, make_shot
 
 PLACED = {"white": (594.0, 770.0), "object": (1032.0, 528.0)}
 

@@ -7,16 +7,16 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.helpers.drawn_table import ball_colours_bgr, draw_table, sim_clip
 from molt_core.detect import Detection, DetectionParams, TooFewBalls, detect_balls, identify_balls
 from molt_core.detect.kernels import hough_votes, hough_votes_reference
 from molt_core.detect.refine import fit_circles
 from molt_core.geometry import BaizeGeometry
 from molt_core.table import modality_preset
+from tests.helpers.drawn_table import ball_colours_bgr, draw_table, sim_clip
 
 C = ball_colours_bgr()
 R = 25.5  # snooker ball radius, mm
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 
 
 def _geom(nose):
@@ -322,8 +322,8 @@ def _paint_balls(frame, centres_px, radius_px, bgr, limb=0.15):
 
 
 def _rack_frame(drop=None, cloth=(140, 70, 10)):
-    from tests.helpers.drawn_table import table_homography
     from molt_core.geometry import apply_homography
+    from tests.helpers.drawn_table import table_homography
     hm = table_homography((1280, 720), (1854.0, 935.0), 0.6, 0.5, 0.01)
     mm = _rack((1300.0, 467.5), R)
     if drop is not None:

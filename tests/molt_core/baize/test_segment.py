@@ -4,11 +4,11 @@ import json
 import cv2
 import numpy as np
 import pytest
-from tests.helpers.known_misses import case
 
-from tests.helpers.drawn_table import draw_table, sim_clip
 from molt_core.baize import BaizeNotFound, BaizeParams, find_baize
 from molt_core.baize.refine import refine_corners
+from tests.helpers.drawn_table import draw_table, sim_clip
+from tests.helpers.known_misses import case
 
 SIZE = (1854.0, 935.0)
 

@@ -7,7 +7,7 @@ from molt_core.geometry import nominal_geometry
 from molt_core.tracker import kernels as mk
 from molt_core.tracker import refine as mrf
 from molt_core.tracker import search as msr
-from tests.molt_core.test_molt_kernels import ref_disc, ref_rng
+from tests.molt_core.tracker.test_kernels import ref_disc, ref_rng
 
 LUT = mk.bgr_bin_lut()
 
