@@ -330,10 +330,14 @@ class ShotDetector:
             if self._above >= self.p.start_frames:
                 # A bumped camera moves every ball at once, from the first frame of evidence on;
                 # a break scatters a rack as many balls, but the cue ball left its place first.
+                # Either way the whole picture moved: with three balls, a cue ball leaving and the
+                # player's arm over another bare two thirds of the discs at once, the rails unmoved.
                 first_share = next(sh for _, e, sh in self._evidence if e)
+                shift = min(sh for sh, (_, e, _) in zip(self._shifts, self._evidence) if e)
                 if ((s.balls_moved_share >= self.p.bump_share and s.n_balls >= self.p.bump_min_balls
-                        and s.ball_moved > self.p.ball_moved_threshold and first_share >= 0.5 * self.p.bump_share)
-                        or min(sh for sh, (_, e, _) in zip(self._shifts, self._evidence) if e) >= self.p.bump_shift_px):
+                        and s.ball_moved > self.p.ball_moved_threshold and first_share >= 0.5 * self.p.bump_share
+                        and shift >= 0.5 * self.p.bump_shift_px)
+                        or shift >= self.p.bump_shift_px):
                     events.append(DetectorEvent("bumped", frame, {"balls_moved_share": float(s.balls_moved_share)}))
                     self.needs_table_state = True
                     self._starts_blocked = True

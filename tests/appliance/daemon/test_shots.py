@@ -9,10 +9,15 @@ P = ShotParams(fps=FPS, still_time_s=1.0, motion_threshold=0.001, motion_lag_fra
 
 
 def feed(det, rows, first_frame=0):
-    """rows: (motion, ball_moved, balls_moved_share, cue_motion, brightness_change[, n_balls]) per frame."""
+    """rows: (motion, ball_moved, balls_moved_share, cue_motion, brightness_change[, n_balls]) or a
+    MotionSample per frame."""
     events = []
     states = []
     for i, row in enumerate(rows):
+        if isinstance(row, MotionSample):
+            events += det.update(first_frame + i, row)
+            states.append(det.state)
+            continue
         motion, moved, share, cue, bright = row[:5]
         n = row[5] if len(row) > 5 else 10
         events += det.update(first_frame + i, MotionSample(motion, moved, share, cue, bright, n))
@@ -157,11 +162,17 @@ def test_arming_then_strike():
 
 def test_bumped_camera_is_not_a_shot():
     det = ShotDetector(P)
-    rows = still(25) + [(0.2, 0.9, 1.0, 0.3, 0.01, 12)] * 3 + still(60, moved=None)
+    knocked = MotionSample(0.2, 0.9, 1.0, 0.3, 0.01, 12, picture_shift_px=1.5)
+    rows = still(25) + [knocked] * 3 + still(60, moved=None)
     ev, _ = feed(det, rows)
     k = [e.kind for e in ev]
     assert "bumped" in k and "shot_start" not in k
     assert k.count("settled") == 2
+    # every disc bare at once but the rails where they were (an arm and the cue ball leaving,
+    # three balls): not the camera
+    det = ShotDetector(P)
+    ev, _ = feed(det, still(25) + [(0.2, 0.9, 0.67, 0.3, 0.01, 3)] * 3)
+    assert "shot_start" in [e.kind for e in ev] and "bumped" not in [e.kind for e in ev]
     # with two balls "most balls moved" means nothing: that is a shot
     det = ShotDetector(P)
     ev, _ = feed(det, still(25) + [(0.2, 0.9, 1.0, 0.3, 0.01, 2)] * 3)
