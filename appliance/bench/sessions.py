@@ -1,4 +1,4 @@
-"""Scoring a session: the shots the box stored against the true shots (issue 13).
+"""Scoring a session: the shots the box stored against the true shots.
 
 A shot, true or stored, is its frames ``[start_frame, end_frame)``: start_frame the first frame
 any ball moves, end_frame the first frame after every ball is still (both as the simulator's

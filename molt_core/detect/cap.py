@@ -1,4 +1,4 @@
-"""Balls found by their shading, not their contrast with the cloth: the lit cap (issue 14).
+"""Balls found by their shading, not their contrast with the cloth: the lit cap.
 
 A ball the colour of the cloth (a green on a green baize) has almost no silhouette: its edge
 differs from the cloth by a few grey levels, so neither the Canny edges of the circle search nor

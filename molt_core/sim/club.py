@@ -1,4 +1,4 @@
-"""Sessions as a club plays them (issue 13): the next player leans in soon after the balls stop
+"""Sessions as a club plays them: the next player leans in soon after the balls stop
 and aims for seconds, someone may be at the table from the first frame, people walk past,
 balls are put back by hand, a shot can follow the last one within two seconds.
 

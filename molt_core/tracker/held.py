@@ -1,5 +1,5 @@
 """Shipped MOLT: which balls can be told from bare cloth and which are unique, and the frame box of
-the table, for the bare-cloth test and the table scan of ``shipped.py`` (issue #3).
+the table, for the bare-cloth test and the table scan of ``shipped.py``.
 
 Private to the tracker. At the reset every ball's window is measured against the empty table
 (``foreground_fraction``: a green ball on green baize differs over little of it, and is then never

@@ -1,4 +1,4 @@
-"""The safety net under MOLT's local trackers (issue 14): a global detection finds lost balls again.
+"""The safety net under MOLT's local trackers: a global detection finds lost balls again.
 
 The local trackers search about where each ball was and where its motion or a hit could have
 sent it; a ball they lose in a break (sent off faster than a search reaches, or hidden by the

@@ -28,7 +28,7 @@ Per frame:
    whose measured path enters a pocket mouth and vanishes (or stays in it) is potted, the caller
    back-dating the pot to the mouth; one that vanishes elsewhere is held and marked uncertain
    until it is found again, the caller interpolating the gap.
-5. Bare cloth (issue #3). A ball unseen on the open cloth whose window has looked like the
+5. Bare cloth. A ball unseen on the open cloth whose window has looked like the
    empty table for ``BARE_FRAMES`` frames is not there: a lock is dropped, so it is searched for
    as lost (a ball under an arm or the cue is not bare cloth and stays held; one whose colours
    hardly differ from the baize at the reset, green on green, is never tested). A unique ball
