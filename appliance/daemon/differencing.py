@@ -226,6 +226,15 @@ class MotionMeter:
         (dx, dy), response = cv2.phaseCorrelate(self._shift_ref, self._gray(small), self._hann)
         return float(np.hypot(dx, dy)) / self._scale, float(response)
 
+    def _start_shift(self, img: np.ndarray, ball_moved: Optional[float], ball_blob: float) -> float:
+        """On a frame that looks like a start (a settled ball gone or a ball rolling), how far the
+        whole picture moved (``picture_shift``, 0 when its peak is weak): a knocked camera moves it
+        all. 0 on other frames, where it is not worth the correlation."""
+        if self._ref is None or not (ball_moved > self.p.moved_threshold or ball_blob > 0.0):
+            return 0.0
+        moved_px, response = self.picture_shift(img)
+        return moved_px if response >= SHIFT_MIN_RESPONSE else 0.0
+
     def clear_reference(self) -> None:
         """Forget the settled state (a shot started, the lights changed): ``ball_moved`` is None."""
         self._ref = None
@@ -347,11 +356,7 @@ class MotionMeter:
             ball_moved = float(gone.max())
             n = self._ref_n
             share = float((gone > self.p.moved_threshold).mean())
-        shift = 0.0
-        if self._ref is not None and (ball_moved > self.p.moved_threshold or ball_blob > 0.0):
-            # what looks like a start could be the camera knocked: the whole picture moved
-            moved_px, response = self.picture_shift(img)
-            shift = moved_px if response >= SHIFT_MIN_RESPONSE else 0.0
+        shift = self._start_shift(img, ball_moved, ball_blob)
         return MotionSample(motion=motion, ball_moved=ball_moved, balls_moved_share=share, cue_motion=cue_motion,
                             brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob,
                             ball_shares=None if self._ref is None else tuple(float(g) for g in gone),

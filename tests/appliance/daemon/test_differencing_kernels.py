@@ -50,10 +50,7 @@ class ReferenceMeter(MotionMeter):
             gone = np.bincount(owner, weights=like_baize.astype(np.float64), minlength=self._ref_n) / self._ref_counts
             ball_moved, n, shares = float(gone.max()), self._ref_n, tuple(float(g) for g in gone)
             share = float((gone > self.p.moved_threshold).mean())
-        shift = 0.0  # the knocked-camera check is the meter's own code (phase correlation), not a kernel
-        if self._ref is not None and (ball_moved > self.p.moved_threshold or ball_blob > 0.0):
-            moved_px, response = self.picture_shift(img)
-            shift = moved_px if response >= motion.SHIFT_MIN_RESPONSE else 0.0
+        shift = self._start_shift(img, ball_moved, ball_blob)  # the meter's own code, not a kernel
         return MotionSample(motion=motion_, ball_moved=ball_moved, balls_moved_share=share, cue_motion=cue_motion,
                             brightness_change=brightness_change, n_balls=n, ball_blob=ball_blob,
                             ball_shares=shares, roller_blob=roller_blob, picture_shift_px=shift)
